@@ -1,0 +1,16 @@
+find_package(GTest REQUIRED)
+# ../shared (fixtures, real data) sits beside the checkout; tests skip with a message when it is absent.
+get_filename_component(PCL_HFL_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
+file(GLOB PCL_HFL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+foreach(src ${PCL_HFL_TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
+  target_compile_definitions(${name} PRIVATE
+    PCL_HFL_SHARED_DIR="${PCL_HFL_SHARED_DIR}" PCL_HFL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    PCL_HFL_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  target_link_libraries(${name} PRIVATE pcl_hfl::pcl_hfl GTest::gtest GTest::gtest_main ${TORCH_LIBRARIES}
+    nlohmann_json::nlohmann_json)
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 900)
+endforeach()

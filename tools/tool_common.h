@@ -1,0 +1,35 @@
+#pragma once
+// Shared plumbing of the pcl_hfl_* tools: exit codes, one-line errors, timing. No algorithms live here.
+#include <chrono>
+#include <functional>
+#include <string>
+
+namespace pcl_hfl_tools {
+
+enum ExitCode : int {
+  kExitOk = 0,       ///< everything done
+  kExitFailed = 1,   ///< an input or operation failed
+  kExitUsage = 2,    ///< bad command line
+  kExitPartial = 3,  ///< batch run: some inputs failed, the others were written
+};
+
+/** Runs `body`, turning pcl_hfl exceptions into "tool: error: message" on stderr + exit 1 and
+ *  boost::program_options errors into a usage hint + exit 2. */
+int runTool(const char* tool_name, const std::function<int()>& body);
+
+/** Seconds since construction, for --time output. */
+class Stopwatch {
+ public:
+  Stopwatch() : start_(std::chrono::steady_clock::now()) {}
+  double seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+};
+
+/** Log a line to stderr (stdout carries data in pipelines). */
+void logInfo(const std::string& line);
+
+}  // namespace pcl_hfl_tools
