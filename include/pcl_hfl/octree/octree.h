@@ -46,6 +46,9 @@ class Octree {
 
   static constexpr int kMinDepth = 2;
   static constexpr int kMaxDepth = 16;
+  /** Depths below this are dense grids (ocnn's full_depth, hard-coded to 2 by the official evaluation). The network
+   *  only runs on depths >= 2, so this affects the coarse levels' octant lists, not descriptors. */
+  static constexpr int kFullDepth = 2;
 
   /** \param depth leaf depth D, in [kMinDepth, kMaxDepth]. \throws InvalidInputError otherwise. */
   explicit Octree(int depth);

@@ -1,0 +1,43 @@
+#pragma once
+/** \file preprocessing.h The official evaluation preprocessing (spec §2.2–2.3), float32 operation for operation so
+ *  that octree keys match the official code bit for bit. */
+#include <cstddef>
+#include <string>
+
+#include <pcl_hfl/octree/octree.h>
+
+namespace pcl_hfl {
+
+enum class CoordinateSystem { Cartesian, Cylindrical };
+
+/** Parse "cartesian" / "cylindrical". \throws InvalidInputError otherwise. */
+CoordinateSystem parseCoordinateSystem(const std::string& name);
+std::string toString(CoordinateSystem c);
+
+struct PreprocessingOptions {
+  bool normalize = true;  ///< bbox-centre / longest-extent normalisation (CS-Wild-Places, Wild-Places)
+  CoordinateSystem coordinates = CoordinateSystem::Cartesian;
+};
+
+/** In place: p = (p - bbox_centre) * 2 / (longest bbox extent + 1e-6). \throws InvalidInputError if empty. */
+void normalizeToUnitBox(PointMatrix& points);
+
+/** Keep the rows with every |coordinate| <= 1 (and, when `cylindrical_mask`, x^2+y^2 <= 1), in order. */
+PointMatrix maskUnitBox(const PointMatrix& points, bool cylindrical_mask);
+
+/** (x, y, z) -> (rho', phi', z) with rho' = 2 rho - 1, phi' = (phi + pi)/pi - 1, clamped to [-1, 1]. */
+void cartesianToCylindrical(const float in[3], float out[3]);
+/** Inverse of cartesianToCylindrical (for points inside the unit cylinder). */
+void cylindricalToCartesian(const float in[3], float out[3]);
+
+struct PreprocessingStats {
+  std::size_t num_input = 0;
+  std::size_t num_masked_out = 0;  ///< dropped by the |p| <= 1 (and cylinder) mask
+};
+
+/** The whole evaluation path: [normalise], mask, [cylindrical]. The result is what the octree is built from.
+ *  \throws InvalidInputError if the cloud is empty or nothing survives the mask. */
+PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& options,
+                          PreprocessingStats* stats = nullptr);
+
+}  // namespace pcl_hfl

@@ -1,0 +1,95 @@
+#include <pcl_hfl/filters/preprocessing.h>
+
+#include <cmath>
+#include <limits>
+
+#include <pcl_hfl/exceptions.h>
+
+namespace pcl_hfl {
+
+CoordinateSystem parseCoordinateSystem(const std::string& name) {
+  if (name == "cartesian") return CoordinateSystem::Cartesian;
+  if (name == "cylindrical") return CoordinateSystem::Cylindrical;
+  throw InvalidInputError("unknown coordinate system '" + name + "' (expected cartesian or cylindrical)");
+}
+
+std::string toString(CoordinateSystem c) { return c == CoordinateSystem::Cartesian ? "cartesian" : "cylindrical"; }
+
+void normalizeToUnitBox(PointMatrix& points) {
+  if (points.rows() == 0) throw InvalidInputError("cannot normalise an empty cloud");
+  // float32 throughout, in the order of the official Normalize(): centre, then one scalar scale.
+  const Eigen::RowVector3f lo = points.colwise().minCoeff();
+  const Eigen::RowVector3f hi = points.colwise().maxCoeff();
+  const Eigen::RowVector3f centre = (lo + hi) * 0.5f;
+  const float box = (hi - lo).maxCoeff() + 1e-6f;
+  const float scale = 2.0f / box;
+  for (Eigen::Index i = 0; i < points.rows(); ++i)
+    for (int a = 0; a < 3; ++a) points(i, a) = (points(i, a) - centre[a]) * scale;
+}
+
+PointMatrix maskUnitBox(const PointMatrix& points, bool cylindrical_mask) {
+  PointMatrix out(points.rows(), 3);
+  Eigen::Index m = 0;
+  for (Eigen::Index i = 0; i < points.rows(); ++i) {
+    const float x = points(i, 0), y = points(i, 1), z = points(i, 2);
+    if (!(std::abs(x) <= 1.0f && std::abs(y) <= 1.0f && std::abs(z) <= 1.0f)) continue;
+    if (cylindrical_mask && !(std::sqrt(x * x + y * y) <= 1.0f)) continue;
+    out.row(m++) = points.row(i);
+  }
+  out.conservativeResize(m, 3);
+  return out;
+}
+
+namespace {
+// numpy.interp on the two-point table [x0, x1] -> [-1, 1], in float64 as the official code does it.
+double interpUnit(double x, double x0, double x1) {
+  if (x <= x0) return -1.0;
+  if (x >= x1) return 1.0;
+  const double slope = (1.0 - (-1.0)) / (x1 - x0);
+  return slope * (x - x0) + (-1.0);
+}
+float clampUnit(float v) { return v < -1.0f ? -1.0f : (v > 1.0f ? 1.0f : v); }
+}  // namespace
+
+void cartesianToCylindrical(const float in[3], float out[3]) {
+  const float phi = std::atan2(in[1], in[0]);
+  const float rho = std::sqrt(in[0] * in[0] + in[1] * in[1]);
+  out[0] = clampUnit(static_cast<float>(interpUnit(rho, 0.0, 1.0)));
+  out[1] = clampUnit(static_cast<float>(interpUnit(phi, -M_PI, M_PI)));
+  out[2] = clampUnit(in[2]);
+}
+
+void cylindricalToCartesian(const float in[3], float out[3]) {
+  const double rho = (static_cast<double>(in[0]) + 1.0) * 0.5;
+  const double phi = (static_cast<double>(in[1]) + 1.0) * M_PI - M_PI;
+  out[0] = static_cast<float>(rho * std::cos(phi));
+  out[1] = static_cast<float>(rho * std::sin(phi));
+  out[2] = in[2];
+}
+
+PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& options, PreprocessingStats* stats) {
+  if (raw.rows() == 0) throw InvalidInputError("empty cloud");
+  if (!raw.allFinite()) throw InvalidInputError("cloud contains NaN or Inf coordinates");
+  PointMatrix points = raw;
+  if (options.normalize) normalizeToUnitBox(points);
+  const bool cylindrical = options.coordinates == CoordinateSystem::Cylindrical;
+  PointMatrix kept = maskUnitBox(points, cylindrical);
+  if (stats) {
+    stats->num_input = static_cast<std::size_t>(raw.rows());
+    stats->num_masked_out = static_cast<std::size_t>(raw.rows() - kept.rows());
+  }
+  if (kept.rows() == 0)
+    throw InvalidInputError("no point lies inside the unit cube after preprocessing" +
+                            std::string(options.normalize ? "" : " (the model expects points already in [-1,1]; "
+                                                                 "enable normalisation?)"));
+  if (cylindrical)
+    for (Eigen::Index i = 0; i < kept.rows(); ++i) {
+      const float in[3] = {kept(i, 0), kept(i, 1), kept(i, 2)};
+      float out[3];
+      cartesianToCylindrical(in, out);
+      kept.row(i) << out[0], out[1], out[2];
+    }
+  return kept;
+}
+
+}  // namespace pcl_hfl

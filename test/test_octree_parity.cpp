@@ -1,0 +1,111 @@
+// The octree, from the raw fixture PCDs, reproduces the official ocnn/HOTFormerLoc structures exactly
+// (keys, counts, the P feature, window statistics, relay-token batch assignment).
+#include <cstring>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include <pcl_hfl/filters/preprocessing.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/octree/octree.h>
+#include <pcl_hfl/octree/window_partition.h>
+
+#include "fixture_support.h"
+
+using namespace pcl_hfl_test;
+
+namespace {
+
+int patchSizeOf(const Fixture& f) {
+  std::ifstream in(f.dir + "/model.cfg");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("patch_size=", 0) == 0) return std::stoi(line.substr(11));
+  return 0;
+}
+
+template <typename T>
+std::vector<T> toVector(const at::Tensor& t) {
+  const at::Tensor c = t.contiguous();
+  return std::vector<T>(c.data_ptr<T>(), c.data_ptr<T>() + c.numel());
+}
+
+class OctreeParity : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(OctreeParity, MatchesOfficialStructuresFromRawPcd) {
+  PCL_HFL_REQUIRE_SHARED("fixtures/hotformerloc/" + GetParam());
+  const Fixture fx = loadFixture(GetParam());
+  const int K = patchSizeOf(fx);
+  ASSERT_GT(K, 0);
+  pcl_hfl::PreprocessingOptions opts;
+  opts.normalize = fx.normalize_points;
+  opts.coordinates = pcl_hfl::parseCoordinateSystem(fx.coordinates);
+
+  for (const auto& [batch_name, members] : fx.batches) {
+    SCOPED_TRACE(fx.name + "/" + batch_name);
+    const auto golden = loadGolden(fx.dir + "/golden_" + batch_name + ".pt");
+    std::vector<pcl_hfl::PointMatrix> prepared;
+    for (std::size_t j = 0; j < members.size(); ++j) {
+      const auto loaded = pcl_hfl::io::loadPointsPCD(fx.dir + "/" + fx.clouds[static_cast<std::size_t>(members[j])]);
+      prepared.push_back(pcl_hfl::preparePoints(loaded.points, opts));
+      const at::Tensor ref = golden.at("prepared_cloud" + std::to_string(j));
+      ASSERT_EQ(ref.size(0), prepared.back().rows()) << "cloud " << j;
+      const at::Tensor ours = torch::from_blob(prepared.back().data(), {prepared.back().rows(), 3}, at::kFloat);
+      EXPECT_LE(maxAbsDiff(ours, ref), 1e-6) << "prepared cloud " << j;
+    }
+
+    pcl_hfl::Octree octree(fx.octree_depth);
+    octree.build(prepared);
+    for (int d = 0; d <= fx.octree_depth; ++d) {
+      const std::string key_name = "keys_nonempty_depth" + std::to_string(d);
+      if (!golden.count(key_name)) continue;
+      const auto& lv = octree.getLevel(d);
+      const auto ref_keys = toVector<std::int64_t>(golden.at(key_name));
+      ASSERT_EQ(ref_keys.size(), lv.keys.size()) << key_name;
+      for (std::size_t i = 0; i < ref_keys.size(); ++i)
+        ASSERT_EQ(static_cast<std::uint64_t>(ref_keys[i]), lv.keys[i]) << key_name << " row " << i;
+      EXPECT_EQ(toVector<std::int32_t>(golden.at("batch_nnum_nempty_depth" + std::to_string(d))), lv.batch_count)
+          << d;
+    }
+
+    const auto& feat = octree.getInputFeatureP();
+    const at::Tensor ref_p = golden.at("input_feature_P");
+    ASSERT_EQ(static_cast<std::size_t>(ref_p.numel()), feat.size());
+    EXPECT_LE(maxAbsDiff(torch::from_blob(const_cast<float*>(feat.data()), {ref_p.size(0), 3}, at::kFloat), ref_p),
+              1e-6);
+
+    int checked_depths = 0;
+    for (int d = 0; d <= fx.octree_depth; ++d) {
+      if (!golden.count("rt_batch_idx_depth" + std::to_string(d))) continue;
+      ++checked_depths;
+      const auto wp = pcl_hfl::computeWindowPartition(octree, d, K, 4);
+      const std::string stats_name = "window_stats_depth" + std::to_string(d);
+      if (golden.count(stats_name)) {  // absent where ADaPE is off (Wild-Places)
+        const at::Tensor ref_stats = golden.at(stats_name);
+        ASSERT_EQ(ref_stats.size(0), wp.num_windows) << stats_name;
+        EXPECT_LE(maxAbsDiff(torch::from_blob(const_cast<float*>(wp.window_stats.data()), {wp.num_windows, 9},
+                                              at::kFloat),
+                             ref_stats),
+                  1e-6)
+            << stats_name;
+      }
+      EXPECT_EQ(toVector<std::int64_t>(golden.at("rt_batch_idx_depth" + std::to_string(d))), wp.rt_batch_idx) << d;
+      EXPECT_EQ(toVector<std::int32_t>(golden.at("batch_num_windows_depth" + std::to_string(d))),
+                wp.batch_num_windows)
+          << d;
+    }
+    EXPECT_EQ(checked_depths, 3) << "expected window data for the three pyramid depths";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Fixtures, OctreeParity, ::testing::ValuesIn(fixtureNames()),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           for (char& c : n)
+                             if (c == '-') c = '_';
+                           return n;
+                         });
+
+}  // namespace
