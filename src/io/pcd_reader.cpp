@@ -1,6 +1,10 @@
 #include <pcl_hfl/io/pcd_reader.h>
 
+#include <algorithm>
 #include <cmath>
+#include <fstream>
+#include <map>
+#include <sstream>
 #include <cstring>
 #include <limits>
 #include <vector>
@@ -42,12 +46,73 @@ const pcl::PCLPointField& findField(const pcl::PCLPointCloud2& cloud, const char
   throw FormatError("'" + path + "' has no field '" + std::string(name) + "'");
 }
 
+/** PCL 1.13's reader can crash on garbage or truncated files, so the header and the data size are checked first. */
+void validatePcd(const std::string& path, std::uint64_t file_size) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
+  const auto fail = [&](const std::string& why) { throw FormatError("'" + path + "' is not a valid PCD file: " + why); };
+  std::map<std::string, std::vector<std::string>> header;
+  std::string line;
+  std::string data_kind;
+  while (data_kind.empty()) {
+    if (!std::getline(in, line)) fail("header ends before DATA");
+    if (line.size() > 65536) fail("header line too long");
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ss(line);
+    std::string key, tok;
+    ss >> key;
+    std::vector<std::string> values;
+    while (ss >> tok) values.push_back(tok);
+    static const char* known[] = {"VERSION", "FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT",
+                                  "VIEWPOINT", "POINTS", "DATA"};
+    if (std::find(std::begin(known), std::end(known), key) == std::end(known)) fail("unknown header line '" + key + "'");
+    if (key == "DATA") data_kind = values.empty() ? "?" : values[0];
+    header[key == "COLUMNS" ? "FIELDS" : key] = values;
+  }
+  const std::uint64_t data_offset = static_cast<std::uint64_t>(in.tellg());
+  for (const char* k : {"FIELDS", "SIZE", "TYPE", "WIDTH", "POINTS"})
+    if (!header.count(k) || header[k].empty()) fail(std::string("missing ") + k);
+  const std::size_t nf = header["FIELDS"].size();
+  if (header["SIZE"].size() != nf || header["TYPE"].size() != nf || (header.count("COUNT") && header["COUNT"].size() != nf))
+    fail("FIELDS, SIZE, TYPE and COUNT disagree");
+  std::uint64_t point_step = 0;
+  for (std::size_t i = 0; i < nf; ++i) {
+    const std::string& sz = header["SIZE"][i];
+    const std::string& ty = header["TYPE"][i];
+    if (sz != "1" && sz != "2" && sz != "4" && sz != "8") fail("bad SIZE " + sz);
+    if (ty != "I" && ty != "U" && ty != "F") fail("bad TYPE " + ty);
+    const long count = header.count("COUNT") ? std::atol(header["COUNT"][i].c_str()) : 1;
+    if (count < 1) fail("bad COUNT");
+    point_step += static_cast<std::uint64_t>(std::stoul(sz)) * static_cast<std::uint64_t>(count);
+  }
+  const auto parseCount = [&](const std::string& k) {
+    const std::string& v = header[k][0];
+    if (v.empty() || v.find_first_not_of("0123456789") != std::string::npos) fail("bad " + k + " '" + v + "'");
+    return std::stoull(v);
+  };
+  const std::uint64_t points = parseCount("POINTS");
+  const std::uint64_t width = parseCount("WIDTH");
+  const std::uint64_t height = header.count("HEIGHT") && !header["HEIGHT"].empty() ? parseCount("HEIGHT") : 1;
+  if (width * height != points) fail("WIDTH x HEIGHT differs from POINTS");
+  if (data_kind == "binary") {
+    if (file_size < data_offset + points * point_step) throw FormatError("'" + path + "' is truncated");
+  } else if (data_kind == "binary_compressed") {
+    std::uint32_t sizes[2] = {0, 0};
+    if (!in.read(reinterpret_cast<char*>(sizes), sizeof(sizes))) throw FormatError("'" + path + "' is truncated");
+    if (file_size < data_offset + 8 + sizes[0] || sizes[1] != points * point_step)
+      throw FormatError("'" + path + "' is truncated or corrupt");
+  } else if (data_kind != "ascii") {
+    fail("unknown DATA '" + data_kind + "'");
+  }
+}
+
 }  // namespace
 
 LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options) {
   struct stat st;
   if (::stat(path.c_str(), &st) != 0) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
   if (S_ISDIR(st.st_mode)) throw IOError("'" + path + "' is a directory");
+  validatePcd(path, static_cast<std::uint64_t>(st.st_size));
 
   pcl::PCLPointCloud2 cloud;
   pcl::PCDReader reader;

@@ -51,8 +51,10 @@ struct KeyIndex {
 void radixSortByKey(std::vector<KeyIndex>& items, int bits) {
   constexpr int kDigit = 11;
   constexpr std::size_t kBuckets = std::size_t(1) << kDigit;
-  std::vector<KeyIndex> tmp(items.size());
-  std::vector<std::size_t> count(kBuckets);
+  // Scratch kept per thread: page faults on fresh buffers cost more than the sort itself on small VMs.
+  thread_local std::vector<KeyIndex> tmp;
+  thread_local std::vector<std::size_t> count(kBuckets);
+  tmp.resize(items.size());
   for (int shift = 0; shift < bits; shift += kDigit) {
     std::fill(count.begin(), count.end(), 0);
     for (const auto& it : items) ++count[(it.key >> shift) & (kBuckets - 1)];
@@ -111,34 +113,41 @@ void Octree::build(const std::vector<PointMatrix>& clouds) {
   const float scale = std::ldexp(1.0f, D - 1);
 
   batch_size_ = static_cast<int>(clouds.size());
-  levels_.assign(static_cast<std::size_t>(D + 1), OctreeLevel());
+  // Rebuilding reuses the previous allocations (clear keeps capacity).
+  levels_.resize(static_cast<std::size_t>(D + 1));
   for (int d = 0; d <= D; ++d) {
-    levels_[d].depth = d;
-    levels_[d].batch_count.assign(clouds.size(), 0);
+    OctreeLevel& lv = levels_[static_cast<std::size_t>(d)];
+    lv.depth = d;
+    for (auto* v : {&lv.xyz, &lv.batch_id, &lv.parent, &lv.children, &lv.neighbours}) v->clear();
+    lv.keys.clear();
+    lv.batch_count.assign(clouds.size(), 0);
   }
   feature_p_.clear();
 
   OctreeLevel& leaf = levels_[static_cast<std::size_t>(D)];
-  std::vector<KeyIndex> items;
-  std::vector<float> sums;
+  thread_local std::vector<KeyIndex> items;
   for (std::size_t b = 0; b < clouds.size(); ++b) {
     const PointMatrix& pts = clouds[b];
     const Eigen::Index n = pts.rows();
     if (n == 0) throw InvalidInputError("cloud " + std::to_string(b) + " of the batch is empty");
     if (n >= (Eigen::Index(1) << 32)) throw InvalidInputError("cloud too large");
     items.resize(static_cast<std::size_t>(n));
+    KeyIndex* item_data = items.data();  // items is thread_local: worker threads must not name it
+    bool inside = true;
+#pragma omp parallel for schedule(static) reduction(&& : inside) if (n > 32768)
     for (Eigen::Index i = 0; i < n; ++i) {
       std::uint32_t c[3];
       for (int a = 0; a < 3; ++a) {
         const float v = pts(i, a);
-        if (!(v >= -1.0f && v <= 1.0f))
-          throw InvalidInputError("point " + std::to_string(i) + " of cloud " + std::to_string(b) +
-                                  " lies outside [-1,1]^3 (or is not finite): preprocess the cloud first");
+        inside = inside && v >= -1.0f && v <= 1.0f;
         // trunc((p + 1) * 2^(D-1)) masked to D bits: +1.0 wraps to octant 0, as in ocnn.
         c[a] = static_cast<std::uint32_t>(static_cast<std::int64_t>((v + 1.0f) * scale) & coord_mask);
       }
-      items[static_cast<std::size_t>(i)] = {mortonKey(c[0], c[1], c[2]), static_cast<std::uint32_t>(i)};
+      item_data[i] = {mortonKey(c[0], c[1], c[2]), static_cast<std::uint32_t>(i)};
     }
+    if (!inside)
+      throw InvalidInputError("cloud " + std::to_string(b) +
+                              " has points outside [-1,1]^3 (or not finite): preprocess the cloud first");
     radixSortByKey(items, 3 * D);
 
     const std::uint64_t batch_bits = static_cast<std::uint64_t>(b) << kBatchShift;
@@ -210,13 +219,17 @@ void Octree::build(const std::vector<PointMatrix>& clouds) {
       continue;
     }
     const OctreeLevel& up = levels_[static_cast<std::size_t>(d - 1)];
+    const std::int32_t* up_children = up.children.data();
+    const std::int32_t* up_neighbours = up.neighbours.data();
+#pragma omp parallel for schedule(static) if (n > 8192)
     for (std::size_t i = 0; i < n; ++i) {
       const auto& row = lut[lv.keys[i] & 7];
-      const std::int32_t* pn = &up.neighbours[27 * static_cast<std::size_t>(lv.parent[i])];
-      std::int32_t* out = &lv.neighbours[27 * i];
+      const std::int32_t* pn = up_neighbours + 27 * static_cast<std::size_t>(lv.parent[i]);
+      std::int32_t* out = lv.neighbours.data() + 27 * i;
       for (int k = 0; k < 27; ++k) {
-        const std::int32_t q = pn[row[k] >> 3];
-        out[k] = q < 0 ? -1 : up.children[8 * static_cast<std::size_t>(q) + (row[k] & 7)];
+        const int code = row[k];
+        const std::int32_t q = pn[code >> 3];
+        out[k] = q < 0 ? -1 : up_children[8 * static_cast<std::size_t>(q) + (code & 7)];
       }
     }
   }

@@ -53,7 +53,7 @@ class Octree {
   /** \param depth leaf depth D, in [kMinDepth, kMaxDepth]. \throws InvalidInputError otherwise. */
   explicit Octree(int depth);
 
-  /** Build from a batch (one matrix per cloud, in batch order). Coordinates should lie in [-1,1]; +1.0 wraps to
+  /** Build from a batch (one matrix per cloud, in batch order). May be called again: allocations are reused. Coordinates should lie in [-1,1]; +1.0 wraps to
    *  octant 0 exactly as in ocnn. \throws InvalidInputError on an empty batch, an empty cloud or non-finite points. */
   void build(const std::vector<PointMatrix>& clouds);
 

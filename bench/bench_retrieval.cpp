@@ -1,0 +1,166 @@
+// Retrieval figures (docs/retrieval.md): exact single-query latency, batched throughput, the int8 compressed mode's
+// latency, recall against exact and memory, beside this machine's measured memory bandwidth and GEMM rate.
+// Usage: bench_retrieval [single_db=100000] [large_db=1000000] [batch_queries=1000]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstdint>
+#include <vector>
+
+#include <omp.h>
+
+#include <Eigen/Dense>
+
+#include <pcl_hfl/retrieval/descriptor_index.h>
+
+using namespace pcl_hfl;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// Cheap reproducible unit vectors (a Gaussian is not needed for timing; queries below are near database rows).
+void randomUnit(float* v, int dim, std::uint64_t& state) {
+  double n = 0;
+  for (int d = 0; d < dim; ++d) {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    v[d] = static_cast<float>(static_cast<std::int64_t>(state >> 11) * (1.0 / 9007199254740992.0) - 0.5);
+    n += v[d] * v[d];
+  }
+  for (int d = 0; d < dim; ++d) v[d] = static_cast<float>(v[d] / std::sqrt(n));
+}
+
+io::DescriptorSet makeDatabase(std::size_t n, int dim) {
+  io::DescriptorSet s;
+  s.dim = dim;
+  s.model = {"bench", "-", "-", "-"};
+  s.names.resize(n);
+  s.data.resize(n * dim);
+  std::uint64_t state = 12345;
+  for (std::size_t i = 0; i < n; ++i) {
+    s.names[i] = std::to_string(i);
+    randomUnit(s.data.data() + i * dim, dim, state);
+  }
+  return s;
+}
+
+// Queries = database rows plus noise of relative size `noise`, renormalised (a revisit of a known place).
+std::vector<float> makeQueries(const io::DescriptorSet& db, std::size_t nq, float noise) {
+  std::vector<float> q(nq * db.dim), e(db.dim);
+  std::uint64_t state = 777;
+  for (std::size_t i = 0; i < nq; ++i) {
+    const std::size_t row = (i * 7919u) % db.size();
+    randomUnit(e.data(), db.dim, state);
+    double n = 0;
+    for (int d = 0; d < db.dim; ++d) n += (q[i * db.dim + d] = db.row(row)[d] + noise * e[d]) * q[i * db.dim + d];
+    for (int d = 0; d < db.dim; ++d) q[i * db.dim + d] = static_cast<float>(q[i * db.dim + d] / std::sqrt(n));
+  }
+  return q;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+double memoryBandwidthGBs() {
+  const std::size_t n = std::size_t(1) << 28;  // 1 GiB of floats
+  std::vector<float> a(n, 1.0f);
+  double best = 0;
+  for (int rep = 0; rep < 3; ++rep) {
+    const auto t = Clock::now();
+    double s = 0;
+#pragma omp parallel for reduction(+ : s)
+    for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(n); ++i) s += a[i];
+    const double sec = since(t);
+    if (s != static_cast<double>(n)) std::printf("(checksum %.0f)\n", s);
+    best = std::max(best, n * sizeof(float) / sec / 1e9);
+  }
+  return best;
+}
+
+double gemmGflops() {
+  Eigen::MatrixXf a = Eigen::MatrixXf::Random(256, 1 << 16);
+  pcl_hfl::io::DescriptorSet s;
+  s.dim = 256;
+  s.model = {"gemm", "-", "-", "-"};
+  s.names.resize(a.cols());
+  for (Eigen::Index i = 0; i < a.cols(); ++i) s.names[i] = std::to_string(i);
+  s.data.assign(a.data(), a.data() + a.size());
+  retrieval::DescriptorIndex idx;
+  idx.add(s);
+  const std::vector<float> q(512 * 256, 0.1f);
+  idx.search(q.data(), 512, 1);
+  const auto t = Clock::now();
+  idx.search(q.data(), 512, 1);
+  return 2.0 * 256 * 512 * a.cols() / since(t) / 1e9;  // includes selection: a lower bound on GEMM
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::size_t n_single = argc > 1 ? std::strtoull(argv[1], nullptr, 10) : 100000;
+  const std::size_t n_large = argc > 2 ? std::strtoull(argv[2], nullptr, 10) : 1000000;
+  const std::size_t n_batch = argc > 3 ? std::strtoull(argv[3], nullptr, 10) : 1000;
+  const int dim = 256, k = 25;
+  std::printf("threads (OpenMP): %d\n", omp_get_max_threads());
+  std::printf("memory read bandwidth: %.2f GB/s\n", memoryBandwidthGBs());
+  std::printf("exact batched search rate (512 queries x 65536, GEMM + selection): %.1f GFLOP/s\n", gemmGflops());
+
+  {
+    const auto db = makeDatabase(n_single, dim);
+    retrieval::DescriptorIndex index;
+    index.add(db);
+    const auto q = makeQueries(db, 30, 0.3f);
+    index.search(q.data(), k);
+    std::vector<double> ms;
+    for (std::size_t i = 0; i < 30; ++i) {
+      const auto t = Clock::now();
+      index.search(q.data() + i * dim, k);
+      ms.push_back(since(t) * 1e3);
+    }
+    std::printf("exact top-%d, one query vs %zu: median %.2f ms (data %.0f MB: %.2f ms at the measured bandwidth)\n",
+                k, n_single, median(ms), n_single * dim * 4 / 1e6, 0.0);
+  }
+
+  const auto db = makeDatabase(n_large, dim);
+  retrieval::DescriptorIndex index;
+  index.add(db);
+  {
+    const auto q = makeQueries(db, n_batch, 0.3f);
+    const auto t = Clock::now();
+    const auto r = index.search(q.data(), n_batch, k);
+    const double sec = since(t);
+    std::printf("exact top-%d, %zu batched queries vs %zu: %.2f s = %.1f queries/s\n", k, n_batch, n_large, sec,
+                n_batch / sec);
+  }
+  {
+    const std::size_t nq = 200;
+    const auto q = makeQueries(db, nq, 0.3f);
+    const auto exact = index.searchExact(q.data(), nq, 1);
+    retrieval::IndexParams p;
+    p.mode = retrieval::SearchMode::kInt8;
+    index.setParams(p);
+    const auto tb = Clock::now();
+    index.prepare();
+    const double build = since(tb);
+    std::vector<double> ms;
+    std::size_t agree = 0;
+    for (std::size_t i = 0; i < nq; ++i) {
+      const auto t = Clock::now();
+      const auto r = index.search(q.data() + i * dim, k);
+      ms.push_back(since(t) * 1e3);
+      agree += r.at(0).index == exact[i].at(0).index;
+    }
+    std::printf("int8 top-%d (rerank %d), one query vs %zu: median %.2f ms; recall@1 vs exact %.4f (%zu queries); "
+                "encode %.2f s\n",
+                k, p.rerank, n_large, median(ms), static_cast<double>(agree) / nq, nq, build);
+    std::printf("memory: %.0f bytes/descriptor in int8 mode (float32 rows 1024 + norms 4 + codes 256 + scale 4 + "
+                "names/positions)\n",
+                static_cast<double>(index.memoryBytes()) / n_large);
+  }
+  return 0;
+}

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Install what pcl_hfl needs from Debian bookworm, only what is missing. Idempotent; needs root (or sudo).
+set -euo pipefail
+PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev libboost-program-options-dev
+          libeigen3-dev libgtest-dev nlohmann-json3-dev zlib1g-dev
+          # LibTorch falls back to Debian's reference BLAS without this: matrix products ~20x slower.
+          libopenblas0-pthread)
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install_deps: all packages present" >&2
+  exit 0
+fi
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO="sudo"
+echo "install_deps: installing ${missing[*]}" >&2
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null

@@ -1,0 +1,190 @@
+// Official evaluation preprocessing, the cylindrical filter and the PCD reader on every shared sample layout.
+#include <cmath>
+#include <dirent.h>
+#include <fstream>
+#include <iterator>
+#include <limits>
+#include <random>
+
+#include <gtest/gtest.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/filters/cylindrical_coordinates.h>
+#include <pcl_hfl/filters/preprocessing.h>
+#include <pcl_hfl/io/pcd_reader.h>
+
+#include "test_support.h"
+
+using pcl_hfl::PointMatrix;
+
+namespace {
+
+TEST(Preprocessing, NormalisesLongestExtentToUnitAndCentresBox) {
+  PointMatrix p(3, 3);
+  p << 10, 0, 5, 30, 4, 5, 20, 2, 6;
+  pcl_hfl::normalizeToUnitBox(p);
+  EXPECT_NEAR(p.col(0).minCoeff(), -1.0, 1e-6);
+  EXPECT_NEAR(p.col(0).maxCoeff(), 1.0, 1e-6);
+  EXPECT_NEAR(p.col(1).minCoeff() + p.col(1).maxCoeff(), 0.0, 1e-6);
+  EXPECT_NEAR(p(0, 2), -0.05, 1e-6);
+  EXPECT_LT(p.cwiseAbs().maxCoeff(), 1.0f);  // the 1e-6 in the box keeps points strictly inside
+}
+
+TEST(Preprocessing, MaskDropsPointsOutsideAndEmptyResultIsAnError) {
+  PointMatrix p(3, 3);
+  p << 0.5, 0.5, 0.5, 1.0, -1.0, 1.0, 1.01, 0, 0;
+  pcl_hfl::PreprocessingOptions opts;
+  opts.normalize = false;
+  pcl_hfl::PreprocessingStats stats;
+  const PointMatrix kept = pcl_hfl::preparePoints(p, opts, &stats);
+  EXPECT_EQ(kept.rows(), 2);
+  EXPECT_EQ(stats.num_masked_out, 1u);
+  PointMatrix far = PointMatrix::Constant(4, 3, 5.f);
+  EXPECT_THROW(pcl_hfl::preparePoints(far, opts), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(pcl_hfl::preparePoints(PointMatrix(0, 3), opts), pcl_hfl::InvalidInputError);
+  PointMatrix nan = PointMatrix::Zero(2, 3);
+  nan(1, 1) = std::numeric_limits<float>::infinity();
+  EXPECT_THROW(pcl_hfl::preparePoints(nan, opts), pcl_hfl::InvalidInputError);
+}
+
+TEST(Preprocessing, SinglePointAndIdenticalPointsAreDefined) {
+  pcl_hfl::PreprocessingOptions opts;  // normalise: extent 0 -> scale 2/1e-6, all points at the centre
+  const PointMatrix one = pcl_hfl::preparePoints(PointMatrix::Constant(1, 3, 7.f), opts);
+  ASSERT_EQ(one.rows(), 1);
+  EXPECT_EQ(one.cwiseAbs().maxCoeff(), 0.f);
+  const PointMatrix same = pcl_hfl::preparePoints(PointMatrix::Constant(10, 3, -3.f), opts);
+  EXPECT_EQ(same.rows(), 10);
+}
+
+TEST(Preprocessing, CylindricalRoundTripAndRanges) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-0.7f, 0.7f);
+  for (int i = 0; i < 1000; ++i) {
+    const float in[3] = {u(rng), u(rng), u(rng)};
+    float cyl[3], back[3];
+    pcl_hfl::cartesianToCylindrical(in, cyl);
+    for (float v : cyl) {
+      EXPECT_GE(v, -1.f);
+      EXPECT_LE(v, 1.f);
+    }
+    EXPECT_NEAR(cyl[0], 2.f * std::hypot(in[0], in[1]) - 1.f, 1e-6);
+    pcl_hfl::cylindricalToCartesian(cyl, back);
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(back[a], in[a], 2e-6);
+  }
+  const float neg_x[3] = {-0.5f, 0.f, 0.f};  // phi = pi -> +1
+  float out[3];
+  pcl_hfl::cartesianToCylindrical(neg_x, out);
+  EXPECT_FLOAT_EQ(out[1], 1.f);
+  EXPECT_FLOAT_EQ(out[0], 0.f);
+}
+
+TEST(CylindricalCoordinatesFilter, ForwardMasksAndInverseRestores) {
+  pcl::PointCloud<pcl::PointXYZI>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZI>);
+  pcl::PointXYZI a;
+  a.x = 0.3f; a.y = -0.4f; a.z = 0.1f; a.intensity = 7.f;
+  pcl::PointXYZI outside = a;
+  outside.x = 0.9f; outside.y = 0.9f;  // rho > 1
+  cloud->push_back(a);
+  cloud->push_back(outside);
+  pcl_hfl::CylindricalCoordinates<pcl::PointXYZI> filter;
+  filter.setInputCloud(cloud);
+  pcl::PointCloud<pcl::PointXYZI>::Ptr cyl(new pcl::PointCloud<pcl::PointXYZI>);
+  filter.filter(*cyl);
+  ASSERT_EQ(cyl->size(), 1u);
+  ASSERT_EQ(filter.getRemovedIndices()->size(), 1u);
+  EXPECT_EQ((*filter.getRemovedIndices())[0], 1);
+  EXPECT_NEAR((*cyl)[0].x, 2 * 0.5f - 1, 1e-6);
+  EXPECT_EQ((*cyl)[0].intensity, 7.f);
+  pcl_hfl::CylindricalCoordinates<pcl::PointXYZI> inverse;
+  inverse.setInverse(true);
+  inverse.setInputCloud(cyl);
+  pcl::PointCloud<pcl::PointXYZI> back;
+  inverse.filter(back);
+  ASSERT_EQ(back.size(), 1u);
+  EXPECT_NEAR(back[0].x, 0.3f, 1e-6);
+  EXPECT_NEAR(back[0].y, -0.4f, 1e-6);
+}
+
+TEST(PcdReader, ReadsEverySharedSampleLayout) {
+  PCL_HFL_REQUIRE_SHARED("data/pcd_samples");
+  const std::string root = pcl_hfl_test::sharedDir() + "/data/pcd_samples";
+  int files = 0;
+  for (const char* sub : {"pcl_test", "pcl_data_terrain", "pcl_data_tutorials", "cs_wild_places"}) {
+    DIR* dir = opendir((root + "/" + sub).c_str());
+    if (!dir) continue;
+    while (dirent* e = readdir(dir)) {
+      const std::string name = e->d_name;
+      if (name.size() < 5 || name.substr(name.size() - 4) != ".pcd") continue;
+      const std::string path = root + "/" + sub + "/" + name;
+      SCOPED_TRACE(path);
+      const auto loaded = pcl_hfl::io::loadPointsPCD(path);
+      ++files;
+      // an independent count with PCL's own typed reader
+      pcl::PointCloud<pcl::PointXYZ> ref;
+      ASSERT_EQ(pcl::io::loadPCDFile(path, ref), 0);
+      std::size_t finite = 0;
+      for (const auto& p : ref) finite += std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z);
+      EXPECT_EQ(loaded.num_in_file, ref.size());
+      EXPECT_EQ(static_cast<std::size_t>(loaded.points.rows()), finite);
+      EXPECT_EQ(loaded.num_non_finite, ref.size() - finite);
+      EXPECT_TRUE(loaded.points.allFinite());
+      // first finite point equals PCL's, up to the re-centring offset
+      for (const auto& p : ref)
+        if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) {
+          EXPECT_NEAR(loaded.points(0, 0) + loaded.origin.x(), p.x, std::abs(p.x) * 1e-7 + 1e-6);
+          EXPECT_NEAR(loaded.points(0, 2) + loaded.origin.z(), p.z, std::abs(p.z) * 1e-7 + 1e-6);
+          break;
+        }
+      if (name.find("utm") != std::string::npos) {
+        EXPECT_GT(loaded.origin.norm(), 1e5) << "UTM clouds are re-centred in double precision";
+        EXPECT_LT(loaded.points.cwiseAbs().maxCoeff(), 1e4f);
+      }
+      if (name == "office1.pcd") EXPECT_GT(loaded.num_non_finite, 0u);
+    }
+    closedir(dir);
+  }
+  EXPECT_GE(files, 15);
+}
+
+TEST(PcdReader, ReportsMissingAndCorruptFiles) {
+  EXPECT_THROW(pcl_hfl::io::loadPointsPCD("/nonexistent/cloud.pcd"), pcl_hfl::IOError);
+  const std::string dir = ::testing::TempDir();
+  const std::string bad = dir + "/corrupt.pcd";
+  {
+    std::ofstream out(bad);
+    out << "this is not a point cloud\n";
+  }
+  EXPECT_THROW(pcl_hfl::io::loadPointsPCD(bad), pcl_hfl::FormatError);
+  // truncated copies of a real binary and a binary_compressed file
+  if (!pcl_hfl_test::sharedDir().empty()) {
+    for (const char* rel : {"data/pcd_samples/cs_wild_places/karawatha_submap_gnd_2.voxel0.8.pcd",
+                            "data/pcd_samples/pcl_test/milk.pcd"}) {
+      std::ifstream src(pcl_hfl_test::sharedDir() + "/" + rel, std::ios::binary);
+      std::string bytes((std::istreambuf_iterator<char>(src)), std::istreambuf_iterator<char>());
+      const std::string cut = dir + "/truncated.pcd";
+      std::ofstream(cut, std::ios::binary) << bytes.substr(0, bytes.size() * 2 / 3);
+      EXPECT_THROW(pcl_hfl::io::loadPointsPCD(cut), pcl_hfl::FormatError) << rel;
+    }
+  }
+  const std::string no_z = dir + "/no_z.pcd";
+  {
+    std::ofstream out(no_z);
+    out << "VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nCOUNT 1 1\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
+           "POINTS 1\nDATA ascii\n1 2\n";
+  }
+  EXPECT_THROW(pcl_hfl::io::loadPointsPCD(no_z), pcl_hfl::FormatError);
+  const std::string dbl = dir + "/double.pcd";
+  {
+    std::ofstream out(dbl);
+    out << "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+           "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n1.5 2 3\nnan 1 1\n";
+  }
+  const auto loaded = pcl_hfl::io::loadPointsPCD(dbl);
+  ASSERT_EQ(loaded.points.rows(), 1);
+  EXPECT_EQ(loaded.num_non_finite, 1u);
+  EXPECT_FLOAT_EQ(loaded.points(0, 0), 1.5f);
+}
+
+}  // namespace
