@@ -1,0 +1,251 @@
+#include <pcl_hfl/model/model_config.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cstdlib>
+#include <dirent.h>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <set>
+#include <sstream>
+#include <sys/stat.h>
+
+#include <pcl_hfl/exceptions.h>
+
+namespace pcl_hfl {
+namespace {
+
+std::string trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r\n");
+  if (b == std::string::npos) return "";
+  const auto e = s.find_last_not_of(" \t\r\n");
+  return s.substr(b, e - b + 1);
+}
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+struct Field {
+  std::string origin, key, value;
+  [[noreturn]] void fail(const std::string& why) const {
+    throw ModelError(origin + ": key '" + key + "' = '" + value + "': " + why);
+  }
+  int toInt() const {
+    try {
+      std::size_t used = 0;
+      const int v = std::stoi(value, &used);
+      if (used == value.size()) return v;
+    } catch (const std::exception&) {
+    }
+    fail("not an integer");
+  }
+  double toDouble() const {
+    try {
+      std::size_t used = 0;
+      const double v = std::stod(value, &used);
+      if (used == value.size()) return v;
+    } catch (const std::exception&) {
+    }
+    fail("not a number");
+  }
+  // configparser's getboolean vocabulary, since the official files are read with it.
+  bool toBool() const {
+    const std::string v = lower(value);
+    if (v == "1" || v == "yes" || v == "true" || v == "on") return true;
+    if (v == "0" || v == "no" || v == "false" || v == "off") return false;
+    fail("not a boolean");
+  }
+  std::vector<int> toIntList() const {
+    std::vector<int> out;
+    std::stringstream ss(value);
+    std::string item;
+    while (std::getline(ss, item, ',')) out.push_back(Field{origin, key, trim(item)}.toInt());
+    if (out.empty()) fail("empty list");
+    return out;
+  }
+  bool isNone() const { return lower(value) == "none" || value.empty(); }
+};
+
+using Setter = std::function<void(ModelConfig&, const Field&)>;
+
+// Keys are matched case-insensitively, as configparser does.
+const std::map<std::string, Setter>& modelKeys() {
+  static const std::map<std::string, Setter> keys = {
+      {"model", [](ModelConfig& c, const Field& f) { c.model = f.value; }},
+      {"channels", [](ModelConfig& c, const Field& f) { c.channels = f.toIntList(); }},
+      {"num_blocks", [](ModelConfig& c, const Field& f) { c.num_blocks = f.toIntList(); }},
+      {"num_heads", [](ModelConfig& c, const Field& f) { c.num_heads = f.toIntList(); }},
+      {"num_pyramid_levels", [](ModelConfig& c, const Field& f) { c.num_pyramid_levels = f.toInt(); }},
+      {"num_octf_levels", [](ModelConfig& c, const Field& f) { c.num_octf_levels = f.toInt(); }},
+      {"ct_size", [](ModelConfig& c, const Field& f) { c.ct_size = f.toInt(); }},
+      {"ct_propagation", [](ModelConfig& c, const Field& f) { c.ct_propagation = f.toBool(); }},
+      {"adape_mode", [](ModelConfig& c, const Field& f) { c.adape_mode = f.isNone() ? "" : f.value; }},
+      {"patch_size", [](ModelConfig& c, const Field& f) { c.patch_size = f.toInt(); }},
+      {"dilation", [](ModelConfig& c, const Field& f) { c.dilation = f.toInt(); }},
+      {"input_features", [](ModelConfig& c, const Field& f) { c.input_features = f.value; }},
+      {"downsample_input_embeddings",
+       [](ModelConfig& c, const Field& f) { c.downsample_input_embeddings = f.toBool(); }},
+      {"num_input_downsamples", [](ModelConfig& c, const Field& f) { c.num_input_downsamples = f.toInt(); }},
+      {"disable_rpe", [](ModelConfig& c, const Field& f) { c.disable_rpe = f.toBool(); }},
+      {"grad_checkpoint", [](ModelConfig& c, const Field& f) { c.grad_checkpoint = f.toBool(); }},
+      {"conv_norm", [](ModelConfig& c, const Field& f) { c.conv_norm = f.value; }},
+      {"drop_path", [](ModelConfig& c, const Field& f) { c.drop_path = f.toDouble(); }},
+      {"feature_size", [](ModelConfig& c, const Field& f) { c.feature_size = f.toInt(); }},
+      {"output_dim", [](ModelConfig& c, const Field& f) { c.output_dim = f.toInt(); }},
+      {"pooling", [](ModelConfig& c, const Field& f) { c.pooling = f.value; }},
+      {"k_pooled_tokens", [](ModelConfig& c, const Field& f) { c.k_pooled_tokens = f.toIntList(); }},
+      {"normalize_embeddings", [](ModelConfig& c, const Field& f) { c.normalize_embeddings = f.toBool(); }},
+  };
+  return keys;
+}
+
+// Inference settings; accepted in [INFERENCE] and, for convenience, in [MODEL].
+const std::map<std::string, Setter>& inferenceKeys() {
+  static const std::map<std::string, Setter> keys = {
+      {"coordinates", [](ModelConfig& c, const Field& f) { c.coordinates = lower(f.value); }},
+      {"octree_depth", [](ModelConfig& c, const Field& f) { c.octree_depth = f.toInt(); }},
+      {"normalize_points", [](ModelConfig& c, const Field& f) { c.normalize_points = f.toBool(); }},
+      {"val_batch_size", [](ModelConfig& c, const Field& f) { c.val_batch_size = f.toInt(); }},
+  };
+  return keys;
+}
+
+bool isDir(const std::string& p) {
+  struct stat st;
+  return ::stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+std::vector<std::string> presetDirs() {
+  std::vector<std::string> dirs;
+  if (const char* env = std::getenv("PCL_HFL_MODELS_DIR"); env && *env) dirs.emplace_back(env);
+  dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_BUILD) + "/models");
+  dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_INSTALL) + "/models");
+  return dirs;
+}
+
+}  // namespace
+
+ModelConfig ModelConfig::fromString(const std::string& text, const std::string& origin) {
+  ModelConfig cfg;
+  std::istringstream in(text);
+  std::string line, section;
+  std::set<std::string> seen;
+  int line_no = 0;
+  bool any_model_section = false;
+  while (std::getline(in, line)) {
+    ++line_no;
+    const std::string t = trim(line);
+    if (t.empty() || t[0] == '#' || t[0] == ';') continue;
+    const std::string where = origin + ":" + std::to_string(line_no);
+    if (t.front() == '[') {
+      if (t.back() != ']') throw ModelError(where + ": malformed section header '" + t + "'");
+      section = lower(trim(t.substr(1, t.size() - 2)));
+      if (section != "model" && section != "inference")
+        throw ModelError(where + ": unknown section [" + section + "] (expected [MODEL] or [INFERENCE])");
+      any_model_section = any_model_section || section == "model";
+      continue;
+    }
+    const auto eq = t.find_first_of("=:");
+    if (eq == std::string::npos) throw ModelError(where + ": expected key=value, got '" + t + "'");
+    if (section.empty()) throw ModelError(where + ": key outside a [MODEL] or [INFERENCE] section");
+    const std::string key = lower(trim(t.substr(0, eq)));
+    const Field field{where, key, trim(t.substr(eq + 1))};
+    if (!seen.insert(key).second) throw ModelError(where + ": duplicate key '" + key + "'");
+    if (auto it = inferenceKeys().find(key); it != inferenceKeys().end()) {
+      it->second(cfg, field);
+    } else if (auto it2 = modelKeys().find(key); it2 != modelKeys().end() && section == "model") {
+      it2->second(cfg, field);
+    } else {
+      throw ModelError(where + ": unknown key '" + key + "' in [" + section + "]");
+    }
+  }
+  if (!any_model_section) throw ModelError(origin + ": no [MODEL] section");
+  cfg.validate();
+  return cfg;
+}
+
+ModelConfig ModelConfig::fromFile(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw IOError("cannot read model config '" + path + "'");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  if (f.bad()) throw IOError("error reading model config '" + path + "'");
+  return fromString(ss.str(), path);
+}
+
+ModelConfig ModelConfig::preset(const std::string& name) {
+  for (const auto& dir : presetDirs()) {
+    const std::string p = dir + "/" + name + ".cfg";
+    if (std::ifstream(p).good()) return fromFile(p);
+  }
+  std::string known;
+  for (const auto& n : presetNames()) known += (known.empty() ? "" : ", ") + n;
+  throw ModelError("unknown model preset '" + name + "' (known: " + (known.empty() ? "none found" : known) + ")");
+}
+
+std::vector<std::string> ModelConfig::presetNames() {
+  std::set<std::string> names;
+  for (const auto& dir : presetDirs()) {
+    if (!isDir(dir)) continue;
+    DIR* d = ::opendir(dir.c_str());
+    if (!d) continue;
+    while (const dirent* e = ::readdir(d)) {
+      const std::string n = e->d_name;
+      if (n.size() > 4 && n.compare(n.size() - 4, 4, ".cfg") == 0) names.insert(n.substr(0, n.size() - 4));
+    }
+    ::closedir(d);
+  }
+  return {names.begin(), names.end()};
+}
+
+void ModelConfig::validate() const {
+  auto bad = [](const std::string& key, const std::string& why) {
+    throw ModelError("model config: " + key + ": " + why);
+  };
+  if (model != "HOTFormerLoc") bad("model", "'" + model + "' is not supported (only HOTFormerLoc)");
+  if (num_octf_levels != 1) bad("num_octf_levels", "only 1 is supported");
+  if (channels.size() != 2)
+    bad("channels", "expected 2 entries (OctFormer width, pyramid width); per-level widths are not supported");
+  if (num_blocks.size() != 2) bad("num_blocks", "expected 2 entries");
+  if (num_heads.size() != 2) bad("num_heads", "expected 2 entries");
+  for (std::size_t i = 0; i < 2; ++i) {
+    if (channels[i] <= 0 || num_blocks[i] <= 0 || num_heads[i] <= 0)
+      bad("channels/num_blocks/num_heads", "entries must be positive");
+    if (channels[i] % num_heads[i] != 0) bad("num_heads", "channels must be divisible by the head count");
+  }
+  if (channels[0] % 4 != 0) bad("channels", "the OctFormer width must be divisible by 4 (stem ladder C/4, C/2, C)");
+  if (num_pyramid_levels < 1) bad("num_pyramid_levels", "must be >= 1");
+  if (ct_size != 1) bad("ct_size", "only 1 relay token per window is supported");
+  if (ct_propagation) bad("ct_propagation", "True is not supported");
+  if (!adape_mode.empty() && adape_mode != "cov") bad("ADaPE_mode", "'" + adape_mode + "' (supported: cov, None)");
+  if (patch_size < 1) bad("patch_size", "must be >= 1");
+  if (dilation < 1) bad("dilation", "must be >= 1");
+  if (input_features != "P") bad("input_features", "'" + input_features + "' (only P is supported)");
+  if (!downsample_input_embeddings || num_input_downsamples != 2)
+    bad("downsample_input_embeddings", "only True with num_input_downsamples=2 is supported");
+  if (disable_rpe) bad("disable_RPE", "True is not supported");
+  if (conv_norm != "layernorm") bad("conv_norm", "'" + conv_norm + "' (only layernorm is supported)");
+  if (pooling != "PyramidAttnPoolMixer") bad("pooling", "'" + pooling + "' (only PyramidAttnPoolMixer)");
+  if (feature_size != channels[1]) bad("feature_size", "must equal the pyramid width channels[1]");
+  if (static_cast<int>(k_pooled_tokens.size()) != num_pyramid_levels)
+    bad("k_pooled_tokens", "needs one entry per pyramid level");
+  int k_sum = 0;
+  for (int k : k_pooled_tokens) {
+    if (k < 1) bad("k_pooled_tokens", "entries must be positive");
+    k_sum += k;
+  }
+  if (k_sum % 4 != 0) bad("k_pooled_tokens", "the sum must be divisible by 4 (mixer token reduction)");
+  if (output_dim < 1 || output_dim % (k_sum / 4) != 0)
+    bad("output_dim", "must be a multiple of sum(k_pooled_tokens)/4 = " + std::to_string(k_sum / 4));
+  if (coordinates != "cartesian" && coordinates != "cylindrical")
+    bad("coordinates", "'" + coordinates + "' (cartesian or cylindrical)");
+  if (octree_depth > 16) bad("octree_depth", "must be <= 16");
+  if (getPyramidDepth(num_pyramid_levels - 1) < 2)
+    bad("octree_depth", "too shallow: the coarsest pyramid level would be above depth 2");
+  if (val_batch_size < 1) bad("val_batch_size", "must be >= 1");
+}
+
+}  // namespace pcl_hfl

@@ -1,0 +1,515 @@
+#include "model/network.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <set>
+#include <sstream>
+#include <unordered_map>
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/nn/init.h>
+#include <torch/utils.h>
+
+#include <pcl_hfl/exceptions.h>
+
+namespace pcl_hfl {
+namespace model {
+namespace {
+
+torch::nn::LayerNorm layerNorm(int dim) {
+  return torch::nn::LayerNorm(torch::nn::LayerNormOptions({dim}).eps(1e-5));
+}
+
+/** Target size of the big per-chunk temporaries (gathers, attention logits). */
+std::atomic<std::int64_t> chunk_bytes{std::int64_t(4) << 20};
+
+/** Append one zero row: the target of every "missing" gather index. */
+at::Tensor withZeroRow(const at::Tensor& x) { return at::constant_pad_nd(x, {0, 0, 0, 1}); }
+
+at::Tensor padRows(const at::Tensor& x, std::int64_t rows) {
+  return rows == x.size(0) ? x : at::constant_pad_nd(x, {0, 0, 0, rows - x.size(0)});
+}
+
+/** softmax(q*scale @ k^T + bias) @ v over qkv (..., T, 3C) laid out as the official (T, 3, H, C/H).
+ *  \param bias broadcastable to (W, H, T, T), or undefined. \param leaky/leaky_mask windows needing the id mask. */
+at::Tensor attentionCore(const at::Tensor& qkv, int heads, const at::Tensor& bias, const at::Tensor& leaky,
+                         const at::Tensor& leaky_mask) {
+  const std::int64_t W = qkv.size(0), T = qkv.size(1), C = qkv.size(2) / 3, d = C / heads;
+  const auto parts = qkv.view({W, T, 3, heads, d}).permute({2, 0, 3, 1, 4});
+  const double scale = 1.0 / std::sqrt(static_cast<double>(d));
+  auto attn = at::matmul(parts[0] * scale, parts[1].transpose(-2, -1));
+  if (bias.defined()) attn = attn + bias;
+  if (leaky.defined() && leaky.numel() > 0)
+    attn.index_add_(0, leaky, leaky_mask.expand({leaky.size(0), heads, T, T}).contiguous());
+  attn = at::softmax(attn, -1);
+  return at::matmul(attn, parts[2]).transpose(1, 2).reshape({W, T, C});
+}
+
+std::string shapeString(at::IntArrayRef s) {
+  std::ostringstream os;
+  os << "(";
+  for (std::size_t i = 0; i < s.size(); ++i) os << (i ? ", " : "") << s[i];
+  os << ")";
+  return os.str();
+}
+
+}  // namespace
+
+void setChunkBytes(std::int64_t bytes) { chunk_bytes = std::max<std::int64_t>(1, bytes); }
+
+// ---------------------------------------------------------------------------------------------------- primitives
+
+OctreeConvImpl::OctreeConvImpl(int kdim, int in, int out, bool with_bias) {
+  weights = register_parameter("weights", at::zeros({kdim, in, out}));
+  if (with_bias) bias = register_parameter("bias", at::zeros({out}));
+}
+
+at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
+  // Gather (rows, k*Cin) and multiply once by W viewed as (k*Cin, Cout), as ocnn does; in row chunks so the gather
+  // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults).
+  const auto xz = withZeroRow(x);
+  const auto w = weights.view({-1, weights.size(2)});
+  const std::int64_t rows = idx.size(0), kdim = idx.size(1);
+  const std::int64_t chunk = std::max<std::int64_t>(256, chunk_bytes.load() / (kdim * x.size(1) * 4));
+  auto conv = [&](std::int64_t first, std::int64_t n) {
+    const auto g = xz.index_select(0, idx.narrow(0, first, n).reshape({-1})).view({n, -1});
+    return bias.defined() ? at::addmm(bias, g, w) : at::mm(g, w);
+  };
+  if (rows <= chunk) return conv(0, rows);
+  std::vector<at::Tensor> parts;
+  for (std::int64_t s = 0; s < rows; s += chunk) parts.push_back(conv(s, std::min(chunk, rows - s)));
+  return at::cat(parts, 0);
+}
+
+OctreeDWConvImpl::OctreeDWConvImpl(int channels) {
+  weights = register_parameter("weights", at::zeros({27, 1, channels}));
+}
+
+at::Tensor OctreeDWConvImpl::forward(const at::Tensor& x, const at::Tensor& neighbours_t) {
+  // Slot by slot: (N, C) buffers stay cache-sized instead of one (N, 27, C) gather.
+  const auto xz = withZeroRow(x);
+  const auto w = weights.view({27, -1});
+  auto out = xz.index_select(0, neighbours_t[0]) * w[0];
+  for (int k = 1; k < 27; ++k) out.addcmul_(xz.index_select(0, neighbours_t[k]), w[k]);
+  return out;
+}
+
+ConvNormImpl::ConvNormImpl(int kdim, int in, int out, bool bias, bool relu_) : relu(relu_) {
+  conv = register_module("conv", OctreeConv(kdim, in, out, bias));
+  norm = register_module("norm", layerNorm(out));
+}
+
+at::Tensor ConvNormImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
+  auto y = norm->forward(conv->forward(x, idx));
+  return relu ? at::relu(y) : y;
+}
+
+CpeImpl::CpeImpl(int channels) {
+  conv = register_module("conv", OctreeDWConv(channels));
+  norm = register_module("norm", layerNorm(channels));
+}
+
+at::Tensor CpeImpl::forward(const at::Tensor& x, const at::Tensor& neighbours_t) {
+  return norm->forward(conv->forward(x, neighbours_t));
+}
+
+MlpImpl::MlpImpl(int in, int hidden, int out) {
+  fc1 = register_module("fc1", torch::nn::Linear(in, hidden));
+  fc2 = register_module("fc2", torch::nn::Linear(hidden, out));
+}
+
+at::Tensor MlpImpl::forward(const at::Tensor& x) { return fc2->forward(at::gelu(fc1->forward(x))); }
+
+RpeImpl::RpeImpl(int patch_size, int dilation, int heads) {
+  const int bnd = rpeBound(patch_size, dilation);
+  rpe_table = register_parameter("rpe_table", at::zeros({3 * (2 * bnd + 1), heads}));
+}
+
+at::Tensor RpeImpl::forward(const WindowLayout& wl, std::int64_t first, std::int64_t count) {
+  if (rpe_table.size(0) != wl.rpe_rows)
+    throw ModelError("RPE table of " + std::to_string(rpe_table.size(0)) + " rows used with a window layout of " +
+                     std::to_string(wl.rpe_rows));
+  // Sum of the three per-axis rows per (i, j) as one embedding-bag gather; the relay token's index points at an
+  // appended zero row.
+  const auto table = wl.relay ? withZeroRow(rpe_table) : rpe_table;
+  const std::int64_t T = wl.length, H = rpe_table.size(1), pairs = count * T * T;
+  const auto idx = wl.rpe_index.narrow(0, first * T * T * 3, pairs * 3);
+  const auto offsets = at::arange(0, pairs * 3, 3, at::kLong);
+  const auto bias = std::get<0>(at::embedding_bag(table, idx, offsets, false, /*mode=sum*/ 0));
+  return bias.view({count, T, T, H}).permute({0, 3, 1, 2});
+}
+
+OctreeAttentionImpl::OctreeAttentionImpl(int dim, int heads_, int patch_size, int dilation) : heads(heads_) {
+  qkv = register_module("qkv", torch::nn::Linear(dim, 3 * dim));
+  proj = register_module("proj", torch::nn::Linear(dim, dim));
+  rpe = register_module("rpe", Rpe(patch_size, dilation, heads));
+}
+
+at::Tensor OctreeAttentionImpl::attend(const at::Tensor& windows, const WindowLayout& wl) {
+  // Windows are independent: run them in chunks whose logits and bias stay cache- and allocator-friendly.
+  const std::int64_t T = wl.length, nw = wl.num_windows;
+  const std::int64_t chunk = std::max<std::int64_t>(1, chunk_bytes.load() / (heads * T * T * 4));
+  const auto& leaky = wl.leaky_list;
+  std::vector<at::Tensor> parts;
+  for (std::int64_t s = 0; s < nw; s += chunk) {
+    const std::int64_t n = std::min(chunk, nw - s);
+    const auto lo = std::lower_bound(leaky.begin(), leaky.end(), s) - leaky.begin();
+    const auto hi = std::lower_bound(leaky.begin(), leaky.end(), s + n) - leaky.begin();
+    at::Tensor lk, lm;
+    if (hi > lo) {
+      lk = wl.leaky.narrow(0, lo, hi - lo) - s;
+      lm = wl.leaky_mask.narrow(0, lo, hi - lo);
+    }
+    parts.push_back(attentionCore(windows.narrow(0, s, n), heads, rpe->forward(wl, s, n), lk, lm));
+  }
+  return parts.size() == 1 ? parts[0] : at::cat(parts, 0);
+}
+
+// ---------------------------------------------------------------------------------------------------- blocks
+
+OctFormerBlockImpl::OctFormerBlockImpl(int dim, int heads, int patch_size, int dilation_) : dilation(dilation_) {
+  norm1 = register_module("norm1", layerNorm(dim));
+  attention = register_module("attention", OctreeAttention(dim, heads, patch_size, dilation));
+  norm2 = register_module("norm2", layerNorm(dim));
+  mlp = register_module("mlp", Mlp(dim, 4 * dim, dim));
+  cpe = register_module("cpe", Cpe(dim));
+}
+
+at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt) {
+  x = x + cpe->forward(x, dt.neighbours_t);
+  const std::int64_t N = x.size(0), C = x.size(1), nw = wl.num_windows, K = wl.patch, dil = wl.dilation;
+  const auto qkv = padRows(attention->qkv->forward(norm1->forward(x)), wl.num_padded);
+  // Dilated windows take every dil-th token of a block of K*dil tokens.
+  const auto windows = dil == 1 ? qkv.view({nw, K, 3 * C})
+                                : qkv.view({nw / dil, K, dil, 3 * C}).transpose(1, 2).reshape({nw, K, 3 * C});
+  auto o = attention->attend(windows, wl);
+  o = dil == 1 ? o.reshape({wl.num_padded, C})
+               : o.view({nw / dil, dil, K, C}).transpose(1, 2).reshape({wl.num_padded, C});
+  x = x + attention->proj->forward(o.narrow(0, 0, N));
+  return x + mlp->forward(norm2->forward(x));
+}
+
+HosaBlockImpl::HosaBlockImpl(int dim, int heads, int patch_size) {
+  norm1 = register_module("norm1", layerNorm(dim));
+  attention = register_module("attention", OctreeAttention(dim, heads, patch_size, 1));
+  norm2 = register_module("norm2", layerNorm(dim));
+  mlp = register_module("mlp", Mlp(dim, 4 * dim, dim));
+  cpe = register_module("cpe", Cpe(dim));
+}
+
+std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
+                                                         const DepthTables& dt) {
+  const WindowLayout& wl = ll.windows;
+  x = x + cpe->forward(x, dt.neighbours_t);
+  const std::int64_t N = x.size(0), C = x.size(1), nw = wl.num_windows, K = wl.patch;
+  const auto qkv_x = padRows(attention->qkv->forward(norm1->forward(x)), wl.num_padded).view({nw, K, 3 * C});
+  const auto qkv_rt = attention->qkv->forward(norm1->forward(rt)).unsqueeze(1);
+  const auto o = attention->attend(at::cat({qkv_rt, qkv_x}, 1), wl);
+  x = x + attention->proj->forward(o.narrow(1, 1, K).reshape({wl.num_padded, C}).narrow(0, 0, N));
+  rt = rt + attention->proj->forward(o.select(1, 0));
+  x = x + mlp->forward(norm2->forward(x));
+  rt = rt + mlp->forward(norm2->forward(rt));
+  return {x, rt};
+}
+
+RtAttentionImpl::RtAttentionImpl(int dim, int heads_) : heads(heads_) {
+  qkv = register_module("qkv", torch::nn::Linear(dim, 3 * dim));
+  proj = register_module("proj", torch::nn::Linear(dim, dim));
+}
+
+at::Tensor RtAttentionImpl::forward(const at::Tensor& x, const at::Tensor& mask) {
+  return proj->forward(attentionCore(qkv->forward(x), heads, mask, at::Tensor(), at::Tensor()));
+}
+
+RtsaBlockImpl::RtsaBlockImpl(int dim, int heads) {
+  norm1 = register_module("norm1", layerNorm(dim));
+  rt_attention = register_module("rt_attention", RtAttention(dim, heads));
+  norm2 = register_module("norm2", layerNorm(dim));
+  mlp = register_module("mlp", Mlp(dim, 4 * dim, dim));
+}
+
+at::Tensor RtsaBlockImpl::forward(const at::Tensor& rts, const RtsaLayout& rl) {
+  const std::int64_t C = rts.size(1), B = rl.gather.size(0) / std::max<std::int64_t>(rl.length, 1);
+  auto X = withZeroRow(rts).index_select(0, rl.gather).view({B, rl.length, C});
+  X = X + rt_attention->forward(norm1->forward(X), rl.mask);
+  X = X + mlp->forward(norm2->forward(X));
+  return X.view({B * rl.length, C}).index_select(0, rl.scatter);
+}
+
+AdapeImpl::AdapeImpl(int dim) { mlp = register_module("mlp", Mlp(9, dim, dim)); }
+
+RelayTokeniserImpl::RelayTokeniserImpl(int dim) { cpe = register_module("cpe", Cpe(dim)); }
+
+// ---------------------------------------------------------------------------------------------------- stages
+
+PatchEmbedImpl::PatchEmbedImpl(int dim) {
+  // Channel ladder dim/4, dim/2, dim over two stride-2 downsamples (spec §3.1).
+  const int c[3] = {dim / 4, dim / 2, dim};
+  convs = register_module("convs", torch::nn::ModuleList());
+  downsamples = register_module("downsamples", torch::nn::ModuleList());
+  for (int i = 0; i < 2; ++i) {
+    conv_list.push_back(ConvNorm(27, i == 0 ? 3 : c[i], c[i], false, true));
+    convs->push_back(conv_list.back());
+    down_list.push_back(ConvNorm(8, c[i], c[i + 1], false, true));
+    downsamples->push_back(down_list.back());
+  }
+  proj = register_module("proj", ConvNorm(27, dim, dim, false, true));
+}
+
+at::Tensor PatchEmbedImpl::forward(const OctreeContext& ctx) {
+  auto x = ctx.input_feature;
+  for (int i = 0; i < 2; ++i) {
+    const int d = ctx.depth - i;
+    x = conv_list[i]->forward(x, ctx.tables.at(d).neighbours);
+    x = down_list[i]->forward(x, ctx.tables.at(d - 1).children);
+  }
+  return proj->forward(x, ctx.tables.at(ctx.depth - 2).neighbours);
+}
+
+OctFormerStageImpl::OctFormerStageImpl(const ModelConfig& cfg) {
+  blocks = register_module("blocks", torch::nn::ModuleList());
+  for (int i = 0; i < cfg.num_blocks[0]; ++i) {
+    block_list.push_back(
+        OctFormerBlock(cfg.channels[0], cfg.num_heads[0], cfg.patch_size, i % 2 == 0 ? 1 : cfg.dilation));
+    blocks->push_back(block_list.back());
+  }
+}
+
+HotFormerStageImpl::HotFormerStageImpl(const ModelConfig& cfg) {
+  const int dim = cfg.channels[1], heads = cfg.num_heads[1], levels = cfg.num_pyramid_levels;
+  hosa_blocks = register_module("hosa_blocks", torch::nn::ModuleList());
+  hosa_list.resize(static_cast<std::size_t>(levels));
+  for (int j = 0; j < levels; ++j) {
+    torch::nn::ModuleList per_level;
+    for (int i = 0; i < cfg.num_blocks[1]; ++i) {
+      hosa_list[j].push_back(HosaBlock(dim, heads, cfg.patch_size));
+      per_level->push_back(hosa_list[j].back());
+    }
+    hosa_blocks->push_back(per_level);
+  }
+  rtsa_blocks = register_module("rtsa_blocks", torch::nn::ModuleList());
+  for (int i = 0; i < cfg.num_blocks[1]; ++i) {
+    rtsa_list.push_back(RtsaBlock(dim, heads));
+    rtsa_blocks->push_back(rtsa_list.back());
+  }
+  if (cfg.useAdape())
+    rt_adape = register_module("rt_adape", Adape(dim));
+  else
+    relay_tokeniser = register_module("relay_tokeniser", RelayTokeniser(dim));
+  downsamples = register_module("downsamples", torch::nn::ModuleList());
+  for (int j = 0; j + 1 < levels; ++j) {
+    down_list.push_back(ConvNorm(8, dim, dim, true, false));
+    downsamples->push_back(down_list.back());
+  }
+}
+
+std::vector<at::Tensor> HotFormerStageImpl::forward(at::Tensor x, const OctreeContext& ctx, Taps* taps) {
+  const std::size_t levels = ctx.levels.size();
+  std::vector<at::Tensor> feats(levels), rts(levels);
+  std::vector<std::int64_t> rt_counts(levels);
+  feats[0] = x;
+  for (std::size_t j = 0; j < levels; ++j) {
+    const LevelLayout& ll = ctx.levels[j];
+    const DepthTables& dt = ctx.tables.at(ll.depth);
+    // Relay token = mean over the window's tokens of its owner cloud; without ADaPE the mean is of CPE features.
+    const auto src = rt_adape ? feats[j] : relay_tokeniser->cpe->forward(feats[j], dt.neighbours_t);
+    const auto windows = padRows(src, ll.windows.num_padded).view({ll.windows.num_windows, ll.windows.patch, -1});
+    rts[j] = at::bmm(ll.pool_weights, windows).squeeze(1);
+    rt_counts[j] = rts[j].size(0);
+    if (taps) (*taps)["relay_token_init_pre_adape_call" + std::to_string(j)] = rts[j];
+    if (rt_adape) {
+      const auto a = rt_adape->forward(ll.adape_stats);
+      if (taps) (*taps)["adape_out_call" + std::to_string(j)] = a;
+      rts[j] = rts[j] + a;
+    }
+    if (j + 1 < levels) {
+      feats[j + 1] = down_list[j]->forward(feats[j], ctx.tables.at(ll.depth - 1).children);
+      if (taps) (*taps)["pyramid_downsample" + std::to_string(j) + "_out"] = feats[j + 1];
+    }
+  }
+  for (std::size_t i = 0; i < rtsa_list.size(); ++i) {
+    rts = at::split_with_sizes(rtsa_list[i]->forward(at::cat(rts, 0), ctx.rtsa), rt_counts, 0);
+    for (std::size_t j = 0; j < levels; ++j) {
+      const auto tag = std::to_string(i);
+      if (taps) (*taps)["rtsa" + tag + "_out[depth" + std::to_string(ctx.levels[j].depth) + "]"] = rts[j];
+      std::tie(feats[j], rts[j]) =
+          hosa_list[j][i]->forward(feats[j], rts[j], ctx.levels[j], ctx.tables.at(ctx.levels[j].depth));
+      if (taps) {
+        const auto name = "hosa_level" + std::to_string(j) + "_block" + tag + "_out#";
+        (*taps)[name + "0"] = feats[j];
+        (*taps)[name + "1"] = rts[j];
+      }
+    }
+  }
+  return feats;
+}
+
+BackboneImpl::BackboneImpl(const ModelConfig& cfg) {
+  patch_embed = register_module("patch_embed", PatchEmbed(cfg.channels[0]));
+  octf_stage = register_module("octf_stage", torch::nn::ModuleList());
+  stage = OctFormerStage(cfg);
+  octf_stage->push_back(stage);
+  downsample = register_module("downsample", torch::nn::ModuleList());
+  down = ConvNorm(8, cfg.channels[0], cfg.channels[1], true, false);
+  downsample->push_back(down);
+  hotf_stage = register_module("hotf_stage", HotFormerStage(cfg));
+}
+
+std::vector<at::Tensor> BackboneImpl::forward(const OctreeContext& ctx, Taps* taps) {
+  const int stage_depth = ctx.depth - 2;
+  auto x = patch_embed->forward(ctx);
+  if (taps) (*taps)["stem_out"] = x;
+  for (std::size_t i = 0; i < stage->block_list.size(); ++i) {
+    auto& block = stage->block_list[i];
+    x = block->forward(x, ctx.octf_windows.at(block->dilation), ctx.tables.at(stage_depth));
+    if (taps) (*taps)["octf_block" + std::to_string(i) + "_out#0"] = x;
+  }
+  x = down->forward(x, ctx.tables.at(stage_depth - 1).children);
+  if (taps) (*taps)["octf_downsample_out"] = x;
+  return hotf_stage->forward(x, ctx, taps);
+}
+
+// ---------------------------------------------------------------------------------------------------- pooling
+
+AdaptivePoolingImpl::AdaptivePoolingImpl(int k, int dim) { query = register_parameter("query", at::zeros({k, dim})); }
+
+at::Tensor AdaptivePoolingImpl::forward(const at::Tensor& x, const PoolLayout& pl) {
+  const std::int64_t C = x.size(1);
+  const auto X = withZeroRow(x).index_select(0, pl.gather).view({-1, pl.length, C});
+  auto logits = at::matmul(query, X.transpose(1, 2)) * (1.0 / std::sqrt(static_cast<double>(C)));
+  if (pl.mask.defined()) logits = logits + pl.mask;
+  return at::matmul(at::softmax(logits, -1), X);
+}
+
+MixerLayerImpl::MixerLayerImpl(int dim) {
+  // Indices 0..3 as in the official nn.Sequential (index 2 is the parameter-free GELU).
+  mix = register_module("mix", torch::nn::Sequential(layerNorm(dim), torch::nn::Linear(dim, dim), torch::nn::GELU(),
+                                                     torch::nn::Linear(dim, dim)));
+}
+
+MixerImpl::MixerImpl(int dim, int tokens, int out_tokens, int out_dim) {
+  mix = register_module("mix", torch::nn::ModuleList());
+  for (int m = 0; m < 4; ++m) {
+    mix_list.push_back(MixerLayer(dim));
+    mix->push_back(mix_list.back());
+  }
+  row_proj = register_module("row_proj", torch::nn::Linear(dim, out_dim));
+  channel_proj = register_module("channel_proj", torch::nn::Linear(tokens, out_tokens));
+}
+
+at::Tensor MixerImpl::forward(at::Tensor t) {
+  for (auto& layer : mix_list) t = t + layer->mix->forward(t);
+  t = channel_proj->forward(t.transpose(1, 2)).transpose(1, 2);  // over the token axis
+  return row_proj->forward(t).flatten(1);
+}
+
+PyramidPoolingImpl::PyramidPoolingImpl(const ModelConfig& cfg) {
+  attpool = register_module("attpool", torch::nn::ModuleList());
+  int k_sum = 0;
+  for (int k : cfg.k_pooled_tokens) {
+    pool_list.push_back(AdaptivePooling(k, cfg.feature_size));
+    attpool->push_back(pool_list.back());
+    k_sum += k;
+  }
+  const int k_out = k_sum / 4;
+  descriptor_extractor =
+      register_module("descriptor_extractor", Mixer(cfg.feature_size, k_sum, k_out, cfg.output_dim / k_out));
+}
+
+at::Tensor PyramidPoolingImpl::forward(const std::vector<at::Tensor>& feats, const OctreeContext& ctx, Taps* taps) {
+  std::vector<at::Tensor> pooled;
+  for (std::size_t j = 0; j < feats.size(); ++j) {
+    pooled.push_back(pool_list[j]->forward(feats[j], ctx.pool[j]));
+    if (taps) (*taps)["attpool" + std::to_string(j) + "_out"] = pooled.back();
+  }
+  auto out = descriptor_extractor->forward(at::cat(pooled, 1));
+  if (taps) (*taps)["mixer_out"] = out;
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------------- model
+
+HotFormerLocNetImpl::HotFormerLocNetImpl(const ModelConfig& cfg) : config(cfg) {
+  config.validate();
+  // The official wrappers HOTFormerLoc.backbone (HOTFormer) and .pooling (PoolingWrapper) hold no parameters of
+  // their own; they only add the doubled prefixes.
+  auto backbone = std::make_shared<torch::nn::Module>();
+  backbone_impl = backbone->register_module("backbone", Backbone(config));
+  register_module("backbone", backbone);
+  auto pooling = std::make_shared<torch::nn::Module>();
+  pooling_impl = pooling->register_module("pooling", PyramidPooling(config));
+  register_module("pooling", pooling);
+}
+
+std::vector<at::Tensor> HotFormerLocNetImpl::localFeatures(const OctreeContext& ctx, Taps* taps) {
+  return backbone_impl->forward(ctx, taps);
+}
+
+at::Tensor HotFormerLocNetImpl::forward(const OctreeContext& ctx, Taps* taps) {
+  auto d = pooling_impl->forward(localFeatures(ctx, taps), ctx, taps);
+  if (config.normalize_embeddings) d = d / d.norm(2, {1}, true).clamp_min(1e-12);
+  if (taps) (*taps)["descriptor"] = d;
+  return d;
+}
+
+void HotFormerLocNetImpl::initialise(std::uint64_t seed) {
+  torch::NoGradGuard no_grad;
+  auto gen = at::detail::createCPUGenerator(seed);
+  auto trunc_normal = [&](at::Tensor& t, double std) { t.normal_(0.0, std, gen).clamp_(-2.0, 2.0); };
+  for (const auto& item : named_modules()) {
+    torch::nn::Module* m = item.value().get();
+    if (auto* lin = dynamic_cast<torch::nn::LinearImpl*>(m)) {
+      trunc_normal(lin->weight, 0.02);
+      if (lin->bias.defined()) lin->bias.zero_();
+    } else if (auto* conv = dynamic_cast<OctreeConvImpl*>(m)) {
+      // ocnn's Xavier-uniform over (k, Cin, Cout).
+      const double fan_in = conv->weights.size(0) * conv->weights.size(1);
+      const double fan_out = conv->weights.size(0) * conv->weights.size(2);
+      const double a = std::sqrt(3.0) * std::sqrt(2.0 / (fan_in + fan_out));
+      conv->weights.uniform_(-a, a, gen);
+      if (conv->bias.defined()) conv->bias.zero_();
+    } else if (auto* dw = dynamic_cast<OctreeDWConvImpl*>(m)) {
+      const double fan_in = dw->weights.size(0), fan_out = dw->weights.size(0) * dw->weights.size(2);
+      const double a = std::sqrt(3.0) * std::sqrt(2.0 / (fan_in + fan_out));
+      dw->weights.uniform_(-a, a, gen);
+    } else if (auto* rpe = dynamic_cast<RpeImpl*>(m)) {
+      trunc_normal(rpe->rpe_table, 0.02);
+    } else if (auto* pool = dynamic_cast<AdaptivePoolingImpl*>(m)) {
+      pool->query.normal_(0.0, 1.0, gen);
+    }
+  }
+  // The mixer's final projections keep PyTorch's default Linear initialisation.
+  auto& mixer = *pooling_impl->descriptor_extractor;
+  for (auto* lin : {mixer.row_proj.get(), mixer.channel_proj.get()}) {
+    const double bound = 1.0 / std::sqrt(static_cast<double>(lin->weight.size(1)));
+    lin->weight.uniform_(-bound, bound, gen);
+    lin->bias.uniform_(-bound, bound, gen);
+  }
+}
+
+void HotFormerLocNetImpl::loadStateDict(const io::StateDict& state) {
+  std::unordered_map<std::string, const at::Tensor*> by_name;
+  for (const auto& nt : state)
+    if (!by_name.emplace(nt.name, &nt.tensor).second) throw ModelError("state dict repeats key '" + nt.name + "'");
+  torch::NoGradGuard no_grad;
+  std::set<std::string> used;
+  auto assign = [&](const std::string& name, at::Tensor dst) {
+    const auto it = by_name.find(name);
+    if (it == by_name.end()) throw ModelError("state dict lacks key '" + name + "'");
+    const at::Tensor& src = *it->second;
+    if (src.sizes() != dst.sizes())
+      throw ModelError("state dict key '" + name + "' has shape " + shapeString(src.sizes()) + ", the model expects " +
+                       shapeString(dst.sizes()));
+    if (!src.is_floating_point()) throw ModelError("state dict key '" + name + "' is not a floating-point tensor");
+    dst.copy_(src);
+    used.insert(name);
+  };
+  for (auto& p : named_parameters(true)) assign(p.key(), p.value());
+  for (auto& b : named_buffers(true)) assign(b.key(), b.value());
+  for (const auto& nt : state)
+    if (!used.count(nt.name)) throw ModelError("state dict has unexpected key '" + nt.name + "'");
+}
+
+}  // namespace model
+}  // namespace pcl_hfl

@@ -1,0 +1,262 @@
+#pragma once
+/** \file network.h The HOTFormerLoc network as LibTorch modules (spec §3). Module and parameter names mirror the
+ *  official nesting literally, so `named_parameters()` equals the official state_dict (spec §4).
+ *
+ * Features are (N, C) rows in the octree's (batch, Morton) order. Per-token layers (norms, MLPs, projections) run
+ * on real tokens only; only the attention itself sees windows, where padding is masked exactly as in the official
+ * code. Everything is differentiable; inference wraps calls in InferenceMode.
+ */
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <torch/nn/module.h>
+#include <torch/nn/modules/activation.h>
+#include <torch/nn/modules/container/modulelist.h>
+#include <torch/nn/modules/container/sequential.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/normalization.h>
+#include <torch/nn/pimpl.h>
+
+#include <pcl_hfl/model/model_config.h>
+
+#include "io/checkpoint.h"
+#include "model/octree_context.h"
+
+namespace pcl_hfl {
+namespace model {
+
+/** Size target of the large temporaries: convolutions gather and attention runs in chunks of about this many
+ *  bytes (default 4 MiB), which keeps them cache- and allocator-friendly. Results do not depend on it; tests use
+ *  it to exercise the chunked paths on small inputs. */
+void setChunkBytes(std::int64_t bytes);
+
+/** Optional sink for intermediate tensors, named like the official golden fixtures (e.g. "stem_out"). */
+using Taps = std::map<std::string, at::Tensor>;
+
+/** ocnn OctreeConv: out[n] = sum_k x[idx[n,k]] @ W[k], weights (k, Cin, Cout), optional bias. */
+struct OctreeConvImpl : torch::nn::Module {
+  OctreeConvImpl(int kdim, int in, int out, bool bias);
+  /** \param idx (N_out, kdim) rows of x; the value x.size(0) means "missing" (contributes 0). */
+  at::Tensor forward(const at::Tensor& x, const at::Tensor& idx);
+  at::Tensor weights, bias;
+};
+TORCH_MODULE(OctreeConv);
+
+/** Depth-wise 3x3x3 octree conv, weights (27, 1, C), no bias. */
+struct OctreeDWConvImpl : torch::nn::Module {
+  explicit OctreeDWConvImpl(int channels);
+  at::Tensor forward(const at::Tensor& x, const at::Tensor& neighbours);
+  at::Tensor weights;
+};
+TORCH_MODULE(OctreeDWConv);
+
+/** OctreeConv + LayerNorm [+ ReLU] (`OctreeConvNormRelu`, and the pyramid downsamples without ReLU). */
+struct ConvNormImpl : torch::nn::Module {
+  ConvNormImpl(int kdim, int in, int out, bool bias, bool relu);
+  at::Tensor forward(const at::Tensor& x, const at::Tensor& idx);
+  OctreeConv conv{nullptr};
+  torch::nn::LayerNorm norm{nullptr};
+  bool relu;
+};
+TORCH_MODULE(ConvNorm);
+
+/** Conditional positional encoding: LayerNorm(DWConv(x)). */
+struct CpeImpl : torch::nn::Module {
+  explicit CpeImpl(int channels);
+  at::Tensor forward(const at::Tensor& x, const at::Tensor& neighbours);
+  OctreeDWConv conv{nullptr};
+  torch::nn::LayerNorm norm{nullptr};
+};
+TORCH_MODULE(Cpe);
+
+struct MlpImpl : torch::nn::Module {
+  MlpImpl(int in, int hidden, int out);
+  at::Tensor forward(const at::Tensor& x);
+  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+};
+TORCH_MODULE(Mlp);
+
+/** Relative position bias table (3R, H), R = 2*bnd+1. */
+struct RpeImpl : torch::nn::Module {
+  RpeImpl(int patch_size, int dilation, int heads);
+  /** (count, H, T, T) bias of windows [first, first+count) of a layout; relay rows/columns get 0. */
+  at::Tensor forward(const WindowLayout& wl, std::int64_t first, std::int64_t count);
+  at::Tensor rpe_table;
+};
+TORCH_MODULE(Rpe);
+
+/** Windowed multi-head attention with RPE (`OctreeAttention`), on qkv already windowed. */
+struct OctreeAttentionImpl : torch::nn::Module {
+  OctreeAttentionImpl(int dim, int heads, int patch_size, int dilation);
+  /** Attention core over (num_windows, T, 3C) qkv with mask + RPE; returns (num_windows, T, C) before proj. */
+  at::Tensor attend(const at::Tensor& qkv, const WindowLayout& wl);
+  torch::nn::Linear qkv{nullptr}, proj{nullptr};
+  Rpe rpe{nullptr};
+  int heads;
+};
+TORCH_MODULE(OctreeAttention);
+
+/** OctFormer block (CPE, windowed attention with RPE, MLP) on the stage depth. */
+struct OctFormerBlockImpl : torch::nn::Module {
+  OctFormerBlockImpl(int dim, int heads, int patch_size, int dilation);
+  at::Tensor forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt);
+  torch::nn::LayerNorm norm1{nullptr};
+  OctreeAttention attention{nullptr};
+  torch::nn::LayerNorm norm2{nullptr};
+  Mlp mlp{nullptr};
+  Cpe cpe{nullptr};
+  int dilation;
+};
+TORCH_MODULE(OctFormerBlock);
+
+/** H-OSA: an OctFormer-style block over windows with their relay token in front. Same parameter names. */
+struct HosaBlockImpl : torch::nn::Module {
+  HosaBlockImpl(int dim, int heads, int patch_size);
+  /** \return (local features (N, C), relay tokens (num_windows, C)). */
+  std::pair<at::Tensor, at::Tensor> forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
+                                            const DepthTables& dt);
+  torch::nn::LayerNorm norm1{nullptr};
+  OctreeAttention attention{nullptr};
+  torch::nn::LayerNorm norm2{nullptr};
+  Mlp mlp{nullptr};
+  Cpe cpe{nullptr};
+};
+TORCH_MODULE(HosaBlock);
+
+/** Plain multi-head self-attention over the relay tokens of each cloud (`RTAttention`). */
+struct RtAttentionImpl : torch::nn::Module {
+  RtAttentionImpl(int dim, int heads);
+  at::Tensor forward(const at::Tensor& x, const at::Tensor& mask);
+  torch::nn::Linear qkv{nullptr}, proj{nullptr};
+  int heads;
+};
+TORCH_MODULE(RtAttention);
+
+/** RTSA block over the relay tokens of all levels (rows concatenated level after level). */
+struct RtsaBlockImpl : torch::nn::Module {
+  RtsaBlockImpl(int dim, int heads);
+  at::Tensor forward(const at::Tensor& rts, const RtsaLayout& rl);
+  torch::nn::LayerNorm norm1{nullptr};
+  RtAttention rt_attention{nullptr};
+  torch::nn::LayerNorm norm2{nullptr};
+  Mlp mlp{nullptr};
+};
+TORCH_MODULE(RtsaBlock);
+
+/** ADaPE: relay-token offset from the window statistics (9 -> C -> C). */
+struct AdapeImpl : torch::nn::Module {
+  explicit AdapeImpl(int dim);
+  at::Tensor forward(const at::Tensor& stats) { return mlp->forward(stats); }
+  Mlp mlp{nullptr};
+};
+TORCH_MODULE(Adape);
+
+/** Relay-token CPE used instead of ADaPE (Wild-Places). */
+struct RelayTokeniserImpl : torch::nn::Module {
+  explicit RelayTokeniserImpl(int dim);
+  Cpe cpe{nullptr};
+};
+TORCH_MODULE(RelayTokeniser);
+
+struct PatchEmbedImpl : torch::nn::Module {
+  explicit PatchEmbedImpl(int dim);
+  at::Tensor forward(const OctreeContext& ctx);
+  torch::nn::ModuleList convs{nullptr}, downsamples{nullptr};
+  ConvNorm proj{nullptr};
+  std::vector<ConvNorm> conv_list, down_list;
+};
+TORCH_MODULE(PatchEmbed);
+
+struct OctFormerStageImpl : torch::nn::Module {
+  explicit OctFormerStageImpl(const ModelConfig& cfg);
+  torch::nn::ModuleList blocks{nullptr};
+  std::vector<OctFormerBlock> block_list;
+};
+TORCH_MODULE(OctFormerStage);
+
+struct HotFormerStageImpl : torch::nn::Module {
+  explicit HotFormerStageImpl(const ModelConfig& cfg);
+  /** \param x finest pyramid level features (N, C). \return local features of every level. */
+  std::vector<at::Tensor> forward(at::Tensor x, const OctreeContext& ctx, Taps* taps);
+  torch::nn::ModuleList hosa_blocks{nullptr}, rtsa_blocks{nullptr}, downsamples{nullptr};
+  Adape rt_adape{nullptr};
+  RelayTokeniser relay_tokeniser{nullptr};
+  std::vector<std::vector<HosaBlock>> hosa_list;
+  std::vector<RtsaBlock> rtsa_list;
+  std::vector<ConvNorm> down_list;
+};
+TORCH_MODULE(HotFormerStage);
+
+/** HOTFormerBase: stem, OctFormer stage, downsample, HOTFormer stage. */
+struct BackboneImpl : torch::nn::Module {
+  explicit BackboneImpl(const ModelConfig& cfg);
+  std::vector<at::Tensor> forward(const OctreeContext& ctx, Taps* taps);
+  PatchEmbed patch_embed{nullptr};
+  torch::nn::ModuleList octf_stage{nullptr}, downsample{nullptr};
+  HotFormerStage hotf_stage{nullptr};
+  OctFormerStage stage{nullptr};
+  ConvNorm down{nullptr};
+};
+TORCH_MODULE(Backbone);
+
+/** Learnable-query single-head attention pooling without projections. */
+struct AdaptivePoolingImpl : torch::nn::Module {
+  AdaptivePoolingImpl(int k, int dim);
+  at::Tensor forward(const at::Tensor& x, const PoolLayout& pl);
+  at::Tensor query;
+};
+TORCH_MODULE(AdaptivePooling);
+
+struct MixerLayerImpl : torch::nn::Module {
+  explicit MixerLayerImpl(int dim);
+  torch::nn::Sequential mix{nullptr};
+};
+TORCH_MODULE(MixerLayer);
+
+/** Token mixer (`descriptor_extractor`): 4 residual MLPs, token projection, channel projection, flatten. */
+struct MixerImpl : torch::nn::Module {
+  MixerImpl(int dim, int tokens, int out_tokens, int out_dim);
+  at::Tensor forward(at::Tensor t);
+  torch::nn::ModuleList mix{nullptr};
+  torch::nn::Linear row_proj{nullptr}, channel_proj{nullptr};
+  std::vector<MixerLayer> mix_list;
+};
+TORCH_MODULE(Mixer);
+
+struct PyramidPoolingImpl : torch::nn::Module {
+  explicit PyramidPoolingImpl(const ModelConfig& cfg);
+  at::Tensor forward(const std::vector<at::Tensor>& feats, const OctreeContext& ctx, Taps* taps);
+  torch::nn::ModuleList attpool{nullptr};
+  Mixer descriptor_extractor{nullptr};
+  std::vector<AdaptivePooling> pool_list;
+};
+TORCH_MODULE(PyramidPooling);
+
+/** The whole model: `backbone.backbone.*` and `pooling.pooling.*`. */
+struct HotFormerLocNetImpl : torch::nn::Module {
+  explicit HotFormerLocNetImpl(const ModelConfig& cfg);
+  /** Local features of every pyramid level (finest first). */
+  std::vector<at::Tensor> localFeatures(const OctreeContext& ctx, Taps* taps = nullptr);
+  /** (B, output_dim) descriptors, L2-normalised if the config says so. */
+  at::Tensor forward(const OctreeContext& ctx, Taps* taps = nullptr);
+
+  /** Deterministic initialisation following the official schemes (spec §5.7), from \p seed. */
+  void initialise(std::uint64_t seed);
+  /** Strict load: every parameter must be present with its shape, and no other key may exist.
+   *  \throws ModelError naming the first offending key. */
+  void loadStateDict(const io::StateDict& state);
+
+  ModelConfig config;
+  Backbone backbone_impl{nullptr};
+  PyramidPooling pooling_impl{nullptr};
+};
+TORCH_MODULE(HotFormerLocNet);
+
+/** Strictly load a .pth state dict or a .ckpt training checkpoint ('model_state_dict') into \p net.
+ *  \throws IOError, FormatError (file), ModelError (keys/shapes). */
+void loadWeightsFile(HotFormerLocNetImpl& net, const std::string& path);
+
+}  // namespace model
+}  // namespace pcl_hfl

@@ -1,0 +1,152 @@
+// ModelConfig: the official [MODEL] format, the shipped presets, and clear errors.
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <unistd.h>
+#include <fstream>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/model/model_config.h>
+
+#include "test_support.h"
+
+namespace {
+
+using pcl_hfl::ModelConfig;
+
+const std::string kTiny = R"([MODEL]
+model=HOTFormerLoc
+channels=16,32
+num_blocks=2,2
+num_heads=2,4
+num_pyramid_levels=3
+ct_size=1
+ct_propagation=False
+ADaPE_mode=cov
+patch_size=16
+input_features=P
+downsample_input_embeddings=True
+num_input_downsamples=2
+disable_RPE=False
+grad_checkpoint=True
+conv_norm=layernorm
+feature_size=32
+output_dim=256
+pooling=PyramidAttnPoolMixer
+k_pooled_tokens=74,36,18
+
+coordinates=cartesian
+
+normalize_embeddings=True
+)";
+
+void expectError(const std::string& text, const std::string& needle) {
+  try {
+    ModelConfig::fromString(text, "t.cfg");
+    ADD_FAILURE() << "no ModelError for: " << needle;
+  } catch (const pcl_hfl::ModelError& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+std::string replaced(std::string text, const std::string& from, const std::string& to) {
+  text.replace(text.find(from), from.size(), to);
+  return text;
+}
+
+TEST(ModelConfig, ParsesTheOfficialFormat) {
+  const ModelConfig c = ModelConfig::fromString(kTiny);
+  EXPECT_EQ(c.channels, (std::vector<int>{16, 32}));
+  EXPECT_EQ(c.num_heads, (std::vector<int>{2, 4}));
+  EXPECT_EQ(c.k_pooled_tokens, (std::vector<int>{74, 36, 18}));
+  EXPECT_EQ(c.adape_mode, "cov");
+  EXPECT_EQ(c.patch_size, 16);
+  EXPECT_EQ(c.feature_size, 32);
+  EXPECT_TRUE(c.grad_checkpoint);
+  EXPECT_FALSE(c.cylindrical());
+  EXPECT_EQ(c.getStageDepth(), 5);
+  EXPECT_EQ(c.getPyramidDepth(2), 2);
+}
+
+TEST(ModelConfig, MissingAdapeKeyMeansOff) {
+  const ModelConfig c = ModelConfig::fromString(replaced(kTiny, "ADaPE_mode=cov\n", ""));
+  EXPECT_FALSE(c.useAdape());
+  EXPECT_FALSE(ModelConfig::fromString(replaced(kTiny, "ADaPE_mode=cov", "ADaPE_mode=None")).useAdape());
+}
+
+TEST(ModelConfig, InferenceSection) {
+  const ModelConfig c =
+      ModelConfig::fromString(kTiny + "[INFERENCE]\noctree_depth=9\nnormalize_points=False\nval_batch_size=256\n");
+  EXPECT_EQ(c.octree_depth, 9);
+  EXPECT_FALSE(c.normalize_points);
+  EXPECT_EQ(c.val_batch_size, 256);
+  expectError(kTiny + "[INFERENCE]\ndilation=2\n", "unknown key 'dilation' in [inference]");
+}
+
+TEST(ModelConfig, RejectsUnknownKeysSectionsAndValues) {
+  expectError(kTiny + "pach_size=12\n", "unknown key 'pach_size'");
+  expectError(kTiny + "[TRAIN]\nlr=1\n", "unknown section [train]");
+  expectError(replaced(kTiny, "patch_size=16", "patch_size=sixteen"), "'patch_size' = 'sixteen': not an integer");
+  expectError(replaced(kTiny, "ct_propagation=False", "ct_propagation=maybe"), "not a boolean");
+  expectError(kTiny + "patch_size=12\n", "duplicate key 'patch_size'");
+  expectError(replaced(kTiny, "[MODEL]\n", ""), "outside a [MODEL]");
+  expectError("", "no [MODEL] section");
+  expectError(replaced(kTiny, "num_heads=2,4", "num_heads=3,4"), "num_heads");
+  expectError(replaced(kTiny, "ADaPE_mode=cov", "ADaPE_mode=pos"), "ADaPE_mode");
+  expectError(replaced(kTiny, "k_pooled_tokens=74,36,18", "k_pooled_tokens=74,36"), "k_pooled_tokens");
+  expectError(replaced(kTiny, "feature_size=32", "feature_size=64"), "feature_size");
+  expectError(replaced(kTiny, "coordinates=cartesian", "coordinates=polar"), "coordinates");
+  expectError(kTiny + "[INFERENCE]\noctree_depth=6\n", "octree_depth");
+}
+
+TEST(ModelConfig, ReadsTheFixtureConfigs) {
+  PCL_HFL_REQUIRE_SHARED("fixtures/hotformerloc/tiny-wildplaces/model.cfg");
+  const ModelConfig c = ModelConfig::fromFile(pcl_hfl_test::sharedDir() + "/fixtures/hotformerloc/tiny-wildplaces/model.cfg");
+  EXPECT_TRUE(c.cylindrical());
+  EXPECT_FALSE(c.useAdape());
+  EXPECT_EQ(c.k_pooled_tokens, (std::vector<int>{148, 72, 36}));
+  EXPECT_THROW(ModelConfig::fromFile("/nonexistent/model.cfg"), pcl_hfl::IOError);
+}
+
+TEST(ModelConfig, ShippedPresets) {
+  const auto names = ModelConfig::presetNames();
+  for (const char* n : {"cs-wild-places", "wild-places", "oxford", "cs-campus3d"})
+    EXPECT_NE(std::find(names.begin(), names.end(), n), names.end()) << n;
+  const ModelConfig cswp = ModelConfig::preset("cs-wild-places");
+  EXPECT_EQ(cswp.patch_size, 64);
+  EXPECT_EQ(cswp.octree_depth, 7);
+  EXPECT_TRUE(cswp.normalize_points);
+  const ModelConfig wp = ModelConfig::preset("wild-places");
+  EXPECT_TRUE(wp.cylindrical());
+  EXPECT_FALSE(wp.useAdape());
+  EXPECT_EQ(wp.patch_size, 48);
+  const ModelConfig ox = ModelConfig::preset("oxford");
+  EXPECT_EQ(ox.octree_depth, 9);
+  EXPECT_FALSE(ox.normalize_points);
+  EXPECT_EQ(ox.val_batch_size, 256);
+  EXPECT_EQ(ModelConfig::preset("cs-campus3d").k_pooled_tokens, (std::vector<int>{148, 72, 36}));
+  try {
+    ModelConfig::preset("no-such-preset");
+    ADD_FAILURE();
+  } catch (const pcl_hfl::ModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("cs-wild-places"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ModelConfig, ModelsDirEnvironmentVariableComesFirst) {
+  char tmpl[] = "/tmp/pcl_hfl_models_XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
+  std::ofstream(dir + "/oxford.cfg") << replaced(kTiny, "patch_size=16", "patch_size=12");
+  setenv("PCL_HFL_MODELS_DIR", dir.c_str(), 1);
+  EXPECT_EQ(ModelConfig::preset("oxford").patch_size, 12);
+  unsetenv("PCL_HFL_MODELS_DIR");
+  EXPECT_EQ(ModelConfig::preset("oxford").patch_size, 48);
+  std::remove((dir + "/oxford.cfg").c_str());
+  rmdir(dir.c_str());
+}
+
+}  // namespace

@@ -1,0 +1,103 @@
+// pcl_hfl_bench: latency of the descriptor pipeline (preprocessing, octree, network) on one cloud.
+#include <algorithm>
+#include <cstdio>
+#include <iostream>
+#include <string>
+#include <sys/resource.h>
+#include <vector>
+
+#include <boost/program_options.hpp>
+
+#include <pcl_hfl/filters/preprocessing.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/model/hotformerloc.h>
+#include <pcl_hfl/octree/octree.h>
+#include <pcl_hfl/threading.h>
+
+#include "tool_common.h"
+
+namespace po = boost::program_options;
+using namespace pcl_hfl_tools;
+
+namespace {
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double peakRssMiB() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;  // Linux reports KiB
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return runTool("pcl_hfl_bench", [&]() -> int {
+    std::string cloud_path, preset = "cs-wild-places", config_path, weights;
+    int runs = 5, warmup = 1, threads = 0, batch = 1;
+    po::options_description opts(
+        "Usage: pcl_hfl_bench --cloud scan.pcd [options]\n"
+        "Times preprocessing + octree + network for one cloud (repeated --batch times in one batch).\n"
+        "Example: pcl_hfl_bench --cloud karawatha.voxel0.8.pcd --preset cs-wild-places --threads 2\n"
+        "Options");
+    opts.add_options()("help,h", "print this help")(
+        "cloud", po::value(&cloud_path)->required(), "input PCD (x y z)")(
+        "preset", po::value(&preset)->default_value(preset), "model preset name")(
+        "config", po::value(&config_path), "model config file (overrides --preset)")(
+        "weights", po::value(&weights), ".pth/.ckpt weights (default: seeded random weights)")(
+        "runs", po::value(&runs)->default_value(runs), "timed runs")(
+        "warmup", po::value(&warmup)->default_value(warmup), "untimed runs first")(
+        "batch", po::value(&batch)->default_value(batch), "clouds per batch (copies of the input)")(
+        "threads", po::value(&threads)->default_value(threads), "threads (0: OMP_NUM_THREADS or all cores)");
+    po::variables_map vm;
+    po::store(po::parse_command_line(argc, argv, opts), vm);
+    if (vm.count("help")) {
+      std::cout << opts << "\n";
+      return kExitOk;
+    }
+    po::notify(vm);
+    if (runs < 1 || warmup < 0 || batch < 1) throw po::error("--runs and --batch must be >= 1, --warmup >= 0");
+
+    const int used_threads = pcl_hfl::setNumThreads(threads);
+    const pcl_hfl::ModelConfig cfg =
+        config_path.empty() ? pcl_hfl::ModelConfig::preset(preset) : pcl_hfl::ModelConfig::fromFile(config_path);
+    pcl_hfl::HotFormerLoc model(cfg);
+    if (!weights.empty()) model.loadWeights(weights);
+    const auto raw = pcl_hfl::io::loadPointsPCD(cloud_path).points;
+
+    pcl_hfl::PreprocessingOptions popts;
+    popts.normalize = cfg.normalize_points;
+    popts.coordinates = pcl_hfl::parseCoordinateSystem(cfg.coordinates);
+    std::vector<double> t_prep, t_octree, t_net, t_total;
+    std::size_t leaves = 0;
+    for (int r = 0; r < warmup + runs; ++r) {
+      Stopwatch total;
+      const std::vector<pcl_hfl::PointMatrix> clouds(static_cast<std::size_t>(batch),
+                                                     pcl_hfl::preparePoints(raw, popts));
+      const double prep = total.seconds();
+      pcl_hfl::Octree octree(cfg.octree_depth);
+      octree.build(clouds);
+      const double oct = total.seconds();
+      const auto desc = model.computeDescriptors(octree);
+      const double all = total.seconds();
+      leaves = octree.getLevel(cfg.octree_depth).size();
+      if (r < warmup) continue;
+      t_prep.push_back(prep);
+      t_octree.push_back(oct - prep);
+      t_net.push_back(all - oct);
+      t_total.push_back(all);
+    }
+    std::printf("cloud %s: %zu points, %zu leaves at depth %d, batch %d, %d threads, %d runs\n", cloud_path.c_str(),
+                static_cast<std::size_t>(raw.rows()), leaves, cfg.octree_depth, batch, used_threads, runs);
+    std::printf("median seconds: total %.4f  preprocessing %.4f  octree %.4f  network %.4f\n", median(t_total),
+                median(t_prep), median(t_octree), median(t_net));
+    std::printf("min total %.4f  max total %.4f  peak RSS %.1f MiB\n",
+                *std::min_element(t_total.begin(), t_total.end()), *std::max_element(t_total.begin(), t_total.end()),
+                peakRssMiB());
+    return kExitOk;
+  });
+}
