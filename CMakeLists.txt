@@ -24,6 +24,8 @@ find_package(Torch REQUIRED)
 find_package(Boost REQUIRED COMPONENTS program_options)
 find_package(ZLIB REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+# Exact descriptor search multiplies float32 matrices through BLAS (OpenBLAS on Debian) GEMM.
+find_package(BLAS REQUIRED)
 
 # Every room of the library is one folder under src/; new files join the build without editing this file.
 file(GLOB_RECURSE PCL_HFL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
@@ -39,7 +41,7 @@ target_compile_definitions(pcl_hfl PUBLIC ${PCL_DEFINITIONS}
 # LibTorch stays private: public headers never include it, so consumers need no LibTorch CMake.
 target_link_libraries(pcl_hfl
   PUBLIC pcl_common pcl_io pcl_kdtree pcl_search pcl_filters Eigen3::Eigen OpenMP::OpenMP_CXX
-  PRIVATE ${TORCH_LIBRARIES} ZLIB::ZLIB nlohmann_json::nlohmann_json)
+  PRIVATE ${TORCH_LIBRARIES} ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS)
 target_compile_options(pcl_hfl PRIVATE -Wall -Wextra -Wno-unused-parameter)
 set_target_properties(pcl_hfl PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
 
@@ -47,7 +49,8 @@ if(PCL_HFL_BUILD_TOOLS)
   file(GLOB PCL_HFL_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/pcl_hfl_*.cpp)
   foreach(src ${PCL_HFL_TOOL_SOURCES})
     get_filename_component(name ${src} NAME_WE)
-    add_executable(${name} ${src} ${CMAKE_CURRENT_SOURCE_DIR}/tools/tool_common.cpp)
+    add_executable(${name} ${src} ${CMAKE_CURRENT_SOURCE_DIR}/tools/tool_common.cpp
+      ${CMAKE_CURRENT_SOURCE_DIR}/tools/progress.cpp)
     target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/tools)
     target_link_libraries(${name} PRIVATE pcl_hfl::pcl_hfl Boost::program_options)
     install(TARGETS ${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -107,7 +107,8 @@ int main(int argc, char** argv) {
   const std::size_t n_batch = argc > 3 ? std::strtoull(argv[3], nullptr, 10) : 1000;
   const int dim = 256, k = 25;
   std::printf("threads (OpenMP): %d\n", omp_get_max_threads());
-  std::printf("memory read bandwidth: %.2f GB/s\n", memoryBandwidthGBs());
+  const double bandwidth = memoryBandwidthGBs();
+  std::printf("memory read bandwidth: %.2f GB/s\n", bandwidth);
   std::printf("exact batched search rate (512 queries x 65536, GEMM + selection): %.1f GFLOP/s\n", gemmGflops());
 
   {
@@ -123,7 +124,7 @@ int main(int argc, char** argv) {
       ms.push_back(since(t) * 1e3);
     }
     std::printf("exact top-%d, one query vs %zu: median %.2f ms (data %.0f MB: %.2f ms at the measured bandwidth)\n",
-                k, n_single, median(ms), n_single * dim * 4 / 1e6, 0.0);
+                k, n_single, median(ms), n_single * dim * 4 / 1e6, n_single * dim * 4 / bandwidth / 1e6);
   }
 
   const auto db = makeDatabase(n_large, dim);
@@ -155,9 +156,10 @@ int main(int argc, char** argv) {
       ms.push_back(since(t) * 1e3);
       agree += r.at(0).index == exact[i].at(0).index;
     }
-    std::printf("int8 top-%d (rerank %d), one query vs %zu: median %.2f ms; recall@1 vs exact %.4f (%zu queries); "
-                "encode %.2f s\n",
-                k, p.rerank, n_large, median(ms), static_cast<double>(agree) / nq, nq, build);
+    std::printf("int8 top-%d (rerank %d), one query vs %zu: median %.2f ms (codes %.0f MB: %.2f ms at the measured "
+                "bandwidth); recall@1 vs exact %.4f (%zu queries); encode %.2f s\n",
+                k, p.rerank, n_large, median(ms), n_large * dim / 1e6, n_large * dim / bandwidth / 1e6,
+                static_cast<double>(agree) / nq, nq, build);
     std::printf("memory: %.0f bytes/descriptor in int8 mode (float32 rows 1024 + norms 4 + codes 256 + scale 4 + "
                 "names/positions)\n",
                 static_cast<double>(index.memoryBytes()) / n_large);

@@ -3,6 +3,11 @@
 #include <chrono>
 #include <functional>
 #include <string>
+#include <vector>
+
+#include <boost/program_options.hpp>
+
+#include <pcl_hfl/features/model_loading.h>
 
 namespace pcl_hfl_tools {
 
@@ -28,6 +33,21 @@ class Stopwatch {
  private:
   std::chrono::steady_clock::time_point start_;
 };
+
+/** The model-selection options every model-using tool shares; call finishModelOptions after parsing. */
+struct ModelOptions {
+  pcl_hfl::ModelSource source;
+  bool normalize = false, no_normalize = false;
+  int octree_depth = 0;
+  std::string coordinates;
+  int threads = 0;
+};
+boost::program_options::options_description modelOptionsDescription(ModelOptions& options);
+/** Applies the overrides and the thread count. \throws boost::program_options::error on contradictions. */
+pcl_hfl::ModelSource finishModelOptions(ModelOptions& options);
+
+/** Input paths from arguments, a list file, or '-' (stdin), one per line; blank lines and '#' comments skipped. */
+std::vector<std::string> collectInputs(const std::vector<std::string>& args, const std::string& list_file);
 
 /** Log a line to stderr (stdout carries data in pipelines). */
 void logInfo(const std::string& line);

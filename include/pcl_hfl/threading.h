@@ -3,12 +3,13 @@
 
 namespace pcl_hfl {
 
-/** Set the intra-op thread count of LibTorch and of pcl_hfl's own OpenMP loops.
+/** Set the thread count of the BLAS (OpenBLAS, which does the network's matrix products), of LibTorch where it
+ *  parallelises itself, and of pcl_hfl's own OpenMP loops.
  *  \param n threads; n <= 0 means: OMP_NUM_THREADS if set, else the number of cores.
  *  \return the count in effect. (LibTorch starts with 1 thread on some machines, so tools always call this.) */
 int setNumThreads(int n);
 
-/** The count in effect. */
+/** The count in effect (pcl_hfl's OpenMP loops use it explicitly). */
 int getNumThreads();
 
 }  // namespace pcl_hfl

@@ -15,7 +15,7 @@ CoordinateSystem parseCoordinateSystem(const std::string& name) {
 
 std::string toString(CoordinateSystem c) { return c == CoordinateSystem::Cartesian ? "cartesian" : "cylindrical"; }
 
-void normalizeToUnitBox(PointMatrix& points) {
+NormalizationTransform normalizeToUnitBox(PointMatrix& points) {
   if (points.rows() == 0) throw InvalidInputError("cannot normalise an empty cloud");
   // float32 throughout, in the order of the official Normalize(): centre, then one scalar scale.
   const Eigen::RowVector3f lo = points.colwise().minCoeff();
@@ -25,6 +25,10 @@ void normalizeToUnitBox(PointMatrix& points) {
   const float scale = 2.0f / box;
   for (Eigen::Index i = 0; i < points.rows(); ++i)
     for (int a = 0; a < 3; ++a) points(i, a) = (points(i, a) - centre[a]) * scale;
+  NormalizationTransform t;
+  t.centre = centre.transpose();
+  t.scale = scale;
+  return t;
 }
 
 PointMatrix maskUnitBox(const PointMatrix& points, bool cylindrical_mask) {
@@ -71,10 +75,12 @@ PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& op
   if (raw.rows() == 0) throw InvalidInputError("empty cloud");
   if (!raw.allFinite()) throw InvalidInputError("cloud contains NaN or Inf coordinates");
   PointMatrix points = raw;
-  if (options.normalize) normalizeToUnitBox(points);
+  NormalizationTransform transform;
+  if (options.normalize) transform = normalizeToUnitBox(points);
   const bool cylindrical = options.coordinates == CoordinateSystem::Cylindrical;
   PointMatrix kept = maskUnitBox(points, cylindrical);
   if (stats) {
+    stats->transform = transform;
     stats->num_input = static_cast<std::size_t>(raw.rows());
     stats->num_masked_out = static_cast<std::size_t>(raw.rows() - kept.rows());
   }

@@ -19,8 +19,16 @@ struct PreprocessingOptions {
   CoordinateSystem coordinates = CoordinateSystem::Cartesian;
 };
 
+/** The similarity applied by normalizeToUnitBox: p' = (p - centre) * scale. Identity when not normalising. */
+struct NormalizationTransform {
+  Eigen::Vector3f centre = Eigen::Vector3f::Zero();
+  float scale = 1.0f;
+  /** Back to the input frame. */
+  Eigen::Vector3f inverse(const Eigen::Vector3f& normalised) const { return normalised / scale + centre; }
+};
+
 /** In place: p = (p - bbox_centre) * 2 / (longest bbox extent + 1e-6). \throws InvalidInputError if empty. */
-void normalizeToUnitBox(PointMatrix& points);
+NormalizationTransform normalizeToUnitBox(PointMatrix& points);
 
 /** Keep the rows with every |coordinate| <= 1 (and, when `cylindrical_mask`, x^2+y^2 <= 1), in order. */
 PointMatrix maskUnitBox(const PointMatrix& points, bool cylindrical_mask);
@@ -31,6 +39,7 @@ void cartesianToCylindrical(const float in[3], float out[3]);
 void cylindricalToCartesian(const float in[3], float out[3]);
 
 struct PreprocessingStats {
+  NormalizationTransform transform;
   std::size_t num_input = 0;
   std::size_t num_masked_out = 0;  ///< dropped by the |p| <= 1 (and cylinder) mask
 };

@@ -1,0 +1,61 @@
+#pragma once
+/** \file place_recognition_evaluation.h The §6 protocol over descriptor sets: true positives from positions,
+ *  database/query pairs per run, per-location (split) and average tables, CSV and a recall@N plot. */
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include <pcl_hfl/evaluation/place_recognition_metrics.h>
+#include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/retrieval/positions.h>
+
+namespace pcl_hfl {
+namespace evaluation {
+
+struct EvaluationOptions {
+  double threshold = 25.0;  ///< true positive when the 2-D (x, y) distance is <= this (metres)
+  /** Same-run database entries never count: in pair mode the (run, run) pair is skipped (official
+   *  skip_same_run), in pooled mode those entries are removed from each query's candidates. */
+  bool skip_same_run = true;
+  /** false: one database per run and every (database run, query run) pair evaluated separately, as the official
+   *  code does; true: one database of all runs of the location. */
+  bool pooled = false;
+  /** > 0: database entries of the query's own run within this many seconds of it are removed (needs `time`). */
+  double exclude_time_window = 0.0;
+  /** Only database entries of these runs (empty: all), e.g. CS-Campus3D's aerial-only database. */
+  std::vector<std::string> database_runs;
+};
+
+struct PairResult {
+  std::string location, database_run, query_run;
+  RecallMetrics metrics;
+};
+
+struct LocationResult {
+  std::string location;
+  RecallMetrics metrics;  ///< meanMetrics over its pairs
+};
+
+struct EvaluationReport {
+  std::vector<PairResult> pairs;
+  std::vector<LocationResult> locations;
+  RecallMetrics average;  ///< unweighted mean over locations
+};
+
+/** Evaluates `queries` against `database`. `metadata` gives every name's position (and run/time/location). Exact
+ *  L2 retrieval. \throws InvalidInputError (incompatible sets, a name without metadata). */
+EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, const io::DescriptorSet& queries,
+                                          const std::vector<retrieval::PositionRecord>& metadata,
+                                          const EvaluationOptions& options);
+
+/** Human-readable table: one row per pair, per location and the average (AR@1, AR@5, AR@10, AR@25, AR@1%, MRR). */
+void printReport(std::ostream& out, const EvaluationReport& report);
+
+/** CSV: level,location,database_run,query_run,num_queries,num_evaluated,ar@1..ar@25,ar@1%,mrr. Atomic write. */
+void writeReportCsv(const std::string& path, const EvaluationReport& report);
+
+/** PNG of AR@N over N = 1..25: one curve per location (and the average when there are several). Atomic write. */
+void writeRecallPlot(const std::string& path, const EvaluationReport& report);
+
+}  // namespace evaluation
+}  // namespace pcl_hfl

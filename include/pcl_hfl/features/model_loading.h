@@ -1,0 +1,34 @@
+#pragma once
+/** \file model_loading.h From command-line style choices (preset or config file, weights, overrides) to a ready
+ *  model plus the identity that descriptor files record. Shared by the tools and the facade. */
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include <pcl_hfl/filters/preprocessing.h>
+#include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/model/hotformerloc.h>
+
+namespace pcl_hfl {
+
+struct ModelSource {
+  std::string preset = "cs-wild-places";  ///< used when config_path is empty
+  std::string config_path;                ///< an official [MODEL] config instead of a preset
+  std::string weights_path;               ///< .pth / .ckpt; empty only with random_weights
+  bool random_weights = false;            ///< seeded random weights: for testing pipelines, not for places
+  std::uint64_t seed = 0;
+  std::optional<int> octree_depth;        ///< overrides of the config's inference settings
+  std::optional<bool> normalize_points;
+  std::optional<std::string> coordinates;
+};
+
+struct LoadedModel {
+  HotFormerLoc::Ptr model;
+  PreprocessingOptions preprocessing;
+  io::ModelIdentity identity;
+};
+
+/** \throws ModelError / IOError / FormatError naming the file or key. */
+LoadedModel loadModel(const ModelSource& source);
+
+}  // namespace pcl_hfl

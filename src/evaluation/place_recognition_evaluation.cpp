@@ -1,0 +1,253 @@
+#include <pcl_hfl/evaluation/place_recognition_evaluation.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <ostream>
+#include <sstream>
+#include <unordered_map>
+#include <unordered_set>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/retrieval/descriptor_index.h>
+
+#include "evaluation/png_canvas.h"
+
+namespace pcl_hfl {
+namespace evaluation {
+
+namespace {
+
+using retrieval::PositionRecord;
+
+struct Group {
+  std::string run;
+  std::vector<std::size_t> rows;  // rows of the full database or query set
+};
+
+// Groups rows by a key, in order of first appearance.
+std::vector<Group> groupBy(const std::vector<std::size_t>& rows, const std::vector<const PositionRecord*>& meta,
+                           bool by_run) {
+  std::vector<Group> groups;
+  std::unordered_map<std::string, std::size_t> slot;
+  for (std::size_t r : rows) {
+    const std::string key = by_run ? meta[r]->run : std::string("*");
+    auto it = slot.find(key);
+    if (it == slot.end()) {
+      it = slot.emplace(key, groups.size()).first;
+      groups.push_back({key, {}});
+    }
+    groups[it->second].rows.push_back(r);
+  }
+  return groups;
+}
+
+std::vector<const PositionRecord*> lookup(const io::DescriptorSet& set,
+                                          const std::unordered_map<std::string, const PositionRecord*>& by_name,
+                                          const char* role) {
+  std::vector<const PositionRecord*> out(set.size());
+  for (std::size_t i = 0; i < set.size(); ++i) {
+    const auto it = by_name.find(set.names[i]);
+    if (it == by_name.end())
+      throw InvalidInputError(std::string(role) + " descriptor '" + set.names[i] + "' has no position in the metadata");
+    out[i] = it->second;
+  }
+  return out;
+}
+
+RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<const PositionRecord*>& db_meta,
+                           const Group& db, const io::DescriptorSet& queries,
+                           const std::vector<const PositionRecord*>& q_meta, const Group& qs,
+                           const EvaluationOptions& opt) {
+  io::DescriptorSet subset;
+  subset.dim = database.dim;
+  subset.model = database.model;
+  for (std::size_t r : db.rows) subset.append(database.names[r], database.row(r));
+  retrieval::DescriptorIndex index;
+  index.add(subset);
+
+  const double r2 = opt.threshold * opt.threshold;
+  std::vector<std::vector<std::size_t>> truth(qs.rows.size()), excluded(qs.rows.size());
+  std::size_t max_excluded = 0;
+  for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) {
+    const PositionRecord& q = *q_meta[qs.rows[qi]];
+    for (std::size_t j = 0; j < db.rows.size(); ++j) {
+      const PositionRecord& d = *db_meta[db.rows[j]];
+      const bool same_run = d.run == q.run;
+      const bool exclude = same_run && ((opt.pooled && opt.skip_same_run) ||
+                                        (opt.exclude_time_window > 0 && std::isfinite(q.time) &&
+                                         std::isfinite(d.time) && std::fabs(q.time - d.time) < opt.exclude_time_window));
+      if (exclude) {
+        excluded[qi].push_back(j);
+        continue;
+      }
+      const double dx = d.position.x - q.position.x, dy = d.position.y - q.position.y;
+      if (dx * dx + dy * dy <= r2) truth[qi].push_back(j);
+    }
+    max_excluded = std::max(max_excluded, excluded[qi].size());
+  }
+  std::vector<float> qdata;
+  qdata.reserve(qs.rows.size() * queries.dim);
+  for (std::size_t r : qs.rows) qdata.insert(qdata.end(), queries.row(r), queries.row(r) + queries.dim);
+  const int k = static_cast<int>(std::min<std::size_t>(kNumNeighbours + max_excluded, db.rows.size()));
+  const auto found = index.search(qdata.data(), qs.rows.size(), std::max(k, 1));
+  std::vector<std::vector<std::size_t>> retrieved(qs.rows.size());
+  for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) {
+    const std::unordered_set<std::size_t> skip(excluded[qi].begin(), excluded[qi].end());
+    for (const auto& m : found[qi]) {
+      if (skip.count(m.index)) continue;
+      retrieved[qi].push_back(m.index);
+      if (retrieved[qi].size() == static_cast<std::size_t>(kNumNeighbours)) break;
+    }
+  }
+  return computeRecall(retrieved, truth, db.rows.size());
+}
+
+std::string fmt(double v, int decimals = 2) {
+  if (std::isnan(v)) return "nan";
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.*f", decimals, v);
+  return buf;
+}
+
+}  // namespace
+
+EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, const io::DescriptorSet& queries,
+                                          const std::vector<PositionRecord>& metadata,
+                                          const EvaluationOptions& opt) {
+  database.validate();
+  queries.validate();
+  std::string reason;
+  if (!isCompatible(database, queries, &reason)) throw InvalidInputError("database vs queries: " + reason);
+  if (!(opt.threshold > 0)) throw InvalidInputError("true-positive threshold must be positive");
+  std::unordered_map<std::string, const PositionRecord*> by_name;
+  for (const auto& r : metadata) by_name.emplace(r.name, &r);
+  const auto db_meta = lookup(database, by_name, "database");
+  const auto q_meta = lookup(queries, by_name, "query");
+  const std::unordered_set<std::string> db_runs(opt.database_runs.begin(), opt.database_runs.end());
+
+  std::vector<std::string> locations;
+  std::map<std::string, std::pair<std::vector<std::size_t>, std::vector<std::size_t>>> rows;
+  auto note = [&](const std::string& loc) {
+    if (!rows.count(loc)) locations.push_back(loc);
+    return &rows[loc];
+  };
+  for (std::size_t i = 0; i < database.size(); ++i)
+    if (db_runs.empty() || db_runs.count(db_meta[i]->run)) note(db_meta[i]->location)->first.push_back(i);
+  for (std::size_t i = 0; i < queries.size(); ++i) note(q_meta[i]->location)->second.push_back(i);
+
+  EvaluationReport report;
+  for (const auto& loc : locations) {
+    const auto db_groups = groupBy(rows[loc].first, db_meta, !opt.pooled);
+    const auto q_groups = groupBy(rows[loc].second, q_meta, !opt.pooled);
+    std::vector<RecallMetrics> pair_metrics;
+    for (const auto& db : db_groups)
+      for (const auto& qs : q_groups) {
+        if (!opt.pooled && opt.skip_same_run && db.run == qs.run) continue;
+        PairResult pr{loc, db.run, qs.run, evaluatePair(database, db_meta, db, queries, q_meta, qs, opt)};
+        pair_metrics.push_back(pr.metrics);
+        report.pairs.push_back(std::move(pr));
+      }
+    if (!pair_metrics.empty()) report.locations.push_back({loc, meanMetrics(pair_metrics)});
+  }
+  std::vector<RecallMetrics> loc_metrics;
+  for (const auto& l : report.locations) loc_metrics.push_back(l.metrics);
+  report.average = meanMetrics(loc_metrics);
+  return report;
+}
+
+void printReport(std::ostream& out, const EvaluationReport& report) {
+  char line[256];
+  const char* head = "%-8s %-16s %-10s %-10s %8s %9s %7s %7s %7s %7s %7s %7s\n";
+  std::snprintf(line, sizeof(line), head, "level", "location", "db_run", "query_run", "queries", "evaluated", "AR@1",
+                "AR@5", "AR@10", "AR@25", "AR@1%", "MRR");
+  out << line;
+  auto row = [&](const char* level, const std::string& loc, const std::string& dbr, const std::string& qr,
+                 const RecallMetrics& m) {
+    std::snprintf(line, sizeof(line), "%-8s %-16s %-10s %-10s %8zu %9zu %7s %7s %7s %7s %7s %7s\n", level,
+                  loc.empty() ? "-" : loc.c_str(), dbr.empty() ? "-" : dbr.c_str(), qr.empty() ? "-" : qr.c_str(),
+                  m.num_queries, m.num_evaluated, fmt(m.recall_at_n[0]).c_str(), fmt(m.recall_at_n[4]).c_str(),
+                  fmt(m.recall_at_n[9]).c_str(), fmt(m.recall_at_n[24]).c_str(), fmt(m.recall_at_one_percent).c_str(),
+                  fmt(m.mrr).c_str());
+    out << line;
+  };
+  for (const auto& p : report.pairs) row("pair", p.location, p.database_run, p.query_run, p.metrics);
+  for (const auto& l : report.locations) row("location", l.location, "", "", l.metrics);
+  row("average", "", "", "", report.average);
+}
+
+void writeReportCsv(const std::string& path, const EvaluationReport& report) {
+  std::ostringstream out;
+  out << "level,location,database_run,query_run,num_queries,num_evaluated";
+  for (int n = 1; n <= kNumNeighbours; ++n) out << ",ar@" << n;
+  out << ",ar@1%,mrr\n";
+  auto row = [&](const char* level, const std::string& loc, const std::string& dbr, const std::string& qr,
+                 const RecallMetrics& m) {
+    out << level << ',' << loc << ',' << dbr << ',' << qr << ',' << m.num_queries << ',' << m.num_evaluated;
+    for (double v : m.recall_at_n) out << ',' << fmt(v, 6);
+    out << ',' << fmt(m.recall_at_one_percent, 6) << ',' << fmt(m.mrr, 6) << '\n';
+  };
+  for (const auto& p : report.pairs) row("pair", p.location, p.database_run, p.query_run, p.metrics);
+  for (const auto& l : report.locations) row("location", l.location, "", "", l.metrics);
+  row("average", "", "", "", report.average);
+  io::writeFileAtomically(path, out.str());
+}
+
+void writeRecallPlot(const std::string& path, const EvaluationReport& report) {
+  using detail::Canvas;
+  using detail::Rgb;
+  std::vector<std::pair<std::string, const RecallMetrics*>> curves;
+  for (const auto& l : report.locations) curves.push_back({l.location.empty() ? "all" : l.location, &l.metrics});
+  if (report.locations.size() > 1) curves.push_back({"average", &report.average});
+  double lowest = 100.0;
+  for (const auto& c : curves)
+    for (double v : c.second->recall_at_n)
+      if (std::isfinite(v)) lowest = std::min(lowest, v);
+  const double ymin = std::max(0.0, std::floor((lowest - 1.0) / 10.0) * 10.0);
+
+  const int W = 900, H = 600, left = 90, right = 30, top = 50, bottom = 80;
+  const Rgb white{255, 255, 255}, black{0, 0, 0}, grid{225, 225, 225};
+  const Rgb palette[] = {{31, 119, 180}, {214, 39, 40}, {44, 160, 44}, {255, 127, 14},
+                         {148, 103, 189}, {140, 86, 75}, {227, 119, 194}, {23, 190, 207}};
+  Canvas cv(W, H, white);
+  const double pw = W - left - right, ph = H - top - bottom;
+  auto px = [&](double n) { return left + (n - 1.0) / (kNumNeighbours - 1.0) * pw; };
+  auto py = [&](double v) { return top + (100.0 - v) / (100.0 - ymin) * ph; };
+  for (int n = 1; n <= kNumNeighbours; ++n)
+    if (n == 1 || n % 5 == 0) {
+      cv.line(px(n), top, px(n), top + ph, grid);
+      const std::string t = std::to_string(n);
+      cv.text(static_cast<int>(px(n)) - Canvas::textWidth(t) / 2, top + static_cast<int>(ph) + 10, t, black);
+    }
+  for (double v = ymin; v <= 100.0 + 1e-9; v += 10.0) {
+    cv.line(left, py(v), left + pw, py(v), grid);
+    const std::string t = fmt(v, 0);
+    cv.text(left - 10 - Canvas::textWidth(t), static_cast<int>(py(v)) - 7, t, black);
+  }
+  cv.line(left, top, left, top + ph, black, 2);
+  cv.line(left, top + ph, left + pw, top + ph, black, 2);
+  cv.text(left + static_cast<int>(pw) / 2 - Canvas::textWidth("N") / 2, H - 40, "N", black);
+  cv.text(10, 15, "AR@N (%)", black);
+  cv.text(left + static_cast<int>(pw) / 2 - Canvas::textWidth("RECALL@N") / 2, 15, "RECALL@N", black);
+  for (std::size_t c = 0; c < curves.size(); ++c) {
+    const Rgb col = palette[c % (sizeof(palette) / sizeof(palette[0]))];
+    const auto& r = curves[c].second->recall_at_n;
+    for (int n = 1; n < kNumNeighbours; ++n)
+      if (std::isfinite(r[n - 1]) && std::isfinite(r[n])) cv.line(px(n), py(r[n - 1]), px(n + 1), py(r[n]), col, 3);
+    for (int n = 1; n <= kNumNeighbours; ++n)
+      if (std::isfinite(r[n - 1]))
+        cv.fillRect(static_cast<int>(px(n)) - 3, static_cast<int>(py(r[n - 1])) - 3, static_cast<int>(px(n)) + 3,
+                    static_cast<int>(py(r[n - 1])) + 3, col);
+    // Legend, lower right inside the plot.
+    const int ly = top + static_cast<int>(ph) - 24 * static_cast<int>(curves.size() - c) - 10;
+    const int lx = left + static_cast<int>(pw) - 260;
+    cv.fillRect(lx, ly + 4, lx + 30, ly + 9, col);
+    cv.text(lx + 40, ly, curves[c].first.substr(0, 18), black);
+  }
+  io::writeFileAtomically(path, cv.encodePng());
+}
+
+}  // namespace evaluation
+}  // namespace pcl_hfl

@@ -1,0 +1,295 @@
+#include <pcl_hfl/io/descriptor_file.h>
+
+#include <cinttypes>
+#include <cstdio>
+#include <ostream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
+
+#include "io/descriptor_file_codec.h"
+
+namespace pcl_hfl {
+namespace io {
+
+namespace {
+
+constexpr char kMagic[8] = {'P', 'H', 'F', 'L', 'D', 'E', 'S', 'C'};
+constexpr std::uint32_t kVersion = 1;
+constexpr char kPcdMetaTag[] = "# pcl_hfl.desc ";
+
+nlohmann::json modelToJson(const ModelIdentity& m) {
+  return {{"preset", m.preset},
+          {"config_hash", m.config_hash},
+          {"weights_hash", m.weights_hash},
+          {"preprocessing", m.preprocessing}};
+}
+
+ModelIdentity modelFromJson(const nlohmann::json& j, const std::string& path) {
+  try {
+    ModelIdentity m;
+    m.preset = j.at("preset").get<std::string>();
+    m.config_hash = j.at("config_hash").get<std::string>();
+    m.weights_hash = j.at("weights_hash").get<std::string>();
+    m.preprocessing = j.at("preprocessing").get<std::string>();
+    return m;
+  } catch (const nlohmann::json::exception& e) {
+    throw FormatError(path + ": bad model identity in the header (" + e.what() + ")");
+  }
+}
+
+nlohmann::json parseJson(const std::string& text, const std::string& path) {
+  try {
+    return nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw FormatError(path + ": corrupt metadata (" + e.what() + ")");
+  }
+}
+
+std::string encodeBinary(const DescriptorSet& set) {
+  const std::string meta = nlohmann::json{{"model", modelToJson(set.model)}}.dump();
+  std::string out;
+  out.reserve(64 + meta.size() + set.size() * 32 + set.data.size() * sizeof(float));
+  codec::Writer w(out);
+  w.bytes(kMagic, sizeof(kMagic));
+  w.put<std::uint32_t>(kVersion);
+  w.put<std::uint32_t>(static_cast<std::uint32_t>(set.dim));
+  w.put<std::uint64_t>(set.size());
+  w.string(meta);
+  for (const auto& name : set.names) w.string(name);
+  w.bytes(set.data.data(), set.data.size() * sizeof(float));
+  w.put<std::uint32_t>(codec::crc32(out.data(), out.size()));
+  return out;
+}
+
+DescriptorSet decodeBinary(const std::string& bytes, const std::string& path) {
+  codec::Reader r(bytes.data(), bytes.size(), path);
+  r.take(sizeof(kMagic), "magic");
+  const auto version = r.get<std::uint32_t>("version");
+  if (version == 0 || version > kVersion)
+    throw FormatError(path + ": unsupported .desc version " + std::to_string(version) + " (this build reads 1.." +
+                      std::to_string(kVersion) + ")");
+  DescriptorSet set;
+  const auto dim = r.get<std::uint32_t>("dimension");
+  const auto count = r.get<std::uint64_t>("count");
+  if (dim == 0 || dim > (1u << 20)) throw FormatError(path + ": implausible dimension " + std::to_string(dim));
+  set.dim = static_cast<int>(dim);
+  const auto meta = parseJson(r.string("metadata"), path);
+  if (!meta.contains("model")) throw FormatError(path + ": metadata lacks the model identity");
+  set.model = modelFromJson(meta["model"], path);
+  // Each name takes at least 4 bytes: reject absurd counts before allocating for them.
+  if (count > r.remaining() / 4) throw FormatError(path + ": truncated file (header claims " + std::to_string(count) +
+                                                   " descriptors)");
+  set.names.reserve(count);
+  for (std::uint64_t i = 0; i < count; ++i) set.names.push_back(r.string("descriptor name"));
+  const std::size_t payload = static_cast<std::size_t>(count) * dim * sizeof(float);
+  const char* values = r.take(payload, "descriptor payload");
+  set.data.resize(static_cast<std::size_t>(count) * dim);
+  std::memcpy(set.data.data(), values, payload);
+  r.get<std::uint32_t>("checksum");
+  if (r.remaining() != 0)
+    throw FormatError(path + ": " + std::to_string(r.remaining()) + " unexpected bytes after the checksum");
+  codec::verifyTrailingCrc(bytes, path);
+  return set;
+}
+
+std::string encodePcd(const DescriptorSet& set) {
+  const std::string payload(reinterpret_cast<const char*>(set.data.data()), set.data.size() * sizeof(float));
+  const nlohmann::json meta{{"version", kVersion},
+                            {"dim", set.dim},
+                            {"model", modelToJson(set.model)},
+                            {"names", set.names},
+                            {"crc32", codec::crc32(payload.data(), payload.size())}};
+  std::ostringstream h;
+  h << "# .PCD v0.7 - Point Cloud Data file format\n"
+    << kPcdMetaTag << meta.dump() << "\n"
+    << "VERSION 0.7\nFIELDS descriptor\nSIZE 4\nTYPE F\nCOUNT " << set.dim << "\nWIDTH " << set.size()
+    << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << set.size() << "\nDATA binary\n";
+  return h.str() + payload;
+}
+
+bool startsWith(const std::string& s, const std::string& prefix) { return s.compare(0, prefix.size(), prefix) == 0; }
+
+DescriptorSet decodePcd(const std::string& bytes, const std::string& path) {
+  std::size_t pos = 0;
+  nlohmann::json meta;
+  std::string fields, size, type, count, points, data;
+  while (data.empty()) {
+    const std::size_t eol = bytes.find('\n', pos);
+    if (eol == std::string::npos) throw FormatError(path + ": truncated PCD header");
+    std::string line = bytes.substr(pos, eol - pos);
+    pos = eol + 1;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (startsWith(line, kPcdMetaTag)) {
+      meta = parseJson(line.substr(sizeof(kPcdMetaTag) - 1), path);
+      continue;
+    }
+    std::istringstream ls(line);
+    std::string key, value;
+    ls >> key;
+    std::getline(ls >> std::ws, value);
+    if (key == "FIELDS") fields = value;
+    else if (key == "SIZE") size = value;
+    else if (key == "TYPE") type = value;
+    else if (key == "COUNT") count = value;
+    else if (key == "POINTS") points = value;
+    else if (key == "DATA") data = value;
+  }
+  if (meta.is_null())
+    throw FormatError(path + ": PCD without pcl_hfl descriptor metadata (no '# pcl_hfl.desc' line): model unknown");
+  DescriptorSet set;
+  std::uint32_t crc = 0;
+  try {
+    if (meta.at("version").get<std::uint32_t>() > kVersion)
+      throw FormatError(path + ": unsupported pcl_hfl.desc version " + meta["version"].dump());
+    set.dim = meta.at("dim").get<int>();
+    set.names = meta.at("names").get<std::vector<std::string>>();
+    crc = meta.at("crc32").get<std::uint32_t>();
+  } catch (const nlohmann::json::exception& e) {
+    throw FormatError(path + ": bad pcl_hfl.desc metadata (" + e.what() + ")");
+  }
+  set.model = modelFromJson(meta.at("model"), path);
+  if (fields != "descriptor" || size != "4" || type != "F" || count != std::to_string(set.dim) ||
+      points != std::to_string(set.size()) || data != "binary")
+    throw FormatError(path + ": PCD layout does not match its pcl_hfl metadata (expected FIELDS descriptor, SIZE 4, "
+                             "TYPE F, COUNT " + std::to_string(set.dim) + ", POINTS " + std::to_string(set.size()) +
+                      ", DATA binary)");
+  const std::size_t payload = set.size() * static_cast<std::size_t>(set.dim) * sizeof(float);
+  if (bytes.size() - pos < payload)
+    throw FormatError(path + ": truncated file (payload needs " + std::to_string(payload) + " bytes, " +
+                      std::to_string(bytes.size() - pos) + " present)");
+  if (bytes.size() - pos > payload) throw FormatError(path + ": unexpected bytes after the PCD payload");
+  if (codec::crc32(bytes.data() + pos, payload) != crc) throw FormatError(path + ": checksum mismatch (file is corrupt)");
+  set.data.resize(set.size() * static_cast<std::size_t>(set.dim));
+  std::memcpy(set.data.data(), bytes.data() + pos, payload);
+  return set;
+}
+
+}  // namespace
+
+std::string ModelIdentity::toString() const {
+  return "preset=" + (preset.empty() ? std::string("-") : preset) + " config=" + config_hash +
+         " weights=" + weights_hash + " preprocessing=" + preprocessing;
+}
+
+void DescriptorSet::append(const std::string& name, const float* values) {
+  if (dim <= 0) throw InvalidInputError("DescriptorSet::append: dimension not set");
+  names.push_back(name);
+  data.insert(data.end(), values, values + dim);
+}
+
+void DescriptorSet::append(const DescriptorSet& other) {
+  std::string reason;
+  if (!empty() && !isCompatible(*this, other, &reason)) throw InvalidInputError(reason);
+  if (empty()) {
+    dim = other.dim;
+    model = other.model;
+  }
+  names.insert(names.end(), other.names.begin(), other.names.end());
+  data.insert(data.end(), other.data.begin(), other.data.end());
+}
+
+void DescriptorSet::validate() const {
+  if (dim <= 0) throw InvalidInputError("descriptor set has dimension " + std::to_string(dim));
+  if (data.size() != names.size() * static_cast<std::size_t>(dim))
+    throw InvalidInputError("descriptor set has " + std::to_string(data.size()) + " values for " +
+                            std::to_string(names.size()) + " names of dimension " + std::to_string(dim));
+}
+
+bool isCompatible(const DescriptorSet& a, const DescriptorSet& b, std::string* reason) {
+  if (a.dim != b.dim) {
+    if (reason) *reason = "dimension mismatch: " + std::to_string(a.dim) + " vs " + std::to_string(b.dim);
+    return false;
+  }
+  if (a.model != b.model) {
+    if (reason) *reason = "model mismatch: [" + a.model.toString() + "] vs [" + b.model.toString() + "]";
+    return false;
+  }
+  return true;
+}
+
+DescriptorFileFormat parseDescriptorFileFormat(const std::string& name) {
+  if (name == "desc" || name == "binary") return DescriptorFileFormat::kBinary;
+  if (name == "text") return DescriptorFileFormat::kText;
+  if (name == "pcd") return DescriptorFileFormat::kPcd;
+  throw InvalidInputError("unknown descriptor format '" + name + "' (use desc, text or pcd)");
+}
+
+std::string encodeDescriptorFile(const DescriptorSet& set, DescriptorFileFormat format) {
+  set.validate();
+  switch (format) {
+    case DescriptorFileFormat::kBinary:
+      return encodeBinary(set);
+    case DescriptorFileFormat::kPcd:
+      return encodePcd(set);
+    case DescriptorFileFormat::kText: {
+      std::ostringstream out;
+      writeDescriptorText(out, set);
+      return out.str();
+    }
+  }
+  throw InvalidInputError("unknown descriptor format");
+}
+
+DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path) {
+  if (bytes.size() >= sizeof(kMagic) && bytes.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) == 0)
+    return decodeBinary(bytes, path);
+  if (startsWith(bytes, "# .PCD") || startsWith(bytes, "VERSION") || startsWith(bytes, kPcdMetaTag))
+    return decodePcd(bytes, path);
+  if (bytes.empty()) throw FormatError(path + ": empty file, not a descriptor file");
+  if (bytes.size() < sizeof(kMagic) && bytes.compare(0, bytes.size(), kMagic, bytes.size()) == 0)
+    throw FormatError(path + ": truncated file (inside the magic)");
+  throw FormatError(path + ": not a pcl_hfl descriptor file (neither the .desc magic nor a PCD header)");
+}
+
+DescriptorSet readDescriptorFile(const std::string& path) { return decodeDescriptorFile(readFile(path), path); }
+
+DescriptorSet readDescriptorFiles(const std::vector<std::string>& paths) {
+  DescriptorSet all;
+  for (const auto& path : paths) {
+    DescriptorSet set = readDescriptorFile(path);
+    std::string reason;
+    if (!all.empty() && !isCompatible(all, set, &reason))
+      throw InvalidInputError(path + ": " + reason + " (with '" + paths.front() + "')");
+    all.append(set);
+  }
+  return all;
+}
+
+void writeDescriptorFile(const std::string& path, const DescriptorSet& set, DescriptorFileFormat format) {
+  writeFileAtomically(path, encodeDescriptorFile(set, format));
+}
+
+void writeDescriptorText(std::ostream& out, const DescriptorSet& set) {
+  set.validate();
+  char buf[32];
+  std::string line;
+  for (std::size_t i = 0; i < set.size(); ++i) {
+    line = set.names[i];
+    const float* v = set.row(i);
+    for (int d = 0; d < set.dim; ++d) {
+      std::snprintf(buf, sizeof(buf), " %.9g", static_cast<double>(v[d]));
+      line += buf;
+    }
+    line += '\n';
+    out << line;
+  }
+}
+
+pcl::PointCloud<GlobalDescriptorSignature256> toPointCloud(const DescriptorSet& set) {
+  set.validate();
+  if (set.dim != GlobalDescriptorSignature256::descriptorSize())
+    throw InvalidInputError("descriptor dimension " + std::to_string(set.dim) + " is not " +
+                            std::to_string(GlobalDescriptorSignature256::descriptorSize()));
+  pcl::PointCloud<GlobalDescriptorSignature256> cloud;
+  cloud.resize(set.size());
+  for (std::size_t i = 0; i < set.size(); ++i)
+    std::memcpy(cloud[i].descriptor, set.row(i), sizeof(cloud[i].descriptor));
+  return cloud;
+}
+
+}  // namespace io
+}  // namespace pcl_hfl

@@ -1,0 +1,15 @@
+#include <pcl_hfl/point_types.h>
+
+#include <pcl/kdtree/impl/kdtree_flann.hpp>
+
+namespace pcl_hfl {
+
+std::ostream& operator<<(std::ostream& os, const GlobalDescriptorSignature256& p) {
+  os << "(";
+  for (int i = 0; i < GlobalDescriptorSignature256::descriptorSize(); ++i) os << (i ? ", " : "") << p.descriptor[i];
+  return os << ")";
+}
+
+}  // namespace pcl_hfl
+
+template class pcl::KdTreeFLANN<pcl_hfl::GlobalDescriptorSignature256>;

@@ -1,0 +1,393 @@
+#include <pcl_hfl/retrieval/descriptor_index.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <mutex>
+#include <unordered_map>
+
+#include <flann/flann.hpp>
+#include <nlohmann/json.hpp>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
+
+#include "io/descriptor_file_codec.h"
+#include "retrieval/exact_search.h"
+#include "retrieval/int8_scan.h"
+
+namespace pcl_hfl {
+namespace retrieval {
+
+namespace {
+
+constexpr char kMagic[8] = {'P', 'H', 'F', 'L', 'I', 'N', 'D', 'X'};
+constexpr std::uint32_t kVersion = 1;
+constexpr std::size_t kPayloadAlignment = 64;
+
+std::vector<Match> toMatches(const std::vector<detail::Candidate>& cands) {
+  std::vector<Match> out;
+  out.reserve(cands.size());
+  for (const auto& c : cands) out.push_back({c.index, std::sqrt(std::max(c.dist, 0.0f))});
+  return out;
+}
+
+nlohmann::json paramsToJson(const IndexParams& p) {
+  return {{"mode", toString(p.mode)},           {"kdtree_trees", p.kdtree_trees}, {"kmeans_branching", p.kmeans_branching},
+          {"kmeans_iterations", p.kmeans_iterations}, {"checks", p.checks},   {"rerank", p.rerank},
+          {"seed", p.seed}};
+}
+
+IndexParams paramsFromJson(const nlohmann::json& j) {
+  IndexParams p;
+  p.mode = parseSearchMode(j.at("mode").get<std::string>());
+  p.kdtree_trees = j.at("kdtree_trees").get<int>();
+  p.kmeans_branching = j.at("kmeans_branching").get<int>();
+  p.kmeans_iterations = j.at("kmeans_iterations").get<int>();
+  p.checks = j.at("checks").get<int>();
+  p.rerank = j.at("rerank").get<int>();
+  p.seed = j.at("seed").get<unsigned>();
+  return p;
+}
+
+void validateParams(const IndexParams& p) {
+  if (p.kdtree_trees < 1) throw InvalidInputError("kdtree trees must be >= 1, got " + std::to_string(p.kdtree_trees));
+  if (p.kmeans_branching < 2)
+    throw InvalidInputError("kmeans branching must be >= 2, got " + std::to_string(p.kmeans_branching));
+  if (p.kmeans_iterations < 1 && p.kmeans_iterations != -1)
+    throw InvalidInputError("kmeans iterations must be >= 1 (or -1 to converge), got " +
+                            std::to_string(p.kmeans_iterations));
+  if (p.checks < 1 && p.checks != -1)
+    throw InvalidInputError("checks must be >= 1 (or -1 for unlimited), got " + std::to_string(p.checks));
+  if (p.rerank < 1) throw InvalidInputError("rerank must be >= 1, got " + std::to_string(p.rerank));
+}
+
+// Reads a file into one exactly-sized buffer (indexes can be GiB; no stream growth copies).
+std::string readWholeFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
+  const std::streamoff size = in.tellg();
+  std::string bytes(static_cast<std::size_t>(size), '\0');
+  in.seekg(0);
+  if (!in.read(&bytes[0], size)) throw IOError("cannot read '" + path + "'");
+  return bytes;
+}
+
+}  // namespace
+
+const char* toString(SearchMode mode) {
+  switch (mode) {
+    case SearchMode::kExact: return "exact";
+    case SearchMode::kKdTree: return "kdtree";
+    case SearchMode::kKMeans: return "kmeans";
+    case SearchMode::kInt8: return "int8";
+  }
+  return "?";
+}
+
+SearchMode parseSearchMode(const std::string& name) {
+  for (SearchMode m : {SearchMode::kExact, SearchMode::kKdTree, SearchMode::kKMeans, SearchMode::kInt8})
+    if (name == toString(m)) return m;
+  throw InvalidInputError("unknown search mode '" + name + "' (use exact, kdtree, kmeans or int8)");
+}
+
+struct DescriptorIndex::Impl {
+  int dim = 0;
+  io::ModelIdentity model;
+  IndexParams params;
+  std::vector<std::string> names;
+  std::unordered_map<std::string, std::size_t> rows_by_name;
+  std::vector<float> data;
+  std::vector<float> norms;
+  std::vector<Position> positions;
+  std::vector<std::uint8_t> has_position;
+
+  // Search structures, rebuilt lazily after changes. FLANN keeps pointers into `data`, so any add() drops it.
+  mutable std::mutex build_mutex;
+  mutable std::unique_ptr<flann::Index<flann::L2<float>>> flann_index;
+  mutable detail::Int8Codes codes;
+
+  std::size_t size() const { return names.size(); }
+
+  void prepare() const {
+    std::lock_guard<std::mutex> lock(build_mutex);
+    if (params.mode == SearchMode::kInt8) {
+      codes.extend(data.data(), size());
+    } else if ((params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans) && !flann_index &&
+               size() > 0) {
+      flann::seed_random(params.seed);
+      flann::Matrix<float> m(const_cast<float*>(data.data()), size(), dim);
+      if (params.mode == SearchMode::kKdTree)
+        flann_index.reset(new flann::Index<flann::L2<float>>(m, flann::KDTreeIndexParams(params.kdtree_trees)));
+      else
+        flann_index.reset(new flann::Index<flann::L2<float>>(
+            m, flann::KMeansIndexParams(params.kmeans_branching, params.kmeans_iterations, flann::FLANN_CENTERS_KMEANSPP)));
+      flann_index->buildIndex();
+    }
+  }
+
+  std::vector<std::vector<Match>> exact(const float* queries, std::size_t nq, int k) const {
+    const auto cands = detail::exactKnn(data.data(), norms.data(), size(), dim, queries, nq, static_cast<std::size_t>(k));
+    std::vector<std::vector<Match>> out(nq);
+    for (std::size_t q = 0; q < nq; ++q) out[q] = toMatches(cands[q]);
+    return out;
+  }
+
+  std::vector<Match> int8Search(const float* query, int k) const {
+    const std::size_t shortlist = std::max<std::size_t>(static_cast<std::size_t>(params.rerank), k);
+    const auto approx = codes.scan(query, norms.data(), shortlist);
+    detail::TopK sel(static_cast<std::size_t>(k));
+    for (const auto& c : approx) sel.push(detail::squaredDistance(query, data.data() + c.index * dim, dim), c.index);
+    return toMatches(sel.take());
+  }
+
+  std::vector<std::vector<Match>> flannSearch(const float* queries, std::size_t nq, int k) const {
+    const std::size_t kk = std::min<std::size_t>(static_cast<std::size_t>(k), size());
+    std::vector<std::size_t> idx(nq * kk);
+    std::vector<float> dist(nq * kk);
+    flann::Matrix<float> qm(const_cast<float*>(queries), nq, dim);
+    flann::Matrix<std::size_t> im(idx.data(), nq, kk);
+    flann::Matrix<float> dm(dist.data(), nq, kk);
+    // FLANN's kd-tree prints a warning to stdout for unlimited checks; checking every point is the same search.
+    const bool unlimited_kdtree = params.mode == SearchMode::kKdTree && params.checks < 0;
+    flann::SearchParams sp(unlimited_kdtree ? static_cast<int>(std::min<std::size_t>(size(), INT32_MAX)) : params.checks);
+    sp.cores = 0;  // OpenMP over queries
+    flann_index->knnSearch(qm, im, dm, kk, sp);
+    std::vector<std::vector<Match>> out(nq);
+    for (std::size_t q = 0; q < nq; ++q)
+      for (std::size_t j = 0; j < kk; ++j)
+        if (idx[q * kk + j] < size()) out[q].push_back({idx[q * kk + j], std::sqrt(std::max(dist[q * kk + j], 0.0f))});
+    return out;
+  }
+};
+
+DescriptorIndex::DescriptorIndex() : impl_(new Impl) {}
+
+DescriptorIndex::DescriptorIndex(int dim, const io::ModelIdentity& model) : impl_(new Impl) {
+  if (dim <= 0) throw InvalidInputError("index dimension must be positive, got " + std::to_string(dim));
+  impl_->dim = dim;
+  impl_->model = model;
+  impl_->codes = detail::Int8Codes(dim);
+}
+
+DescriptorIndex::~DescriptorIndex() = default;
+DescriptorIndex::DescriptorIndex(DescriptorIndex&&) noexcept = default;
+DescriptorIndex& DescriptorIndex::operator=(DescriptorIndex&&) noexcept = default;
+
+void DescriptorIndex::setParams(const IndexParams& params) {
+  validateParams(params);
+  std::lock_guard<std::mutex> lock(impl_->build_mutex);
+  const IndexParams old = impl_->params;
+  impl_->params = params;
+  if (old.mode != params.mode || old.kdtree_trees != params.kdtree_trees ||
+      old.kmeans_branching != params.kmeans_branching || old.kmeans_iterations != params.kmeans_iterations ||
+      old.seed != params.seed)
+    impl_->flann_index.reset();
+  if (params.mode != SearchMode::kInt8) impl_->codes.clear();
+}
+
+const IndexParams& DescriptorIndex::getParams() const { return impl_->params; }
+
+void DescriptorIndex::add(const io::DescriptorSet& set) {
+  set.validate();
+  Impl& m = *impl_;
+  if (m.dim == 0 && m.names.empty()) {
+    m.dim = set.dim;
+    m.model = set.model;
+    m.codes = detail::Int8Codes(set.dim);
+  }
+  if (set.dim != m.dim)
+    throw InvalidInputError("dimension mismatch: index has " + std::to_string(m.dim) + ", descriptors have " +
+                            std::to_string(set.dim));
+  if (set.model != m.model)
+    throw InvalidInputError("model mismatch: index [" + m.model.toString() + "] vs descriptors [" +
+                            set.model.toString() + "]");
+  // Check every name before changing anything, so a rejected add leaves the index as it was.
+  std::unordered_map<std::string, std::size_t> fresh;
+  for (std::size_t i = 0; i < set.size(); ++i)
+    if (m.rows_by_name.count(set.names[i]) || !fresh.emplace(set.names[i], i).second)
+      throw InvalidInputError("duplicate descriptor name '" + set.names[i] + "'");
+  std::lock_guard<std::mutex> lock(m.build_mutex);
+  m.flann_index.reset();
+  const std::size_t first = m.size();
+  for (std::size_t i = 0; i < set.size(); ++i) m.rows_by_name.emplace(set.names[i], first + i);
+  m.names.insert(m.names.end(), set.names.begin(), set.names.end());
+  m.data.insert(m.data.end(), set.data.begin(), set.data.end());
+  const auto new_norms = detail::squaredNorms(set.data.data(), set.size(), set.dim);
+  m.norms.insert(m.norms.end(), new_norms.begin(), new_norms.end());
+  m.positions.resize(m.size());
+  m.has_position.resize(m.size(), 0);
+}
+
+std::size_t DescriptorIndex::size() const { return impl_->size(); }
+int DescriptorIndex::getDimension() const { return impl_->dim; }
+const io::ModelIdentity& DescriptorIndex::getModel() const { return impl_->model; }
+const std::string& DescriptorIndex::getName(std::size_t i) const { return impl_->names.at(i); }
+const float* DescriptorIndex::getDescriptor(std::size_t i) const {
+  if (i >= size()) throw InvalidInputError("row " + std::to_string(i) + " out of range");
+  return impl_->data.data() + i * impl_->dim;
+}
+
+std::optional<std::size_t> DescriptorIndex::find(const std::string& name) const {
+  const auto it = impl_->rows_by_name.find(name);
+  if (it == impl_->rows_by_name.end()) return std::nullopt;
+  return it->second;
+}
+
+void DescriptorIndex::setPosition(std::size_t i, const Position& p) {
+  if (i >= size()) throw InvalidInputError("row " + std::to_string(i) + " out of range");
+  impl_->positions[i] = p;
+  impl_->has_position[i] = 1;
+}
+
+std::optional<Position> DescriptorIndex::getPosition(std::size_t i) const {
+  if (i >= size() || !impl_->has_position[i]) return std::nullopt;
+  return impl_->positions[i];
+}
+
+std::size_t DescriptorIndex::attachPositions(const std::vector<PositionRecord>& records) {
+  std::size_t matched = 0;
+  for (const auto& r : records)
+    if (const auto row = find(r.name)) {
+      setPosition(*row, r.position);
+      ++matched;
+    }
+  return matched;
+}
+
+void DescriptorIndex::prepare() const { impl_->prepare(); }
+
+std::vector<Match> DescriptorIndex::search(const float* query, int k) const {
+  return std::move(search(query, 1, k).front());
+}
+
+std::vector<std::vector<Match>> DescriptorIndex::search(const float* queries, std::size_t num_queries, int k) const {
+  if (k < 1) throw InvalidInputError("k must be >= 1, got " + std::to_string(k));
+  if (size() == 0 || num_queries == 0) return std::vector<std::vector<Match>>(num_queries);
+  impl_->prepare();
+  switch (impl_->params.mode) {
+    case SearchMode::kExact:
+      return impl_->exact(queries, num_queries, k);
+    case SearchMode::kKdTree:
+    case SearchMode::kKMeans:
+      return impl_->flannSearch(queries, num_queries, k);
+    case SearchMode::kInt8: {
+      std::vector<std::vector<Match>> out(num_queries);
+      for (std::size_t q = 0; q < num_queries; ++q) out[q] = impl_->int8Search(queries + q * impl_->dim, k);
+      return out;
+    }
+  }
+  return {};
+}
+
+std::vector<std::vector<Match>> DescriptorIndex::searchExact(const float* queries, std::size_t num_queries,
+                                                             int k) const {
+  if (k < 1) throw InvalidInputError("k must be >= 1, got " + std::to_string(k));
+  return impl_->exact(queries, num_queries, k);
+}
+
+std::size_t DescriptorIndex::memoryBytes() const {
+  const Impl& m = *impl_;
+  std::size_t bytes = m.data.capacity() * sizeof(float) + m.norms.capacity() * sizeof(float) +
+                      m.positions.capacity() * sizeof(Position) + m.has_position.capacity() + m.codes.memoryBytes();
+  for (const auto& n : m.names) bytes += sizeof(std::string) + (n.size() > 15 ? n.capacity() + 1 : 0);
+  bytes += m.rows_by_name.size() * (sizeof(std::string) + sizeof(std::size_t) + 2 * sizeof(void*));
+  for (const auto& kv : m.rows_by_name) bytes += kv.first.size() > 15 ? kv.first.capacity() + 1 : 0;
+  if (m.flann_index) bytes += m.flann_index->usedMemory();
+  return bytes;
+}
+
+void DescriptorIndex::save(const std::string& path) const {
+  const Impl& m = *impl_;
+  std::string out;
+  out.reserve(256 + m.size() * (40 + m.dim * sizeof(float)));
+  io::codec::Writer w(out);
+  w.bytes(kMagic, sizeof(kMagic));
+  w.put<std::uint32_t>(kVersion);
+  w.put<std::uint32_t>(static_cast<std::uint32_t>(m.dim));
+  w.put<std::uint64_t>(m.size());
+  const nlohmann::json meta{{"model",
+                             {{"preset", m.model.preset},
+                              {"config_hash", m.model.config_hash},
+                              {"weights_hash", m.model.weights_hash},
+                              {"preprocessing", m.model.preprocessing}}},
+                            {"params", paramsToJson(m.params)}};
+  w.string(meta.dump());
+  for (const auto& n : m.names) w.string(n);
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const std::uint8_t flags = m.has_position[i] ? (m.positions[i].has_z ? 3 : 1) : 0;
+    w.put<std::uint8_t>(flags);
+    w.put<double>(m.positions[i].x);
+    w.put<double>(m.positions[i].y);
+    w.put<double>(m.positions[i].z);
+  }
+  w.padTo(kPayloadAlignment);
+  w.bytes(m.data.data(), m.data.size() * sizeof(float));
+  w.put<std::uint32_t>(io::codec::crc32(out.data(), out.size()));
+  io::writeFileAtomically(path, out);
+}
+
+DescriptorIndex DescriptorIndex::load(const std::string& path) {
+  const std::string bytes = readWholeFile(path);
+  io::codec::Reader r(bytes.data(), bytes.size(), path);
+  if (bytes.size() < sizeof(kMagic) || bytes.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) != 0)
+    throw FormatError(path + ": not a pcl_hfl index file (bad magic)");
+  r.take(sizeof(kMagic), "magic");
+  const auto version = r.get<std::uint32_t>("version");
+  if (version == 0 || version > kVersion)
+    throw FormatError(path + ": unsupported index version " + std::to_string(version));
+  const auto dim = r.get<std::uint32_t>("dimension");
+  const auto count = r.get<std::uint64_t>("count");
+  if (dim == 0 || dim > (1u << 20)) throw FormatError(path + ": implausible dimension " + std::to_string(dim));
+  if (count > r.remaining() / 29) throw FormatError(path + ": truncated file (header claims " + std::to_string(count) +
+                                                    " descriptors)");
+  io::DescriptorSet set;
+  set.dim = static_cast<int>(dim);
+  IndexParams params;
+  try {
+    const auto meta = nlohmann::json::parse(r.string("metadata"));
+    const auto& mj = meta.at("model");
+    set.model = {mj.at("preset").get<std::string>(), mj.at("config_hash").get<std::string>(),
+                 mj.at("weights_hash").get<std::string>(), mj.at("preprocessing").get<std::string>()};
+    params = paramsFromJson(meta.at("params"));
+    validateParams(params);
+  } catch (const nlohmann::json::exception& e) {
+    throw FormatError(path + ": corrupt index metadata (" + e.what() + ")");
+  } catch (const InvalidInputError& e) {
+    throw FormatError(path + ": bad index parameters (" + e.what() + ")");
+  }
+  set.names.reserve(count);
+  for (std::uint64_t i = 0; i < count; ++i) set.names.push_back(r.string("descriptor name"));
+  std::vector<std::pair<std::uint8_t, Position>> pos(count);
+  for (auto& p : pos) {
+    p.first = r.get<std::uint8_t>("position flags");
+    p.second.x = r.get<double>("position");
+    p.second.y = r.get<double>("position");
+    p.second.z = r.get<double>("position");
+    p.second.has_z = (p.first & 2) != 0;
+  }
+  r.skipTo(kPayloadAlignment, "padding");
+  const std::size_t payload = static_cast<std::size_t>(count) * dim * sizeof(float);
+  const char* values = r.take(payload, "descriptor payload");
+  r.get<std::uint32_t>("checksum");
+  if (r.remaining() != 0) throw FormatError(path + ": unexpected bytes after the checksum");
+  io::codec::verifyTrailingCrc(bytes, path);
+  set.data.resize(static_cast<std::size_t>(count) * dim);
+  std::memcpy(set.data.data(), values, payload);
+
+  DescriptorIndex index(set.dim, set.model);
+  try {
+    index.add(set);
+  } catch (const InvalidInputError& e) {
+    throw FormatError(path + ": " + e.what());
+  }
+  index.setParams(params);
+  for (std::size_t i = 0; i < count; ++i)
+    if (pos[i].first & 1) index.setPosition(i, pos[i].second);
+  return index;
+}
+
+}  // namespace retrieval
+}  // namespace pcl_hfl

@@ -1,0 +1,73 @@
+#include <pcl_hfl/retrieval/match_report.h>
+
+#include <cstdio>
+#include <ostream>
+
+#include <nlohmann/json.hpp>
+
+#include <pcl_hfl/exceptions.h>
+
+namespace pcl_hfl {
+namespace retrieval {
+
+std::vector<QueryResult> queryIndex(const DescriptorIndex& index, const io::DescriptorSet& queries, int k,
+                                    float max_distance) {
+  queries.validate();
+  if (queries.dim != index.getDimension())
+    throw InvalidInputError("dimension mismatch: index has " + std::to_string(index.getDimension()) +
+                            ", queries have " + std::to_string(queries.dim));
+  if (queries.model != index.getModel())
+    throw InvalidInputError("model mismatch: index [" + index.getModel().toString() + "] vs queries [" +
+                            queries.model.toString() + "]");
+  const auto found = index.search(queries.data.data(), queries.size(), k);
+  std::vector<QueryResult> out(queries.size());
+  for (std::size_t q = 0; q < queries.size(); ++q) {
+    out[q].query = queries.names[q];
+    for (const auto& m : found[q])
+      if (m.distance <= max_distance) out[q].matches.push_back(m);
+  }
+  return out;
+}
+
+void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std::vector<QueryResult>& results) {
+  out << "query\trank\tname\tdistance\tx\ty\tz\n";
+  char buf[128];
+  for (const auto& r : results)
+    for (std::size_t i = 0; i < r.matches.size(); ++i) {
+      const Match& m = r.matches[i];
+      std::snprintf(buf, sizeof(buf), "%.9g", static_cast<double>(m.distance));
+      out << r.query << '\t' << i + 1 << '\t' << index.getName(m.index) << '\t' << buf;
+      if (const auto p = index.getPosition(m.index)) {
+        std::snprintf(buf, sizeof(buf), "\t%.17g\t%.17g\t", p->x, p->y);
+        out << buf;
+        if (p->has_z) {
+          std::snprintf(buf, sizeof(buf), "%.17g", p->z);
+          out << buf;
+        }
+      } else {
+        out << "\t\t\t";
+      }
+      out << '\n';
+    }
+}
+
+void writeMatchesJson(std::ostream& out, const DescriptorIndex& index, const std::vector<QueryResult>& results) {
+  nlohmann::json all = nlohmann::json::array();
+  for (const auto& r : results) {
+    nlohmann::json matches = nlohmann::json::array();
+    for (std::size_t i = 0; i < r.matches.size(); ++i) {
+      nlohmann::json m{{"rank", i + 1}, {"name", index.getName(r.matches[i].index)},
+                       {"distance", r.matches[i].distance}};
+      if (const auto p = index.getPosition(r.matches[i].index)) {
+        m["position"] = {{"x", p->x}, {"y", p->y}};
+        if (p->has_z) m["position"]["z"] = p->z;
+      }
+      matches.push_back(std::move(m));
+    }
+    all.push_back({{"query", r.query}, {"matches", std::move(matches)}});
+  }
+  out << all.dump(2) << '\n';
+}
+
+}  // namespace retrieval
+}  // namespace pcl_hfl

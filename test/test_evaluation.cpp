@@ -1,0 +1,249 @@
+// The §6 metrics on hand-computed cases, the protocol over descriptor sets, the plot, and pcl_hfl_eval.
+#include <cmath>
+#include <cstdlib>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include <pcl_hfl/evaluation/place_recognition_evaluation.h>
+#include <pcl_hfl/evaluation/place_recognition_metrics.h>
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
+
+#include "evaluation/png_canvas.h"
+
+using namespace pcl_hfl;
+using namespace pcl_hfl::evaluation;
+using retrieval::PositionRecord;
+
+namespace {
+
+std::string tempDir() {
+  char tmpl[] = "/tmp/pcl_hfl_eval_XXXXXX";
+  const char* d = mkdtemp(tmpl);
+  if (!d) throw std::runtime_error("mkdtemp failed");
+  return d;
+}
+
+io::DescriptorSet set(int dim) {
+  io::DescriptorSet s;
+  s.dim = dim;
+  s.model = {"cswp", "c", "w", "p"};
+  return s;
+}
+
+void add(io::DescriptorSet& s, const std::string& name, std::vector<float> v) {
+  double n = 0;
+  for (float x : v) n += x * x;
+  for (float& x : v) x = static_cast<float>(x / std::sqrt(n));
+  s.append(name, v.data());
+}
+
+PositionRecord rec(const std::string& name, double x, const std::string& run = "", double t = NAN,
+                   const std::string& loc = "") {
+  PositionRecord r;
+  r.name = name;
+  r.position.x = x;
+  r.run = run;
+  r.time = t;
+  r.location = loc;
+  return r;
+}
+
+// Database e0..e3 at x = 0, 10, 20, 30; query 0 (x=0.5) ranks e1 before e0, query 1 (x=20.5) is e2, query 2
+// (x=100) has no true neighbour within 5 m. Expected by hand: AR@1 50, AR@2..25 100, AR@1% (top 1) 50, MRR 75.
+struct Scenario {
+  io::DescriptorSet db = set(4), q = set(4);
+  std::vector<PositionRecord> meta;
+  Scenario() {
+    for (int i = 0; i < 4; ++i) {
+      std::vector<float> e(4, 0.0f);
+      e[i] = 1.0f;
+      add(db, "db" + std::to_string(i), e);
+      meta.push_back(rec("db" + std::to_string(i), 10.0 * i, "dbrun"));
+    }
+    add(q, "q0", {0.5f, 0.6f, 0, 0});
+    add(q, "q1", {0, 0, 1, 0});
+    add(q, "q2", {0, 0, 0, 1});
+    meta.push_back(rec("q0", 0.5, "qrun"));
+    meta.push_back(rec("q1", 20.5, "qrun"));
+    meta.push_back(rec("q2", 100, "qrun"));
+  }
+};
+
+}  // namespace
+
+TEST(Metrics, PythonRoundingOfTheOnePercentCutoff) {
+  EXPECT_EQ(pythonRound(0.5), 0);
+  EXPECT_EQ(pythonRound(1.5), 2);
+  EXPECT_EQ(pythonRound(2.5), 2);
+  EXPECT_EQ(pythonRound(3.5), 4);
+  EXPECT_EQ(pythonRound(2.5000001), 3);
+  EXPECT_EQ(pythonRound(-0.5), 0);
+  EXPECT_EQ(onePercentThreshold(50), 1u);   // round(0.5) = 0 -> max(., 1)
+  EXPECT_EQ(onePercentThreshold(149), 1u);
+  EXPECT_EQ(onePercentThreshold(150), 2u);
+  EXPECT_EQ(onePercentThreshold(250), 2u);  // banker's: 2.5 -> 2
+  EXPECT_EQ(onePercentThreshold(350), 4u);
+}
+
+TEST(Metrics, HandComputedRecallMrrAndSkippedQueries) {
+  // q0: first hit at rank 1; q1: rank 3; q2: no hit in its list; q3: no true neighbour (skipped).
+  const std::vector<std::vector<std::size_t>> retrieved = {{7, 1, 2}, {4, 5, 9, 1}, {1, 2, 3}, {0}};
+  const std::vector<std::vector<std::size_t>> truth = {{7}, {9, 8}, {42}, {}};
+  const auto m = computeRecall(retrieved, truth, 250);  // 1% cut-off = 2
+  EXPECT_EQ(m.num_queries, 4u);
+  EXPECT_EQ(m.num_evaluated, 3u);
+  ASSERT_EQ(m.recall_at_n.size(), 25u);
+  EXPECT_NEAR(m.recall_at_n[0], 100.0 / 3, 1e-9);
+  EXPECT_NEAR(m.recall_at_n[1], 100.0 / 3, 1e-9);
+  EXPECT_NEAR(m.recall_at_n[2], 200.0 / 3, 1e-9);
+  EXPECT_NEAR(m.recall_at_n[24], 200.0 / 3, 1e-9);
+  EXPECT_NEAR(m.recall_at_one_percent, 100.0 / 3, 1e-9);
+  EXPECT_NEAR(m.mrr, (1.0 + 1.0 / 3) / 2 * 100, 1e-9);  // only queries with a hit
+}
+
+TEST(Metrics, OnePercentIsCappedAtTheTwentyFiveRetrieved) {
+  std::vector<std::size_t> list(30);
+  for (std::size_t i = 0; i < 30; ++i) list[i] = 100 + i;
+  // Database of 10,000: the cut-off is 100, but the official code only looks at the 25 it retrieved.
+  const auto m = computeRecall({list, list}, {{119}, {127}}, 10000);
+  EXPECT_NEAR(m.recall_at_one_percent, 50.0, 1e-9);
+  EXPECT_NEAR(m.recall_at_n[24], 50.0, 1e-9);
+  EXPECT_NEAR(m.mrr, 100.0 / 20, 1e-9);
+}
+
+TEST(Metrics, NoEvaluatedQueryGivesNanAndMeanAverages) {
+  const auto empty = computeRecall({{1}}, {{}}, 10);
+  EXPECT_TRUE(std::isnan(empty.recall_at_n[0]));
+  EXPECT_TRUE(std::isnan(empty.mrr));
+  RecallMetrics a, b;
+  a.recall_at_n.assign(25, 50.0);
+  b.recall_at_n.assign(25, 100.0);
+  a.recall_at_one_percent = 10;
+  b.recall_at_one_percent = 30;
+  a.mrr = 40;
+  b.mrr = 80;
+  a.num_evaluated = 3;
+  b.num_evaluated = 4;
+  const auto m = meanMetrics({a, b});
+  EXPECT_EQ(m.recall_at_n[7], 75.0);
+  EXPECT_EQ(m.recall_at_one_percent, 20.0);
+  EXPECT_EQ(m.mrr, 60.0);
+  EXPECT_EQ(m.num_evaluated, 7u);
+}
+
+TEST(Evaluation, HandBuiltScenario) {
+  Scenario s;
+  EvaluationOptions opt;
+  opt.threshold = 5.0;
+  const auto r = evaluatePlaceRecognition(s.db, s.q, s.meta, opt);
+  ASSERT_EQ(r.pairs.size(), 1u);
+  const auto& m = r.average;
+  EXPECT_EQ(m.num_evaluated, 2u);
+  EXPECT_NEAR(m.recall_at_n[0], 50.0, 1e-9);
+  EXPECT_NEAR(m.recall_at_n[1], 100.0, 1e-9);
+  EXPECT_NEAR(m.recall_at_one_percent, 50.0, 1e-9);
+  EXPECT_NEAR(m.mrr, 75.0, 1e-9);
+  std::ostringstream table;
+  printReport(table, r);
+  EXPECT_NE(table.str().find("average"), std::string::npos);
+  s.meta.pop_back();
+  EXPECT_THROW(evaluatePlaceRecognition(s.db, s.q, s.meta, opt), InvalidInputError);
+}
+
+TEST(Evaluation, RunPairsSkipSameRunAndLocationsAverage) {
+  io::DescriptorSet db = set(2), q = set(2);
+  std::vector<PositionRecord> meta;
+  for (const char* run : {"r1", "r2"}) {
+    add(db, std::string("d") + run, {1, 0});
+    add(q, std::string("q") + run, {1, 0});
+    meta.push_back(rec(std::string("d") + run, 0, run, NAN, "A"));
+    meta.push_back(rec(std::string("q") + run, 0, run, NAN, "A"));
+  }
+  // Location B: the query's true place is second best, so its AR@1 is 0.
+  add(db, "dB1", {1, 0});
+  add(db, "dB2", {0, 1});
+  add(q, "qB", {1, 0.1f});
+  meta.push_back(rec("dB1", 100, "b1", NAN, "B"));
+  meta.push_back(rec("dB2", 0, "b1", NAN, "B"));
+  meta.push_back(rec("qB", 0, "bq", NAN, "B"));
+  EvaluationOptions opt;
+  auto r = evaluatePlaceRecognition(db, q, meta, opt);
+  EXPECT_EQ(r.pairs.size(), 3u);  // (r1,r2), (r2,r1), (b1,bq)
+  ASSERT_EQ(r.locations.size(), 2u);
+  EXPECT_EQ(r.locations[0].location, "A");
+  EXPECT_NEAR(r.locations[0].metrics.recall_at_n[0], 100.0, 1e-9);
+  EXPECT_NEAR(r.locations[1].metrics.recall_at_n[0], 0.0, 1e-9);
+  EXPECT_NEAR(r.locations[1].metrics.mrr, 50.0, 1e-9);
+  EXPECT_NEAR(r.average.recall_at_n[0], 50.0, 1e-9);
+  EXPECT_NEAR(r.average.mrr, 75.0, 1e-9);
+  opt.skip_same_run = false;
+  EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).pairs.size(), 5u);
+  opt.database_runs = {"r2"};
+  EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).pairs.size(), 2u);  // (r2,r1), (r2,r2); B has no database
+}
+
+TEST(Evaluation, PooledTemporalExclusion) {
+  io::DescriptorSet db = set(3), q = set(3);
+  add(db, "a", {1, 0, 0});     // same descriptor, 1 s before the query: excluded by the window
+  add(db, "c", {1, 0.3f, 0});  // close descriptor but 500 m away
+  add(db, "b", {1, 1, 1});     // the true place, revisited long ago
+  add(q, "q", {1, 0, 0});
+  const std::vector<PositionRecord> meta = {rec("a", 1, "r", 99), rec("c", 500, "r", 50), rec("b", 2, "r", 0),
+                                            rec("q", 0, "r", 100)};
+  EvaluationOptions opt;
+  opt.pooled = true;
+  opt.skip_same_run = false;
+  EXPECT_NEAR(evaluatePlaceRecognition(db, q, meta, opt).average.recall_at_n[0], 100.0, 1e-9);
+  opt.exclude_time_window = 10;
+  const auto r = evaluatePlaceRecognition(db, q, meta, opt);
+  EXPECT_NEAR(r.average.recall_at_n[0], 0.0, 1e-9);
+  EXPECT_NEAR(r.average.recall_at_n[1], 100.0, 1e-9);
+  opt.exclude_time_window = 0;
+  opt.skip_same_run = true;  // pooled: all same-run entries leave, so nothing is a true neighbour
+  EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).average.num_evaluated, 0u);
+}
+
+TEST(Plot, PngHasSignatureSizeAndDrawnCurves) {
+  detail::Canvas c(40, 30, {255, 255, 255});
+  c.text(2, 2, "AR@1", {0, 0, 0}, 1);
+  EXPECT_EQ(c.at(2 + 2, 2).r, 0);      // top of the 'A' glyph
+  EXPECT_EQ(c.at(0, 29).r, 255);
+  c.line(0, 29, 39, 29, {10, 20, 30});
+  EXPECT_EQ(c.at(20, 29).g, 20);
+  const std::string png = c.encodePng();
+  ASSERT_GT(png.size(), 33u);
+  EXPECT_EQ(png.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  EXPECT_EQ(png.substr(12, 4), "IHDR");
+  EXPECT_EQ(static_cast<unsigned char>(png[19]), 40);
+  EXPECT_EQ(static_cast<unsigned char>(png[23]), 30);
+  EXPECT_EQ(png.substr(png.size() - 8, 4), "IEND");
+}
+
+TEST(EvalTool, WritesTableCsvAndPlotOrFailsWithoutPartialOutput) {
+  Scenario s;
+  const std::string dir = tempDir();
+  io::writeDescriptorFile(dir + "/db.desc", s.db);
+  io::writeDescriptorFile(dir + "/q.desc", s.q);
+  std::string csv = "name,x,y,run\n";
+  for (const auto& r : s.meta) csv += r.name + "," + std::to_string(r.position.x) + ",0," + r.run + "\n";
+  io::writeFileAtomically(dir + "/meta.csv", csv);
+  const std::string tool = std::string(PCL_HFL_BINARY_DIR) + "/pcl_hfl_eval";
+  const std::string args = " --database " + dir + "/db.desc --queries " + dir + "/q.desc --threshold 5";
+  int rc = std::system((tool + args + " --metadata " + dir + "/meta.csv --csv " + dir + "/r.csv --plot " + dir +
+                        "/r.png > " + dir + "/table.txt 2>/dev/null").c_str());
+  ASSERT_EQ(WEXITSTATUS(rc), 0);
+  EXPECT_NE(io::readFile(dir + "/table.txt").find("average"), std::string::npos);
+  const std::string out = io::readFile(dir + "/r.csv");
+  EXPECT_NE(out.find("\naverage,,,,3,2,50.000000,100.000000"), std::string::npos) << out;
+  EXPECT_EQ(io::readFile(dir + "/r.png").substr(1, 3), "PNG");
+  io::writeFileAtomically(dir + "/partial.csv", "name,x,y\ndb0,0,0\n");
+  rc = std::system((tool + args + " --metadata " + dir + "/partial.csv --csv " + dir + "/r2.csv --plot " + dir +
+                    "/r2.png > /dev/null 2>&1").c_str());
+  EXPECT_EQ(WEXITSTATUS(rc), 1);
+  EXPECT_FALSE(std::ifstream(dir + "/r2.csv").good());
+  EXPECT_FALSE(std::ifstream(dir + "/r2.png").good());
+  rc = std::system((tool + args + " --metadata " + dir + "/meta.csv --bogus > /dev/null 2>&1").c_str());
+  EXPECT_EQ(WEXITSTATUS(rc), 2);
+}

@@ -1,0 +1,396 @@
+// DescriptorIndex (exact, FLANN, int8 modes), growth, save/load, positions, query output, and the
+// pcl_hfl_index / pcl_hfl_query tools run on temporary files.
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <dirent.h>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/retrieval/descriptor_index.h>
+#include <pcl_hfl/retrieval/match_report.h>
+#include <pcl_hfl/retrieval/positions.h>
+
+using namespace pcl_hfl;
+using retrieval::DescriptorIndex;
+using retrieval::SearchMode;
+
+namespace {
+
+std::string tempDir() {
+  char tmpl[] = "/tmp/pcl_hfl_ret_XXXXXX";
+  const char* d = mkdtemp(tmpl);
+  if (!d) throw std::runtime_error("mkdtemp failed");
+  return d;
+}
+
+std::vector<std::string> listDir(const std::string& dir) {
+  std::vector<std::string> out;
+  DIR* d = opendir(dir.c_str());
+  while (dirent* e = readdir(d))
+    if (e->d_name[0] != '.') out.push_back(e->d_name);
+  closedir(d);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+io::ModelIdentity model(const std::string& preset = "cswp") { return {preset, "c1", "w1", "p1"}; }
+
+// L2-normalised Gaussian vectors, named "<prefix><i>".
+io::DescriptorSet randomSet(std::size_t n, int dim, unsigned seed, const std::string& prefix = "db",
+                            const std::string& preset = "cswp") {
+  io::DescriptorSet s;
+  s.dim = dim;
+  s.model = model(preset);
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g;
+  std::vector<float> v(dim);
+  for (std::size_t i = 0; i < n; ++i) {
+    double norm = 0;
+    for (auto& x : v) norm += (x = g(rng)) * x;
+    for (auto& x : v) x = static_cast<float>(x / std::sqrt(norm));
+    s.append(prefix + std::to_string(i), v.data());
+  }
+  return s;
+}
+
+// Queries near given database rows: row + noise, renormalised.
+io::DescriptorSet noisyQueries(const io::DescriptorSet& db, const std::vector<std::size_t>& rows, float sigma,
+                               unsigned seed) {
+  io::DescriptorSet q;
+  q.dim = db.dim;
+  q.model = db.model;
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.0f, sigma);
+  std::vector<float> v(db.dim);
+  for (std::size_t r : rows) {
+    double norm = 0;
+    for (int d = 0; d < db.dim; ++d) norm += (v[d] = db.row(r)[d] + g(rng)) * v[d];
+    for (auto& x : v) x = static_cast<float>(x / std::sqrt(norm));
+    q.append("q" + std::to_string(r), v.data());
+  }
+  return q;
+}
+
+// Double-precision brute force: (distance, index) ascending.
+std::vector<std::pair<double, std::size_t>> bruteForce(const io::DescriptorSet& db, const float* q, std::size_t k) {
+  std::vector<std::pair<double, std::size_t>> all;
+  for (std::size_t i = 0; i < db.size(); ++i) {
+    double s = 0;
+    for (int d = 0; d < db.dim; ++d) s += (double(db.row(i)[d]) - q[d]) * (double(db.row(i)[d]) - q[d]);
+    all.push_back({std::sqrt(s), i});
+  }
+  std::partial_sort(all.begin(), all.begin() + std::min(k, all.size()), all.end());
+  all.resize(std::min(k, all.size()));
+  return all;
+}
+
+void expectMatchesBruteForce(const std::vector<retrieval::Match>& got,
+                             const std::vector<std::pair<double, std::size_t>>& want) {
+  ASSERT_EQ(got.size(), want.size());
+  for (std::size_t j = 0; j < got.size(); ++j) {
+    EXPECT_NEAR(got[j].distance, want[j].first, 2e-4) << "rank " << j;
+    // Indices must agree unless the brute-force distances are a near-tie.
+    const bool tie = (j > 0 && want[j].first - want[j - 1].first < 1e-4) ||
+                     (j + 1 < want.size() && want[j + 1].first - want[j].first < 1e-4);
+    if (!tie) EXPECT_EQ(got[j].index, want[j].second) << "rank " << j;
+  }
+}
+
+DescriptorIndex makeIndex(const io::DescriptorSet& set, SearchMode mode) {
+  DescriptorIndex index;
+  index.add(set);
+  retrieval::IndexParams p;
+  p.mode = mode;
+  index.setParams(p);
+  return index;
+}
+
+int run(const std::string& cmd) {
+  const int status = std::system((cmd + " 2>" + "/dev/null").c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+const std::string kBin = PCL_HFL_BINARY_DIR;
+
+}  // namespace
+
+TEST(DescriptorIndex, ExactSingleQueryMatchesBruteForceAcrossRowBlocks) {
+  const auto db = randomSet(70000, 256, 1);  // more than one 65536-row block
+  const auto q = noisyQueries(db, {5, 69999}, 0.3f, 2);
+  const auto index = makeIndex(db, SearchMode::kExact);
+  for (std::size_t i = 0; i < q.size(); ++i) expectMatchesBruteForce(index.search(q.row(i), 25), bruteForce(db, q.row(i), 25));
+}
+
+TEST(DescriptorIndex, ExactBatchedMatchesBruteForceAcrossQueryAndRowBlocks) {
+  const auto db = randomSet(9000, 64, 3);  // crosses the 8192-row block
+  const auto q = randomSet(530, 64, 4, "q");  // crosses the 512-query block
+  const auto index = makeIndex(db, SearchMode::kExact);
+  const auto got = index.search(q.data.data(), q.size(), 10);
+  ASSERT_EQ(got.size(), q.size());
+  for (std::size_t i = 0; i < q.size(); i += 37) expectMatchesBruteForce(got[i], bruteForce(db, q.row(i), 10));
+  expectMatchesBruteForce(got.back(), bruteForce(db, q.row(q.size() - 1), 10));
+}
+
+TEST(DescriptorIndex, KIsClampedToTheIndexSize) {
+  const auto db = randomSet(3, 16, 5);
+  for (SearchMode m : {SearchMode::kExact, SearchMode::kKdTree, SearchMode::kKMeans, SearchMode::kInt8}) {
+    const auto index = makeIndex(db, m);
+    const auto r = index.search(db.row(1), 25);
+    ASSERT_EQ(r.size(), 3u) << toString(m);
+    EXPECT_EQ(r[0].index, 1u) << toString(m);
+    EXPECT_NEAR(r[0].distance, 0.0f, 1e-3f) << toString(m);
+  }
+}
+
+TEST(DescriptorIndex, FlannModesWithUnlimitedChecksAreExact) {
+  const auto db = randomSet(3000, 32, 6);
+  const auto q = noisyQueries(db, {1, 100, 2999}, 0.5f, 7);
+  for (SearchMode m : {SearchMode::kKdTree, SearchMode::kKMeans}) {
+    auto index = makeIndex(db, m);
+    auto p = index.getParams();
+    p.checks = -1;
+    index.setParams(p);
+    const auto got = index.search(q.data.data(), q.size(), 5);
+    for (std::size_t i = 0; i < q.size(); ++i) expectMatchesBruteForce(got[i], bruteForce(db, q.row(i), 5));
+  }
+}
+
+TEST(DescriptorIndex, FlannModesFindPerturbedNeighbours) {
+  const auto db = randomSet(5000, 256, 8);
+  std::vector<std::size_t> rows;
+  for (std::size_t r = 0; r < db.size(); r += 50) rows.push_back(r);
+  const auto q = noisyQueries(db, rows, 0.02f, 9);
+  for (SearchMode m : {SearchMode::kKdTree, SearchMode::kKMeans}) {
+    const auto got = makeIndex(db, m).search(q.data.data(), q.size(), 1);
+    std::size_t hits = 0;
+    for (std::size_t i = 0; i < rows.size(); ++i) hits += got[i].at(0).index == rows[i];
+    EXPECT_GE(hits, rows.size() * 9 / 10) << toString(m);
+  }
+}
+
+TEST(DescriptorIndex, Int8WithFullShortlistEqualsExactAndReturnsExactDistances) {
+  const auto db = randomSet(4000, 256, 10);
+  const auto q = randomSet(20, 256, 11, "q");
+  const auto exact = makeIndex(db, SearchMode::kExact);
+  auto int8 = makeIndex(db, SearchMode::kInt8);
+  auto p = int8.getParams();
+  p.rerank = static_cast<int>(db.size());
+  int8.setParams(p);
+  for (std::size_t i = 0; i < q.size(); ++i) {
+    const auto a = exact.search(q.row(i), 10), b = int8.search(q.row(i), 10);
+    ASSERT_EQ(a.size(), b.size());
+    for (std::size_t j = 0; j < a.size(); ++j) {
+      EXPECT_EQ(a[j].index, b[j].index);
+      EXPECT_NEAR(a[j].distance, b[j].distance, 1e-4f);
+    }
+  }
+  // Default shortlist: perturbed copies are found first.
+  p.rerank = 128;
+  int8.setParams(p);
+  const auto nq = noisyQueries(db, {0, 17, 1234, 3999}, 0.03f, 12);
+  for (std::size_t i = 0; i < nq.size(); ++i) {
+    const auto r = int8.search(nq.row(i), 5);
+    EXPECT_EQ(r[0].index, exact.search(nq.row(i), 1)[0].index);
+    EXPECT_NEAR(r[0].distance, bruteForce(db, nq.row(i), 1)[0].first, 1e-4);
+  }
+}
+
+TEST(DescriptorIndex, GrowingEqualsBuildingAtOnce) {
+  const auto a = randomSet(500, 64, 13, "a"), b = randomSet(300, 64, 14, "b");
+  io::DescriptorSet both = a;
+  both.append(b);
+  const auto q = randomSet(5, 64, 15, "q");
+  for (SearchMode m : {SearchMode::kExact, SearchMode::kKdTree, SearchMode::kInt8}) {
+    DescriptorIndex grown = makeIndex(a, m);
+    auto p = grown.getParams();
+    p.checks = -1;  // approximate modes compared where they are exact
+    grown.setParams(p);
+    grown.search(q.row(0), 3);  // structures built before the growth must be refreshed
+    grown.add(b);
+    DescriptorIndex whole = makeIndex(both, m);
+    whole.setParams(p);
+    ASSERT_EQ(grown.size(), 800u);
+    for (std::size_t i = 0; i < q.size(); ++i) {
+      const auto x = grown.search(q.row(i), 5), y = whole.search(q.row(i), 5);
+      for (std::size_t j = 0; j < 5; ++j) EXPECT_EQ(x[j].index, y[j].index) << toString(m);
+    }
+    EXPECT_EQ(grown.search(b.row(299), 1)[0].index, 799u) << toString(m);
+    EXPECT_EQ(*grown.find("b299"), 799u);
+  }
+}
+
+TEST(DescriptorIndex, RejectsMismatchedOrDuplicateDescriptorsAndStaysUnchanged) {
+  DescriptorIndex index;
+  index.add(randomSet(10, 32, 16));
+  EXPECT_THROW(index.add(randomSet(2, 16, 17, "x")), InvalidInputError);
+  EXPECT_THROW(index.add(randomSet(2, 32, 18, "x", "oxford")), InvalidInputError);
+  auto dup = randomSet(3, 32, 19, "new");
+  dup.names[2] = "db4";
+  EXPECT_THROW(index.add(dup), InvalidInputError);
+  EXPECT_EQ(index.size(), 10u);
+  EXPECT_FALSE(index.find("new0"));
+}
+
+TEST(DescriptorIndex, SaveLoadRoundTripAndRejectsDamagedFiles) {
+  const auto db = randomSet(50, 256, 20);
+  DescriptorIndex index = makeIndex(db, SearchMode::kInt8);
+  index.setPosition(3, {1.5, -2.25, 0, false});
+  index.setPosition(7, {10, 20, 30, true});
+  const std::string dir = tempDir(), path = dir + "/m.hfli";
+  index.save(path);
+  const DescriptorIndex back = DescriptorIndex::load(path);
+  EXPECT_EQ(back.size(), 50u);
+  EXPECT_EQ(back.getModel(), db.model);
+  EXPECT_EQ(back.getParams().mode, SearchMode::kInt8);
+  EXPECT_EQ(back.getName(49), "db49");
+  EXPECT_EQ(0, std::memcmp(back.getDescriptor(0), db.row(0), 50 * 256 * sizeof(float)));
+  ASSERT_TRUE(back.getPosition(3));
+  EXPECT_EQ(back.getPosition(3)->y, -2.25);
+  EXPECT_FALSE(back.getPosition(3)->has_z);
+  EXPECT_TRUE(back.getPosition(7)->has_z);
+  EXPECT_EQ(back.getPosition(7)->z, 30);
+  EXPECT_FALSE(back.getPosition(4));
+
+  const std::string bytes = io::readFile(path);
+  io::writeFileAtomically(dir + "/trunc.hfli", bytes.substr(0, bytes.size() - 7));
+  std::string corrupt = bytes;
+  corrupt[bytes.size() / 2] ^= 0x10;
+  io::writeFileAtomically(dir + "/corrupt.hfli", corrupt);
+  io::writeFileAtomically(dir + "/foreign.hfli", io::encodeDescriptorFile(db, io::DescriptorFileFormat::kBinary));
+  for (const char* name : {"/trunc.hfli", "/corrupt.hfli", "/foreign.hfli"}) {
+    try {
+      DescriptorIndex::load(dir + name);
+      FAIL() << name;
+    } catch (const FormatError& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(Positions, ReadsPlainAndHeaderedCsvAndReportsBadLines) {
+  const std::string dir = tempDir();
+  io::writeFileAtomically(dir + "/p.csv", "a,1,2\n# comment\n\nb, 3.5 ,4,5\n");
+  const auto p = retrieval::readPositionsCsv(dir + "/p.csv");
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_EQ(p[1].name, "b");
+  EXPECT_EQ(p[1].position.x, 3.5);
+  EXPECT_TRUE(p[1].position.has_z);
+  EXPECT_FALSE(p[0].position.has_z);
+  io::writeFileAtomically(dir + "/h.csv", "name,run,time,y,x,location\nq1,r2,10.5,7,8,Venman\n");
+  const auto h = retrieval::readPositionsCsv(dir + "/h.csv");
+  ASSERT_EQ(h.size(), 1u);
+  EXPECT_EQ(h[0].run, "r2");
+  EXPECT_EQ(h[0].time, 10.5);
+  EXPECT_EQ(h[0].position.x, 8);
+  EXPECT_EQ(h[0].position.y, 7);
+  EXPECT_EQ(h[0].location, "Venman");
+  io::writeFileAtomically(dir + "/bad.csv", "a,1,2\nb,x,3\n");
+  try {
+    retrieval::readPositionsCsv(dir + "/bad.csv");
+    FAIL();
+  } catch (const FormatError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.csv:2"), std::string::npos) << e.what();
+  }
+  io::writeFileAtomically(dir + "/dup.csv", "a,1,2\na,3,4\n");
+  EXPECT_THROW(retrieval::readPositionsCsv(dir + "/dup.csv"), FormatError);
+}
+
+TEST(MatchReport, TsvAndJsonCarryRankNameDistanceAndPosition) {
+  const auto db = randomSet(20, 16, 21);
+  DescriptorIndex index = makeIndex(db, SearchMode::kExact);
+  index.setPosition(4, {100.25, 200.5, 0, false});
+  io::DescriptorSet q;
+  q.dim = 16;
+  q.model = db.model;
+  q.append("query A", db.row(4));
+  const auto results = retrieval::queryIndex(index, q, 3);
+  std::ostringstream tsv;
+  retrieval::writeMatchesTsv(tsv, index, results);
+  std::istringstream in(tsv.str());
+  std::string header, first;
+  std::getline(in, header);
+  std::getline(in, first);
+  EXPECT_EQ(header, "query\trank\tname\tdistance\tx\ty\tz");
+  EXPECT_EQ(first, "query A\t1\tdb4\t0\t100.25\t200.5\t");
+  std::ostringstream js;
+  retrieval::writeMatchesJson(js, index, results);
+  const auto j = nlohmann::json::parse(js.str());
+  ASSERT_EQ(j.size(), 1u);
+  EXPECT_EQ(j[0]["query"], "query A");
+  ASSERT_EQ(j[0]["matches"].size(), 3u);
+  EXPECT_EQ(j[0]["matches"][0]["name"], "db4");
+  EXPECT_EQ(j[0]["matches"][0]["position"]["x"], 100.25);
+  EXPECT_FALSE(j[0]["matches"][1].contains("position"));
+  EXPECT_EQ(j[0]["matches"][2]["rank"], 3);
+  // A distance threshold keeps only the exact copy.
+  EXPECT_EQ(retrieval::queryIndex(index, q, 3, 1e-3f)[0].matches.size(), 1u);
+  q.model.weights_hash = "other";
+  EXPECT_THROW(retrieval::queryIndex(index, q, 3), InvalidInputError);
+}
+
+TEST(RetrievalTools, IndexQueryAppendAndErrors) {
+  const std::string dir = tempDir();
+  const auto a = randomSet(40, 256, 22, "a"), b = randomSet(10, 256, 23, "b");
+  io::writeDescriptorFile(dir + "/a.desc", a);
+  io::writeDescriptorFile(dir + "/b.pcd", b, io::DescriptorFileFormat::kPcd);
+  io::writeDescriptorFile(dir + "/other.desc", randomSet(5, 256, 24, "o", "oxford"));
+  io::writeFileAtomically(dir + "/pos.csv", "a3,5,6\nb9,7,8,9\n");
+  const std::string index = kBin + "/pcl_hfl_index", query = kBin + "/pcl_hfl_query";
+
+  EXPECT_EQ(run(index + " --help > " + dir + "/help.txt"), 0);
+  EXPECT_NE(io::readFile(dir + "/help.txt").find("Example"), std::string::npos);
+  EXPECT_EQ(run(index + " -o " + dir + "/m.hfli --positions " + dir + "/pos.csv " + dir + "/a.desc"), 0);
+  EXPECT_EQ(run(index + " --base " + dir + "/m.hfli -o " + dir + "/m.hfli --positions " + dir + "/pos.csv " + dir +
+                "/b.pcd"), 0);
+  EXPECT_EQ(DescriptorIndex::load(dir + "/m.hfli").size(), 50u);
+
+  io::DescriptorSet q;
+  q.dim = 256;
+  q.model = a.model;
+  q.append("qa3", a.row(3));
+  q.append("qb9", b.row(9));
+  io::writeDescriptorFile(dir + "/q.desc", q);
+  ASSERT_EQ(run(query + " -i " + dir + "/m.hfli -k 2 " + dir + "/q.desc > " + dir + "/out.tsv"), 0);
+  std::istringstream tsv(io::readFile(dir + "/out.tsv"));
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(tsv, l);) lines.push_back(l);
+  ASSERT_EQ(lines.size(), 5u);
+  EXPECT_EQ(lines[1].substr(0, lines[1].find("\t0\t") + 3), "qa3\t1\ta3\t0\t");
+  EXPECT_NE(lines[1].find("\t5\t6\t"), std::string::npos);
+  EXPECT_EQ(lines[3].substr(0, 9), "qb9\t1\tb9\t");
+  EXPECT_EQ(run(query + " -i " + dir + "/m.hfli -k 1 --format json --mode int8 -o " + dir + "/out.json " + dir +
+                "/q.desc"), 0);
+  const auto j = nlohmann::json::parse(io::readFile(dir + "/out.json"));
+  EXPECT_EQ(j[1]["matches"][0]["position"]["z"], 9);
+
+  const std::string m_before = io::readFile(dir + "/m.hfli");
+  // Unknown flag / bad value: usage error 2.
+  EXPECT_EQ(run(index + " --bogus -o " + dir + "/x.hfli " + dir + "/a.desc"), 2);
+  EXPECT_EQ(run(index + " --mode fast -o " + dir + "/x.hfli " + dir + "/a.desc"), 2);
+  EXPECT_EQ(run(query + " -i " + dir + "/m.hfli --format xml " + dir + "/q.desc"), 2);
+  // Truncated input, other model, appending the same names again, .pcd cloud: failure 1, nothing written.
+  const std::string ab = io::readFile(dir + "/a.desc");
+  io::writeFileAtomically(dir + "/trunc.desc", ab.substr(0, ab.size() / 2));
+  const auto with_trunc = listDir(dir);
+  EXPECT_EQ(run(index + " -o " + dir + "/x.hfli " + dir + "/a.desc " + dir + "/trunc.desc"), 1);
+  EXPECT_EQ(run(index + " --base " + dir + "/m.hfli -o " + dir + "/m.hfli " + dir + "/other.desc"), 1);
+  EXPECT_EQ(run(index + " --base " + dir + "/m.hfli -o " + dir + "/m.hfli " + dir + "/a.desc"), 1);
+  EXPECT_EQ(run(query + " -i " + dir + "/m.hfli -o " + dir + "/x.tsv " + dir + "/trunc.desc"), 1);
+  EXPECT_EQ(run(query + " -i " + dir + "/m.hfli -o " + dir + "/x.tsv " + dir + "/other.desc"), 1);
+  EXPECT_EQ(listDir(dir), with_trunc);
+  EXPECT_EQ(io::readFile(dir + "/m.hfli"), m_before);
+  // The error is one line naming the file.
+  const int rc = std::system((index + " -o " + dir + "/x.hfli " + dir + "/trunc.desc 2> " + dir + "/err.txt").c_str());
+  EXPECT_NE(rc, 0);
+  const std::string err = io::readFile(dir + "/err.txt");
+  EXPECT_NE(err.find("trunc.desc"), std::string::npos) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+}

@@ -1,0 +1,204 @@
+// pcl_hfl_describe: lidar submaps (.pcd) -> HOTFormerLoc global descriptors (.desc / text / PCD).
+#include <iostream>
+#include <map>
+#include <set>
+#include <string>
+#include <sys/stat.h>
+#include <vector>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/features/descriptor_pipeline.h>
+#include <pcl_hfl/features/model_loading.h>
+#include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/io/pcd_reader.h>
+
+#include "progress.h"
+#include "tool_common.h"
+
+namespace po = boost::program_options;
+using namespace pcl_hfl_tools;
+
+namespace {
+
+const char* kUsage =
+    "Usage: pcl_hfl_describe [options] IN.pcd... OUT\n"
+    "       pcl_hfl_describe [options] --list FILE|- OUT\n"
+    "Turns each lidar submap into a HOTFormerLoc global descriptor.\n"
+    "  one input            -> OUT is the descriptor file\n"
+    "  several inputs       -> OUT is a directory receiving <name>.desc per input\n"
+    "  --combine / text     -> OUT is one file holding every descriptor (a database)\n"
+    "Exit status: 0 all done, 1 failure, 2 bad usage, 3 some inputs failed (the others were written).\n"
+    "Example:\n"
+    "  pcl_hfl_describe --preset cs-wild-places --weights hotformerloc_cs-wild-places.pth submap.pcd submap.desc\n"
+    "  find map/ -name '*.pcd' | pcl_hfl_describe --weights w.pth --combine --list - map.desc\n";
+
+std::string stemOf(const std::string& path) {
+  std::string base = path.substr(path.find_last_of('/') + 1);
+  const auto dot = base.rfind(".pcd");
+  if (dot != std::string::npos && dot + 4 == base.size()) base.resize(dot);
+  return base;
+}
+
+bool isDirectory(const std::string& p) {
+  struct stat st;
+  return ::stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+bool fileExists(const std::string& p) {
+  struct stat st;
+  return ::stat(p.c_str(), &st) == 0;
+}
+
+int run(int argc, char** argv) {
+  ModelOptions model_opts;
+  std::string list_file, format_name = "desc";
+  int batch_size = 1;
+  bool combine = false, resume = false, quiet = false, timing = false;
+  std::vector<std::string> positional;
+  po::options_description opts("Options");
+  opts.add_options()("help,h", "this help")
+      ("list", po::value(&list_file), "read input paths from FILE, one per line ('-' = stdin)")
+      ("combine", po::bool_switch(&combine), "write all descriptors into the single file OUT")
+      ("format", po::value(&format_name)->default_value("desc"), "desc | text | pcd")
+      ("batch-size", po::value(&batch_size)->default_value(1),
+       "clouds per octree batch; >1 reproduces the official evaluation chunking (descriptors then depend on batch "
+       "mates)")
+      ("resume", po::bool_switch(&resume), "skip inputs whose valid output already exists")
+      ("quiet,q", po::bool_switch(&quiet), "no progress bar")
+      ("time", po::bool_switch(&timing), "print timing on stderr");
+  opts.add(modelOptionsDescription(model_opts));
+  po::options_description hidden;
+  hidden.add_options()("args", po::value(&positional));
+  po::options_description all;
+  all.add(opts).add(hidden);
+  po::positional_options_description pos;
+  pos.add("args", -1);
+  po::variables_map vm;
+  po::store(po::command_line_parser(argc, argv).options(all).positional(pos).run(), vm);
+  if (vm.count("help")) {
+    std::cout << kUsage << "\n" << opts << "\n";
+    return kExitOk;
+  }
+  po::notify(vm);
+  if (positional.empty()) throw po::error("missing OUT");
+  const std::string out_path = positional.back();
+  positional.pop_back();
+  const std::vector<std::string> inputs = collectInputs(positional, list_file);
+  if (inputs.empty()) throw po::error("no input clouds");
+  if (batch_size < 1) throw po::error("--batch-size must be >= 1");
+  const auto format = pcl_hfl::io::parseDescriptorFileFormat(format_name);
+  if (format == pcl_hfl::io::DescriptorFileFormat::kText) combine = true;
+  const bool per_file = !combine && inputs.size() > 1;
+  if (!per_file && isDirectory(out_path)) throw po::error("OUT '" + out_path + "' is a directory; give a file");
+  if (per_file && !isDirectory(out_path))
+    throw po::error("several inputs need OUT to be an existing directory (or use --combine)");
+  const pcl_hfl::ModelSource source = finishModelOptions(model_opts);
+
+  Stopwatch clock;
+  const pcl_hfl::LoadedModel loaded = pcl_hfl::loadModel(source);
+  pcl_hfl::DescriptorPipeline pipeline(loaded.model);
+  pipeline.setPreprocessing(loaded.preprocessing);
+  if (timing) logInfo("pcl_hfl_describe: model ready in " + std::to_string(clock.seconds()) + " s");
+
+  // Where each input goes; refuse silent overwrites of one output by two inputs.
+  std::vector<std::string> targets(inputs.size(), out_path);
+  if (per_file) {
+    const std::string ext = format == pcl_hfl::io::DescriptorFileFormat::kPcd ? ".desc.pcd" : ".desc";
+    std::map<std::string, std::string> seen;
+    for (std::size_t i = 0; i < inputs.size(); ++i) {
+      targets[i] = out_path + "/" + stemOf(inputs[i]) + ext;
+      if (!seen.emplace(targets[i], inputs[i]).second)
+        throw pcl_hfl::InvalidInputError("'" + inputs[i] + "' and '" + seen[targets[i]] + "' would both write '" +
+                                         targets[i] + "'");
+    }
+  }
+
+  pcl_hfl::io::DescriptorSet combined;
+  combined.dim = pipeline.getDescriptorSize();
+  combined.model = loaded.identity;
+  std::set<std::string> already;
+  std::size_t skipped = 0, done = 0, failed = 0;
+  std::vector<std::size_t> todo;
+  for (std::size_t i = 0; i < inputs.size(); ++i) {
+    if (resume && per_file && fileExists(targets[i])) {
+      try {
+        if (pcl_hfl::io::readDescriptorFile(targets[i]).model == loaded.identity) {
+          ++skipped;
+          continue;
+        }
+      } catch (const pcl_hfl::Exception&) {  // unreadable -> redo it
+      }
+    }
+    todo.push_back(i);
+  }
+  if (resume && !per_file && fileExists(out_path) && format != pcl_hfl::io::DescriptorFileFormat::kText) {
+    pcl_hfl::io::DescriptorSet previous = pcl_hfl::io::readDescriptorFile(out_path);
+    combined.append(previous);  // throws on a model mismatch
+    already.insert(previous.names.begin(), previous.names.end());
+    std::vector<std::size_t> rest;
+    for (std::size_t i : todo) {
+      if (already.count(inputs[i])) ++skipped;
+      else rest.push_back(i);
+    }
+    todo = rest;
+  }
+
+  ProgressBar progress(todo.size(), !quiet);
+  const std::size_t dim = static_cast<std::size_t>(combined.dim);
+  double last_flush = clock.seconds();
+  for (std::size_t first = 0; first < todo.size(); first += static_cast<std::size_t>(batch_size)) {
+    std::vector<pcl_hfl::PointMatrix> prepared;
+    std::vector<std::size_t> members;
+    const std::size_t last = std::min(todo.size(), first + static_cast<std::size_t>(batch_size));
+    for (std::size_t j = first; j < last; ++j) {
+      const std::string& in = inputs[todo[j]];
+      try {
+        const auto cloud = pcl_hfl::io::loadPointsPCD(in);
+        prepared.push_back(pipeline.prepare(cloud.points));
+        members.push_back(todo[j]);
+      } catch (const pcl_hfl::InvalidInputError& e) {  // preprocessing: name the file
+        ++failed;
+        progress.message("pcl_hfl_describe: error: " + in + ": " + e.what());
+      } catch (const pcl_hfl::Exception& e) {  // reader errors already name the file
+        ++failed;
+        progress.message(std::string("pcl_hfl_describe: error: ") + e.what());
+      }
+    }
+    if (!prepared.empty()) {
+      const std::vector<float> d = pipeline.describeBatch(prepared);
+      for (std::size_t m = 0; m < members.size(); ++m) {
+        const float* row = d.data() + m * dim;
+        if (!combine) {
+          pcl_hfl::io::DescriptorSet one;
+          one.dim = combined.dim;
+          one.model = loaded.identity;
+          one.append(inputs[members[m]], row);
+          pcl_hfl::io::writeDescriptorFile(targets[members[m]], one, format);
+        } else {
+          combined.append(inputs[members[m]], row);
+        }
+        ++done;
+      }
+    }
+    progress.update(last);
+    // A combined database is rewritten atomically now and then, so a killed run leaves a valid, resumable file.
+    if (combine && format != pcl_hfl::io::DescriptorFileFormat::kText && clock.seconds() - last_flush > 30.0) {
+      pcl_hfl::io::writeDescriptorFile(out_path, combined, format);
+      last_flush = clock.seconds();
+    }
+  }
+  progress.finish();
+  if (combine && !combined.empty()) pcl_hfl::io::writeDescriptorFile(out_path, combined, format);
+
+  std::cerr << "pcl_hfl_describe: " << done << " done, " << skipped << " skipped, " << failed << " failed";
+  if (timing && done) std::cerr << ", " << clock.seconds() << " s total, " << clock.seconds() / done << " s/cloud";
+  std::cerr << "\n";
+  if (failed == 0) return kExitOk;
+  return done + skipped > 0 ? kExitPartial : kExitFailed;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return runTool("pcl_hfl_describe", [&] { return run(argc, argv); });
+}
