@@ -11,6 +11,7 @@
 #include <pcl_hfl/filters/preprocessing.h>
 #include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/model/hotformerloc.h>
+#include <pcl_hfl/model/model_cost.h>
 #include <pcl_hfl/octree/octree.h>
 #include <pcl_hfl/threading.h>
 
@@ -67,6 +68,7 @@ int main(int argc, char** argv) {
         config_path.empty() ? pcl_hfl::ModelConfig::preset(preset) : pcl_hfl::ModelConfig::fromFile(config_path);
     pcl_hfl::HotFormerLoc model(cfg);
     if (!weights.empty()) model.loadWeights(weights);
+    const double model_rss = peakRssMiB();
     const auto raw = pcl_hfl::io::loadPointsPCD(cloud_path).points;
 
     pcl_hfl::PreprocessingOptions popts;
@@ -74,6 +76,7 @@ int main(int argc, char** argv) {
     popts.coordinates = pcl_hfl::parseCoordinateSystem(cfg.coordinates);
     std::vector<double> t_prep, t_octree, t_net, t_total;
     std::size_t leaves = 0;
+    pcl_hfl::ModelCost cost;
     for (int r = 0; r < warmup + runs; ++r) {
       Stopwatch total;
       const std::vector<pcl_hfl::PointMatrix> clouds(static_cast<std::size_t>(batch),
@@ -85,6 +88,7 @@ int main(int argc, char** argv) {
       const auto desc = model.computeDescriptors(octree);
       const double all = total.seconds();
       leaves = octree.getLevel(cfg.octree_depth).size();
+      if (r == 0) cost = pcl_hfl::estimateModelCost(cfg, octree);
       if (r < warmup) continue;
       t_prep.push_back(prep);
       t_octree.push_back(oct - prep);
@@ -95,9 +99,14 @@ int main(int argc, char** argv) {
                 static_cast<std::size_t>(raw.rows()), leaves, cfg.octree_depth, batch, used_threads, runs);
     std::printf("median seconds: total %.4f  preprocessing %.4f  octree %.4f  network %.4f\n", median(t_total),
                 median(t_prep), median(t_octree), median(t_net));
-    std::printf("min total %.4f  max total %.4f  peak RSS %.1f MiB\n",
+    std::printf("min total %.4f  max total %.4f  peak RSS %.1f MiB (%.1f MiB once the model was ready)\n",
                 *std::min_element(t_total.begin(), t_total.end()), *std::max_element(t_total.begin(), t_total.end()),
-                peakRssMiB());
+                peakRssMiB(), model_rss);
+    const double gemm = pcl_hfl::measureGemmGflops();
+    std::printf("official work %.1f GFLOP (linear %.1f, conv %.1f, attention %.1f): achieved %.1f GFLOP/s; "
+                "machine float32 GEMM %.1f GFLOP/s\n",
+                cost.total(), cost.linear_gflop, cost.conv_gflop, cost.attention_gflop, cost.total() / median(t_net),
+                gemm);
     return kExitOk;
   });
 }

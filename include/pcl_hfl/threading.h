@@ -4,12 +4,12 @@
 namespace pcl_hfl {
 
 /** Set the thread count of the BLAS (OpenBLAS, which does the network's matrix products), of LibTorch where it
- *  parallelises itself, and of pcl_hfl's own OpenMP loops.
+ *  parallelises itself.
  *  \param n threads; n <= 0 means: OMP_NUM_THREADS if set, else the number of cores.
  *  \return the count in effect. (LibTorch starts with 1 thread on some machines, so tools always call this.) */
 int setNumThreads(int n);
 
-/** The count in effect (pcl_hfl's OpenMP loops use it explicitly). */
+/** The count in effect. */
 int getNumThreads();
 
 }  // namespace pcl_hfl

@@ -6,7 +6,6 @@
 #include <string>
 
 #include <pcl_hfl/exceptions.h>
-#include <pcl_hfl/threading.h>
 
 namespace pcl_hfl {
 
@@ -112,7 +111,6 @@ void Octree::build(const std::vector<PointMatrix>& clouds) {
   const int D = depth_;
   const std::uint64_t coord_mask = (std::uint64_t(1) << D) - 1;
   const float scale = std::ldexp(1.0f, D - 1);
-  const int threads = getNumThreads();
 
   batch_size_ = static_cast<int>(clouds.size());
   // Rebuilding reuses the previous allocations (clear keeps capacity).
@@ -134,9 +132,7 @@ void Octree::build(const std::vector<PointMatrix>& clouds) {
     if (n == 0) throw InvalidInputError("cloud " + std::to_string(b) + " of the batch is empty");
     if (n >= (Eigen::Index(1) << 32)) throw InvalidInputError("cloud too large");
     items.resize(static_cast<std::size_t>(n));
-    KeyIndex* item_data = items.data();  // items is thread_local: worker threads must not name it
     bool inside = true;
-#pragma omp parallel for schedule(static) reduction(&& : inside) if (n > 32768) num_threads(threads)
     for (Eigen::Index i = 0; i < n; ++i) {
       std::uint32_t c[3];
       for (int a = 0; a < 3; ++a) {
@@ -145,7 +141,7 @@ void Octree::build(const std::vector<PointMatrix>& clouds) {
         // trunc((p + 1) * 2^(D-1)) masked to D bits: +1.0 wraps to octant 0, as in ocnn.
         c[a] = static_cast<std::uint32_t>(static_cast<std::int64_t>((v + 1.0f) * scale) & coord_mask);
       }
-      item_data[i] = {mortonKey(c[0], c[1], c[2]), static_cast<std::uint32_t>(i)};
+      items[static_cast<std::size_t>(i)] = {mortonKey(c[0], c[1], c[2]), static_cast<std::uint32_t>(i)};
     }
     if (!inside)
       throw InvalidInputError("cloud " + std::to_string(b) +
@@ -223,7 +219,6 @@ void Octree::build(const std::vector<PointMatrix>& clouds) {
     const OctreeLevel& up = levels_[static_cast<std::size_t>(d - 1)];
     const std::int32_t* up_children = up.children.data();
     const std::int32_t* up_neighbours = up.neighbours.data();
-#pragma omp parallel for schedule(static) if (n > 8192) num_threads(threads)
     for (std::size_t i = 0; i < n; ++i) {
       const auto& row = lut[lv.keys[i] & 7];
       const std::int32_t* pn = up_neighbours + 27 * static_cast<std::size_t>(lv.parent[i]);
