@@ -6,6 +6,8 @@
 #include <sstream>
 
 #include <gtest/gtest.h>
+
+#include "test_support.h"
 #include <pcl/io/pcd_io.h>
 #include <pcl/kdtree/kdtree_flann.h>
 
@@ -18,12 +20,7 @@ using namespace pcl_hfl;
 
 namespace {
 
-std::string tempDir() {
-  char tmpl[] = "/tmp/pcl_hfl_desc_XXXXXX";
-  const char* d = mkdtemp(tmpl);
-  if (!d) throw std::runtime_error("mkdtemp failed");
-  return d;
-}
+using pcl_hfl_test::tempDir;
 
 io::DescriptorSet makeSet(std::size_t n, int dim, unsigned seed, const std::string& preset = "cswp") {
   io::DescriptorSet s;

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include "test_support.h"
+
 #include <pcl_hfl/evaluation/place_recognition_evaluation.h>
 #include <pcl_hfl/evaluation/place_recognition_metrics.h>
 #include <pcl_hfl/exceptions.h>
@@ -18,12 +20,7 @@ using retrieval::PositionRecord;
 
 namespace {
 
-std::string tempDir() {
-  char tmpl[] = "/tmp/pcl_hfl_eval_XXXXXX";
-  const char* d = mkdtemp(tmpl);
-  if (!d) throw std::runtime_error("mkdtemp failed");
-  return d;
-}
+using pcl_hfl_test::tempDir;
 
 io::DescriptorSet set(int dim) {
   io::DescriptorSet s;

@@ -154,15 +154,6 @@ TEST(GlobalDescriptorEstimation, MisuseGivesEmptyOutputAndBatchErrorsNameTheClou
 
 // ---- the tool ----
 
-std::string runCommand(const std::string& cmd, int* status) {
-  std::string out;
-  FILE* p = popen(cmd.c_str(), "r");
-  char buf[4096];
-  while (p && fgets(buf, sizeof(buf), p)) out += buf;
-  *status = p ? pclose(p) : -1;
-  return out;
-}
-
 TEST(DescribeTool, TextOutputMatchesOfficialDescriptorsWithBatching) {
   PCL_HFL_REQUIRE_SHARED("fixtures/hotformerloc/tiny-cswp");
   const Fixture fx = loadFixture("tiny-cswp");
@@ -201,14 +192,14 @@ TEST(DescribeTool, UsageErrorsExitTwoAndLeaveNoOutput) {
   std::remove(out.c_str());
   int status = 0;
   runCommand(tool + " --bogus-flag x.pcd " + out + " 2>&1", &status);
-  EXPECT_EQ(WEXITSTATUS(status), 2);
+  EXPECT_EQ(status, 2);
   runCommand(tool + " x.pcd " + out + " 2>&1", &status);  // no weights
-  EXPECT_EQ(WEXITSTATUS(status), 2);
+  EXPECT_EQ(status, 2);
   const std::string help = runCommand(tool + " --help", &status);
-  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_EQ(status, 0);
   EXPECT_NE(help.find("Example"), std::string::npos);
   runCommand(tool + " --random-weights /nonexistent.pcd " + out + " 2>&1", &status);
-  EXPECT_EQ(WEXITSTATUS(status), 1);
+  EXPECT_EQ(status, 1);
   EXPECT_FALSE(pathExists(out));
 }
 

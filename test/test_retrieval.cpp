@@ -9,6 +9,8 @@
 #include <sstream>
 
 #include <gtest/gtest.h>
+
+#include "test_support.h"
 #include <nlohmann/json.hpp>
 
 #include <pcl_hfl/exceptions.h>
@@ -24,12 +26,7 @@ using retrieval::SearchMode;
 
 namespace {
 
-std::string tempDir() {
-  char tmpl[] = "/tmp/pcl_hfl_ret_XXXXXX";
-  const char* d = mkdtemp(tmpl);
-  if (!d) throw std::runtime_error("mkdtemp failed");
-  return d;
-}
+using pcl_hfl_test::tempDir;
 
 std::vector<std::string> listDir(const std::string& dir) {
   std::vector<std::string> out;

@@ -39,14 +39,15 @@ double peakRssMiB() {
 int main(int argc, char** argv) {
   return runTool("pcl_hfl_bench", [&]() -> int {
     std::string cloud_path, preset = "cs-wild-places", config_path, weights;
-    int runs = 5, warmup = 1, threads = 0, batch = 1;
+    int runs = 5, warmup = 1, threads = 0, batch = 1, synthetic = 0;
     po::options_description opts(
-        "Usage: pcl_hfl_bench --cloud scan.pcd [options]\n"
+        "Usage: pcl_hfl_bench --cloud scan.pcd | --synthetic N [options]\n"
         "Times preprocessing + octree + network for one cloud (repeated --batch times in one batch).\n"
         "Example: pcl_hfl_bench --cloud karawatha.voxel0.8.pcd --preset cs-wild-places --threads 2\n"
         "Options");
     opts.add_options()("help,h", "print this help")(
-        "cloud", po::value(&cloud_path)->required(), "input PCD (x y z)")(
+        "cloud", po::value(&cloud_path), "input PCD (x y z)")(
+        "synthetic", po::value(&synthetic), "instead of --cloud: N seeded random points in [-1,1]^3")(
         "preset", po::value(&preset)->default_value(preset), "model preset name")(
         "config", po::value(&config_path), "model config file (overrides --preset)")(
         "weights", po::value(&weights), ".pth/.ckpt weights (default: seeded random weights)")(
@@ -61,6 +62,7 @@ int main(int argc, char** argv) {
       return kExitOk;
     }
     po::notify(vm);
+    if (cloud_path.empty() == (synthetic <= 0)) throw po::error("give exactly one of --cloud FILE and --synthetic N");
     if (runs < 1 || warmup < 0 || batch < 1) throw po::error("--runs and --batch must be >= 1, --warmup >= 0");
 
     const int used_threads = pcl_hfl::setNumThreads(threads);
@@ -69,7 +71,9 @@ int main(int argc, char** argv) {
     pcl_hfl::HotFormerLoc model(cfg);
     if (!weights.empty()) model.loadWeights(weights);
     const double model_rss = peakRssMiB();
-    const auto raw = pcl_hfl::io::loadPointsPCD(cloud_path).points;
+    const pcl_hfl::PointMatrix raw =
+        synthetic > 0 ? pcl_hfl::PointMatrix(pcl_hfl::PointMatrix::Random(synthetic, 3)) : pcl_hfl::io::loadPointsPCD(cloud_path).points;
+    if (synthetic > 0) cloud_path = "synthetic";
 
     pcl_hfl::PreprocessingOptions popts;
     popts.normalize = cfg.normalize_points;
