@@ -1,14 +1,19 @@
-// pcl_hfl_query: top-k matches of query descriptors against an index, as TSV (default) or JSON.
+// pcl_hfl_query: top-k matches of query descriptors (or raw .pcd clouds, described with the given model) against an
+// index, as TSV (default) or JSON.
 #include <iostream>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <boost/program_options.hpp>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/features/descriptor_pipeline.h>
+#include <pcl_hfl/features/model_loading.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
 #include <pcl_hfl/retrieval/match_report.h>
 
@@ -17,12 +22,62 @@
 namespace po = boost::program_options;
 using namespace pcl_hfl;
 
+namespace {
+
+bool endsWith(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+/** The model for raw-cloud queries, loaded on the first .pcd and checked against the index once. */
+class CloudDescriber {
+ public:
+  CloudDescriber(pcl_hfl_tools::ModelOptions& options, const retrieval::DescriptorIndex& index,
+                 const std::string& index_path)
+      : options_(options), index_(index), index_path_(index_path) {}
+
+  io::DescriptorSet describe(const std::string& path) {
+    if (!loaded_) {
+      loaded_ = loadModel(pcl_hfl_tools::finishModelOptions(options_));
+      if (loaded_->identity != index_.getModel())
+        throw InvalidInputError("model mismatch: index '" + index_path_ + "' holds descriptors of [" +
+                                index_.getModel().toString() + "], the given model is [" +
+                                loaded_->identity.toString() + "]");
+      pipeline_.emplace(loaded_->model);
+      pipeline_->setPreprocessing(loaded_->preprocessing);
+    }
+    const io::LoadedCloud cloud = io::loadPointsPCD(path);  // errors name the file
+    PointMatrix prepared;
+    try {
+      prepared = pipeline_->prepare(cloud.points);
+    } catch (const InvalidInputError& e) {
+      throw InvalidInputError(path + ": " + e.what());
+    }
+    io::DescriptorSet set;
+    set.dim = pipeline_->getDescriptorSize();
+    set.model = loaded_->identity;
+    set.append(path, pipeline_->describeBatch({prepared}).data());  // named by its path, as pcl_hfl_describe does
+    return set;
+  }
+
+ private:
+  pcl_hfl_tools::ModelOptions& options_;
+  const retrieval::DescriptorIndex& index_;
+  std::string index_path_;
+  std::optional<LoadedModel> loaded_;
+  std::optional<DescriptorPipeline> pipeline_;
+};
+
+}  // namespace
+
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_query", [&]() -> int {
     po::options_description opts(
-        "Usage: pcl_hfl_query [options] -i MAP.hfli QUERY.desc...\n"
-        "Prints the k best database matches of every query descriptor.\n"
+        "Usage: pcl_hfl_query [options] -i MAP.hfli QUERY.desc|QUERY.pcd...\n"
+        "Prints the k best database matches of every query descriptor. Raw .pcd clouds are described first with the\n"
+        "model options, which must give the model the index was built with.\n"
+        "Exit status: 0 done, 1 failed input or model mismatch, 2 bad usage.\n"
         "Example: pcl_hfl_query -i map.hfli -k 5 --max-distance 0.8 scans.desc > matches.tsv\n"
+        "         pcl_hfl_query -i map.hfli --weights w.pth scan.pcd\n"
         "Options");
     opts.add_options()
         ("help,h", "print this help")
@@ -34,7 +89,9 @@ int main(int argc, char** argv) {
         ("checks", po::value<int>(), "override kdtree/kmeans leaves checked per query")
         ("rerank", po::value<int>(), "override the int8 shortlist size")
         ("output,o", po::value<std::string>(), "write here (atomic) instead of stdout")
-        ("inputs", po::value<std::vector<std::string>>()->multitoken(), "query .desc files");
+        ("inputs", po::value<std::vector<std::string>>()->multitoken(), "query .desc files or .pcd clouds");
+    pcl_hfl_tools::ModelOptions model_opts;
+    opts.add(pcl_hfl_tools::modelOptionsDescription(model_opts));
     po::positional_options_description pos;
     pos.add("inputs", -1);
     po::variables_map vm;
@@ -51,7 +108,8 @@ int main(int argc, char** argv) {
     const int k = vm["k"].as<int>();
     if (k < 1) throw po::error("-k must be >= 1");
     const auto inputs = vm["inputs"].as<std::vector<std::string>>();
-    retrieval::DescriptorIndex index = retrieval::DescriptorIndex::load(vm["index"].as<std::string>());
+    const std::string index_path = vm["index"].as<std::string>();
+    retrieval::DescriptorIndex index = retrieval::DescriptorIndex::load(index_path);
     retrieval::IndexParams params = index.getParams();
     try {  // bad mode names or values are usage errors
       if (vm.count("mode")) params.mode = retrieval::parseSearchMode(vm["mode"].as<std::string>());
@@ -63,17 +121,19 @@ int main(int argc, char** argv) {
     }
     const float max_distance =
         vm.count("max-distance") ? vm["max-distance"].as<float>() : std::numeric_limits<float>::infinity();
+    CloudDescriber clouds(model_opts, index, index_path);
     std::vector<retrieval::QueryResult> results;
     for (const auto& path : inputs) {
       io::DescriptorSet queries;
       try {
         queries = io::readDescriptorFile(path);
       } catch (const FormatError& e) {
-        // Hook: a raw cloud needs the network (pcl_hfl_describe); until this tool takes a model, say so.
-        if (path.size() > 4 && path.compare(path.size() - 4, 4, ".pcd") == 0)
-          throw InvalidInputError(std::string(e.what()) + "; to query with a point cloud, describe it first with "
-                                  "pcl_hfl_describe");
-        throw;
+        // Not a descriptor file: a .pcd is a raw cloud to describe (descriptor PCDs carry pcl_hfl metadata).
+        if (!endsWith(path, ".pcd")) throw;
+        if (!model_opts.source.random_weights && model_opts.source.weights_path.empty())
+          throw po::error(std::string(e.what()) + "; to query with a point cloud give the model (--weights FILE, "
+                          "or --random-weights for tests)");
+        queries = clouds.describe(path);
       }
       std::vector<retrieval::QueryResult> r;
       try {

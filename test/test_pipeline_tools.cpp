@@ -1,0 +1,350 @@
+// End to end through the built tools: describe -> index -> query, bad inputs, resume after SIGKILL, the batch script.
+#include <algorithm>
+#include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/retrieval/descriptor_index.h>
+
+#include "synthetic_scenes.h"
+
+extern char** environ;
+
+namespace fs = std::filesystem;
+using pcl_hfl_test::TempDir;
+
+namespace {
+
+const std::string kBin = PCL_HFL_BINARY_DIR;
+
+std::string quote(const std::string& s) { return "'" + s + "'"; }
+
+struct Result {
+  int status = -1;
+  std::string out, err;
+  /** The non-empty stderr lines. */
+  std::vector<std::string> errLines() const {
+    std::vector<std::string> lines;
+    std::istringstream in(err);
+    for (std::string l; std::getline(in, l);)
+      if (!l.empty()) lines.push_back(l);
+    return lines;
+  }
+};
+
+class PipelineTools : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    for (const char* tool : {"pcl_hfl_describe", "pcl_hfl_index", "pcl_hfl_query", "pcl_hfl_eval"})
+      if (!pcl_hfl_test::pathExists(kBin + "/" + tool))
+        GTEST_SKIP() << kBin << "/" << tool << " is not built (PCL_HFL_BUILD_TOOLS=OFF, or build all targets first)";
+    model_ = pcl_hfl_test::tinyModel(tmp_);
+    model_args_ = "--threads 1 --normalize --model-config " + quote(model_.config_path) +
+                  (model_.weights_path.empty() ? " --random-weights --seed 3" : " --weights " + quote(model_.weights_path));
+    fs::create_directories(tmp_ / "clouds");
+  }
+
+  /** Runs a shell command line; stdout and stderr are captured. */
+  Result run(const std::string& cmd) const {
+    const std::string o = tmp_ / ".stdout", e = tmp_ / ".stderr";
+    Result r;
+    const int raw = std::system((cmd + " >" + quote(o) + " 2>" + quote(e)).c_str());
+    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+    r.out = pcl_hfl::io::readFile(o);
+    r.err = pcl_hfl::io::readFile(e);
+    return r;
+  }
+  Result describe(const std::string& args) const { return run(kBin + "/pcl_hfl_describe -q " + model_args_ + " " + args); }
+
+  std::vector<std::string> writeClouds(int n, const std::string& prefix = "c", int points = 400) const {
+    std::vector<std::string> paths;
+    for (int i = 0; i < n; ++i) {
+      char name[64];
+      std::snprintf(name, sizeof(name), "%s%02d.pcd", prefix.c_str(), i);
+      paths.push_back(tmp_ / ("clouds/" + std::string(name)));
+      pcl_hfl_test::writeScenePcd(paths.back(), static_cast<unsigned>(i), points);
+    }
+    return paths;
+  }
+
+  static std::string joined(const std::vector<std::string>& paths) {
+    std::string s;
+    for (const auto& p : paths) s += " " + quote(p);
+    return s;
+  }
+
+  static std::map<std::string, std::vector<float>> byName(const pcl_hfl::io::DescriptorSet& set) {
+    std::map<std::string, std::vector<float>> m;
+    for (std::size_t i = 0; i < set.size(); ++i) m[set.names[i]] = std::vector<float>(set.row(i), set.row(i) + set.dim);
+    return m;
+  }
+
+  TempDir tmp_;
+  pcl_hfl_test::TinyModel model_;
+  std::string model_args_;
+};
+
+TEST_F(PipelineTools, BadInputsGetOneLineEachAndNoOutput) {
+  auto good = writeClouds(3);
+  const std::string missing = tmp_ / "clouds/missing.pcd";
+  const std::string corrupt = tmp_ / "clouds/corrupt.pcd";
+  const std::string empty = tmp_ / "clouds/empty.pcd";  // every point is NaN: nothing left for the network
+  std::ofstream(corrupt) << "VERSION .7\nFIELDS x y z\ngarbage\n";
+  std::ofstream(empty) << "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+                          "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\nnan nan nan\nnan 0 1\n";
+  fs::create_directories(tmp_ / "out");
+  const Result r = describe(joined(good) + joined({missing, corrupt, empty}) + " " + quote(tmp_ / "out"));
+  EXPECT_EQ(r.status, 3) << r.err;
+  std::vector<std::string> error_lines;
+  for (const auto& l : r.errLines())
+    if (l.find("error:") != std::string::npos) error_lines.push_back(l);
+  ASSERT_EQ(error_lines.size(), 3u) << r.err;
+  EXPECT_NE(error_lines[0].find("missing.pcd"), std::string::npos) << error_lines[0];
+  EXPECT_NE(error_lines[1].find("corrupt.pcd"), std::string::npos) << error_lines[1];
+  EXPECT_NE(error_lines[2].find("empty.pcd"), std::string::npos) << error_lines[2];
+  // Exactly the good outputs, each a valid one-descriptor file named after its input.
+  std::set<std::string> files;
+  for (const auto& e : fs::directory_iterator(tmp_ / "out")) files.insert(e.path().filename().string());
+  EXPECT_EQ(files, (std::set<std::string>{"c00.desc", "c01.desc", "c02.desc"}));
+  for (int i = 0; i < 3; ++i) {
+    const auto set = pcl_hfl::io::readDescriptorFile(tmp_ / ("out/c0" + std::to_string(i) + ".desc"));
+    ASSERT_EQ(set.size(), 1u);
+    EXPECT_EQ(set.names[0], good[i]);
+    EXPECT_EQ(set.dim, 256);
+  }
+  // Only bad inputs: failure, and a single-file OUT is not created.
+  const Result all_bad = describe(joined({missing, corrupt}) + " --combine " + quote(tmp_ / "bad.desc"));
+  EXPECT_EQ(all_bad.status, 1) << all_bad.err;
+  EXPECT_FALSE(fs::exists(tmp_ / "bad.desc"));
+}
+
+TEST_F(PipelineTools, ResumeSkipsValidOutputsAndRedoesBrokenOnes) {
+  const auto clouds = writeClouds(3);
+  fs::create_directories(tmp_ / "out");
+  ASSERT_EQ(describe(joined(clouds) + " " + quote(tmp_ / "out")).status, 0);
+  const std::string first = pcl_hfl::io::readFile(tmp_ / "out/c01.desc");
+  Result r = describe("--resume" + joined(clouds) + " " + quote(tmp_ / "out"));
+  EXPECT_EQ(r.status, 0);
+  EXPECT_NE(r.err.find("0 done, 3 skipped"), std::string::npos) << r.err;
+  // A truncated output is not valid: it is described again, to the same bytes.
+  std::ofstream(tmp_ / "out/c01.desc", std::ios::trunc) << first.substr(0, first.size() / 2);
+  r = describe("--resume" + joined(clouds) + " " + quote(tmp_ / "out"));
+  EXPECT_EQ(r.status, 0);
+  EXPECT_NE(r.err.find("1 done, 2 skipped"), std::string::npos) << r.err;
+  EXPECT_EQ(pcl_hfl::io::readFile(tmp_ / "out/c01.desc"), first);
+}
+
+TEST_F(PipelineTools, CombinedRunKilledAndResumedEqualsACleanRun) {
+  const auto clouds = writeClouds(40);
+  std::ofstream(tmp_ / "list.txt") << [&] {
+    std::string s;
+    for (const auto& c : clouds) s += c + "\n";
+    return s;
+  }();
+  const std::string combine = "--combine --list " + quote(tmp_ / "list.txt") + " ";
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(describe(combine + quote(tmp_ / "clean.desc")).status, 0);
+  const double clean_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto clean = byName(pcl_hfl::io::readDescriptorFile(tmp_ / "clean.desc"));
+  ASSERT_EQ(clean.size(), 40u);
+
+  // SIGKILL part-way (sooner each time the run beat the kill).
+  const std::string killed = tmp_ / "killed.desc";
+  const std::string cmd = "exec " + kBin + "/pcl_hfl_describe -q " + model_args_ + " " + combine + quote(killed) +
+                          " 2>/dev/null";
+  bool was_killed = false;
+  for (double fraction = 0.5; fraction > 0.05 && !was_killed; fraction /= 2) {
+    const char* argv[] = {"/bin/sh", "-c", cmd.c_str(), nullptr};
+    pid_t pid = 0;
+    ASSERT_EQ(::posix_spawn(&pid, "/bin/sh", nullptr, nullptr, const_cast<char**>(argv), environ), 0);
+    std::this_thread::sleep_for(std::chrono::duration<double>(clean_seconds * fraction));
+    ::kill(pid, SIGKILL);
+    int status = 0;
+    ::waitpid(pid, &status, 0);
+    was_killed = WIFSIGNALED(status);
+    if (!was_killed) fs::remove(killed);
+  }
+  if (!was_killed) std::cerr << "note: every run finished before SIGKILL; checking the resume path only\n";
+  // Only a complete, valid file or none; a temporary never looks like an output.
+  std::vector<fs::path> left;
+  for (const auto& e : fs::directory_iterator(tmp_.path())) left.push_back(e.path());
+  for (const auto& path : left) {
+    const std::string name = path.filename().string();
+    if (name.rfind("killed.desc", 0) != 0) continue;
+    if (name == "killed.desc") {
+      const auto partial = byName(pcl_hfl::io::readDescriptorFile(killed));
+      for (const auto& kv : partial) EXPECT_EQ(kv.second, clean.at(kv.first)) << kv.first;
+    } else {
+      EXPECT_NE(name.find(".tmp."), std::string::npos) << name;
+      fs::remove(path);  // what batch_index.sh does with stale temporaries
+    }
+  }
+  ASSERT_EQ(describe("--resume " + combine + quote(killed)).status, 0);
+  EXPECT_EQ(byName(pcl_hfl::io::readDescriptorFile(killed)), clean);
+
+  // A combined file holding a part of the run (as a 30 s flush leaves it) is completed by --resume.
+  const std::string part = tmp_ / "part.desc";
+  ASSERT_EQ(describe(joined(std::vector<std::string>(clouds.begin(), clouds.begin() + 15)) + " --combine " + quote(part)).status, 0);
+  const Result r = describe("--resume " + combine + quote(part));
+  ASSERT_EQ(r.status, 0);
+  EXPECT_NE(r.err.find("25 done, 15 skipped"), std::string::npos) << r.err;
+  const auto resumed = pcl_hfl::io::readDescriptorFile(part);
+  EXPECT_EQ(resumed.names, pcl_hfl::io::readDescriptorFile(tmp_ / "clean.desc").names);  // input order kept
+  EXPECT_EQ(byName(resumed), clean);
+}
+
+TEST_F(PipelineTools, WrongWeightsNameTheKey) {
+  PCL_HFL_REQUIRE_SHARED("fixtures/hotformerloc/tiny-oxford/weights.pth");
+  const auto clouds = writeClouds(1);
+  const Result r = run(kBin + "/pcl_hfl_describe -q --normalize --model-config " + quote(model_.config_path) +
+                       " --weights " + quote(pcl_hfl_test::sharedDir() + "/fixtures/hotformerloc/tiny-oxford/weights.pth") +
+                       " " + quote(clouds[0]) + " " + quote(tmp_ / "x.desc"));
+  EXPECT_EQ(r.status, 1);
+  ASSERT_EQ(r.errLines().size(), 1u) << r.err;
+  EXPECT_NE(r.err.find("key 'backbone."), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(tmp_ / "x.desc"));
+}
+
+TEST_F(PipelineTools, IndexRefusesTruncatedAndMismatchedDescriptors) {
+  const auto clouds = writeClouds(2);
+  ASSERT_EQ(describe(joined(clouds) + " --combine " + quote(tmp_ / "db.desc")).status, 0);
+  const std::string index = kBin + "/pcl_hfl_index -o " + quote(tmp_ / "map.hfli");
+  ASSERT_EQ(run(index + " " + quote(tmp_ / "db.desc")).status, 0);
+
+  const std::string bytes = pcl_hfl::io::readFile(tmp_ / "db.desc");
+  pcl_hfl::io::writeFileAtomically(tmp_ / "cut.desc", bytes.substr(0, bytes.size() - 100));
+  Result r = run(index + " " + quote(tmp_ / "cut.desc"));
+  EXPECT_EQ(r.status, 1);
+  ASSERT_EQ(r.errLines().size(), 1u) << r.err;
+  EXPECT_NE(r.err.find("cut.desc"), std::string::npos) << r.err;
+
+  // Another model (other random weights) and another dimension, appended to the map of the first.
+  const Result other = run(kBin + "/pcl_hfl_describe -q --threads 1 --normalize --random-weights --seed 77 "
+                           "--model-config " + quote(model_.config_path) + " " + quote(clouds[0]) + " " +
+                           quote(tmp_ / "other.desc"));
+  ASSERT_EQ(other.status, 0) << other.err;
+  auto small = pcl_hfl::io::readDescriptorFile(tmp_ / "db.desc");
+  small.dim = 128;
+  small.data.resize(small.size() * 128);
+  pcl_hfl::io::writeDescriptorFile(tmp_ / "small.desc", small);
+  for (const std::string f : {"other.desc", "small.desc"}) {
+    r = run(kBin + "/pcl_hfl_index --base " + quote(tmp_ / "map.hfli") + " -o " + quote(tmp_ / "map2.hfli") + " " +
+            quote(tmp_ / f));
+    EXPECT_EQ(r.status, 1) << f;
+    ASSERT_EQ(r.errLines().size(), 1u) << r.err;
+    EXPECT_NE(r.err.find(f), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(f == "other.desc" ? "model mismatch" : "dimension mismatch"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(tmp_ / "map2.hfli"));
+  }
+}
+
+TEST_F(PipelineTools, UnknownFlagsAreUsageErrors) {
+  for (const char* tool : {"pcl_hfl_describe", "pcl_hfl_index", "pcl_hfl_query", "pcl_hfl_eval"}) {
+    const Result r = run(kBin + "/" + tool + " --no-such-flag x");
+    EXPECT_EQ(r.status, 2) << tool;
+    ASSERT_EQ(r.errLines().size(), 1u) << tool << ": " << r.err;
+    EXPECT_NE(r.err.find("--no-such-flag"), std::string::npos) << r.err;
+  }
+}
+
+TEST_F(PipelineTools, QueryStraightFromPcdMatchesTheDescriptorQuery) {
+  const auto clouds = writeClouds(4);
+  fs::create_directories(tmp_ / "desc");
+  ASSERT_EQ(describe(joined(clouds) + " " + quote(tmp_ / "desc")).status, 0);
+  std::ofstream(tmp_ / "pos.csv") << "name,x,y\n" << clouds[2] << ",10.5,-4\n";
+  std::string descs;
+  for (int i = 0; i < 4; ++i) descs += " " + quote(tmp_ / ("desc/c0" + std::to_string(i) + ".desc"));
+  ASSERT_EQ(run(kBin + "/pcl_hfl_index -o " + quote(tmp_ / "map.hfli") + " --positions " + quote(tmp_ / "pos.csv") + descs).status, 0);
+  const std::string query = kBin + "/pcl_hfl_query -i " + quote(tmp_ / "map.hfli") + " -k 4 ";
+
+  const Result from_desc = run(query + quote(tmp_ / "desc/c02.desc"));
+  const Result from_pcd = run(query + model_args_ + " " + quote(clouds[2]));
+  ASSERT_EQ(from_desc.status, 0) << from_desc.err;
+  ASSERT_EQ(from_pcd.status, 0) << from_pcd.err;
+  EXPECT_EQ(from_pcd.out, from_desc.out);  // the same pipeline, the same threads: the same descriptor
+  std::istringstream rows(from_pcd.out);
+  std::string header, first;
+  std::getline(rows, header);
+  std::getline(rows, first);
+  EXPECT_EQ(header, "query\trank\tname\tdistance\tx\ty\tz");
+  EXPECT_EQ(first.rfind(clouds[2] + "\t1\t" + clouds[2] + "\t", 0), 0u) << first;
+  EXPECT_NE(first.find("\t10.5\t-4\t"), std::string::npos) << first;
+  const Result json = run(query + "--format json " + model_args_ + " " + quote(clouds[2]));
+  ASSERT_EQ(json.status, 0);
+  EXPECT_NE(json.out.find("\"position\""), std::string::npos) << json.out;
+
+  // Another model than the index's: one line, exit 1. No model at all for a cloud: usage error.
+  const Result mismatch = run(query + "--threads 1 --normalize --random-weights --seed 77 --model-config " +
+                              quote(model_.config_path) + " " + quote(clouds[2]));
+  EXPECT_EQ(mismatch.status, 1);
+  ASSERT_EQ(mismatch.errLines().size(), 1u) << mismatch.err;
+  EXPECT_NE(mismatch.err.find("model mismatch"), std::string::npos) << mismatch.err;
+  EXPECT_EQ(run(query + quote(clouds[2])).status, 2);
+  const Result missing = run(query + model_args_ + " " + quote(tmp_ / "nothere.pcd"));
+  EXPECT_EQ(missing.status, 1);
+  EXPECT_NE(missing.err.find("nothere.pcd"), std::string::npos) << missing.err;
+}
+
+TEST_F(PipelineTools, BatchScriptDescribesATreeAndIsResumable) {
+  const std::string tree = tmp_ / "tree";
+  for (const char* d : {"run1", "run1/part", "run2"}) fs::create_directories(tree + "/" + d);
+  const char* rel[] = {"run1/a.pcd", "run1/b.pcd", "run1/part/c.pcd", "run2/a.pcd", "top.pcd"};
+  for (unsigned i = 0; i < 5; ++i) pcl_hfl_test::writeScenePcd(tree + "/" + rel[i], i, 300);
+  std::ofstream(tmp_ / "pos.csv") << "name,x,y\nrun1/a.pcd,1,2\nrun2/a.pcd,3,4\n";
+  const std::string script = std::string(PCL_HFL_SOURCE_DIR) + "/share/scripts/batch_index.sh --bin " + quote(kBin) +
+                             " -P 2 --chunk 2 --positions " + quote(tmp_ / "pos.csv") + " " + quote(tree) + " " +
+                             quote(tmp_ / "map") + " -- " + model_args_;
+  Result r = run(script);
+  ASSERT_EQ(r.status, 0) << r.err;
+  for (const char* f : {"run1/a.desc", "run1/b.desc", "run1/part/c.desc", "run2/a.desc", "top.desc"})
+    EXPECT_TRUE(fs::exists(tmp_ / ("map/desc/" + std::string(f)))) << f;
+  auto index = pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / "map/map.hfli");
+  ASSERT_EQ(index.size(), 5u);
+  const auto a = index.find("run2/a.pcd");  // names are the paths relative to the tree
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(index.getPosition(*a)->x, 3.0);
+  // The same cloud through pcl_hfl_describe alone gives the same descriptor.
+  ASSERT_EQ(run("cd " + quote(tree) + " && " + kBin + "/pcl_hfl_describe -q " + model_args_ + " run2/a.pcd " +
+                quote(tmp_ / "one.desc")).status, 0);
+  const auto one = pcl_hfl::io::readDescriptorFile(tmp_ / "one.desc");
+  EXPECT_EQ(std::vector<float>(one.row(0), one.row(0) + 256),
+            std::vector<float>(index.getDescriptor(*a), index.getDescriptor(*a) + 256));
+
+  // A second run keeps every output; a new corrupt file makes it partial (exit 3) with the rest indexed.
+  const auto before = fs::last_write_time(tmp_ / "map/desc/run1/b.desc");
+  std::ofstream(tree + "/run2/bad.pcd") << "not a pcd\n";
+  std::ofstream(tmp_ / "map/desc/run1/b.desc.tmp.999.0") << "half";  // a killed run's temporary
+  r = run(script);
+  EXPECT_EQ(r.status, 3) << r.err;
+  EXPECT_EQ(fs::last_write_time(tmp_ / "map/desc/run1/b.desc"), before);
+  EXPECT_FALSE(fs::exists(tmp_ / "map/desc/run1/b.desc.tmp.999.0"));
+  const std::string log = pcl_hfl::io::readFile(tmp_ / "map/describe.log");
+  EXPECT_NE(log.find("run2/bad.pcd"), std::string::npos) << log;
+  EXPECT_EQ(std::count(log.begin(), log.end(), '\n'), 1) << log;
+  EXPECT_EQ(pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / "map/map.hfli").size(), 5u);
+
+  const std::string bare = std::string(PCL_HFL_SOURCE_DIR) + "/share/scripts/batch_index.sh ";
+  EXPECT_EQ(run(bare + "--bogus").status, 2);
+  EXPECT_EQ(run(bare + "--mode fastest " + quote(tree) + " " + quote(tmp_ / "m2") + " -- " + model_args_).status, 2);
+  EXPECT_EQ(run(bare + quote(tree) + " " + quote(tmp_ / "m2")).status, 2);  // no MODEL_OPTIONS
+  EXPECT_EQ(run(bare + "--help").status, 0);
+  r = run(bare + "--bin " + quote(kBin) + " " + quote(tmp_ / "nowhere") + " " + quote(tmp_ / "m2") + " -- " + model_args_);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("nowhere"), std::string::npos) << r.err;
+}
+
+}  // namespace
