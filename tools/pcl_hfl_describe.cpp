@@ -88,9 +88,9 @@ int run(int argc, char** argv) {
   if (batch_size < 1) throw po::error("--batch-size must be >= 1");
   const auto format = pcl_hfl::io::parseDescriptorFileFormat(format_name);
   if (format == pcl_hfl::io::DescriptorFileFormat::kText) combine = true;
-  const bool per_file = !combine && inputs.size() > 1;
-  if (!per_file && isDirectory(out_path)) throw po::error("OUT '" + out_path + "' is a directory; give a file");
-  if (per_file && !isDirectory(out_path))
+  const bool out_is_directory = !combine && inputs.size() > 1;
+  if (!out_is_directory && isDirectory(out_path)) throw po::error("OUT '" + out_path + "' is a directory; give a file");
+  if (out_is_directory && !isDirectory(out_path))
     throw po::error("several inputs need OUT to be an existing directory (or use --combine)");
   const pcl_hfl::ModelSource source = finishModelOptions(model_opts);
 
@@ -102,7 +102,7 @@ int run(int argc, char** argv) {
 
   // Where each input goes; refuse silent overwrites of one output by two inputs.
   std::vector<std::string> targets(inputs.size(), out_path);
-  if (per_file) {
+  if (out_is_directory) {
     const std::string ext = format == pcl_hfl::io::DescriptorFileFormat::kPcd ? ".desc.pcd" : ".desc";
     std::map<std::string, std::string> seen;
     for (std::size_t i = 0; i < inputs.size(); ++i) {
@@ -120,7 +120,8 @@ int run(int argc, char** argv) {
   std::size_t skipped = 0, done = 0, failed = 0;
   std::vector<std::size_t> todo;
   for (std::size_t i = 0; i < inputs.size(); ++i) {
-    if (resume && per_file && fileExists(targets[i])) {
+    // One output per input (a file, or a file in the OUT directory): a valid one from the same model is kept.
+    if (resume && !combine && fileExists(targets[i])) {
       try {
         if (pcl_hfl::io::readDescriptorFile(targets[i]).model == loaded.identity) {
           ++skipped;
@@ -131,9 +132,9 @@ int run(int argc, char** argv) {
     }
     todo.push_back(i);
   }
-  if (resume && !per_file && fileExists(out_path) && format != pcl_hfl::io::DescriptorFileFormat::kText) {
+  if (resume && combine && fileExists(out_path) && format != pcl_hfl::io::DescriptorFileFormat::kText) {
     pcl_hfl::io::DescriptorSet previous = pcl_hfl::io::readDescriptorFile(out_path);
-    combined.append(previous);  // throws on a model mismatch
+    combined.append(previous);  // throws on a model mismatch: never mix models in one database
     already.insert(previous.names.begin(), previous.names.end());
     std::vector<std::size_t> rest;
     for (std::size_t i : todo) {

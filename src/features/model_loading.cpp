@@ -19,7 +19,13 @@ LoadedModel loadModel(const ModelSource& source) {
     out.identity.weights_hash = "random-seed-" + std::to_string(source.seed);
   } else {
     if (source.weights_path.empty()) throw ModelError("no weights given (a .pth or .ckpt file)");
-    out.model->loadWeights(source.weights_path);
+    try {
+      out.model->loadWeights(source.weights_path);
+    } catch (const ModelError& e) {  // the key is named; say which file and model too
+      throw ModelError("weights '" + source.weights_path + "' do not fit the " +
+                       (source.config_path.empty() ? "preset '" + source.preset + "'" : "config '" + source.config_path + "'") +
+                       ": " + e.what());
+    }
     out.identity.weights_hash = io::digestFileHex(source.weights_path);
   }
   out.preprocessing.normalize = config.normalize_points;

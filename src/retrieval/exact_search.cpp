@@ -72,7 +72,14 @@ std::vector<std::vector<Candidate>> exactKnn(const float* rows, const float* row
         }
       }
     }
-    for (std::size_t q = 0; q < qb; ++q) out[q0 + q] = sel[q].take();
+    // The GEMM form |q|^2 + |x|^2 - 2 q.x cancels badly for near-identical vectors (an exact self-match came out as
+    // 4.9e-4); the k winners get their distance recomputed from the differences and are re-sorted.
+    for (std::size_t q = 0; q < qb; ++q) {
+      std::vector<Candidate> c = sel[q].take();
+      for (auto& cand : c) cand.dist = squaredDistance(queries + (q0 + q) * dim, rows + cand.index * dim, dim);
+      std::sort(c.begin(), c.end());
+      out[q0 + q] = std::move(c);
+    }
   }
   return out;
 }
