@@ -46,6 +46,23 @@ at::Tensor attentionCore(const at::Tensor& qkv, int heads, const at::Tensor& bia
   return at::matmul(attn, parts[2]).transpose(1, 2).reshape({W, T, C});
 }
 
+/** Cloud index of every row of a depth (rows are batch-major). */
+at::Tensor rowClouds(const std::vector<std::int64_t>& counts, const at::Device& device) {
+  const auto c = at::tensor(at::ArrayRef<std::int64_t>(counts), at::kLong);
+  return at::repeat_interleave(at::arange(static_cast<std::int64_t>(counts.size()), at::kLong), c).to(device);
+}
+
+/** One OctreeDropPath draw: per cloud 0 (branch dropped) or 1/(1-p). */
+at::Tensor dropMask(std::int64_t clouds, double p, const at::TensorOptions& options) {
+  const double keep = 1.0 - p;
+  return at::floor(at::rand({clouds}, options) + keep) / keep;
+}
+
+/** Scales each row of \p branch by the mask entry of its cloud. */
+at::Tensor perCloud(const at::Tensor& branch, const at::Tensor& mask, const at::Tensor& row_cloud) {
+  return branch * mask.index_select(0, row_cloud).unsqueeze(1);
+}
+
 std::string shapeString(at::IntArrayRef s) {
   std::ostringstream os;
   os << "(";
@@ -135,7 +152,7 @@ at::Tensor RpeImpl::forward(const WindowLayout& wl, std::int64_t first, std::int
   const auto table = wl.relay ? withZeroRow(rpe_table) : rpe_table;
   const std::int64_t T = wl.length, H = rpe_table.size(1), pairs = count * T * T;
   const auto idx = wl.rpe_index.narrow(0, first * T * T * 3, pairs * 3);
-  const auto offsets = at::arange(0, pairs * 3, 3, at::kLong);
+  const auto offsets = at::arange(0, pairs * 3, 3, idx.options());  // on the index tensor's device
   const auto bias = std::get<0>(at::embedding_bag(table, idx, offsets, false, /*mode=sum*/ 0));
   return bias.view({count, T, T, H}).permute({0, 3, 1, 2});
 }
@@ -186,7 +203,14 @@ at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, con
   auto o = attention->attend(windows, wl);
   o = dil == 1 ? o.reshape({wl.num_padded, C})
                : o.view({nw / dil, dil, K, C}).transpose(1, 2).reshape({wl.num_padded, C});
-  x = x + attention->proj->forward(o.narrow(0, 0, N));
+  auto a = attention->proj->forward(o.narrow(0, 0, N));
+  if (is_training() && drop_path > 0.0) {
+    const auto rows = rowClouds(dt.batch_count, x.device());
+    const auto b = static_cast<std::int64_t>(dt.batch_count.size());
+    x = x + perCloud(a, dropMask(b, drop_path, x.options()), rows);
+    return x + perCloud(mlp->forward(norm2->forward(x)), dropMask(b, drop_path, x.options()), rows);
+  }
+  x = x + a;
   return x + mlp->forward(norm2->forward(x));
 }
 
@@ -206,8 +230,23 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tenso
   const auto qkv_x = padRows(attention->qkv->forward(norm1->forward(x)), wl.num_padded).view({nw, K, 3 * C});
   const auto qkv_rt = attention->qkv->forward(norm1->forward(rt)).unsqueeze(1);
   const auto o = attention->attend(at::cat({qkv_rt, qkv_x}, 1), wl);
-  x = x + attention->proj->forward(o.narrow(1, 1, K).reshape({wl.num_padded, C}).narrow(0, 0, N));
-  rt = rt + attention->proj->forward(o.select(1, 0));
+  auto ax = attention->proj->forward(o.narrow(1, 1, K).reshape({wl.num_padded, C}).narrow(0, 0, N));
+  auto art = attention->proj->forward(o.select(1, 0));
+  if (is_training() && drop_path > 0.0) {
+    // Local tokens and relay tokens of one cloud share its draw per branch, as the official batch ids do.
+    const auto b = static_cast<std::int64_t>(dt.batch_count.size());
+    const auto rows = rowClouds(dt.batch_count, x.device());
+    const auto rt_rows = at::tensor(at::ArrayRef<std::int64_t>(ll.owner), at::kLong).to(x.device());
+    auto m = dropMask(b, drop_path, x.options());
+    x = x + perCloud(ax, m, rows);
+    rt = rt + perCloud(art, m, rt_rows);
+    m = dropMask(b, drop_path, x.options());
+    x = x + perCloud(mlp->forward(norm2->forward(x)), m, rows);
+    rt = rt + perCloud(mlp->forward(norm2->forward(rt)), m, rt_rows);
+    return {x, rt};
+  }
+  x = x + ax;
+  rt = rt + art;
   x = x + mlp->forward(norm2->forward(x));
   rt = rt + mlp->forward(norm2->forward(rt));
   return {x, rt};
@@ -232,8 +271,13 @@ RtsaBlockImpl::RtsaBlockImpl(int dim, int heads) {
 at::Tensor RtsaBlockImpl::forward(const at::Tensor& rts, const RtsaLayout& rl) {
   const std::int64_t C = rts.size(1), B = rl.gather.size(0) / std::max<std::int64_t>(rl.length, 1);
   auto X = withZeroRow(rts).index_select(0, rl.gather).view({B, rl.length, C});
-  X = X + rt_attention->forward(norm1->forward(X), rl.mask);
-  X = X + mlp->forward(norm2->forward(X));
+  if (is_training() && drop_path > 0.0) {
+    X = X + rt_attention->forward(norm1->forward(X), rl.mask) * dropMask(B, drop_path, X.options()).view({B, 1, 1});
+    X = X + mlp->forward(norm2->forward(X)) * dropMask(B, drop_path, X.options()).view({B, 1, 1});
+  } else {
+    X = X + rt_attention->forward(norm1->forward(X), rl.mask);
+    X = X + mlp->forward(norm2->forward(X));
+  }
   return X.view({B * rl.length, C}).index_select(0, rl.scatter);
 }
 
@@ -451,6 +495,18 @@ at::Tensor HotFormerLocNetImpl::forward(const OctreeContext& ctx, Taps* taps) {
   if (config.normalize_embeddings) d = d / d.norm(2, {1}, true).clamp_min(1e-12);
   if (taps) (*taps)["descriptor"] = d;
   return d;
+}
+
+void HotFormerLocNetImpl::enableStochasticDepth(bool on) {
+  auto& stage = *backbone_impl->stage;
+  auto& hotf = *backbone_impl->hotf_stage;
+  const std::size_t n0 = stage.block_list.size(), n1 = hotf.rtsa_list.size(), n = n0 + n1;
+  auto rate = [&](std::size_t i) { return on && n > 1 ? config.drop_path * i / (n - 1) : 0.0; };
+  for (std::size_t i = 0; i < n0; ++i) stage.block_list[i]->drop_path = rate(i);
+  for (std::size_t i = 0; i < n1; ++i) {
+    hotf.rtsa_list[i]->drop_path = rate(n0 + i);
+    for (auto& level : hotf.hosa_list) level[i]->drop_path = rate(n0 + i);
+  }
 }
 
 void HotFormerLocNetImpl::initialise(std::uint64_t seed) {

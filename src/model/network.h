@@ -108,6 +108,7 @@ struct OctFormerBlockImpl : torch::nn::Module {
   Mlp mlp{nullptr};
   Cpe cpe{nullptr};
   int dilation;
+  double drop_path = 0.0;  ///< stochastic-depth rate, used in train mode only (see enableStochasticDepth)
 };
 TORCH_MODULE(OctFormerBlock);
 
@@ -122,6 +123,7 @@ struct HosaBlockImpl : torch::nn::Module {
   torch::nn::LayerNorm norm2{nullptr};
   Mlp mlp{nullptr};
   Cpe cpe{nullptr};
+  double drop_path = 0.0;
 };
 TORCH_MODULE(HosaBlock);
 
@@ -142,6 +144,7 @@ struct RtsaBlockImpl : torch::nn::Module {
   RtAttention rt_attention{nullptr};
   torch::nn::LayerNorm norm2{nullptr};
   Mlp mlp{nullptr};
+  double drop_path = 0.0;
 };
 TORCH_MODULE(RtsaBlock);
 
@@ -241,6 +244,12 @@ struct HotFormerLocNetImpl : torch::nn::Module {
   std::vector<at::Tensor> localFeatures(const OctreeContext& ctx, Taps* taps = nullptr);
   /** (B, output_dim) descriptors, L2-normalised if the config says so. */
   at::Tensor forward(const OctreeContext& ctx, Taps* taps = nullptr);
+
+  /** Stochastic depth for training (spec §5.7, `OctreeDropPath`): rates linspace(0, config.drop_path, blocks) over
+   *  the OctFormer blocks then the HOTFormer iterations (shared by an iteration's RTSA and H-OSA blocks); each
+   *  residual branch is dropped per cloud with its rate and rescaled by 1/(1-rate). Only in train mode; off by
+   *  default, so inference and gradient checks are deterministic. Random draws use LibTorch's global generator. */
+  void enableStochasticDepth(bool on);
 
   /** Deterministic initialisation following the official schemes (spec §5.7), from \p seed. */
   void initialise(std::uint64_t seed);

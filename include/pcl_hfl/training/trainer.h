@@ -1,0 +1,115 @@
+#pragma once
+/** \file trainer.h Training HOTFormerLoc with the official recipe (spec §5): batch sampler, augmentations,
+ *  multistaged backpropagation of TruncatedSmoothAP (+ optional MESA), Adam with warm-up and milestones,
+ *  validation with the evaluation library, official-layout `.ckpt` checkpoints, a per-epoch CSV log.
+ *  LibTorch stays behind the pimpl; the device is chosen at run time ("cpu", "cuda", "cuda:N", "auto").
+ *
+ * Output directory: `latest.ckpt` (every epoch), `best.ckpt` (best validation AR@1), `e<N>.ckpt` (every
+ * save_every epochs), `final.ckpt`, `training_log.csv`, `training_curves.png`.
+ */
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <pcl_hfl/model/model_config.h>
+#include <pcl_hfl/training/augmentation.h>
+#include <pcl_hfl/training/dataset_manifest.h>
+#include <pcl_hfl/training/lr_schedule.h>
+
+namespace pcl_hfl {
+namespace training {
+
+struct TrainerOptions {
+  ModelConfig model;                 ///< network (its drop_path = stochastic depth) + the [INFERENCE] settings
+  std::string initial_weights;       ///< optional .pth/.ckpt to start from (fine-tuning); else seeded init
+  std::string resume;                ///< a .ckpt written by this trainer (or the official one) to continue
+  std::string output_dir;            ///< where checkpoints and logs go (created)
+  std::string device = "cpu";        ///< cpu | cuda | cuda:N | auto
+  std::uint64_t seed = 42;
+  /** > 0: keep only points within this horizontal distance of the sensor (metres) when loading a cloud, as the
+   *  official CS-Wild-Places submaps are cut to 30 m (spec §7). Raw 360° scans need it: their bounding box, which
+   *  the normalisation scales by, swings with a few far returns. Inference must crop the same way. */
+  double crop_radius = 0.0;
+
+  int epochs = 100;
+  int batch_size = 2048;             ///< clouds per optimiser step (pairs = batch_size / 2)
+  int batch_split_size = 128;        ///< clouds per sub-batch (one merged octree, one forward pass)
+  LrSchedule schedule;
+  double weight_decay = 1e-4;
+  double tau = 0.01;
+  int positives_per_query = 4;
+  double mesa = 0.0;                 ///< weight of the MESA distillation term; 0 = off
+  double mesa_start_ratio = 0.15;    ///< active when epoch / epochs > this
+  double ema_decay = 0.9998;
+
+  TupleOptions tuples;
+  AugmentationOptions augmentation;  ///< `normalize` is taken from model.normalize_points
+
+  int val_every = 5;                 ///< validate every N epochs (and before training, and at the end); 0 = never
+  double eval_distance = 25.0;       ///< true positive radius of the validation (metres)
+  bool val_rotate_queries = false;   ///< rotate validation queries by a random yaw (rotation invariance check)
+  bool val_skip_same_run = false;    ///< database entries of the query's run are not candidates
+  int val_batch_size = 1;            ///< clouds per validation forward pass
+  int save_every = 10;
+};
+
+struct ValidationResult {
+  double ar1 = 0, ar5 = 0, ar1_percent = 0, mrr = 0;
+  std::size_t num_queries = 0, num_evaluated = 0;
+};
+
+struct EpochRecord {
+  int epoch = 0;
+  double lr = 0;
+  double loss = 0;                  ///< mean training loss over the epoch's batches
+  int batches = 0, clouds = 0;
+  double train_seconds = 0, clouds_per_second = 0;
+  bool validated = false;
+  ValidationResult validation;
+  double peak_rss_mib = 0;
+};
+
+class Trainer {
+ public:
+  using Ptr = std::shared_ptr<Trainer>;
+
+  /** \throws InvalidInputError (no training pairs, bad options), ModelError, IOError (clouds, output dir). */
+  Trainer(const TrainerOptions& options, const DatasetManifest& manifest);
+  ~Trainer();
+  Trainer(const Trainer&) = delete;
+  Trainer& operator=(const Trainer&) = delete;
+
+  /** Receives one-line progress messages (batch progress, epoch summaries). */
+  void setProgressCallback(std::function<void(const std::string&)> callback);
+
+  /** Trains from the current epoch (0, or the resumed one) to options.epochs. \return the records of this run. */
+  std::vector<EpochRecord> train();
+  /** One epoch; writes checkpoints and the log. */
+  EpochRecord trainEpoch();
+  /** Validation of the current model on the `val` split. \throws InvalidInputError if it is empty. */
+  ValidationResult validate();
+
+  int getEpoch() const;
+  /** Descriptors of prepared-from-raw clouds with the current weights, row-major B x D (eval mode). */
+  std::vector<float> describe(const std::vector<PointMatrix>& raw_clouds);
+  /** Writes a training checkpoint of the current state. */
+  void saveCheckpoint(const std::string& path) const;
+
+  /** Whether the LibTorch this library was built with can use a CUDA device now. */
+  static bool cudaAvailable();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/** training_log.csv rows from records (header + one line per epoch). */
+std::string epochLogCsv(const std::vector<EpochRecord>& records);
+
+/** PNG with the training loss and the validation AR@1 over the epochs. Atomic. */
+void writeTrainingCurves(const std::string& path, const std::vector<EpochRecord>& records);
+
+}  // namespace training
+}  // namespace pcl_hfl

@@ -1,0 +1,556 @@
+#include <pcl_hfl/training/trainer.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <random>
+#include <sstream>
+#include <sys/resource.h>
+#include <sys/stat.h>
+
+#include <torch/utils.h>
+#include <torch/cuda.h>
+
+#include <pcl_hfl/evaluation/place_recognition_metrics.h>
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/filters/preprocessing.h>
+#include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/training/batch_sampler.h>
+
+#include "evaluation/png_canvas.h"
+#include "io/checkpoint.h"
+#include "model/network.h"
+#include "training/adam.h"
+#include "training/losses.h"
+#include "training/training_step.h"
+
+namespace pcl_hfl {
+namespace training {
+namespace {
+
+using io::PickleValue;
+
+at::Device parseDevice(const std::string& name) {
+  if (name == "auto") return Trainer::cudaAvailable() ? at::Device(at::kCUDA) : at::Device(at::kCPU);
+  at::Device d(at::kCPU);
+  try {
+    d = at::Device(name);
+  } catch (const std::exception&) {
+    throw InvalidInputError("unknown device '" + name + "' (cpu, cuda, cuda:N or auto)");
+  }
+  if (d.is_cuda() && !Trainer::cudaAvailable())
+    throw InvalidInputError("device '" + name + "': this LibTorch has no CUDA support or no GPU is visible");
+  if (!d.is_cpu() && !d.is_cuda()) throw InvalidInputError("unsupported device '" + name + "'");
+  return d;
+}
+
+double peakRssMib() {
+  struct rusage ru;
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;  // KiB on Linux
+}
+
+void makeDirectory(const std::string& dir) {
+  std::string partial;
+  std::stringstream ss(dir);
+  std::string part;
+  if (!dir.empty() && dir[0] == '/') partial = "/";
+  while (std::getline(ss, part, '/')) {
+    if (part.empty()) continue;
+    partial += part + "/";
+    ::mkdir(partial.c_str(), 0755);
+  }
+  struct stat st;
+  if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
+    throw IOError("cannot create output directory '" + dir + "'");
+}
+
+io::StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix = "") {
+  io::StateDict sd;
+  for (const auto& p : m.named_parameters(true)) sd.push_back({prefix + p.key(), p.value().detach().cpu()});
+  for (const auto& b : m.named_buffers(true)) sd.push_back({prefix + b.key(), b.value().detach().cpu()});
+  return sd;
+}
+
+PickleValue recordToPickle(const EpochRecord& r) {
+  auto d = PickleValue::dict();
+  auto& m = d.toDict();
+  m.set("epoch", r.epoch);
+  m.set("lr", r.lr);
+  m.set("loss", r.loss);
+  m.set("batches", r.batches);
+  m.set("clouds", r.clouds);
+  m.set("train_seconds", r.train_seconds);
+  m.set("clouds_per_second", r.clouds_per_second);
+  m.set("validated", r.validated);
+  m.set("ar1", r.validation.ar1);
+  m.set("ar5", r.validation.ar5);
+  m.set("ar1_percent", r.validation.ar1_percent);
+  m.set("mrr", r.validation.mrr);
+  m.set("num_evaluated", static_cast<std::int64_t>(r.validation.num_evaluated));
+  m.set("peak_rss_mib", r.peak_rss_mib);
+  return d;
+}
+
+EpochRecord recordFromPickle(const PickleValue& v) {
+  const auto& m = v.toDict();
+  auto num = [&](const char* k) {
+    const auto* x = m.find(k);
+    if (!x) throw FormatError(std::string("training history entry lacks '") + k + "'");
+    return x->toDouble();
+  };
+  EpochRecord r;
+  r.epoch = static_cast<int>(num("epoch"));
+  r.lr = num("lr");
+  r.loss = num("loss");
+  r.batches = static_cast<int>(num("batches"));
+  r.clouds = static_cast<int>(num("clouds"));
+  r.train_seconds = num("train_seconds");
+  r.clouds_per_second = num("clouds_per_second");
+  r.validated = m.find("validated") && m.find("validated")->toBool();
+  r.validation.ar1 = num("ar1");
+  r.validation.ar5 = num("ar5");
+  r.validation.ar1_percent = num("ar1_percent");
+  r.validation.mrr = num("mrr");
+  r.validation.num_evaluated = static_cast<std::size_t>(num("num_evaluated"));
+  r.peak_rss_mib = num("peak_rss_mib");
+  return r;
+}
+
+std::vector<PointMatrix> loadClouds(const std::vector<ManifestEntry>& entries, double crop_radius) {
+  std::vector<PointMatrix> out;
+  out.reserve(entries.size());
+  const float r2 = static_cast<float>(crop_radius * crop_radius);
+  for (const auto& e : entries) {
+    auto c = io::loadPointsPCD(e.file).points;
+    if (crop_radius > 0.0) {
+      Eigen::Index kept = 0;
+      for (Eigen::Index i = 0; i < c.rows(); ++i)
+        if (c(i, 0) * c(i, 0) + c(i, 1) * c(i, 1) <= r2) c.row(kept++) = c.row(i);
+      c.conservativeResize(kept, 3);
+    }
+    if (c.rows() == 0) throw InvalidInputError("cloud '" + e.file + "' has no finite point (within the crop radius)");
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
+void toCylindrical(PointMatrix& p) {
+  for (Eigen::Index i = 0; i < p.rows(); ++i) {
+    const float in[3] = {p(i, 0), p(i, 1), p(i, 2)};
+    float out[3];
+    cartesianToCylindrical(in, out);
+    p.row(i) << out[0], out[1], out[2];
+  }
+}
+
+template <typename T>
+std::vector<std::vector<T>> splitChunks(std::vector<T> items, int size) {
+  std::vector<std::vector<T>> chunks;
+  for (std::size_t s = 0; s < items.size(); s += static_cast<std::size_t>(size)) {
+    const auto e = std::min(items.size(), s + static_cast<std::size_t>(size));
+    chunks.emplace_back(std::make_move_iterator(items.begin() + s), std::make_move_iterator(items.begin() + e));
+  }
+  return chunks;
+}
+
+at::Tensor maskTensor(const std::vector<std::uint8_t>& m, int b, const at::Device& d) {
+  return at::from_blob(const_cast<std::uint8_t*>(m.data()), {b, b}, at::kByte).to(d, at::kBool);
+}
+
+}  // namespace
+
+struct Trainer::Impl {
+  TrainerOptions opt;
+  at::Device device{at::kCPU};
+  std::vector<ManifestEntry> train_entries, val_entries;
+  std::vector<PointMatrix> train_clouds, val_clouds;
+  TrainingTuples tuples;
+  std::unique_ptr<BatchSampler> sampler;
+  std::unique_ptr<Augmenter> augmenter;
+  model::HotFormerLocNet net{nullptr}, ema{nullptr};
+  std::unique_ptr<Adam> adam;
+  int epoch = 0;
+  double best_ar1 = -1.0;
+  std::vector<EpochRecord> history;
+  std::function<void(const std::string&)> progress;
+
+  void say(const std::string& s) const {
+    if (progress) progress(s);
+  }
+
+  PreprocessingOptions preprocessing() const {
+    PreprocessingOptions p;
+    p.normalize = opt.model.normalize_points;
+    p.coordinates = opt.model.cylindrical() ? CoordinateSystem::Cylindrical : CoordinateSystem::Cartesian;
+    return p;
+  }
+
+  std::vector<float> describe(const std::vector<PointMatrix>& raw) {
+    std::vector<PointMatrix> prepared;
+    for (const auto& c : raw) prepared.push_back(preparePoints(c, preprocessing()));
+    net->eval();
+    std::vector<at::Tensor> parts;
+    for (auto& chunk : splitChunks(std::move(prepared), std::max(1, opt.val_batch_size)))
+      parts.push_back(embedChunks(*net, {chunk}, device));
+    net->train();
+    const auto d = at::cat(parts, 0).cpu().contiguous();
+    return {d.data_ptr<float>(), d.data_ptr<float>() + d.numel()};
+  }
+
+  ValidationResult validate() {
+    if (val_entries.empty()) throw InvalidInputError("the manifest has no 'val' split to validate on");
+    const std::size_t n = val_clouds.size();
+    const int dim = opt.model.output_dim;
+    const auto db = describe(val_clouds);
+    std::vector<float> q = db;
+    if (opt.val_rotate_queries) {
+      // The same yaws at every validation, so epochs are comparable.
+      std::mt19937_64 rng(opt.seed ^ 0x9e3779b97f4a7c15ULL);
+      std::uniform_real_distribution<double> yaw(-M_PI, M_PI);
+      std::vector<PointMatrix> rotated = val_clouds;
+      for (auto& c : rotated) rotateAboutZ(c, yaw(rng));
+      q = describe(rotated);
+    }
+    const auto dbt = at::from_blob(const_cast<float*>(db.data()), {static_cast<long>(n), dim}, at::kFloat);
+    const auto qt = at::from_blob(q.data(), {static_cast<long>(n), dim}, at::kFloat);
+    const auto dist = at::cdist(qt, dbt).contiguous();
+    const float* dp = dist.data_ptr<float>();
+    std::vector<std::vector<std::size_t>> retrieved(n), truth(n);
+    std::size_t db_size = 0;  // candidates per query (the AR@1% cut-off); the largest when runs are skipped
+    const double r2 = opt.eval_distance * opt.eval_distance;
+    for (std::size_t i = 0; i < n; ++i) {
+      // Candidates: every other validation cloud (optionally of another run); database rows re-indexed densely.
+      std::vector<std::pair<float, std::size_t>> cand;
+      std::size_t row = 0;
+      for (std::size_t j = 0; j < n; ++j) {
+        if (j == i || (opt.val_skip_same_run && val_entries[j].run == val_entries[i].run)) continue;
+        cand.push_back({dp[i * n + j], row});
+        const double dx = val_entries[i].x - val_entries[j].x, dy = val_entries[i].y - val_entries[j].y;
+        if (dx * dx + dy * dy <= r2) truth[i].push_back(row);
+        ++row;
+      }
+      db_size = std::max(db_size, cand.size());
+      const std::size_t k = std::min<std::size_t>(evaluation::kNumNeighbours, cand.size());
+      std::partial_sort(cand.begin(), cand.begin() + k, cand.end());
+      for (std::size_t t = 0; t < k; ++t) retrieved[i].push_back(cand[t].second);
+    }
+    const auto m = evaluation::computeRecall(retrieved, truth, db_size);
+    ValidationResult r;
+    r.ar1 = m.recall_at_n[0];
+    r.ar5 = m.recall_at_n[4];
+    r.ar1_percent = m.recall_at_one_percent;
+    r.mrr = m.mrr;
+    r.num_queries = m.num_queries;
+    r.num_evaluated = m.num_evaluated;
+    return r;
+  }
+
+  void updateEma() {
+    torch::NoGradGuard no_grad;
+    auto src = net->parameters(true), dst = ema->parameters(true);
+    for (std::size_t i = 0; i < src.size(); ++i) dst[i].lerp_(src[i], 1.0 - opt.ema_decay);
+  }
+
+  EpochRecord trainEpoch() {
+    ++epoch;
+    EpochRecord rec;
+    rec.epoch = epoch;
+    rec.lr = opt.schedule.at(epoch);
+    adam->setLr(rec.lr);
+    const bool mesa_active = opt.mesa > 0.0 && static_cast<double>(epoch) / opt.epochs > opt.mesa_start_ratio;
+    const auto batches = sampler->epoch();
+    net->train();
+    const auto t0 = std::chrono::steady_clock::now();
+    double loss_sum = 0.0;
+    SmoothApOptions ap;
+    ap.tau = opt.tau;
+    ap.positives_per_query = opt.positives_per_query;
+    const bool cyl = opt.model.cylindrical();
+    for (std::size_t b = 0; b < batches.size(); ++b) {
+      const auto& batch = batches[b];
+      std::vector<PointMatrix> clouds;
+      clouds.reserve(batch.size());
+      for (int idx : batch) clouds.push_back(augmenter->sample(train_clouds[idx], cyl));
+      augmenter->batch(clouds);
+      if (cyl)
+        for (auto& c : clouds) toCylindrical(c);
+      const auto chunks = splitChunks(std::move(clouds), opt.batch_split_size);
+      const auto masks = batchMasks(tuples, batch);
+      const auto pos = maskTensor(masks.positives, masks.size, device);
+      const auto neg = maskTensor(masks.negatives, masks.size, device);
+      at::Tensor teacher;
+      if (mesa_active) teacher = embedChunks(*ema, chunks, device);
+      const BatchLoss loss = [&](const at::Tensor& e) {
+        auto l = truncatedSmoothAp(e, pos, neg, ap);
+        if (teacher.defined()) l = l + opt.mesa * mesaDistillation(e, teacher);
+        return l;
+      };
+      adam->zeroGrad();
+      const auto r = multistagedBackward(*net, chunks, loss, device);
+      adam->step();
+      if (ema) updateEma();
+      loss_sum += r.loss;
+      rec.clouds += static_cast<int>(batch.size());
+      ++rec.batches;
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      char line[200];
+      std::snprintf(line, sizeof(line), "epoch %d/%d batch %zu/%zu loss %.4f lr %.2e %.1f clouds/s", epoch,
+                    opt.epochs, b + 1, batches.size(), r.loss, rec.lr, rec.clouds / std::max(s, 1e-9));
+      say(line);
+    }
+    rec.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    rec.loss = rec.batches ? loss_sum / rec.batches : std::numeric_limits<double>::quiet_NaN();
+    rec.clouds_per_second = rec.clouds / std::max(rec.train_seconds, 1e-9);
+    const bool last = epoch >= opt.epochs;
+    if (!val_entries.empty() && opt.val_every > 0 && (epoch % opt.val_every == 0 || last)) {
+      rec.validated = true;
+      rec.validation = validate();
+    }
+    rec.peak_rss_mib = peakRssMib();
+    history.push_back(rec);
+    writeOutputs(rec);
+    return rec;
+  }
+
+  void writeOutputs(const EpochRecord& rec) {
+    if (opt.output_dir.empty()) return;
+    const std::string dir = opt.output_dir + "/";
+    if (rec.validated && rec.validation.ar1 > best_ar1) {
+      best_ar1 = rec.validation.ar1;
+      saveCheckpoint(dir + "best.ckpt");
+    }
+    saveCheckpoint(dir + "latest.ckpt");
+    if (opt.save_every > 0 && rec.epoch > 0 && rec.epoch % opt.save_every == 0)
+      saveCheckpoint(dir + "e" + std::to_string(rec.epoch) + ".ckpt");
+    io::writeFileAtomically(dir + "training_log.csv", epochLogCsv(history));
+    writeTrainingCurves(dir + "training_curves.png", history);
+  }
+
+  void saveCheckpoint(const std::string& path) const {
+    std::vector<std::pair<std::string, PickleValue>> extra;
+    extra.push_back({"optim_state_dict", adam->stateDict(opt.schedule.base_lr)});
+    // The scheduler's position; Python rebuilds SequentialLR from the config and steps it to last_epoch.
+    auto sched = PickleValue::dict();
+    sched.toDict().set("last_epoch", epoch);
+    sched.toDict().set("base_lrs", PickleValue::list({opt.schedule.base_lr}));
+    sched.toDict().set("_last_lr", PickleValue::list({opt.schedule.at(std::max(epoch, 1))}));
+    std::vector<PickleValue> ms;
+    for (int m : opt.schedule.milestones) ms.emplace_back(m);
+    sched.toDict().set("milestones", PickleValue::list(ms));
+    sched.toDict().set("warmup_epochs", opt.schedule.warmup_epochs);
+    sched.toDict().set("gamma", opt.schedule.gamma);
+    extra.push_back({"sched_state_dict", sched});
+    if (ema) extra.push_back({"model_ema_state_dict", io::stateDictToPickle(stateDictOf(*ema, "module."))});
+    extra.push_back({"best_avg_AR_1", best_ar1});
+    extra.push_back({"pcl_hfl_crop_radius", opt.crop_radius});
+    auto rng = PickleValue::dict();
+    rng.toDict().set("sampler", sampler->getState());
+    rng.toDict().set("augmentation", augmenter->getState());
+    extra.push_back({"pcl_hfl_rng_state", rng});
+    std::vector<PickleValue> hist;
+    for (const auto& r : history) hist.push_back(recordToPickle(r));
+    extra.push_back({"pcl_hfl_history", PickleValue::list(hist)});
+    io::saveTrainingCheckpoint(path, epoch, stateDictOf(*net), extra);
+  }
+
+  void resume(const std::string& path) {
+    const auto top = io::loadPickleFile(path);
+    if (!top.isDict()) throw FormatError("'" + path + "' is not a training checkpoint (no dict at the top)");
+    const auto& d = top.toDict();
+    const auto* ep = d.find("epoch");
+    if (!ep) throw FormatError("'" + path + "' lacks 'epoch'");
+    net->loadStateDict(io::loadStateDict(path, io::CheckpointEntry::Model));
+    epoch = static_cast<int>(ep->toInt());
+    const PickleValue* optim = d.find("optim_state_dict");
+    if (!optim) optim = d.find("optimizer_state_dict");
+    if (optim && optim->isDict() && optim->toDict().find("state"))
+      adam->loadStateDict(*optim, "'" + path + "' optimiser state");
+    if (ema) {
+      if (d.find("model_ema_state_dict"))
+        ema->loadStateDict(io::loadStateDict(path, io::CheckpointEntry::ModelEma));
+      else
+        copyToEma();
+    }
+    if (const auto* b = d.find("best_avg_AR_1"); b && !b->isNone()) best_ar1 = b->toDouble();
+    if (const auto* r = d.find("pcl_hfl_rng_state")) {
+      sampler->setState(r->toDict().find("sampler")->toString());
+      augmenter->setState(r->toDict().find("augmentation")->toString());
+    }
+    history.clear();
+    if (const auto* h = d.find("pcl_hfl_history"))
+      for (const auto& item : h->toList()) history.push_back(recordFromPickle(item));
+  }
+
+  void copyToEma() {
+    torch::NoGradGuard no_grad;
+    auto src = net->parameters(true), dst = ema->parameters(true);
+    for (std::size_t i = 0; i < src.size(); ++i) dst[i].copy_(src[i]);
+  }
+};
+
+Trainer::Trainer(const TrainerOptions& options, const DatasetManifest& manifest) : impl_(std::make_unique<Impl>()) {
+  auto& s = *impl_;
+  s.opt = options;
+  auto& o = s.opt;
+  o.model.validate();
+  if (o.epochs < 1) throw InvalidInputError("epochs must be >= 1");
+  if (o.batch_split_size < 1) throw InvalidInputError("batch split size must be >= 1");
+  if (o.positives_per_query < 1 || !(o.tau > 0.0)) throw InvalidInputError("need tau > 0 and positives_per_query >= 1");
+  s.device = parseDevice(o.device);
+  s.train_entries = manifest.split("train");
+  s.val_entries = manifest.split("val");
+  s.tuples = buildTuples(s.train_entries, o.tuples);
+  std::size_t with_pos = 0;
+  for (const auto& p : s.tuples.positives) with_pos += !p.empty();
+  if (with_pos < 2)
+    throw InvalidInputError("the 'train' split has " + std::to_string(with_pos) +
+                            " clouds with a positive: nothing to train on (check --pos-dist and the positions)");
+  if (s.val_entries.size() == 1) throw InvalidInputError("the 'val' split needs at least 2 clouds");
+  s.train_clouds = loadClouds(s.train_entries, o.crop_radius);
+  s.val_clouds = loadClouds(s.val_entries, o.crop_radius);
+  s.sampler = std::make_unique<BatchSampler>(s.tuples, o.batch_size, o.seed);
+  o.augmentation.normalize = o.model.normalize_points;
+  s.augmenter = std::make_unique<Augmenter>(o.augmentation, o.seed + 1);
+  at::manual_seed(o.seed);  // stochastic depth draws from LibTorch's global generator
+  s.net = model::HotFormerLocNet(o.model);
+  s.net->initialise(o.seed);
+  s.net->enableStochasticDepth(true);
+  if (!o.initial_weights.empty()) model::loadWeightsFile(*s.net, o.initial_weights);
+  s.net->to(s.device);
+  s.net->train();
+  if (o.mesa > 0.0) {
+    s.ema = model::HotFormerLocNet(o.model);
+    s.ema->to(s.device);
+    s.ema->eval();
+    s.copyToEma();
+  }
+  AdamOptions ao;
+  ao.lr = o.schedule.at(1);
+  ao.weight_decay = o.weight_decay;
+  s.adam = std::make_unique<Adam>(s.net->parameters(true), ao);
+  if (!o.output_dir.empty()) makeDirectory(o.output_dir);
+  if (!o.resume.empty()) s.resume(o.resume);
+}
+
+Trainer::~Trainer() = default;
+
+void Trainer::setProgressCallback(std::function<void(const std::string&)> callback) {
+  impl_->progress = std::move(callback);
+}
+
+std::vector<EpochRecord> Trainer::train() {
+  auto& s = *impl_;
+  std::vector<EpochRecord> out;
+  if (s.epoch == 0 && !s.val_entries.empty() && s.opt.val_every > 0) {
+    // The untrained model's figure, the baseline the curve starts from.
+    EpochRecord r0;
+    r0.loss = std::numeric_limits<double>::quiet_NaN();
+    r0.validated = true;
+    r0.validation = s.validate();
+    r0.peak_rss_mib = peakRssMib();
+    s.history.push_back(r0);
+    out.push_back(r0);
+    char line[160];
+    std::snprintf(line, sizeof(line), "epoch 0 (untrained): val AR@1 %.2f AR@5 %.2f", r0.validation.ar1,
+                  r0.validation.ar5);
+    s.say(line);
+  }
+  while (s.epoch < s.opt.epochs) {
+    const auto r = s.trainEpoch();
+    out.push_back(r);
+    char line[240];
+    std::snprintf(line, sizeof(line), "epoch %d/%d done: loss %.4f lr %.2e %.1f clouds/s%s", r.epoch, s.opt.epochs,
+                  r.loss, r.lr, r.clouds_per_second,
+                  r.validated ? (" val AR@1 " + std::to_string(r.validation.ar1)).c_str() : "");
+    s.say(line);
+  }
+  if (!s.opt.output_dir.empty()) s.saveCheckpoint(s.opt.output_dir + "/final.ckpt");
+  return out;
+}
+
+EpochRecord Trainer::trainEpoch() { return impl_->trainEpoch(); }
+ValidationResult Trainer::validate() { return impl_->validate(); }
+int Trainer::getEpoch() const { return impl_->epoch; }
+std::vector<float> Trainer::describe(const std::vector<PointMatrix>& raw) { return impl_->describe(raw); }
+void Trainer::saveCheckpoint(const std::string& path) const { impl_->saveCheckpoint(path); }
+bool Trainer::cudaAvailable() { return torch::cuda::is_available(); }
+
+std::string epochLogCsv(const std::vector<EpochRecord>& records) {
+  std::ostringstream out;
+  out << "epoch,lr,loss,batches,clouds,train_seconds,clouds_per_second,val_ar1,val_ar5,val_ar1_percent,val_mrr,"
+         "val_evaluated,peak_rss_mib\n";
+  char buf[400];
+  for (const auto& r : records) {
+    if (r.validated)
+      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,%.3f,%.3f,%.3f,%.3f,%zu,%.1f\n", r.epoch, r.lr,
+                    r.loss, r.batches, r.clouds, r.train_seconds, r.clouds_per_second, r.validation.ar1,
+                    r.validation.ar5, r.validation.ar1_percent, r.validation.mrr, r.validation.num_evaluated,
+                    r.peak_rss_mib);
+    else
+      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,,,,,,%.1f\n", r.epoch, r.lr, r.loss, r.batches,
+                    r.clouds, r.train_seconds, r.clouds_per_second, r.peak_rss_mib);
+    out << buf;
+  }
+  return out.str();
+}
+
+void writeTrainingCurves(const std::string& path, const std::vector<EpochRecord>& records) {
+  using evaluation::detail::Canvas;
+  using evaluation::detail::Rgb;
+  const int W = 900, H = 560, left = 90, right = 90, top = 50, bottom = 70;
+  const Rgb white{255, 255, 255}, black{0, 0, 0}, grid{225, 225, 225}, blue{31, 119, 180}, red{214, 39, 40};
+  Canvas cv(W, H, white);
+  const double pw = W - left - right, ph = H - top - bottom;
+  int last = 1;
+  double max_loss = 0.0;
+  for (const auto& r : records) {
+    last = std::max(last, r.epoch);
+    if (std::isfinite(r.loss)) max_loss = std::max(max_loss, r.loss);
+  }
+  max_loss = max_loss > 0.0 ? max_loss * 1.05 : 1.0;
+  auto px = [&](double e) { return left + e / last * pw; };
+  auto py_loss = [&](double l) { return top + (1.0 - l / max_loss) * ph; };
+  auto py_ar = [&](double a) { return top + (1.0 - a / 100.0) * ph; };
+  for (int k = 0; k <= 10; ++k) cv.line(left, top + ph * k / 10.0, left + pw, top + ph * k / 10.0, grid);
+  const int step = std::max(1, last / 10);
+  for (int e = 0; e <= last; e += step) {
+    const std::string t = std::to_string(e);
+    cv.text(static_cast<int>(px(e)) - Canvas::textWidth(t) / 2, top + static_cast<int>(ph) + 10, t, black);
+  }
+  for (int k = 0; k <= 5; ++k) {
+    char t[32];
+    std::snprintf(t, sizeof(t), "%.2f", max_loss * k / 5.0);
+    cv.text(left - 10 - Canvas::textWidth(t), static_cast<int>(py_loss(max_loss * k / 5.0)) - 7, t, blue);
+    const std::string a = std::to_string(20 * k);
+    cv.text(left + static_cast<int>(pw) + 10, static_cast<int>(py_ar(20.0 * k)) - 7, a, red);
+  }
+  cv.line(left, top, left, top + ph, black, 2);
+  cv.line(left, top + ph, left + pw, top + ph, black, 2);
+  cv.line(left + pw, top, left + pw, top + ph, black, 2);
+  cv.text(left + static_cast<int>(pw) / 2 - Canvas::textWidth("EPOCH") / 2, H - 35, "EPOCH", black);
+  cv.text(10, 15, "LOSS", blue);
+  cv.text(W - 10 - Canvas::textWidth("VAL AR@1 (%)"), 15, "VAL AR@1 (%)", red);
+  const EpochRecord* prev_loss = nullptr;
+  const EpochRecord* prev_ar = nullptr;
+  for (const auto& r : records) {
+    if (std::isfinite(r.loss)) {
+      if (prev_loss) cv.line(px(prev_loss->epoch), py_loss(prev_loss->loss), px(r.epoch), py_loss(r.loss), blue, 3);
+      prev_loss = &r;
+    }
+    if (r.validated && std::isfinite(r.validation.ar1)) {
+      if (prev_ar)
+        cv.line(px(prev_ar->epoch), py_ar(prev_ar->validation.ar1), px(r.epoch), py_ar(r.validation.ar1), red, 3);
+      const int x = static_cast<int>(px(r.epoch)), y = static_cast<int>(py_ar(r.validation.ar1));
+      cv.fillRect(x - 4, y - 4, x + 4, y + 4, red);
+      prev_ar = &r;
+    }
+  }
+  io::writeFileAtomically(path, cv.encodePng());
+}
+
+}  // namespace training
+}  // namespace pcl_hfl

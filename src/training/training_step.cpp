@@ -1,0 +1,94 @@
+#include "training/training_step.h"
+
+#include <torch/utils.h>
+
+namespace pcl_hfl {
+namespace training {
+namespace {
+
+void move(at::Tensor& t, const at::Device& d) {
+  if (t.defined() && t.device() != d) t = t.to(d);
+}
+
+void move(model::WindowLayout& wl, const at::Device& d) {
+  move(wl.rpe_index, d);
+  move(wl.leaky, d);
+  move(wl.leaky_mask, d);
+}
+
+}  // namespace
+
+void moveToDevice(model::OctreeContext& ctx, const at::Device& d) {
+  if (d.is_cpu()) return;
+  move(ctx.input_feature, d);
+  for (auto& kv : ctx.tables) {
+    move(kv.second.neighbours, d);
+    move(kv.second.neighbours_t, d);
+    move(kv.second.children, d);
+  }
+  for (auto& kv : ctx.octf_windows) move(kv.second, d);
+  for (auto& l : ctx.levels) {
+    move(l.windows, d);
+    move(l.pool_weights, d);
+    move(l.adape_stats, d);
+  }
+  move(ctx.rtsa.gather, d);
+  move(ctx.rtsa.scatter, d);
+  move(ctx.rtsa.mask, d);
+  for (auto& p : ctx.pool) {
+    move(p.gather, d);
+    move(p.mask, d);
+  }
+}
+
+model::OctreeContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
+                                       const at::Device& device) {
+  Octree octree(config.octree_depth);
+  octree.build(clouds);
+  auto ctx = model::buildOctreeContext(octree, config);
+  moveToDevice(ctx, device);
+  return ctx;
+}
+
+at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
+                       const at::Device& device) {
+  torch::NoGradGuard no_grad;
+  std::vector<at::Tensor> parts;
+  for (const auto& c : chunks) parts.push_back(net.forward(buildChunkContext(c, net.config, device)));
+  return at::cat(parts, 0);
+}
+
+StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
+                               const BatchLoss& loss, const at::Device& device) {
+  StepResult r;
+  // Stage 1: descriptors without the autograd graph. The contexts are rebuilt in stage 3 rather than kept: for
+  // official batch sizes their window tables would outweigh the saving.
+  const auto e = embedChunks(net, chunks, device).requires_grad_(true);
+  // Stage 2: dL/dE.
+  const auto l = loss(e);
+  l.backward();
+  const auto grad = e.grad();
+  r.loss = l.item<double>();
+  r.embeddings = e.detach();
+  // Stage 3: per sub-batch, re-run with gradients and push dL/dE_chunk through it.
+  std::int64_t row = 0;
+  for (const auto& c : chunks) {
+    const auto ec = net.forward(buildChunkContext(c, net.config, device));
+    ec.backward(grad.narrow(0, row, ec.size(0)));
+    row += ec.size(0);
+  }
+  return r;
+}
+
+StepResult singlePassBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
+                              const BatchLoss& loss, const at::Device& device) {
+  std::vector<at::Tensor> parts;
+  for (const auto& c : chunks) parts.push_back(net.forward(buildChunkContext(c, net.config, device)));
+  const auto e = at::cat(parts, 0);
+  const auto l = loss(e);
+  l.backward();
+  return {l.item<double>(), e.detach()};
+}
+
+}  // namespace training
+}  // namespace pcl_hfl

@@ -1,0 +1,47 @@
+#pragma once
+/** \file training_step.h Forward passes over sub-batches and the multistaged backpropagation of spec §5.2. */
+#include <functional>
+#include <vector>
+
+#include <ATen/ATen.h>
+
+#include <pcl_hfl/octree/octree.h>
+
+#include "model/network.h"
+
+namespace pcl_hfl {
+namespace training {
+
+/** Every tensor of an octree context moved to \p device (a no-op on the CPU). */
+void moveToDevice(model::OctreeContext& ctx, const at::Device& device);
+
+/** The network's input for one sub-batch: its merged octree as tensors on \p device. Clouds must already be
+ *  prepared (in the octree frame, cylindrical if the config says so). */
+model::OctreeContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
+                                       const at::Device& device);
+
+/** Loss of the whole batch from its (B, D) descriptors. */
+using BatchLoss = std::function<at::Tensor(const at::Tensor& embeddings)>;
+
+struct StepResult {
+  double loss = 0.0;
+  at::Tensor embeddings;  ///< (B, D), detached
+};
+
+/** Multistaged backpropagation: (1) descriptors of every sub-batch without gradients, (2) the loss on their
+ *  concatenation and its gradient dL/dE, (3) per sub-batch a forward pass with gradients and E.backward(dL/dE).
+ *  Gradients accumulate into the parameters' .grad(); memory is bounded by one sub-batch.
+ *  \param chunks prepared clouds of each sub-batch, in batch order. */
+StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
+                               const BatchLoss& loss, const at::Device& device);
+
+/** The same gradient by one ordinary backward pass through all sub-batches (holds every activation). */
+StepResult singlePassBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
+                              const BatchLoss& loss, const at::Device& device);
+
+/** Descriptors of prepared sub-batches without gradients, in the network's current train/eval mode. */
+at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
+                       const at::Device& device);
+
+}  // namespace training
+}  // namespace pcl_hfl

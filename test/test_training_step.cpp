@@ -1,0 +1,290 @@
+// Multistaged backpropagation (spec §5.2) against single-pass backpropagation, and the trainer end to end on tiny
+// synthetic clouds: checkpoints in the official layout loaded back by the inference model, resume, errors.
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <random>
+#include <string>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
+#include <torch/utils.h>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/filters/preprocessing.h>
+#include <pcl_hfl/model/hotformerloc.h>
+#include <pcl_hfl/threading.h>
+#include <pcl_hfl/training/trainer.h>
+
+#include "io/checkpoint.h"
+#include "io/pickle.h"
+#include "training/losses.h"
+#include "training/training_step.h"
+
+using namespace pcl_hfl;
+using namespace pcl_hfl::training;
+
+namespace {
+
+ModelConfig compactConfig() { return ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg"); }
+
+/** A synthetic world of pillars; the cloud at x sees those within 25 m, in its own frame. */
+PointMatrix sceneAt(double x, std::uint64_t noise_seed) {
+  std::mt19937_64 world(1234);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<Eigen::Vector3d> pts;
+  for (int p = 0; p < 120; ++p) {
+    const double px = -40.0 + 240.0 * u(world), py = -25.0 + 50.0 * u(world), h = 1.0 + 6.0 * u(world);
+    for (int k = 0; k < 12; ++k) pts.emplace_back(px + 0.5 * u(world), py + 0.5 * u(world), h * k / 12.0);
+  }
+  std::mt19937_64 rng(noise_seed);
+  std::normal_distribution<double> n(0.0, 0.02);
+  std::vector<Eigen::Vector3f> local;
+  for (const auto& q : pts)
+    if (std::hypot(q.x() - x, q.y()) < 25.0) local.emplace_back(q.x() - x + n(rng), q.y() + n(rng), q.z() + n(rng));
+  PointMatrix m(static_cast<Eigen::Index>(local.size()), 3);
+  for (std::size_t i = 0; i < local.size(); ++i) m.row(static_cast<Eigen::Index>(i)) = local[i].transpose();
+  return m;
+}
+
+std::string tempDir() {
+  char tmpl[] = "/tmp/pcl_hfl_training_step_XXXXXX";
+  return mkdtemp(tmpl);
+}
+
+/** 24 clouds every 5 m along the world's x axis; the last 8 are the validation stretch. */
+DatasetManifest syntheticDataset(const std::string& dir) {
+  DatasetManifest m;
+  for (int i = 0; i < 24; ++i) {
+    const auto pts = sceneAt(5.0 * i, static_cast<std::uint64_t>(i));
+    pcl::PointCloud<pcl::PointXYZ> c;
+    for (Eigen::Index r = 0; r < pts.rows(); ++r) c.push_back(pcl::PointXYZ(pts(r, 0), pts(r, 1), pts(r, 2)));
+    const std::string file = dir + "/c" + std::to_string(i) + ".pcd";
+    pcl::io::savePCDFileBinary(file, c);
+    ManifestEntry e;
+    e.file = file;
+    e.x = 5.0 * i;
+    e.split = i >= 16 ? "val" : "train";
+    m.entries.push_back(e);
+  }
+  return m;
+}
+
+TrainerOptions tinyOptions(const std::string& out) {
+  TrainerOptions o;
+  o.model = compactConfig();
+  o.output_dir = out;
+  o.epochs = 2;
+  o.batch_size = 8;
+  o.batch_split_size = 4;
+  o.schedule.base_lr = 1e-3;
+  o.schedule.warmup_epochs = 1;
+  o.tuples.positive_distance = 7.0;
+  o.tuples.negative_distance = 20.0;
+  o.eval_distance = 7.0;
+  o.val_every = 1;
+  o.save_every = 1;
+  return o;
+}
+
+}  // namespace
+
+TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
+  setNumThreads(2);
+  model::HotFormerLocNet net(compactConfig());
+  net->initialise(3);
+  net->train();
+  std::vector<std::vector<PointMatrix>> chunks(3);
+  PreprocessingOptions prep;
+  for (int i = 0; i < 6; ++i) chunks[i / 2].push_back(preparePoints(sceneAt(4.0 * i, i), prep));
+  auto pos = at::zeros({6, 6}, at::kBool), neg = at::ones({6, 6}, at::kBool);
+  for (int i = 0; i < 6; ++i) {
+    neg[i][i] = false;
+    if (i + 1 < 6 && i % 2 == 0) {
+      pos[i][i + 1] = pos[i + 1][i] = true;
+      neg[i][i + 1] = neg[i + 1][i] = false;
+    }
+  }
+  SmoothApOptions ap;
+  ap.tau = 0.1;
+  const BatchLoss loss = [&](const at::Tensor& e) { return truncatedSmoothAp(e, pos, neg, ap); };
+  const at::Device cpu(at::kCPU);
+  const auto multi = multistagedBackward(*net, chunks, loss, cpu);
+  std::vector<at::Tensor> g1;
+  for (auto& p : net->parameters()) {
+    ASSERT_TRUE(p.grad().defined());
+    g1.push_back(p.grad().clone());
+    p.mutable_grad() = at::Tensor();
+  }
+  const auto single = singlePassBackward(*net, chunks, loss, cpu);
+  EXPECT_NEAR(multi.loss, single.loss, 1e-7);
+  EXPECT_LT((multi.embeddings - single.embeddings).abs().max().item<double>(), 1e-6);
+  double largest = 0.0, worst = 0.0;
+  const auto params = net->parameters();
+  for (std::size_t i = 0; i < params.size(); ++i) {
+    largest = std::max(largest, g1[i].abs().max().item<double>());
+    worst = std::max(worst, (g1[i] - params[i].grad()).abs().max().item<double>());
+  }
+  EXPECT_GT(largest, 1e-4);  // a real gradient reached the parameters
+  EXPECT_LT(worst, 1e-5);
+}
+
+TEST(TrainingStep, StochasticDepthOnlyInTrainModeWhenEnabled) {
+  auto cfg = compactConfig();
+  cfg.drop_path = 0.5;
+  model::HotFormerLocNet net(cfg);
+  net->initialise(4);
+  std::vector<PointMatrix> clouds;
+  for (int i = 0; i < 4; ++i) clouds.push_back(preparePoints(sceneAt(6.0 * i, i), PreprocessingOptions()));
+  const at::Device cpu(at::kCPU);
+  net->eval();
+  const auto reference = embedChunks(*net, {clouds}, cpu);
+  net->train();
+  EXPECT_EQ((embedChunks(*net, {clouds}, cpu) - reference).abs().max().item<double>(), 0.0);  // not enabled yet
+  net->enableStochasticDepth(true);
+  at::manual_seed(1);
+  const auto a = embedChunks(*net, {clouds}, cpu);
+  const auto b = embedChunks(*net, {clouds}, cpu);
+  EXPECT_GT((a - b).abs().max().item<double>(), 1e-4);  // fresh per-cloud draws each pass
+  at::manual_seed(1);
+  EXPECT_EQ((embedChunks(*net, {clouds}, cpu) - a).abs().max().item<double>(), 0.0);  // seeded
+  net->eval();
+  EXPECT_EQ((embedChunks(*net, {clouds}, cpu) - reference).abs().max().item<double>(), 0.0);
+}
+
+TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
+  setNumThreads(2);
+  const std::string dir = tempDir();
+  const auto manifest = syntheticDataset(dir);
+  // Straight through 2 epochs.
+  Trainer straight(tinyOptions(dir + "/a"), manifest);
+  std::vector<std::string> lines;
+  straight.setProgressCallback([&](const std::string& l) { lines.push_back(l); });
+  const auto rec = straight.train();
+  ASSERT_EQ(rec.size(), 3u);  // the untrained validation, then 2 epochs
+  EXPECT_EQ(rec[0].epoch, 0);
+  EXPECT_TRUE(rec[0].validated);
+  EXPECT_EQ(rec[2].epoch, 2);
+  EXPECT_GT(rec[1].clouds, 0);
+  EXPECT_GT(rec[1].clouds_per_second, 0.0);
+  EXPECT_TRUE(std::isfinite(rec[1].loss));
+  EXPECT_TRUE(rec[2].validated);
+  EXPECT_EQ(rec[2].validation.num_queries, 8u);
+  EXPECT_FALSE(lines.empty());
+  for (const char* f : {"latest.ckpt", "best.ckpt", "final.ckpt", "e1.ckpt", "e2.ckpt", "training_log.csv",
+                        "training_curves.png"})
+    EXPECT_EQ(access((dir + "/a/" + f).c_str(), R_OK), 0) << f;
+  std::ifstream log(dir + "/a/training_log.csv");
+  std::string line;
+  int rows = 0;
+  while (std::getline(log, line)) ++rows;
+  EXPECT_EQ(rows, 4);  // header + epochs 0, 1, 2
+
+  // The official layout, and the inference model loads it and reproduces the trainer's descriptors.
+  const auto top = io::loadPickleFile(dir + "/a/final.ckpt");
+  for (const char* key : {"epoch", "model_state_dict", "optim_state_dict", "sched_state_dict", "best_avg_AR_1"})
+    EXPECT_NE(top.toDict().find(key), nullptr) << key;
+  EXPECT_EQ(top.toDict().find("epoch")->toInt(), 2);
+  EXPECT_TRUE(top.toDict().find("model_state_dict")->toDict().ordered);
+  HotFormerLoc loaded(compactConfig());
+  loaded.loadWeights(dir + "/a/final.ckpt");
+  const std::vector<PointMatrix> probe = {sceneAt(85.0, 17)};
+  const auto ours = straight.describe(probe);
+  Octree octree(compactConfig().octree_depth);
+  octree.build({preparePoints(probe[0], PreprocessingOptions())});
+  const auto theirs = loaded.computeDescriptors(octree);
+  ASSERT_EQ(ours.size(), theirs.size());
+  double diff = 0.0;
+  for (std::size_t i = 0; i < ours.size(); ++i) diff = std::max(diff, std::abs(double(ours[i]) - theirs[i]));
+  EXPECT_LT(diff, 1e-6);
+  // Training changed the weights.
+  HotFormerLoc initial(compactConfig(), 42);
+  const auto before = initial.computeDescriptors(octree);
+  double moved = 0.0;
+  for (std::size_t i = 0; i < ours.size(); ++i) moved = std::max(moved, std::abs(double(before[i]) - theirs[i]));
+  EXPECT_GT(moved, 1e-4);
+
+  // One epoch, then resume for the second: the same model as the straight run.
+  auto o1 = tinyOptions(dir + "/b");
+  o1.epochs = 1;
+  Trainer first(o1, manifest);
+  first.train();
+  auto o2 = tinyOptions(dir + "/c");
+  o2.resume = dir + "/b/latest.ckpt";
+  Trainer resumed(o2, manifest);
+  EXPECT_EQ(resumed.getEpoch(), 1);
+  const auto rec2 = resumed.train();
+  ASSERT_EQ(rec2.size(), 1u);
+  EXPECT_EQ(rec2[0].epoch, 2);
+  EXPECT_NEAR(rec2[0].loss, rec[2].loss, 1e-4);
+  const auto again = resumed.describe(probe);
+  double resume_diff = 0.0;
+  for (std::size_t i = 0; i < ours.size(); ++i) resume_diff = std::max(resume_diff, std::abs(double(ours[i]) - again[i]));
+  EXPECT_LT(resume_diff, 1e-4);
+  // The resumed log holds the whole history.
+  std::ifstream log2(dir + "/c/training_log.csv");
+  rows = 0;
+  while (std::getline(log2, line)) ++rows;
+  EXPECT_EQ(rows, 4);
+}
+
+TEST(TrainingTrainer, MesaKeepsAnEmaTeacherInTheCheckpoint) {
+  setNumThreads(2);
+  const std::string dir = tempDir();
+  const auto manifest = syntheticDataset(dir);
+  auto o = tinyOptions(dir + "/m");
+  o.epochs = 1;
+  o.val_every = 0;
+  o.mesa = 1.0;
+  o.mesa_start_ratio = 0.0;  // active from the first epoch
+  o.ema_decay = 0.5;         // so the teacher visibly moves
+  Trainer t(o, manifest);
+  const auto rec = t.train();
+  ASSERT_EQ(rec.size(), 1u);
+  EXPECT_TRUE(std::isfinite(rec[0].loss));
+  const auto top = io::loadPickleFile(dir + "/m/final.ckpt");
+  const auto* ema = top.toDict().find("model_ema_state_dict");
+  ASSERT_NE(ema, nullptr);
+  ASSERT_FALSE(ema->toDict().items().empty());
+  EXPECT_EQ(ema->toDict().items().front().first.toString().rfind("module.", 0), 0u);
+  // The teacher lies between the initial and the trained weights: descriptors differ from both.
+  const auto sd_model = io::loadStateDict(dir + "/m/final.ckpt", io::CheckpointEntry::Model);
+  const auto sd_ema = io::loadStateDict(dir + "/m/final.ckpt", io::CheckpointEntry::ModelEma);
+  ASSERT_EQ(sd_model.size(), sd_ema.size());
+  double diff = 0.0;
+  for (std::size_t i = 0; i < sd_model.size(); ++i) {
+    ASSERT_EQ(sd_model[i].name, sd_ema[i].name);
+    diff = std::max(diff, (sd_model[i].tensor - sd_ema[i].tensor).abs().max().item<double>());
+  }
+  EXPECT_GT(diff, 0.0);
+  // A MESA run resumes from it.
+  auto r = o;
+  r.output_dir = dir + "/m2";
+  r.epochs = 2;
+  r.resume = dir + "/m/final.ckpt";
+  Trainer resumed(r, manifest);
+  EXPECT_EQ(resumed.train().size(), 1u);
+}
+
+TEST(TrainingTrainer, RejectsUnusableSetups) {
+  const std::string dir = tempDir();
+  const auto manifest = syntheticDataset(dir);
+  auto o = tinyOptions("");
+  o.tuples.positive_distance = 1.0;  // clouds are 5 m apart: no positives
+  o.tuples.negative_distance = 20.0;
+  EXPECT_THROW(Trainer(o, manifest), InvalidInputError);
+  auto c = tinyOptions("");
+  c.crop_radius = 0.01;  // nothing of the synthetic scenes lies within 1 cm of the sensor
+  EXPECT_THROW(Trainer(c, manifest), InvalidInputError);
+  auto d = tinyOptions("");
+  d.device = "tpu";
+  EXPECT_THROW(Trainer(d, manifest), InvalidInputError);
+  if (!Trainer::cudaAvailable()) {
+    d.device = "cuda";
+    EXPECT_THROW(Trainer(d, manifest), InvalidInputError);
+    d.device = "auto";  // falls back to the CPU
+    EXPECT_NO_THROW(Trainer(d, manifest));
+  }
+}

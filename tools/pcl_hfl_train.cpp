@@ -1,0 +1,165 @@
+// pcl_hfl_train: train HOTFormerLoc on a manifest of clouds with the official recipe (docs/training.md).
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/training/trainer.h>
+
+#include "tool_common.h"
+
+namespace po = boost::program_options;
+using namespace pcl_hfl_tools;
+
+namespace {
+
+const char* kUsage =
+    "Usage: pcl_hfl_train [options] --manifest FILE --output-dir DIR\n"
+    "       pcl_hfl_train --make-manifest DATASET_DIR [--val-stretch 0.4:0.6] --output-manifest FILE\n"
+    "Trains HOTFormerLoc with the official recipe: pair batches, augmentations, multistaged backpropagation of\n"
+    "TruncatedSmoothAP (+ optional MESA), Adam with warm-up and milestones. Writes latest/best/final .ckpt files\n"
+    "(official layout, loadable by the other pcl_hfl tools with --weights), training_log.csv and\n"
+    "training_curves.png into DIR. Manifest format: docs/training.md.\n"
+    "Exit status: 0 done, 1 failure, 2 bad usage.\n"
+    "Example:\n"
+    "  pcl_hfl_train --make-manifest ../shared/data/mulran_riverside02_part1 --val-stretch 0.4:0.6 \\\n"
+    "      --output-manifest riverside.csv\n"
+    "  pcl_hfl_train --model-config share/training/compact.cfg --manifest riverside.csv --output-dir run1 \\\n"
+    "      --epochs 120 --batch-size 32 --batch-split-size 8 --lr 1e-3 --warmup-epochs 5 --milestones 90 \\\n"
+    "      --eval-dist 12 --val-every 5 --val-rotate-queries --seed 42\n";
+
+std::vector<int> parseIntList(const std::string& s, const char* what) {
+  std::vector<int> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    try {
+      out.push_back(std::stoi(item));
+    } catch (const std::exception&) {
+      throw po::error(std::string("--") + what + ": '" + item + "' is not an integer");
+    }
+  }
+  return out;
+}
+
+int makeManifest(const std::string& dir, const std::string& poses, const std::string& run, const std::string& stretch,
+                 const std::string& out) {
+  if (out.empty()) throw po::error("--make-manifest needs --output-manifest FILE");
+  double b = 0.0, e = 0.0;
+  if (!stretch.empty()) {
+    const auto colon = stretch.find(':');
+    if (colon == std::string::npos) throw po::error("--val-stretch wants BEGIN:END fractions, e.g. 0.4:0.6");
+    try {
+      b = std::stod(stretch.substr(0, colon));
+      e = std::stod(stretch.substr(colon + 1));
+    } catch (const std::exception&) {
+      throw po::error("--val-stretch wants BEGIN:END fractions, e.g. 0.4:0.6");
+    }
+  }
+  const auto m = pcl_hfl::training::manifestFromKittiPoses(dir, poses, run, b, e);
+  m.writeCsv(out);
+  logInfo("pcl_hfl_train: wrote " + std::to_string(m.entries.size()) + " entries (" +
+          std::to_string(m.split("val").size()) + " val) to " + out);
+  return kExitOk;
+}
+
+int run(int argc, char** argv) {
+  ModelOptions model_opts;
+  pcl_hfl::training::TrainerOptions t;
+  std::string manifest_path, milestones = "50", make_manifest, poses = "optimized_poses.txt", run_name, stretch,
+              out_manifest;
+  bool quiet = false;
+  po::options_description opts("Training");
+  opts.add_options()("help,h", "this help")
+      ("manifest", po::value(&manifest_path), "CSV manifest: file,x,y[,z][,run][,split] (docs/training.md)")
+      ("output-dir,o", po::value(&t.output_dir), "checkpoints, training_log.csv, training_curves.png")
+      ("resume", po::value(&t.resume), "continue from a .ckpt (model, optimiser, schedule position, RNG, log)")
+      ("crop-radius", po::value(&t.crop_radius)->default_value(0.0),
+       "keep points within this horizontal range of the sensor (m; 0 = all). Raw 360-degree scans need it")
+      ("device", po::value(&t.device)->default_value("cpu"), "cpu | cuda | cuda:N | auto")
+      ("epochs", po::value(&t.epochs)->default_value(t.epochs), "training epochs")
+      ("batch-size", po::value(&t.batch_size)->default_value(t.batch_size), "clouds per optimiser step (even)")
+      ("batch-split-size", po::value(&t.batch_split_size)->default_value(t.batch_split_size),
+       "clouds per sub-batch of the multistaged backpropagation (bounds memory)")
+      ("lr", po::value(&t.schedule.base_lr)->default_value(t.schedule.base_lr), "Adam learning rate")
+      ("weight-decay", po::value(&t.weight_decay)->default_value(t.weight_decay), "coupled L2 weight decay")
+      ("warmup-epochs", po::value(&t.schedule.warmup_epochs)->default_value(t.schedule.warmup_epochs), "LR warm-up")
+      ("milestones", po::value(&milestones)->default_value(milestones),
+       "comma-separated epochs after the warm-up where the LR is multiplied by --gamma")
+      ("gamma", po::value(&t.schedule.gamma)->default_value(t.schedule.gamma), "LR factor at each milestone")
+      ("tau", po::value(&t.tau)->default_value(t.tau), "TruncatedSmoothAP temperature tau1")
+      ("positives-per-query", po::value(&t.positives_per_query)->default_value(t.positives_per_query), "k")
+      ("mesa", po::value(&t.mesa)->default_value(t.mesa), "MESA self-distillation weight (0 = off)")
+      ("mesa-start-ratio", po::value(&t.mesa_start_ratio)->default_value(t.mesa_start_ratio),
+       "MESA is active when epoch/epochs exceeds this")
+      ("ema-decay", po::value(&t.ema_decay)->default_value(t.ema_decay), "EMA teacher decay")
+      ("pos-dist", po::value(&t.tuples.positive_distance)->default_value(t.tuples.positive_distance),
+       "positives closer than this (m)")
+      ("neg-dist", po::value(&t.tuples.negative_distance)->default_value(t.tuples.negative_distance),
+       "negatives at least this far (m)")
+      ("skip-same-run", po::bool_switch(&t.tuples.skip_same_run), "positives only from other runs")
+      ("aug-mode", po::value(&t.augmentation.mode)->default_value(t.augmentation.mode),
+       "0 none, 1 without rotation, 2 with rotation")
+      ("set-aug-mode", po::value(&t.augmentation.set_mode)->default_value(t.augmentation.set_mode),
+       "0 none, 1 small rotation + flip, 2 flip")
+      ("rot-deg", po::value(&t.augmentation.rotation_deg)->default_value(t.augmentation.rotation_deg),
+       "max random yaw of aug-mode 2 (degrees)")
+      ("val-every", po::value(&t.val_every)->default_value(t.val_every),
+       "validate on the 'val' split every N epochs (0 = never)")
+      ("eval-dist", po::value(&t.eval_distance)->default_value(t.eval_distance), "validation true-positive radius (m)")
+      ("val-rotate-queries", po::bool_switch(&t.val_rotate_queries), "rotate validation queries by a random yaw")
+      ("val-skip-same-run", po::bool_switch(&t.val_skip_same_run), "validation ignores same-run database entries")
+      ("val-batch-size", po::value(&t.val_batch_size)->default_value(t.val_batch_size), "clouds per validation pass")
+      ("save-every", po::value(&t.save_every)->default_value(t.save_every), "also keep e<N>.ckpt every N epochs")
+      ("quiet,q", po::bool_switch(&quiet), "only epoch summaries")
+      ("make-manifest", po::value(&make_manifest), "write a manifest of a KITTI-pose dataset dir and exit")
+      ("poses", po::value(&poses)->default_value(poses), "pose file inside the dataset dir (--make-manifest)")
+      ("run", po::value(&run_name), "run name written to the manifest (--make-manifest)")
+      ("val-stretch", po::value(&stretch), "BEGIN:END fractions of the drive marked 'val' (--make-manifest)")
+      ("output-manifest", po::value(&out_manifest), "manifest file to write (--make-manifest)");
+  opts.add(modelOptionsDescription(model_opts));
+  po::variables_map vm;
+  po::store(po::command_line_parser(argc, argv).options(opts).run(), vm);
+  if (vm.count("help")) {
+    std::cout << kUsage << "\n" << opts << "\n";
+    return kExitOk;
+  }
+  po::notify(vm);
+  if (!make_manifest.empty()) return makeManifest(make_manifest, poses, run_name, stretch, out_manifest);
+  if (manifest_path.empty()) throw po::error("--manifest FILE is required");
+  if (t.output_dir.empty()) throw po::error("--output-dir DIR is required");
+  t.initial_weights = model_opts.source.weights_path;
+  // Without --weights the network starts from the official initialisation, seeded.
+  if (t.initial_weights.empty()) model_opts.source.random_weights = true;
+  const pcl_hfl::ModelSource src = finishModelOptions(model_opts);
+  t.model = src.config_path.empty() ? pcl_hfl::ModelConfig::preset(src.preset)
+                                    : pcl_hfl::ModelConfig::fromFile(src.config_path);
+  if (src.octree_depth) t.model.octree_depth = *src.octree_depth;
+  if (src.normalize_points) t.model.normalize_points = *src.normalize_points;
+  if (src.coordinates) t.model.coordinates = *src.coordinates;
+  t.seed = src.seed;
+  t.schedule.milestones = parseIntList(milestones, "milestones");
+
+  const auto manifest = pcl_hfl::training::DatasetManifest::fromCsv(manifest_path);
+  pcl_hfl::training::Trainer trainer(t, manifest);
+  const bool tty = isatty(STDERR_FILENO);
+  trainer.setProgressCallback([&](const std::string& line) {
+    const bool batch_line = line.find(" batch ") != std::string::npos;
+    if (batch_line && quiet) return;
+    if (batch_line && tty)
+      std::cerr << "\r" << line << "\033[K" << std::flush;
+    else
+      std::cerr << (tty ? "\r" : "") << line << (tty ? "\033[K\n" : "\n") << std::flush;
+  });
+  trainer.train();
+  logInfo("pcl_hfl_train: finished; checkpoints and log in " + t.output_dir);
+  return kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return runTool("pcl_hfl_train", [&] { return run(argc, argv); });
+}
