@@ -56,12 +56,7 @@ int main(int argc, char** argv) {
         "batch", po::value(&batch)->default_value(batch), "clouds per batch (copies of the input)")(
         "threads", po::value(&threads)->default_value(threads), "threads (0: OMP_NUM_THREADS or all cores)");
     po::variables_map vm;
-    po::store(po::parse_command_line(argc, argv, opts), vm);
-    if (vm.count("help")) {
-      std::cout << opts << "\n";
-      return kExitOk;
-    }
-    po::notify(vm);
+    if (!parseCommandLine(argc, argv, opts, vm)) return kExitOk;
     if (cloud_path.empty() == (synthetic <= 0)) throw po::error("give exactly one of --cloud FILE and --synthetic N");
     if (runs < 1 || warmup < 0 || batch < 1) throw po::error("--runs and --batch must be >= 1, --warmup >= 0");
 

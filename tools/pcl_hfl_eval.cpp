@@ -38,12 +38,7 @@ int main(int argc, char** argv) {
         ("csv", po::value<std::string>(), "write the full table (AR@1..25) as CSV")
         ("plot", po::value<std::string>(), "write the recall@N curves as PNG");
     po::variables_map vm;
-    po::store(po::command_line_parser(argc, argv).options(opts).run(), vm);
-    po::notify(vm);
-    if (vm.count("help")) {
-      std::cout << opts << "\n";
-      return pcl_hfl_tools::kExitOk;
-    }
+    if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm)) return pcl_hfl_tools::kExitOk;
     for (const char* required : {"database", "queries", "metadata"})
       if (!vm.count(required)) throw po::error(std::string("--") + required + " is required");
     evaluation::EvaluationOptions opt;

@@ -38,15 +38,8 @@ int main(int argc, char** argv) {
         ("rerank", po::value<int>(), ("int8: shortlist re-ranked exactly (default " + std::to_string(defaults.rerank) + ")").c_str())
         ("info", po::value<std::string>(), "print a summary of an index and exit")
         ("inputs", po::value<std::vector<std::string>>()->multitoken(), ".desc files");
-    po::positional_options_description pos;
-    pos.add("inputs", -1);
     po::variables_map vm;
-    po::store(po::command_line_parser(argc, argv).options(opts).positional(pos).run(), vm);
-    po::notify(vm);
-    if (vm.count("help")) {
-      std::cout << opts << "\n";
-      return pcl_hfl_tools::kExitOk;
-    }
+    if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
     if (vm.count("info")) {
       const auto index = retrieval::DescriptorIndex::load(vm["info"].as<std::string>());
       std::size_t with_pos = 0;

@@ -92,15 +92,8 @@ int main(int argc, char** argv) {
         ("inputs", po::value<std::vector<std::string>>()->multitoken(), "query .desc files or .pcd clouds");
     pcl_hfl_tools::ModelOptions model_opts;
     opts.add(pcl_hfl_tools::modelOptionsDescription(model_opts));
-    po::positional_options_description pos;
-    pos.add("inputs", -1);
     po::variables_map vm;
-    po::store(po::command_line_parser(argc, argv).options(opts).positional(pos).run(), vm);
-    po::notify(vm);
-    if (vm.count("help")) {
-      std::cout << opts << "\n";
-      return pcl_hfl_tools::kExitOk;
-    }
+    if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
     if (!vm.count("index")) throw po::error("--index is required");
     if (!vm.count("inputs")) throw po::error("no query .desc files");
     const std::string format = vm["format"].as<std::string>();

@@ -28,6 +28,19 @@ int runTool(const char* tool_name, const std::function<int()>& body) {
 
 namespace po = boost::program_options;
 
+bool parseCommandLine(int argc, char** argv, const po::options_description& opts, po::variables_map& vm,
+                      const char* positional) {
+  po::positional_options_description pos;
+  if (positional) pos.add(positional, -1);
+  po::store(po::command_line_parser(argc, argv).options(opts).positional(pos).run(), vm);
+  if (vm.count("help")) {
+    std::cout << opts << "\n";
+    return false;
+  }
+  po::notify(vm);
+  return true;
+}
+
 po::options_description modelOptionsDescription(ModelOptions& o) {
   po::options_description d("Model");
   d.add_options()

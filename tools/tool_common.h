@@ -34,6 +34,12 @@ class Stopwatch {
   std::chrono::steady_clock::time_point start_;
 };
 
+/** Parses argv against \p opts (whose caption carries the usage text); the remaining positional arguments go to the
+ *  option named \p positional when given. Prints the options and returns false on -h/--help; throws
+ *  boost::program_options errors (exit 2 through runTool) otherwise. */
+bool parseCommandLine(int argc, char** argv, const boost::program_options::options_description& opts,
+                      boost::program_options::variables_map& vm, const char* positional = nullptr);
+
 /** The model-selection options every model-using tool shares; call finishModelOptions after parsing. */
 struct ModelOptions {
   pcl_hfl::ModelSource source;
