@@ -3,6 +3,8 @@
 set -euo pipefail
 PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev libboost-program-options-dev
           libeigen3-dev libgtest-dev nlohmann-json3-dev zlib1g-dev
+          # cblas.h and libblas.so for the exact descriptor search (the run-time BLAS is OpenBLAS, below)
+          libblas-dev
           # LibTorch falls back to Debian's reference BLAS without this: matrix products ~20x slower.
           libopenblas0-pthread)
 missing=()
