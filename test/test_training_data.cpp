@@ -25,12 +25,7 @@ using namespace pcl_hfl::training;
 
 namespace {
 
-std::string tempDir() {
-  char tmpl[] = "/tmp/pcl_hfl_training_data_XXXXXX";
-  const char* d = mkdtemp(tmpl);
-  if (!d) throw std::runtime_error("mkdtemp failed");
-  return d;
-}
+using pcl_hfl_test::tempDir;
 
 void writeText(const std::string& path, const std::string& text) {
   std::ofstream(path) << text;

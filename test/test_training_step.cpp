@@ -8,6 +8,8 @@
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+
+#include "test_support.h"
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
 #include <torch/utils.h>
@@ -49,10 +51,7 @@ PointMatrix sceneAt(double x, std::uint64_t noise_seed) {
   return m;
 }
 
-std::string tempDir() {
-  char tmpl[] = "/tmp/pcl_hfl_training_step_XXXXXX";
-  return mkdtemp(tmpl);
-}
+using pcl_hfl_test::tempDir;
 
 /** 24 clouds every 5 m along the world's x axis; the last 8 are the validation stretch. */
 DatasetManifest syntheticDataset(const std::string& dir) {
