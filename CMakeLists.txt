@@ -47,12 +47,14 @@ set_target_properties(pcl_hfl PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${
 
 if(PCL_HFL_BUILD_TOOLS)
   file(GLOB PCL_HFL_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/pcl_hfl_*.cpp)
+  # Compiled once for all tools (not installed).
+  add_library(pcl_hfl_tool_support STATIC tools/tool_common.cpp tools/progress.cpp)
+  target_include_directories(pcl_hfl_tool_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools)
+  target_link_libraries(pcl_hfl_tool_support PUBLIC pcl_hfl::pcl_hfl Boost::program_options)
   foreach(src ${PCL_HFL_TOOL_SOURCES})
     get_filename_component(name ${src} NAME_WE)
-    add_executable(${name} ${src} ${CMAKE_CURRENT_SOURCE_DIR}/tools/tool_common.cpp
-      ${CMAKE_CURRENT_SOURCE_DIR}/tools/progress.cpp)
-    target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/tools)
-    target_link_libraries(${name} PRIVATE pcl_hfl::pcl_hfl Boost::program_options)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE pcl_hfl_tool_support)
     install(TARGETS ${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   endforeach()
 endif()

@@ -7,7 +7,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstdint>
+#include <fstream>
+#include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #include <omp.h>
 
@@ -66,20 +70,51 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// Integer sums vectorise without -ffast-math; a float/double reduction would measure the add latency instead.
 double memoryBandwidthGBs() {
-  const std::size_t n = std::size_t(1) << 28;  // 1 GiB of floats
-  std::vector<float> a(n, 1.0f);
+  const std::size_t n = std::size_t(1) << 27;  // 1 GiB of 64-bit words
+  std::vector<std::uint64_t> a(n, 1u);
   double best = 0;
   for (int rep = 0; rep < 3; ++rep) {
     const auto t = Clock::now();
-    double s = 0;
-#pragma omp parallel for reduction(+ : s)
+    std::uint64_t s = 0;
+#pragma omp parallel for simd reduction(+ : s)
     for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(n); ++i) s += a[i];
     const double sec = since(t);
-    if (s != static_cast<double>(n)) std::printf("(checksum %.0f)\n", s);
-    best = std::max(best, n * sizeof(float) / sec / 1e9);
+    if (s != n) std::printf("(checksum %llu)\n", static_cast<unsigned long long>(s));
+    best = std::max(best, n * sizeof(std::uint64_t) / sec / 1e9);
   }
   return best;
+}
+
+// Resident set size now (VmRSS), bytes.
+double residentBytes() {
+  std::ifstream status("/proc/self/status");
+  std::string key;
+  while (status >> key) {
+    if (key == "VmRSS:") {
+      double kib = 0;
+      status >> kib;
+      return kib * 1024;
+    }
+    status.ignore(1 << 12, '\n');
+  }
+  return 0;
+}
+
+// Latency (median ms) and recall@1 against `exact` of single int8 queries.
+std::pair<double, double> int8Figures(const retrieval::DescriptorIndex& index, const std::vector<float>& q,
+                                      const std::vector<std::vector<retrieval::Match>>& exact, int k) {
+  const int dim = index.getDimension();
+  std::vector<double> ms;
+  std::size_t agree = 0;
+  for (std::size_t i = 0; i < exact.size(); ++i) {
+    const auto t = Clock::now();
+    const auto r = index.search(q.data() + i * dim, k);
+    ms.push_back(since(t) * 1e3);
+    agree += r.at(0).index == exact[i].at(0).index;
+  }
+  return {median(ms), static_cast<double>(agree) / exact.size()};
 }
 
 double gemmGflops() {
@@ -148,21 +183,31 @@ int main(int argc, char** argv) {
     const auto tb = Clock::now();
     index.prepare();
     const double build = since(tb);
-    std::vector<double> ms;
-    std::size_t agree = 0;
-    for (std::size_t i = 0; i < nq; ++i) {
-      const auto t = Clock::now();
-      const auto r = index.search(q.data() + i * dim, k);
-      ms.push_back(since(t) * 1e3);
-      agree += r.at(0).index == exact[i].at(0).index;
-    }
+    const auto [ms, recall] = int8Figures(index, q, exact, k);
     std::printf("int8 top-%d (rerank %d), one query vs %zu: median %.2f ms (codes %.0f MB: %.2f ms at the measured "
-                "bandwidth); recall@1 vs exact %.4f (%zu queries); encode %.2f s\n",
-                k, p.rerank, n_large, median(ms), n_large * dim / 1e6, n_large * dim / bandwidth / 1e6,
-                static_cast<double>(agree) / nq, nq, build);
-    std::printf("memory: %.0f bytes/descriptor in int8 mode (float32 rows 1024 + norms 4 + codes 256 + scale 4 + "
-                "names/positions)\n",
+                "bandwidth); recall@1 vs exact %.4f (%zu queries); encode %.2f s; built in memory: %.0f heap bytes/descriptor "
+                "(float32 rows included)\n",
+                k, p.rerank, n_large, ms, n_large * dim / 1e6, n_large * dim / bandwidth / 1e6, recall, nq, build,
                 static_cast<double>(index.memoryBytes()) / n_large);
+
+    // A saved index loaded for querying keeps its float32 rows in the file mapping: measure what stays resident.
+    char dir[] = "/tmp/bench_retrieval_XXXXXX";
+    if (!mkdtemp(dir)) return 1;
+    const std::string path = std::string(dir) + "/map.hfli";
+    index.save(path);
+    const double rss_before = residentBytes();
+    const auto tl = Clock::now();
+    const auto loaded = retrieval::DescriptorIndex::load(path);
+    const double load_s = since(tl);
+    const auto [loaded_ms, loaded_recall] = int8Figures(loaded, q, exact, k);
+    const double rss_per_descriptor = (residentBytes() - rss_before) / n_large;
+    std::printf("int8 index loaded from disk: load+encode %.2f s, one query median %.2f ms, recall@1 %.4f; memory "
+                "%.0f bytes/descriptor resident (RSS growth; heap count %.0f: codes 256 + scale 4 + norm 4 + "
+                "names/positions; float32 rows stay in the page cache)\n",
+                load_s, loaded_ms, loaded_recall, rss_per_descriptor,
+                static_cast<double>(loaded.memoryBytes()) / n_large);
+    std::remove(path.c_str());
+    rmdir(dir);
   }
   return 0;
 }

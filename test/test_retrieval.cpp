@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <dirent.h>
 #include <fstream>
 #include <random>
@@ -270,6 +271,48 @@ TEST(DescriptorIndex, SaveLoadRoundTripAndRejectsDamagedFiles) {
       EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
     }
   }
+}
+
+TEST(DescriptorIndex, LoadedIndexSearchesFromTheFileMappingAndGrowsOnTheHeap) {
+  const auto a = randomSet(2000, 256, 21, "a"), b = randomSet(300, 256, 22, "b");
+  const auto q = noisyQueries(a, {5, 500, 1999}, 0.05f, 23);
+  const DescriptorIndex built = makeIndex(a, SearchMode::kInt8);
+  built.prepare();
+  const std::string dir = tempDir(), path = dir + "/m.hfli";
+  built.save(path);
+  DescriptorIndex loaded = DescriptorIndex::load(path);
+  // The float32 rows (1 KiB each) stay in the mapping: the heap holds codes, norms and names only.
+  EXPECT_LT(loaded.memoryBytes() + a.size() * 900, built.memoryBytes());
+  for (std::size_t i = 0; i < q.size(); ++i) {
+    const auto x = built.search(q.row(i), 10), y = loaded.search(q.row(i), 10);
+    ASSERT_EQ(x.size(), y.size());
+    for (std::size_t j = 0; j < x.size(); ++j) {
+      EXPECT_EQ(x[j].index, y[j].index);
+      EXPECT_EQ(x[j].distance, y[j].distance);
+    }
+  }
+  // save() replaces the file by rename: the loaded index keeps reading the old one.
+  makeIndex(b, SearchMode::kExact).save(path);
+  EXPECT_EQ(loaded.search(q.row(1), 1)[0].index, 500u);
+  EXPECT_EQ(0, std::memcmp(loaded.getDescriptor(1999), a.row(1999), 256 * sizeof(float)));
+  // Exact mode reads the mapped rows too, and growing copies them to the heap first.
+  auto p = loaded.getParams();
+  p.mode = SearchMode::kExact;
+  loaded.setParams(p);
+  loaded.add(b);
+  io::DescriptorSet both = a;
+  both.append(b);
+  const DescriptorIndex whole = makeIndex(both, SearchMode::kExact);
+  EXPECT_GT(loaded.memoryBytes(), both.size() * 1024);
+  for (std::size_t i : {std::size_t(0), std::size_t(2299)}) {
+    const auto x = loaded.search(both.row(i), 3), y = whole.search(both.row(i), 3);
+    for (std::size_t j = 0; j < 3; ++j) EXPECT_EQ(x[j].index, y[j].index);
+    EXPECT_EQ(x[0].index, i);
+  }
+  loaded.save(dir + "/grown.hfli");
+  const DescriptorIndex reloaded = DescriptorIndex::load(dir + "/grown.hfli");
+  ASSERT_EQ(reloaded.size(), 2300u);
+  EXPECT_EQ(0, std::memcmp(reloaded.getDescriptor(0), whole.getDescriptor(0), 2300 * 256 * sizeof(float)));
 }
 
 TEST(Positions, ReadsPlainAndHeaderedCsvAndReportsBadLines) {

@@ -92,7 +92,7 @@ DescriptorSet decodeBinary(const std::string& bytes, const std::string& path) {
   r.get<std::uint32_t>("checksum");
   if (r.remaining() != 0)
     throw FormatError(path + ": " + std::to_string(r.remaining()) + " unexpected bytes after the checksum");
-  codec::verifyTrailingCrc(bytes, path);
+  codec::verifyTrailingCrc(bytes.data(), bytes.size(), path);
   return set;
 }
 

@@ -77,12 +77,12 @@ class Reader {
   std::string path_;
 };
 
-/** Throws FormatError unless the last 4 bytes of `bytes` are the CRC-32 of everything before them. */
-inline void verifyTrailingCrc(const std::string& bytes, const std::string& path) {
-  if (bytes.size() < 4) throw FormatError(path + ": truncated file (no checksum)");
+/** Throws FormatError unless the last 4 of the `size` bytes are the CRC-32 of everything before them. */
+inline void verifyTrailingCrc(const char* bytes, std::size_t size, const std::string& path) {
+  if (size < 4) throw FormatError(path + ": truncated file (no checksum)");
   std::uint32_t stored;
-  std::memcpy(&stored, bytes.data() + bytes.size() - 4, 4);
-  if (crc32(bytes.data(), bytes.size() - 4) != stored)
+  std::memcpy(&stored, bytes + size - 4, 4);
+  if (crc32(bytes, size - 4) != stored)
     throw FormatError(path + ": checksum mismatch (file is corrupt)");
 }
 

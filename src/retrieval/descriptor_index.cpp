@@ -4,7 +4,6 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
-#include <fstream>
 #include <mutex>
 #include <unordered_map>
 
@@ -15,6 +14,7 @@
 #include <pcl_hfl/io/atomic_file.h>
 
 #include "io/descriptor_file_codec.h"
+#include "io/mapped_file.h"
 #include "retrieval/exact_search.h"
 #include "retrieval/int8_scan.h"
 
@@ -64,17 +64,6 @@ void validateParams(const IndexParams& p) {
   if (p.rerank < 1) throw InvalidInputError("rerank must be >= 1, got " + std::to_string(p.rerank));
 }
 
-// Reads a file into one exactly-sized buffer (indexes can be GiB; no stream growth copies).
-std::string readWholeFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
-  const std::streamoff size = in.tellg();
-  std::string bytes(static_cast<std::size_t>(size), '\0');
-  in.seekg(0);
-  if (!in.read(&bytes[0], size)) throw IOError("cannot read '" + path + "'");
-  return bytes;
-}
-
 }  // namespace
 
 const char* toString(SearchMode mode) {
@@ -99,26 +88,48 @@ struct DescriptorIndex::Impl {
   IndexParams params;
   std::vector<std::string> names;
   std::unordered_map<std::string, std::size_t> rows_by_name;
-  std::vector<float> data;
+  // Rows live either in `owned` or, for a loaded index, in the file's mapping (`rows` points at one of them), so a
+  // loaded int8 index keeps only codes, norms and names in RAM. add() copies mapped rows into `owned` first.
+  std::vector<float> owned;
+  std::unique_ptr<io::MappedFile> mapping;
+  const float* rows = nullptr;
   std::vector<float> norms;
   std::vector<Position> positions;
   std::vector<std::uint8_t> has_position;
 
-  // Search structures, rebuilt lazily after changes. FLANN keeps pointers into `data`, so any add() drops it.
+  // Search structures, rebuilt lazily after changes. FLANN keeps pointers into `rows`, so any add() drops it.
   mutable std::mutex build_mutex;
   mutable std::unique_ptr<flann::Index<flann::L2<float>>> flann_index;
   mutable detail::Int8Codes codes;
 
   std::size_t size() const { return names.size(); }
+  std::size_t rowBytes() const { return size() * dim * sizeof(float); }
+
+  // Validates and registers new names; nothing changes when one is a duplicate.
+  void appendNames(const std::vector<std::string>& fresh_names) {
+    std::unordered_map<std::string, std::size_t> fresh;
+    for (std::size_t i = 0; i < fresh_names.size(); ++i)
+      if (rows_by_name.count(fresh_names[i]) || !fresh.emplace(fresh_names[i], i).second)
+        throw InvalidInputError("duplicate descriptor name '" + fresh_names[i] + "'");
+    const std::size_t first = size();
+    for (std::size_t i = 0; i < fresh_names.size(); ++i) rows_by_name.emplace(fresh_names[i], first + i);
+    names.insert(names.end(), fresh_names.begin(), fresh_names.end());
+    positions.resize(size());
+    has_position.resize(size(), 0);
+  }
 
   void prepare() const {
     std::lock_guard<std::mutex> lock(build_mutex);
     if (params.mode == SearchMode::kInt8) {
-      codes.extend(data.data(), size());
+      if (codes.size() < size()) {
+        codes.extend(rows, size());
+        // The scan needs only the codes; re-ranking touches a shortlist of mapped rows per query.
+        if (mapping) mapping->release(reinterpret_cast<const char*>(rows) - mapping->data(), rowBytes());
+      }
     } else if ((params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans) && !flann_index &&
                size() > 0) {
       flann::seed_random(params.seed);
-      flann::Matrix<float> m(const_cast<float*>(data.data()), size(), dim);
+      flann::Matrix<float> m(const_cast<float*>(rows), size(), dim);
       if (params.mode == SearchMode::kKdTree)
         flann_index.reset(new flann::Index<flann::L2<float>>(m, flann::KDTreeIndexParams(params.kdtree_trees)));
       else
@@ -129,7 +140,7 @@ struct DescriptorIndex::Impl {
   }
 
   std::vector<std::vector<Match>> exact(const float* queries, std::size_t nq, int k) const {
-    const auto cands = detail::exactKnn(data.data(), norms.data(), size(), dim, queries, nq, static_cast<std::size_t>(k));
+    const auto cands = detail::exactKnn(rows, norms.data(), size(), dim, queries, nq, static_cast<std::size_t>(k));
     std::vector<std::vector<Match>> out(nq);
     for (std::size_t q = 0; q < nq; ++q) out[q] = toMatches(cands[q]);
     return out;
@@ -139,7 +150,17 @@ struct DescriptorIndex::Impl {
     const std::size_t shortlist = std::max<std::size_t>(static_cast<std::size_t>(params.rerank), k);
     const auto approx = codes.scan(query, norms.data(), shortlist);
     detail::TopK sel(static_cast<std::size_t>(k));
-    for (const auto& c : approx) sel.push(detail::squaredDistance(query, data.data() + c.index * dim, dim), c.index);
+    std::vector<float> row(mapping ? dim : 0);
+    const std::size_t row_bytes = dim * sizeof(float);
+    const std::size_t first_row = mapping ? reinterpret_cast<const char*>(rows) - mapping->data() : 0;
+    for (const auto& c : approx) {
+      const float* r = rows + c.index * dim;
+      if (mapping) {  // a loaded index re-ranks from the file, so only the codes stay resident
+        mapping->readAt(first_row + c.index * row_bytes, row_bytes, row.data());
+        r = row.data();
+      }
+      sel.push(detail::squaredDistance(query, r, dim), c.index);
+    }
     return toMatches(sel.take());
   }
 
@@ -204,21 +225,17 @@ void DescriptorIndex::add(const io::DescriptorSet& set) {
   if (set.model != m.model)
     throw InvalidInputError("model mismatch: index [" + m.model.toString() + "] vs descriptors [" +
                             set.model.toString() + "]");
-  // Check every name before changing anything, so a rejected add leaves the index as it was.
-  std::unordered_map<std::string, std::size_t> fresh;
-  for (std::size_t i = 0; i < set.size(); ++i)
-    if (m.rows_by_name.count(set.names[i]) || !fresh.emplace(set.names[i], i).second)
-      throw InvalidInputError("duplicate descriptor name '" + set.names[i] + "'");
   std::lock_guard<std::mutex> lock(m.build_mutex);
+  m.appendNames(set.names);  // throws before anything changes on a duplicate
   m.flann_index.reset();
-  const std::size_t first = m.size();
-  for (std::size_t i = 0; i < set.size(); ++i) m.rows_by_name.emplace(set.names[i], first + i);
-  m.names.insert(m.names.end(), set.names.begin(), set.names.end());
-  m.data.insert(m.data.end(), set.data.begin(), set.data.end());
+  if (m.mapping) {
+    m.owned.assign(m.rows, m.rows + (m.size() - set.size()) * m.dim);
+    m.mapping.reset();
+  }
+  m.owned.insert(m.owned.end(), set.data.begin(), set.data.end());
+  m.rows = m.owned.data();
   const auto new_norms = detail::squaredNorms(set.data.data(), set.size(), set.dim);
   m.norms.insert(m.norms.end(), new_norms.begin(), new_norms.end());
-  m.positions.resize(m.size());
-  m.has_position.resize(m.size(), 0);
 }
 
 std::size_t DescriptorIndex::size() const { return impl_->size(); }
@@ -227,7 +244,7 @@ const io::ModelIdentity& DescriptorIndex::getModel() const { return impl_->model
 const std::string& DescriptorIndex::getName(std::size_t i) const { return impl_->names.at(i); }
 const float* DescriptorIndex::getDescriptor(std::size_t i) const {
   if (i >= size()) throw InvalidInputError("row " + std::to_string(i) + " out of range");
-  return impl_->data.data() + i * impl_->dim;
+  return impl_->rows + i * impl_->dim;
 }
 
 std::optional<std::size_t> DescriptorIndex::find(const std::string& name) const {
@@ -290,7 +307,7 @@ std::vector<std::vector<Match>> DescriptorIndex::searchExact(const float* querie
 
 std::size_t DescriptorIndex::memoryBytes() const {
   const Impl& m = *impl_;
-  std::size_t bytes = m.data.capacity() * sizeof(float) + m.norms.capacity() * sizeof(float) +
+  std::size_t bytes = m.owned.capacity() * sizeof(float) + m.norms.capacity() * sizeof(float) +
                       m.positions.capacity() * sizeof(Position) + m.has_position.capacity() + m.codes.memoryBytes();
   for (const auto& n : m.names) bytes += sizeof(std::string) + (n.size() > 15 ? n.capacity() + 1 : 0);
   bytes += m.rows_by_name.size() * (sizeof(std::string) + sizeof(std::size_t) + 2 * sizeof(void*));
@@ -302,7 +319,7 @@ std::size_t DescriptorIndex::memoryBytes() const {
 void DescriptorIndex::save(const std::string& path) const {
   const Impl& m = *impl_;
   std::string out;
-  out.reserve(256 + m.size() * (40 + m.dim * sizeof(float)));
+  out.reserve(256 + m.size() * 40 + m.rowBytes());
   io::codec::Writer w(out);
   w.bytes(kMagic, sizeof(kMagic));
   w.put<std::uint32_t>(kVersion);
@@ -324,15 +341,18 @@ void DescriptorIndex::save(const std::string& path) const {
     w.put<double>(m.positions[i].z);
   }
   w.padTo(kPayloadAlignment);
-  w.bytes(m.data.data(), m.data.size() * sizeof(float));
+  w.bytes(m.rows, m.rowBytes());
   w.put<std::uint32_t>(io::codec::crc32(out.data(), out.size()));
   io::writeFileAtomically(path, out);
 }
 
 DescriptorIndex DescriptorIndex::load(const std::string& path) {
-  const std::string bytes = readWholeFile(path);
-  io::codec::Reader r(bytes.data(), bytes.size(), path);
-  if (bytes.size() < sizeof(kMagic) || bytes.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) != 0)
+  // Parsed in place from a read-only mapping; the float32 rows stay there (see Impl::rows).
+  auto mapping = std::make_unique<io::MappedFile>(path);
+  const char* bytes = mapping->data();
+  const std::size_t size = mapping->size();
+  io::codec::Reader r(bytes, size, path);
+  if (size < sizeof(kMagic) || std::memcmp(bytes, kMagic, sizeof(kMagic)) != 0)
     throw FormatError(path + ": not a pcl_hfl index file (bad magic)");
   r.take(sizeof(kMagic), "magic");
   const auto version = r.get<std::uint32_t>("version");
@@ -343,14 +363,13 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
   if (dim == 0 || dim > (1u << 20)) throw FormatError(path + ": implausible dimension " + std::to_string(dim));
   if (count > r.remaining() / 29) throw FormatError(path + ": truncated file (header claims " + std::to_string(count) +
                                                     " descriptors)");
-  io::DescriptorSet set;
-  set.dim = static_cast<int>(dim);
+  io::ModelIdentity model;
   IndexParams params;
   try {
     const auto meta = nlohmann::json::parse(r.string("metadata"));
     const auto& mj = meta.at("model");
-    set.model = {mj.at("preset").get<std::string>(), mj.at("config_hash").get<std::string>(),
-                 mj.at("weights_hash").get<std::string>(), mj.at("preprocessing").get<std::string>()};
+    model = {mj.at("preset").get<std::string>(), mj.at("config_hash").get<std::string>(),
+             mj.at("weights_hash").get<std::string>(), mj.at("preprocessing").get<std::string>()};
     params = paramsFromJson(meta.at("params"));
     validateParams(params);
   } catch (const nlohmann::json::exception& e) {
@@ -358,8 +377,9 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
   } catch (const InvalidInputError& e) {
     throw FormatError(path + ": bad index parameters (" + e.what() + ")");
   }
-  set.names.reserve(count);
-  for (std::uint64_t i = 0; i < count; ++i) set.names.push_back(r.string("descriptor name"));
+  std::vector<std::string> names;
+  names.reserve(count);
+  for (std::uint64_t i = 0; i < count; ++i) names.push_back(r.string("descriptor name"));
   std::vector<std::pair<std::uint8_t, Position>> pos(count);
   for (auto& p : pos) {
     p.first = r.get<std::uint8_t>("position flags");
@@ -373,19 +393,22 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
   const char* values = r.take(payload, "descriptor payload");
   r.get<std::uint32_t>("checksum");
   if (r.remaining() != 0) throw FormatError(path + ": unexpected bytes after the checksum");
-  io::codec::verifyTrailingCrc(bytes, path);
-  set.data.resize(static_cast<std::size_t>(count) * dim);
-  std::memcpy(set.data.data(), values, payload);
+  io::codec::verifyTrailingCrc(bytes, size, path);
 
-  DescriptorIndex index(set.dim, set.model);
+  DescriptorIndex index(static_cast<int>(dim), model);
+  Impl& m = *index.impl_;
   try {
-    index.add(set);
+    m.appendNames(names);
   } catch (const InvalidInputError& e) {
     throw FormatError(path + ": " + e.what());
   }
+  m.rows = reinterpret_cast<const float*>(values);  // 64-byte aligned in the file, and mmap is page aligned
+  m.norms = detail::squaredNorms(m.rows, count, m.dim);
+  m.mapping = std::move(mapping);
   index.setParams(params);
   for (std::size_t i = 0; i < count; ++i)
     if (pos[i].first & 1) index.setPosition(i, pos[i].second);
+  if (params.mode == SearchMode::kInt8) index.prepare();  // encode now, and drop the rows from RSS
   return index;
 }
 

@@ -88,13 +88,18 @@ class DescriptorIndex {
   /** Exact search whatever the mode (ground truth for the approximate modes). */
   std::vector<std::vector<Match>> searchExact(const float* queries, std::size_t num_queries, int k) const;
 
-  /** Bytes held for the descriptors, norms, names and the current mode's structures (FLANN trees estimated). */
+  /** Heap bytes held for the descriptors, norms, names and the current mode's structures (FLANN trees estimated).
+   *  The rows of a loaded index are not counted: they stay in the file's read-only mapping (page cache). */
   std::size_t memoryBytes() const;
 
   /** Atomic save in the .hfli format (descriptors, names, positions, model, params; search structures are rebuilt
    *  on load). \throws IOError. */
   void save(const std::string& path) const;
-  /** \throws IOError, FormatError (truncated, corrupt, foreign, unsupported version) naming the file. */
+  /** Maps the file read-only and keeps the float32 rows there: exact/FLANN modes read them from the page cache,
+   *  int8 mode encodes them once and then touches only re-ranked rows, so RAM holds codes, norms and names
+   *  (about 0.5 KiB per descriptor). add() copies the rows to the heap first. Replacing the file by rename (as
+   *  save() does) is safe while it is mapped; truncating it in place is not.
+   *  \throws IOError, FormatError (truncated, corrupt, foreign, unsupported version) naming the file. */
   static DescriptorIndex load(const std::string& path);
 
  private:
