@@ -133,7 +133,7 @@ TEST_P(ModelParity, IntermediatesAndDescriptorsMatchOfficial) {
 }
 
 TEST_P(ModelParity, ChunkedAttentionAndConvolutionGiveTheSameDescriptors) {
-  // The tiny fixtures fit in one chunk by default; force one window (and 256 conv rows) per chunk.
+  // Whole tensors against one window (dilation block), 256 conv/MLP rows per chunk.
   const Fixture fx = loadFixture(GetParam());
   pcl_hfl::model::HotFormerLocNet net(fx.cfg);
   pcl_hfl::model::loadWeightsFile(*net, fx.dir + "/weights.pth");
@@ -142,10 +142,11 @@ TEST_P(ModelParity, ChunkedAttentionAndConvolutionGiveTheSameDescriptors) {
   const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
   c10::InferenceMode guard;
   const auto ctx = pcl_hfl::model::buildOctreeContext(octree, fx.cfg);
+  pcl_hfl::model::setChunkBytes(std::int64_t(1) << 40);
   const auto whole = net->forward(ctx);
   pcl_hfl::model::setChunkBytes(1);
   const auto chunked = net->forward(ctx);
-  pcl_hfl::model::setChunkBytes(std::int64_t(4) << 20);
+  pcl_hfl::model::setChunkBytes(std::int64_t(1) << 20);  // the default
   EXPECT_LT((whole - chunked).abs().max().item<double>(), 1e-6);
   EXPECT_LT((chunked - golden.at("descriptor")).abs().max().item<double>(), 1e-5);
 }

@@ -13,6 +13,8 @@
 #include <c10/util/Exception.h>
 #include <caffe2/serialize/inline_container.h>
 
+#include "io/mapped_file.h"
+
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
@@ -57,9 +59,16 @@ std::string firstLine(const char* what) {
 // Reading
 
 // PyTorch builds miniz without CRC checks, so a flipped byte in a tensor would load silently. The central directory
-// gives each record's CRC-32; loadPickleFile compares it with zlib's for every record it reads.
+// gives each record's CRC-32; loadPickleFile compares it with zlib's for every record it reads. It also says whether
+// a record is stored uncompressed (as torch.save writes them), so it can be used in place from a file mapping.
 class RecordCrcs {
  public:
+  struct Entry {
+    uint32_t crc = 0;
+    bool stored = false;  ///< compression method 0
+    uint64_t size = 0;    ///< uncompressed size (32-bit field; zip64 sizes are not used in place)
+  };
+
   explicit RecordCrcs(const std::string& path) : path_(path) {
     std::ifstream in(path, std::ios::binary | std::ios::ate);
     const uint64_t size = static_cast<uint64_t>(in.tellg());
@@ -84,26 +93,34 @@ class RecordCrcs {
     size_t pos = 0;
     for (uint64_t i = 0; i < entries; ++i) {
       if (cd.size() - pos < 46 || cd.compare(pos, 4, "PK\x01\x02") != 0) bad("corrupt central directory");
-      const uint32_t crc = static_cast<uint32_t>(le(cd, pos + 16, 4));
+      Entry entry;
+      entry.stored = le(cd, pos + 10, 2) == 0;
+      entry.crc = static_cast<uint32_t>(le(cd, pos + 16, 4));
+      entry.size = le(cd, pos + 24, 4);
+      if (entry.size == 0xffffffff) entry.stored = false;
       const size_t name_len = le(cd, pos + 28, 2), extra_len = le(cd, pos + 30, 2), comment_len = le(cd, pos + 32, 2);
       if (cd.size() - pos - 46 < name_len + extra_len + comment_len) bad("corrupt central directory");
       const std::string name = cd.substr(pos + 46, name_len);
       if (i == 0) prefix_ = name.substr(0, name.find('/') + 1);  // as PyTorchStreamReader: the first entry's folder
-      crcs_[name] = crc;
+      crcs_[name] = entry;
       pos += 46 + name_len + extra_len + comment_len;
     }
   }
 
-  void check(const std::string& record, const std::string& bytes) const {
+  const Entry& entry(const std::string& record) const {
     const auto it = crcs_.find(prefix_ + record);
     if (it == crcs_.end()) bad("record '" + record + "' missing from the central directory");
+    return it->second;
+  }
+
+  void check(const std::string& record, const char* bytes, size_t size) const {
     uLong running = ::crc32(0L, Z_NULL, 0);
     // zlib's length argument is 32-bit: feed large records in chunks.
-    for (size_t off = 0; off < bytes.size(); off += (1u << 30)) {
-      const size_t n = std::min<size_t>(bytes.size() - off, 1u << 30);
-      running = ::crc32(running, reinterpret_cast<const Bytef*>(bytes.data() + off), static_cast<uInt>(n));
+    for (size_t off = 0; off < size; off += (1u << 30)) {
+      const size_t n = std::min<size_t>(size - off, 1u << 30);
+      running = ::crc32(running, reinterpret_cast<const Bytef*>(bytes + off), static_cast<uInt>(n));
     }
-    if (static_cast<uint32_t>(running) != it->second) bad("record '" + record + "' fails its CRC check");
+    if (static_cast<uint32_t>(running) != entry(record).crc) bad("record '" + record + "' fails its CRC check");
   }
 
  private:
@@ -123,7 +140,7 @@ class RecordCrcs {
 
   std::string path_;
   std::string prefix_;
-  std::unordered_map<std::string, uint32_t> crcs_;
+  std::unordered_map<std::string, Entry> crcs_;
 };
 
 using StorageLoader = std::function<at::Tensor(const std::string& key, at::ScalarType dtype, int64_t numel)>;
@@ -809,7 +826,7 @@ PickleValue loadPickleFile(const std::string& path) {
       size_t size = 0;
       std::tie(ptr, size) = reader->getRecord(name);
       std::string bytes(static_cast<const char*>(ptr.get()), size);
-      crcs.check(name, bytes);
+      crcs.check(name, bytes.data(), bytes.size());
       return bytes;
     } catch (const c10::Error& e) {
       throw FormatError("'" + path + "': record '" + name + "' is corrupt (" +
@@ -819,14 +836,34 @@ PickleValue loadPickleFile(const std::string& path) {
   if (reader->hasRecord("byteorder") && record("byteorder") != "little")
     throw FormatError("'" + path + "' holds big-endian tensors, which are unsupported");
   const std::string pickle = record("data.pkl");
+  // Tensors are used in place from a private (copy-on-write) mapping of the file instead of being copied to the
+  // heap: loading weights then never holds them twice, and each record's pages go back when its last tensor dies.
+  const auto mapping = std::make_shared<const MappedFile>(path, MappedFile::Access::kCopyOnWrite);
   Unpickler unpickler(pickle, [&](const std::string& key, at::ScalarType dtype, int64_t numel) {
-    const std::string bytes = record("data/" + key);
+    const std::string name = "data/" + key;
+    if (!reader->hasRecord(name)) throw FormatError("'" + path + "' has no record '" + name + "'");
+    const RecordCrcs::Entry& entry = crcs.entry(name);
     // Compare before allocating, so a corrupt size cannot request absurd memory.
     const uint64_t expected = static_cast<uint64_t>(numel) * c10::elementSize(dtype);
-    if (bytes.size() != expected || expected / c10::elementSize(dtype) != static_cast<uint64_t>(numel))
+    if (expected / c10::elementSize(dtype) != static_cast<uint64_t>(numel) || (entry.stored && entry.size != expected))
+      throw FormatError("'" + path + "': storage '" + key + "' has " + std::to_string(entry.size) +
+                        " bytes, expected " + std::to_string(numel) + " elements");
+    const auto options = at::TensorOptions().dtype(dtype);
+    const size_t offset = entry.stored ? reader->getRecordOffset(name) : 0;
+    if (entry.stored && expected > 0 && offset % c10::elementSize(dtype) == 0 && offset <= mapping->size() &&
+        expected <= mapping->size() - offset) {
+      char* data = mapping->writableData() + offset;
+      crcs.check(name, data, expected);
+      mapping->release(offset, expected);  // paged back in from the page cache when used
+      return at::from_blob(data, {numel}, [mapping, offset, expected](void*) { mapping->release(offset, expected); },
+                           options);
+    }
+    // Compressed (re-zipped) or unaligned records: decompress through the reader into the heap.
+    const std::string bytes = record(name);
+    if (bytes.size() != expected)
       throw FormatError("'" + path + "': storage '" + key + "' has " + std::to_string(bytes.size()) +
                         " bytes, expected " + std::to_string(numel) + " elements");
-    const at::Tensor flat = at::empty({numel}, at::TensorOptions().dtype(dtype));
+    const at::Tensor flat = at::empty({numel}, options);
     if (!bytes.empty()) std::memcpy(flat.data_ptr(), bytes.data(), bytes.size());
     return flat;
   }, path);

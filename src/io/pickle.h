@@ -101,7 +101,10 @@ class PickleDict {
 };
 
 /** Reads a torch.save zip archive (any top folder name) and unpickles its data.pkl, reading each tensor storage
- *  once (tensors that share a storage in the file share it in memory).
+ *  once (tensors that share a storage in the file share it in memory). Every record's CRC-32 is verified. Storages
+ *  stored uncompressed (all that torch.save writes) are used in place from a copy-on-write mapping of the file:
+ *  no heap copy, writes stay private, and pages return to the system as the tensors die. Copy tensors you keep
+ *  for long (as loading into a model does): a file truncated in place while mapped would fault on access.
  *  \throws IOError if the file cannot be read, FormatError if it is not a torch zip archive, is truncated or corrupt,
  *  or uses an opcode/global outside the whitelist. */
 PickleValue loadPickleFile(const std::string& path);

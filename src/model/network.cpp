@@ -22,7 +22,7 @@ torch::nn::LayerNorm layerNorm(int dim) {
 }
 
 /** Target size of the big per-chunk temporaries (gathers, attention logits). */
-std::atomic<std::int64_t> chunk_bytes{std::int64_t(4) << 20};
+std::atomic<std::int64_t> chunk_bytes{std::int64_t(1) << 20};
 
 /** Append one zero row: the target of every "missing" gather index. */
 at::Tensor withZeroRow(const at::Tensor& x) { return at::constant_pad_nd(x, {0, 0, 0, 1}); }
@@ -136,7 +136,17 @@ MlpImpl::MlpImpl(int in, int hidden, int out) {
   fc2 = register_module("fc2", torch::nn::Linear(hidden, out));
 }
 
-at::Tensor MlpImpl::forward(const at::Tensor& x) { return fc2->forward(at::gelu(fc1->forward(x))); }
+at::Tensor MlpImpl::forward(const at::Tensor& x) {
+  const std::int64_t rows = x.dim() == 2 ? x.size(0) : 0;
+  const std::int64_t chunk = std::max<std::int64_t>(256, chunk_bytes.load() / (fc1->weight.size(0) * 4));
+  if (at::GradMode::is_enabled() || rows <= chunk) return fc2->forward(at::gelu(fc1->forward(x)));
+  auto out = at::empty({rows, fc2->weight.size(0)}, x.options());
+  for (std::int64_t s = 0; s < rows; s += chunk) {
+    const std::int64_t n = std::min(chunk, rows - s);
+    out.narrow(0, s, n).copy_(fc2->forward(at::gelu(fc1->forward(x.narrow(0, s, n)))));
+  }
+  return out;
+}
 
 RpeImpl::RpeImpl(int patch_size, int dilation, int heads) {
   const int bnd = rpeBound(patch_size, dilation);
@@ -147,11 +157,18 @@ at::Tensor RpeImpl::forward(const WindowLayout& wl, std::int64_t first, std::int
   if (rpe_table.size(0) != wl.rpe_rows)
     throw ModelError("RPE table of " + std::to_string(rpe_table.size(0)) + " rows used with a window layout of " +
                      std::to_string(wl.rpe_rows));
-  // Sum of the three per-axis rows per (i, j) as one embedding-bag gather; the relay token's index points at an
-  // appended zero row.
+  // Sum of the three per-axis rows per (i, j) as one embedding-bag gather; row of axis a for token pair (i, j):
+  // a * R + clamp(xyz_i - xyz_j, -bnd, bnd) + bnd. The relay token's index points at an appended zero row.
   const auto table = wl.relay ? withZeroRow(rpe_table) : rpe_table;
-  const std::int64_t T = wl.length, H = rpe_table.size(1), pairs = count * T * T;
-  const auto idx = wl.rpe_index.narrow(0, first * T * T * 3, pairs * 3);
+  const std::int64_t T = wl.length, H = rpe_table.size(1), pairs = count * T * T, bnd = wl.rpe_bound;
+  const auto xyz = wl.rpe_xyz.narrow(0, first, count);
+  auto idx = (xyz.unsqueeze(2) - xyz.unsqueeze(1)).clamp_(-bnd, bnd) +
+             (at::arange(3, xyz.options()) * (2 * bnd + 1) + bnd);  // (count, T, T, 3)
+  if (wl.relay) {
+    idx.select(1, 0).fill_(wl.rpe_rows);
+    idx.select(2, 0).fill_(wl.rpe_rows);
+  }
+  idx = idx.view({-1});
   const auto offsets = at::arange(0, pairs * 3, 3, idx.options());  // on the index tensor's device
   const auto bias = std::get<0>(at::embedding_bag(table, idx, offsets, false, /*mode=sum*/ 0));
   return bias.view({count, T, T, H}).permute({0, 3, 1, 2});
@@ -163,12 +180,13 @@ OctreeAttentionImpl::OctreeAttentionImpl(int dim, int heads_, int patch_size, in
   rpe = register_module("rpe", Rpe(patch_size, dilation, heads));
 }
 
-at::Tensor OctreeAttentionImpl::attend(const at::Tensor& windows, const WindowLayout& wl) {
-  // Windows are independent: run them in chunks whose logits and bias stay cache- and allocator-friendly.
-  const std::int64_t T = wl.length, nw = wl.num_windows;
-  const std::int64_t chunk = std::max<std::int64_t>(1, chunk_bytes.load() / (heads * T * T * 4));
+void OctreeAttentionImpl::attend(const WindowLayout& wl,
+                                 const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
+                                 const std::function<void(std::int64_t, std::int64_t, const at::Tensor&)>& emit) {
+  const std::int64_t T = wl.length, nw = wl.num_windows, dil = wl.dilation;
+  const std::int64_t fit = std::max<std::int64_t>(1, chunk_bytes.load() / (heads * T * T * 4));
+  const std::int64_t chunk = std::max<std::int64_t>(1, fit / dil) * dil;
   const auto& leaky = wl.leaky_list;
-  std::vector<at::Tensor> parts;
   for (std::int64_t s = 0; s < nw; s += chunk) {
     const std::int64_t n = std::min(chunk, nw - s);
     const auto lo = std::lower_bound(leaky.begin(), leaky.end(), s) - leaky.begin();
@@ -178,9 +196,8 @@ at::Tensor OctreeAttentionImpl::attend(const at::Tensor& windows, const WindowLa
       lk = wl.leaky.narrow(0, lo, hi - lo) - s;
       lm = wl.leaky_mask.narrow(0, lo, hi - lo);
     }
-    parts.push_back(attentionCore(windows.narrow(0, s, n), heads, rpe->forward(wl, s, n), lk, lm));
+    emit(s, n, attentionCore(qkv_of(s, n), heads, rpe->forward(wl, s, n), lk, lm));
   }
-  return parts.size() == 1 ? parts[0] : at::cat(parts, 0);
 }
 
 // ---------------------------------------------------------------------------------------------------- blocks
@@ -193,17 +210,31 @@ OctFormerBlockImpl::OctFormerBlockImpl(int dim, int heads, int patch_size, int d
   cpe = register_module("cpe", Cpe(dim));
 }
 
+at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const WindowLayout& wl) {
+  const std::int64_t N = x.size(0), C = x.size(1), K = wl.patch, dil = wl.dilation;
+  const auto h = norm1->forward(x);
+  std::vector<at::Tensor> parts;
+  // Windows [s, s+n) hold tokens [s*K, (s+n)*K), zero-padded past N (every chunk holds a real token); dilated
+  // windows take every dil-th token of a block of K*dil tokens.
+  auto rows = [&](std::int64_t s, std::int64_t n) { return std::min(n * K, N - s * K); };
+  attention->attend(
+      wl,
+      [&](std::int64_t s, std::int64_t n) {
+        const auto qkv = padRows(attention->qkv->forward(h.narrow(0, s * K, rows(s, n))), n * K);
+        return dil == 1 ? qkv.view({n, K, 3 * C})
+                        : qkv.view({n / dil, K, dil, 3 * C}).transpose(1, 2).reshape({n, K, 3 * C});
+      },
+      [&](std::int64_t s, std::int64_t n, const at::Tensor& o) {
+        const auto tokens = dil == 1 ? o.reshape({n * K, C})
+                                     : o.view({n / dil, dil, K, C}).transpose(1, 2).reshape({n * K, C});
+        parts.push_back(attention->proj->forward(tokens.narrow(0, 0, rows(s, n))));
+      });
+  return parts.size() == 1 ? parts[0] : at::cat(parts, 0);
+}
+
 at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt) {
   x = x + cpe->forward(x, dt.neighbours_t);
-  const std::int64_t N = x.size(0), C = x.size(1), nw = wl.num_windows, K = wl.patch, dil = wl.dilation;
-  const auto qkv = padRows(attention->qkv->forward(norm1->forward(x)), wl.num_padded);
-  // Dilated windows take every dil-th token of a block of K*dil tokens.
-  const auto windows = dil == 1 ? qkv.view({nw, K, 3 * C})
-                                : qkv.view({nw / dil, K, dil, 3 * C}).transpose(1, 2).reshape({nw, K, 3 * C});
-  auto o = attention->attend(windows, wl);
-  o = dil == 1 ? o.reshape({wl.num_padded, C})
-               : o.view({nw / dil, dil, K, C}).transpose(1, 2).reshape({wl.num_padded, C});
-  auto a = attention->proj->forward(o.narrow(0, 0, N));
+  auto a = attentionBranch(x, wl);
   if (is_training() && drop_path > 0.0) {
     const auto rows = rowClouds(dt.batch_count, x.device());
     const auto b = static_cast<std::int64_t>(dt.batch_count.size());
@@ -211,6 +242,7 @@ at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, con
     return x + perCloud(mlp->forward(norm2->forward(x)), dropMask(b, drop_path, x.options()), rows);
   }
   x = x + a;
+  a.reset();
   return x + mlp->forward(norm2->forward(x));
 }
 
@@ -222,16 +254,32 @@ HosaBlockImpl::HosaBlockImpl(int dim, int heads, int patch_size) {
   cpe = register_module("cpe", Cpe(dim));
 }
 
+std::pair<at::Tensor, at::Tensor> HosaBlockImpl::attentionBranch(const at::Tensor& x, const at::Tensor& rt,
+                                                                 const WindowLayout& wl) {
+  const std::int64_t N = x.size(0), C = x.size(1), K = wl.patch;
+  const auto h = norm1->forward(x);
+  const auto qkv_rt = attention->qkv->forward(norm1->forward(rt)).unsqueeze(1);
+  std::vector<at::Tensor> x_parts, rt_parts;
+  auto rows = [&](std::int64_t s, std::int64_t n) { return std::min(n * K, N - s * K); };
+  attention->attend(
+      wl,
+      [&](std::int64_t s, std::int64_t n) {
+        const auto qkv_x = padRows(attention->qkv->forward(h.narrow(0, s * K, rows(s, n))), n * K);
+        return at::cat({qkv_rt.narrow(0, s, n), qkv_x.view({n, K, 3 * C})}, 1);  // relay token in front
+      },
+      [&](std::int64_t s, std::int64_t n, const at::Tensor& o) {
+        x_parts.push_back(attention->proj->forward(o.narrow(1, 1, K).reshape({n * K, C}).narrow(0, 0, rows(s, n))));
+        rt_parts.push_back(attention->proj->forward(o.select(1, 0)));
+      });
+  auto join = [](std::vector<at::Tensor>& p) { return p.size() == 1 ? p[0] : at::cat(p, 0); };
+  return {join(x_parts), join(rt_parts)};
+}
+
 std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
                                                          const DepthTables& dt) {
   const WindowLayout& wl = ll.windows;
   x = x + cpe->forward(x, dt.neighbours_t);
-  const std::int64_t N = x.size(0), C = x.size(1), nw = wl.num_windows, K = wl.patch;
-  const auto qkv_x = padRows(attention->qkv->forward(norm1->forward(x)), wl.num_padded).view({nw, K, 3 * C});
-  const auto qkv_rt = attention->qkv->forward(norm1->forward(rt)).unsqueeze(1);
-  const auto o = attention->attend(at::cat({qkv_rt, qkv_x}, 1), wl);
-  auto ax = attention->proj->forward(o.narrow(1, 1, K).reshape({wl.num_padded, C}).narrow(0, 0, N));
-  auto art = attention->proj->forward(o.select(1, 0));
+  auto [ax, art] = attentionBranch(x, rt, wl);
   if (is_training() && drop_path > 0.0) {
     // Local tokens and relay tokens of one cloud share its draw per branch, as the official batch ids do.
     const auto b = static_cast<std::int64_t>(dt.batch_count.size());
@@ -247,6 +295,8 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tenso
   }
   x = x + ax;
   rt = rt + art;
+  ax.reset();
+  art.reset();
   x = x + mlp->forward(norm2->forward(x));
   rt = rt + mlp->forward(norm2->forward(rt));
   return {x, rt};
@@ -544,21 +594,22 @@ void HotFormerLocNetImpl::initialise(std::uint64_t seed) {
   }
 }
 
-void HotFormerLocNetImpl::loadStateDict(const io::StateDict& state) {
-  std::unordered_map<std::string, const at::Tensor*> by_name;
-  for (const auto& nt : state)
+void HotFormerLocNetImpl::loadStateDict(io::StateDict state) {
+  std::unordered_map<std::string, at::Tensor*> by_name;
+  for (auto& nt : state)
     if (!by_name.emplace(nt.name, &nt.tensor).second) throw ModelError("state dict repeats key '" + nt.name + "'");
   torch::NoGradGuard no_grad;
   std::set<std::string> used;
   auto assign = [&](const std::string& name, at::Tensor dst) {
     const auto it = by_name.find(name);
     if (it == by_name.end()) throw ModelError("state dict lacks key '" + name + "'");
-    const at::Tensor& src = *it->second;
+    at::Tensor& src = *it->second;
     if (src.sizes() != dst.sizes())
       throw ModelError("state dict key '" + name + "' has shape " + shapeString(src.sizes()) + ", the model expects " +
                        shapeString(dst.sizes()));
     if (!src.is_floating_point()) throw ModelError("state dict key '" + name + "' is not a floating-point tensor");
     dst.copy_(src);
+    src.reset();  // loaded tensors may live in the file's mapping: give their pages back one by one
     used.insert(name);
   };
   for (auto& p : named_parameters(true)) assign(p.key(), p.value());

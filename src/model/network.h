@@ -6,6 +6,7 @@
  * on real tokens only; only the attention itself sees windows, where padding is masked exactly as in the official
  * code. Everything is differentiable; inference wraps calls in InferenceMode.
  */
+#include <functional>
 #include <map>
 #include <string>
 #include <utility>
@@ -27,9 +28,9 @@
 namespace pcl_hfl {
 namespace model {
 
-/** Size target of the large temporaries: convolutions gather and attention runs in chunks of about this many
- *  bytes (default 4 MiB), which keeps them cache- and allocator-friendly. Results do not depend on it; tests use
- *  it to exercise the chunked paths on small inputs. */
+/** Size target of the large temporaries: convolution gathers, attention (qkv, logits) and MLP hidden rows run in
+ *  chunks of about this many bytes (default 1 MiB: a lower memory peak and less heap fragmentation than 4 MiB, and
+ *  measured as fast). Results do not depend on it; tests use it to exercise the chunked paths on small inputs. */
 void setChunkBytes(std::int64_t bytes);
 
 /** Optional sink for intermediate tensors, named like the official golden fixtures (e.g. "stem_out"). */
@@ -73,6 +74,7 @@ TORCH_MODULE(Cpe);
 
 struct MlpImpl : torch::nn::Module {
   MlpImpl(int in, int hidden, int out);
+  /** fc2(gelu(fc1(x))); without autograd, rows run in chunks so the 4x-wide hidden activation stays small. */
   at::Tensor forward(const at::Tensor& x);
   torch::nn::Linear fc1{nullptr}, fc2{nullptr};
 };
@@ -90,8 +92,12 @@ TORCH_MODULE(Rpe);
 /** Windowed multi-head attention with RPE (`OctreeAttention`), on qkv already windowed. */
 struct OctreeAttentionImpl : torch::nn::Module {
   OctreeAttentionImpl(int dim, int heads, int patch_size, int dilation);
-  /** Attention core over (num_windows, T, 3C) qkv with mask + RPE; returns (num_windows, T, C) before proj. */
-  at::Tensor attend(const at::Tensor& qkv, const WindowLayout& wl);
+  /** Attention core with mask + RPE, chunk of windows by chunk: `qkv_of(first, n)` gives the (n, T, 3C) qkv of
+   *  windows [first, first + n), `emit(first, n, out)` receives their (n, T, C) outputs before proj. Chunks are
+   *  whole blocks of `dilation` windows, so the tokens of a chunk are contiguous rows. Windows are independent:
+   *  chunking keeps qkv, logits and bias small (they set the inference memory peak otherwise). */
+  void attend(const WindowLayout& wl, const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
+              const std::function<void(std::int64_t, std::int64_t, const at::Tensor&)>& emit);
   torch::nn::Linear qkv{nullptr}, proj{nullptr};
   Rpe rpe{nullptr};
   int heads;
@@ -102,6 +108,8 @@ TORCH_MODULE(OctreeAttention);
 struct OctFormerBlockImpl : torch::nn::Module {
   OctFormerBlockImpl(int dim, int heads, int patch_size, int dilation);
   at::Tensor forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt);
+  /** proj(attention(norm1(x))) over the (dilated) windows. */
+  at::Tensor attentionBranch(const at::Tensor& x, const WindowLayout& wl);
   torch::nn::LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
   torch::nn::LayerNorm norm2{nullptr};
@@ -118,6 +126,8 @@ struct HosaBlockImpl : torch::nn::Module {
   /** \return (local features (N, C), relay tokens (num_windows, C)). */
   std::pair<at::Tensor, at::Tensor> forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
                                             const DepthTables& dt);
+  /** (proj of the local tokens' attention output, proj of the relay tokens'). */
+  std::pair<at::Tensor, at::Tensor> attentionBranch(const at::Tensor& x, const at::Tensor& rt, const WindowLayout& wl);
   torch::nn::LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
   torch::nn::LayerNorm norm2{nullptr};
@@ -255,7 +265,7 @@ struct HotFormerLocNetImpl : torch::nn::Module {
   void initialise(std::uint64_t seed);
   /** Strict load: every parameter must be present with its shape, and no other key may exist.
    *  \throws ModelError naming the first offending key. */
-  void loadStateDict(const io::StateDict& state);
+  void loadStateDict(io::StateDict state);
 
   ModelConfig config;
   Backbone backbone_impl{nullptr};

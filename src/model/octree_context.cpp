@@ -23,12 +23,13 @@ at::Tensor floatTensor(const std::vector<float>& v, at::IntArrayRef shape) {
   return t;
 }
 
-/** int32 table with -1 for "missing" -> int64 table where missing points at row \p missing. */
+/** int32 table with -1 for "missing" -> int32 tensor where missing points at row \p missing. int32 (index_select
+ *  accepts it) halves the largest tensors of the context: 27 entries per octant at every depth. */
 at::Tensor gatherTable(const std::vector<std::int32_t>& table, std::int64_t cols, std::int64_t missing) {
-  std::vector<std::int64_t> out(table.size());
-  std::transform(table.begin(), table.end(), out.begin(),
-                 [missing](std::int32_t v) { return v < 0 ? missing : static_cast<std::int64_t>(v); });
-  return longTensor(std::move(out)).view({-1, cols});
+  auto t = at::empty({static_cast<std::int64_t>(table.size())}, at::kInt);
+  std::transform(table.begin(), table.end(), t.data_ptr<std::int32_t>(),
+                 [missing](std::int32_t v) { return v < 0 ? static_cast<std::int32_t>(missing) : v; });
+  return t.view({-1, cols});
 }
 
 WindowLayout buildWindows(const OctreeLevel& lv, int batch_size, int patch, int dilation, bool relay) {
@@ -50,43 +51,32 @@ WindowLayout buildWindows(const OctreeLevel& lv, int batch_size, int patch, int 
   wl.length = T;
   const std::int64_t bnd = rpeBound(patch, dilation), R = 2 * bnd + 1;
   wl.rpe_rows = 3 * R;
+  wl.rpe_bound = bnd;
 
-  std::vector<std::int64_t> rpe(static_cast<std::size_t>(wl.num_windows * T * T * 3));
+  std::vector<std::int64_t> window_xyz(static_cast<std::size_t>(wl.num_windows * T * 3), 0);
   std::vector<std::int64_t> leaky;
   std::vector<float> masks;
-  std::vector<std::int32_t> ids(T), xyz(3 * T);
+  std::vector<std::int32_t> ids(T);
   const std::int64_t off = relay ? 1 : 0;
   for (std::int64_t w = 0; w < wl.num_windows; ++w) {
     for (std::int64_t p = 0; p < K; ++p) {
       const std::int64_t t = dil == 1 ? w * K + p : (w / dil) * K * dil + p * dil + w % dil;
       const bool real = t < N;
       ids[off + p] = real ? lv.batch_id[t] : batch_size;
-      for (int a = 0; a < 3; ++a) xyz[3 * (off + p) + a] = real ? lv.xyz[3 * t + a] : 0;
+      if (real)
+        for (int a = 0; a < 3; ++a) window_xyz[(w * T + off + p) * 3 + a] = lv.xyz[3 * t + a];
     }
     // The relay token belongs to the cloud of the window's first token (= the minimum id in the window).
     if (relay) ids[0] = ids[1];
-    std::int64_t* out = &rpe[static_cast<std::size_t>(w * T * T * 3)];
     bool is_leaky = false;
-    for (std::int64_t i = 0; i < T; ++i) {
-      is_leaky = is_leaky || ids[i] != ids[0];
-      for (std::int64_t j = 0; j < T; ++j, out += 3) {
-        if (relay && (i == 0 || j == 0)) {  // the relay token's RPE is zero-padded: point at the zero row
-          out[0] = out[1] = out[2] = 3 * R;
-          continue;
-        }
-        for (int a = 0; a < 3; ++a) {
-          const std::int64_t d = static_cast<std::int64_t>(xyz[3 * i + a]) - xyz[3 * j + a];
-          out[a] = a * R + std::clamp(d, -bnd, bnd) + bnd;
-        }
-      }
-    }
+    for (std::int64_t i = 0; i < T; ++i) is_leaky = is_leaky || ids[i] != ids[0];
     if (is_leaky) {
       leaky.push_back(w);
       for (std::int64_t i = 0; i < T; ++i)
         for (std::int64_t j = 0; j < T; ++j) masks.push_back(ids[i] == ids[j] ? 0.0f : kMaskValue);
     }
   }
-  wl.rpe_index = longTensor(std::move(rpe));
+  wl.rpe_xyz = longTensor(std::move(window_xyz)).view({wl.num_windows, T, 3});
   const std::int64_t nl = static_cast<std::int64_t>(leaky.size());
   wl.leaky_list = leaky;
   wl.leaky = longTensor(std::move(leaky));

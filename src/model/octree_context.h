@@ -25,9 +25,9 @@ constexpr float kMaskValue = -1000.0f;
 struct DepthTables {
   int depth = 0;
   std::int64_t size = 0;
-  at::Tensor neighbours;  ///< (N, 27) int64
-  at::Tensor neighbours_t;  ///< (27, N) int64: the same, slot-major, for the depth-wise conv
-  at::Tensor children;    ///< (N, 8) int64 into depth+1 rows (row N_{d+1} = empty); undefined at the leaf depth
+  at::Tensor neighbours;  ///< (N, 27) int32 (row N = missing: an appended zero row)
+  at::Tensor neighbours_t;  ///< (27, N) int32: the same, slot-major, for the depth-wise conv
+  at::Tensor children;    ///< (N, 8) int32 into depth+1 rows (row N_{d+1} = empty); undefined at the leaf depth
   std::vector<std::int64_t> batch_count;
 };
 
@@ -41,7 +41,10 @@ struct WindowLayout {
   std::int64_t num_padded = 0;   ///< rows after zero-padding the sequence (num_windows * K)
   bool relay = false;            ///< relay token prepended (H-OSA)
   std::int64_t rpe_rows = 0;     ///< 3R: rows of the RPE table; index 3R selects an appended zero row
-  at::Tensor rpe_index;          ///< (num_windows*length*length*3) int64 into the RPE table (+ zero row)
+  std::int64_t rpe_bound = 0;    ///< relative offsets are clamped to [-bound, bound]; R = 2 * bound + 1
+  /** (num_windows, length, 3) int64 coordinates of each window's tokens (0 for padding and the relay slot). The
+   *  RPE indices (length^2 * 3 per window) are derived from them per chunk of windows, not stored. */
+  at::Tensor rpe_xyz;
   at::Tensor leaky;              ///< (nL) int64: windows holding tokens of different ids, ascending
   std::vector<std::int64_t> leaky_list;  ///< the same on the host, for chunking
   at::Tensor leaky_mask;         ///< (nL, 1, length, length) float, 0 / kMaskValue

@@ -11,7 +11,7 @@ void move(at::Tensor& t, const at::Device& d) {
 }
 
 void move(model::WindowLayout& wl, const at::Device& d) {
-  move(wl.rpe_index, d);
+  move(wl.rpe_xyz, d);
   move(wl.leaky, d);
   move(wl.leaky_mask, d);
 }
