@@ -79,10 +79,14 @@ TEST(ModelConfig, MissingAdapeKeyMeansOff) {
 
 TEST(ModelConfig, InferenceSection) {
   const ModelConfig c =
-      ModelConfig::fromString(kTiny + "[INFERENCE]\noctree_depth=9\nnormalize_points=False\nval_batch_size=256\n");
+      ModelConfig::fromString(kTiny + "[INFERENCE]\noctree_depth=9\nnormalize_points=False\nval_batch_size=256\n"
+                              "crop_radius=40.5\n");
   EXPECT_EQ(c.octree_depth, 9);
   EXPECT_FALSE(c.normalize_points);
   EXPECT_EQ(c.val_batch_size, 256);
+  EXPECT_EQ(c.crop_radius, 40.5);
+  EXPECT_EQ(ModelConfig::fromString(kTiny).crop_radius, 0.0);  // the official pipeline: no crop
+  expectError(kTiny + "[INFERENCE]\ncrop_radius=-1\n", "crop_radius");
   expectError(kTiny + "[INFERENCE]\ndilation=2\n", "unknown key 'dilation' in [inference]");
 }
 

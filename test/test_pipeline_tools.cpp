@@ -18,6 +18,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
 
 #include "synthetic_scenes.h"
@@ -259,6 +260,31 @@ TEST_F(PipelineTools, UnknownFlagsAreUsageErrors) {
     ASSERT_EQ(r.errLines().size(), 1u) << tool << ": " << r.err;
     EXPECT_NE(r.err.find("--no-such-flag"), std::string::npos) << r.err;
   }
+}
+
+TEST_F(PipelineTools, CropRadiusChangesTheDescriptorAndTheRecordedIdentity) {
+  const auto clouds = writeClouds(1);
+  const auto pts = pcl_hfl::io::loadPointsPCD(clouds[0]).points;
+  std::vector<float> radii;
+  for (Eigen::Index i = 0; i < pts.rows(); ++i) radii.push_back(std::hypot(pts(i, 0), pts(i, 1)));
+  std::sort(radii.begin(), radii.end());
+  const std::string half = std::to_string(radii[radii.size() / 2]);  // keeps about half of the points
+  ASSERT_EQ(describe(quote(clouds[0]) + " " + quote(tmp_ / "all.desc")).status, 0);
+  const Result r = describe("--crop-radius " + half + " " + quote(clouds[0]) + " " + quote(tmp_ / "crop.desc"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto all = pcl_hfl::io::readDescriptorFile(tmp_ / "all.desc");
+  const auto crop = pcl_hfl::io::readDescriptorFile(tmp_ / "crop.desc");
+  EXPECT_EQ(all.model.preprocessing.find("crop"), std::string::npos) << all.model.preprocessing;
+  EXPECT_NE(crop.model.preprocessing.find(";crop="), std::string::npos) << crop.model.preprocessing;
+  EXPECT_NE(std::vector<float>(all.row(0), all.row(0) + 256), std::vector<float>(crop.row(0), crop.row(0) + 256));
+  // Another preprocessing is another model: indexes refuse to mix them.
+  EXPECT_EQ(run(kBin + "/pcl_hfl_index -o " + quote(tmp_ / "mix.hfli") + " " + quote(tmp_ / "all.desc") + " " +
+                quote(tmp_ / "crop.desc")).status, 1);
+  EXPECT_EQ(describe("--crop-radius -2 " + quote(clouds[0]) + " " + quote(tmp_ / "neg.desc")).status, 2);
+  const Result none = describe("--crop-radius 0.000001 " + quote(clouds[0]) + " " + quote(tmp_ / "none.desc"));
+  EXPECT_EQ(none.status, 1);
+  EXPECT_NE(none.err.find("crop radius"), std::string::npos) << none.err;
+  EXPECT_FALSE(pcl_hfl_test::pathExists(tmp_ / "none.desc"));
 }
 
 TEST_F(PipelineTools, QueryStraightFromPcdMatchesTheDescriptorQuery) {

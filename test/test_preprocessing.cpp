@@ -49,6 +49,26 @@ TEST(Preprocessing, MaskDropsPointsOutsideAndEmptyResultIsAnError) {
   EXPECT_THROW(pcl_hfl::preparePoints(nan, opts), pcl_hfl::InvalidInputError);
 }
 
+TEST(Preprocessing, CropRadiusKeepsPointsNearTheSensorBeforeNormalising) {
+  PointMatrix p(4, 3);
+  p << 1, 1, 50, -3, 4, 0, 30, 0, 0, 0, -100, 2;  // horizontal distances 1.41, 5, 30, 100
+  pcl_hfl::PreprocessingOptions opts;
+  opts.crop_radius = 5.0;  // inclusive
+  pcl_hfl::PreprocessingStats stats;
+  const PointMatrix kept = pcl_hfl::preparePoints(p, opts, &stats);
+  EXPECT_EQ(stats.num_cropped, 2u);
+  EXPECT_EQ(stats.num_masked_out, 0u);
+  ASSERT_EQ(kept.rows(), 2);
+  // Normalised over the two kept points only: their bounding box spans 50 in z.
+  EXPECT_NEAR(kept(0, 2), 1.0, 1e-5);
+  EXPECT_NEAR(kept(1, 2), -1.0, 1e-5);
+  PointMatrix cropped = p;
+  pcl_hfl::cropHorizontal(cropped, 0.0);  // 0 keeps everything
+  EXPECT_EQ(cropped.rows(), 4);
+  opts.crop_radius = 1.0;
+  EXPECT_THROW(pcl_hfl::preparePoints(p, opts), pcl_hfl::InvalidInputError);
+}
+
 TEST(Preprocessing, SinglePointAndIdenticalPointsAreDefined) {
   pcl_hfl::PreprocessingOptions opts;  // normalise: extent 0 -> scale 2/1e-6, all points at the centre
   const PointMatrix one = pcl_hfl::preparePoints(PointMatrix::Constant(1, 3, 7.f), opts);

@@ -130,6 +130,45 @@ TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
   EXPECT_LT(worst, 1e-5);
 }
 
+TEST(TrainingStep, GradientCheckpointingGivesTheSameGradientsWithStochasticDepth) {
+  setNumThreads(2);
+  std::vector<std::vector<PointMatrix>> chunks(1);
+  for (int i = 0; i < 4; ++i) chunks[0].push_back(preparePoints(sceneAt(5.0 * i, i), PreprocessingOptions()));
+  auto pos = at::zeros({4, 4}, at::kBool), neg = at::ones({4, 4}, at::kBool);
+  for (int i = 0; i < 4; ++i) neg[i][i] = false;
+  pos[0][1] = pos[1][0] = pos[2][3] = pos[3][2] = true;
+  neg[0][1] = neg[1][0] = neg[2][3] = neg[3][2] = false;
+  SmoothApOptions ap;
+  ap.tau = 0.1;
+  const BatchLoss loss = [&](const at::Tensor& e) { return truncatedSmoothAp(e, pos, neg, ap); };
+  std::vector<std::vector<at::Tensor>> grads;
+  std::vector<double> losses;
+  for (bool recompute : {false, true}) {
+    auto cfg = compactConfig();
+    cfg.grad_checkpoint = recompute;
+    cfg.drop_path = 0.3;  // the recomputation must redraw the same masks
+    model::HotFormerLocNet net(cfg);
+    net->initialise(3);
+    net->train();
+    net->enableStochasticDepth(true);
+    at::manual_seed(11);
+    losses.push_back(singlePassBackward(*net, chunks, loss, at::Device(at::kCPU)).loss);
+    grads.emplace_back();
+    for (auto& p : net->parameters()) {
+      ASSERT_TRUE(p.grad().defined());
+      grads.back().push_back(p.grad().clone());
+    }
+  }
+  EXPECT_NEAR(losses[0], losses[1], 1e-7);
+  double largest = 0.0, worst = 0.0;
+  for (std::size_t i = 0; i < grads[0].size(); ++i) {
+    largest = std::max(largest, grads[0][i].abs().max().item<double>());
+    worst = std::max(worst, (grads[0][i] - grads[1][i]).abs().max().item<double>());
+  }
+  EXPECT_GT(largest, 1e-4);
+  EXPECT_LT(worst, 1e-6);
+}
+
 TEST(TrainingStep, StochasticDepthOnlyInTrainModeWhenEnabled) {
   auto cfg = compactConfig();
   cfg.drop_path = 0.5;

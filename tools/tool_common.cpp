@@ -1,5 +1,6 @@
 #include "tool_common.h"
 
+#include <cmath>
 #include <fstream>
 #include <iostream>
 
@@ -59,6 +60,8 @@ po::options_description modelOptionsDescription(ModelOptions& o) {
     ("normalize", po::bool_switch(&o.normalize), "force bbox normalisation of the input points")
     ("no-normalize", po::bool_switch(&o.no_normalize), "points are already in [-1,1]")
     ("coordinates", po::value(&o.coordinates), "override: cartesian | cylindrical")
+    ("crop-radius", po::value(&o.crop_radius),
+     "keep points within R m (horizontally) of the sensor first; match pcl_hfl_train --crop-radius (0: all)")
     ("threads", po::value(&o.threads)->default_value(0), "threads (0: $OMP_NUM_THREADS or all cores)");
   return d;
 }
@@ -68,6 +71,10 @@ pcl_hfl::ModelSource finishModelOptions(ModelOptions& o) {
   if (o.normalize || o.no_normalize) o.source.normalize_points = o.normalize;
   if (o.octree_depth != 0) o.source.octree_depth = o.octree_depth;
   if (!o.coordinates.empty()) o.source.coordinates = o.coordinates;
+  if (!std::isnan(o.crop_radius)) {
+    if (!(o.crop_radius >= 0.0) || !std::isfinite(o.crop_radius)) throw po::error("--crop-radius must be >= 0");
+    o.source.crop_radius = o.crop_radius;
+  }
   if (!o.source.random_weights && o.source.weights_path.empty())
     throw po::error("--weights FILE is required (or --random-weights for pipeline tests)");
   pcl_hfl::setNumThreads(o.threads);

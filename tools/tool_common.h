@@ -2,6 +2,7 @@
 // Shared plumbing of the pcl_hfl_* tools: exit codes, one-line errors, timing. No algorithms live here.
 #include <chrono>
 #include <functional>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -45,6 +46,7 @@ struct ModelOptions {
   pcl_hfl::ModelSource source;
   bool normalize = false, no_normalize = false;
   int octree_depth = 0;
+  double crop_radius = std::numeric_limits<double>::quiet_NaN();  ///< NaN: the config's
   std::string coordinates;
   int threads = 0;
 };

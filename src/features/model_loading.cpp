@@ -1,5 +1,7 @@
 #include <pcl_hfl/features/model_loading.h>
 
+#include <sstream>
+
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/digest.h>
 
@@ -11,6 +13,7 @@ LoadedModel loadModel(const ModelSource& source) {
   if (source.octree_depth) config.octree_depth = *source.octree_depth;
   if (source.normalize_points) config.normalize_points = *source.normalize_points;
   if (source.coordinates) config.coordinates = *source.coordinates;
+  if (source.crop_radius) config.crop_radius = *source.crop_radius;
   config.validate();
 
   LoadedModel out;
@@ -30,6 +33,7 @@ LoadedModel loadModel(const ModelSource& source) {
   }
   out.preprocessing.normalize = config.normalize_points;
   out.preprocessing.coordinates = parseCoordinateSystem(config.coordinates);
+  out.preprocessing.crop_radius = config.crop_radius;
   out.identity.preset = source.config_path.empty() ? source.preset : std::string();
   // The structural fields that change descriptors; inference extras go into the preprocessing string.
   std::string structure;
@@ -42,6 +46,11 @@ LoadedModel loadModel(const ModelSource& source) {
   out.identity.config_hash = io::digestHex(structure);
   out.identity.preprocessing = std::string("normalise=") + (config.normalize_points ? "bbox" : "none") +
                                ";coords=" + config.coordinates + ";depth=" + std::to_string(config.octree_depth);
+  if (config.crop_radius > 0.0) {  // absent otherwise, so identities of uncropped models stay as they were
+    std::ostringstream radius;
+    radius << config.crop_radius;
+    out.identity.preprocessing += ";crop=" + radius.str();
+  }
   return out;
 }
 

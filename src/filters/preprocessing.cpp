@@ -71,10 +71,23 @@ void cylindricalToCartesian(const float in[3], float out[3]) {
   out[2] = in[2];
 }
 
+void cropHorizontal(PointMatrix& points, double radius) {
+  if (radius <= 0.0) return;
+  const double r2 = radius * radius;
+  Eigen::Index kept = 0;
+  for (Eigen::Index i = 0; i < points.rows(); ++i)
+    if (double(points(i, 0)) * points(i, 0) + double(points(i, 1)) * points(i, 1) <= r2) points.row(kept++) = points.row(i);
+  points.conservativeResize(kept, 3);
+}
+
 PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& options, PreprocessingStats* stats) {
   if (raw.rows() == 0) throw InvalidInputError("empty cloud");
   if (!raw.allFinite()) throw InvalidInputError("cloud contains NaN or Inf coordinates");
   PointMatrix points = raw;
+  cropHorizontal(points, options.crop_radius);
+  if (points.rows() == 0)
+    throw InvalidInputError("no point lies within the crop radius of " + std::to_string(options.crop_radius) + " m");
+  const Eigen::Index num_cropped = raw.rows() - points.rows();
   NormalizationTransform transform;
   if (options.normalize) transform = normalizeToUnitBox(points);
   const bool cylindrical = options.coordinates == CoordinateSystem::Cylindrical;
@@ -82,7 +95,8 @@ PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& op
   if (stats) {
     stats->transform = transform;
     stats->num_input = static_cast<std::size_t>(raw.rows());
-    stats->num_masked_out = static_cast<std::size_t>(raw.rows() - kept.rows());
+    stats->num_cropped = static_cast<std::size_t>(num_cropped);
+    stats->num_masked_out = static_cast<std::size_t>(points.rows() - kept.rows());
   }
   if (kept.rows() == 0)
     throw InvalidInputError("no point lies inside the unit cube after preprocessing" +

@@ -1,6 +1,7 @@
 #include <pcl_hfl/model/model_config.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cctype>
 #include <cstdlib>
 #include <dirent.h>
@@ -109,6 +110,7 @@ const std::map<std::string, Setter>& inferenceKeys() {
       {"octree_depth", [](ModelConfig& c, const Field& f) { c.octree_depth = f.toInt(); }},
       {"normalize_points", [](ModelConfig& c, const Field& f) { c.normalize_points = f.toBool(); }},
       {"val_batch_size", [](ModelConfig& c, const Field& f) { c.val_batch_size = f.toInt(); }},
+      {"crop_radius", [](ModelConfig& c, const Field& f) { c.crop_radius = f.toDouble(); }},
   };
   return keys;
 }
@@ -246,6 +248,7 @@ void ModelConfig::validate() const {
   if (getPyramidDepth(num_pyramid_levels - 1) < 2)
     bad("octree_depth", "too shallow: the coarsest pyramid level would be above depth 2");
   if (val_batch_size < 1) bad("val_batch_size", "must be >= 1");
+  if (!(crop_radius >= 0.0) || !std::isfinite(crop_radius)) bad("crop_radius", "must be a finite number >= 0");
 }
 
 }  // namespace pcl_hfl

@@ -1,5 +1,7 @@
 #include "model/network.h"
 
+#include "model/gradient_checkpoint.h"
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -184,19 +186,28 @@ void OctreeAttentionImpl::attend(const WindowLayout& wl,
                                  const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
                                  const std::function<void(std::int64_t, std::int64_t, const at::Tensor&)>& emit) {
   const std::int64_t T = wl.length, nw = wl.num_windows, dil = wl.dilation;
+  // Logits/bias chunks are sized by chunk_bytes; the qkv and proj GEMMs get at least ~2048 rows per call, below
+  // which OpenBLAS loses speed (measured ~10% of the forward with 512-row calls).
   const std::int64_t fit = std::max<std::int64_t>(1, chunk_bytes.load() / (heads * T * T * 4));
-  const std::int64_t chunk = std::max<std::int64_t>(1, fit / dil) * dil;
+  const std::int64_t inner = std::max<std::int64_t>(1, fit / dil) * dil;
+  const std::int64_t outer = std::max(inner, (2048 / T + dil) / dil * dil);
   const auto& leaky = wl.leaky_list;
-  for (std::int64_t s = 0; s < nw; s += chunk) {
-    const std::int64_t n = std::min(chunk, nw - s);
-    const auto lo = std::lower_bound(leaky.begin(), leaky.end(), s) - leaky.begin();
-    const auto hi = std::lower_bound(leaky.begin(), leaky.end(), s + n) - leaky.begin();
-    at::Tensor lk, lm;
-    if (hi > lo) {
-      lk = wl.leaky.narrow(0, lo, hi - lo) - s;
-      lm = wl.leaky_mask.narrow(0, lo, hi - lo);
+  for (std::int64_t s = 0; s < nw; s += outer) {
+    const std::int64_t n = std::min(outer, nw - s);
+    const auto qkv = qkv_of(s, n);
+    std::vector<at::Tensor> parts;
+    for (std::int64_t i = 0; i < n; i += inner) {
+      const std::int64_t m = std::min(inner, n - i), first = s + i;
+      const auto lo = std::lower_bound(leaky.begin(), leaky.end(), first) - leaky.begin();
+      const auto hi = std::lower_bound(leaky.begin(), leaky.end(), first + m) - leaky.begin();
+      at::Tensor lk, lm;
+      if (hi > lo) {
+        lk = wl.leaky.narrow(0, lo, hi - lo) - first;
+        lm = wl.leaky_mask.narrow(0, lo, hi - lo);
+      }
+      parts.push_back(attentionCore(qkv.narrow(0, i, m), heads, rpe->forward(wl, first, m), lk, lm));
     }
-    emit(s, n, attentionCore(qkv_of(s, n), heads, rpe->forward(wl, s, n), lk, lm));
+    emit(s, n, parts.size() == 1 ? parts[0] : at::cat(parts, 0));
   }
 }
 
@@ -370,7 +381,7 @@ OctFormerStageImpl::OctFormerStageImpl(const ModelConfig& cfg) {
   }
 }
 
-HotFormerStageImpl::HotFormerStageImpl(const ModelConfig& cfg) {
+HotFormerStageImpl::HotFormerStageImpl(const ModelConfig& cfg) : grad_checkpoint(cfg.grad_checkpoint) {
   const int dim = cfg.channels[1], heads = cfg.num_heads[1], levels = cfg.num_pyramid_levels;
   hosa_blocks = register_module("hosa_blocks", torch::nn::ModuleList());
   hosa_list.resize(static_cast<std::size_t>(levels));
@@ -422,13 +433,24 @@ std::vector<at::Tensor> HotFormerStageImpl::forward(at::Tensor x, const OctreeCo
       if (taps) (*taps)["pyramid_downsample" + std::to_string(j) + "_out"] = feats[j + 1];
     }
   }
+  const bool recompute = grad_checkpoint && is_training();
   for (std::size_t i = 0; i < rtsa_list.size(); ++i) {
-    rts = at::split_with_sizes(rtsa_list[i]->forward(at::cat(rts, 0), ctx.rtsa), rt_counts, 0);
+    auto rtsa = [block = rtsa_list[i].ptr(), layout = ctx.rtsa](const std::vector<at::Tensor>& in) {
+      return std::vector<at::Tensor>{block->forward(in[0], layout)};
+    };
+    const auto all_rts = at::cat(rts, 0);
+    rts = at::split_with_sizes(recompute ? checkpointed(rtsa, {all_rts})[0] : rtsa({all_rts})[0], rt_counts, 0);
     for (std::size_t j = 0; j < levels; ++j) {
       const auto tag = std::to_string(i);
       if (taps) (*taps)["rtsa" + tag + "_out[depth" + std::to_string(ctx.levels[j].depth) + "]"] = rts[j];
-      std::tie(feats[j], rts[j]) =
-          hosa_list[j][i]->forward(feats[j], rts[j], ctx.levels[j], ctx.tables.at(ctx.levels[j].depth));
+      auto hosa = [block = hosa_list[j][i].ptr(), level = ctx.levels[j],
+                   tables = ctx.tables.at(ctx.levels[j].depth)](const std::vector<at::Tensor>& in) {
+        const auto out = block->forward(in[0], in[1], level, tables);
+        return std::vector<at::Tensor>{out.first, out.second};
+      };
+      const auto out = recompute ? checkpointed(hosa, {feats[j], rts[j]}) : hosa({feats[j], rts[j]});
+      feats[j] = out[0];
+      rts[j] = out[1];
       if (taps) {
         const auto name = "hosa_level" + std::to_string(j) + "_block" + tag + "_out#";
         (*taps)[name + "0"] = feats[j];
@@ -439,7 +461,7 @@ std::vector<at::Tensor> HotFormerStageImpl::forward(at::Tensor x, const OctreeCo
   return feats;
 }
 
-BackboneImpl::BackboneImpl(const ModelConfig& cfg) {
+BackboneImpl::BackboneImpl(const ModelConfig& cfg) : grad_checkpoint(cfg.grad_checkpoint) {
   patch_embed = register_module("patch_embed", PatchEmbed(cfg.channels[0]));
   octf_stage = register_module("octf_stage", torch::nn::ModuleList());
   stage = OctFormerStage(cfg);
@@ -454,9 +476,14 @@ std::vector<at::Tensor> BackboneImpl::forward(const OctreeContext& ctx, Taps* ta
   const int stage_depth = ctx.depth - 2;
   auto x = patch_embed->forward(ctx);
   if (taps) (*taps)["stem_out"] = x;
+  const bool recompute = grad_checkpoint && is_training();
   for (std::size_t i = 0; i < stage->block_list.size(); ++i) {
-    auto& block = stage->block_list[i];
-    x = block->forward(x, ctx.octf_windows.at(block->dilation), ctx.tables.at(stage_depth));
+    const auto& block = stage->block_list[i];
+    auto run = [block = block.ptr(), windows = ctx.octf_windows.at(block->dilation),
+                tables = ctx.tables.at(stage_depth)](const std::vector<at::Tensor>& in) {
+      return std::vector<at::Tensor>{block->forward(in[0], windows, tables)};
+    };
+    x = recompute ? checkpointed(run, {x})[0] : run({x})[0];
     if (taps) (*taps)["octf_block" + std::to_string(i) + "_out#0"] = x;
   }
   x = down->forward(x, ctx.tables.at(stage_depth - 1).children);

@@ -95,7 +95,8 @@ struct OctreeAttentionImpl : torch::nn::Module {
   /** Attention core with mask + RPE, chunk of windows by chunk: `qkv_of(first, n)` gives the (n, T, 3C) qkv of
    *  windows [first, first + n), `emit(first, n, out)` receives their (n, T, C) outputs before proj. Chunks are
    *  whole blocks of `dilation` windows, so the tokens of a chunk are contiguous rows. Windows are independent:
-   *  chunking keeps qkv, logits and bias small (they set the inference memory peak otherwise). */
+   *  chunking keeps qkv, logits and bias small (they set the inference memory peak otherwise); logits run in
+   *  smaller sub-chunks than the qkv/proj GEMMs. */
   void attend(const WindowLayout& wl, const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
               const std::function<void(std::int64_t, std::int64_t, const at::Tensor&)>& emit);
   torch::nn::Linear qkv{nullptr}, proj{nullptr};
@@ -199,6 +200,7 @@ struct HotFormerStageImpl : torch::nn::Module {
   std::vector<std::vector<HosaBlock>> hosa_list;
   std::vector<RtsaBlock> rtsa_list;
   std::vector<ConvNorm> down_list;
+  bool grad_checkpoint;  ///< config's grad_checkpoint: RTSA and H-OSA blocks recompute in backward (train mode)
 };
 TORCH_MODULE(HotFormerStage);
 
@@ -211,6 +213,7 @@ struct BackboneImpl : torch::nn::Module {
   HotFormerStage hotf_stage{nullptr};
   OctFormerStage stage{nullptr};
   ConvNorm down{nullptr};
+  bool grad_checkpoint;  ///< config's grad_checkpoint: OctFormer blocks recompute in backward (train mode)
 };
 TORCH_MODULE(Backbone);
 

@@ -123,15 +123,9 @@ EpochRecord recordFromPickle(const PickleValue& v) {
 std::vector<PointMatrix> loadClouds(const std::vector<ManifestEntry>& entries, double crop_radius) {
   std::vector<PointMatrix> out;
   out.reserve(entries.size());
-  const float r2 = static_cast<float>(crop_radius * crop_radius);
   for (const auto& e : entries) {
     auto c = io::loadPointsPCD(e.file).points;
-    if (crop_radius > 0.0) {
-      Eigen::Index kept = 0;
-      for (Eigen::Index i = 0; i < c.rows(); ++i)
-        if (c(i, 0) * c(i, 0) + c(i, 1) * c(i, 1) <= r2) c.row(kept++) = c.row(i);
-      c.conservativeResize(kept, 3);
-    }
+    cropHorizontal(c, crop_radius);  // in the sensor frame, before augmentation (as inference's crop_radius)
     if (c.rows() == 0) throw InvalidInputError("cloud '" + e.file + "' has no finite point (within the crop radius)");
     out.push_back(std::move(c));
   }

@@ -20,6 +20,7 @@ struct ModelSource {
   std::optional<int> octree_depth;        ///< overrides of the config's inference settings
   std::optional<bool> normalize_points;
   std::optional<std::string> coordinates;
+  std::optional<double> crop_radius;
 };
 
 struct LoadedModel {

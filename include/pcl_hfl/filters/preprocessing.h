@@ -17,6 +17,10 @@ std::string toString(CoordinateSystem c);
 struct PreprocessingOptions {
   bool normalize = true;  ///< bbox-centre / longest-extent normalisation (CS-Wild-Places, Wild-Places)
   CoordinateSystem coordinates = CoordinateSystem::Cartesian;
+  /** Keep points within this horizontal distance (m) of the sensor origin before anything else; 0 keeps all.
+   *  Not in the official pipeline: for models trained with pcl_hfl_train --crop-radius (360-degree scans whose
+   *  far points would otherwise dominate the normalisation). */
+  double crop_radius = 0.0;
 };
 
 /** The similarity applied by normalizeToUnitBox: p' = (p - centre) * scale. Identity when not normalising. */
@@ -30,6 +34,9 @@ struct NormalizationTransform {
 /** In place: p = (p - bbox_centre) * 2 / (longest bbox extent + 1e-6). \throws InvalidInputError if empty. */
 NormalizationTransform normalizeToUnitBox(PointMatrix& points);
 
+/** In place: keep the rows with x^2 + y^2 <= radius^2, in order (radius <= 0 keeps all). */
+void cropHorizontal(PointMatrix& points, double radius);
+
 /** Keep the rows with every |coordinate| <= 1 (and, when `cylindrical_mask`, x^2+y^2 <= 1), in order. */
 PointMatrix maskUnitBox(const PointMatrix& points, bool cylindrical_mask);
 
@@ -41,11 +48,12 @@ void cylindricalToCartesian(const float in[3], float out[3]);
 struct PreprocessingStats {
   NormalizationTransform transform;
   std::size_t num_input = 0;
+  std::size_t num_cropped = 0;     ///< dropped by crop_radius
   std::size_t num_masked_out = 0;  ///< dropped by the |p| <= 1 (and cylinder) mask
 };
 
-/** The whole evaluation path: [normalise], mask, [cylindrical]. The result is what the octree is built from.
- *  \throws InvalidInputError if the cloud is empty or nothing survives the mask. */
+/** The whole evaluation path: [crop], [normalise], mask, [cylindrical]. The result is what the octree is built from.
+ *  \throws InvalidInputError if the cloud is empty or nothing survives the crop or the mask. */
 PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& options,
                           PreprocessingStats* stats = nullptr);
 

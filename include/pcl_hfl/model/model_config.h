@@ -48,6 +48,7 @@ struct ModelConfig {
   int octree_depth = 7;
   bool normalize_points = false;
   int val_batch_size = 128;
+  double crop_radius = 0.0;  ///< pcl_hfl extension: PreprocessingOptions::crop_radius (0 = the official pipeline)
 
   /** Parse a config file. \throws IOError if unreadable, ModelError on syntax, unknown keys or invalid values. */
   static ModelConfig fromFile(const std::string& path);
