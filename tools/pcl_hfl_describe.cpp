@@ -30,7 +30,8 @@ const char* kUsage =
     "Exit status: 0 all done, 1 failure, 2 bad usage, 3 some inputs failed (the others were written).\n"
     "Example:\n"
     "  pcl_hfl_describe --preset cs-wild-places --weights hotformerloc_cs-wild-places.pth submap.pcd submap.desc\n"
-    "  find map/ -name '*.pcd' | pcl_hfl_describe --weights w.pth --combine --list - map.desc\n";
+    "  find map/ -name '*.pcd' | pcl_hfl_describe --weights w.pth --combine --list - map.desc\n"
+    "Options";
 
 std::string stemOf(const std::string& path) {
   std::string base = path.substr(path.find_last_of('/') + 1);
@@ -55,7 +56,7 @@ int run(int argc, char** argv) {
   int batch_size = 1;
   bool combine = false, resume = false, quiet = false, timing = false;
   std::vector<std::string> positional;
-  po::options_description opts("Options");
+  po::options_description opts(kUsage);
   opts.add_options()("help,h", "this help")
       ("list", po::value(&list_file), "read input paths from FILE, one per line ('-' = stdin)")
       ("combine", po::bool_switch(&combine), "write all descriptors into the single file OUT")
@@ -65,21 +66,11 @@ int run(int argc, char** argv) {
        "mates)")
       ("resume", po::bool_switch(&resume), "skip inputs whose valid output already exists")
       ("quiet,q", po::bool_switch(&quiet), "no progress bar")
-      ("time", po::bool_switch(&timing), "print timing on stderr");
+      ("time", po::bool_switch(&timing), "print timing on stderr")
+      ("inputs", po::value(&positional)->multitoken(), "IN.pcd... OUT (the positional arguments)");
   opts.add(modelOptionsDescription(model_opts));
-  po::options_description hidden;
-  hidden.add_options()("args", po::value(&positional));
-  po::options_description all;
-  all.add(opts).add(hidden);
-  po::positional_options_description pos;
-  pos.add("args", -1);
   po::variables_map vm;
-  po::store(po::command_line_parser(argc, argv).options(all).positional(pos).run(), vm);
-  if (vm.count("help")) {
-    std::cout << kUsage << "\n" << opts << "\n";
-    return kExitOk;
-  }
-  po::notify(vm);
+  if (!parseCommandLine(argc, argv, opts, vm, "inputs")) return kExitOk;
   if (positional.empty()) throw po::error("missing OUT");
   const std::string out_path = positional.back();
   positional.pop_back();

@@ -28,7 +28,8 @@ const char* kUsage =
     "      --output-manifest riverside.csv\n"
     "  pcl_hfl_train --model-config share/training/compact.cfg --manifest riverside.csv --output-dir run1 \\\n"
     "      --epochs 120 --batch-size 32 --batch-split-size 8 --lr 1e-3 --warmup-epochs 5 --milestones 90 \\\n"
-    "      --eval-dist 12 --val-every 5 --val-rotate-queries --seed 42\n";
+    "      --eval-dist 12 --val-every 5 --val-rotate-queries --seed 42\n"
+    "Training";
 
 std::vector<int> parseIntList(const std::string& s, const char* what) {
   std::vector<int> out;
@@ -71,7 +72,7 @@ int run(int argc, char** argv) {
   std::string manifest_path, milestones = "50", make_manifest, poses = "optimized_poses.txt", run_name, stretch,
               out_manifest;
   bool quiet = false;
-  po::options_description opts("Training");
+  po::options_description opts(kUsage);
   opts.add_options()("help,h", "this help")
       ("manifest", po::value(&manifest_path), "CSV manifest: file,x,y[,z][,run][,split] (docs/training.md)")
       ("output-dir,o", po::value(&t.output_dir), "checkpoints, training_log.csv, training_curves.png")
@@ -121,12 +122,7 @@ int run(int argc, char** argv) {
       ("output-manifest", po::value(&out_manifest), "manifest file to write (--make-manifest)");
   opts.add(modelOptionsDescription(model_opts));
   po::variables_map vm;
-  po::store(po::command_line_parser(argc, argv).options(opts).run(), vm);
-  if (vm.count("help")) {
-    std::cout << kUsage << "\n" << opts << "\n";
-    return kExitOk;
-  }
-  po::notify(vm);
+  if (!parseCommandLine(argc, argv, opts, vm)) return kExitOk;
   if (!make_manifest.empty()) return makeManifest(make_manifest, poses, run_name, stretch, out_manifest);
   if (manifest_path.empty()) throw po::error("--manifest FILE is required");
   if (t.output_dir.empty()) throw po::error("--output-dir DIR is required");
