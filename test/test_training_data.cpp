@@ -19,6 +19,8 @@
 #include <pcl_hfl/training/lr_schedule.h>
 
 #include "test_support.h"
+#include "io/pickle.h"
+#include "training/scheduler_state.h"
 
 using namespace pcl_hfl;
 using namespace pcl_hfl::training;
@@ -350,6 +352,36 @@ TEST(TrainingAugmentation, SetFlipNegatesOneAxisForTheWholeBatch) {
   EXPECT_NEAR(flips_x, 100, 35);
   EXPECT_NEAR(flips_y, 100, 35);
   EXPECT_NEAR(none, 200, 45);
+}
+
+TEST(TrainingLrSchedule, StateDictHasSequentialLrLayoutAndRoundTrips) {
+  LrSchedule s;  // warm-up 5, milestone 50
+  const std::string path = pcl_hfl_test::tempDir() + "/sched.pkl";
+  for (int epochs : {3, 60}) {
+    pcl_hfl::io::savePickleFile(path, schedulerStateDict(s, epochs));
+    const auto d = pcl_hfl::io::loadPickleFile(path);
+    EXPECT_EQ(d.toDict().find("last_epoch")->toInt(), epochs);
+    EXPECT_EQ(d.toDict().find("_milestones")->toList().at(0).toInt(), 5);
+    const auto& subs = d.toDict().find("_schedulers")->toList();
+    ASSERT_EQ(subs.size(), 2u);
+    const auto& warmup = subs[0].toDict();
+    const auto& steps = subs[1].toDict();
+    ASSERT_TRUE(warmup.find("lr_lambdas"));  // LambdaLR.load_state_dict pops it
+    EXPECT_TRUE(warmup.find("lr_lambdas")->toList().at(0).isNone());
+    EXPECT_EQ(steps.find("milestones")->toDict().find(int64_t(50))->toInt(), 1);
+    EXPECT_DOUBLE_EQ(steps.find("gamma")->toDouble(), 0.1);
+    const double last_lr = d.toDict().find("_last_lr")->toList().at(0).toDouble();
+    if (epochs == 3) {  // still warming up: LambdaLR at last_epoch 3, factor 3/5
+      EXPECT_EQ(warmup.find("last_epoch")->toInt(), 3);
+      EXPECT_EQ(steps.find("last_epoch")->toInt(), -1);
+      EXPECT_NEAR(last_lr, 8e-4 * 3 / 5, 1e-18);
+    } else {  // MultiStepLR restarted at epoch 5 and passed its milestone 50
+      EXPECT_EQ(warmup.find("last_epoch")->toInt(), 4);
+      EXPECT_EQ(steps.find("last_epoch")->toInt(), 55);
+      EXPECT_NEAR(last_lr, 8e-5, 1e-18);
+    }
+    EXPECT_DOUBLE_EQ(last_lr, s.at(epochs + 1));
+  }
 }
 
 TEST(TrainingLrSchedule, MatchesTheOfficialCsWildPlacesTable) {

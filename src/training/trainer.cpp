@@ -25,6 +25,7 @@
 #include "model/network.h"
 #include "training/adam.h"
 #include "training/losses.h"
+#include "training/scheduler_state.h"
 #include "training/training_step.h"
 
 namespace pcl_hfl {
@@ -327,17 +328,7 @@ struct Trainer::Impl {
   void saveCheckpoint(const std::string& path) const {
     std::vector<std::pair<std::string, PickleValue>> extra;
     extra.push_back({"optim_state_dict", adam->stateDict(opt.schedule.base_lr)});
-    // The scheduler's position; Python rebuilds SequentialLR from the config and steps it to last_epoch.
-    auto sched = PickleValue::dict();
-    sched.toDict().set("last_epoch", epoch);
-    sched.toDict().set("base_lrs", PickleValue::list({opt.schedule.base_lr}));
-    sched.toDict().set("_last_lr", PickleValue::list({opt.schedule.at(std::max(epoch, 1))}));
-    std::vector<PickleValue> ms;
-    for (int m : opt.schedule.milestones) ms.emplace_back(m);
-    sched.toDict().set("milestones", PickleValue::list(ms));
-    sched.toDict().set("warmup_epochs", opt.schedule.warmup_epochs);
-    sched.toDict().set("gamma", opt.schedule.gamma);
-    extra.push_back({"sched_state_dict", sched});
+    extra.push_back({"sched_state_dict", schedulerStateDict(opt.schedule, epoch)});
     if (ema) extra.push_back({"model_ema_state_dict", io::stateDictToPickle(stateDictOf(*ema, "module."))});
     extra.push_back({"best_avg_AR_1", best_ar1});
     extra.push_back({"pcl_hfl_crop_radius", opt.crop_radius});
