@@ -186,11 +186,14 @@ void OctreeAttentionImpl::attend(const WindowLayout& wl,
                                  const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
                                  const std::function<void(std::int64_t, std::int64_t, const at::Tensor&)>& emit) {
   const std::int64_t T = wl.length, nw = wl.num_windows, dil = wl.dilation;
-  // Logits/bias chunks are sized by chunk_bytes; the qkv and proj GEMMs get at least ~2048 rows per call, below
-  // which OpenBLAS loses speed (measured ~10% of the forward with 512-row calls).
-  const std::int64_t fit = std::max<std::int64_t>(1, chunk_bytes.load() / (heads * T * T * 4));
+  // Logits/bias chunks are sized by chunk_bytes; the qkv and proj GEMMs get ~2048 rows per call at the default
+  // (chunk_bytes / 512, at most 2048): 512-row calls cost ~10% of the forward here. Tiny chunk_bytes (tests) make
+  // both levels one dilation block.
+  const std::int64_t bytes = chunk_bytes.load();
+  const std::int64_t fit = std::max<std::int64_t>(1, bytes / (heads * T * T * 4));
   const std::int64_t inner = std::max<std::int64_t>(1, fit / dil) * dil;
-  const std::int64_t outer = std::max(inner, (2048 / T + dil) / dil * dil);
+  const std::int64_t gemm_rows = std::min<std::int64_t>(2048, bytes / 512);
+  const std::int64_t outer = std::max(inner, (gemm_rows / T + dil) / dil * dil);
   const auto& leaky = wl.leaky_list;
   for (std::int64_t s = 0; s < nw; s += outer) {
     const std::int64_t n = std::min(outer, nw - s);
