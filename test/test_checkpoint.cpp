@@ -249,6 +249,15 @@ TEST(Checkpoint, WritesTheOfficialPthLayout) {
     EXPECT_EQ(item.second.toDict().find("version")->toInt(), 1);
   }
   EXPECT_EQ(prefixes, (std::vector<std::string>{"", "block", "block.0", "block.1", "norm"}));
+  // Python's zipfile (CRC-32 of every record) and pickle, with torch.load's storage protocol and weights_only globals.
+  PCL_HFL_EXPECT_TORCH_LOADABLE(path, "\"keys\": " + std::to_string(syntheticStateDict().size()));
+}
+
+TEST(Checkpoint, TorchArchiveCheckAcceptsTheOfficialFixtures) {
+  PCL_HFL_REQUIRE_SHARED("fixtures/hotformerloc/tiny-oxford/weights.ckpt");
+  if (!pcl_hfl_test::pythonAvailable()) GTEST_SKIP() << "python3 is absent";
+  PCL_HFL_EXPECT_TORCH_LOADABLE(fixtureDir("tiny-oxford") + "/weights.pth", "\"state_dict\"");
+  PCL_HFL_EXPECT_TORCH_LOADABLE(fixtureDir("tiny-oxford") + "/weights.ckpt", "\"epoch\"");
 }
 
 TEST(Checkpoint, FixtureRoundTripsThroughOurWriter) {
@@ -370,6 +379,12 @@ TEST(Checkpoint, FlippedTensorBytesFailTheCrcCheck) {
     ADD_FAILURE() << "corrupt tensor data accepted";
   } catch (const FormatError& e) {
     EXPECT_NE(std::string(e.what()).find("CRC"), std::string::npos) << e.what();
+  }
+  if (pcl_hfl_test::pythonAvailable()) {  // the Python-side check is not blind either
+    int rc = 0;
+    const std::string out = pcl_hfl_test::checkTorchArchive(tmp.file("flipped.pth"), &rc);
+    EXPECT_NE(rc, 0) << out;
+    EXPECT_NE(out.find("CRC"), std::string::npos) << out;
   }
 }
 

@@ -2,6 +2,7 @@
 // Helpers shared by the test suites: where ../shared is, and skipping cleanly without it.
 #include <cstdio>
 #include <cstdlib>
+#include <iostream>
 #include <stdexcept>
 #include <string>
 #include <sys/stat.h>
@@ -41,6 +42,19 @@ inline std::string runCommand(const std::string& cmd, int* exit_code) {
   return out;
 }
 
+inline bool pythonAvailable() {
+  int rc = -1;
+  runCommand("python3 -c pass 2>/dev/null", &rc);
+  return rc == 0;
+}
+
+/** Runs test/torch_archive_check.py (torch.load's reading and layout checks, in plain Python) on \p path: its JSON
+ *  summary or its error, and its exit code in *exit_code. */
+inline std::string checkTorchArchive(const std::string& path, int* exit_code) {
+  return runCommand("python3 '" + std::string(PCL_HFL_SOURCE_DIR) + "/test/torch_archive_check.py' '" + path + "' 2>&1",
+                    exit_code);
+}
+
 }  // namespace pcl_hfl_test
 
 /** Skip the current test when ../shared (or a path below it) is missing. */
@@ -48,4 +62,17 @@ inline std::string runCommand(const std::string& cmd, int* exit_code) {
   do {                                                                                        \
     if (pcl_hfl_test::sharedDir().empty() || !pcl_hfl_test::pathExists(pcl_hfl_test::sharedDir() + "/" + (rel))) \
       GTEST_SKIP() << "../shared/" << (rel) << " is absent: skipping (needs the shared fixtures/data)"; \
+  } while (0)
+
+/** Checks \p path with torch_archive_check.py; without python3 it says so and checks nothing (the test goes on). */
+#define PCL_HFL_EXPECT_TORCH_LOADABLE(path, expected_fragment)                                   \
+  do {                                                                                           \
+    if (!pcl_hfl_test::pythonAvailable()) {                                                      \
+      std::cout << "[python3 absent: torch.load layout check of " << (path) << " skipped]\n";    \
+      break;                                                                                     \
+    }                                                                                            \
+    int check_rc = -1;                                                                           \
+    const std::string summary = pcl_hfl_test::checkTorchArchive((path), &check_rc);              \
+    EXPECT_EQ(check_rc, 0) << summary;                                                           \
+    EXPECT_NE(summary.find(expected_fragment), std::string::npos) << summary;                   \
   } while (0)

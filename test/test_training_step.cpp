@@ -226,6 +226,7 @@ TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
     EXPECT_NE(top.toDict().find(key), nullptr) << key;
   EXPECT_EQ(top.toDict().find("epoch")->toInt(), 2);
   EXPECT_TRUE(top.toDict().find("model_state_dict")->toDict().ordered);
+  PCL_HFL_EXPECT_TORCH_LOADABLE(dir + "/a/final.ckpt", "\"scheduler_last_epoch\": 2");
   HotFormerLoc loaded(compactConfig());
   loaded.loadWeights(dir + "/a/final.ckpt");
   const std::vector<PointMatrix> probe = {sceneAt(85.0, 17)};
