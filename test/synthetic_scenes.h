@@ -54,25 +54,6 @@ inline const char* tinyModelConfig() {
          "k_pooled_tokens=74,36,18\ncoordinates=cartesian\nnormalize_embeddings=True\n";
 }
 
-/** A fresh temporary directory, removed with its content on destruction. */
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/pcl_hfl_test_XXXXXX";
-    const char* d = ::mkdtemp(tmpl);
-    if (!d) std::abort();
-    path_ = d;
-  }
-  ~TempDir() { std::system(("rm -rf '" + path_ + "'").c_str()); }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const std::string& path() const { return path_; }
-  std::string operator/(const std::string& rel) const { return path_ + "/" + rel; }
-
- private:
-  std::string path_;
-};
-
 /** Where the tiny model's files are: the shared fixture (official weights) when ../shared is there, else a config
  *  written into `dir` (used with seeded random weights). */
 struct TinyModel {

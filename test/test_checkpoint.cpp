@@ -31,18 +31,7 @@ std::string raw(const char (&s)[N]) {
 
 std::string fixtureDir(const std::string& name) { return pcl_hfl_test::sharedDir() + "/fixtures/hotformerloc/" + name; }
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/pcl_hfl_ckpt_XXXXXX";
-    path_ = ::mkdtemp(tmpl);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  std::string file(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
+using pcl_hfl_test::TempDir;
 
 // A torch-style zip whose data.pkl is `pickle`, plus extra records: lets tests craft hostile or odd pickles.
 void writeArchive(const std::string& path, const std::string& pickle,

@@ -20,7 +20,7 @@ using namespace pcl_hfl;
 
 namespace {
 
-using pcl_hfl_test::tempDir;
+using pcl_hfl_test::TempDir;
 
 io::DescriptorSet makeSet(std::size_t n, int dim, unsigned seed, const std::string& preset = "cswp") {
   io::DescriptorSet s;
@@ -60,14 +60,16 @@ void expectFormatError(const std::string& bytes, const std::string& needle) {
 
 TEST(DescriptorFile, BinaryRoundTripIsBitExact) {
   const auto set = makeSet(7, 256, 1);
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   io::writeDescriptorFile(dir + "/a.desc", set);
   expectSame(set, io::readDescriptorFile(dir + "/a.desc"));
 }
 
 TEST(DescriptorFile, PcdFormRoundTripsAndLoadsInPcl) {
   const auto set = makeSet(5, 256, 2);
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   io::writeDescriptorFile(dir + "/a.pcd", set, io::DescriptorFileFormat::kPcd);
   expectSame(set, io::readDescriptorFile(dir + "/a.pcd"));
   pcl::PointCloud<GlobalDescriptorSignature256> cloud;
@@ -120,13 +122,15 @@ TEST(DescriptorFile, RejectsTruncatedCorruptForeignAndNewerFiles) {
   pcd_corrupt[pcd.size() - 5] ^= 0x01;
   expectFormatError(pcd_corrupt, "checksum");
   // A PCD written by PCL itself carries no model identity: refused, not guessed.
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   pcl::io::savePCDFileBinary(dir + "/plain.pcd", io::toPointCloud(set));
   expectFormatError(io::readFile(dir + "/plain.pcd"), "no '# pcl_hfl.desc'");
 }
 
 TEST(DescriptorFile, ReadingSeveralFilesRefusesMixedModelsOrDims) {
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   io::writeDescriptorFile(dir + "/a.desc", makeSet(2, 256, 5));
   io::writeDescriptorFile(dir + "/b.desc", makeSet(2, 256, 6, "oxford"));
   io::writeDescriptorFile(dir + "/c.desc", makeSet(2, 128, 7));
@@ -148,7 +152,8 @@ TEST(PointTypes, SignaturePcdRoundTripThroughPcl) {
   cloud.resize(3);
   for (int i = 0; i < 3; ++i)
     for (int d = 0; d < 256; ++d) cloud[i].descriptor[d] = 0.001f * (i * 256 + d);
-  const std::string path = tempDir() + "/sig.pcd";
+  const TempDir scratch;
+  const std::string path = scratch / "sig.pcd";
   ASSERT_EQ(0, pcl::io::savePCDFileBinary(path, cloud));
   pcl::PointCloud<GlobalDescriptorSignature256> back;
   ASSERT_EQ(0, pcl::io::loadPCDFile(path, back));

@@ -20,7 +20,7 @@ using retrieval::PositionRecord;
 
 namespace {
 
-using pcl_hfl_test::tempDir;
+using pcl_hfl_test::TempDir;
 
 io::DescriptorSet set(int dim) {
   io::DescriptorSet s;
@@ -220,7 +220,8 @@ TEST(Plot, PngHasSignatureSizeAndDrawnCurves) {
 
 TEST(EvalTool, WritesTableCsvAndPlotOrFailsWithoutPartialOutput) {
   Scenario s;
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   io::writeDescriptorFile(dir + "/db.desc", s.db);
   io::writeDescriptorFile(dir + "/q.desc", s.q);
   std::string csv = "name,x,y,run\n";

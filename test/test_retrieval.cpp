@@ -27,7 +27,7 @@ using retrieval::SearchMode;
 
 namespace {
 
-using pcl_hfl_test::tempDir;
+using pcl_hfl_test::TempDir;
 
 std::vector<std::string> listDir(const std::string& dir) {
   std::vector<std::string> out;
@@ -242,7 +242,8 @@ TEST(DescriptorIndex, SaveLoadRoundTripAndRejectsDamagedFiles) {
   DescriptorIndex index = makeIndex(db, SearchMode::kInt8);
   index.setPosition(3, {1.5, -2.25, 0, false});
   index.setPosition(7, {10, 20, 30, true});
-  const std::string dir = tempDir(), path = dir + "/m.hfli";
+  const TempDir scratch;
+  const std::string dir = scratch.path(), path = dir + "/m.hfli";
   index.save(path);
   const DescriptorIndex back = DescriptorIndex::load(path);
   EXPECT_EQ(back.size(), 50u);
@@ -278,7 +279,8 @@ TEST(DescriptorIndex, LoadedIndexSearchesFromTheFileMappingAndGrowsOnTheHeap) {
   const auto q = noisyQueries(a, {5, 500, 1999}, 0.05f, 23);
   const DescriptorIndex built = makeIndex(a, SearchMode::kInt8);
   built.prepare();
-  const std::string dir = tempDir(), path = dir + "/m.hfli";
+  const TempDir scratch;
+  const std::string dir = scratch.path(), path = dir + "/m.hfli";
   built.save(path);
   DescriptorIndex loaded = DescriptorIndex::load(path);
   // The float32 rows (1 KiB each) stay in the mapping: the heap holds codes, norms and names only.
@@ -316,7 +318,8 @@ TEST(DescriptorIndex, LoadedIndexSearchesFromTheFileMappingAndGrowsOnTheHeap) {
 }
 
 TEST(Positions, ReadsPlainAndHeaderedCsvAndReportsBadLines) {
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   io::writeFileAtomically(dir + "/p.csv", "a,1,2\n# comment\n\nb, 3.5 ,4,5\n");
   const auto p = retrieval::readPositionsCsv(dir + "/p.csv");
   ASSERT_EQ(p.size(), 2u);
@@ -377,7 +380,8 @@ TEST(MatchReport, TsvAndJsonCarryRankNameDistanceAndPosition) {
 }
 
 TEST(RetrievalTools, IndexQueryAppendAndErrors) {
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   const auto a = randomSet(40, 256, 22, "a"), b = randomSet(10, 256, 23, "b");
   io::writeDescriptorFile(dir + "/a.desc", a);
   io::writeDescriptorFile(dir + "/b.pcd", b, io::DescriptorFileFormat::kPcd);

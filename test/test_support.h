@@ -2,6 +2,7 @@
 // Helpers shared by the test suites: where ../shared is, and skipping cleanly without it.
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <stdexcept>
 #include <string>
@@ -23,13 +24,29 @@ inline std::string sharedDir() {
   return pathExists(dir + "/fixtures") || pathExists(dir + "/data") ? dir : std::string();
 }
 
-/** A fresh directory under /tmp (tests write only to temporary directories). */
-inline std::string tempDir() {
-  char tmpl[] = "/tmp/pcl_hfl_test_XXXXXX";
-  const char* d = mkdtemp(tmpl);
-  if (!d) throw std::runtime_error("mkdtemp failed");
-  return d;
-}
+/** A fresh directory under /tmp, removed with its content when it goes out of scope (tests write only to
+ *  temporary directories). */
+class TempDir {
+ public:
+  TempDir() {
+    char tmpl[] = "/tmp/pcl_hfl_test_XXXXXX";
+    const char* d = ::mkdtemp(tmpl);
+    if (!d) throw std::runtime_error("mkdtemp failed");
+    path_ = d;
+  }
+  ~TempDir() {
+    std::error_code ignored;
+    std::filesystem::remove_all(path_, ignored);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::string& path() const { return path_; }
+  std::string file(const std::string& name) const { return path_ + "/" + name; }
+  std::string operator/(const std::string& name) const { return file(name); }
+
+ private:
+  std::string path_;
+};
 
 /** Run a shell command; returns its stdout, and its exit code in *exit_code (-1 if it did not exit normally). */
 inline std::string runCommand(const std::string& cmd, int* exit_code) {

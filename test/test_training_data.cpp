@@ -27,7 +27,7 @@ using namespace pcl_hfl::training;
 
 namespace {
 
-using pcl_hfl_test::tempDir;
+using pcl_hfl_test::TempDir;
 
 void writeText(const std::string& path, const std::string& text) {
   std::ofstream(path) << text;
@@ -57,7 +57,8 @@ PointMatrix randomCloud(int n, std::uint64_t seed, float scale = 20.0f) {
 }  // namespace
 
 TEST(TrainingManifest, ReadsHeaderInAnyOrderAndResolvesRelativePaths) {
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   writeText(dir + "/m.csv",
             "# comment\n"
             "split,run,file,y,x\n"
@@ -79,7 +80,8 @@ TEST(TrainingManifest, ReadsHeaderInAnyOrderAndResolvesRelativePaths) {
 }
 
 TEST(TrainingManifest, PositionalRowsAndRoundTrip) {
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   writeText(dir + "/m.csv", "a.pcd,1,2,3\nb.pcd,4,5\n");
   const auto m = DatasetManifest::fromCsv(dir + "/m.csv");
   ASSERT_EQ(m.entries.size(), 2u);
@@ -98,7 +100,8 @@ TEST(TrainingManifest, PositionalRowsAndRoundTrip) {
 }
 
 TEST(TrainingManifest, ErrorsNameFileAndLine) {
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   writeText(dir + "/bad.csv", "file,x,y\na.pcd,1,zz\n");
   try {
     DatasetManifest::fromCsv(dir + "/bad.csv");
@@ -116,7 +119,8 @@ TEST(TrainingManifest, ErrorsNameFileAndLine) {
 }
 
 TEST(TrainingManifest, FromKittiPosesMarksAContiguousValidationStretch) {
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   ::mkdir((dir + "/scans").c_str(), 0755);
   std::string poses;
   for (int i = 0; i < 10; ++i) {
@@ -356,7 +360,8 @@ TEST(TrainingAugmentation, SetFlipNegatesOneAxisForTheWholeBatch) {
 
 TEST(TrainingLrSchedule, StateDictHasSequentialLrLayoutAndRoundTrips) {
   LrSchedule s;  // warm-up 5, milestone 50
-  const std::string path = pcl_hfl_test::tempDir() + "/sched.pkl";
+  const TempDir scratch;
+  const std::string path = scratch / "sched.pkl";
   for (int epochs : {3, 60}) {
     pcl_hfl::io::savePickleFile(path, schedulerStateDict(s, epochs));
     const auto d = pcl_hfl::io::loadPickleFile(path);

@@ -51,7 +51,7 @@ PointMatrix sceneAt(double x, std::uint64_t noise_seed) {
   return m;
 }
 
-using pcl_hfl_test::tempDir;
+using pcl_hfl_test::TempDir;
 
 /** 24 clouds every 5 m along the world's x axis; the last 8 are the validation stretch. */
 DatasetManifest syntheticDataset(const std::string& dir) {
@@ -194,7 +194,8 @@ TEST(TrainingStep, StochasticDepthOnlyInTrainModeWhenEnabled) {
 
 TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
   setNumThreads(2);
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   const auto manifest = syntheticDataset(dir);
   // Straight through 2 epochs.
   Trainer straight(tinyOptions(dir + "/a"), manifest);
@@ -271,7 +272,8 @@ TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
 
 TEST(TrainingTrainer, MesaKeepsAnEmaTeacherInTheCheckpoint) {
   setNumThreads(2);
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   const auto manifest = syntheticDataset(dir);
   auto o = tinyOptions(dir + "/m");
   o.epochs = 1;
@@ -308,7 +310,8 @@ TEST(TrainingTrainer, MesaKeepsAnEmaTeacherInTheCheckpoint) {
 }
 
 TEST(TrainingTrainer, RejectsUnusableSetups) {
-  const std::string dir = tempDir();
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
   const auto manifest = syntheticDataset(dir);
   auto o = tinyOptions("");
   o.tuples.positive_distance = 1.0;  // clouds are 5 m apart: no positives
