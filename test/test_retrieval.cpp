@@ -315,6 +315,12 @@ TEST(DescriptorIndex, LoadedIndexSearchesFromTheFileMappingAndGrowsOnTheHeap) {
   const DescriptorIndex reloaded = DescriptorIndex::load(dir + "/grown.hfli");
   ASSERT_EQ(reloaded.size(), 2300u);
   EXPECT_EQ(0, std::memcmp(reloaded.getDescriptor(0), whole.getDescriptor(0), 2300 * 256 * sizeof(float)));
+  // Saving a mapped index over its own file streams the rows from the old file, which the mapping keeps alive.
+  reloaded.save(dir + "/grown.hfli");
+  const DescriptorIndex again = DescriptorIndex::load(dir + "/grown.hfli");
+  ASSERT_EQ(again.size(), 2300u);
+  EXPECT_EQ(again.getName(2299), "b299");
+  EXPECT_EQ(0, std::memcmp(again.getDescriptor(0), whole.getDescriptor(0), 2300 * 256 * sizeof(float)));
 }
 
 TEST(Positions, ReadsPlainAndHeaderedCsvAndReportsBadLines) {

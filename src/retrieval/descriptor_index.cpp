@@ -318,9 +318,11 @@ std::size_t DescriptorIndex::memoryBytes() const {
 
 void DescriptorIndex::save(const std::string& path) const {
   const Impl& m = *impl_;
-  std::string out;
-  out.reserve(256 + m.size() * 40 + m.rowBytes());
-  io::codec::Writer w(out);
+  // Header, names and positions are assembled in memory; the rows are streamed from where they live (heap or the
+  // loaded file's mapping), so saving a large map does not hold a second copy of them.
+  std::string head;
+  head.reserve(256 + m.size() * 40);
+  io::codec::Writer w(head);
   w.bytes(kMagic, sizeof(kMagic));
   w.put<std::uint32_t>(kVersion);
   w.put<std::uint32_t>(static_cast<std::uint32_t>(m.dim));
@@ -341,9 +343,15 @@ void DescriptorIndex::save(const std::string& path) const {
     w.put<double>(m.positions[i].z);
   }
   w.padTo(kPayloadAlignment);
-  w.bytes(m.rows, m.rowBytes());
-  w.put<std::uint32_t>(io::codec::crc32(out.data(), out.size()));
-  io::writeFileAtomically(path, out);
+  const char* rows = reinterpret_cast<const char*>(m.rows);
+  const std::uint32_t crc = io::codec::crc32(rows, m.rowBytes(), io::codec::crc32(head.data(), head.size()));
+  io::AtomicFileWriter file(path);
+  std::ostream& out = file.stream();
+  out.write(head.data(), static_cast<std::streamsize>(head.size()));
+  for (std::size_t off = 0; off < m.rowBytes(); off += std::size_t(1) << 26)  // 64 MiB writes
+    out.write(rows + off, static_cast<std::streamsize>(std::min(m.rowBytes() - off, std::size_t(1) << 26)));
+  out.write(reinterpret_cast<const char*>(&crc), sizeof(crc));
+  file.commit();
 }
 
 DescriptorIndex DescriptorIndex::load(const std::string& path) {
