@@ -90,6 +90,28 @@ TrainerOptions tinyOptions(const std::string& out) {
 
 }  // namespace
 
+TEST(TrainingTool, TrainsWithACropAndRejectsBadOptions) {
+  const std::string tool = std::string(PCL_HFL_BINARY_DIR) + "/pcl_hfl_train";
+  if (!pcl_hfl_test::pathExists(tool)) GTEST_SKIP() << tool << " is not built";
+  const TempDir scratch;
+  syntheticDataset(scratch.path()).writeCsv(scratch / "manifest.csv");
+  const std::string common = tool + " --model-config " + std::string(PCL_HFL_SOURCE_DIR) +
+                             "/share/training/compact.cfg --manifest " + (scratch / "manifest.csv") +
+                             " --epochs 1 --batch-size 8 --batch-split-size 4 --warmup-epochs 1 --pos-dist 7 "
+                             "--neg-dist 20 --eval-dist 7 --val-every 1 --threads 2 --quiet";
+  int rc = -1;
+  const std::string out =
+      pcl_hfl_test::runCommand(common + " --crop-radius 22 --output-dir " + (scratch / "run") + " 2>&1", &rc);
+  ASSERT_EQ(rc, 0) << out;
+  const auto top = io::loadPickleFile(scratch / "run/final.ckpt");
+  EXPECT_DOUBLE_EQ(top.toDict().find("pcl_hfl_crop_radius")->toDouble(), 22.0);
+  pcl_hfl_test::runCommand(common + " --crop-radius -1 --output-dir " + (scratch / "bad") + " 2>&1", &rc);
+  EXPECT_EQ(rc, 2);
+  pcl_hfl_test::runCommand(common + " --output-dir " + (scratch / "none") + " --manifest-typo x 2>&1", &rc);
+  EXPECT_EQ(rc, 2);
+  EXPECT_FALSE(pcl_hfl_test::pathExists(scratch / "bad/final.ckpt"));
+}
+
 TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
   setNumThreads(2);
   model::HotFormerLocNet net(compactConfig());
@@ -318,7 +340,7 @@ TEST(TrainingTrainer, RejectsUnusableSetups) {
   o.tuples.negative_distance = 20.0;
   EXPECT_THROW(Trainer(o, manifest), InvalidInputError);
   auto c = tinyOptions("");
-  c.crop_radius = 0.01;  // nothing of the synthetic scenes lies within 1 cm of the sensor
+  c.model.crop_radius = 0.01;  // nothing of the synthetic scenes lies within 1 cm of the sensor
   EXPECT_THROW(Trainer(c, manifest), InvalidInputError);
   auto d = tinyOptions("");
   d.device = "tpu";

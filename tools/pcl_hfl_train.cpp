@@ -77,8 +77,6 @@ int run(int argc, char** argv) {
       ("manifest", po::value(&manifest_path), "CSV manifest: file,x,y[,z][,run][,split] (docs/training.md)")
       ("output-dir,o", po::value(&t.output_dir), "checkpoints, training_log.csv, training_curves.png")
       ("resume", po::value(&t.resume), "continue from a .ckpt (model, optimiser, schedule position, RNG, log)")
-      ("crop-radius", po::value(&t.crop_radius)->default_value(0.0),
-       "keep points within this horizontal range of the sensor (m; 0 = all). Raw 360-degree scans need it")
       ("device", po::value(&t.device)->default_value("cpu"), "cpu | cuda | cuda:N | auto")
       ("epochs", po::value(&t.epochs)->default_value(t.epochs), "training epochs")
       ("batch-size", po::value(&t.batch_size)->default_value(t.batch_size), "clouds per optimiser step (even)")
@@ -135,6 +133,7 @@ int run(int argc, char** argv) {
   if (src.octree_depth) t.model.octree_depth = *src.octree_depth;
   if (src.normalize_points) t.model.normalize_points = *src.normalize_points;
   if (src.coordinates) t.model.coordinates = *src.coordinates;
+  if (src.crop_radius) t.model.crop_radius = *src.crop_radius;  // raw 360-degree scans need one
   t.seed = src.seed;
   t.schedule.milestones = parseIntList(milestones, "milestones");
 

@@ -61,7 +61,8 @@ po::options_description modelOptionsDescription(ModelOptions& o) {
     ("no-normalize", po::bool_switch(&o.no_normalize), "points are already in [-1,1]")
     ("coordinates", po::value(&o.coordinates), "override: cartesian | cylindrical")
     ("crop-radius", po::value(&o.crop_radius),
-     "keep points within R m (horizontally) of the sensor first; match pcl_hfl_train --crop-radius (0: all)")
+     "keep points within R m (horizontally) of the sensor first (0: all; default: the config's crop_radius). "
+     "Raw 360-degree scans need one for training; describe with the value the model was trained with")
     ("threads", po::value(&o.threads)->default_value(0), "threads (0: $OMP_NUM_THREADS or all cores)");
   return d;
 }

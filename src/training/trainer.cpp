@@ -177,6 +177,7 @@ struct Trainer::Impl {
     if (progress) progress(s);
   }
 
+  // The crop (model.crop_radius) already happened when the clouds were loaded, before augmentation.
   PreprocessingOptions preprocessing() const {
     PreprocessingOptions p;
     p.normalize = opt.model.normalize_points;
@@ -331,7 +332,7 @@ struct Trainer::Impl {
     extra.push_back({"sched_state_dict", schedulerStateDict(opt.schedule, epoch)});
     if (ema) extra.push_back({"model_ema_state_dict", io::stateDictToPickle(stateDictOf(*ema, "module."))});
     extra.push_back({"best_avg_AR_1", best_ar1});
-    extra.push_back({"pcl_hfl_crop_radius", opt.crop_radius});
+    extra.push_back({"pcl_hfl_crop_radius", opt.model.crop_radius});
     auto rng = PickleValue::dict();
     rng.toDict().set("sampler", sampler->getState());
     rng.toDict().set("augmentation", augmenter->getState());
@@ -395,8 +396,8 @@ Trainer::Trainer(const TrainerOptions& options, const DatasetManifest& manifest)
     throw InvalidInputError("the 'train' split has " + std::to_string(with_pos) +
                             " clouds with a positive: nothing to train on (check --pos-dist and the positions)");
   if (s.val_entries.size() == 1) throw InvalidInputError("the 'val' split needs at least 2 clouds");
-  s.train_clouds = loadClouds(s.train_entries, o.crop_radius);
-  s.val_clouds = loadClouds(s.val_entries, o.crop_radius);
+  s.train_clouds = loadClouds(s.train_entries, o.model.crop_radius);
+  s.val_clouds = loadClouds(s.val_entries, o.model.crop_radius);
   s.sampler = std::make_unique<BatchSampler>(s.tuples, o.batch_size, o.seed);
   o.augmentation.normalize = o.model.normalize_points;
   s.augmenter = std::make_unique<Augmenter>(o.augmentation, o.seed + 1);

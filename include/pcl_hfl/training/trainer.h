@@ -22,17 +22,16 @@ namespace pcl_hfl {
 namespace training {
 
 struct TrainerOptions {
-  ModelConfig model;                 ///< network (its drop_path = stochastic depth) + the [INFERENCE] settings
+  /** Network (its drop_path = stochastic depth, grad_checkpoint) + the [INFERENCE] settings. Its crop_radius > 0
+   *  keeps only points within that horizontal distance of the sensor when a cloud is loaded (before augmentation),
+   *  as the official CS-Wild-Places submaps are cut to 30 m (spec §7): raw 360° scans need it, their bounding box,
+   *  which the normalisation scales by, swings with a few far returns. Inference crops the same way. */
+  ModelConfig model;
   std::string initial_weights;       ///< optional .pth/.ckpt to start from (fine-tuning); else seeded init
   std::string resume;                ///< a .ckpt written by this trainer (or the official one) to continue
   std::string output_dir;            ///< where checkpoints and logs go (created)
   std::string device = "cpu";        ///< cpu | cuda | cuda:N | auto
   std::uint64_t seed = 42;
-  /** > 0: keep only points within this horizontal distance of the sensor (metres) when loading a cloud, as the
-   *  official CS-Wild-Places submaps are cut to 30 m (spec §7). Raw 360° scans need it: their bounding box, which
-   *  the normalisation scales by, swings with a few far returns. Inference must crop the same way. */
-  double crop_radius = 0.0;
-
   int epochs = 100;
   int batch_size = 2048;             ///< clouds per optimiser step (pairs = batch_size / 2)
   int batch_split_size = 128;        ///< clouds per sub-batch (one merged octree, one forward pass)
