@@ -128,12 +128,7 @@ int run(int argc, char** argv) {
   // Without --weights the network starts from the official initialisation, seeded.
   if (t.initial_weights.empty()) model_opts.source.random_weights = true;
   const pcl_hfl::ModelSource src = finishModelOptions(model_opts);
-  t.model = src.config_path.empty() ? pcl_hfl::ModelConfig::preset(src.preset)
-                                    : pcl_hfl::ModelConfig::fromFile(src.config_path);
-  if (src.octree_depth) t.model.octree_depth = *src.octree_depth;
-  if (src.normalize_points) t.model.normalize_points = *src.normalize_points;
-  if (src.coordinates) t.model.coordinates = *src.coordinates;
-  if (src.crop_radius) t.model.crop_radius = *src.crop_radius;  // raw 360-degree scans need one
+  t.model = pcl_hfl::resolveModelConfig(src);  // a crop radius is what raw 360-degree scans need
   t.seed = src.seed;
   t.schedule.milestones = parseIntList(milestones, "milestones");
 

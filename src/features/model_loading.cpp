@@ -7,7 +7,7 @@
 
 namespace pcl_hfl {
 
-LoadedModel loadModel(const ModelSource& source) {
+ModelConfig resolveModelConfig(const ModelSource& source) {
   ModelConfig config = source.config_path.empty() ? ModelConfig::preset(source.preset)
                                                   : ModelConfig::fromFile(source.config_path);
   if (source.octree_depth) config.octree_depth = *source.octree_depth;
@@ -15,6 +15,11 @@ LoadedModel loadModel(const ModelSource& source) {
   if (source.coordinates) config.coordinates = *source.coordinates;
   if (source.crop_radius) config.crop_radius = *source.crop_radius;
   config.validate();
+  return config;
+}
+
+LoadedModel loadModel(const ModelSource& source) {
+  const ModelConfig config = resolveModelConfig(source);
 
   LoadedModel out;
   out.model = std::make_shared<HotFormerLoc>(config, source.seed);

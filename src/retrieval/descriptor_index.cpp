@@ -104,6 +104,8 @@ struct DescriptorIndex::Impl {
 
   std::size_t size() const { return names.size(); }
   std::size_t rowBytes() const { return size() * dim * sizeof(float); }
+  /** Offset of the rows in the mapped file (only with a mapping). */
+  std::size_t rowsOffset() const { return reinterpret_cast<const char*>(rows) - mapping->data(); }
 
   // Validates and registers new names; nothing changes when one is a duplicate.
   void appendNames(const std::vector<std::string>& fresh_names) {
@@ -124,7 +126,7 @@ struct DescriptorIndex::Impl {
       if (codes.size() < size()) {
         codes.extend(rows, size());
         // The scan needs only the codes; re-ranking touches a shortlist of mapped rows per query.
-        if (mapping) mapping->release(reinterpret_cast<const char*>(rows) - mapping->data(), rowBytes());
+        if (mapping) mapping->release(rowsOffset(), rowBytes());
       }
     } else if ((params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans) && !flann_index &&
                size() > 0) {
@@ -152,11 +154,10 @@ struct DescriptorIndex::Impl {
     detail::TopK sel(static_cast<std::size_t>(k));
     std::vector<float> row(mapping ? dim : 0);
     const std::size_t row_bytes = dim * sizeof(float);
-    const std::size_t first_row = mapping ? reinterpret_cast<const char*>(rows) - mapping->data() : 0;
     for (const auto& c : approx) {
       const float* r = rows + c.index * dim;
       if (mapping) {  // a loaded index re-ranks from the file, so only the codes stay resident
-        mapping->readAt(first_row + c.index * row_bytes, row_bytes, row.data());
+        mapping->readAt(rowsOffset() + c.index * row_bytes, row_bytes, row.data());
         r = row.data();
       }
       sel.push(detail::squaredDistance(query, r, dim), c.index);
@@ -348,8 +349,7 @@ void DescriptorIndex::save(const std::string& path) const {
   io::AtomicFileWriter file(path);
   std::ostream& out = file.stream();
   out.write(head.data(), static_cast<std::streamsize>(head.size()));
-  for (std::size_t off = 0; off < m.rowBytes(); off += std::size_t(1) << 26)  // 64 MiB writes
-    out.write(rows + off, static_cast<std::streamsize>(std::min(m.rowBytes() - off, std::size_t(1) << 26)));
+  out.write(rows, static_cast<std::streamsize>(m.rowBytes()));
   out.write(reinterpret_cast<const char*>(&crc), sizeof(crc));
   file.commit();
 }

@@ -29,6 +29,9 @@ struct LoadedModel {
   io::ModelIdentity identity;
 };
 
+/** The preset or config file with the source's overrides applied, validated. \throws ModelError / IOError. */
+ModelConfig resolveModelConfig(const ModelSource& source);
+
 /** \throws ModelError / IOError / FormatError naming the file or key. */
 LoadedModel loadModel(const ModelSource& source);
 
