@@ -161,6 +161,27 @@ TEST(DescriptorIndex, FlannModesWithUnlimitedChecksAreExact) {
   }
 }
 
+TEST(DescriptorIndex, ExactAndKMeansResultsRepeatAcrossBuilds) {
+  // Few checks, so an approximate search depends on the tree: the seeded k-means tree must come out the same.
+  // (kdtree is not asserted: Debian's FLANN shuffles its trees from std::random_device, docs/retrieval.md.)
+  const auto db = randomSet(5000, 64, 13);
+  const auto q = randomSet(200, 64, 14, "q");
+  for (SearchMode m : {SearchMode::kExact, SearchMode::kKMeans}) {
+    auto build = [&] {
+      auto index = makeIndex(db, m);
+      auto p = index.getParams();
+      p.checks = 16;
+      index.setParams(p);
+      return index.search(q.data.data(), q.size(), 5);
+    };
+    const auto a = build(), b = build();
+    for (std::size_t i = 0; i < q.size(); ++i) {
+      ASSERT_EQ(a[i].size(), b[i].size()) << toString(m);
+      for (std::size_t j = 0; j < a[i].size(); ++j) EXPECT_EQ(a[i][j].index, b[i][j].index) << toString(m);
+    }
+  }
+}
+
 TEST(DescriptorIndex, FlannModesFindPerturbedNeighbours) {
   const auto db = randomSet(5000, 256, 8);
   std::vector<std::size_t> rows;

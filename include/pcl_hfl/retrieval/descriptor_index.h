@@ -34,7 +34,8 @@ struct IndexParams {
   int kmeans_iterations = 11; ///< kmeans: k-means iterations per level
   int checks = 256;           ///< kdtree/kmeans: leaves checked per query (more = slower, more accurate)
   int rerank = 128;           ///< int8: shortlist size re-ranked with exact distances (at least k is used)
-  unsigned seed = 42;         ///< seeds FLANN's randomisation before each (re)build
+  unsigned seed = 42;         ///< seeds FLANN before each (re)build: kmeans trees repeat; kdtree trees do not (FLANN
+                              ///< shuffles them from std::random_device, docs/retrieval.md)
 };
 
 /** One result: row in the index and Euclidean (not squared) L2 distance. */
