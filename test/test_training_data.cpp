@@ -21,6 +21,7 @@
 #include "test_support.h"
 #include "io/pickle.h"
 #include "training/scheduler_state.h"
+#include "training/validation_ranking.h"
 
 using namespace pcl_hfl;
 using namespace pcl_hfl::training;
@@ -406,4 +407,70 @@ TEST(TrainingLrSchedule, MatchesTheOfficialCsWildPlacesTable) {
   EXPECT_DOUBLE_EQ(two.at(1), 1.0);
   EXPECT_DOUBLE_EQ(two.at(3), 0.1);
   EXPECT_NEAR(two.at(5), 0.01, 1e-15);
+}
+
+namespace {
+
+ManifestEntry entryAt(double x, const std::string& run = "") {
+  ManifestEntry e;
+  e.x = x;
+  e.run = run;
+  return e;
+}
+
+}  // namespace
+
+TEST(TrainingValidationRanking, HandComputedCase) {
+  // Four clouds on a line, 1-D descriptors: 0 and 1 are within 7 m, 2 is 20 m on, 3 far away.
+  const std::vector<ManifestEntry> entries{entryAt(0), entryAt(5), entryAt(25), entryAt(200)};
+  ValidationRankingOptions o;
+  o.eval_distance = 7.0;
+  // Cloud 0's descriptor is closest to 1's (a hit); cloud 1's closest is 2's (a miss, 0 comes second).
+  const std::vector<float> db{0.0f, 1.0f, 1.4f, 9.0f};
+  const auto r = rankValidation(db, db, 1, entries, o);
+  EXPECT_EQ(r.num_queries, 4u);
+  EXPECT_EQ(r.num_evaluated, 2u);  // only 0 and 1 have a true neighbour
+  EXPECT_DOUBLE_EQ(r.ar1, 50.0);
+  EXPECT_DOUBLE_EQ(r.ar5, 100.0);
+  EXPECT_DOUBLE_EQ(r.mrr, 75.0);  // ranks 1 and 2
+  // With runs: if 0 and 1 share a run and same-run candidates are skipped, neither has a true neighbour left.
+  std::vector<ManifestEntry> runs{entryAt(0, "a"), entryAt(5, "a"), entryAt(25, "b"), entryAt(200, "b")};
+  o.skip_same_run = true;
+  EXPECT_EQ(rankValidation(db, db, 1, runs, o).num_evaluated, 0u);
+  EXPECT_THROW(rankValidation(db, std::vector<float>(3), 1, entries, o), InvalidInputError);
+}
+
+TEST(TrainingValidationRanking, QueryBlocksDoNotChangeTheResult) {
+  // More queries than one block: the blocked distances must rank exactly as one n x n matrix does.
+  const std::size_t n = 2500;
+  const int dim = 16;
+  std::mt19937_64 rng(21);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::uniform_real_distribution<double> u(0.0, 3000.0);
+  std::vector<ManifestEntry> entries;
+  std::vector<float> db(n * dim), q(n * dim);
+  for (std::size_t i = 0; i < n; ++i) {
+    entries.push_back(entryAt(u(rng), i % 2 ? "a" : "b"));
+    entries.back().y = u(rng) / 10.0;
+  }
+  for (auto& v : db) v = g(rng);
+  for (std::size_t i = 0; i < q.size(); ++i) q[i] = db[i] + 0.3f * g(rng);
+  for (bool skip : {false, true}) {
+    ValidationRankingOptions o;
+    o.eval_distance = 30.0;
+    o.skip_same_run = skip;
+    o.query_block = n;
+    const auto whole = rankValidation(q, db, dim, entries, o);
+    ASSERT_GT(whole.num_evaluated, 100u);
+    EXPECT_GT(whole.ar1, 0.0);
+    for (std::size_t block : {std::size_t(1024), std::size_t(7)}) {
+      o.query_block = block;
+      const auto b = rankValidation(q, db, dim, entries, o);
+      EXPECT_EQ(b.num_evaluated, whole.num_evaluated) << block;
+      EXPECT_DOUBLE_EQ(b.ar1, whole.ar1) << block;
+      EXPECT_DOUBLE_EQ(b.ar5, whole.ar5) << block;
+      EXPECT_DOUBLE_EQ(b.ar1_percent, whole.ar1_percent) << block;
+      EXPECT_DOUBLE_EQ(b.mrr, whole.mrr) << block;
+    }
+  }
 }

@@ -13,7 +13,6 @@
 #include <torch/utils.h>
 #include <torch/cuda.h>
 
-#include <pcl_hfl/evaluation/place_recognition_metrics.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/filters/preprocessing.h>
 #include <pcl_hfl/io/atomic_file.h>
@@ -27,6 +26,7 @@
 #include "training/losses.h"
 #include "training/scheduler_state.h"
 #include "training/training_step.h"
+#include "training/validation_ranking.h"
 
 namespace pcl_hfl {
 namespace training {
@@ -199,8 +199,6 @@ struct Trainer::Impl {
 
   ValidationResult validate() {
     if (val_entries.empty()) throw InvalidInputError("the manifest has no 'val' split to validate on");
-    const std::size_t n = val_clouds.size();
-    const int dim = opt.model.output_dim;
     const auto db = describe(val_clouds);
     std::vector<float> q = db;
     if (opt.val_rotate_queries) {
@@ -211,38 +209,10 @@ struct Trainer::Impl {
       for (auto& c : rotated) rotateAboutZ(c, yaw(rng));
       q = describe(rotated);
     }
-    const auto dbt = at::from_blob(const_cast<float*>(db.data()), {static_cast<long>(n), dim}, at::kFloat);
-    const auto qt = at::from_blob(q.data(), {static_cast<long>(n), dim}, at::kFloat);
-    const auto dist = at::cdist(qt, dbt).contiguous();
-    const float* dp = dist.data_ptr<float>();
-    std::vector<std::vector<std::size_t>> retrieved(n), truth(n);
-    std::size_t db_size = 0;  // candidates per query (the AR@1% cut-off); the largest when runs are skipped
-    const double r2 = opt.eval_distance * opt.eval_distance;
-    for (std::size_t i = 0; i < n; ++i) {
-      // Candidates: every other validation cloud (optionally of another run); database rows re-indexed densely.
-      std::vector<std::pair<float, std::size_t>> cand;
-      std::size_t row = 0;
-      for (std::size_t j = 0; j < n; ++j) {
-        if (j == i || (opt.val_skip_same_run && val_entries[j].run == val_entries[i].run)) continue;
-        cand.push_back({dp[i * n + j], row});
-        const double dx = val_entries[i].x - val_entries[j].x, dy = val_entries[i].y - val_entries[j].y;
-        if (dx * dx + dy * dy <= r2) truth[i].push_back(row);
-        ++row;
-      }
-      db_size = std::max(db_size, cand.size());
-      const std::size_t k = std::min<std::size_t>(evaluation::kNumNeighbours, cand.size());
-      std::partial_sort(cand.begin(), cand.begin() + k, cand.end());
-      for (std::size_t t = 0; t < k; ++t) retrieved[i].push_back(cand[t].second);
-    }
-    const auto m = evaluation::computeRecall(retrieved, truth, db_size);
-    ValidationResult r;
-    r.ar1 = m.recall_at_n[0];
-    r.ar5 = m.recall_at_n[4];
-    r.ar1_percent = m.recall_at_one_percent;
-    r.mrr = m.mrr;
-    r.num_queries = m.num_queries;
-    r.num_evaluated = m.num_evaluated;
-    return r;
+    ValidationRankingOptions ro;
+    ro.eval_distance = opt.eval_distance;
+    ro.skip_same_run = opt.val_skip_same_run;
+    return rankValidation(q, db, opt.model.output_dim, val_entries, ro);
   }
 
   void updateEma() {
