@@ -292,6 +292,37 @@ TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
   EXPECT_EQ(rows, 4);
 }
 
+TEST(TrainingTrainer, CloudsReadFromDiskAtEveryUseGiveTheSameRun) {
+  setNumThreads(2);
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
+  const auto manifest = syntheticDataset(dir);
+  auto run = [&](std::size_t cache_bytes, const std::string& out, std::size_t expect_cached) {
+    auto o = tinyOptions(dir + "/" + out);
+    o.epochs = 1;
+    o.val_rotate_queries = true;
+    o.cloud_cache_bytes = cache_bytes;
+    Trainer t(o, manifest);
+    EXPECT_EQ(t.numClouds(), 24u);
+    EXPECT_EQ(t.numCachedClouds(), expect_cached);
+    const auto rec = t.train();
+    return std::make_pair(rec, t.describe({sceneAt(12.0, 99)}));
+  };
+  const auto kept = run(std::size_t(1) << 30, "kept", 24), streamed = run(0, "streamed", 0);
+  ASSERT_EQ(kept.first.size(), streamed.first.size());
+  for (std::size_t e = 0; e < kept.first.size(); ++e) {
+    const auto &a = kept.first[e], &b = streamed.first[e];
+    if (std::isfinite(a.loss)) EXPECT_EQ(a.loss, b.loss) << e;
+    EXPECT_EQ(a.validation.ar1, b.validation.ar1) << e;
+    EXPECT_EQ(a.validation.mrr, b.validation.mrr) << e;
+  }
+  EXPECT_EQ(kept.second, streamed.second);  // the same weights
+  // A budget for some of them keeps a prefix of the train split.
+  auto o = tinyOptions(dir + "/part");
+  o.cloud_cache_bytes = std::size_t(sceneAt(0.0, 0).size() * sizeof(float));
+  EXPECT_EQ(Trainer(o, manifest).numCachedClouds(), 1u);
+}
+
 TEST(TrainingTrainer, MesaKeepsAnEmaTeacherInTheCheckpoint) {
   setNumThreads(2);
   const TempDir scratch;

@@ -72,6 +72,7 @@ int run(int argc, char** argv) {
   std::string manifest_path, milestones = "50", make_manifest, poses = "optimized_poses.txt", run_name, stretch,
               out_manifest;
   bool quiet = false;
+  long long cache_mib = static_cast<long long>(pcl_hfl::training::TrainerOptions().cloud_cache_bytes >> 20);
   po::options_description opts(kUsage);
   opts.add_options()("help,h", "this help")
       ("manifest", po::value(&manifest_path), "CSV manifest: file,x,y[,z][,run][,split] (docs/training.md)")
@@ -112,6 +113,8 @@ int run(int argc, char** argv) {
       ("val-skip-same-run", po::bool_switch(&t.val_skip_same_run), "validation ignores same-run database entries")
       ("val-batch-size", po::value(&t.val_batch_size)->default_value(t.val_batch_size), "clouds per validation pass")
       ("save-every", po::value(&t.save_every)->default_value(t.save_every), "also keep e<N>.ckpt every N epochs")
+      ("cloud-cache-mib", po::value(&cache_mib)->default_value(cache_mib),
+       "MiB of clouds kept in memory; the rest are read from disk at every use")
       ("quiet,q", po::bool_switch(&quiet), "only epoch summaries")
       ("make-manifest", po::value(&make_manifest), "write a manifest of a KITTI-pose dataset dir and exit")
       ("poses", po::value(&poses)->default_value(poses), "pose file inside the dataset dir (--make-manifest)")
@@ -131,9 +134,13 @@ int run(int argc, char** argv) {
   t.model = pcl_hfl::resolveModelConfig(src);  // a crop radius is what raw 360-degree scans need
   t.seed = src.seed;
   t.schedule.milestones = parseIntList(milestones, "milestones");
+  if (cache_mib < 0) throw po::error("--cloud-cache-mib must be >= 0");
+  t.cloud_cache_bytes = static_cast<std::size_t>(cache_mib) << 20;
 
   const auto manifest = pcl_hfl::training::DatasetManifest::fromCsv(manifest_path);
   pcl_hfl::training::Trainer trainer(t, manifest);
+  logInfo("pcl_hfl_train: " + std::to_string(trainer.numClouds()) + " clouds, " +
+          std::to_string(trainer.numCachedClouds()) + " kept in memory (--cloud-cache-mib)");
   const bool tty = isatty(STDERR_FILENO);
   trainer.setProgressCallback([&](const std::string& line) {
     const bool batch_line = line.find(" batch ") != std::string::npos;

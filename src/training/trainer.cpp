@@ -121,17 +121,48 @@ EpochRecord recordFromPickle(const PickleValue& v) {
   return r;
 }
 
-std::vector<PointMatrix> loadClouds(const std::vector<ManifestEntry>& entries, double crop_radius) {
-  std::vector<PointMatrix> out;
-  out.reserve(entries.size());
-  for (const auto& e : entries) {
-    auto c = io::loadPointsPCD(e.file).points;
-    cropHorizontal(c, crop_radius);  // in the sensor frame, before augmentation (as inference's crop_radius)
-    if (c.rows() == 0) throw InvalidInputError("cloud '" + e.file + "' has no finite point (within the crop radius)");
-    out.push_back(std::move(c));
+/** The clouds of a manifest split, cropped, each read and checked once up front; kept in memory while they fit
+ *  the byte budget (shared by the splits, first come first kept), read from disk again at every use otherwise. */
+class CloudStore {
+ public:
+  CloudStore(std::vector<ManifestEntry> entries, double crop_radius, std::size_t& budget)
+      : entries_(std::move(entries)), crop_radius_(crop_radius), cached_(entries_.size()) {
+    for (std::size_t i = 0; i < entries_.size(); ++i) {
+      auto c = load(i);
+      const std::size_t bytes = static_cast<std::size_t>(c.size()) * sizeof(float);
+      if (bytes > budget) continue;
+      budget -= bytes;
+      cached_[i] = std::move(c);
+      ++num_cached_;
+    }
   }
-  return out;
-}
+
+  std::size_t size() const { return entries_.size(); }
+  std::size_t numCached() const { return num_cached_; }
+  const std::vector<ManifestEntry>& entries() const { return entries_; }
+
+  /** Cloud i: the kept copy, or read into \p scratch. (Every loaded cloud has points, so an empty slot is one
+   *  that was not kept.) */
+  const PointMatrix& get(std::size_t i, PointMatrix& scratch) const {
+    if (cached_[i].rows() > 0) return cached_[i];
+    scratch = load(i);
+    return scratch;
+  }
+
+ private:
+  PointMatrix load(std::size_t i) const {
+    auto c = io::loadPointsPCD(entries_[i].file).points;
+    cropHorizontal(c, crop_radius_);  // in the sensor frame, before augmentation (as inference's crop_radius)
+    if (c.rows() == 0)
+      throw InvalidInputError("cloud '" + entries_[i].file + "' has no finite point (within the crop radius)");
+    return c;
+  }
+
+  std::vector<ManifestEntry> entries_;
+  double crop_radius_;
+  std::vector<PointMatrix> cached_;
+  std::size_t num_cached_ = 0;
+};
 
 void toCylindrical(PointMatrix& p) {
   for (Eigen::Index i = 0; i < p.rows(); ++i) {
@@ -161,8 +192,7 @@ at::Tensor maskTensor(const std::vector<std::uint8_t>& m, int b, const at::Devic
 struct Trainer::Impl {
   TrainerOptions opt;
   at::Device device{at::kCPU};
-  std::vector<ManifestEntry> train_entries, val_entries;
-  std::vector<PointMatrix> train_clouds, val_clouds;
+  std::unique_ptr<CloudStore> train_clouds, val_clouds;
   TrainingTuples tuples;
   std::unique_ptr<BatchSampler> sampler;
   std::unique_ptr<Augmenter> augmenter;
@@ -185,34 +215,45 @@ struct Trainer::Impl {
     return p;
   }
 
-  std::vector<float> describe(const std::vector<PointMatrix>& raw) {
-    std::vector<PointMatrix> prepared;
-    for (const auto& c : raw) prepared.push_back(preparePoints(c, preprocessing()));
+  /** Descriptors of \p n raw clouds, `cloud(i)` giving the i-th, prepared and embedded one validation batch at a
+   *  time (so a split never sits in memory prepared). */
+  std::vector<float> describe(std::size_t n, const std::function<PointMatrix(std::size_t)>& cloud) {
     net->eval();
     std::vector<at::Tensor> parts;
-    for (auto& chunk : splitChunks(std::move(prepared), std::max(1, opt.val_batch_size)))
+    const std::size_t batch = static_cast<std::size_t>(std::max(1, opt.val_batch_size));
+    for (std::size_t first = 0; first < n; first += batch) {
+      std::vector<PointMatrix> chunk;
+      for (std::size_t i = first; i < std::min(n, first + batch); ++i)
+        chunk.push_back(preparePoints(cloud(i), preprocessing()));
       parts.push_back(embedChunks(*net, {chunk}, device));
+    }
     net->train();
     const auto d = at::cat(parts, 0).cpu().contiguous();
     return {d.data_ptr<float>(), d.data_ptr<float>() + d.numel()};
   }
 
   ValidationResult validate() {
-    if (val_entries.empty()) throw InvalidInputError("the manifest has no 'val' split to validate on");
-    const auto db = describe(val_clouds);
+    if (!val_clouds || val_clouds->size() == 0) throw InvalidInputError("the manifest has no 'val' split to validate on");
+    const std::size_t n = val_clouds->size();
+    PointMatrix scratch;
+    const auto db = describe(n, [&](std::size_t i) { return val_clouds->get(i, scratch); });
     std::vector<float> q = db;
     if (opt.val_rotate_queries) {
       // The same yaws at every validation, so epochs are comparable.
       std::mt19937_64 rng(opt.seed ^ 0x9e3779b97f4a7c15ULL);
       std::uniform_real_distribution<double> yaw(-M_PI, M_PI);
-      std::vector<PointMatrix> rotated = val_clouds;
-      for (auto& c : rotated) rotateAboutZ(c, yaw(rng));
-      q = describe(rotated);
+      std::vector<double> yaws(n);
+      for (auto& y : yaws) y = yaw(rng);
+      q = describe(n, [&](std::size_t i) {
+        PointMatrix c = val_clouds->get(i, scratch);
+        rotateAboutZ(c, yaws[i]);
+        return c;
+      });
     }
     ValidationRankingOptions ro;
     ro.eval_distance = opt.eval_distance;
     ro.skip_same_run = opt.val_skip_same_run;
-    return rankValidation(q, db, opt.model.output_dim, val_entries, ro);
+    return rankValidation(q, db, opt.model.output_dim, val_clouds->entries(), ro);
   }
 
   void updateEma() {
@@ -240,7 +281,8 @@ struct Trainer::Impl {
       const auto& batch = batches[b];
       std::vector<PointMatrix> clouds;
       clouds.reserve(batch.size());
-      for (int idx : batch) clouds.push_back(augmenter->sample(train_clouds[idx], cyl));
+      PointMatrix scratch;
+      for (int idx : batch) clouds.push_back(augmenter->sample(train_clouds->get(idx, scratch), cyl));
       augmenter->batch(clouds);
       if (cyl)
         for (auto& c : clouds) toCylindrical(c);
@@ -272,7 +314,7 @@ struct Trainer::Impl {
     rec.loss = rec.batches ? loss_sum / rec.batches : std::numeric_limits<double>::quiet_NaN();
     rec.clouds_per_second = rec.clouds / std::max(rec.train_seconds, 1e-9);
     const bool last = epoch >= opt.epochs;
-    if (!val_entries.empty() && opt.val_every > 0 && (epoch % opt.val_every == 0 || last)) {
+    if (val_clouds->size() > 0 && opt.val_every > 0 && (epoch % opt.val_every == 0 || last)) {
       rec.validated = true;
       rec.validation = validate();
     }
@@ -357,17 +399,18 @@ Trainer::Trainer(const TrainerOptions& options, const DatasetManifest& manifest)
   if (o.batch_split_size < 1) throw InvalidInputError("batch split size must be >= 1");
   if (o.positives_per_query < 1 || !(o.tau > 0.0)) throw InvalidInputError("need tau > 0 and positives_per_query >= 1");
   s.device = parseDevice(o.device);
-  s.train_entries = manifest.split("train");
-  s.val_entries = manifest.split("val");
-  s.tuples = buildTuples(s.train_entries, o.tuples);
+  const auto train_entries = manifest.split("train");
+  const auto val_entries = manifest.split("val");
+  s.tuples = buildTuples(train_entries, o.tuples);
   std::size_t with_pos = 0;
   for (const auto& p : s.tuples.positives) with_pos += !p.empty();
   if (with_pos < 2)
     throw InvalidInputError("the 'train' split has " + std::to_string(with_pos) +
                             " clouds with a positive: nothing to train on (check --pos-dist and the positions)");
-  if (s.val_entries.size() == 1) throw InvalidInputError("the 'val' split needs at least 2 clouds");
-  s.train_clouds = loadClouds(s.train_entries, o.model.crop_radius);
-  s.val_clouds = loadClouds(s.val_entries, o.model.crop_radius);
+  if (val_entries.size() == 1) throw InvalidInputError("the 'val' split needs at least 2 clouds");
+  std::size_t budget = o.cloud_cache_bytes;
+  s.train_clouds = std::make_unique<CloudStore>(train_entries, o.model.crop_radius, budget);
+  s.val_clouds = std::make_unique<CloudStore>(val_entries, o.model.crop_radius, budget);
   s.sampler = std::make_unique<BatchSampler>(s.tuples, o.batch_size, o.seed);
   o.augmentation.normalize = o.model.normalize_points;
   s.augmenter = std::make_unique<Augmenter>(o.augmentation, o.seed + 1);
@@ -401,7 +444,7 @@ void Trainer::setProgressCallback(std::function<void(const std::string&)> callba
 std::vector<EpochRecord> Trainer::train() {
   auto& s = *impl_;
   std::vector<EpochRecord> out;
-  if (s.epoch == 0 && !s.val_entries.empty() && s.opt.val_every > 0) {
+  if (s.epoch == 0 && s.val_clouds->size() > 0 && s.opt.val_every > 0) {
     // The untrained model's figure, the baseline the curve starts from.
     EpochRecord r0;
     r0.loss = std::numeric_limits<double>::quiet_NaN();
@@ -431,7 +474,13 @@ std::vector<EpochRecord> Trainer::train() {
 EpochRecord Trainer::trainEpoch() { return impl_->trainEpoch(); }
 ValidationResult Trainer::validate() { return impl_->validate(); }
 int Trainer::getEpoch() const { return impl_->epoch; }
-std::vector<float> Trainer::describe(const std::vector<PointMatrix>& raw) { return impl_->describe(raw); }
+std::vector<float> Trainer::describe(const std::vector<PointMatrix>& raw) {
+  return impl_->describe(raw.size(), [&](std::size_t i) { return raw[i]; });
+}
+std::size_t Trainer::numClouds() const { return impl_->train_clouds->size() + impl_->val_clouds->size(); }
+std::size_t Trainer::numCachedClouds() const {
+  return impl_->train_clouds->numCached() + impl_->val_clouds->numCached();
+}
 void Trainer::saveCheckpoint(const std::string& path) const { impl_->saveCheckpoint(path); }
 bool Trainer::cudaAvailable() { return torch::cuda::is_available(); }
 

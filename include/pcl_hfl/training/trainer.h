@@ -7,6 +7,7 @@
  * Output directory: `latest.ckpt` (every epoch), `best.ckpt` (best validation AR@1), `e<N>.ckpt` (every
  * save_every epochs), `final.ckpt`, `training_log.csv`, `training_curves.png`.
  */
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -52,6 +53,9 @@ struct TrainerOptions {
   bool val_skip_same_run = false;    ///< database entries of the query's run are not candidates
   int val_batch_size = 1;            ///< clouds per validation forward pass
   int save_every = 10;
+  /** Bytes of (cropped) clouds kept in memory between uses; clouds beyond it are read from disk at every use
+   *  (each is read and checked once when the trainer starts either way). */
+  std::size_t cloud_cache_bytes = std::size_t(2) << 30;
 };
 
 struct ValidationResult {
@@ -91,6 +95,9 @@ class Trainer {
   ValidationResult validate();
 
   int getEpoch() const;
+  /** Clouds of the train and val splits, and how many of them are kept in memory (TrainerOptions::cloud_cache_bytes). */
+  std::size_t numClouds() const;
+  std::size_t numCachedClouds() const;
   /** Descriptors of prepared-from-raw clouds with the current weights, row-major B x D (eval mode). */
   std::vector<float> describe(const std::vector<PointMatrix>& raw_clouds);
   /** Writes a training checkpoint of the current state. */
