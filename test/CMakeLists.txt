@@ -10,7 +10,7 @@ foreach(src ${PCL_HFL_TEST_SOURCES})
     PCL_HFL_SHARED_DIR="${PCL_HFL_SHARED_DIR}" PCL_HFL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     PCL_HFL_BINARY_DIR="${PROJECT_BINARY_DIR}")
   target_link_libraries(${name} PRIVATE pcl_hfl::pcl_hfl GTest::gtest GTest::gtest_main ${TORCH_LIBRARIES}
-    nlohmann_json::nlohmann_json)
+    nlohmann_json::nlohmann_json ZLIB::ZLIB)
   add_test(NAME ${name} COMMAND ${name})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 900)
 endforeach()

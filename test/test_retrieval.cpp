@@ -21,6 +21,8 @@
 #include <pcl_hfl/retrieval/match_report.h>
 #include <pcl_hfl/retrieval/positions.h>
 
+#include "io/descriptor_file_codec.h"
+
 using namespace pcl_hfl;
 using retrieval::DescriptorIndex;
 using retrieval::SearchMode;
@@ -163,7 +165,7 @@ TEST(DescriptorIndex, FlannModesWithUnlimitedChecksAreExact) {
 
 TEST(DescriptorIndex, ExactAndKMeansResultsRepeatAcrossBuilds) {
   // Few checks, so an approximate search depends on the tree: the seeded k-means tree must come out the same.
-  // (kdtree is not asserted: Debian's FLANN shuffles its trees from std::random_device, docs/retrieval.md.)
+  // (kdtree is not asserted: Debian's FLANN shuffles its trees from std::random_device; saved indexes keep theirs.)
   const auto db = randomSet(5000, 64, 13);
   const auto q = randomSet(200, 64, 14, "q");
   for (SearchMode m : {SearchMode::kExact, SearchMode::kKMeans}) {
@@ -293,6 +295,54 @@ TEST(DescriptorIndex, SaveLoadRoundTripAndRejectsDamagedFiles) {
       EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
     }
   }
+}
+
+TEST(DescriptorIndex, SavedFlannStructuresGiveTheSameResultsOnEveryLoad) {
+  const auto db = randomSet(5000, 64, 15);
+  const auto q = randomSet(100, 64, 16, "q");
+  const TempDir scratch;
+  for (SearchMode m : {SearchMode::kKdTree, SearchMode::kKMeans}) {
+    auto index = makeIndex(db, m);
+    auto p = index.getParams();
+    p.checks = 16;  // few leaves: the result depends on the tree
+    index.setParams(p);
+    const auto expected = index.search(q.data.data(), q.size(), 5);
+    const std::string path = scratch.path() + "/" + toString(m) + ".hfli";
+    index.save(path);
+    for (int load = 0; load < 2; ++load) {
+      const auto back = DescriptorIndex::load(path);
+      const auto got = back.search(q.data.data(), q.size(), 5);
+      for (std::size_t i = 0; i < q.size(); ++i) {
+        ASSERT_EQ(got[i].size(), expected[i].size()) << toString(m);
+        for (std::size_t j = 0; j < got[i].size(); ++j) {
+          EXPECT_EQ(got[i][j].index, expected[i][j].index) << toString(m) << " load " << load;
+          EXPECT_EQ(got[i][j].distance, expected[i][j].distance) << toString(m);
+        }
+      }
+    }
+  }
+}
+
+TEST(DescriptorIndex, LoadsVersionOneFiles) {
+  // Version 1 had no search-structure section: the rows were followed by the CRC.
+  const auto db = randomSet(40, 32, 17);
+  const TempDir scratch;
+  const std::string v2 = scratch.path() + "/v2.hfli", v1 = scratch.path() + "/v1.hfli";
+  makeIndex(db, SearchMode::kExact).save(v2);
+  const std::string bytes = io::readFile(v2);
+  std::uint64_t structure = 1;
+  std::memcpy(&structure, bytes.data() + bytes.size() - 12, 8);
+  ASSERT_EQ(structure, 0u);  // exact mode stores no structure: an empty section before the CRC
+  std::string old = bytes.substr(0, bytes.size() - 12);
+  const std::uint32_t version = 1;
+  std::memcpy(&old[8], &version, 4);
+  const std::uint32_t crc = io::codec::crc32(old.data(), old.size());
+  old.append(reinterpret_cast<const char*>(&crc), 4);
+  io::writeFileAtomically(v1, old);
+  const auto back = DescriptorIndex::load(v1);
+  EXPECT_EQ(back.size(), 40u);
+  EXPECT_EQ(0, std::memcmp(back.getDescriptor(0), db.row(0), 40 * 32 * sizeof(float)));
+  EXPECT_EQ(back.search(db.row(5), 1).at(0).index, 5u);
 }
 
 TEST(DescriptorIndex, LoadedIndexSearchesFromTheFileMappingAndGrowsOnTheHeap) {

@@ -30,8 +30,8 @@ int main(int argc, char** argv) {
         ("output,o", po::value<std::string>(), "index file to write (atomic; may equal --base)")
         ("base", po::value<std::string>(), "existing index to append the inputs to")
         ("positions", po::value<std::string>(), "CSV name,x,y[,z] attached to matching names")
-        ("mode", po::value<std::string>(), "exact | kdtree | kmeans | int8 (default exact, or the base's); kdtree results vary "
-         "between loads (FLANN shuffles its trees unseeded), the others repeat")
+        ("mode", po::value<std::string>(), "exact | kdtree | kmeans | int8 (default exact, or the base's); kdtree/kmeans structures "
+         "are built here and stored in the index")
         ("trees", po::value<int>(), ("kdtree: randomised trees (default " + std::to_string(defaults.kdtree_trees) + ")").c_str())
         ("branching", po::value<int>(), ("kmeans: branching factor (default " + std::to_string(defaults.kmeans_branching) + ")").c_str())
         ("iterations", po::value<int>(), ("kmeans: iterations per level (default " + std::to_string(defaults.kmeans_iterations) + ")").c_str())

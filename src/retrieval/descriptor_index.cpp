@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <mutex>
 #include <unordered_map>
@@ -24,7 +26,8 @@ namespace retrieval {
 namespace {
 
 constexpr char kMagic[8] = {'P', 'H', 'F', 'L', 'I', 'N', 'D', 'X'};
-constexpr std::uint32_t kVersion = 1;
+// Version 2 appends the serialised FLANN structure (kdtree/kmeans) after the rows; version 1 files still load.
+constexpr std::uint32_t kVersion = 2;
 constexpr std::size_t kPayloadAlignment = 64;
 
 std::vector<Match> toMatches(const std::vector<detail::Candidate>& cands) {
@@ -99,7 +102,7 @@ struct DescriptorIndex::Impl {
 
   // Search structures, rebuilt lazily after changes. FLANN keeps pointers into `rows`, so any add() drops it.
   mutable std::mutex build_mutex;
-  mutable std::unique_ptr<flann::Index<flann::L2<float>>> flann_index;
+  mutable std::unique_ptr<flann::NNIndex<flann::L2<float>>> flann_index;
   mutable detail::Int8Codes codes;
 
   std::size_t size() const { return names.size(); }
@@ -131,14 +134,55 @@ struct DescriptorIndex::Impl {
     } else if ((params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans) && !flann_index &&
                size() > 0) {
       flann::seed_random(params.seed);
-      flann::Matrix<float> m(const_cast<float*>(rows), size(), dim);
-      if (params.mode == SearchMode::kKdTree)
-        flann_index.reset(new flann::Index<flann::L2<float>>(m, flann::KDTreeIndexParams(params.kdtree_trees)));
-      else
-        flann_index.reset(new flann::Index<flann::L2<float>>(
-            m, flann::KMeansIndexParams(params.kmeans_branching, params.kmeans_iterations, flann::FLANN_CENTERS_KMEANSPP)));
+      flann_index = newFlannIndex();
       flann_index->buildIndex();
     }
+  }
+
+  // A FLANN index of the current mode over `rows`, not built.
+  std::unique_ptr<flann::NNIndex<flann::L2<float>>> newFlannIndex() const {
+    flann::Matrix<float> m(const_cast<float*>(rows), size(), dim);
+    if (params.mode == SearchMode::kKdTree)
+      return std::make_unique<flann::KDTreeIndex<flann::L2<float>>>(m, flann::KDTreeIndexParams(params.kdtree_trees));
+    return std::make_unique<flann::KMeansIndex<flann::L2<float>>>(
+        m, flann::KMeansIndexParams(params.kmeans_branching, params.kmeans_iterations, flann::FLANN_CENTERS_KMEANSPP));
+  }
+
+  // FLANN's own serialisation of the built structure (the rows are not included), empty in the other modes. Saved
+  // with the index because a kd-tree cannot be rebuilt identically: FLANN shuffles it from std::random_device.
+  std::string serializedFlann() const {
+    if (params.mode != SearchMode::kKdTree && params.mode != SearchMode::kKMeans) return {};
+    prepare();
+    if (!flann_index) return {};
+    char* buffer = nullptr;
+    std::size_t length = 0;
+    FILE* f = open_memstream(&buffer, &length);
+    if (!f) throw IOError("cannot serialise the search structure (out of memory)");
+    flann_index->saveIndex(f);
+    const bool ok = std::fclose(f) == 0;
+    std::string out = ok && buffer ? std::string(buffer, length) : std::string();
+    std::free(buffer);
+    if (!ok) throw IOError("cannot serialise the search structure");
+    return out;
+  }
+
+  void loadFlann(const char* data, std::size_t length, const std::string& path) {
+    FILE* f = fmemopen(const_cast<char*>(data), length, "rb");  // read only
+    if (!f) throw IOError(path + ": cannot read the search structure");
+    try {
+      auto index = newFlannIndex();
+      index->loadIndex(f);
+      if (index->size() != size() || index->veclen() != static_cast<std::size_t>(dim))
+        throw FormatError(path + ": the stored search structure does not match the descriptors");
+      flann_index = std::move(index);
+    } catch (const flann::FLANNException& e) {
+      std::fclose(f);
+      throw FormatError(path + ": corrupt search structure (" + e.what() + ")");
+    } catch (...) {
+      std::fclose(f);
+      throw;
+    }
+    std::fclose(f);
   }
 
   std::vector<std::vector<Match>> exact(const float* queries, std::size_t nq, int k) const {
@@ -345,11 +389,18 @@ void DescriptorIndex::save(const std::string& path) const {
   }
   w.padTo(kPayloadAlignment);
   const char* rows = reinterpret_cast<const char*>(m.rows);
-  const std::uint32_t crc = io::codec::crc32(rows, m.rowBytes(), io::codec::crc32(head.data(), head.size()));
+  std::string structure;  // u64 length + FLANN's bytes
+  io::codec::Writer sw(structure);
+  const std::string flann_bytes = m.serializedFlann();
+  sw.put<std::uint64_t>(flann_bytes.size());
+  sw.bytes(flann_bytes.data(), flann_bytes.size());
+  std::uint32_t crc = io::codec::crc32(rows, m.rowBytes(), io::codec::crc32(head.data(), head.size()));
+  crc = io::codec::crc32(structure.data(), structure.size(), crc);
   io::AtomicFileWriter file(path);
   std::ostream& out = file.stream();
   out.write(head.data(), static_cast<std::streamsize>(head.size()));
   out.write(rows, static_cast<std::streamsize>(m.rowBytes()));
+  out.write(structure.data(), static_cast<std::streamsize>(structure.size()));
   out.write(reinterpret_cast<const char*>(&crc), sizeof(crc));
   file.commit();
 }
@@ -399,6 +450,13 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
   r.skipTo(kPayloadAlignment, "padding");
   const std::size_t payload = static_cast<std::size_t>(count) * dim * sizeof(float);
   const char* values = r.take(payload, "descriptor payload");
+  std::uint64_t structure_bytes = 0;
+  const char* structure = nullptr;
+  if (version >= 2) {
+    structure_bytes = r.get<std::uint64_t>("search structure size");
+    if (structure_bytes > r.remaining()) throw FormatError(path + ": truncated file (search structure)");
+    structure = r.take(static_cast<std::size_t>(structure_bytes), "search structure");
+  }
   r.get<std::uint32_t>("checksum");
   if (r.remaining() != 0) throw FormatError(path + ": unexpected bytes after the checksum");
   io::codec::verifyTrailingCrc(bytes, size, path);
@@ -416,6 +474,8 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
   index.setParams(params);
   for (std::size_t i = 0; i < count; ++i)
     if (pos[i].first & 1) index.setPosition(i, pos[i].second);
+  if (structure_bytes > 0 && (params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans))
+    m.loadFlann(structure, static_cast<std::size_t>(structure_bytes), path);
   if (params.mode == SearchMode::kInt8) index.prepare();  // encode now, and drop the rows from RSS
   return index;
 }

@@ -34,8 +34,8 @@ struct IndexParams {
   int kmeans_iterations = 11; ///< kmeans: k-means iterations per level
   int checks = 256;           ///< kdtree/kmeans: leaves checked per query (more = slower, more accurate)
   int rerank = 128;           ///< int8: shortlist size re-ranked with exact distances (at least k is used)
-  unsigned seed = 42;         ///< seeds FLANN before each (re)build: kmeans trees repeat; kdtree trees do not (FLANN
-                              ///< shuffles them from std::random_device, docs/retrieval.md)
+  unsigned seed = 42;         ///< seeds FLANN before each build: kmeans trees repeat, kdtree trees do not (FLANN
+                              ///< shuffles them from std::random_device); save() stores the built structure
 };
 
 /** One result: row in the index and Euclidean (not squared) L2 distance. */
@@ -93,8 +93,9 @@ class DescriptorIndex {
    *  The rows of a loaded index are not counted: they stay in the file's read-only mapping (page cache). */
   std::size_t memoryBytes() const;
 
-  /** Atomic save in the .hfli format (descriptors, names, positions, model, params; search structures are rebuilt
-   *  on load). \throws IOError. */
+  /** Atomic save in the .hfli format: descriptors, names, positions, model, params and, in kdtree/kmeans mode, the
+   *  FLANN structure (built now if needed), so every load searches the same trees without rebuilding them; int8
+   *  codes are re-encoded on load. \throws IOError. */
   void save(const std::string& path) const;
   /** Maps the file read-only and keeps the float32 rows there: exact/FLANN modes read them from the page cache,
    *  int8 mode encodes them once and then touches only re-ranked rows, so RAM holds codes, norms and names
