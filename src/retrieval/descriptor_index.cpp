@@ -389,17 +389,16 @@ void DescriptorIndex::save(const std::string& path) const {
   }
   w.padTo(kPayloadAlignment);
   const char* rows = reinterpret_cast<const char*>(m.rows);
-  std::string structure;  // u64 length + FLANN's bytes
-  io::codec::Writer sw(structure);
-  const std::string flann_bytes = m.serializedFlann();
-  sw.put<std::uint64_t>(flann_bytes.size());
-  sw.bytes(flann_bytes.data(), flann_bytes.size());
+  const std::string structure = m.serializedFlann();
+  const std::uint64_t structure_bytes = structure.size();
   std::uint32_t crc = io::codec::crc32(rows, m.rowBytes(), io::codec::crc32(head.data(), head.size()));
+  crc = io::codec::crc32(reinterpret_cast<const char*>(&structure_bytes), sizeof(structure_bytes), crc);
   crc = io::codec::crc32(structure.data(), structure.size(), crc);
   io::AtomicFileWriter file(path);
   std::ostream& out = file.stream();
   out.write(head.data(), static_cast<std::streamsize>(head.size()));
   out.write(rows, static_cast<std::streamsize>(m.rowBytes()));
+  out.write(reinterpret_cast<const char*>(&structure_bytes), sizeof(structure_bytes));
   out.write(structure.data(), static_cast<std::streamsize>(structure.size()));
   out.write(reinterpret_cast<const char*>(&crc), sizeof(crc));
   file.commit();
