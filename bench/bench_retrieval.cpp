@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <omp.h>
@@ -63,6 +64,11 @@ std::vector<float> makeQueries(const io::DescriptorSet& db, std::size_t nq, floa
     for (int d = 0; d < db.dim; ++d) q[i * db.dim + d] = static_cast<float>(q[i * db.dim + d] / std::sqrt(n));
   }
   return q;
+}
+
+double fileBytes(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0 ? static_cast<double>(st.st_size) : 0.0;
 }
 
 double median(std::vector<double> v) {
@@ -160,6 +166,30 @@ int main(int argc, char** argv) {
     }
     std::printf("exact top-%d, one query vs %zu: median %.2f ms (data %.0f MB: %.2f ms at the measured bandwidth)\n",
                 k, n_single, median(ms), n_single * dim * 4 / 1e6, n_single * dim * 4 / bandwidth / 1e6);
+
+    // FLANN structures: building them vs loading the one a saved index stores (.hfli version 2).
+    char dir[] = "/tmp/bench_retrieval_XXXXXX";
+    if (!mkdtemp(dir)) return 1;
+    const std::string path = std::string(dir) + "/flann.hfli";
+    index.save(path);
+    const double rows_bytes = static_cast<double>(fileBytes(path));
+    for (auto mode : {retrieval::SearchMode::kKdTree, retrieval::SearchMode::kKMeans}) {
+      retrieval::IndexParams p;
+      p.mode = mode;
+      index.setParams(p);
+      const auto tb = Clock::now();
+      index.prepare();
+      const double build = since(tb);
+      index.save(path);
+      const auto tl = Clock::now();
+      const auto loaded = retrieval::DescriptorIndex::load(path);
+      loaded.prepare();
+      const double load = since(tl);
+      std::printf("%s over %zu: build %.2f s, load of the saved index (structure included) %.2f s, structure %.1f MB\n",
+                  retrieval::toString(mode), n_single, build, load, (fileBytes(path) - rows_bytes) / 1e6);
+    }
+    std::remove(path.c_str());
+    rmdir(dir);
   }
 
   const auto db = makeDatabase(n_large, dim);
