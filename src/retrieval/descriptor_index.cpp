@@ -106,6 +106,7 @@ struct DescriptorIndex::Impl {
   mutable detail::Int8Codes codes;
 
   std::size_t size() const { return names.size(); }
+  bool usesFlann() const { return params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans; }
   std::size_t rowBytes() const { return size() * dim * sizeof(float); }
   /** Offset of the rows in the mapped file (only with a mapping). */
   std::size_t rowsOffset() const { return reinterpret_cast<const char*>(rows) - mapping->data(); }
@@ -131,8 +132,7 @@ struct DescriptorIndex::Impl {
         // The scan needs only the codes; re-ranking touches a shortlist of mapped rows per query.
         if (mapping) mapping->release(rowsOffset(), rowBytes());
       }
-    } else if ((params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans) && !flann_index &&
-               size() > 0) {
+    } else if (usesFlann() && !flann_index && size() > 0) {
       flann::seed_random(params.seed);
       flann_index = newFlannIndex();
       flann_index->buildIndex();
@@ -151,7 +151,7 @@ struct DescriptorIndex::Impl {
   // FLANN's own serialisation of the built structure (the rows are not included), empty in the other modes. Saved
   // with the index because a kd-tree cannot be rebuilt identically: FLANN shuffles it from std::random_device.
   std::string serializedFlann() const {
-    if (params.mode != SearchMode::kKdTree && params.mode != SearchMode::kKMeans) return {};
+    if (!usesFlann()) return {};
     prepare();
     if (!flann_index) return {};
     char* buffer = nullptr;
@@ -167,22 +167,17 @@ struct DescriptorIndex::Impl {
   }
 
   void loadFlann(const char* data, std::size_t length, const std::string& path) {
-    FILE* f = fmemopen(const_cast<char*>(data), length, "rb");  // read only
+    const std::unique_ptr<FILE, int (*)(FILE*)> f(fmemopen(const_cast<char*>(data), length, "rb"), &std::fclose);
     if (!f) throw IOError(path + ": cannot read the search structure");
+    auto index = newFlannIndex();
     try {
-      auto index = newFlannIndex();
-      index->loadIndex(f);
-      if (index->size() != size() || index->veclen() != static_cast<std::size_t>(dim))
-        throw FormatError(path + ": the stored search structure does not match the descriptors");
-      flann_index = std::move(index);
+      index->loadIndex(f.get());
     } catch (const flann::FLANNException& e) {
-      std::fclose(f);
       throw FormatError(path + ": corrupt search structure (" + e.what() + ")");
-    } catch (...) {
-      std::fclose(f);
-      throw;
     }
-    std::fclose(f);
+    if (index->size() != size() || index->veclen() != static_cast<std::size_t>(dim))
+      throw FormatError(path + ": the stored search structure does not match the descriptors");
+    flann_index = std::move(index);
   }
 
   std::vector<std::vector<Match>> exact(const float* queries, std::size_t nq, int k) const {
@@ -453,7 +448,6 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
   const char* structure = nullptr;
   if (version >= 2) {
     structure_bytes = r.get<std::uint64_t>("search structure size");
-    if (structure_bytes > r.remaining()) throw FormatError(path + ": truncated file (search structure)");
     structure = r.take(static_cast<std::size_t>(structure_bytes), "search structure");
   }
   r.get<std::uint32_t>("checksum");
@@ -473,7 +467,7 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
   index.setParams(params);
   for (std::size_t i = 0; i < count; ++i)
     if (pos[i].first & 1) index.setPosition(i, pos[i].second);
-  if (structure_bytes > 0 && (params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans))
+  if (structure_bytes > 0 && m.usesFlann())
     m.loadFlann(structure, static_cast<std::size_t>(structure_bytes), path);
   if (params.mode == SearchMode::kInt8) index.prepare();  // encode now, and drop the rows from RSS
   return index;

@@ -217,7 +217,7 @@ struct Trainer::Impl {
 
   /** Descriptors of \p n raw clouds, `cloud(i)` giving the i-th, prepared and embedded one validation batch at a
    *  time (so a split never sits in memory prepared). */
-  std::vector<float> describe(std::size_t n, const std::function<PointMatrix(std::size_t)>& cloud) {
+  std::vector<float> describe(std::size_t n, const std::function<const PointMatrix&(std::size_t)>& cloud) {
     net->eval();
     std::vector<at::Tensor> parts;
     const std::size_t batch = static_cast<std::size_t>(std::max(1, opt.val_batch_size));
@@ -236,7 +236,7 @@ struct Trainer::Impl {
     if (!val_clouds || val_clouds->size() == 0) throw InvalidInputError("the manifest has no 'val' split to validate on");
     const std::size_t n = val_clouds->size();
     PointMatrix scratch;
-    const auto db = describe(n, [&](std::size_t i) { return val_clouds->get(i, scratch); });
+    const auto db = describe(n, [&](std::size_t i) -> const PointMatrix& { return val_clouds->get(i, scratch); });
     std::vector<float> q = db;
     if (opt.val_rotate_queries) {
       // The same yaws at every validation, so epochs are comparable.
@@ -244,10 +244,11 @@ struct Trainer::Impl {
       std::uniform_real_distribution<double> yaw(-M_PI, M_PI);
       std::vector<double> yaws(n);
       for (auto& y : yaws) y = yaw(rng);
-      q = describe(n, [&](std::size_t i) {
-        PointMatrix c = val_clouds->get(i, scratch);
-        rotateAboutZ(c, yaws[i]);
-        return c;
+      PointMatrix rotated;
+      q = describe(n, [&](std::size_t i) -> const PointMatrix& {
+        rotated = val_clouds->get(i, scratch);
+        rotateAboutZ(rotated, yaws[i]);
+        return rotated;
       });
     }
     ValidationRankingOptions ro;
@@ -475,7 +476,7 @@ EpochRecord Trainer::trainEpoch() { return impl_->trainEpoch(); }
 ValidationResult Trainer::validate() { return impl_->validate(); }
 int Trainer::getEpoch() const { return impl_->epoch; }
 std::vector<float> Trainer::describe(const std::vector<PointMatrix>& raw) {
-  return impl_->describe(raw.size(), [&](std::size_t i) { return raw[i]; });
+  return impl_->describe(raw.size(), [&](std::size_t i) -> const PointMatrix& { return raw[i]; });
 }
 std::size_t Trainer::numClouds() const { return impl_->train_clouds->size() + impl_->val_clouds->size(); }
 std::size_t Trainer::numCachedClouds() const {
