@@ -1,6 +1,6 @@
 cmake_minimum_required(VERSION 3.16)
 # C is needed: PCL's VTK/MPI targets require the C language to be enabled.
-project(pcl_hfl VERSION 0.1.0 LANGUAGES C CXX)
+project(pcl_hfl VERSION 0.2.0 LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -16,6 +16,8 @@ option(PCL_HFL_BUILD_BENCHMARKS "Build the benchmark programs" ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
+# Installed tools and libraries find their libraries relative to themselves.
+set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 
 find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters)
 find_package(Eigen3 REQUIRED NO_MODULE)
@@ -26,37 +28,60 @@ find_package(ZLIB REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 # Exact descriptor search multiplies float32 matrices through BLAS (OpenBLAS on Debian) GEMM.
 find_package(BLAS REQUIRED)
+# FLANN's headers (through PCL's kd-tree templates) call LZ4; PCL's own targets do not carry it.
+find_library(PCL_HFL_LZ4_LIBRARY NAMES lz4 REQUIRED)
 
-# Every room of the library is one folder under src/; new files join the build without editing this file.
-file(GLOB_RECURSE PCL_HFL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-add_library(pcl_hfl SHARED ${PCL_HFL_SOURCES})
-add_library(pcl_hfl::pcl_hfl ALIAS pcl_hfl)
-target_include_directories(pcl_hfl
+# Two libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
+#  core  - point types, PCD/descriptor/index files, filters, octree, retrieval, evaluation, datasets; no LibTorch,
+#          so retrieval-only programs and the tools that never run the network start in milliseconds;
+#  model - the network and its checkpoints, training, the PCL feature estimators and the place-recognition facade.
+set(PCL_HFL_CORE_FOLDERS io filters octree retrieval evaluation datasets simulation verification)
+set(PCL_HFL_MODEL_FOLDERS model training features)
+set(PCL_HFL_CORE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/point_types.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/threading.cpp
+                         ${CMAKE_CURRENT_SOURCE_DIR}/src/data_files.cpp)
+foreach(folder ${PCL_HFL_CORE_FOLDERS})
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/${folder}/*.cpp)
+  list(APPEND PCL_HFL_CORE_SOURCES ${sources})
+endforeach()
+set(PCL_HFL_MODEL_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/place_recognizer.cpp)
+foreach(folder ${PCL_HFL_MODEL_FOLDERS})
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/${folder}/*.cpp)
+  list(APPEND PCL_HFL_MODEL_SOURCES ${sources})
+endforeach()
+
+add_library(pcl_hfl_core SHARED ${PCL_HFL_CORE_SOURCES})
+add_library(pcl_hfl::core ALIAS pcl_hfl_core)
+set_target_properties(pcl_hfl_core PROPERTIES EXPORT_NAME core)
+target_include_directories(pcl_hfl_core
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_include_directories(pcl_hfl SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
-target_compile_definitions(pcl_hfl PUBLIC ${PCL_DEFINITIONS}
+target_include_directories(pcl_hfl_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
+target_compile_definitions(pcl_hfl_core PUBLIC ${PCL_DEFINITIONS}
   PRIVATE PCL_HFL_DATA_DIR_BUILD="${CMAKE_CURRENT_SOURCE_DIR}"
           PCL_HFL_DATA_DIR_INSTALL="${CMAKE_INSTALL_FULL_DATADIR}/pcl_hfl")
+target_link_libraries(pcl_hfl_core
+  PUBLIC pcl_common pcl_io pcl_kdtree pcl_search pcl_filters Eigen3::Eigen OpenMP::OpenMP_CXX ${PCL_HFL_LZ4_LIBRARY}
+  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS ${CMAKE_DL_LIBS})
+
+add_library(pcl_hfl_model SHARED ${PCL_HFL_MODEL_SOURCES})
+add_library(pcl_hfl::model ALIAS pcl_hfl_model)
+set_target_properties(pcl_hfl_model PROPERTIES EXPORT_NAME model)
+target_include_directories(pcl_hfl_model PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 # LibTorch stays private: public headers never include it, so consumers need no LibTorch CMake.
-target_link_libraries(pcl_hfl
-  PUBLIC pcl_common pcl_io pcl_kdtree pcl_search pcl_filters Eigen3::Eigen OpenMP::OpenMP_CXX
-  PRIVATE ${TORCH_LIBRARIES} ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS)
-target_compile_options(pcl_hfl PRIVATE -Wall -Wextra -Wno-unused-parameter)
-set_target_properties(pcl_hfl PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+target_link_libraries(pcl_hfl_model PUBLIC pcl_hfl_core PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
+
+# The umbrella: both libraries.
+add_library(pcl_hfl INTERFACE)
+add_library(pcl_hfl::pcl_hfl ALIAS pcl_hfl)
+target_link_libraries(pcl_hfl INTERFACE pcl_hfl_core pcl_hfl_model)
+
+foreach(lib pcl_hfl_core pcl_hfl_model)
+  target_compile_options(${lib} PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  set_target_properties(${lib} PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+endforeach()
 
 if(PCL_HFL_BUILD_TOOLS)
-  file(GLOB PCL_HFL_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/pcl_hfl_*.cpp)
-  # Compiled once for all tools (not installed).
-  add_library(pcl_hfl_tool_support STATIC tools/tool_common.cpp tools/progress.cpp)
-  target_include_directories(pcl_hfl_tool_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools)
-  target_link_libraries(pcl_hfl_tool_support PUBLIC pcl_hfl::pcl_hfl Boost::program_options)
-  foreach(src ${PCL_HFL_TOOL_SOURCES})
-    get_filename_component(name ${src} NAME_WE)
-    add_executable(${name} ${src})
-    target_link_libraries(${name} PRIVATE pcl_hfl_tool_support)
-    install(TARGETS ${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-  endforeach()
+  add_subdirectory(tools)
 endif()
 
 if(PCL_HFL_BUILD_TESTS)
@@ -69,12 +94,13 @@ if(PCL_HFL_BUILD_BENCHMARKS)
 endif()
 
 # ---- install + package ----
-install(TARGETS pcl_hfl EXPORT pcl_hflTargets
+install(TARGETS pcl_hfl_core pcl_hfl_model pcl_hfl EXPORT pcl_hflTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/pcl_hfl DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(DIRECTORY models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/pcl_hfl/models)
-install(DIRECTORY share/ DESTINATION ${CMAKE_INSTALL_DATADIR}/pcl_hfl/share PATTERN "cmake" EXCLUDE)
+install(DIRECTORY share/ DESTINATION ${CMAKE_INSTALL_DATADIR}/pcl_hfl/share PATTERN "cmake" EXCLUDE PATTERN "scripts" EXCLUDE)
+install(DIRECTORY share/scripts/ DESTINATION ${CMAKE_INSTALL_DATADIR}/pcl_hfl/scripts USE_SOURCE_PERMISSIONS)
 install(EXPORT pcl_hflTargets NAMESPACE pcl_hfl:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/pcl_hfl)
 configure_package_config_file(share/cmake/pcl_hflConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/pcl_hflConfig.cmake

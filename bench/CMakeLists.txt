@@ -1,8 +1,8 @@
-# Benchmarks print figures; they never run as tests.
+# Benchmarks print figures; they never run as tests. All of them measure the core library.
 file(GLOB PCL_HFL_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
 foreach(src ${PCL_HFL_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/src)
-  target_link_libraries(${name} PRIVATE pcl_hfl::pcl_hfl ${TORCH_LIBRARIES})
+  target_link_libraries(${name} PRIVATE pcl_hfl::core)
 endforeach()

@@ -40,7 +40,7 @@ void randomUnit(float* v, int dim, std::uint64_t& state) {
 
 io::DescriptorSet makeDatabase(std::size_t n, int dim) {
   io::DescriptorSet s;
-  s.dim = dim;
+  s.descriptor_size = dim;
   s.model = {"bench", "-", "-", "-"};
   s.names.resize(n);
   s.data.resize(n * dim);
@@ -54,14 +54,14 @@ io::DescriptorSet makeDatabase(std::size_t n, int dim) {
 
 // Queries = database rows plus noise of relative size `noise`, renormalised (a revisit of a known place).
 std::vector<float> makeQueries(const io::DescriptorSet& db, std::size_t nq, float noise) {
-  std::vector<float> q(nq * db.dim), e(db.dim);
+  std::vector<float> q(nq * db.descriptor_size), e(db.descriptor_size);
   std::uint64_t state = 777;
   for (std::size_t i = 0; i < nq; ++i) {
     const std::size_t row = (i * 7919u) % db.size();
-    randomUnit(e.data(), db.dim, state);
+    randomUnit(e.data(), db.descriptor_size, state);
     double n = 0;
-    for (int d = 0; d < db.dim; ++d) n += (q[i * db.dim + d] = db.row(row)[d] + noise * e[d]) * q[i * db.dim + d];
-    for (int d = 0; d < db.dim; ++d) q[i * db.dim + d] = static_cast<float>(q[i * db.dim + d] / std::sqrt(n));
+    for (int d = 0; d < db.descriptor_size; ++d) n += (q[i * db.descriptor_size + d] = db.row(row)[d] + noise * e[d]) * q[i * db.descriptor_size + d];
+    for (int d = 0; d < db.descriptor_size; ++d) q[i * db.descriptor_size + d] = static_cast<float>(q[i * db.descriptor_size + d] / std::sqrt(n));
   }
   return q;
 }
@@ -111,14 +111,14 @@ double residentBytes() {
 // Latency (median ms) and recall@1 against `exact` of single int8 queries.
 std::pair<double, double> int8Figures(const retrieval::DescriptorIndex& index, const std::vector<float>& q,
                                       const std::vector<std::vector<retrieval::Match>>& exact, int k) {
-  const int dim = index.getDimension();
+  const int dim = index.getDescriptorSize();
   std::vector<double> ms;
   std::size_t agree = 0;
   for (std::size_t i = 0; i < exact.size(); ++i) {
     const auto t = Clock::now();
     const auto r = index.search(q.data() + i * dim, k);
     ms.push_back(since(t) * 1e3);
-    agree += r.at(0).index == exact[i].at(0).index;
+    agree += r.at(0).id == exact[i].at(0).id;
   }
   return {median(ms), static_cast<double>(agree) / exact.size()};
 }
@@ -126,7 +126,7 @@ std::pair<double, double> int8Figures(const retrieval::DescriptorIndex& index, c
 double gemmGflops() {
   Eigen::MatrixXf a = Eigen::MatrixXf::Random(256, 1 << 16);
   pcl_hfl::io::DescriptorSet s;
-  s.dim = 256;
+  s.descriptor_size = 256;
   s.model = {"gemm", "-", "-", "-"};
   s.names.resize(a.cols());
   for (Eigen::Index i = 0; i < a.cols(); ++i) s.names[i] = std::to_string(i);
@@ -178,12 +178,12 @@ int main(int argc, char** argv) {
       p.mode = mode;
       index.setParams(p);
       const auto tb = Clock::now();
-      index.prepare();
+      index.buildSearchStructure();
       const double build = since(tb);
       index.save(path);
       const auto tl = Clock::now();
       const auto loaded = retrieval::DescriptorIndex::load(path);
-      loaded.prepare();
+      loaded.buildSearchStructure();
       const double load = since(tl);
       std::printf("%s over %zu: build %.2f s, load of the saved index (structure included) %.2f s, structure %.1f MB\n",
                   retrieval::toString(mode), n_single, build, load, (fileBytes(path) - rows_bytes) / 1e6);
@@ -211,7 +211,7 @@ int main(int argc, char** argv) {
     p.mode = retrieval::SearchMode::kInt8;
     index.setParams(p);
     const auto tb = Clock::now();
-    index.prepare();
+    index.buildSearchStructure();
     const double build = since(tb);
     const auto [ms, recall] = int8Figures(index, q, exact, k);
     std::printf("int8 top-%d (rerank %d), one query vs %zu: median %.2f ms (codes %.0f MB: %.2f ms at the measured "

@@ -18,6 +18,10 @@
 #include <pcl_hfl/features/descriptor_pipeline.h>
 #include <pcl_hfl/io/atomic_file.h>
 
+#include "io/model_identity_json.h"
+#include "model/model_source_json.h"
+#include "retrieval/index_params_json.h"
+
 namespace pcl_hfl {
 
 namespace fs = std::filesystem;
@@ -44,23 +48,8 @@ void validateName(const std::string& name) {
     throw InvalidInputError("scan name '" + name + "' contains a comma, tab or line break");
 }
 
-json identityToJson(const io::ModelIdentity& m) {
-  return {{"preset", m.preset}, {"config_hash", m.config_hash}, {"weights_hash", m.weights_hash},
-          {"preprocessing", m.preprocessing}};
-}
-
 json configToJson(const PlaceRecognizer::Config& c) {
-  const ModelSource& s = c.model;
-  json model = {{"preset", s.preset}, {"config_path", s.config_path}, {"weights_path", s.weights_path},
-                {"random_weights", s.random_weights}, {"seed", s.seed}};
-  if (s.octree_depth) model["octree_depth"] = *s.octree_depth;
-  if (s.normalize_points) model["normalize_points"] = *s.normalize_points;
-  if (s.coordinates) model["coordinates"] = *s.coordinates;
-  const retrieval::IndexParams& p = c.index;
-  const json index = {{"mode", retrieval::toString(p.mode)}, {"kdtree_trees", p.kdtree_trees},
-                      {"kmeans_branching", p.kmeans_branching}, {"kmeans_iterations", p.kmeans_iterations},
-                      {"checks", p.checks}, {"rerank", p.rerank}, {"seed", p.seed}};
-  json out = {{"model", model}, {"index", index}, {"batch_size", c.batch_size},
+  json out = {{"model", toJson(c.model)}, {"index", retrieval::toJson(c.index)}, {"batch_size", c.batch_size},
               {"exclude_recent", c.exclude_recent}, {"top_k", c.top_k}};
   // JSON has no infinity: "no threshold" is stored as null.
   out["max_distance"] = std::isfinite(c.max_distance) ? json(c.max_distance) : json(nullptr);
@@ -69,23 +58,8 @@ json configToJson(const PlaceRecognizer::Config& c) {
 
 PlaceRecognizer::Config configFromJson(const json& j) {
   PlaceRecognizer::Config c;
-  const json& m = j.at("model");
-  c.model.preset = m.at("preset").get<std::string>();
-  c.model.config_path = m.at("config_path").get<std::string>();
-  c.model.weights_path = m.at("weights_path").get<std::string>();
-  c.model.random_weights = m.at("random_weights").get<bool>();
-  c.model.seed = m.at("seed").get<std::uint64_t>();
-  if (m.contains("octree_depth")) c.model.octree_depth = m.at("octree_depth").get<int>();
-  if (m.contains("normalize_points")) c.model.normalize_points = m.at("normalize_points").get<bool>();
-  if (m.contains("coordinates")) c.model.coordinates = m.at("coordinates").get<std::string>();
-  const json& p = j.at("index");
-  c.index.mode = retrieval::parseSearchMode(p.at("mode").get<std::string>());
-  c.index.kdtree_trees = p.at("kdtree_trees").get<int>();
-  c.index.kmeans_branching = p.at("kmeans_branching").get<int>();
-  c.index.kmeans_iterations = p.at("kmeans_iterations").get<int>();
-  c.index.checks = p.at("checks").get<int>();
-  c.index.rerank = p.at("rerank").get<int>();
-  c.index.seed = p.at("seed").get<unsigned>();
+  c.model = modelSourceFromJson(j.at("model"));
+  c.index = retrieval::indexParamsFromJson(j.at("index"));
   c.batch_size = j.at("batch_size").get<int>();
   c.exclude_recent = j.at("exclude_recent").get<int>();
   c.top_k = j.at("top_k").get<int>();
@@ -150,7 +124,7 @@ struct PlaceRecognizer::Impl {
 
   io::DescriptorSet emptySet() const {
     io::DescriptorSet set;
-    set.dim = pipeline->getDescriptorSize();
+    set.descriptor_size = pipeline->getDescriptorSize();
     set.model = loaded.identity;
     return set;
   }
@@ -251,9 +225,9 @@ std::vector<PlaceRecognizer::Match> PlaceRecognizer::queryDescriptor(const std::
   const int wanted = static_cast<int>(std::min<std::size_t>(m.index.size(), static_cast<std::size_t>(k) + excluded));
   std::vector<Match> out;
   for (const auto& r : m.index.search(descriptor.data(), wanted)) {
-    if (r.index >= candidates) continue;
+    if (r.id >= candidates) continue;
     if (!(r.distance <= m.config.max_distance) || static_cast<int>(out.size()) == k) break;
-    out.push_back({r.index, m.index.getName(r.index), r.distance, m.index.getPosition(r.index)});
+    out.push_back({r.id, m.index.getName(r.id), r.distance, m.index.getPosition(r.id)});
   }
   return out;
 }
@@ -291,7 +265,7 @@ void PlaceRecognizer::save(const std::string& dir) const {
     io::writeFileAtomically((gen / "positions.csv").string(), positionsCsv(m.index));
     const json manifest = {{"format", kFormatName}, {"version", kFormatVersion},
                            {"scans", m.index.size()}, {"dimension", getDescriptorSize()},
-                           {"model_identity", identityToJson(m.loaded.identity)}, {"config", configToJson(m.config)}};
+                           {"model_identity", io::toJson(m.loaded.identity)}, {"config", configToJson(m.config)}};
     io::writeFileAtomically((gen / "recognizer.json").string(), manifest.dump(2) + "\n");
     // The switch: a relative symlink renamed over the old one (rename is atomic, replacing a symlink is not).
     const fs::path tmp_link = root / (std::string(kCurrentLink) + ".tmp." + std::to_string(::getpid()));
@@ -329,9 +303,9 @@ void PlaceRecognizer::load(const std::string& dir) {
   } catch (const json::exception& e) {
     throw FormatError(where + "/recognizer.json: " + e.what());
   }
-  if (index.size() != scans || (index.size() > 0 && index.getDimension() != getDescriptorSize()))
+  if (index.size() != scans || (index.size() > 0 && index.getDescriptorSize() != getDescriptorSize()))
     throw FormatError(where + ": inconsistent map (index.hfli holds " + std::to_string(index.size()) + " scans of " +
-                      std::to_string(index.getDimension()) + " values, recognizer.json says " + std::to_string(scans) +
+                      std::to_string(index.getDescriptorSize()) + " values, recognizer.json says " + std::to_string(scans) +
                       " of " + std::to_string(getDescriptorSize()) + ")");
   index.setParams(m.config.index);
   m.index = std::move(index);

@@ -1,6 +1,8 @@
 #include <pcl_hfl/point_types.h>
 
 #include <pcl/kdtree/impl/kdtree_flann.hpp>
+#include <pcl/search/impl/kdtree.hpp>
+#include <pcl/search/impl/search.hpp>
 
 namespace pcl_hfl {
 
@@ -13,3 +15,5 @@ std::ostream& operator<<(std::ostream& os, const GlobalDescriptorSignature256& p
 }  // namespace pcl_hfl
 
 template class pcl::KdTreeFLANN<pcl_hfl::GlobalDescriptorSignature256>;
+template class pcl::search::Search<pcl_hfl::GlobalDescriptorSignature256>;
+template class pcl::search::KdTree<pcl_hfl::GlobalDescriptorSignature256>;

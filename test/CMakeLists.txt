@@ -1,6 +1,9 @@
 find_package(GTest REQUIRED)
 # ../shared (fixtures, real data) sits beside the checkout; tests skip with a message when it is absent.
 get_filename_component(PCL_HFL_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
+# Suites of the model library (LibTorch); every other suite links only the core, which proves the core needs none.
+set(PCL_HFL_MODEL_TESTS test_checkpoint test_features test_model_config test_model_parity test_model_state_dict
+    test_octree_parity test_place_recognizer test_training_data test_training_loss test_training_step)
 file(GLOB PCL_HFL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(src ${PCL_HFL_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
@@ -9,8 +12,12 @@ foreach(src ${PCL_HFL_TEST_SOURCES})
   target_compile_definitions(${name} PRIVATE
     PCL_HFL_SHARED_DIR="${PCL_HFL_SHARED_DIR}" PCL_HFL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     PCL_HFL_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  target_link_libraries(${name} PRIVATE pcl_hfl::pcl_hfl GTest::gtest GTest::gtest_main ${TORCH_LIBRARIES}
-    nlohmann_json::nlohmann_json ZLIB::ZLIB)
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json ZLIB::ZLIB)
+  if(name IN_LIST PCL_HFL_MODEL_TESTS)
+    target_link_libraries(${name} PRIVATE pcl_hfl::model ${TORCH_LIBRARIES})
+  else()
+    target_link_libraries(${name} PRIVATE pcl_hfl::core)
+  endif()
   add_test(NAME ${name} COMMAND ${name})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 900)
 endforeach()

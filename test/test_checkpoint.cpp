@@ -15,11 +15,13 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
-#include "io/checkpoint.h"
+#include "io/torch_archive.h"
+#include "model/checkpoint.h"
 #include "test_support.h"
 
 using namespace pcl_hfl;
 using namespace pcl_hfl::io;
+using namespace pcl_hfl::model;
 
 namespace {
 
@@ -154,7 +156,7 @@ TEST(Checkpoint, OfficialFixtureStructure) {
   PCL_HFL_REQUIRE_SHARED("fixtures/hotformerloc/tiny-cswp");
   const std::string dir = fixtureDir("tiny-cswp");
   // The bare state dict is an OrderedDict whose _metadata holds 280 module prefixes, each {'version': 1}.
-  const PickleValue pth = loadPickleFile(dir + "/weights.pth");
+  const PickleValue pth = loadTorchArchive(dir + "/weights.pth");
   ASSERT_TRUE(pth.isDict());
   EXPECT_TRUE(pth.toDict().ordered);
   ASSERT_EQ(pth.toDict().attributes.size(), 1u);
@@ -164,7 +166,7 @@ TEST(Checkpoint, OfficialFixtureStructure) {
   ASSERT_NE(metadata.find(""), nullptr);
   EXPECT_EQ(metadata.find("")->toDict().find("version")->toInt(), 1);
 
-  const PickleValue ckpt = loadPickleFile(dir + "/weights.ckpt");
+  const PickleValue ckpt = loadTorchArchive(dir + "/weights.ckpt");
   EXPECT_FALSE(ckpt.toDict().ordered);
   EXPECT_EQ(ckpt.toDict().find("epoch")->toInt(), 7);
   EXPECT_EQ(ckpt.toDict().find("optimizer_state_dict")->toDict().size(), 0u);
@@ -185,14 +187,14 @@ TEST(Checkpoint, ReadsWhatLibTorchPickleLoadReads) {
   const std::string path = fixtureDir("tiny-cswp") + "/golden_b1.pt";
   const std::string bytes = readFile(path);
   const c10::IValue theirs = torch::jit::pickle_load(std::vector<char>(bytes.begin(), bytes.end()));
-  const PickleValue ours = loadPickleFile(path);
+  const PickleValue ours = loadTorchArchive(path);
   const auto their_dict = theirs.toGenericDict();
   ASSERT_EQ(ours.toDict().size(), their_dict.size());
   size_t i = 0;
   for (const auto& item : their_dict) {
     const auto& mine = ours.toDict().items()[i++];
     ASSERT_EQ(mine.first.toString(), item.key().toStringRef());
-    const at::Tensor& a = mine.second.toTensor();
+    const at::Tensor a = toTensor(mine.second);
     const at::Tensor b = item.value().toTensor();
     EXPECT_EQ(a.scalar_type(), b.scalar_type()) << item.key().toStringRef();
     EXPECT_TRUE(a.equal(b)) << item.key().toStringRef();
@@ -229,7 +231,7 @@ TEST(Checkpoint, WritesTheOfficialPthLayout) {
   EXPECT_EQ(pickle.back(), '.');
 
   // _metadata lists every module prefix, parents first, each {'version': 1}.
-  const PickleValue top = loadPickleFile(path);
+  const PickleValue top = loadTorchArchive(path);
   ASSERT_EQ(top.toDict().attributes.size(), 1u);
   const PickleDict& metadata = top.toDict().attributes[0].second.toDict();
   std::vector<std::string> prefixes;
@@ -244,7 +246,6 @@ TEST(Checkpoint, WritesTheOfficialPthLayout) {
 
 TEST(Checkpoint, TorchArchiveCheckAcceptsTheOfficialFixtures) {
   PCL_HFL_REQUIRE_SHARED("fixtures/hotformerloc/tiny-oxford/weights.ckpt");
-  if (!pcl_hfl_test::pythonAvailable()) GTEST_SKIP() << "python3 is absent";
   PCL_HFL_EXPECT_TORCH_LOADABLE(fixtureDir("tiny-oxford") + "/weights.pth", "\"state_dict\"");
   PCL_HFL_EXPECT_TORCH_LOADABLE(fixtureDir("tiny-oxford") + "/weights.ckpt", "\"epoch\"");
 }
@@ -261,8 +262,8 @@ TEST(Checkpoint, PlainDictIsReadableByTorchPickleLoad) {
   TempDir tmp;
   PickleValue dict = PickleValue::dict();
   const StateDict sd = syntheticStateDict();
-  for (const auto& nt : sd) dict.toDict().set(nt.name, nt.tensor);
-  savePickleFile(tmp.file("plain.pt"), dict);
+  for (const auto& nt : sd) dict.toDict().set(nt.name, toPickle(nt.tensor));
+  saveTorchArchive(tmp.file("plain.pt"), dict);
   const std::string bytes = readFile(tmp.file("plain.pt"));
   const auto theirs = torch::jit::pickle_load(std::vector<char>(bytes.begin(), bytes.end())).toGenericDict();
   ASSERT_EQ(theirs.size(), sd.size());
@@ -279,8 +280,8 @@ TEST(Checkpoint, TrainingCheckpointWithEmaAndOptimizerState) {
   PickleValue optim = PickleValue::dict();
   PickleValue state = PickleValue::dict();
   PickleValue slot = PickleValue::dict();
-  slot.toDict().set("step", at::scalar_tensor(3.0, at::kFloat));
-  slot.toDict().set("exp_avg", at::ones({2, 2}));
+  slot.toDict().set("step", toPickle(at::scalar_tensor(3.0, at::kFloat)));
+  slot.toDict().set("exp_avg", toPickle(at::ones({2, 2})));
   state.toDict().set(0, slot);
   optim.toDict().set("state", state);
   PickleValue group = PickleValue::dict();
@@ -307,7 +308,7 @@ TEST(Checkpoint, TrainingCheckpointWithEmaAndOptimizerState) {
     EXPECT_TRUE(ema_back[i].tensor.equal(model[i].tensor * 2)) << model[i].name;
   }
 
-  const PickleValue top = loadPickleFile(path);
+  const PickleValue top = loadTorchArchive(path);
   std::vector<std::string> keys;
   for (const auto& item : top.toDict().items()) keys.push_back(item.first.toString());
   EXPECT_EQ(keys, (std::vector<std::string>{"epoch", "model_state_dict", "optim_state_dict", "model_ema_state_dict",
@@ -317,8 +318,8 @@ TEST(Checkpoint, TrainingCheckpointWithEmaAndOptimizerState) {
   EXPECT_EQ(top.toDict().find("best_avg_AR_1")->toDouble(), 0.5);
   const PickleDict& o = top.toDict().find("optim_state_dict")->toDict();
   const PickleDict& s0 = o.find("state")->toDict().find(int64_t(0))->toDict();
-  EXPECT_EQ(s0.find("step")->toTensor().item<float>(), 3.0f);
-  EXPECT_TRUE(s0.find("exp_avg")->toTensor().equal(at::ones({2, 2})));
+  EXPECT_EQ(toTensor(*s0.find("step")).item<float>(), 3.0f);
+  EXPECT_TRUE(toTensor(*s0.find("exp_avg")).equal(at::ones({2, 2})));
   const PickleDict& g = o.find("param_groups")->toList().at(0).toDict();
   EXPECT_EQ(g.find("lr")->toDouble(), 8e-4);
   EXPECT_EQ(g.find("betas")->kind(), PickleValue::Kind::Tuple);
@@ -349,7 +350,7 @@ TEST(Checkpoint, TruncatedFilesAreFormatErrors) {
   const std::string pickle = recordOf(tmp.file("model.pth"), "data.pkl");
   for (size_t n = 0; n < pickle.size(); n += 13) {
     writeArchive(tmp.file("cutpickle.pth"), pickle.substr(0, n));
-    EXPECT_THROW(loadPickleFile(tmp.file("cutpickle.pth")), FormatError) << "pickle prefix of " << n << " bytes";
+    EXPECT_THROW(loadTorchArchive(tmp.file("cutpickle.pth")), FormatError) << "pickle prefix of " << n << " bytes";
   }
 }
 
@@ -369,12 +370,12 @@ TEST(Checkpoint, FlippedTensorBytesFailTheCrcCheck) {
   } catch (const FormatError& e) {
     EXPECT_NE(std::string(e.what()).find("CRC"), std::string::npos) << e.what();
   }
-  if (pcl_hfl_test::pythonAvailable()) {  // the Python-side check is not blind either
-    int rc = 0;
-    const std::string out = pcl_hfl_test::checkTorchArchive(tmp.file("flipped.pth"), &rc);
-    EXPECT_NE(rc, 0) << out;
-    EXPECT_NE(out.find("CRC"), std::string::npos) << out;
-  }
+  // The Python-side check is not blind either.
+  ASSERT_TRUE(pcl_hfl_test::pythonAvailable()) << "python3 is absent (scripts/install_deps.sh installs it)";
+  int rc = 0;
+  const std::string out = pcl_hfl_test::checkTorchArchive(tmp.file("flipped.pth"), &rc);
+  EXPECT_NE(rc, 0) << out;
+  EXPECT_NE(out.find("CRC"), std::string::npos) << out;
 }
 
 TEST(Checkpoint, CorruptPicklesNeverCrash) {
@@ -395,7 +396,7 @@ TEST(Checkpoint, CorruptPicklesNeverCrash) {
     for (int flips = 0; flips < 3; ++flips) bad[rng() % bad.size()] = static_cast<char>(rng() & 0xff);
     writeArchive(tmp.file("bad.pth"), bad, records);
     try {
-      loadPickleFile(tmp.file("bad.pth"));
+      loadTorchArchive(tmp.file("bad.pth"));
     } catch (const FormatError&) {
       ++rejected;
     }
@@ -417,7 +418,7 @@ TEST(Checkpoint, ForbiddenGlobalIsRejectedByName) {
   // The same through STACK_GLOBAL.
   const std::string stacked = raw("\x80\x04" "\x8c\x02os" "\x8c\x06system" "\x93" ".");
   writeArchive(tmp.file("evil2.pth"), stacked);
-  EXPECT_THROW(loadPickleFile(tmp.file("evil2.pth")), FormatError);
+  EXPECT_THROW(loadTorchArchive(tmp.file("evil2.pth")), FormatError);
 }
 
 TEST(Checkpoint, ForeignAndMalformedContentsAreFormatErrors) {
@@ -426,11 +427,11 @@ TEST(Checkpoint, ForeignAndMalformedContentsAreFormatErrors) {
   EXPECT_THROW(loadStateDict(tmp.file("text.pth")), FormatError);
 
   // A valid archive holding a list, and a dict of non-tensors: not state dicts.
-  savePickleFile(tmp.file("list.pt"), PickleValue::list({1, 2}));
+  saveTorchArchive(tmp.file("list.pt"), PickleValue::list({1, 2}));
   EXPECT_THROW(loadStateDict(tmp.file("list.pt")), FormatError);
   PickleValue notweights = PickleValue::dict();
   notweights.toDict().set("epoch", 3);
-  savePickleFile(tmp.file("notweights.pt"), notweights);
+  saveTorchArchive(tmp.file("notweights.pt"), notweights);
   EXPECT_THROW(loadStateDict(tmp.file("notweights.pt")), FormatError);
 
   // A tensor whose view reaches past its storage, and a storage record of the wrong size.
@@ -438,15 +439,15 @@ TEST(Checkpoint, ForeignAndMalformedContentsAreFormatErrors) {
       "X\x01\x00\x00\x00" "0" "X\x03\x00\x00\x00" "cpu" "K\x04" "tQ" "K\x00" "K\x05\x85" "K\x01\x85" "\x89"
       "ccollections\nOrderedDict\n)R" "tR.");
   writeArchive(tmp.file("view.pt"), view, {{"data/0", std::string(16, '\0')}});
-  EXPECT_THROW(loadPickleFile(tmp.file("view.pt")), FormatError);
+  EXPECT_THROW(loadTorchArchive(tmp.file("view.pt")), FormatError);
   writeArchive(tmp.file("short.pt"), view, {{"data/0", std::string(12, '\0')}});
-  EXPECT_THROW(loadPickleFile(tmp.file("short.pt")), FormatError);
+  EXPECT_THROW(loadTorchArchive(tmp.file("short.pt")), FormatError);
   writeArchive(tmp.file("nodata.pt"), view);
-  EXPECT_THROW(loadPickleFile(tmp.file("nodata.pt")), FormatError);
+  EXPECT_THROW(loadTorchArchive(tmp.file("nodata.pt")), FormatError);
 
   // An opcode outside the whitelist (INST), and a self-containing list (APPEND of itself through the memo).
   writeArchive(tmp.file("inst.pt"), raw("\x80\x02(ios\nsystem\n."));
-  EXPECT_THROW(loadPickleFile(tmp.file("inst.pt")), FormatError);
+  EXPECT_THROW(loadTorchArchive(tmp.file("inst.pt")), FormatError);
   writeArchive(tmp.file("cycle.pt"), raw("\x80\x02]q\x00h\x00" "a."));
-  EXPECT_THROW(loadPickleFile(tmp.file("cycle.pt")), FormatError);
+  EXPECT_THROW(loadTorchArchive(tmp.file("cycle.pt")), FormatError);
 }

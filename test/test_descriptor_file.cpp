@@ -13,7 +13,7 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
-#include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/io/descriptor_cloud.h>
 #include <pcl_hfl/point_types.h>
 
 using namespace pcl_hfl;
@@ -24,7 +24,7 @@ using pcl_hfl_test::TempDir;
 
 io::DescriptorSet makeSet(std::size_t n, int dim, unsigned seed, const std::string& preset = "cswp") {
   io::DescriptorSet s;
-  s.dim = dim;
+  s.descriptor_size = dim;
   s.model = {preset, "cfg0123", "w4567", "normalise=bbox;depth=7"};
   std::mt19937 rng(seed);
   std::normal_distribution<float> g;
@@ -37,7 +37,7 @@ io::DescriptorSet makeSet(std::size_t n, int dim, unsigned seed, const std::stri
 }
 
 void expectSame(const io::DescriptorSet& a, const io::DescriptorSet& b) {
-  EXPECT_EQ(a.dim, b.dim);
+  EXPECT_EQ(a.descriptor_size, b.descriptor_size);
   EXPECT_EQ(a.model, b.model);
   EXPECT_EQ(a.names, b.names);
   ASSERT_EQ(a.data.size(), b.data.size());

@@ -1,5 +1,7 @@
 // The §6 metrics on hand-computed cases, the protocol over descriptor sets, the plot, and pcl_hfl_eval.
+#include <algorithm>
 #include <cmath>
+#include <random>
 #include <cstdlib>
 #include <sstream>
 
@@ -9,6 +11,7 @@
 
 #include <pcl_hfl/evaluation/place_recognition_evaluation.h>
 #include <pcl_hfl/evaluation/place_recognition_metrics.h>
+#include <pcl_hfl/evaluation/ranking.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
@@ -24,7 +27,7 @@ using pcl_hfl_test::TempDir;
 
 io::DescriptorSet set(int dim) {
   io::DescriptorSet s;
-  s.dim = dim;
+  s.descriptor_size = dim;
   s.model = {"cswp", "c", "w", "p"};
   return s;
 }
@@ -128,6 +131,34 @@ TEST(Metrics, NoEvaluatedQueryGivesNanAndMeanAverages) {
   EXPECT_EQ(m.recall_at_one_percent, 20.0);
   EXPECT_EQ(m.mrr, 60.0);
   EXPECT_EQ(m.num_evaluated, 7u);
+}
+
+TEST(Ranking, ExactOrderWithExclusionsAcrossQueryBlocks) {
+  // 1500 queries (more than one block) against 300 rows: the ids must be the brute-force order of the rows the
+  // filter lets through, k of them.
+  const std::size_t n = 300, nq = 1500, k = 7;
+  const int dim = 8;
+  std::mt19937 rng(5);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<float> db(n * dim), q(nq * dim);
+  for (auto& v : db) v = g(rng);
+  for (auto& v : q) v = g(rng);
+  auto excluded = [](std::size_t query, std::size_t row) { return (query + row) % 3 == 0; };
+  const auto got = rankExact(db.data(), n, q.data(), nq, dim, k, excluded, n / 3 + 1);
+  ASSERT_EQ(got.size(), nq);
+  for (std::size_t i = 0; i < nq; i += 97) {
+    std::vector<std::pair<double, std::size_t>> all;
+    for (std::size_t r = 0; r < n; ++r) {
+      if (excluded(i, r)) continue;
+      double d = 0;
+      for (int c = 0; c < dim; ++c) d += std::pow(double(q[i * dim + c]) - db[r * dim + c], 2);
+      all.push_back({d, r});
+    }
+    std::sort(all.begin(), all.end());
+    ASSERT_EQ(got[i].size(), k) << i;
+    for (std::size_t j = 0; j < k; ++j) EXPECT_EQ(got[i][j], all[j].second) << "query " << i << " rank " << j;
+  }
+  EXPECT_THROW(rankExact(db.data(), n, q.data(), nq, 0, k), InvalidInputError);
 }
 
 TEST(Evaluation, HandBuiltScenario) {

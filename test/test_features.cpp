@@ -1,4 +1,5 @@
 // End to end from the raw fixture PCDs: the PCL classes and pcl_hfl_describe give the official descriptors.
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -12,7 +13,7 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/global_descriptor_estimation.h>
-#include <pcl_hfl/features/model_loading.h>
+#include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/features/octree_attention_estimation.h>
 #include <pcl_hfl/threading.h>
 
@@ -150,6 +151,67 @@ TEST(GlobalDescriptorEstimation, MisuseGivesEmptyOutputAndBatchErrorsNameTheClou
   } catch (const pcl_hfl::InvalidInputError& e) {
     EXPECT_NE(std::string(e.what()).find("cloud 0"), std::string::npos);
   }
+}
+
+TEST(GlobalDescriptorEstimation, ChecksIndicesAndCopiesTheHeader) {
+  // As pcl::VFHEstimation: initCompute() refuses indices outside the cloud (they used to be read out of bounds),
+  // the output carries the input's header and is dense.
+  const auto model = std::make_shared<pcl_hfl::HotFormerLoc>(pcl_hfl::ModelConfig::fromFile(
+      std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg"));
+  pcl_hfl::GlobalDescriptorEstimation<pcl::PointXYZ> est;
+  est.setModel(model);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  for (int i = 0; i < 500; ++i) cloud->push_back(pcl::PointXYZ(0.01f * i, 0.002f * i * (i % 3), 0.1f * (i % 5)));
+  cloud->header.frame_id = "lidar";
+  cloud->header.stamp = 1234;
+  est.setInputCloud(cloud);
+  pcl::PointCloud<pcl_hfl::GlobalDescriptorSignature256> out;
+  est.compute(out);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out.header.frame_id, "lidar");
+  EXPECT_EQ(out.header.stamp, 1234u);
+  EXPECT_TRUE(out.is_dense);
+  auto bad = std::make_shared<pcl::Indices>(pcl::Indices{0, 1, 2, 100000});
+  est.setIndices(bad);
+  est.compute(out);
+  EXPECT_TRUE(out.empty());
+  auto good = std::make_shared<pcl::Indices>(pcl::Indices{0, 1, 2, 3, 4, 5, 6, 7, 8, 9});
+  est.setIndices(good);
+  est.compute(out);
+  EXPECT_EQ(out.size(), 1u);
+}
+
+TEST(GlobalDescriptorEstimation, SetModelUsesTheConfigsCrop) {
+  // A config with crop_radius describes cropped clouds through the PCL class, as the tools do (setModel used to
+  // ignore the crop).
+  pcl_hfl::ModelConfig cfg = pcl_hfl::ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg");
+  cfg.normalize_points = true;
+  cfg.crop_radius = 5.0;
+  const auto model = std::make_shared<pcl_hfl::HotFormerLoc>(cfg, 7);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr near_only(new pcl::PointCloud<pcl::PointXYZ>), with_far(new pcl::PointCloud<pcl::PointXYZ>);
+  for (int i = 0; i < 800; ++i) {
+    const pcl::PointXYZ p(4.0f * std::cos(0.37f * i) * (i % 7) / 7.0f, 4.0f * std::sin(0.37f * i) * (i % 5) / 5.0f,
+                          0.2f * (i % 9));
+    near_only->push_back(p);
+    with_far->push_back(p);
+  }
+  for (int i = 0; i < 200; ++i) with_far->push_back(pcl::PointXYZ(30.0f + 0.1f * i, -20.0f, 3.0f));
+  pcl_hfl::GlobalDescriptorEstimation<pcl::PointXYZ> est;
+  est.setModel(model);
+  EXPECT_EQ(est.getPreprocessing().crop_radius, 5.0);
+  pcl::PointCloud<pcl_hfl::GlobalDescriptorSignature256> a, b;
+  est.setInputCloud(near_only);
+  est.compute(a);
+  est.setInputCloud(with_far);
+  est.compute(b);
+  ASSERT_EQ(a.size(), 1u);
+  ASSERT_EQ(b.size(), 1u);
+  // The far points lie outside the crop: both clouds give the same descriptor.
+  for (int i = 0; i < 256; ++i) EXPECT_EQ(a[0].descriptor[i], b[0].descriptor[i]) << i;
+  // And the same as the tools' pipeline (loadModel with the config's crop).
+  pcl_hfl::DescriptorPipeline pipeline(model);
+  const auto d = pipeline.describeBatch({pipeline.prepare(pcl_hfl::toPointMatrix(*with_far))});
+  for (int i = 0; i < 256; ++i) EXPECT_EQ(d[static_cast<std::size_t>(i)], b[0].descriptor[i]) << i;
 }
 
 // ---- the tool ----

@@ -9,16 +9,14 @@
 #include <vector>
 
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <torch/csrc/autograd/grad_mode.h>
-#include <torch/serialize.h>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/model/hotformerloc.h>
 #include <pcl_hfl/threading.h>
 
 #include "model/network.h"
-#include "test_support.h"
+#include "fixture_support.h"
 
 namespace {
 
@@ -28,15 +26,6 @@ using pcl_hfl::PointMatrix;
 
 const std::string kFixtures = "fixtures/hotformerloc";
 
-std::map<std::string, at::Tensor> loadGolden(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  const std::vector<char> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-  std::map<std::string, at::Tensor> out;
-  for (const auto& item : torch::pickle_load(bytes).toGenericDict())
-    out[item.key().toStringRef()] = item.value().toTensor();
-  return out;
-}
-
 struct Fixture {
   std::string dir;
   ModelConfig cfg;
@@ -44,16 +33,15 @@ struct Fixture {
 };
 
 Fixture loadFixture(const std::string& name) {
+  const pcl_hfl_test::Fixture f = pcl_hfl_test::loadFixture(name);
   Fixture fx;
-  fx.dir = pcl_hfl_test::sharedDir() + "/" + kFixtures + "/" + name;
-  std::ifstream jf(fx.dir + "/fixture.json");
-  const auto j = nlohmann::json::parse(jf);
+  fx.dir = f.dir;
   fx.cfg = ModelConfig::fromFile(fx.dir + "/model.cfg");
-  fx.cfg.octree_depth = j.at("octree_depth").get<int>();
-  fx.cfg.normalize_points = j.at("normalize_points").get<bool>();
+  fx.cfg.octree_depth = f.octree_depth;
+  fx.cfg.normalize_points = f.normalize_points;
   fx.cfg.validate();
-  EXPECT_EQ(fx.cfg.coordinates, j.at("coordinates").get<std::string>());
-  for (const auto& b : j.at("batches").items()) fx.batches.push_back(b.key());
+  EXPECT_EQ(fx.cfg.coordinates, f.coordinates);
+  for (const auto& b : f.batches) fx.batches.push_back(b.first);
   return fx;
 }
 
@@ -96,7 +84,7 @@ TEST_P(ModelParity, IntermediatesAndDescriptorsMatchOfficial) {
   net->eval();
   for (const auto& batch : fx.batches) {
     SCOPED_TRACE(GetParam() + " " + batch);
-    const auto golden = loadGolden(fx.dir + "/golden_" + batch + ".pt");
+    const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + batch + ".pt");
     const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
     c10::InferenceMode guard;
     pcl_hfl::model::Taps taps;
@@ -138,7 +126,7 @@ TEST_P(ModelParity, ChunkedAttentionAndConvolutionGiveTheSameDescriptors) {
   pcl_hfl::model::HotFormerLocNet net(fx.cfg);
   pcl_hfl::model::loadWeightsFile(*net, fx.dir + "/weights.pth");
   net->eval();
-  const auto golden = loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
+  const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
   const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
   c10::InferenceMode guard;
   const auto ctx = pcl_hfl::model::buildOctreeContext(octree, fx.cfg);
@@ -153,7 +141,7 @@ TEST_P(ModelParity, ChunkedAttentionAndConvolutionGiveTheSameDescriptors) {
 
 TEST_P(ModelParity, FacadeMatchesAndCheckpointGivesSameWeights) {
   const Fixture fx = loadFixture(GetParam());
-  const auto golden = loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
+  const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
   const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
 
   pcl_hfl::HotFormerLoc from_pth(fx.cfg), from_ckpt(fx.cfg);
@@ -186,7 +174,7 @@ TEST_P(ModelParity, FacadeMatchesAndCheckpointGivesSameWeights) {
 
 TEST_P(ModelParity, OctreeOfAnotherDepthIsRejected) {
   const Fixture fx = loadFixture(GetParam());
-  const auto golden = loadGolden(fx.dir + "/golden_b1.pt");
+  const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_b1.pt");
   const Octree octree = buildOctree(golden, fx.cfg.octree_depth + 1);
   pcl_hfl::HotFormerLoc model(fx.cfg);
   EXPECT_THROW(model.computeDescriptors(octree), pcl_hfl::InvalidInputError);

@@ -123,13 +123,13 @@ ModelConfig tinyConfig() {
   return cfg;
 }
 
-pcl_hfl::io::StateDict stateOf(HotFormerLocNet& net) {
-  pcl_hfl::io::StateDict sd;
+pcl_hfl::model::StateDict stateOf(HotFormerLocNet& net) {
+  pcl_hfl::model::StateDict sd;
   for (const auto& p : net->named_parameters(true)) sd.push_back({p.key(), p.value().detach().clone()});
   return sd;
 }
 
-void expectModelError(HotFormerLocNet& net, const pcl_hfl::io::StateDict& sd, const std::string& needle) {
+void expectModelError(HotFormerLocNet& net, const pcl_hfl::model::StateDict& sd, const std::string& needle) {
   try {
     net->loadStateDict(sd);
     ADD_FAILURE() << "no ModelError for " << needle;

@@ -90,7 +90,7 @@ class PipelineTools : public ::testing::Test {
 
   static std::map<std::string, std::vector<float>> byName(const pcl_hfl::io::DescriptorSet& set) {
     std::map<std::string, std::vector<float>> m;
-    for (std::size_t i = 0; i < set.size(); ++i) m[set.names[i]] = std::vector<float>(set.row(i), set.row(i) + set.dim);
+    for (std::size_t i = 0; i < set.size(); ++i) m[set.names[i]] = std::vector<float>(set.row(i), set.row(i) + set.descriptor_size);
     return m;
   }
 
@@ -125,7 +125,7 @@ TEST_F(PipelineTools, BadInputsGetOneLineEachAndNoOutput) {
     const auto set = pcl_hfl::io::readDescriptorFile(tmp_ / ("out/c0" + std::to_string(i) + ".desc"));
     ASSERT_EQ(set.size(), 1u);
     EXPECT_EQ(set.names[0], good[i]);
-    EXPECT_EQ(set.dim, 256);
+    EXPECT_EQ(set.descriptor_size, 256);
   }
   // Only bad inputs: failure, and a single-file OUT is not created.
   const Result all_bad = describe(joined({missing, corrupt}) + " --combine " + quote(tmp_ / "bad.desc"));
@@ -239,7 +239,7 @@ TEST_F(PipelineTools, IndexRefusesTruncatedAndMismatchedDescriptors) {
                            quote(tmp_ / "other.desc"));
   ASSERT_EQ(other.status, 0) << other.err;
   auto small = pcl_hfl::io::readDescriptorFile(tmp_ / "db.desc");
-  small.dim = 128;
+  small.descriptor_size = 128;
   small.data.resize(small.size() * 128);
   pcl_hfl::io::writeDescriptorFile(tmp_ / "small.desc", small);
   for (const std::string f : {"other.desc", "small.desc"}) {

@@ -144,7 +144,7 @@ TEST_F(PlaceRecognizerTest, ExcludeRecentDropsTheLastScansFromTheCandidates) {
   const auto all = r.getIndex().searchExact(q.data(), 1, kScenes)[0];
   std::vector<std::size_t> expected;
   for (const auto& m : all)
-    if (m.index < kScenes - 2) expected.push_back(m.index);
+    if (m.id < kScenes - 2) expected.push_back(m.id);
   const auto got = r.queryDescriptor(q, kScenes);
   ASSERT_EQ(got.size(), expected.size());
   for (std::size_t i = 0; i < got.size(); ++i) EXPECT_EQ(got[i].id, expected[i]);
@@ -216,6 +216,23 @@ TEST_F(PlaceRecognizerTest, SaveLoadRoundTripKeepsEverything) {
   const auto positions = pcl_hfl::retrieval::readPositionsCsv(dir + "/current/positions.csv");
   ASSERT_EQ(positions.size(), static_cast<std::size_t>(kScenes));
   EXPECT_EQ(positions[4].position.x, positionOf(4).x);
+}
+
+TEST_F(PlaceRecognizerTest, SavedMapKeepsTheCropOverride) {
+  // A map made with a crop override reloads with the same model (the saved config used to drop crop_radius, so
+  // the reloaded recognizer had another identity and load() refused its own map).
+  PlaceRecognizer::Config config = tinyConfig(model_);
+  config.model.crop_radius = 4.0;
+  PlaceRecognizer r = filled(config);
+  const std::string dir = tmp_ / "cropped";
+  r.save(dir);
+  const PlaceRecognizer::Config saved = PlaceRecognizer::loadConfig(dir);
+  ASSERT_TRUE(saved.model.crop_radius.has_value());
+  EXPECT_EQ(*saved.model.crop_radius, 4.0);
+  PlaceRecognizer back(saved);
+  EXPECT_EQ(back.getModelIdentity(), r.getModelIdentity());
+  EXPECT_NO_THROW(back.load(dir));
+  EXPECT_EQ(back.size(), r.size());
 }
 
 TEST_F(PlaceRecognizerTest, LoadRefusesAnotherModelAndBrokenMaps) {

@@ -47,7 +47,7 @@ io::ModelIdentity model(const std::string& preset = "cswp") { return {preset, "c
 io::DescriptorSet randomSet(std::size_t n, int dim, unsigned seed, const std::string& prefix = "db",
                             const std::string& preset = "cswp") {
   io::DescriptorSet s;
-  s.dim = dim;
+  s.descriptor_size = dim;
   s.model = model(preset);
   std::mt19937 rng(seed);
   std::normal_distribution<float> g;
@@ -65,14 +65,14 @@ io::DescriptorSet randomSet(std::size_t n, int dim, unsigned seed, const std::st
 io::DescriptorSet noisyQueries(const io::DescriptorSet& db, const std::vector<std::size_t>& rows, float sigma,
                                unsigned seed) {
   io::DescriptorSet q;
-  q.dim = db.dim;
+  q.descriptor_size = db.descriptor_size;
   q.model = db.model;
   std::mt19937 rng(seed);
   std::normal_distribution<float> g(0.0f, sigma);
-  std::vector<float> v(db.dim);
+  std::vector<float> v(db.descriptor_size);
   for (std::size_t r : rows) {
     double norm = 0;
-    for (int d = 0; d < db.dim; ++d) norm += (v[d] = db.row(r)[d] + g(rng)) * v[d];
+    for (int d = 0; d < db.descriptor_size; ++d) norm += (v[d] = db.row(r)[d] + g(rng)) * v[d];
     for (auto& x : v) x = static_cast<float>(x / std::sqrt(norm));
     q.append("q" + std::to_string(r), v.data());
   }
@@ -84,7 +84,7 @@ std::vector<std::pair<double, std::size_t>> bruteForce(const io::DescriptorSet& 
   std::vector<std::pair<double, std::size_t>> all;
   for (std::size_t i = 0; i < db.size(); ++i) {
     double s = 0;
-    for (int d = 0; d < db.dim; ++d) s += (double(db.row(i)[d]) - q[d]) * (double(db.row(i)[d]) - q[d]);
+    for (int d = 0; d < db.descriptor_size; ++d) s += (double(db.row(i)[d]) - q[d]) * (double(db.row(i)[d]) - q[d]);
     all.push_back({std::sqrt(s), i});
   }
   std::partial_sort(all.begin(), all.begin() + std::min(k, all.size()), all.end());
@@ -100,7 +100,7 @@ void expectMatchesBruteForce(const std::vector<retrieval::Match>& got,
     // Indices must agree unless the brute-force distances are a near-tie.
     const bool tie = (j > 0 && want[j].first - want[j - 1].first < 1e-4) ||
                      (j + 1 < want.size() && want[j + 1].first - want[j].first < 1e-4);
-    if (!tie) EXPECT_EQ(got[j].index, want[j].second) << "rank " << j;
+    if (!tie) EXPECT_EQ(got[j].id, want[j].second) << "rank " << j;
   }
 }
 
@@ -145,7 +145,7 @@ TEST(DescriptorIndex, KIsClampedToTheIndexSize) {
     const auto index = makeIndex(db, m);
     const auto r = index.search(db.row(1), 25);
     ASSERT_EQ(r.size(), 3u) << toString(m);
-    EXPECT_EQ(r[0].index, 1u) << toString(m);
+    EXPECT_EQ(r[0].id, 1u) << toString(m);
     EXPECT_NEAR(r[0].distance, 0.0f, 1e-3f) << toString(m);
   }
 }
@@ -179,7 +179,7 @@ TEST(DescriptorIndex, ExactAndKMeansResultsRepeatAcrossBuilds) {
     const auto a = build(), b = build();
     for (std::size_t i = 0; i < q.size(); ++i) {
       ASSERT_EQ(a[i].size(), b[i].size()) << toString(m);
-      for (std::size_t j = 0; j < a[i].size(); ++j) EXPECT_EQ(a[i][j].index, b[i][j].index) << toString(m);
+      for (std::size_t j = 0; j < a[i].size(); ++j) EXPECT_EQ(a[i][j].id, b[i][j].id) << toString(m);
     }
   }
 }
@@ -192,7 +192,7 @@ TEST(DescriptorIndex, FlannModesFindPerturbedNeighbours) {
   for (SearchMode m : {SearchMode::kKdTree, SearchMode::kKMeans}) {
     const auto got = makeIndex(db, m).search(q.data.data(), q.size(), 1);
     std::size_t hits = 0;
-    for (std::size_t i = 0; i < rows.size(); ++i) hits += got[i].at(0).index == rows[i];
+    for (std::size_t i = 0; i < rows.size(); ++i) hits += got[i].at(0).id == rows[i];
     EXPECT_GE(hits, rows.size() * 9 / 10) << toString(m);
   }
 }
@@ -209,7 +209,7 @@ TEST(DescriptorIndex, Int8WithFullShortlistEqualsExactAndReturnsExactDistances) 
     const auto a = exact.search(q.row(i), 10), b = int8.search(q.row(i), 10);
     ASSERT_EQ(a.size(), b.size());
     for (std::size_t j = 0; j < a.size(); ++j) {
-      EXPECT_EQ(a[j].index, b[j].index);
+      EXPECT_EQ(a[j].id, b[j].id);
       EXPECT_NEAR(a[j].distance, b[j].distance, 1e-4f);
     }
   }
@@ -219,7 +219,7 @@ TEST(DescriptorIndex, Int8WithFullShortlistEqualsExactAndReturnsExactDistances) 
   const auto nq = noisyQueries(db, {0, 17, 1234, 3999}, 0.03f, 12);
   for (std::size_t i = 0; i < nq.size(); ++i) {
     const auto r = int8.search(nq.row(i), 5);
-    EXPECT_EQ(r[0].index, exact.search(nq.row(i), 1)[0].index);
+    EXPECT_EQ(r[0].id, exact.search(nq.row(i), 1)[0].id);
     EXPECT_NEAR(r[0].distance, bruteForce(db, nq.row(i), 1)[0].first, 1e-4);
   }
 }
@@ -241,9 +241,9 @@ TEST(DescriptorIndex, GrowingEqualsBuildingAtOnce) {
     ASSERT_EQ(grown.size(), 800u);
     for (std::size_t i = 0; i < q.size(); ++i) {
       const auto x = grown.search(q.row(i), 5), y = whole.search(q.row(i), 5);
-      for (std::size_t j = 0; j < 5; ++j) EXPECT_EQ(x[j].index, y[j].index) << toString(m);
+      for (std::size_t j = 0; j < 5; ++j) EXPECT_EQ(x[j].id, y[j].id) << toString(m);
     }
-    EXPECT_EQ(grown.search(b.row(299), 1)[0].index, 799u) << toString(m);
+    EXPECT_EQ(grown.search(b.row(299), 1)[0].id, 799u) << toString(m);
     EXPECT_EQ(*grown.find("b299"), 799u);
   }
 }
@@ -315,7 +315,7 @@ TEST(DescriptorIndex, SavedFlannStructuresGiveTheSameResultsOnEveryLoad) {
       for (std::size_t i = 0; i < q.size(); ++i) {
         ASSERT_EQ(got[i].size(), expected[i].size()) << toString(m);
         for (std::size_t j = 0; j < got[i].size(); ++j) {
-          EXPECT_EQ(got[i][j].index, expected[i][j].index) << toString(m) << " load " << load;
+          EXPECT_EQ(got[i][j].id, expected[i][j].id) << toString(m) << " load " << load;
           EXPECT_EQ(got[i][j].distance, expected[i][j].distance) << toString(m);
         }
       }
@@ -342,14 +342,14 @@ TEST(DescriptorIndex, LoadsVersionOneFiles) {
   const auto back = DescriptorIndex::load(v1);
   EXPECT_EQ(back.size(), 40u);
   EXPECT_EQ(0, std::memcmp(back.getDescriptor(0), db.row(0), 40 * 32 * sizeof(float)));
-  EXPECT_EQ(back.search(db.row(5), 1).at(0).index, 5u);
+  EXPECT_EQ(back.search(db.row(5), 1).at(0).id, 5u);
 }
 
 TEST(DescriptorIndex, LoadedIndexSearchesFromTheFileMappingAndGrowsOnTheHeap) {
   const auto a = randomSet(2000, 256, 21, "a"), b = randomSet(300, 256, 22, "b");
   const auto q = noisyQueries(a, {5, 500, 1999}, 0.05f, 23);
   const DescriptorIndex built = makeIndex(a, SearchMode::kInt8);
-  built.prepare();
+  built.buildSearchStructure();
   const TempDir scratch;
   const std::string dir = scratch.path(), path = dir + "/m.hfli";
   built.save(path);
@@ -360,13 +360,13 @@ TEST(DescriptorIndex, LoadedIndexSearchesFromTheFileMappingAndGrowsOnTheHeap) {
     const auto x = built.search(q.row(i), 10), y = loaded.search(q.row(i), 10);
     ASSERT_EQ(x.size(), y.size());
     for (std::size_t j = 0; j < x.size(); ++j) {
-      EXPECT_EQ(x[j].index, y[j].index);
+      EXPECT_EQ(x[j].id, y[j].id);
       EXPECT_EQ(x[j].distance, y[j].distance);
     }
   }
   // save() replaces the file by rename: the loaded index keeps reading the old one.
   makeIndex(b, SearchMode::kExact).save(path);
-  EXPECT_EQ(loaded.search(q.row(1), 1)[0].index, 500u);
+  EXPECT_EQ(loaded.search(q.row(1), 1)[0].id, 500u);
   EXPECT_EQ(0, std::memcmp(loaded.getDescriptor(1999), a.row(1999), 256 * sizeof(float)));
   // Exact mode reads the mapped rows too, and growing copies them to the heap first.
   auto p = loaded.getParams();
@@ -379,8 +379,8 @@ TEST(DescriptorIndex, LoadedIndexSearchesFromTheFileMappingAndGrowsOnTheHeap) {
   EXPECT_GT(loaded.memoryBytes(), both.size() * 1024);
   for (std::size_t i : {std::size_t(0), std::size_t(2299)}) {
     const auto x = loaded.search(both.row(i), 3), y = whole.search(both.row(i), 3);
-    for (std::size_t j = 0; j < 3; ++j) EXPECT_EQ(x[j].index, y[j].index);
-    EXPECT_EQ(x[0].index, i);
+    for (std::size_t j = 0; j < 3; ++j) EXPECT_EQ(x[j].id, y[j].id);
+    EXPECT_EQ(x[0].id, i);
   }
   loaded.save(dir + "/grown.hfli");
   const DescriptorIndex reloaded = DescriptorIndex::load(dir + "/grown.hfli");
@@ -428,7 +428,7 @@ TEST(MatchReport, TsvAndJsonCarryRankNameDistanceAndPosition) {
   DescriptorIndex index = makeIndex(db, SearchMode::kExact);
   index.setPosition(4, {100.25, 200.5, 0, false});
   io::DescriptorSet q;
-  q.dim = 16;
+  q.descriptor_size = 16;
   q.model = db.model;
   q.append("query A", db.row(4));
   const auto results = retrieval::queryIndex(index, q, 3);
@@ -474,7 +474,7 @@ TEST(RetrievalTools, IndexQueryAppendAndErrors) {
   EXPECT_EQ(DescriptorIndex::load(dir + "/m.hfli").size(), 50u);
 
   io::DescriptorSet q;
-  q.dim = 256;
+  q.descriptor_size = 256;
   q.model = a.model;
   q.append("qa3", a.row(3));
   q.append("qb9", b.row(9));

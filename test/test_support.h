@@ -85,7 +85,8 @@ inline std::string checkTorchArchive(const std::string& path, int* exit_code) {
 #define PCL_HFL_EXPECT_TORCH_LOADABLE(path, expected_fragment)                                   \
   do {                                                                                           \
     if (!pcl_hfl_test::pythonAvailable()) {                                                      \
-      std::cout << "[python3 absent: torch.load layout check of " << (path) << " skipped]\n";    \
+      ADD_FAILURE() << "python3 is absent: the torch.load check of " << (path) << " cannot run "  \
+                       "(scripts/install_deps.sh installs python3 with the test dependencies)";   \
       break;                                                                                     \
     }                                                                                            \
     int check_rc = -1;                                                                           \

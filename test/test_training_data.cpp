@@ -11,20 +11,23 @@
 
 #include <gtest/gtest.h>
 
+#include <pcl_hfl/evaluation/place_recognition_evaluation.h>
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/filters/preprocessing.h>
 #include <pcl_hfl/training/augmentation.h>
 #include <pcl_hfl/training/batch_sampler.h>
-#include <pcl_hfl/training/dataset_manifest.h>
+#include <pcl_hfl/datasets/dataset_manifest.h>
 #include <pcl_hfl/training/lr_schedule.h>
 
 #include "test_support.h"
-#include "io/pickle.h"
+#include "io/torch_archive.h"
 #include "training/scheduler_state.h"
 #include "training/validation_ranking.h"
 
 using namespace pcl_hfl;
 using namespace pcl_hfl::training;
+using namespace pcl_hfl::datasets;
 
 namespace {
 
@@ -364,8 +367,8 @@ TEST(TrainingLrSchedule, StateDictHasSequentialLrLayoutAndRoundTrips) {
   const TempDir scratch;
   const std::string path = scratch / "sched.pkl";
   for (int epochs : {3, 60}) {
-    pcl_hfl::io::savePickleFile(path, schedulerStateDict(s, epochs));
-    const auto d = pcl_hfl::io::loadPickleFile(path);
+    pcl_hfl::io::saveTorchArchive(path, schedulerStateDict(s, epochs));
+    const auto d = pcl_hfl::io::loadTorchArchive(path);
     EXPECT_EQ(d.toDict().find("last_epoch")->toInt(), epochs);
     EXPECT_EQ(d.toDict().find("_milestones")->toList().at(0).toInt(), 5);
     const auto& subs = d.toDict().find("_schedulers")->toList();
@@ -440,37 +443,46 @@ TEST(TrainingValidationRanking, HandComputedCase) {
   EXPECT_THROW(rankValidation(db, std::vector<float>(3), 1, entries, o), InvalidInputError);
 }
 
-TEST(TrainingValidationRanking, QueryBlocksDoNotChangeTheResult) {
-  // More queries than one block: the blocked distances must rank exactly as one n x n matrix does.
+TEST(TrainingValidationRanking, AgreesWithTheEvaluationProtocol) {
+  // The trainer's validation and pcl_hfl_eval share one ranking: validation with same-run candidates skipped is the
+  // pooled protocol with skip_same_run, over more queries than one ranking block.
   const std::size_t n = 2500;
   const int dim = 16;
   std::mt19937_64 rng(21);
   std::normal_distribution<float> g(0.0f, 1.0f);
   std::uniform_real_distribution<double> u(0.0, 3000.0);
   std::vector<ManifestEntry> entries;
-  std::vector<float> db(n * dim), q(n * dim);
+  io::DescriptorSet db, q;
+  db.descriptor_size = q.descriptor_size = dim;
+  std::vector<retrieval::PositionRecord> meta;
+  std::vector<float> row(dim);
   for (std::size_t i = 0; i < n; ++i) {
     entries.push_back(entryAt(u(rng), i % 2 ? "a" : "b"));
     entries.back().y = u(rng) / 10.0;
+    const std::string name = "c" + std::to_string(i);
+    for (auto& v : row) v = g(rng);
+    db.append(name, row.data());
+    for (auto& v : row) v += 0.3f * g(rng);
+    q.append(name, row.data());
+    retrieval::PositionRecord r;
+    r.name = name;
+    r.position.x = entries.back().x;
+    r.position.y = entries.back().y;
+    r.run = entries.back().run;
+    meta.push_back(r);
   }
-  for (auto& v : db) v = g(rng);
-  for (std::size_t i = 0; i < q.size(); ++i) q[i] = db[i] + 0.3f * g(rng);
-  for (bool skip : {false, true}) {
-    ValidationRankingOptions o;
-    o.eval_distance = 30.0;
-    o.skip_same_run = skip;
-    o.query_block = n;
-    const auto whole = rankValidation(q, db, dim, entries, o);
-    ASSERT_GT(whole.num_evaluated, 100u);
-    EXPECT_GT(whole.ar1, 0.0);
-    for (std::size_t block : {std::size_t(1024), std::size_t(7)}) {
-      o.query_block = block;
-      const auto b = rankValidation(q, db, dim, entries, o);
-      EXPECT_EQ(b.num_evaluated, whole.num_evaluated) << block;
-      EXPECT_DOUBLE_EQ(b.ar1, whole.ar1) << block;
-      EXPECT_DOUBLE_EQ(b.ar5, whole.ar5) << block;
-      EXPECT_DOUBLE_EQ(b.ar1_percent, whole.ar1_percent) << block;
-      EXPECT_DOUBLE_EQ(b.mrr, whole.mrr) << block;
-    }
-  }
+  ValidationRankingOptions o;
+  o.eval_distance = 30.0;
+  o.skip_same_run = true;
+  const auto v = rankValidation(q.data, db.data, dim, entries, o);
+  ASSERT_GT(v.num_evaluated, 100u);
+  evaluation::EvaluationOptions e;
+  e.threshold = 30.0;
+  e.pooled = true;
+  e.skip_same_run = true;
+  const auto report = evaluation::evaluatePlaceRecognition(db, q, meta, e);
+  EXPECT_EQ(v.num_evaluated, report.average.num_evaluated);
+  EXPECT_DOUBLE_EQ(v.ar1, report.average.recall_at_n[0]);
+  EXPECT_DOUBLE_EQ(v.ar5, report.average.recall_at_n[4]);
+  EXPECT_DOUBLE_EQ(v.mrr, report.average.mrr);
 }

@@ -10,6 +10,7 @@
 
 #include <pcl_hfl/exceptions.h>
 
+#include "model/checkpoint.h"
 #include "training/adam.h"
 #include "training/losses.h"
 
@@ -182,7 +183,7 @@ TEST(TrainingAdam, StateDictRoundTripContinuesIdentically) {
   ASSERT_TRUE(sd.find("state") && sd.find("param_groups"));
   const auto* s0 = sd.find("state")->toDict().find(static_cast<std::int64_t>(0));
   ASSERT_NE(s0, nullptr);
-  EXPECT_EQ(s0->toDict().find("step")->toTensor().item<double>(), 3.0);
+  EXPECT_EQ(pcl_hfl::model::toTensor(*s0->toDict().find("step")).item<double>(), 3.0);
   auto q = p.detach().clone().requires_grad_(true);
   Adam second({q}, o);
   second.loadStateDict(state, "test");

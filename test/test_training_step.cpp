@@ -20,13 +20,14 @@
 #include <pcl_hfl/threading.h>
 #include <pcl_hfl/training/trainer.h>
 
-#include "io/checkpoint.h"
-#include "io/pickle.h"
+#include "model/checkpoint.h"
+#include "io/torch_archive.h"
 #include "training/losses.h"
 #include "training/training_step.h"
 
 using namespace pcl_hfl;
 using namespace pcl_hfl::training;
+using namespace pcl_hfl::datasets;
 
 namespace {
 
@@ -103,7 +104,7 @@ TEST(TrainingTool, TrainsWithACropAndRejectsBadOptions) {
   const std::string out =
       pcl_hfl_test::runCommand(common + " --crop-radius 22 --output-dir " + (scratch / "run") + " 2>&1", &rc);
   ASSERT_EQ(rc, 0) << out;
-  const auto top = io::loadPickleFile(scratch / "run/final.ckpt");
+  const auto top = io::loadTorchArchive(scratch / "run/final.ckpt");
   EXPECT_DOUBLE_EQ(top.toDict().find("pcl_hfl_crop_radius")->toDouble(), 22.0);
   pcl_hfl_test::runCommand(common + " --crop-radius -1 --output-dir " + (scratch / "bad") + " 2>&1", &rc);
   EXPECT_EQ(rc, 2);
@@ -244,7 +245,7 @@ TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
   EXPECT_EQ(rows, 4);  // header + epochs 0, 1, 2
 
   // The official layout, and the inference model loads it and reproduces the trainer's descriptors.
-  const auto top = io::loadPickleFile(dir + "/a/final.ckpt");
+  const auto top = io::loadTorchArchive(dir + "/a/final.ckpt");
   for (const char* key : {"epoch", "model_state_dict", "optim_state_dict", "sched_state_dict", "best_avg_AR_1"})
     EXPECT_NE(top.toDict().find(key), nullptr) << key;
   EXPECT_EQ(top.toDict().find("epoch")->toInt(), 2);
@@ -338,14 +339,14 @@ TEST(TrainingTrainer, MesaKeepsAnEmaTeacherInTheCheckpoint) {
   const auto rec = t.train();
   ASSERT_EQ(rec.size(), 1u);
   EXPECT_TRUE(std::isfinite(rec[0].loss));
-  const auto top = io::loadPickleFile(dir + "/m/final.ckpt");
+  const auto top = io::loadTorchArchive(dir + "/m/final.ckpt");
   const auto* ema = top.toDict().find("model_ema_state_dict");
   ASSERT_NE(ema, nullptr);
   ASSERT_FALSE(ema->toDict().items().empty());
   EXPECT_EQ(ema->toDict().items().front().first.toString().rfind("module.", 0), 0u);
   // The teacher lies between the initial and the trained weights: descriptors differ from both.
-  const auto sd_model = io::loadStateDict(dir + "/m/final.ckpt", io::CheckpointEntry::Model);
-  const auto sd_ema = io::loadStateDict(dir + "/m/final.ckpt", io::CheckpointEntry::ModelEma);
+  const auto sd_model = model::loadStateDict(dir + "/m/final.ckpt", model::CheckpointEntry::Model);
+  const auto sd_ema = model::loadStateDict(dir + "/m/final.ckpt", model::CheckpointEntry::ModelEma);
   ASSERT_EQ(sd_model.size(), sd_ema.size());
   double diff = 0.0;
   for (std::size_t i = 0; i < sd_model.size(); ++i) {

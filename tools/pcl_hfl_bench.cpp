@@ -70,9 +70,7 @@ int main(int argc, char** argv) {
         synthetic > 0 ? pcl_hfl::PointMatrix(pcl_hfl::PointMatrix::Random(synthetic, 3)) : pcl_hfl::io::loadPointsPCD(cloud_path).points;
     if (synthetic > 0) cloud_path = "synthetic";
 
-    pcl_hfl::PreprocessingOptions popts;
-    popts.normalize = cfg.normalize_points;
-    popts.coordinates = pcl_hfl::parseCoordinateSystem(cfg.coordinates);
+    const pcl_hfl::PreprocessingOptions popts = cfg.preprocessing();
     std::vector<double> t_prep, t_octree, t_net, t_total;
     std::size_t leaves = 0;
     pcl_hfl::ModelCost cost;

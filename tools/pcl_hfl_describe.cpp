@@ -1,19 +1,19 @@
 // pcl_hfl_describe: lidar submaps (.pcd) -> HOTFormerLoc global descriptors (.desc / text / PCD).
+#include <filesystem>
 #include <iostream>
 #include <map>
 #include <set>
 #include <string>
-#include <sys/stat.h>
 #include <vector>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/descriptor_pipeline.h>
-#include <pcl_hfl/features/model_loading.h>
+#include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/io/pcd_reader.h>
 
+#include "model_tool_options.h"
 #include "progress.h"
-#include "tool_common.h"
 
 namespace po = boost::program_options;
 using namespace pcl_hfl_tools;
@@ -41,13 +41,13 @@ std::string stemOf(const std::string& path) {
 }
 
 bool isDirectory(const std::string& p) {
-  struct stat st;
-  return ::stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
+  std::error_code ec;
+  return std::filesystem::is_directory(p, ec);
 }
 
 bool fileExists(const std::string& p) {
-  struct stat st;
-  return ::stat(p.c_str(), &st) == 0;
+  std::error_code ec;
+  return std::filesystem::exists(p, ec);
 }
 
 int run(int argc, char** argv) {
@@ -83,7 +83,7 @@ int run(int argc, char** argv) {
   if (!out_is_directory && isDirectory(out_path)) throw po::error("OUT '" + out_path + "' is a directory; give a file");
   if (out_is_directory && !isDirectory(out_path))
     throw po::error("several inputs need OUT to be an existing directory (or use --combine)");
-  const pcl_hfl::ModelSource source = finishModelOptions(model_opts);
+  const pcl_hfl::ModelSource source = toModelSource(model_opts);
 
   Stopwatch clock;
   const pcl_hfl::LoadedModel loaded = pcl_hfl::loadModel(source);
@@ -105,7 +105,7 @@ int run(int argc, char** argv) {
   }
 
   pcl_hfl::io::DescriptorSet combined;
-  combined.dim = pipeline.getDescriptorSize();
+  combined.descriptor_size = pipeline.getDescriptorSize();
   combined.model = loaded.identity;
   std::set<std::string> already;
   std::size_t skipped = 0, done = 0, failed = 0;
@@ -136,7 +136,7 @@ int run(int argc, char** argv) {
   }
 
   ProgressBar progress(todo.size(), !quiet);
-  const std::size_t dim = static_cast<std::size_t>(combined.dim);
+  const std::size_t dim = static_cast<std::size_t>(combined.descriptor_size);
   double last_flush = clock.seconds();
   for (std::size_t first = 0; first < todo.size(); first += static_cast<std::size_t>(batch_size)) {
     std::vector<pcl_hfl::PointMatrix> prepared;
@@ -162,7 +162,7 @@ int run(int argc, char** argv) {
         const float* row = d.data() + m * dim;
         if (!combine) {
           pcl_hfl::io::DescriptorSet one;
-          one.dim = combined.dim;
+          one.descriptor_size = combined.descriptor_size;
           one.model = loaded.identity;
           one.append(inputs[members[m]], row);
           pcl_hfl::io::writeDescriptorFile(targets[members[m]], one, format);

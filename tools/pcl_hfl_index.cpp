@@ -17,6 +17,9 @@ using namespace pcl_hfl;
 
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_index", [&]() -> int {
+    std::string output, base, positions, info;
+    std::vector<std::string> inputs;
+    pcl_hfl_tools::IndexOptions index_opts;
     po::options_description opts(
         "Usage: pcl_hfl_index [options] -o MAP.hfli DESC...\n"
         "Builds an index from .desc files (binary or pcl_hfl PCD), or grows an existing one with --base.\n"
@@ -24,54 +27,34 @@ int main(int argc, char** argv) {
         "         pcl_hfl_index --base map.hfli -o map.hfli run3.desc   (append)\n"
         "         pcl_hfl_index --info map.hfli\n"
         "Options");
-    retrieval::IndexParams defaults;
     opts.add_options()
         ("help,h", "print this help")
-        ("output,o", po::value<std::string>(), "index file to write (atomic; may equal --base)")
-        ("base", po::value<std::string>(), "existing index to append the inputs to")
-        ("positions", po::value<std::string>(), "CSV name,x,y[,z] attached to matching names")
-        ("mode", po::value<std::string>(), "exact | kdtree | kmeans | int8 (default exact, or the base's); kdtree/kmeans structures "
-         "are built here and stored in the index")
-        ("trees", po::value<int>(), ("kdtree: randomised trees (default " + std::to_string(defaults.kdtree_trees) + ")").c_str())
-        ("branching", po::value<int>(), ("kmeans: branching factor (default " + std::to_string(defaults.kmeans_branching) + ")").c_str())
-        ("iterations", po::value<int>(), ("kmeans: iterations per level (default " + std::to_string(defaults.kmeans_iterations) + ")").c_str())
-        ("checks", po::value<int>(), ("kdtree/kmeans: leaves checked per query (default " + std::to_string(defaults.checks) + ")").c_str())
-        ("rerank", po::value<int>(), ("int8: shortlist re-ranked exactly (default " + std::to_string(defaults.rerank) + ")").c_str())
-        ("info", po::value<std::string>(), "print a summary of an index and exit")
-        ("inputs", po::value<std::vector<std::string>>()->multitoken(), ".desc files");
+        ("output,o", po::value(&output), "index file to write (atomic; may equal --base)")
+        ("base", po::value(&base), "existing index to append the inputs to")
+        ("positions", po::value(&positions), "CSV name,x,y[,z] attached to matching names")
+        ("info", po::value(&info), "print a summary of an index and exit")
+        ("inputs", po::value(&inputs)->multitoken(), ".desc files");
+    opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, true));
     po::variables_map vm;
     if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
-    if (vm.count("info")) {
-      const auto index = retrieval::DescriptorIndex::load(vm["info"].as<std::string>());
+    if (!info.empty()) {
+      const auto index = retrieval::DescriptorIndex::load(info);
       std::size_t with_pos = 0;
       for (std::size_t i = 0; i < index.size(); ++i) with_pos += index.getPosition(i).has_value();
       const auto& p = index.getParams();
-      std::cout << "descriptors\t" << index.size() << "\ndimension\t" << index.getDimension() << "\nmodel\t"
+      std::cout << "descriptors\t" << index.size() << "\ndimension\t" << index.getDescriptorSize() << "\nmodel\t"
                 << index.getModel().toString() << "\nmode\t" << retrieval::toString(p.mode) << "\npositions\t"
                 << with_pos << "\ntrees\t" << p.kdtree_trees << "\nbranching\t" << p.kmeans_branching
                 << "\niterations\t" << p.kmeans_iterations << "\nchecks\t" << p.checks << "\nrerank\t" << p.rerank
                 << "\n";
       return pcl_hfl_tools::kExitOk;
     }
-    if (!vm.count("output")) throw po::error("--output is required");
-    const std::vector<std::string> inputs =
-        vm.count("inputs") ? vm["inputs"].as<std::vector<std::string>>() : std::vector<std::string>();
-    if (inputs.empty() && !vm.count("base")) throw po::error("no input .desc files");
+    if (output.empty()) throw po::error("--output is required");
+    if (inputs.empty() && base.empty()) throw po::error("no input .desc files");
 
-    retrieval::DescriptorIndex index = vm.count("base") ? retrieval::DescriptorIndex::load(vm["base"].as<std::string>())
-                                                        : retrieval::DescriptorIndex();
-    retrieval::IndexParams params = index.getParams();
-    try {  // bad mode names or values are usage errors
-      if (vm.count("mode")) params.mode = retrieval::parseSearchMode(vm["mode"].as<std::string>());
-      if (vm.count("trees")) params.kdtree_trees = vm["trees"].as<int>();
-      if (vm.count("branching")) params.kmeans_branching = vm["branching"].as<int>();
-      if (vm.count("iterations")) params.kmeans_iterations = vm["iterations"].as<int>();
-      if (vm.count("checks")) params.checks = vm["checks"].as<int>();
-      if (vm.count("rerank")) params.rerank = vm["rerank"].as<int>();
-      index.setParams(params);
-    } catch (const InvalidInputError& e) {
-      throw po::error(e.what());
-    }
+    retrieval::DescriptorIndex index = base.empty() ? retrieval::DescriptorIndex() : retrieval::DescriptorIndex::load(base);
+    const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
+    index.setParams(params);
     for (const auto& path : inputs) {
       const io::DescriptorSet set = io::readDescriptorFile(path);
       try {
@@ -81,16 +64,15 @@ int main(int argc, char** argv) {
       }
       pcl_hfl_tools::logInfo("pcl_hfl_index: " + path + ": " + std::to_string(set.size()) + " descriptors");
     }
-    if (vm.count("positions")) {
-      const std::string csv = vm["positions"].as<std::string>();
-      const auto records = retrieval::readPositionsCsv(csv);
+    if (!positions.empty()) {
+      const auto records = retrieval::readPositionsCsv(positions);
       const std::size_t matched = index.attachPositions(records);
-      pcl_hfl_tools::logInfo("pcl_hfl_index: " + csv + ": " + std::to_string(matched) + " of " +
+      pcl_hfl_tools::logInfo("pcl_hfl_index: " + positions + ": " + std::to_string(matched) + " of " +
                              std::to_string(records.size()) + " positions matched a descriptor name");
     }
-    index.save(vm["output"].as<std::string>());
-    pcl_hfl_tools::logInfo("pcl_hfl_index: wrote " + vm["output"].as<std::string>() + " (" +
-                           std::to_string(index.size()) + " descriptors, mode " + retrieval::toString(params.mode) + ")");
+    index.save(output);
+    pcl_hfl_tools::logInfo("pcl_hfl_index: wrote " + output + " (" + std::to_string(index.size()) +
+                           " descriptors, mode " + retrieval::toString(params.mode) + ")");
     return pcl_hfl_tools::kExitOk;
   });
 }

@@ -1,25 +1,33 @@
 // pcl_hfl_query: top-k matches of query descriptors (or raw .pcd clouds, described with the given model) against an
-// index, as TSV (default) or JSON.
+// index, as TSV (default) or JSON. Links only the core library: raw clouds are described by running
+// pcl_hfl_describe (installed beside this tool), so queries of .desc files never start LibTorch.
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <limits>
-#include <optional>
 #include <string>
 #include <vector>
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <boost/program_options.hpp>
 
 #include <pcl_hfl/exceptions.h>
-#include <pcl_hfl/features/descriptor_pipeline.h>
-#include <pcl_hfl/features/model_loading.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
-#include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
 #include <pcl_hfl/retrieval/match_report.h>
 
 #include "tool_common.h"
 
+extern char** environ;
+
 namespace po = boost::program_options;
+namespace fs = std::filesystem;
 using namespace pcl_hfl;
 
 namespace {
@@ -28,111 +36,123 @@ bool endsWith(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-/** The model for raw-cloud queries, loaded on the first .pcd and checked against the index once. */
-class CloudDescriber {
- public:
-  CloudDescriber(pcl_hfl_tools::ModelOptions& options, const retrieval::DescriptorIndex& index,
-                 const std::string& index_path)
-      : options_(options), index_(index), index_path_(index_path) {}
-
-  io::DescriptorSet describe(const std::string& path) {
-    if (!loaded_) {
-      loaded_ = loadModel(pcl_hfl_tools::finishModelOptions(options_));
-      if (loaded_->identity != index_.getModel())
-        throw InvalidInputError("model mismatch: index '" + index_path_ + "' holds descriptors of [" +
-                                index_.getModel().toString() + "], the given model is [" +
-                                loaded_->identity.toString() + "]");
-      pipeline_.emplace(loaded_->model);
-      pipeline_->setPreprocessing(loaded_->preprocessing);
+/** Describes raw clouds with pcl_hfl_describe into a temporary database (one model load for all of them). */
+io::DescriptorSet describeClouds(const std::vector<std::string>& clouds, const pcl_hfl_tools::ModelOptions& model) {
+  const fs::path describe = fs::read_symlink("/proc/self/exe").parent_path() / "pcl_hfl_describe";
+  char tmpl[] = "/tmp/pcl_hfl_query_XXXXXX";
+  if (!::mkdtemp(tmpl)) throw IOError(std::string("cannot create a temporary directory: ") + std::strerror(errno));
+  const fs::path dir(tmpl);
+  struct Cleanup {
+    fs::path dir;
+    ~Cleanup() {
+      std::error_code ec;
+      fs::remove_all(dir, ec);
     }
-    const io::LoadedCloud cloud = io::loadPointsPCD(path);  // errors name the file
-    PointMatrix prepared;
-    try {
-      prepared = pipeline_->prepare(cloud.points);
-    } catch (const InvalidInputError& e) {
-      throw InvalidInputError(path + ": " + e.what());
-    }
-    io::DescriptorSet set;
-    set.dim = pipeline_->getDescriptorSize();
-    set.model = loaded_->identity;
-    set.append(path, pipeline_->describeBatch({prepared}).data());  // named by its path, as pcl_hfl_describe does
-    return set;
+  } cleanup{dir};
+  const std::string list = (dir / "clouds.list").string(), out = (dir / "queries.desc").string();
+  {
+    io::AtomicFileWriter w(list);
+    for (const auto& c : clouds) w.stream() << c << "\n";
+    w.commit();
   }
-
- private:
-  pcl_hfl_tools::ModelOptions& options_;
-  const retrieval::DescriptorIndex& index_;
-  std::string index_path_;
-  std::optional<LoadedModel> loaded_;
-  std::optional<DescriptorPipeline> pipeline_;
-};
+  std::vector<std::string> args{describe.string(), "--quiet", "--combine", "--list", list};
+  for (const auto& a : pcl_hfl_tools::modelArguments(model)) args.push_back(a);
+  args.push_back(out);
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  // Its log goes to a file, shown only when it fails: a successful query prints its own lines only.
+  const std::string log = (dir / "describe.log").string();
+  posix_spawn_file_actions_t actions;
+  ::posix_spawn_file_actions_init(&actions);
+  ::posix_spawn_file_actions_addopen(&actions, 2, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+  pid_t pid = 0;
+  const int rc = ::posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
+  ::posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) throw IOError("cannot run '" + describe.string() + "': " + std::strerror(rc));
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {}
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    std::cerr << io::readFile(log);
+    throw InvalidInputError("describing the query clouds failed (pcl_hfl_describe exit " +
+                            std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) + ", its messages above)");
+  }
+  return io::readDescriptorFile(out);
+}
 
 }  // namespace
 
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_query", [&]() -> int {
+    std::string index_path, format = "tsv", output, list_file;
+    std::vector<std::string> positional;
+    int k = 25;
+    float max_distance = std::numeric_limits<float>::infinity();
+    pcl_hfl_tools::IndexOptions index_opts;
+    pcl_hfl_tools::ModelOptions model_opts;
     po::options_description opts(
         "Usage: pcl_hfl_query [options] -i MAP.hfli QUERY.desc|QUERY.pcd...\n"
-        "Prints the k best database matches of every query descriptor. Raw .pcd clouds are described first with the\n"
-        "model options, which must give the model the index was built with.\n"
+        "Prints the k best database matches of every query descriptor. Raw .pcd clouds are described first (by\n"
+        "pcl_hfl_describe) with the model options, which must give the model the index was built with.\n"
         "Exit status: 0 done, 1 failed input or model mismatch, 2 bad usage.\n"
         "Example: pcl_hfl_query -i map.hfli -k 5 --max-distance 0.8 scans.desc > matches.tsv\n"
         "         pcl_hfl_query -i map.hfli --weights w.pth scan.pcd\n"
         "Options");
     opts.add_options()
         ("help,h", "print this help")
-        ("index,i", po::value<std::string>(), "index file (.hfli) from pcl_hfl_index")
-        ("k,k", po::value<int>()->default_value(25), "matches per query")
-        ("format", po::value<std::string>()->default_value("tsv"), "tsv | json")
-        ("max-distance", po::value<float>(), "drop matches with a larger L2 descriptor distance")
-        ("mode", po::value<std::string>(), "override the index's search mode: exact | kdtree | kmeans | int8")
-        ("checks", po::value<int>(), "override kdtree/kmeans leaves checked per query")
-        ("rerank", po::value<int>(), "override the int8 shortlist size")
-        ("output,o", po::value<std::string>(), "write here (atomic) instead of stdout")
-        ("inputs", po::value<std::vector<std::string>>()->multitoken(), "query .desc files or .pcd clouds");
-    pcl_hfl_tools::ModelOptions model_opts;
+        ("index,i", po::value(&index_path), "index file (.hfli) from pcl_hfl_index")
+        ("k,k", po::value(&k)->default_value(k), "matches per query")
+        ("format", po::value(&format)->default_value(format), "tsv | json")
+        ("max-distance", po::value(&max_distance), "drop matches with a larger L2 descriptor distance")
+        ("output,o", po::value(&output), "write here (atomic) instead of stdout")
+        ("list", po::value(&list_file), "read query paths from FILE, one per line ('-' = stdin)")
+        ("inputs", po::value(&positional)->multitoken(), "query .desc files or .pcd clouds");
+    opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, false));
     opts.add(pcl_hfl_tools::modelOptionsDescription(model_opts));
     po::variables_map vm;
     if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
-    if (!vm.count("index")) throw po::error("--index is required");
-    if (!vm.count("inputs")) throw po::error("no query .desc files");
-    const std::string format = vm["format"].as<std::string>();
+    if (index_path.empty()) throw po::error("--index is required");
     if (format != "tsv" && format != "json") throw po::error("--format must be tsv or json, not '" + format + "'");
-    const int k = vm["k"].as<int>();
     if (k < 1) throw po::error("-k must be >= 1");
-    const auto inputs = vm["inputs"].as<std::vector<std::string>>();
-    const std::string index_path = vm["index"].as<std::string>();
+    const std::vector<std::string> inputs = pcl_hfl_tools::collectInputs(positional, list_file);
+    if (inputs.empty()) throw po::error("no query .desc files");
     retrieval::DescriptorIndex index = retrieval::DescriptorIndex::load(index_path);
-    retrieval::IndexParams params = index.getParams();
-    try {  // bad mode names or values are usage errors
-      if (vm.count("mode")) params.mode = retrieval::parseSearchMode(vm["mode"].as<std::string>());
-      if (vm.count("checks")) params.checks = vm["checks"].as<int>();
-      if (vm.count("rerank")) params.rerank = vm["rerank"].as<int>();
-      index.setParams(params);
-    } catch (const InvalidInputError& e) {
-      throw po::error(e.what());
-    }
-    const float max_distance =
-        vm.count("max-distance") ? vm["max-distance"].as<float>() : std::numeric_limits<float>::infinity();
-    CloudDescriber clouds(model_opts, index, index_path);
-    std::vector<retrieval::QueryResult> results;
+    const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
+    index.setParams(params);
+
+    // Descriptor files are read here; the other inputs are clouds, described together in one run.
+    std::vector<io::DescriptorSet> sets;
+    std::vector<std::string> set_sources, clouds;
     for (const auto& path : inputs) {
-      io::DescriptorSet queries;
       try {
-        queries = io::readDescriptorFile(path);
+        sets.push_back(io::readDescriptorFile(path));
+        set_sources.push_back(path);
       } catch (const FormatError& e) {
         // Not a descriptor file: a .pcd is a raw cloud to describe (descriptor PCDs carry pcl_hfl metadata).
         if (!endsWith(path, ".pcd")) throw;
-        if (!model_opts.source.random_weights && model_opts.source.weights_path.empty())
+        if (!model_opts.hasModel())
           throw po::error(std::string(e.what()) + "; to query with a point cloud give the model (--weights FILE, "
                           "or --random-weights for tests)");
-        queries = clouds.describe(path);
+        clouds.push_back(path);
       }
+    }
+    if (!clouds.empty()) {
+      pcl_hfl_tools::validateModelOptions(model_opts);
+      io::DescriptorSet described = describeClouds(clouds, model_opts);
+      if (described.model != index.getModel())
+        throw InvalidInputError("model mismatch: index '" + index_path + "' holds descriptors of [" +
+                                index.getModel().toString() + "], the given model is [" +
+                                described.model.toString() + "]");
+      sets.push_back(std::move(described));
+      set_sources.push_back("the query clouds");
+    }
+    std::vector<retrieval::QueryResult> results;
+    for (std::size_t i = 0; i < sets.size(); ++i) {
       std::vector<retrieval::QueryResult> r;
       try {
-        r = retrieval::queryIndex(index, queries, k, max_distance);
+        r = retrieval::queryIndex(index, sets[i], k, max_distance);
       } catch (const InvalidInputError& e) {
-        throw InvalidInputError(path + ": " + e.what());
+        throw InvalidInputError(set_sources[i] + ": " + e.what());
       }
       results.insert(results.end(), r.begin(), r.end());
     }
@@ -140,8 +160,8 @@ int main(int argc, char** argv) {
       if (format == "json") retrieval::writeMatchesJson(out, index, results);
       else retrieval::writeMatchesTsv(out, index, results);
     };
-    if (vm.count("output")) {
-      io::AtomicFileWriter writer(vm["output"].as<std::string>());
+    if (!output.empty()) {
+      io::AtomicFileWriter writer(output);
       write(writer.stream());
       writer.commit();
     } else {

@@ -8,7 +8,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/training/trainer.h>
 
-#include "tool_common.h"
+#include "model_tool_options.h"
 
 namespace po = boost::program_options;
 using namespace pcl_hfl_tools;
@@ -59,7 +59,7 @@ int makeManifest(const std::string& dir, const std::string& poses, const std::st
       throw po::error("--val-stretch wants BEGIN:END fractions, e.g. 0.4:0.6");
     }
   }
-  const auto m = pcl_hfl::training::manifestFromKittiPoses(dir, poses, run, b, e);
+  const auto m = pcl_hfl::datasets::manifestFromKittiPoses(dir, poses, run, b, e);
   m.writeCsv(out);
   logInfo("pcl_hfl_train: wrote " + std::to_string(m.entries.size()) + " entries (" +
           std::to_string(m.split("val").size()) + " val) to " + out);
@@ -127,17 +127,17 @@ int run(int argc, char** argv) {
   if (!make_manifest.empty()) return makeManifest(make_manifest, poses, run_name, stretch, out_manifest);
   if (manifest_path.empty()) throw po::error("--manifest FILE is required");
   if (t.output_dir.empty()) throw po::error("--output-dir DIR is required");
-  t.initial_weights = model_opts.source.weights_path;
+  t.initial_weights = model_opts.weights_path;
   // Without --weights the network starts from the official initialisation, seeded.
-  if (t.initial_weights.empty()) model_opts.source.random_weights = true;
-  const pcl_hfl::ModelSource src = finishModelOptions(model_opts);
+  if (t.initial_weights.empty()) model_opts.random_weights = true;
+  const pcl_hfl::ModelSource src = toModelSource(model_opts);
   t.model = pcl_hfl::resolveModelConfig(src);  // a crop radius is what raw 360-degree scans need
   t.seed = src.seed;
   t.schedule.milestones = parseIntList(milestones, "milestones");
   if (cache_mib < 0) throw po::error("--cloud-cache-mib must be >= 0");
   t.cloud_cache_bytes = static_cast<std::size_t>(cache_mib) << 20;
 
-  const auto manifest = pcl_hfl::training::DatasetManifest::fromCsv(manifest_path);
+  const auto manifest = pcl_hfl::datasets::DatasetManifest::fromCsv(manifest_path);
   pcl_hfl::training::Trainer trainer(t, manifest);
   logInfo("pcl_hfl_train: " + std::to_string(trainer.numClouds()) + " clouds, " +
           std::to_string(trainer.numCachedClouds()) + " kept in memory (--cloud-cache-mib)");

@@ -3,31 +3,28 @@
 #include <cmath>
 #include <fstream>
 #include <iostream>
-
-#include <pcl_hfl/threading.h>
+#include <sstream>
 
 #include <boost/program_options/errors.hpp>
 
+#include <pcl_hfl/data_files.h>
 #include <pcl_hfl/exceptions.h>
 
 namespace pcl_hfl_tools {
 
+namespace po = boost::program_options;
+
 int runTool(const char* tool_name, const std::function<int()>& body) {
   try {
     return body();
-  } catch (const boost::program_options::error& e) {
+  } catch (const po::error& e) {
     std::cerr << tool_name << ": " << e.what() << " (see " << tool_name << " --help)\n";
     return kExitUsage;
-  } catch (const pcl_hfl::InvalidInputError& e) {
-    std::cerr << tool_name << ": error: " << e.what() << "\n";
-    return kExitFailed;
   } catch (const std::exception& e) {
     std::cerr << tool_name << ": error: " << e.what() << "\n";
     return kExitFailed;
   }
 }
-
-namespace po = boost::program_options;
 
 bool parseCommandLine(int argc, char** argv, const po::options_description& opts, po::variables_map& vm,
                       const char* positional) {
@@ -43,43 +40,96 @@ bool parseCommandLine(int argc, char** argv, const po::options_description& opts
 }
 
 po::options_description modelOptionsDescription(ModelOptions& o) {
+  std::string presets;
+  for (const auto& n : pcl_hfl::presetNames()) presets += (presets.empty() ? "" : ", ") + n;
   po::options_description d("Model");
   d.add_options()
-    ("preset", po::value(&o.source.preset)->default_value(o.source.preset),
-     ("shipped model preset: " + [] {
-        std::string names;
-        for (const auto& n : pcl_hfl::ModelConfig::presetNames()) names += (names.empty() ? "" : ", ") + n;
-        return names;
-      }()).c_str())
-    ("model-config", po::value(&o.source.config_path), "official [MODEL] config file instead of a preset")
-    ("weights", po::value(&o.source.weights_path), "official weights: .pth state dict or .ckpt checkpoint")
-    ("random-weights", po::bool_switch(&o.source.random_weights),
+    ("preset", po::value(&o.preset)->default_value(o.preset), ("shipped model preset: " + presets).c_str())
+    ("model-config", po::value(&o.config_path), "official [MODEL] config file instead of a preset")
+    ("weights", po::value(&o.weights_path), "official weights: .pth state dict or .ckpt checkpoint")
+    ("random-weights", po::bool_switch(&o.random_weights),
      "seeded random weights (pipeline testing only: the descriptors mean nothing)")
-    ("seed", po::value(&o.source.seed)->default_value(0), "seed for --random-weights")
-    ("octree-depth", po::value(&o.octree_depth), "override the config's octree depth")
+    ("seed", po::value(&o.seed)->default_value(0), "seed for --random-weights")
+    ("octree-depth", optionalValue(&o.octree_depth), "override the config's octree depth")
     ("normalize", po::bool_switch(&o.normalize), "force bbox normalisation of the input points")
     ("no-normalize", po::bool_switch(&o.no_normalize), "points are already in [-1,1]")
     ("coordinates", po::value(&o.coordinates), "override: cartesian | cylindrical")
-    ("crop-radius", po::value(&o.crop_radius),
+    ("crop-radius", optionalValue(&o.crop_radius),
      "keep points within R m (horizontally) of the sensor first (0: all; default: the config's crop_radius). "
      "Raw 360-degree scans need one for training; describe with the value the model was trained with")
     ("threads", po::value(&o.threads)->default_value(0), "threads (0: $OMP_NUM_THREADS or all cores)");
   return d;
 }
 
-pcl_hfl::ModelSource finishModelOptions(ModelOptions& o) {
+void validateModelOptions(const ModelOptions& o) {
   if (o.normalize && o.no_normalize) throw po::error("--normalize and --no-normalize exclude each other");
-  if (o.normalize || o.no_normalize) o.source.normalize_points = o.normalize;
-  if (o.octree_depth != 0) o.source.octree_depth = o.octree_depth;
-  if (!o.coordinates.empty()) o.source.coordinates = o.coordinates;
-  if (!std::isnan(o.crop_radius)) {
-    if (!(o.crop_radius >= 0.0) || !std::isfinite(o.crop_radius)) throw po::error("--crop-radius must be >= 0");
-    o.source.crop_radius = o.crop_radius;
+  if (o.crop_radius && !(*o.crop_radius >= 0.0 && std::isfinite(*o.crop_radius)))
+    throw po::error("--crop-radius must be >= 0");
+  if (o.octree_depth && *o.octree_depth < 1) throw po::error("--octree-depth must be >= 1");
+  if (!o.coordinates.empty() && o.coordinates != "cartesian" && o.coordinates != "cylindrical")
+    throw po::error("--coordinates must be cartesian or cylindrical, not '" + o.coordinates + "'");
+  if (o.threads < 0) throw po::error("--threads must be >= 0");
+  if (!o.hasModel()) throw po::error("--weights FILE is required (or --random-weights for pipeline tests)");
+}
+
+std::vector<std::string> modelArguments(const ModelOptions& o) {
+  std::vector<std::string> a;
+  auto add = [&a](const std::string& flag, const std::string& value) {
+    a.push_back(flag);
+    a.push_back(value);
+  };
+  if (o.config_path.empty()) add("--preset", o.preset);
+  else add("--model-config", o.config_path);
+  if (o.random_weights) a.push_back("--random-weights");
+  else add("--weights", o.weights_path);
+  add("--seed", std::to_string(o.seed));
+  if (o.octree_depth) add("--octree-depth", std::to_string(*o.octree_depth));
+  if (o.normalize) a.push_back("--normalize");
+  if (o.no_normalize) a.push_back("--no-normalize");
+  if (!o.coordinates.empty()) add("--coordinates", o.coordinates);
+  if (o.crop_radius) {
+    std::ostringstream r;
+    r.precision(17);
+    r << *o.crop_radius;
+    add("--crop-radius", r.str());
   }
-  if (!o.source.random_weights && o.source.weights_path.empty())
-    throw po::error("--weights FILE is required (or --random-weights for pipeline tests)");
-  pcl_hfl::setNumThreads(o.threads);
-  return o.source;
+  add("--threads", std::to_string(o.threads));
+  return a;
+}
+
+po::options_description indexOptionsDescription(IndexOptions& o, bool build) {
+  const pcl_hfl::retrieval::IndexParams defaults;
+  auto help = [](const std::string& what, int value) { return what + " (default " + std::to_string(value) + ")"; };
+  po::options_description d("Search");
+  d.add_options()
+    ("mode", optionalValue(&o.mode), build ? "exact | kdtree | kmeans | int8 (default exact, or the base's); kdtree/"
+                                             "kmeans structures are built here and stored in the index"
+                                           : "override the index's search mode: exact | kdtree | kmeans | int8");
+  if (build)
+    d.add_options()
+      ("trees", optionalValue(&o.trees), help("kdtree: randomised trees", defaults.kdtree_trees).c_str())
+      ("branching", optionalValue(&o.branching), help("kmeans: branching factor", defaults.kmeans_branching).c_str())
+      ("iterations", optionalValue(&o.iterations),
+       help("kmeans: iterations per level", defaults.kmeans_iterations).c_str());
+  d.add_options()
+    ("checks", optionalValue(&o.checks), help("kdtree/kmeans: leaves checked per query", defaults.checks).c_str())
+    ("rerank", optionalValue(&o.rerank), help("int8: shortlist re-ranked exactly", defaults.rerank).c_str());
+  return d;
+}
+
+pcl_hfl::retrieval::IndexParams applyIndexOptions(const IndexOptions& o, pcl_hfl::retrieval::IndexParams p) {
+  try {  // bad mode names or values are usage errors
+    if (o.mode) p.mode = pcl_hfl::retrieval::parseSearchMode(*o.mode);
+    if (o.trees) p.kdtree_trees = *o.trees;
+    if (o.branching) p.kmeans_branching = *o.branching;
+    if (o.iterations) p.kmeans_iterations = *o.iterations;
+    if (o.checks) p.checks = *o.checks;
+    if (o.rerank) p.rerank = *o.rerank;
+    pcl_hfl::retrieval::validate(p);
+  } catch (const pcl_hfl::InvalidInputError& e) {
+    throw po::error(e.what());
+  }
+  return p;
 }
 
 std::vector<std::string> collectInputs(const std::vector<std::string>& args, const std::string& list_file) {

@@ -1,14 +1,17 @@
 #pragma once
-// Shared plumbing of the pcl_hfl_* tools: exit codes, one-line errors, timing. No algorithms live here.
+// Shared plumbing of the pcl_hfl_* tools: exit codes, one-line errors, timing, option groups. No algorithms live
+// here, and nothing that needs LibTorch (model_tool_options.h holds what does).
 #include <chrono>
+#include <cstdint>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <boost/program_options.hpp>
 
-#include <pcl_hfl/features/model_loading.h>
+#include <pcl_hfl/retrieval/descriptor_index.h>
 
 namespace pcl_hfl_tools {
 
@@ -19,8 +22,8 @@ enum ExitCode : int {
   kExitPartial = 3,  ///< batch run: some inputs failed, the others were written
 };
 
-/** Runs `body`, turning pcl_hfl exceptions into "tool: error: message" on stderr + exit 1 and
- *  boost::program_options errors into a usage hint + exit 2. */
+/** Runs `body`, turning exceptions into "tool: error: message" on stderr + exit 1 and boost::program_options errors
+ *  into a usage hint + exit 2. */
 int runTool(const char* tool_name, const std::function<int()>& body);
 
 /** Seconds since construction, for --time output. */
@@ -41,18 +44,42 @@ class Stopwatch {
 bool parseCommandLine(int argc, char** argv, const boost::program_options::options_description& opts,
                       boost::program_options::variables_map& vm, const char* positional = nullptr);
 
-/** The model-selection options every model-using tool shares; call finishModelOptions after parsing. */
+/** An option bound to a std::optional: empty unless given on the command line. */
+template <typename T>
+boost::program_options::typed_value<T>* optionalValue(std::optional<T>* target) {
+  return boost::program_options::value<T>()->notifier([target](const T& v) { *target = v; });
+}
+
+/** The model-selection options every model-using tool shares (and pcl_hfl_query forwards to pcl_hfl_describe).
+ *  Values as given; model_tool_options.h turns them into a pcl_hfl::ModelSource. */
 struct ModelOptions {
-  pcl_hfl::ModelSource source;
+  std::string preset = "cs-wild-places";
+  std::string config_path, weights_path;
+  bool random_weights = false;
+  std::uint64_t seed = 0;
   bool normalize = false, no_normalize = false;
-  int octree_depth = 0;
-  double crop_radius = std::numeric_limits<double>::quiet_NaN();  ///< NaN: the config's
+  std::optional<int> octree_depth;
+  std::optional<double> crop_radius;
   std::string coordinates;
   int threads = 0;
+  /** True when weights or random weights were given, i.e. a model can be loaded. */
+  bool hasModel() const { return random_weights || !weights_path.empty(); }
 };
 boost::program_options::options_description modelOptionsDescription(ModelOptions& options);
-/** Applies the overrides and the thread count. \throws boost::program_options::error on contradictions. */
-pcl_hfl::ModelSource finishModelOptions(ModelOptions& options);
+/** Checks combinations and values. \throws boost::program_options::error. */
+void validateModelOptions(const ModelOptions& options);
+/** The command-line arguments that reproduce \p options (for running pcl_hfl_describe). */
+std::vector<std::string> modelArguments(const ModelOptions& options);
+
+/** Search-parameter overrides shared by pcl_hfl_index (building) and pcl_hfl_query (searching). */
+struct IndexOptions {
+  std::optional<std::string> mode;
+  std::optional<int> trees, branching, iterations, checks, rerank;
+};
+/** \p build adds the options that only matter when a structure is built (trees, branching, iterations). */
+boost::program_options::options_description indexOptionsDescription(IndexOptions& options, bool build);
+/** \p params with the given overrides. \throws boost::program_options::error for bad names or values. */
+pcl_hfl::retrieval::IndexParams applyIndexOptions(const IndexOptions& options, pcl_hfl::retrieval::IndexParams params);
 
 /** Input paths from arguments, a list file, or '-' (stdin), one per line; blank lines and '#' comments skipped. */
 std::vector<std::string> collectInputs(const std::vector<std::string>& args, const std::string& list_file);

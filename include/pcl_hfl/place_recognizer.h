@@ -25,8 +25,9 @@
 
 #include <pcl/point_cloud.h>
 
+#include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/global_descriptor_estimation.h>
-#include <pcl_hfl/features/model_loading.h>
+#include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
 #include <pcl_hfl/retrieval/positions.h>

@@ -32,6 +32,5 @@ class DefaultPointRepresentation<pcl_hfl::GlobalDescriptorSignature256>
     : public DefaultFeatureRepresentation<pcl_hfl::GlobalDescriptorSignature256> {};
 }  // namespace pcl
 
-#include <pcl/kdtree/kdtree_flann.h>
-// The instantiation lives in src/point_types.cpp, so users need not include PCL's impl headers.
-extern template class pcl::KdTreeFLANN<pcl_hfl::GlobalDescriptorSignature256>;
+// pcl::KdTreeFLANN and pcl::search::KdTree (what pcl::registration and pcl::Feature use) are instantiated for the
+// signature in the core library (src/point_types.cpp), so users need not include PCL's impl headers.

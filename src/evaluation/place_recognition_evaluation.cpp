@@ -11,9 +11,9 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
-#include <pcl_hfl/retrieval/descriptor_index.h>
+#include <pcl_hfl/evaluation/ranking.h>
 
-#include "evaluation/png_canvas.h"
+#include "evaluation/plot.h"
 
 namespace pcl_hfl {
 namespace evaluation {
@@ -61,12 +61,9 @@ RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<
                            const Group& db, const io::DescriptorSet& queries,
                            const std::vector<const PositionRecord*>& q_meta, const Group& qs,
                            const EvaluationOptions& opt) {
-  io::DescriptorSet subset;
-  subset.dim = database.dim;
-  subset.model = database.model;
-  for (std::size_t r : db.rows) subset.append(database.names[r], database.row(r));
-  retrieval::DescriptorIndex index;
-  index.add(subset);
+  std::vector<float> rows;
+  rows.reserve(db.rows.size() * database.descriptor_size);
+  for (std::size_t r : db.rows) rows.insert(rows.end(), database.row(r), database.row(r) + database.descriptor_size);
 
   const double r2 = opt.threshold * opt.threshold;
   std::vector<std::vector<std::size_t>> truth(qs.rows.size()), excluded(qs.rows.size());
@@ -89,19 +86,13 @@ RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<
     max_excluded = std::max(max_excluded, excluded[qi].size());
   }
   std::vector<float> qdata;
-  qdata.reserve(qs.rows.size() * queries.dim);
-  for (std::size_t r : qs.rows) qdata.insert(qdata.end(), queries.row(r), queries.row(r) + queries.dim);
-  const int k = static_cast<int>(std::min<std::size_t>(kNumNeighbours + max_excluded, db.rows.size()));
-  const auto found = index.search(qdata.data(), qs.rows.size(), std::max(k, 1));
-  std::vector<std::vector<std::size_t>> retrieved(qs.rows.size());
-  for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) {
-    const std::unordered_set<std::size_t> skip(excluded[qi].begin(), excluded[qi].end());
-    for (const auto& m : found[qi]) {
-      if (skip.count(m.index)) continue;
-      retrieved[qi].push_back(m.index);
-      if (retrieved[qi].size() == static_cast<std::size_t>(kNumNeighbours)) break;
-    }
-  }
+  qdata.reserve(qs.rows.size() * queries.descriptor_size);
+  for (std::size_t r : qs.rows) qdata.insert(qdata.end(), queries.row(r), queries.row(r) + queries.descriptor_size);
+  std::vector<std::unordered_set<std::size_t>> skip(qs.rows.size());
+  for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) skip[qi].insert(excluded[qi].begin(), excluded[qi].end());
+  const auto retrieved = rankExact(
+      rows.data(), db.rows.size(), qdata.data(), qs.rows.size(), database.descriptor_size, kNumNeighbours,
+      [&skip](std::size_t q, std::size_t row) { return skip[q].count(row) > 0; }, max_excluded);
   return computeRecall(retrieved, truth, db.rows.size());
 }
 
@@ -195,58 +186,22 @@ void writeReportCsv(const std::string& path, const EvaluationReport& report) {
   io::writeFileAtomically(path, out.str());
 }
 
-void writeRecallPlot(const std::string& path, const EvaluationReport& report) {
-  using detail::Canvas;
-  using detail::Rgb;
+void writeRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title) {
+  detail::PlotSpec plot;
+  plot.title = title.empty() ? "RECALL@N" : title;
+  plot.x = {"N (CANDIDATES RETRIEVED)", 1.0, static_cast<double>(kNumNeighbours), 4.0, 0};
+  plot.y = {"AR@N (%)", 0.0, 100.0, 10.0, 0};
   std::vector<std::pair<std::string, const RecallMetrics*>> curves;
   for (const auto& l : report.locations) curves.push_back({l.location.empty() ? "all" : l.location, &l.metrics});
   if (report.locations.size() > 1) curves.push_back({"average", &report.average});
-  double lowest = 100.0;
-  for (const auto& c : curves)
-    for (double v : c.second->recall_at_n)
-      if (std::isfinite(v)) lowest = std::min(lowest, v);
-  const double ymin = std::max(0.0, std::floor((lowest - 1.0) / 10.0) * 10.0);
-
-  const int W = 900, H = 600, left = 90, right = 30, top = 50, bottom = 80;
-  const Rgb white{255, 255, 255}, black{0, 0, 0}, grid{225, 225, 225};
-  const Rgb palette[] = {{31, 119, 180}, {214, 39, 40}, {44, 160, 44}, {255, 127, 14},
-                         {148, 103, 189}, {140, 86, 75}, {227, 119, 194}, {23, 190, 207}};
-  Canvas cv(W, H, white);
-  const double pw = W - left - right, ph = H - top - bottom;
-  auto px = [&](double n) { return left + (n - 1.0) / (kNumNeighbours - 1.0) * pw; };
-  auto py = [&](double v) { return top + (100.0 - v) / (100.0 - ymin) * ph; };
-  for (int n = 1; n <= kNumNeighbours; ++n)
-    if (n == 1 || n % 5 == 0) {
-      cv.line(px(n), top, px(n), top + ph, grid);
-      const std::string t = std::to_string(n);
-      cv.text(static_cast<int>(px(n)) - Canvas::textWidth(t) / 2, top + static_cast<int>(ph) + 10, t, black);
-    }
-  for (double v = ymin; v <= 100.0 + 1e-9; v += 10.0) {
-    cv.line(left, py(v), left + pw, py(v), grid);
-    const std::string t = fmt(v, 0);
-    cv.text(left - 10 - Canvas::textWidth(t), static_cast<int>(py(v)) - 7, t, black);
-  }
-  cv.line(left, top, left, top + ph, black, 2);
-  cv.line(left, top + ph, left + pw, top + ph, black, 2);
-  cv.text(left + static_cast<int>(pw) / 2 - Canvas::textWidth("N") / 2, H - 40, "N", black);
-  cv.text(10, 15, "AR@N (%)", black);
-  cv.text(left + static_cast<int>(pw) / 2 - Canvas::textWidth("RECALL@N") / 2, 15, "RECALL@N", black);
   for (std::size_t c = 0; c < curves.size(); ++c) {
-    const Rgb col = palette[c % (sizeof(palette) / sizeof(palette[0]))];
-    const auto& r = curves[c].second->recall_at_n;
-    for (int n = 1; n < kNumNeighbours; ++n)
-      if (std::isfinite(r[n - 1]) && std::isfinite(r[n])) cv.line(px(n), py(r[n - 1]), px(n + 1), py(r[n]), col, 3);
-    for (int n = 1; n <= kNumNeighbours; ++n)
-      if (std::isfinite(r[n - 1]))
-        cv.fillRect(static_cast<int>(px(n)) - 3, static_cast<int>(py(r[n - 1])) - 3, static_cast<int>(px(n)) + 3,
-                    static_cast<int>(py(r[n - 1])) + 3, col);
-    // Legend, lower right inside the plot.
-    const int ly = top + static_cast<int>(ph) - 24 * static_cast<int>(curves.size() - c) - 10;
-    const int lx = left + static_cast<int>(pw) - 260;
-    cv.fillRect(lx, ly + 4, lx + 30, ly + 9, col);
-    cv.text(lx + 40, ly, curves[c].first.substr(0, 18), black);
+    detail::PlotSeries series;
+    series.label = curves[c].first;
+    series.colour = detail::paletteColour(c);
+    for (int n = 1; n <= kNumNeighbours; ++n) series.points.push_back({n, curves[c].second->recall_at_n[n - 1]});
+    plot.series.push_back(std::move(series));
   }
-  io::writeFileAtomically(path, cv.encodePng());
+  io::writeFileAtomically(path, detail::renderPlot(plot));
 }
 
 }  // namespace evaluation

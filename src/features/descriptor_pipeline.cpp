@@ -10,8 +10,7 @@ namespace pcl_hfl {
 
 DescriptorPipeline::DescriptorPipeline(HotFormerLoc::ConstPtr model) : model_(std::move(model)) {
   if (!model_) throw InvalidInputError("DescriptorPipeline needs a model");
-  preprocessing_.normalize = model_->getConfig().normalize_points;
-  preprocessing_.coordinates = parseCoordinateSystem(model_->getConfig().coordinates);
+  preprocessing_ = model_->getConfig().preprocessing();
 }
 
 PointMatrix DescriptorPipeline::prepare(const PointMatrix& raw, PreprocessingStats* stats) const {

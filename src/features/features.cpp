@@ -11,6 +11,4 @@ template class GlobalDescriptorEstimation<pcl::PointXYZ>;
 template class GlobalDescriptorEstimation<pcl::PointXYZI>;
 template class OctreeAttentionEstimation<pcl::PointXYZ>;
 template class OctreeAttentionEstimation<pcl::PointXYZI>;
-template PointMatrix toPointMatrix(const pcl::PointCloud<pcl::PointXYZ>&, const pcl::Indices*);
-template PointMatrix toPointMatrix(const pcl::PointCloud<pcl::PointXYZI>&, const pcl::Indices*);
 }  // namespace pcl_hfl

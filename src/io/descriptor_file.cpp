@@ -11,6 +11,7 @@
 #include <pcl_hfl/io/atomic_file.h>
 
 #include "io/descriptor_file_codec.h"
+#include "io/model_identity_json.h"
 
 namespace pcl_hfl {
 namespace io {
@@ -21,26 +22,6 @@ constexpr char kMagic[8] = {'P', 'H', 'F', 'L', 'D', 'E', 'S', 'C'};
 constexpr std::uint32_t kVersion = 1;
 constexpr char kPcdMetaTag[] = "# pcl_hfl.desc ";
 
-nlohmann::json modelToJson(const ModelIdentity& m) {
-  return {{"preset", m.preset},
-          {"config_hash", m.config_hash},
-          {"weights_hash", m.weights_hash},
-          {"preprocessing", m.preprocessing}};
-}
-
-ModelIdentity modelFromJson(const nlohmann::json& j, const std::string& path) {
-  try {
-    ModelIdentity m;
-    m.preset = j.at("preset").get<std::string>();
-    m.config_hash = j.at("config_hash").get<std::string>();
-    m.weights_hash = j.at("weights_hash").get<std::string>();
-    m.preprocessing = j.at("preprocessing").get<std::string>();
-    return m;
-  } catch (const nlohmann::json::exception& e) {
-    throw FormatError(path + ": bad model identity in the header (" + e.what() + ")");
-  }
-}
-
 nlohmann::json parseJson(const std::string& text, const std::string& path) {
   try {
     return nlohmann::json::parse(text);
@@ -50,13 +31,13 @@ nlohmann::json parseJson(const std::string& text, const std::string& path) {
 }
 
 std::string encodeBinary(const DescriptorSet& set) {
-  const std::string meta = nlohmann::json{{"model", modelToJson(set.model)}}.dump();
+  const std::string meta = nlohmann::json{{"model", toJson(set.model)}}.dump();
   std::string out;
   out.reserve(64 + meta.size() + set.size() * 32 + set.data.size() * sizeof(float));
   codec::Writer w(out);
   w.bytes(kMagic, sizeof(kMagic));
   w.put<std::uint32_t>(kVersion);
-  w.put<std::uint32_t>(static_cast<std::uint32_t>(set.dim));
+  w.put<std::uint32_t>(static_cast<std::uint32_t>(set.descriptor_size));
   w.put<std::uint64_t>(set.size());
   w.string(meta);
   for (const auto& name : set.names) w.string(name);
@@ -76,10 +57,10 @@ DescriptorSet decodeBinary(const std::string& bytes, const std::string& path) {
   const auto dim = r.get<std::uint32_t>("dimension");
   const auto count = r.get<std::uint64_t>("count");
   if (dim == 0 || dim > (1u << 20)) throw FormatError(path + ": implausible dimension " + std::to_string(dim));
-  set.dim = static_cast<int>(dim);
+  set.descriptor_size = static_cast<int>(dim);
   const auto meta = parseJson(r.string("metadata"), path);
   if (!meta.contains("model")) throw FormatError(path + ": metadata lacks the model identity");
-  set.model = modelFromJson(meta["model"], path);
+  set.model = modelIdentityFromJson(meta["model"], path);
   // Each name takes at least 4 bytes: reject absurd counts before allocating for them.
   if (count > r.remaining() / 4) throw FormatError(path + ": truncated file (header claims " + std::to_string(count) +
                                                    " descriptors)");
@@ -99,14 +80,14 @@ DescriptorSet decodeBinary(const std::string& bytes, const std::string& path) {
 std::string encodePcd(const DescriptorSet& set) {
   const std::string payload(reinterpret_cast<const char*>(set.data.data()), set.data.size() * sizeof(float));
   const nlohmann::json meta{{"version", kVersion},
-                            {"dim", set.dim},
-                            {"model", modelToJson(set.model)},
+                            {"dim", set.descriptor_size},
+                            {"model", toJson(set.model)},
                             {"names", set.names},
                             {"crc32", codec::crc32(payload.data(), payload.size())}};
   std::ostringstream h;
   h << "# .PCD v0.7 - Point Cloud Data file format\n"
     << kPcdMetaTag << meta.dump() << "\n"
-    << "VERSION 0.7\nFIELDS descriptor\nSIZE 4\nTYPE F\nCOUNT " << set.dim << "\nWIDTH " << set.size()
+    << "VERSION 0.7\nFIELDS descriptor\nSIZE 4\nTYPE F\nCOUNT " << set.descriptor_size << "\nWIDTH " << set.size()
     << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << set.size() << "\nDATA binary\n";
   return h.str() + payload;
 }
@@ -145,47 +126,43 @@ DescriptorSet decodePcd(const std::string& bytes, const std::string& path) {
   try {
     if (meta.at("version").get<std::uint32_t>() > kVersion)
       throw FormatError(path + ": unsupported pcl_hfl.desc version " + meta["version"].dump());
-    set.dim = meta.at("dim").get<int>();
+    set.descriptor_size = meta.at("dim").get<int>();
     set.names = meta.at("names").get<std::vector<std::string>>();
     crc = meta.at("crc32").get<std::uint32_t>();
   } catch (const nlohmann::json::exception& e) {
     throw FormatError(path + ": bad pcl_hfl.desc metadata (" + e.what() + ")");
   }
-  set.model = modelFromJson(meta.at("model"), path);
-  if (fields != "descriptor" || size != "4" || type != "F" || count != std::to_string(set.dim) ||
+  set.model = modelIdentityFromJson(meta.at("model"), path);
+  if (fields != "descriptor" || size != "4" || type != "F" || count != std::to_string(set.descriptor_size) ||
       points != std::to_string(set.size()) || data != "binary")
     throw FormatError(path + ": PCD layout does not match its pcl_hfl metadata (expected FIELDS descriptor, SIZE 4, "
-                             "TYPE F, COUNT " + std::to_string(set.dim) + ", POINTS " + std::to_string(set.size()) +
+                             "TYPE F, COUNT " + std::to_string(set.descriptor_size) + ", POINTS " + std::to_string(set.size()) +
                       ", DATA binary)");
-  const std::size_t payload = set.size() * static_cast<std::size_t>(set.dim) * sizeof(float);
+  const std::size_t payload = set.size() * static_cast<std::size_t>(set.descriptor_size) * sizeof(float);
   if (bytes.size() - pos < payload)
     throw FormatError(path + ": truncated file (payload needs " + std::to_string(payload) + " bytes, " +
                       std::to_string(bytes.size() - pos) + " present)");
   if (bytes.size() - pos > payload) throw FormatError(path + ": unexpected bytes after the PCD payload");
   if (codec::crc32(bytes.data() + pos, payload) != crc) throw FormatError(path + ": checksum mismatch (file is corrupt)");
-  set.data.resize(set.size() * static_cast<std::size_t>(set.dim));
+  set.data.resize(set.size() * static_cast<std::size_t>(set.descriptor_size));
   std::memcpy(set.data.data(), bytes.data() + pos, payload);
   return set;
 }
 
 }  // namespace
 
-std::string ModelIdentity::toString() const {
-  return "preset=" + (preset.empty() ? std::string("-") : preset) + " config=" + config_hash +
-         " weights=" + weights_hash + " preprocessing=" + preprocessing;
-}
-
 void DescriptorSet::append(const std::string& name, const float* values) {
-  if (dim <= 0) throw InvalidInputError("DescriptorSet::append: dimension not set");
+  if (descriptor_size <= 0) throw InvalidInputError("DescriptorSet::append: descriptor size not set");
   names.push_back(name);
-  data.insert(data.end(), values, values + dim);
+  data.insert(data.end(), values, values + descriptor_size);
 }
 
 void DescriptorSet::append(const DescriptorSet& other) {
+  // A set whose size (and so identity) is set only takes compatible descriptors, even while it is empty.
   std::string reason;
-  if (!empty() && !isCompatible(*this, other, &reason)) throw InvalidInputError(reason);
-  if (empty()) {
-    dim = other.dim;
+  if (descriptor_size > 0 && !isCompatible(*this, other, &reason)) throw InvalidInputError(reason);
+  if (descriptor_size <= 0) {
+    descriptor_size = other.descriptor_size;
     model = other.model;
   }
   names.insert(names.end(), other.names.begin(), other.names.end());
@@ -193,15 +170,16 @@ void DescriptorSet::append(const DescriptorSet& other) {
 }
 
 void DescriptorSet::validate() const {
-  if (dim <= 0) throw InvalidInputError("descriptor set has dimension " + std::to_string(dim));
-  if (data.size() != names.size() * static_cast<std::size_t>(dim))
+  if (descriptor_size <= 0)
+    throw InvalidInputError("descriptor set has descriptor size " + std::to_string(descriptor_size));
+  if (data.size() != names.size() * static_cast<std::size_t>(descriptor_size))
     throw InvalidInputError("descriptor set has " + std::to_string(data.size()) + " values for " +
-                            std::to_string(names.size()) + " names of dimension " + std::to_string(dim));
+                            std::to_string(names.size()) + " names of size " + std::to_string(descriptor_size));
 }
 
 bool isCompatible(const DescriptorSet& a, const DescriptorSet& b, std::string* reason) {
-  if (a.dim != b.dim) {
-    if (reason) *reason = "dimension mismatch: " + std::to_string(a.dim) + " vs " + std::to_string(b.dim);
+  if (a.descriptor_size != b.descriptor_size) {
+    if (reason) *reason = "dimension mismatch: " + std::to_string(a.descriptor_size) + " vs " + std::to_string(b.descriptor_size);
     return false;
   }
   if (a.model != b.model) {
@@ -270,25 +248,13 @@ void writeDescriptorText(std::ostream& out, const DescriptorSet& set) {
   for (std::size_t i = 0; i < set.size(); ++i) {
     line = set.names[i];
     const float* v = set.row(i);
-    for (int d = 0; d < set.dim; ++d) {
+    for (int d = 0; d < set.descriptor_size; ++d) {
       std::snprintf(buf, sizeof(buf), " %.9g", static_cast<double>(v[d]));
       line += buf;
     }
     line += '\n';
     out << line;
   }
-}
-
-pcl::PointCloud<GlobalDescriptorSignature256> toPointCloud(const DescriptorSet& set) {
-  set.validate();
-  if (set.dim != GlobalDescriptorSignature256::descriptorSize())
-    throw InvalidInputError("descriptor dimension " + std::to_string(set.dim) + " is not " +
-                            std::to_string(GlobalDescriptorSignature256::descriptorSize()));
-  pcl::PointCloud<GlobalDescriptorSignature256> cloud;
-  cloud.resize(set.size());
-  for (std::size_t i = 0; i < set.size(); ++i)
-    std::memcpy(cloud[i].descriptor, set.row(i), sizeof(cloud[i].descriptor));
-  return cloud;
 }
 
 }  // namespace io

@@ -2,21 +2,12 @@
 
 #include <algorithm>
 #include <cstring>
-#include <fstream>
 #include <functional>
 #include <limits>
 #include <map>
 #include <unordered_set>
 
-#include <zlib.h>
-
-#include <c10/util/Exception.h>
-#include <caffe2/serialize/inline_container.h>
-
-#include "io/mapped_file.h"
-
 #include <pcl_hfl/exceptions.h>
-#include <pcl_hfl/io/atomic_file.h>
 
 namespace pcl_hfl {
 namespace io {
@@ -31,124 +22,30 @@ const std::string kRebuildTensor = "torch._utils._rebuild_tensor_v2";
 const std::string kRebuildParameter = "torch._utils._rebuild_parameter";
 
 // The typed storage classes torch.save names in persistent ids.
-const std::map<std::string, at::ScalarType>& storageTypes() {
-  static const std::map<std::string, at::ScalarType> types = {
-      {"torch.FloatStorage", at::kFloat},   {"torch.DoubleStorage", at::kDouble}, {"torch.HalfStorage", at::kHalf},
-      {"torch.BFloat16Storage", at::kBFloat16}, {"torch.LongStorage", at::kLong}, {"torch.IntStorage", at::kInt},
-      {"torch.ShortStorage", at::kShort},   {"torch.CharStorage", at::kChar},     {"torch.ByteStorage", at::kByte},
-      {"torch.BoolStorage", at::kBool}};
+const std::map<std::string, ScalarType>& storageTypes() {
+  static const std::map<std::string, ScalarType> types = {
+      {"torch.FloatStorage", ScalarType::kFloat32},   {"torch.DoubleStorage", ScalarType::kFloat64},
+      {"torch.HalfStorage", ScalarType::kFloat16},    {"torch.BFloat16Storage", ScalarType::kBFloat16},
+      {"torch.LongStorage", ScalarType::kInt64},      {"torch.IntStorage", ScalarType::kInt32},
+      {"torch.ShortStorage", ScalarType::kInt16},     {"torch.CharStorage", ScalarType::kInt8},
+      {"torch.ByteStorage", ScalarType::kUInt8},      {"torch.BoolStorage", ScalarType::kBool}};
   return types;
 }
 
-std::string storageTypeName(at::ScalarType dtype) {
+std::string storageTypeName(ScalarType dtype) {
   for (const auto& entry : storageTypes())
     if (entry.second == dtype) return entry.first;
-  throw InvalidInputError(std::string("cannot save tensors of dtype ") + c10::toString(dtype));
+  throw InvalidInputError(std::string("cannot save arrays of type ") + toString(dtype));
 }
 
 bool isWhitelistedGlobal(const std::string& name) {
   return name == kOrderedDict || name == kRebuildTensor || name == kRebuildParameter || storageTypes().count(name);
 }
 
-std::string firstLine(const char* what) {
-  const std::string s(what);
-  return s.substr(0, s.find('\n'));
-}
-
-// ---------------------------------------------------------------------------------------------------------------
-// Reading
-
-// PyTorch builds miniz without CRC checks, so a flipped byte in a tensor would load silently. The central directory
-// gives each record's CRC-32; loadPickleFile compares it with zlib's for every record it reads. It also says whether
-// a record is stored uncompressed (as torch.save writes them), so it can be used in place from a file mapping.
-class RecordCrcs {
- public:
-  struct Entry {
-    uint32_t crc = 0;
-    bool stored = false;  ///< compression method 0
-    uint64_t size = 0;    ///< uncompressed size (32-bit field; zip64 sizes are not used in place)
-  };
-
-  explicit RecordCrcs(const std::string& path) : path_(path) {
-    std::ifstream in(path, std::ios::binary | std::ios::ate);
-    const uint64_t size = static_cast<uint64_t>(in.tellg());
-    const uint64_t tail_size = std::min<uint64_t>(size, 65557);  // EOCD (22) + longest comment
-    const std::string tail = readAt(in, size - tail_size, tail_size);
-    const size_t eocd = tail.rfind(std::string("PK\x05\x06", 4));
-    if (eocd == std::string::npos || tail.size() - eocd < 22) bad("no end of central directory");
-    uint64_t entries = le(tail, eocd + 10, 2);
-    uint64_t cd_size = le(tail, eocd + 12, 4);
-    uint64_t cd_offset = le(tail, eocd + 16, 4);
-    if (entries == 0xffff || cd_size == 0xffffffff || cd_offset == 0xffffffff) {
-      // zip64: the locator just before the EOCD points at the zip64 EOCD record.
-      if (eocd < 20 || tail.compare(eocd - 20, 4, "PK\x06\x07") != 0) bad("no zip64 locator");
-      const std::string z64 = readAt(in, le(tail, eocd - 20 + 8, 8), 56);
-      if (z64.compare(0, 4, "PK\x06\x06") != 0) bad("no zip64 end of central directory");
-      entries = le(z64, 32, 8);
-      cd_size = le(z64, 40, 8);
-      cd_offset = le(z64, 48, 8);
-    }
-    if (cd_offset > size || cd_size > size - cd_offset) bad("central directory outside the file");
-    const std::string cd = readAt(in, cd_offset, cd_size);
-    size_t pos = 0;
-    for (uint64_t i = 0; i < entries; ++i) {
-      if (cd.size() - pos < 46 || cd.compare(pos, 4, "PK\x01\x02") != 0) bad("corrupt central directory");
-      Entry entry;
-      entry.stored = le(cd, pos + 10, 2) == 0;
-      entry.crc = static_cast<uint32_t>(le(cd, pos + 16, 4));
-      entry.size = le(cd, pos + 24, 4);
-      if (entry.size == 0xffffffff) entry.stored = false;
-      const size_t name_len = le(cd, pos + 28, 2), extra_len = le(cd, pos + 30, 2), comment_len = le(cd, pos + 32, 2);
-      if (cd.size() - pos - 46 < name_len + extra_len + comment_len) bad("corrupt central directory");
-      const std::string name = cd.substr(pos + 46, name_len);
-      if (i == 0) prefix_ = name.substr(0, name.find('/') + 1);  // as PyTorchStreamReader: the first entry's folder
-      crcs_[name] = entry;
-      pos += 46 + name_len + extra_len + comment_len;
-    }
-  }
-
-  const Entry& entry(const std::string& record) const {
-    const auto it = crcs_.find(prefix_ + record);
-    if (it == crcs_.end()) bad("record '" + record + "' missing from the central directory");
-    return it->second;
-  }
-
-  void check(const std::string& record, const char* bytes, size_t size) const {
-    uLong running = ::crc32(0L, Z_NULL, 0);
-    // zlib's length argument is 32-bit: feed large records in chunks.
-    for (size_t off = 0; off < size; off += (1u << 30)) {
-      const size_t n = std::min<size_t>(size - off, 1u << 30);
-      running = ::crc32(running, reinterpret_cast<const Bytef*>(bytes + off), static_cast<uInt>(n));
-    }
-    if (static_cast<uint32_t>(running) != entry(record).crc) bad("record '" + record + "' fails its CRC check");
-  }
-
- private:
-  [[noreturn]] void bad(const std::string& why) const { throw FormatError("'" + path_ + "' is corrupt: " + why); }
-  std::string readAt(std::ifstream& in, uint64_t offset, uint64_t n) const {
-    std::string buf(n, '\0');
-    in.seekg(static_cast<std::streamoff>(offset));
-    if (!in.read(&buf[0], static_cast<std::streamsize>(n))) bad("short read");
-    return buf;
-  }
-  uint64_t le(const std::string& b, size_t at, size_t n) const {
-    if (at > b.size() || b.size() - at < n) bad("truncated zip structure");
-    uint64_t v = 0;
-    for (size_t i = 0; i < n; ++i) v |= static_cast<uint64_t>(static_cast<uint8_t>(b[at + i])) << (8 * i);
-    return v;
-  }
-
-  std::string path_;
-  std::string prefix_;
-  std::unordered_map<std::string, Entry> crcs_;
-};
-
-using StorageLoader = std::function<at::Tensor(const std::string& key, at::ScalarType dtype, int64_t numel)>;
-
 class Unpickler {
  public:
-  Unpickler(const std::string& data, StorageLoader loader, std::string where)
-      : data_(data), loader_(std::move(loader)), where_(std::move(where)) {}
+  Unpickler(const char* data, size_t size, const StorageLoader& loader, std::string where)
+      : data_(data), size_(size), loader_(loader), where_(std::move(where)) {}
 
   ~Unpickler() {
     // Emptying every container breaks cycles and deep chains a hostile file may have built; what the result
@@ -180,8 +77,8 @@ class Unpickler {
   }
 
   const char* read(size_t n) {
-    if (n > data_.size() - pos_) fail("truncated");
-    const char* p = data_.data() + pos_;
+    if (n > size_ - pos_) fail("truncated");
+    const char* p = data_ + pos_;
     pos_ += n;
     return p;
   }
@@ -193,10 +90,11 @@ class Unpickler {
     return v;
   }
   std::string readLine() {
-    const size_t end = data_.find('\n', pos_);
-    if (end == std::string::npos) fail("truncated");
-    std::string line = data_.substr(pos_, end - pos_);
-    pos_ = end + 1;
+    const void* end = std::memchr(data_ + pos_, '\n', size_ - pos_);
+    if (!end) fail("truncated");
+    const size_t n = static_cast<size_t>(static_cast<const char*>(end) - (data_ + pos_));
+    std::string line(data_ + pos_, n);
+    pos_ += n + 1;
     return line;
   }
 
@@ -343,7 +241,7 @@ class Unpickler {
   }
 
   std::string readString(uint64_t n) {
-    if (n > data_.size()) fail("truncated");
+    if (n > size_) fail("truncated");
     return std::string(read(n), n);
   }
 
@@ -361,8 +259,9 @@ class Unpickler {
     push(PickleValue::global(name));
   }
 
-  // ('storage', torch.XStorage, key, location, numel): every key is read once, later ids share the tensor.
+  // ('storage', torch.XStorage, key, location, numel): every key is read once, later ids share the storage.
   void persistentLoad() {
+    if (!loader_) fail("refers to a tensor storage outside the pickle");
     const PickleValue pid = pop();
     if (pid.kind() != PickleValue::Kind::Tuple) fail("persistent id is not a tuple");
     const auto& f = pid.toList();
@@ -377,7 +276,7 @@ class Unpickler {
     auto it = storages_.find(key);
     if (it == storages_.end()) {
       it = storages_.emplace(key, loader_(key, type->second, numel)).first;
-    } else if (it->second.scalar_type() != type->second || it->second.numel() != numel) {
+    } else if (it->second->dtype != type->second || it->second->numel() != numel) {
       fail("storage '" + key + "' is used with two different types or sizes");
     }
     push(PickleValue::storage(it->second));
@@ -397,7 +296,7 @@ class Unpickler {
       push(rebuildTensor(a));
     } else if (name == kRebuildParameter) {
       // (data, requires_grad, backward_hooks): a Parameter is its data here.
-      if (a.size() != 3 || !a[0].isTensor()) fail("_rebuild_parameter with unexpected arguments");
+      if (a.size() != 3 || !a[0].isArray()) fail("_rebuild_parameter with unexpected arguments");
       push(a[0]);
     } else {
       fail("cannot call '" + name + "'");
@@ -409,7 +308,7 @@ class Unpickler {
     if ((a.size() != 6 && a.size() != 7) || a[0].kind() != PickleValue::Kind::Storage || !a[1].isInt() ||
         a[2].kind() != PickleValue::Kind::Tuple || a[3].kind() != PickleValue::Kind::Tuple)
       fail("_rebuild_tensor_v2 with unexpected arguments");
-    const at::Tensor& storage = a[0].toStorage();
+    const std::shared_ptr<ArrayStorage>& storage = a[0].toStorage();
     const int64_t offset = a[1].toInt();
     std::vector<int64_t> sizes, strides;
     for (const auto& v : a[2].toList()) sizes.push_back(intOf(v));
@@ -427,9 +326,14 @@ class Unpickler {
       if (sizes[d] > 0) overflow |= __builtin_mul_overflow(sizes[d] - 1, strides[d], &span);
       overflow |= __builtin_add_overflow(last, span, &last);
     }
-    if (overflow || (empty ? offset > storage.numel() : last >= storage.numel()))
-      fail("tensor view exceeds its storage of " + std::to_string(storage.numel()) + " elements");
-    return storage.as_strided(sizes, strides, offset);
+    if (overflow || (empty ? offset > storage->numel() : last >= storage->numel()))
+      fail("tensor view exceeds its storage of " + std::to_string(storage->numel()) + " elements");
+    NdArray array;
+    array.storage = storage;
+    array.shape = std::move(sizes);
+    array.strides = std::move(strides);
+    array.offset = offset;
+    return PickleValue(std::move(array));
   }
 
   int64_t intOf(const PickleValue& v) {
@@ -489,14 +393,15 @@ class Unpickler {
     for (const auto& entry : state) kept_.insert(entry.first);
   }
 
-  const std::string& data_;
-  StorageLoader loader_;
+  const char* data_;
+  size_t size_;
+  const StorageLoader& loader_;
   std::string where_;
   size_t pos_ = 0;
   std::vector<PickleValue> stack_;
   std::vector<size_t> marks_;
   std::unordered_map<uint64_t, PickleValue> memo_;
-  std::map<std::string, at::Tensor> storages_;
+  std::map<std::string, std::shared_ptr<ArrayStorage>> storages_;
   std::vector<PickleValue> created_;
   std::unordered_set<const void*> kept_;
 };
@@ -512,7 +417,7 @@ class Pickler {
     out_ += '.';
     return out_;
   }
-  const std::vector<at::Tensor>& storages() const { return storages_; }
+  const std::vector<std::shared_ptr<ArrayStorage>>& storages() const { return storages_; }
 
  private:
   void op(char c) { out_ += c; }
@@ -568,7 +473,7 @@ class Pickler {
         return;
       }
       case PickleValue::Kind::String: return writeString(v.toString());
-      case PickleValue::Kind::Tensor: return writeTensor(v.toTensor());
+      case PickleValue::Kind::Array: return writeArray(v.toArray());
       case PickleValue::Kind::Tuple: return writeTuple(v.toList(), depth);
       case PickleValue::Kind::List:
         op(']');
@@ -610,21 +515,15 @@ class Pickler {
 
   // torch._utils._rebuild_tensor_v2(('storage', torch.XStorage, key, 'cpu', numel), offset, size, stride, False,
   // OrderedDict()), exactly what torch.save emits for a CPU tensor.
-  void writeTensor(const at::Tensor& tensor) {
-    if (!tensor.defined()) throw InvalidInputError("cannot pickle an undefined tensor");
-    if (tensor.layout() != at::kStrided || tensor.is_quantized())
-      throw InvalidInputError("cannot pickle a non-strided tensor");
-    const at::Tensor t = tensor.device().is_cpu() ? tensor : tensor.cpu();
-    const std::string type = storageTypeName(t.scalar_type());
-    const void* impl = t.storage().unsafeGetStorageImpl();
-    auto it = storage_keys_.find(impl);
+  void writeArray(const NdArray& a) {
+    if (!a.storage) throw InvalidInputError("cannot pickle an array without storage");
+    const std::string type = storageTypeName(a.dtype());
+    auto it = storage_keys_.find(a.storage.get());
     if (it == storage_keys_.end()) {
-      it = storage_keys_.emplace(impl, storages_.size()).first;
-      storages_.push_back(t);
-    } else if (storages_[it->second].scalar_type() != t.scalar_type()) {
-      throw InvalidInputError("cannot pickle two tensors of different dtypes sharing one storage");
+      it = storage_keys_.emplace(a.storage.get(), storages_.size()).first;
+      storages_.push_back(a.storage);
     }
-    const int64_t numel = static_cast<int64_t>(t.storage().nbytes() / t.element_size());
+    const int64_t numel = a.storage->numel();
 
     global("torch._utils", "_rebuild_tensor_v2");
     op('(');
@@ -636,10 +535,10 @@ class Pickler {
     writeInt(numel);
     op('t');
     op('Q');
-    writeInt(t.storage_offset());
+    writeInt(a.offset);
     std::vector<PickleValue> sizes, strides;
-    for (int64_t s : t.sizes()) sizes.emplace_back(s);
-    for (int64_t s : t.strides()) strides.emplace_back(s);
+    for (int64_t s : a.shape) sizes.emplace_back(s);
+    for (int64_t s : a.strides) strides.emplace_back(s);
     writeTuple(sizes, 0);
     writeTuple(strides, 0);
     op('\x89');
@@ -649,7 +548,7 @@ class Pickler {
   }
 
   std::string out_;
-  std::vector<at::Tensor> storages_;  // one representative tensor per storage, in key order
+  std::vector<std::shared_ptr<ArrayStorage>> storages_;  // in key order
   std::unordered_map<const void*, size_t> storage_keys_;
 };
 
@@ -686,9 +585,10 @@ PickleValue PickleValue::global(std::string qualified_name) {
   return v;
 }
 
-PickleValue PickleValue::storage(at::Tensor flat) {
-  PickleValue v(std::move(flat));
+PickleValue PickleValue::storage(std::shared_ptr<ArrayStorage> storage) {
+  PickleValue v;
   v.kind_ = Kind::Storage;
+  v.v_ = std::move(storage);
   return v;
 }
 
@@ -699,7 +599,7 @@ const char* PickleValue::kindName(Kind kind) {
     case Kind::Int: return "int";
     case Kind::Double: return "float";
     case Kind::String: return "str";
-    case Kind::Tensor: return "tensor";
+    case Kind::Array: return "tensor";
     case Kind::List: return "list";
     case Kind::Tuple: return "tuple";
     case Kind::Dict: return "dict";
@@ -736,9 +636,9 @@ const std::string& PickleValue::toString() const {
   return std::get<std::string>(v_);
 }
 
-const at::Tensor& PickleValue::toTensor() const {
-  if (kind_ != Kind::Tensor) wrongKind("tensor", kind_);
-  return std::get<at::Tensor>(v_);
+const NdArray& PickleValue::toArray() const {
+  if (kind_ != Kind::Array) wrongKind("tensor", kind_);
+  return *std::get<std::shared_ptr<NdArray>>(v_);
 }
 
 std::vector<PickleValue>& PickleValue::toList() const {
@@ -756,9 +656,9 @@ const std::string& PickleValue::toGlobal() const {
   return std::get<std::string>(v_);
 }
 
-const at::Tensor& PickleValue::toStorage() const {
+const std::shared_ptr<ArrayStorage>& PickleValue::toStorage() const {
   if (kind_ != Kind::Storage) wrongKind("storage", kind_);
-  return std::get<at::Tensor>(v_);
+  return std::get<std::shared_ptr<ArrayStorage>>(v_);
 }
 
 const void* PickleValue::containerId() const {
@@ -805,93 +705,63 @@ void PickleDict::clear() {
 }
 
 // ---------------------------------------------------------------------------------------------------------------
-// Files
+// Arrays and entry points
 
-PickleValue loadPickleFile(const std::string& path) {
-  {
-    std::ifstream probe(path, std::ios::binary);
-    if (!probe) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
+std::size_t elementSize(ScalarType type) {
+  switch (type) {
+    case ScalarType::kFloat64: case ScalarType::kInt64: return 8;
+    case ScalarType::kFloat32: case ScalarType::kInt32: return 4;
+    case ScalarType::kFloat16: case ScalarType::kBFloat16: case ScalarType::kInt16: return 2;
+    case ScalarType::kInt8: case ScalarType::kUInt8: case ScalarType::kBool: return 1;
   }
-  std::unique_ptr<caffe2::serialize::PyTorchStreamReader> reader;
-  try {
-    reader = std::make_unique<caffe2::serialize::PyTorchStreamReader>(path);
-  } catch (const c10::Error& e) {
-    throw FormatError("'" + path + "' is not a torch zip archive (" + firstLine(e.what_without_backtrace()) + ")");
+  return 1;
+}
+
+const char* toString(ScalarType type) {
+  switch (type) {
+    case ScalarType::kFloat32: return "float32";
+    case ScalarType::kFloat64: return "float64";
+    case ScalarType::kFloat16: return "float16";
+    case ScalarType::kBFloat16: return "bfloat16";
+    case ScalarType::kInt64: return "int64";
+    case ScalarType::kInt32: return "int32";
+    case ScalarType::kInt16: return "int16";
+    case ScalarType::kInt8: return "int8";
+    case ScalarType::kUInt8: return "uint8";
+    case ScalarType::kBool: return "bool";
   }
-  const RecordCrcs crcs(path);
-  auto record = [&](const std::string& name) {
-    if (!reader->hasRecord(name)) throw FormatError("'" + path + "' has no record '" + name + "'");
-    try {
-      at::DataPtr ptr;
-      size_t size = 0;
-      std::tie(ptr, size) = reader->getRecord(name);
-      std::string bytes(static_cast<const char*>(ptr.get()), size);
-      crcs.check(name, bytes.data(), bytes.size());
-      return bytes;
-    } catch (const c10::Error& e) {
-      throw FormatError("'" + path + "': record '" + name + "' is corrupt (" +
-                        firstLine(e.what_without_backtrace()) + ")");
-    }
-  };
-  if (reader->hasRecord("byteorder") && record("byteorder") != "little")
-    throw FormatError("'" + path + "' holds big-endian tensors, which are unsupported");
-  const std::string pickle = record("data.pkl");
-  // Tensors are used in place from a private (copy-on-write) mapping of the file instead of being copied to the
-  // heap: loading weights then never holds them twice, and each record's pages go back when its last tensor dies.
-  const auto mapping = std::make_shared<const MappedFile>(path, MappedFile::Access::kCopyOnWrite);
-  Unpickler unpickler(pickle, [&](const std::string& key, at::ScalarType dtype, int64_t numel) {
-    const std::string name = "data/" + key;
-    if (!reader->hasRecord(name)) throw FormatError("'" + path + "' has no record '" + name + "'");
-    const RecordCrcs::Entry& entry = crcs.entry(name);
-    // Compare before allocating, so a corrupt size cannot request absurd memory.
-    const uint64_t expected = static_cast<uint64_t>(numel) * c10::elementSize(dtype);
-    if (expected / c10::elementSize(dtype) != static_cast<uint64_t>(numel) || (entry.stored && entry.size != expected))
-      throw FormatError("'" + path + "': storage '" + key + "' has " + std::to_string(entry.size) +
-                        " bytes, expected " + std::to_string(numel) + " elements");
-    const auto options = at::TensorOptions().dtype(dtype);
-    const size_t offset = entry.stored ? reader->getRecordOffset(name) : 0;
-    if (entry.stored && expected > 0 && offset % c10::elementSize(dtype) == 0 && offset <= mapping->size() &&
-        expected <= mapping->size() - offset) {
-      char* data = mapping->writableData() + offset;
-      crcs.check(name, data, expected);
-      mapping->release(offset, expected);  // paged back in from the page cache when used
-      return at::from_blob(data, {numel}, [mapping, offset, expected](void*) { mapping->release(offset, expected); },
-                           options);
-    }
-    // Compressed (re-zipped) or unaligned records: decompress through the reader into the heap.
-    const std::string bytes = record(name);
-    if (bytes.size() != expected)
-      throw FormatError("'" + path + "': storage '" + key + "' has " + std::to_string(bytes.size()) +
-                        " bytes, expected " + std::to_string(numel) + " elements");
-    const at::Tensor flat = at::empty({numel}, options);
-    if (!bytes.empty()) std::memcpy(flat.data_ptr(), bytes.data(), bytes.size());
-    return flat;
-  }, path);
+  return "?";
+}
+
+std::int64_t NdArray::numel() const {
+  std::int64_t n = 1;
+  for (std::int64_t s : shape) n *= s;
+  return n;
+}
+
+NdArray NdArray::fromBytes(ScalarType dtype, std::vector<std::int64_t> shape, const void* bytes, std::size_t size) {
+  if (size % elementSize(dtype)) throw InvalidInputError("array bytes are not a whole number of elements");
+  auto buffer = std::shared_ptr<char>(new char[size ? size : 1], std::default_delete<char[]>());
+  if (size) std::memcpy(buffer.get(), bytes, size);
+  NdArray a;
+  a.storage = std::make_shared<ArrayStorage>(ArrayStorage{buffer.get(), size, dtype, buffer});
+  a.shape = std::move(shape);
+  a.strides.assign(a.shape.size(), 1);
+  for (std::size_t d = a.shape.size(); d-- > 1;) a.strides[d - 1] = a.strides[d] * a.shape[d];
+  if (a.numel() != a.storage->numel()) throw InvalidInputError("array shape does not match its bytes");
+  return a;
+}
+
+PickleValue unpickle(const char* data, std::size_t size, const std::string& where, const StorageLoader& storages) {
+  Unpickler unpickler(data, size, storages, where);
   return unpickler.load();
 }
 
-void savePickleFile(const std::string& path, const PickleValue& value) {
+std::string pickle(const PickleValue& value, std::vector<std::shared_ptr<ArrayStorage>>* storages) {
   Pickler pickler;
-  const std::string pickle = pickler.pickle(value);
-  AtomicFileWriter file(path);
-  try {
-    std::ostream& out = file.stream();
-    caffe2::serialize::PyTorchStreamWriter writer([&out](const void* data, size_t n) -> size_t {
-      out.write(static_cast<const char*>(data), static_cast<std::streamsize>(n));
-      return out ? n : 0;
-    });
-    writer.writeRecord("data.pkl", pickle.data(), pickle.size());
-    writer.writeRecord("byteorder", "little", 6);  // torch >= 2.1 reads it; older versions ignore it
-    const auto& storages = pickler.storages();
-    for (size_t k = 0; k < storages.size(); ++k) {
-      const c10::Storage& s = storages[k].storage();
-      writer.writeRecord("data/" + std::to_string(k), s.data(), s.nbytes());
-    }
-    writer.writeEndOfFile();
-  } catch (const c10::Error& e) {
-    throw IOError("cannot write '" + path + "' (" + firstLine(e.what_without_backtrace()) + ")");
-  }
-  file.commit();
+  std::string out = pickler.pickle(value);
+  if (storages) *storages = pickler.storages();
+  return out;
 }
 
 }  // namespace io

@@ -1,10 +1,12 @@
 #pragma once
-/** \file pickle.h A safe subset of Python pickle for torch.save files (zip format), reading and writing.
+/** \file pickle.h A safe subset of Python pickle, reading and writing, with no LibTorch: the data.pkl of torch.save
+ *  archives (tensors as strided views of storages) and, later, the official dataset pickles.
  *
- *  Only the opcodes that state dicts and simple training checkpoints use are understood, and only whitelisted
- *  globals are resolved (collections.OrderedDict, torch._utils._rebuild_tensor_v2/_rebuild_parameter and the typed
- *  torch.*Storage classes). Nothing is ever executed: anything else is a FormatError naming the opcode or global. */
+ *  Only the opcodes those files use are understood, and only whitelisted globals are resolved; nothing is ever
+ *  executed: anything else is a FormatError naming the opcode or global. Tensors are held as NdArray (a dtype, a
+ *  shape, strides and a shared storage); the model library converts them to and from at::Tensor. */
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <unordered_map>
@@ -12,10 +14,36 @@
 #include <variant>
 #include <vector>
 
-#include <ATen/ATen.h>
-
 namespace pcl_hfl {
 namespace io {
+
+/** Element types of tensors and arrays, named as torch's storage classes name them. */
+enum class ScalarType : std::uint8_t { kFloat32, kFloat64, kFloat16, kBFloat16, kInt64, kInt32, kInt16, kInt8, kUInt8, kBool };
+std::size_t elementSize(ScalarType type);
+const char* toString(ScalarType type);
+
+/** The bytes behind one or more arrays, kept alive by `owner` (a file mapping, a heap buffer, a tensor). */
+struct ArrayStorage {
+  char* data = nullptr;
+  std::size_t nbytes = 0;
+  ScalarType dtype = ScalarType::kFloat32;
+  std::shared_ptr<void> owner;
+
+  std::int64_t numel() const { return static_cast<std::int64_t>(nbytes / elementSize(dtype)); }
+};
+
+/** A strided view of a storage (element offsets and strides), as torch's `_rebuild_tensor_v2` describes one. */
+struct NdArray {
+  std::shared_ptr<ArrayStorage> storage;
+  std::vector<std::int64_t> shape;
+  std::vector<std::int64_t> strides;
+  std::int64_t offset = 0;
+
+  ScalarType dtype() const { return storage->dtype; }
+  std::int64_t numel() const;
+  /** A contiguous array holding a copy of \p bytes (which must be a whole number of elements). */
+  static NdArray fromBytes(ScalarType dtype, std::vector<std::int64_t> shape, const void* bytes, std::size_t size);
+};
 
 class PickleDict;
 
@@ -25,7 +53,7 @@ class PickleValue {
  public:
   /** Global and Storage only exist while unpickling (a whitelisted class reference, a tensor storage); loaded
    *  results never contain them and the writer rejects them. */
-  enum class Kind { None, Bool, Int, Double, String, Tensor, List, Tuple, Dict, Global, Storage };
+  enum class Kind { None, Bool, Int, Double, String, Array, List, Tuple, Dict, Global, Storage };
 
   PickleValue() = default;
   PickleValue(bool b) : kind_(Kind::Bool), v_(b) {}
@@ -34,20 +62,20 @@ class PickleValue {
   PickleValue(double d) : kind_(Kind::Double), v_(d) {}
   PickleValue(std::string s) : kind_(Kind::String), v_(std::move(s)) {}
   PickleValue(const char* s) : PickleValue(std::string(s)) {}
-  PickleValue(at::Tensor t) : kind_(Kind::Tensor), v_(std::move(t)) {}
+  PickleValue(NdArray a) : kind_(Kind::Array), v_(std::make_shared<NdArray>(std::move(a))) {}
 
   static PickleValue list(std::vector<PickleValue> items = {});
   static PickleValue tuple(std::vector<PickleValue> items = {});
   /** A plain dict, or a collections.OrderedDict when `ordered` (both keep insertion order here). */
   static PickleValue dict(bool ordered = false);
   static PickleValue global(std::string qualified_name);
-  static PickleValue storage(at::Tensor flat);
+  static PickleValue storage(std::shared_ptr<ArrayStorage> storage);
 
   Kind kind() const { return kind_; }
   bool isNone() const { return kind_ == Kind::None; }
   bool isInt() const { return kind_ == Kind::Int; }
   bool isString() const { return kind_ == Kind::String; }
-  bool isTensor() const { return kind_ == Kind::Tensor; }
+  bool isArray() const { return kind_ == Kind::Array; }
   bool isDict() const { return kind_ == Kind::Dict; }
 
   /** Typed access. \throws FormatError naming the expected and the actual kind. */
@@ -55,12 +83,12 @@ class PickleValue {
   int64_t toInt() const;
   double toDouble() const;  ///< also accepts an Int, as Python arithmetic would
   const std::string& toString() const;
-  const at::Tensor& toTensor() const;
+  const NdArray& toArray() const;
   /** The items of a List or a Tuple. */
   std::vector<PickleValue>& toList() const;
   PickleDict& toDict() const;
   const std::string& toGlobal() const;
-  const at::Tensor& toStorage() const;
+  const std::shared_ptr<ArrayStorage>& toStorage() const;
 
   static const char* kindName(Kind kind);
   /** Identity of the shared container (List/Tuple/Dict), nullptr otherwise: lets walkers detect sharing/cycles. */
@@ -68,8 +96,8 @@ class PickleValue {
 
  private:
   Kind kind_ = Kind::None;
-  std::variant<std::monostate, bool, int64_t, double, std::string, at::Tensor,
-               std::shared_ptr<std::vector<PickleValue>>, std::shared_ptr<PickleDict>>
+  std::variant<std::monostate, bool, int64_t, double, std::string, std::shared_ptr<NdArray>,
+               std::shared_ptr<std::vector<PickleValue>>, std::shared_ptr<PickleDict>, std::shared_ptr<ArrayStorage>>
       v_;
 };
 
@@ -100,20 +128,22 @@ class PickleDict {
   std::unordered_map<int64_t, size_t> int_index_;
 };
 
-/** Reads a torch.save zip archive (any top folder name) and unpickles its data.pkl, reading each tensor storage
- *  once (tensors that share a storage in the file share it in memory). Every record's CRC-32 is verified. Storages
- *  stored uncompressed (all that torch.save writes) are used in place from a copy-on-write mapping of the file:
- *  no heap copy, writes stay private, and pages return to the system as the tensors die. Copy tensors you keep
- *  for long (as loading into a model does): a file truncated in place while mapped would fault on access.
- *  \throws IOError if the file cannot be read, FormatError if it is not a torch zip archive, is truncated or corrupt,
- *  or uses an opcode/global outside the whitelist. */
-PickleValue loadPickleFile(const std::string& path);
+/** Provides the storage a torch persistent id names: (key, element type, element count) -> bytes. */
+using StorageLoader =
+    std::function<std::shared_ptr<ArrayStorage>(const std::string& key, ScalarType dtype, int64_t numel)>;
 
-/** Writes `value` the way torch.save does (zip format, protocol 2, one record per storage), atomically.
- *  Tensors are written as CPU little-endian storages with their offset and strides.
+/** Unpickles \p size bytes. Tensors (torch's `_rebuild_tensor_v2` over persistent storages) are accepted only when
+ *  \p storages is given; each storage key is loaded once and shared. \p where names the source in errors.
+ *  \throws FormatError for truncated or malformed pickles, forbidden opcodes or globals, cyclic or too deep
+ *  results, and views that reach outside their storage. */
+PickleValue unpickle(const char* data, std::size_t size, const std::string& where,
+                     const StorageLoader& storages = StorageLoader());
+
+/** Pickles \p value as torch.save does (protocol 2); arrays become `_rebuild_tensor_v2` calls over persistent
+ *  storages, numbered in order of first use and returned in \p storages (one per distinct ArrayStorage).
  *  \throws InvalidInputError for values that cannot be written (Global/Storage kinds, nesting deeper than 100,
- *  cycles, tensors sharing a storage with different dtypes), IOError if the file cannot be written. */
-void savePickleFile(const std::string& path, const PickleValue& value);
+ *  cycles, arrays sharing a storage with different dtypes). */
+std::string pickle(const PickleValue& value, std::vector<std::shared_ptr<ArrayStorage>>* storages);
 
 }  // namespace io
 }  // namespace pcl_hfl

@@ -6,18 +6,9 @@
 
 #include <torch/csrc/autograd/grad_mode.h>
 
-#include "io/checkpoint.h"
 #include "model/network.h"
 
 namespace pcl_hfl {
-
-namespace model {
-
-void loadWeightsFile(HotFormerLocNetImpl& net, const std::string& path) {
-  net.loadStateDict(io::loadStateDict(path, io::CheckpointEntry::Auto));
-}
-
-}  // namespace model
 
 namespace {
 

@@ -3,15 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cctype>
-#include <cstdlib>
-#include <dirent.h>
 #include <fstream>
 #include <functional>
 #include <map>
 #include <set>
 #include <sstream>
-#include <sys/stat.h>
 
+#include <pcl_hfl/data_files.h>
 #include <pcl_hfl/exceptions.h>
 
 namespace pcl_hfl {
@@ -115,19 +113,6 @@ const std::map<std::string, Setter>& inferenceKeys() {
   return keys;
 }
 
-bool isDir(const std::string& p) {
-  struct stat st;
-  return ::stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
-}
-
-std::vector<std::string> presetDirs() {
-  std::vector<std::string> dirs;
-  if (const char* env = std::getenv("PCL_HFL_MODELS_DIR"); env && *env) dirs.emplace_back(env);
-  dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_BUILD) + "/models");
-  dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_INSTALL) + "/models");
-  return dirs;
-}
-
 }  // namespace
 
 ModelConfig ModelConfig::fromString(const std::string& text, const std::string& origin) {
@@ -179,28 +164,21 @@ ModelConfig ModelConfig::fromFile(const std::string& path) {
 }
 
 ModelConfig ModelConfig::preset(const std::string& name) {
-  for (const auto& dir : presetDirs()) {
-    const std::string p = dir + "/" + name + ".cfg";
-    if (std::ifstream(p).good()) return fromFile(p);
-  }
+  const std::string path = findModelFile(name + ".cfg");
+  if (!path.empty()) return fromFile(path);
   std::string known;
-  for (const auto& n : presetNames()) known += (known.empty() ? "" : ", ") + n;
+  for (const auto& n : pcl_hfl::presetNames()) known += (known.empty() ? "" : ", ") + n;
   throw ModelError("unknown model preset '" + name + "' (known: " + (known.empty() ? "none found" : known) + ")");
 }
 
-std::vector<std::string> ModelConfig::presetNames() {
-  std::set<std::string> names;
-  for (const auto& dir : presetDirs()) {
-    if (!isDir(dir)) continue;
-    DIR* d = ::opendir(dir.c_str());
-    if (!d) continue;
-    while (const dirent* e = ::readdir(d)) {
-      const std::string n = e->d_name;
-      if (n.size() > 4 && n.compare(n.size() - 4, 4, ".cfg") == 0) names.insert(n.substr(0, n.size() - 4));
-    }
-    ::closedir(d);
-  }
-  return {names.begin(), names.end()};
+std::vector<std::string> ModelConfig::presetNames() { return pcl_hfl::presetNames(); }
+
+PreprocessingOptions ModelConfig::preprocessing() const {
+  PreprocessingOptions p;
+  p.normalize = normalize_points;
+  p.coordinates = parseCoordinateSystem(coordinates);
+  p.crop_radius = crop_radius;
+  return p;
 }
 
 void ModelConfig::validate() const {

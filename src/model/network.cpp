@@ -464,7 +464,8 @@ std::vector<at::Tensor> HotFormerStageImpl::forward(at::Tensor x, const OctreeCo
   return feats;
 }
 
-BackboneImpl::BackboneImpl(const ModelConfig& cfg) : grad_checkpoint(cfg.grad_checkpoint) {
+BackboneImpl::BackboneImpl(const ModelConfig& cfg)
+    : grad_checkpoint(cfg.grad_checkpoint), stage_depth(cfg.getStageDepth()) {
   patch_embed = register_module("patch_embed", PatchEmbed(cfg.channels[0]));
   octf_stage = register_module("octf_stage", torch::nn::ModuleList());
   stage = OctFormerStage(cfg);
@@ -476,7 +477,6 @@ BackboneImpl::BackboneImpl(const ModelConfig& cfg) : grad_checkpoint(cfg.grad_ch
 }
 
 std::vector<at::Tensor> BackboneImpl::forward(const OctreeContext& ctx, Taps* taps) {
-  const int stage_depth = ctx.depth - 2;
   auto x = patch_embed->forward(ctx);
   if (taps) (*taps)["stem_out"] = x;
   const bool recompute = grad_checkpoint && is_training();
@@ -624,7 +624,7 @@ void HotFormerLocNetImpl::initialise(std::uint64_t seed) {
   }
 }
 
-void HotFormerLocNetImpl::loadStateDict(io::StateDict state) {
+void HotFormerLocNetImpl::loadStateDict(model::StateDict state) {
   std::unordered_map<std::string, at::Tensor*> by_name;
   for (auto& nt : state)
     if (!by_name.emplace(nt.name, &nt.tensor).second) throw ModelError("state dict repeats key '" + nt.name + "'");
@@ -646,6 +646,10 @@ void HotFormerLocNetImpl::loadStateDict(io::StateDict state) {
   for (auto& b : named_buffers(true)) assign(b.key(), b.value());
   for (const auto& nt : state)
     if (!used.count(nt.name)) throw ModelError("state dict has unexpected key '" + nt.name + "'");
+}
+
+void loadWeightsFile(HotFormerLocNetImpl& net, const std::string& path) {
+  net.loadStateDict(loadStateDict(path, CheckpointEntry::Auto));
 }
 
 }  // namespace model

@@ -22,7 +22,7 @@
 
 #include <pcl_hfl/model/model_config.h>
 
-#include "io/checkpoint.h"
+#include "model/checkpoint.h"
 #include "model/octree_context.h"
 
 namespace pcl_hfl {
@@ -214,6 +214,7 @@ struct BackboneImpl : torch::nn::Module {
   OctFormerStage stage{nullptr};
   ConvNorm down{nullptr};
   bool grad_checkpoint;  ///< config's grad_checkpoint: OctFormer blocks recompute in backward (train mode)
+  int stage_depth;       ///< the config's: where the stem leaves the OctFormer stage
 };
 TORCH_MODULE(Backbone);
 
@@ -268,7 +269,7 @@ struct HotFormerLocNetImpl : torch::nn::Module {
   void initialise(std::uint64_t seed);
   /** Strict load: every parameter must be present with its shape, and no other key may exist.
    *  \throws ModelError naming the first offending key. */
-  void loadStateDict(io::StateDict state);
+  void loadStateDict(model::StateDict state);
 
   ModelConfig config;
   Backbone backbone_impl{nullptr};

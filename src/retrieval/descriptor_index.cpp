@@ -17,7 +17,9 @@
 
 #include "io/descriptor_file_codec.h"
 #include "io/mapped_file.h"
+#include "io/model_identity_json.h"
 #include "retrieval/exact_search.h"
+#include "retrieval/index_params_json.h"
 #include "retrieval/int8_scan.h"
 
 namespace pcl_hfl {
@@ -37,53 +39,7 @@ std::vector<Match> toMatches(const std::vector<detail::Candidate>& cands) {
   return out;
 }
 
-nlohmann::json paramsToJson(const IndexParams& p) {
-  return {{"mode", toString(p.mode)},           {"kdtree_trees", p.kdtree_trees}, {"kmeans_branching", p.kmeans_branching},
-          {"kmeans_iterations", p.kmeans_iterations}, {"checks", p.checks},   {"rerank", p.rerank},
-          {"seed", p.seed}};
-}
-
-IndexParams paramsFromJson(const nlohmann::json& j) {
-  IndexParams p;
-  p.mode = parseSearchMode(j.at("mode").get<std::string>());
-  p.kdtree_trees = j.at("kdtree_trees").get<int>();
-  p.kmeans_branching = j.at("kmeans_branching").get<int>();
-  p.kmeans_iterations = j.at("kmeans_iterations").get<int>();
-  p.checks = j.at("checks").get<int>();
-  p.rerank = j.at("rerank").get<int>();
-  p.seed = j.at("seed").get<unsigned>();
-  return p;
-}
-
-void validateParams(const IndexParams& p) {
-  if (p.kdtree_trees < 1) throw InvalidInputError("kdtree trees must be >= 1, got " + std::to_string(p.kdtree_trees));
-  if (p.kmeans_branching < 2)
-    throw InvalidInputError("kmeans branching must be >= 2, got " + std::to_string(p.kmeans_branching));
-  if (p.kmeans_iterations < 1 && p.kmeans_iterations != -1)
-    throw InvalidInputError("kmeans iterations must be >= 1 (or -1 to converge), got " +
-                            std::to_string(p.kmeans_iterations));
-  if (p.checks < 1 && p.checks != -1)
-    throw InvalidInputError("checks must be >= 1 (or -1 for unlimited), got " + std::to_string(p.checks));
-  if (p.rerank < 1) throw InvalidInputError("rerank must be >= 1, got " + std::to_string(p.rerank));
-}
-
 }  // namespace
-
-const char* toString(SearchMode mode) {
-  switch (mode) {
-    case SearchMode::kExact: return "exact";
-    case SearchMode::kKdTree: return "kdtree";
-    case SearchMode::kKMeans: return "kmeans";
-    case SearchMode::kInt8: return "int8";
-  }
-  return "?";
-}
-
-SearchMode parseSearchMode(const std::string& name) {
-  for (SearchMode m : {SearchMode::kExact, SearchMode::kKdTree, SearchMode::kKMeans, SearchMode::kInt8})
-    if (name == toString(m)) return m;
-  throw InvalidInputError("unknown search mode '" + name + "' (use exact, kdtree, kmeans or int8)");
-}
 
 struct DescriptorIndex::Impl {
   int dim = 0;
@@ -124,7 +80,7 @@ struct DescriptorIndex::Impl {
     has_position.resize(size(), 0);
   }
 
-  void prepare() const {
+  void buildSearchStructure() const {
     std::lock_guard<std::mutex> lock(build_mutex);
     if (params.mode == SearchMode::kInt8) {
       if (codes.size() < size()) {
@@ -152,7 +108,7 @@ struct DescriptorIndex::Impl {
   // with the index because a kd-tree cannot be rebuilt identically: FLANN shuffles it from std::random_device.
   std::string serializedFlann() const {
     if (!usesFlann()) return {};
-    prepare();
+    buildSearchStructure();
     if (!flann_index) return {};
     char* buffer = nullptr;
     std::size_t length = 0;
@@ -238,7 +194,7 @@ DescriptorIndex::DescriptorIndex(DescriptorIndex&&) noexcept = default;
 DescriptorIndex& DescriptorIndex::operator=(DescriptorIndex&&) noexcept = default;
 
 void DescriptorIndex::setParams(const IndexParams& params) {
-  validateParams(params);
+  validate(params);
   std::lock_guard<std::mutex> lock(impl_->build_mutex);
   const IndexParams old = impl_->params;
   impl_->params = params;
@@ -255,13 +211,13 @@ void DescriptorIndex::add(const io::DescriptorSet& set) {
   set.validate();
   Impl& m = *impl_;
   if (m.dim == 0 && m.names.empty()) {
-    m.dim = set.dim;
+    m.dim = set.descriptor_size;
     m.model = set.model;
-    m.codes = detail::Int8Codes(set.dim);
+    m.codes = detail::Int8Codes(set.descriptor_size);
   }
-  if (set.dim != m.dim)
+  if (set.descriptor_size != m.dim)
     throw InvalidInputError("dimension mismatch: index has " + std::to_string(m.dim) + ", descriptors have " +
-                            std::to_string(set.dim));
+                            std::to_string(set.descriptor_size));
   if (set.model != m.model)
     throw InvalidInputError("model mismatch: index [" + m.model.toString() + "] vs descriptors [" +
                             set.model.toString() + "]");
@@ -274,12 +230,12 @@ void DescriptorIndex::add(const io::DescriptorSet& set) {
   }
   m.owned.insert(m.owned.end(), set.data.begin(), set.data.end());
   m.rows = m.owned.data();
-  const auto new_norms = detail::squaredNorms(set.data.data(), set.size(), set.dim);
+  const auto new_norms = detail::squaredNorms(set.data.data(), set.size(), set.descriptor_size);
   m.norms.insert(m.norms.end(), new_norms.begin(), new_norms.end());
 }
 
 std::size_t DescriptorIndex::size() const { return impl_->size(); }
-int DescriptorIndex::getDimension() const { return impl_->dim; }
+int DescriptorIndex::getDescriptorSize() const { return impl_->dim; }
 const io::ModelIdentity& DescriptorIndex::getModel() const { return impl_->model; }
 const std::string& DescriptorIndex::getName(std::size_t i) const { return impl_->names.at(i); }
 const float* DescriptorIndex::getDescriptor(std::size_t i) const {
@@ -314,7 +270,7 @@ std::size_t DescriptorIndex::attachPositions(const std::vector<PositionRecord>& 
   return matched;
 }
 
-void DescriptorIndex::prepare() const { impl_->prepare(); }
+void DescriptorIndex::buildSearchStructure() const { impl_->buildSearchStructure(); }
 
 std::vector<Match> DescriptorIndex::search(const float* query, int k) const {
   return std::move(search(query, 1, k).front());
@@ -323,7 +279,7 @@ std::vector<Match> DescriptorIndex::search(const float* query, int k) const {
 std::vector<std::vector<Match>> DescriptorIndex::search(const float* queries, std::size_t num_queries, int k) const {
   if (k < 1) throw InvalidInputError("k must be >= 1, got " + std::to_string(k));
   if (size() == 0 || num_queries == 0) return std::vector<std::vector<Match>>(num_queries);
-  impl_->prepare();
+  impl_->buildSearchStructure();
   switch (impl_->params.mode) {
     case SearchMode::kExact:
       return impl_->exact(queries, num_queries, k);
@@ -367,12 +323,7 @@ void DescriptorIndex::save(const std::string& path) const {
   w.put<std::uint32_t>(kVersion);
   w.put<std::uint32_t>(static_cast<std::uint32_t>(m.dim));
   w.put<std::uint64_t>(m.size());
-  const nlohmann::json meta{{"model",
-                             {{"preset", m.model.preset},
-                              {"config_hash", m.model.config_hash},
-                              {"weights_hash", m.model.weights_hash},
-                              {"preprocessing", m.model.preprocessing}}},
-                            {"params", paramsToJson(m.params)}};
+  const nlohmann::json meta{{"model", io::toJson(m.model)}, {"params", toJson(m.params)}};
   w.string(meta.dump());
   for (const auto& n : m.names) w.string(n);
   for (std::size_t i = 0; i < m.size(); ++i) {
@@ -420,11 +371,9 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
   IndexParams params;
   try {
     const auto meta = nlohmann::json::parse(r.string("metadata"));
-    const auto& mj = meta.at("model");
-    model = {mj.at("preset").get<std::string>(), mj.at("config_hash").get<std::string>(),
-             mj.at("weights_hash").get<std::string>(), mj.at("preprocessing").get<std::string>()};
-    params = paramsFromJson(meta.at("params"));
-    validateParams(params);
+    model = io::modelIdentityFromJson(meta.at("model"), path);
+    params = indexParamsFromJson(meta.at("params"));
+    validate(params);
   } catch (const nlohmann::json::exception& e) {
     throw FormatError(path + ": corrupt index metadata (" + e.what() + ")");
   } catch (const InvalidInputError& e) {
@@ -469,7 +418,7 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     if (pos[i].first & 1) index.setPosition(i, pos[i].second);
   if (structure_bytes > 0 && m.usesFlann())
     m.loadFlann(structure, static_cast<std::size_t>(structure_bytes), path);
-  if (params.mode == SearchMode::kInt8) index.prepare();  // encode now, and drop the rows from RSS
+  if (params.mode == SearchMode::kInt8) index.buildSearchStructure();  // encode now, and drop the rows from RSS
   return index;
 }
 

@@ -13,9 +13,9 @@ namespace retrieval {
 std::vector<QueryResult> queryIndex(const DescriptorIndex& index, const io::DescriptorSet& queries, int k,
                                     float max_distance) {
   queries.validate();
-  if (queries.dim != index.getDimension())
-    throw InvalidInputError("dimension mismatch: index has " + std::to_string(index.getDimension()) +
-                            ", queries have " + std::to_string(queries.dim));
+  if (queries.descriptor_size != index.getDescriptorSize())
+    throw InvalidInputError("dimension mismatch: index has " + std::to_string(index.getDescriptorSize()) +
+                            ", queries have " + std::to_string(queries.descriptor_size));
   if (queries.model != index.getModel())
     throw InvalidInputError("model mismatch: index [" + index.getModel().toString() + "] vs queries [" +
                             queries.model.toString() + "]");
@@ -36,8 +36,8 @@ void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std:
     for (std::size_t i = 0; i < r.matches.size(); ++i) {
       const Match& m = r.matches[i];
       std::snprintf(buf, sizeof(buf), "%.9g", static_cast<double>(m.distance));
-      out << r.query << '\t' << i + 1 << '\t' << index.getName(m.index) << '\t' << buf;
-      if (const auto p = index.getPosition(m.index)) {
+      out << r.query << '\t' << i + 1 << '\t' << index.getName(m.id) << '\t' << buf;
+      if (const auto p = index.getPosition(m.id)) {
         std::snprintf(buf, sizeof(buf), "\t%.17g\t%.17g\t", p->x, p->y);
         out << buf;
         if (p->has_z) {
@@ -56,9 +56,9 @@ void writeMatchesJson(std::ostream& out, const DescriptorIndex& index, const std
   for (const auto& r : results) {
     nlohmann::json matches = nlohmann::json::array();
     for (std::size_t i = 0; i < r.matches.size(); ++i) {
-      nlohmann::json m{{"rank", i + 1}, {"name", index.getName(r.matches[i].index)},
+      nlohmann::json m{{"rank", i + 1}, {"name", index.getName(r.matches[i].id)},
                        {"distance", r.matches[i].distance}};
-      if (const auto p = index.getPosition(r.matches[i].index)) {
+      if (const auto p = index.getPosition(r.matches[i].id)) {
         m["position"] = {{"x", p->x}, {"y", p->y}};
         if (p->has_z) m["position"]["z"] = p->z;
       }

@@ -6,6 +6,8 @@
 
 #include <pcl_hfl/exceptions.h>
 
+#include "model/checkpoint.h"
+
 namespace pcl_hfl {
 namespace training {
 
@@ -46,9 +48,9 @@ io::PickleValue Adam::stateDict(double initial_lr) const {
   for (std::size_t i = 0; i < params_.size(); ++i) {
     if (steps_[i] == 0) continue;  // torch has no state for a parameter never stepped
     auto s = PickleValue::dict();
-    s.toDict().set("step", at::scalar_tensor(static_cast<double>(steps_[i]), at::kFloat));
-    s.toDict().set("exp_avg", exp_avg_[i].detach().cpu().contiguous());
-    s.toDict().set("exp_avg_sq", exp_avg_sq_[i].detach().cpu().contiguous());
+    s.toDict().set("step", model::toPickle(at::scalar_tensor(static_cast<double>(steps_[i]), at::kFloat)));
+    s.toDict().set("exp_avg", model::toPickle(exp_avg_[i].detach().cpu().contiguous()));
+    s.toDict().set("exp_avg_sq", model::toPickle(exp_avg_sq_[i].detach().cpu().contiguous()));
     state.toDict().set(static_cast<std::int64_t>(i), s);
   }
   auto group = PickleValue::dict();
@@ -97,11 +99,12 @@ void Adam::loadStateDict(const io::PickleValue& v, const std::string& what) {
     const auto* m = s->toDict().find("exp_avg");
     const auto* q = s->toDict().find("exp_avg_sq");
     if (!step || !m || !q) throw FormatError(what + " parameter " + std::to_string(i) + " lacks Adam state");
-    if (m->toTensor().sizes() != params_[i].sizes() || q->toTensor().sizes() != params_[i].sizes())
+    const at::Tensor mt = model::toTensor(*m), qt = model::toTensor(*q);
+    if (mt.sizes() != params_[i].sizes() || qt.sizes() != params_[i].sizes())
       throw FormatError(what + " parameter " + std::to_string(i) + " has state of another shape");
-    steps_[i] = step->isTensor() ? std::llround(step->toTensor().item<double>()) : step->toInt();
-    exp_avg_[i].copy_(m->toTensor());
-    exp_avg_sq_[i].copy_(q->toTensor());
+    steps_[i] = step->isArray() ? std::llround(model::toTensor(*step).item<double>()) : step->toInt();
+    exp_avg_[i].copy_(mt);
+    exp_avg_sq_[i].copy_(qt);
   }
 }
 

@@ -8,7 +8,7 @@
 namespace pcl_hfl {
 namespace training {
 
-BatchSampler::BatchSampler(const TrainingTuples& tuples, int batch_size, std::uint64_t seed)
+BatchSampler::BatchSampler(const datasets::TrainingTuples& tuples, int batch_size, std::uint64_t seed)
     : tuples_(tuples), batch_size_(batch_size), rng_(seed) {
   if (batch_size < 2 || batch_size % 2 != 0)
     throw InvalidInputError("batch size must be even and >= 2, got " + std::to_string(batch_size));
@@ -68,7 +68,7 @@ void BatchSampler::setState(const std::string& state) {
   if (!in) throw InvalidInputError("invalid batch sampler state");
 }
 
-BatchMasks batchMasks(const TrainingTuples& tuples, const std::vector<int>& batch) {
+BatchMasks batchMasks(const datasets::TrainingTuples& tuples, const std::vector<int>& batch) {
   BatchMasks m;
   m.size = static_cast<int>(batch.size());
   const std::size_t b = batch.size();

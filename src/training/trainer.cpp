@@ -4,11 +4,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <limits>
 #include <random>
 #include <sstream>
 #include <sys/resource.h>
-#include <sys/stat.h>
 
 #include <torch/utils.h>
 #include <torch/cuda.h>
@@ -19,10 +19,12 @@
 #include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/training/batch_sampler.h>
 
-#include "evaluation/png_canvas.h"
-#include "io/checkpoint.h"
+#include "io/torch_archive.h"
+#include "model/checkpoint.h"
 #include "model/network.h"
 #include "training/adam.h"
+#include "training/cloud_store.h"
+#include "training/training_record.h"
 #include "training/losses.h"
 #include "training/scheduler_state.h"
 #include "training/training_step.h"
@@ -32,6 +34,8 @@ namespace pcl_hfl {
 namespace training {
 namespace {
 
+using datasets::ManifestEntry;
+using datasets::TrainingTuples;
 using io::PickleValue;
 
 at::Device parseDevice(const std::string& name) {
@@ -55,114 +59,17 @@ double peakRssMib() {
 }
 
 void makeDirectory(const std::string& dir) {
-  std::string partial;
-  std::stringstream ss(dir);
-  std::string part;
-  if (!dir.empty() && dir[0] == '/') partial = "/";
-  while (std::getline(ss, part, '/')) {
-    if (part.empty()) continue;
-    partial += part + "/";
-    ::mkdir(partial.c_str(), 0755);
-  }
-  struct stat st;
-  if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
-    throw IOError("cannot create output directory '" + dir + "'");
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (!std::filesystem::is_directory(dir, ec)) throw IOError("cannot create output directory '" + dir + "'");
 }
 
-io::StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix = "") {
-  io::StateDict sd;
+model::StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix = "") {
+  model::StateDict sd;
   for (const auto& p : m.named_parameters(true)) sd.push_back({prefix + p.key(), p.value().detach().cpu()});
   for (const auto& b : m.named_buffers(true)) sd.push_back({prefix + b.key(), b.value().detach().cpu()});
   return sd;
 }
-
-PickleValue recordToPickle(const EpochRecord& r) {
-  auto d = PickleValue::dict();
-  auto& m = d.toDict();
-  m.set("epoch", r.epoch);
-  m.set("lr", r.lr);
-  m.set("loss", r.loss);
-  m.set("batches", r.batches);
-  m.set("clouds", r.clouds);
-  m.set("train_seconds", r.train_seconds);
-  m.set("clouds_per_second", r.clouds_per_second);
-  m.set("validated", r.validated);
-  m.set("ar1", r.validation.ar1);
-  m.set("ar5", r.validation.ar5);
-  m.set("ar1_percent", r.validation.ar1_percent);
-  m.set("mrr", r.validation.mrr);
-  m.set("num_evaluated", static_cast<std::int64_t>(r.validation.num_evaluated));
-  m.set("peak_rss_mib", r.peak_rss_mib);
-  return d;
-}
-
-EpochRecord recordFromPickle(const PickleValue& v) {
-  const auto& m = v.toDict();
-  auto num = [&](const char* k) {
-    const auto* x = m.find(k);
-    if (!x) throw FormatError(std::string("training history entry lacks '") + k + "'");
-    return x->toDouble();
-  };
-  EpochRecord r;
-  r.epoch = static_cast<int>(num("epoch"));
-  r.lr = num("lr");
-  r.loss = num("loss");
-  r.batches = static_cast<int>(num("batches"));
-  r.clouds = static_cast<int>(num("clouds"));
-  r.train_seconds = num("train_seconds");
-  r.clouds_per_second = num("clouds_per_second");
-  r.validated = m.find("validated") && m.find("validated")->toBool();
-  r.validation.ar1 = num("ar1");
-  r.validation.ar5 = num("ar5");
-  r.validation.ar1_percent = num("ar1_percent");
-  r.validation.mrr = num("mrr");
-  r.validation.num_evaluated = static_cast<std::size_t>(num("num_evaluated"));
-  r.peak_rss_mib = num("peak_rss_mib");
-  return r;
-}
-
-/** The clouds of a manifest split, cropped, each read and checked once up front; kept in memory while they fit
- *  the byte budget (shared by the splits, first come first kept), read from disk again at every use otherwise. */
-class CloudStore {
- public:
-  CloudStore(std::vector<ManifestEntry> entries, double crop_radius, std::size_t& budget)
-      : entries_(std::move(entries)), crop_radius_(crop_radius), cached_(entries_.size()) {
-    for (std::size_t i = 0; i < entries_.size(); ++i) {
-      auto c = load(i);
-      const std::size_t bytes = static_cast<std::size_t>(c.size()) * sizeof(float);
-      if (bytes > budget) continue;
-      budget -= bytes;
-      cached_[i] = std::move(c);
-      ++num_cached_;
-    }
-  }
-
-  std::size_t size() const { return entries_.size(); }
-  std::size_t numCached() const { return num_cached_; }
-  const std::vector<ManifestEntry>& entries() const { return entries_; }
-
-  /** Cloud i: the kept copy, or read into \p scratch. (Every loaded cloud has points, so an empty slot is one
-   *  that was not kept.) */
-  const PointMatrix& get(std::size_t i, PointMatrix& scratch) const {
-    if (cached_[i].rows() > 0) return cached_[i];
-    scratch = load(i);
-    return scratch;
-  }
-
- private:
-  PointMatrix load(std::size_t i) const {
-    auto c = io::loadPointsPCD(entries_[i].file).points;
-    cropHorizontal(c, crop_radius_);  // in the sensor frame, before augmentation (as inference's crop_radius)
-    if (c.rows() == 0)
-      throw InvalidInputError("cloud '" + entries_[i].file + "' has no finite point (within the crop radius)");
-    return c;
-  }
-
-  std::vector<ManifestEntry> entries_;
-  double crop_radius_;
-  std::vector<PointMatrix> cached_;
-  std::size_t num_cached_ = 0;
-};
 
 void toCylindrical(PointMatrix& p) {
   for (Eigen::Index i = 0; i < p.rows(); ++i) {
@@ -207,13 +114,6 @@ struct Trainer::Impl {
     if (progress) progress(s);
   }
 
-  // The crop (model.crop_radius) already happened when the clouds were loaded, before augmentation.
-  PreprocessingOptions preprocessing() const {
-    PreprocessingOptions p;
-    p.normalize = opt.model.normalize_points;
-    p.coordinates = opt.model.cylindrical() ? CoordinateSystem::Cylindrical : CoordinateSystem::Cartesian;
-    return p;
-  }
 
   /** Descriptors of \p n raw clouds, `cloud(i)` giving the i-th, prepared and embedded one validation batch at a
    *  time (so a split never sits in memory prepared). */
@@ -224,7 +124,7 @@ struct Trainer::Impl {
     for (std::size_t first = 0; first < n; first += batch) {
       std::vector<PointMatrix> chunk;
       for (std::size_t i = first; i < std::min(n, first + batch); ++i)
-        chunk.push_back(preparePoints(cloud(i), preprocessing()));
+        chunk.push_back(preparePoints(cloud(i), opt.model.preprocessing()));  // its crop was done at load: a no-op
       parts.push_back(embedChunks(*net, {chunk}, device));
     }
     net->train();
@@ -343,7 +243,7 @@ struct Trainer::Impl {
     std::vector<std::pair<std::string, PickleValue>> extra;
     extra.push_back({"optim_state_dict", adam->stateDict(opt.schedule.base_lr)});
     extra.push_back({"sched_state_dict", schedulerStateDict(opt.schedule, epoch)});
-    if (ema) extra.push_back({"model_ema_state_dict", io::stateDictToPickle(stateDictOf(*ema, "module."))});
+    if (ema) extra.push_back({"model_ema_state_dict", model::stateDictToPickle(stateDictOf(*ema, "module."))});
     extra.push_back({"best_avg_AR_1", best_ar1});
     extra.push_back({"pcl_hfl_crop_radius", opt.model.crop_radius});
     auto rng = PickleValue::dict();
@@ -353,16 +253,16 @@ struct Trainer::Impl {
     std::vector<PickleValue> hist;
     for (const auto& r : history) hist.push_back(recordToPickle(r));
     extra.push_back({"pcl_hfl_history", PickleValue::list(hist)});
-    io::saveTrainingCheckpoint(path, epoch, stateDictOf(*net), extra);
+    model::saveTrainingCheckpoint(path, epoch, stateDictOf(*net), extra);
   }
 
   void resume(const std::string& path) {
-    const auto top = io::loadPickleFile(path);
+    const auto top = io::loadTorchArchive(path);
     if (!top.isDict()) throw FormatError("'" + path + "' is not a training checkpoint (no dict at the top)");
     const auto& d = top.toDict();
     const auto* ep = d.find("epoch");
     if (!ep) throw FormatError("'" + path + "' lacks 'epoch'");
-    net->loadStateDict(io::loadStateDict(path, io::CheckpointEntry::Model));
+    net->loadStateDict(model::loadStateDict(path, model::CheckpointEntry::Model));
     epoch = static_cast<int>(ep->toInt());
     const PickleValue* optim = d.find("optim_state_dict");
     if (!optim) optim = d.find("optimizer_state_dict");
@@ -370,7 +270,7 @@ struct Trainer::Impl {
       adam->loadStateDict(*optim, "'" + path + "' optimiser state");
     if (ema) {
       if (d.find("model_ema_state_dict"))
-        ema->loadStateDict(io::loadStateDict(path, io::CheckpointEntry::ModelEma));
+        ema->loadStateDict(model::loadStateDict(path, model::CheckpointEntry::ModelEma));
       else
         copyToEma();
     }
@@ -391,7 +291,7 @@ struct Trainer::Impl {
   }
 };
 
-Trainer::Trainer(const TrainerOptions& options, const DatasetManifest& manifest) : impl_(std::make_unique<Impl>()) {
+Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest& manifest) : impl_(std::make_unique<Impl>()) {
   auto& s = *impl_;
   s.opt = options;
   auto& o = s.opt;
@@ -484,79 +384,6 @@ std::size_t Trainer::numCachedClouds() const {
 }
 void Trainer::saveCheckpoint(const std::string& path) const { impl_->saveCheckpoint(path); }
 bool Trainer::cudaAvailable() { return torch::cuda::is_available(); }
-
-std::string epochLogCsv(const std::vector<EpochRecord>& records) {
-  std::ostringstream out;
-  out << "epoch,lr,loss,batches,clouds,train_seconds,clouds_per_second,val_ar1,val_ar5,val_ar1_percent,val_mrr,"
-         "val_evaluated,peak_rss_mib\n";
-  char buf[400];
-  for (const auto& r : records) {
-    if (r.validated)
-      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,%.3f,%.3f,%.3f,%.3f,%zu,%.1f\n", r.epoch, r.lr,
-                    r.loss, r.batches, r.clouds, r.train_seconds, r.clouds_per_second, r.validation.ar1,
-                    r.validation.ar5, r.validation.ar1_percent, r.validation.mrr, r.validation.num_evaluated,
-                    r.peak_rss_mib);
-    else
-      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,,,,,,%.1f\n", r.epoch, r.lr, r.loss, r.batches,
-                    r.clouds, r.train_seconds, r.clouds_per_second, r.peak_rss_mib);
-    out << buf;
-  }
-  return out.str();
-}
-
-void writeTrainingCurves(const std::string& path, const std::vector<EpochRecord>& records) {
-  using evaluation::detail::Canvas;
-  using evaluation::detail::Rgb;
-  const int W = 900, H = 560, left = 90, right = 90, top = 50, bottom = 70;
-  const Rgb white{255, 255, 255}, black{0, 0, 0}, grid{225, 225, 225}, blue{31, 119, 180}, red{214, 39, 40};
-  Canvas cv(W, H, white);
-  const double pw = W - left - right, ph = H - top - bottom;
-  int last = 1;
-  double max_loss = 0.0;
-  for (const auto& r : records) {
-    last = std::max(last, r.epoch);
-    if (std::isfinite(r.loss)) max_loss = std::max(max_loss, r.loss);
-  }
-  max_loss = max_loss > 0.0 ? max_loss * 1.05 : 1.0;
-  auto px = [&](double e) { return left + e / last * pw; };
-  auto py_loss = [&](double l) { return top + (1.0 - l / max_loss) * ph; };
-  auto py_ar = [&](double a) { return top + (1.0 - a / 100.0) * ph; };
-  for (int k = 0; k <= 10; ++k) cv.line(left, top + ph * k / 10.0, left + pw, top + ph * k / 10.0, grid);
-  const int step = std::max(1, last / 10);
-  for (int e = 0; e <= last; e += step) {
-    const std::string t = std::to_string(e);
-    cv.text(static_cast<int>(px(e)) - Canvas::textWidth(t) / 2, top + static_cast<int>(ph) + 10, t, black);
-  }
-  for (int k = 0; k <= 5; ++k) {
-    char t[32];
-    std::snprintf(t, sizeof(t), "%.2f", max_loss * k / 5.0);
-    cv.text(left - 10 - Canvas::textWidth(t), static_cast<int>(py_loss(max_loss * k / 5.0)) - 7, t, blue);
-    const std::string a = std::to_string(20 * k);
-    cv.text(left + static_cast<int>(pw) + 10, static_cast<int>(py_ar(20.0 * k)) - 7, a, red);
-  }
-  cv.line(left, top, left, top + ph, black, 2);
-  cv.line(left, top + ph, left + pw, top + ph, black, 2);
-  cv.line(left + pw, top, left + pw, top + ph, black, 2);
-  cv.text(left + static_cast<int>(pw) / 2 - Canvas::textWidth("EPOCH") / 2, H - 35, "EPOCH", black);
-  cv.text(10, 15, "LOSS", blue);
-  cv.text(W - 10 - Canvas::textWidth("VAL AR@1 (%)"), 15, "VAL AR@1 (%)", red);
-  const EpochRecord* prev_loss = nullptr;
-  const EpochRecord* prev_ar = nullptr;
-  for (const auto& r : records) {
-    if (std::isfinite(r.loss)) {
-      if (prev_loss) cv.line(px(prev_loss->epoch), py_loss(prev_loss->loss), px(r.epoch), py_loss(r.loss), blue, 3);
-      prev_loss = &r;
-    }
-    if (r.validated && std::isfinite(r.validation.ar1)) {
-      if (prev_ar)
-        cv.line(px(prev_ar->epoch), py_ar(prev_ar->validation.ar1), px(r.epoch), py_ar(r.validation.ar1), red, 3);
-      const int x = static_cast<int>(px(r.epoch)), y = static_cast<int>(py_ar(r.validation.ar1));
-      cv.fillRect(x - 4, y - 4, x + 4, y + 4, red);
-      prev_ar = &r;
-    }
-  }
-  io::writeFileAtomically(path, cv.encodePng());
-}
 
 }  // namespace training
 }  // namespace pcl_hfl

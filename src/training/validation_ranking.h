@@ -4,7 +4,7 @@
 #include <cstddef>
 #include <vector>
 
-#include <pcl_hfl/training/dataset_manifest.h>
+#include <pcl_hfl/datasets/dataset_manifest.h>
 #include <pcl_hfl/training/trainer.h>
 
 namespace pcl_hfl {
@@ -13,13 +13,12 @@ namespace training {
 struct ValidationRankingOptions {
   double eval_distance = 25.0;  ///< metres, 2-D
   bool skip_same_run = false;
-  std::size_t query_block = 1024;  ///< queries per distance block: memory is query_block x n floats, never n x n
 };
 
-/** Recall figures of \p queries against \p database (both n x dim row-major, row i = entries[i]); a query's own
- *  row is never a candidate. */
+/** Recall figures of \p queries against \p database (both n x dim row-major, row i = entries[i]), ranked by
+ *  evaluation::rankExact as pcl_hfl_eval ranks; a query's own row is never a candidate. */
 ValidationResult rankValidation(const std::vector<float>& queries, const std::vector<float>& database, int dim,
-                                const std::vector<ManifestEntry>& entries, const ValidationRankingOptions& options);
+                                const std::vector<datasets::ManifestEntry>& entries, const ValidationRankingOptions& options);
 
 }  // namespace training
 }  // namespace pcl_hfl

@@ -54,8 +54,9 @@ void printReport(std::ostream& out, const EvaluationReport& report);
 /** CSV: level,location,database_run,query_run,num_queries,num_evaluated,ar@1..ar@25,ar@1%,mrr. Atomic write. */
 void writeReportCsv(const std::string& path, const EvaluationReport& report);
 
-/** PNG of AR@N over N = 1..25: one curve per location (and the average when there are several). Atomic write. */
-void writeRecallPlot(const std::string& path, const EvaluationReport& report);
+/** PNG of AR@N (0-100 %) over N = 1..25: one curve per location (and the average when there are several), under
+ *  \p title (e.g. the model and the sets). Atomic write. */
+void writeRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title = "");
 
 }  // namespace evaluation
 }  // namespace pcl_hfl

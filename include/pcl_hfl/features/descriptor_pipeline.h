@@ -29,6 +29,7 @@ class DescriptorPipeline {
   void setPreprocessing(const PreprocessingOptions& options) { preprocessing_ = options; }
   const PreprocessingOptions& getPreprocessing() const { return preprocessing_; }
   const HotFormerLoc& getModel() const { return *model_; }
+  const HotFormerLoc::ConstPtr& getModelPtr() const { return model_; }
   int getDescriptorSize() const { return model_->getDescriptorSize(); }
 
   /** Official evaluation preprocessing of one raw cloud. \throws InvalidInputError (empty, NaN, nothing left). */

@@ -6,7 +6,7 @@
 #include <pcl/features/feature.h>
 #include <pcl/point_cloud.h>
 
-#include <pcl_hfl/features/descriptor_pipeline.h>
+#include <pcl_hfl/features/model_estimator.h>
 #include <pcl_hfl/point_types.h>
 
 namespace pcl_hfl {
@@ -21,9 +21,10 @@ namespace pcl_hfl {
  *  pcl::PointCloud<pcl_hfl::GlobalDescriptorSignature256> out;
  *  est.compute(out);  // out.size() == 1, or 0 after a PCL_ERROR
  *  \endcode
- *  Non-finite points are skipped; setIndices() restricts the input as usual. */
+ *  Non-finite points are skipped; setIndices() restricts the input as usual. As pcl::VFHEstimation, compute()
+ *  runs initCompute() (input, indices inside the cloud, a model), copies the input's header and sets is_dense. */
 template <typename PointInT, typename PointOutT = GlobalDescriptorSignature256>
-class GlobalDescriptorEstimation : public pcl::Feature<PointInT, PointOutT> {
+class GlobalDescriptorEstimation : public pcl::Feature<PointInT, PointOutT>, public ModelEstimator {
  public:
   using Ptr = pcl::shared_ptr<GlobalDescriptorEstimation<PointInT, PointOutT>>;
   using ConstPtr = pcl::shared_ptr<const GlobalDescriptorEstimation<PointInT, PointOutT>>;
@@ -39,10 +40,6 @@ class GlobalDescriptorEstimation : public pcl::Feature<PointInT, PointOutT> {
   /** The network (shared, read-only). Resets the preprocessing to the model config's.
    *  \throws ModelError if the model's descriptor size differs from PointOutT's. */
   void setModel(const HotFormerLoc::ConstPtr& model);
-  HotFormerLoc::ConstPtr getModel() const { return model_; }
-
-  /** Override the model's preprocessing (e.g. clouds that are already normalised). Call after setModel. */
-  void setPreprocessing(const PreprocessingOptions& options);
 
   /** One descriptor point for the input cloud (shadows pcl::Feature::compute, which is not virtual). On misuse or
    *  bad input: PCL_ERROR and an empty output, as PCL's estimators do. */
@@ -54,16 +51,11 @@ class GlobalDescriptorEstimation : public pcl::Feature<PointInT, PointOutT> {
   void computeBatch(const std::vector<PointCloudInConstPtr>& clouds, PointCloudOut& output, int batch_size = 1) const;
 
  protected:
+  /** PCLBase's checks plus: a model, a non-empty input, every index inside the cloud. No search tree is built (a
+   *  global descriptor does not search neighbourhoods). */
+  bool initCompute() override;
   void computeFeature(PointCloudOut& output) override;
-
- private:
-  HotFormerLoc::ConstPtr model_;
-  DescriptorPipeline::Ptr pipeline_;
 };
-
-/** Finite xyz of (the indexed part of) a PCL cloud as the pipeline's point matrix. */
-template <typename PointT>
-PointMatrix toPointMatrix(const pcl::PointCloud<PointT>& cloud, const pcl::Indices* indices = nullptr);
 
 }  // namespace pcl_hfl
 

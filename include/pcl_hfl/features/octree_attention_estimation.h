@@ -7,7 +7,7 @@
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
-#include <pcl_hfl/features/descriptor_pipeline.h>
+#include <pcl_hfl/features/model_estimator.h>
 
 namespace pcl_hfl {
 
@@ -20,21 +20,13 @@ struct OctreeLocalFeatures {
 };
 
 template <typename PointInT>
-class OctreeAttentionEstimation : public pcl::PCLBase<PointInT> {
+class OctreeAttentionEstimation : public pcl::PCLBase<PointInT>, public ModelEstimator {
  public:
   using Ptr = pcl::shared_ptr<OctreeAttentionEstimation<PointInT>>;
   using ConstPtr = pcl::shared_ptr<const OctreeAttentionEstimation<PointInT>>;
 
-  void setModel(const HotFormerLoc::ConstPtr& model);
-  HotFormerLoc::ConstPtr getModel() const { return model_; }
-  void setPreprocessing(const PreprocessingOptions& options);
-
   /** Finest level first. On misuse or bad input: PCL_ERROR and an empty output. */
   void compute(std::vector<OctreeLocalFeatures>& output);
-
- private:
-  HotFormerLoc::ConstPtr model_;
-  DescriptorPipeline::Ptr pipeline_;
 };
 
 }  // namespace pcl_hfl

@@ -4,7 +4,8 @@
 #include <cstddef>
 #include <string>
 
-#include <pcl_hfl/octree/octree.h>
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/point_matrix.h>
 
 namespace pcl_hfl {
 

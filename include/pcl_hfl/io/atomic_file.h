@@ -17,7 +17,6 @@ class AtomicFileWriter {
   AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
 
   std::ostream& stream() { return out_; }
-  const std::string& temporaryPath() const { return tmp_path_; }
   /** Flush, sync and rename. \throws IOError on any failure (the target is then untouched). */
   void commit();
 

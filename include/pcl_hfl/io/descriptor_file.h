@@ -1,53 +1,37 @@
 #pragma once
 /** \file descriptor_file.h Named global descriptors with the identity of the model that made them, and the `.desc`
- *  file (binary, or a PCD of GlobalDescriptorSignature256 carrying the same metadata). Format: docs/descriptor_format.md */
+ *  file (binary, or a PCD of GlobalDescriptorSignature256 carrying the same metadata). Format: docs/descriptor_format.md
+ *  PCL-free: descriptor_cloud.h converts to and from PCL clouds. */
 #include <cstddef>
 #include <iosfwd>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include <pcl/point_cloud.h>
-
-#include <pcl_hfl/point_types.h>
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/model_identity.h>
 
 namespace pcl_hfl {
 namespace io {
 
-/** Which model (and input pipeline) produced a descriptor. Descriptors are comparable only when all fields agree. */
-struct ModelIdentity {
-  std::string preset;         ///< preset name (e.g. "cswp"), empty for a custom configuration
-  std::string config_hash;    ///< digest of the model configuration
-  std::string weights_hash;   ///< digest of the weights file
-  std::string preprocessing;  ///< the preprocessing used, e.g. "normalise=bbox;coords=cartesian;depth=7"
-
-  bool operator==(const ModelIdentity& o) const {
-    return preset == o.preset && config_hash == o.config_hash && weights_hash == o.weights_hash &&
-           preprocessing == o.preprocessing;
-  }
-  bool operator!=(const ModelIdentity& o) const { return !(*this == o); }
-  /** One line for error messages: "preset=cswp config=ab12.. weights=cd34.. preprocessing=..". */
-  std::string toString() const;
-};
-
-/** A set of named descriptors of one dimension from one model. `data` is row-major, size() x dim. */
+/** A set of named descriptors of one dimension from one model. `data` is row-major, size() x descriptor_size. */
 struct DescriptorSet {
   using Ptr = std::shared_ptr<DescriptorSet>;
   using ConstPtr = std::shared_ptr<const DescriptorSet>;
 
-  int dim = 0;
+  int descriptor_size = 0;
   ModelIdentity model;
   std::vector<std::string> names;
   std::vector<float> data;
 
   std::size_t size() const { return names.size(); }
   bool empty() const { return names.empty(); }
-  const float* row(std::size_t i) const { return data.data() + i * static_cast<std::size_t>(dim); }
-  /** Append one descriptor of `dim` values. */
+  const float* row(std::size_t i) const { return data.data() + i * static_cast<std::size_t>(descriptor_size); }
+  /** Append one descriptor of `descriptor_size` values. */
   void append(const std::string& name, const float* values);
   /** Append all of `other`. \throws InvalidInputError when it is not compatible (model or dimension). */
   void append(const DescriptorSet& other);
-  /** \throws InvalidInputError when dim <= 0 or data.size() != size() * dim. */
+  /** \throws InvalidInputError when descriptor_size <= 0 or data.size() != size() * descriptor_size. */
   void validate() const;
 };
 
@@ -71,7 +55,7 @@ DescriptorSet readDescriptorFile(const std::string& path);
 /** Reads several files into one set. \throws InvalidInputError (naming the file) when they mix models or dims. */
 DescriptorSet readDescriptorFiles(const std::vector<std::string>& paths);
 
-/** Atomically writes `set` in the given format (a PCD with dim != 256 is valid but is not a
+/** Atomically writes `set` in the given format (a PCD with descriptor_size != 256 is valid but is not a
  *  GlobalDescriptorSignature256 cloud). \throws InvalidInputError (inconsistent set), IOError. */
 void writeDescriptorFile(const std::string& path, const DescriptorSet& set,
                          DescriptorFileFormat format = DescriptorFileFormat::kBinary);
@@ -82,9 +66,6 @@ void writeDescriptorText(std::ostream& out, const DescriptorSet& set);
 /** In-memory encode/decode of the binary and PCD forms (`path` names the source in errors). */
 std::string encodeDescriptorFile(const DescriptorSet& set, DescriptorFileFormat format);
 DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path);
-
-/** One point per descriptor. \throws InvalidInputError unless dim == 256. */
-pcl::PointCloud<GlobalDescriptorSignature256> toPointCloud(const DescriptorSet& set);
 
 }  // namespace io
 }  // namespace pcl_hfl

@@ -6,7 +6,7 @@
 
 #include <Eigen/Core>
 
-#include <pcl_hfl/octree/octree.h>
+#include <pcl_hfl/point_matrix.h>
 
 namespace pcl_hfl {
 namespace io {

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/model/model_config.h>
 #include <pcl_hfl/octree/octree.h>
 

@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include <pcl_hfl/filters/preprocessing.h>
+
 namespace pcl_hfl {
 
 struct ModelConfig {
@@ -68,6 +70,9 @@ struct ModelConfig {
   /** Depth of pyramid level j (j = 0 is the finest): stage depth - 1 - j. */
   int getPyramidDepth(int j) const { return getStageDepth() - 1 - j; }
   bool useAdape() const { return !adape_mode.empty(); }
+  /** The inference preprocessing this config asks for (normalize_points, coordinates, crop_radius): the one
+   *  derivation DescriptorPipeline, loadModel and the trainer use. */
+  PreprocessingOptions preprocessing() const;
   bool cylindrical() const { return coordinates == "cylindrical"; }
 };
 

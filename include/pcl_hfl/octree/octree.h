@@ -9,12 +9,10 @@
 #include <memory>
 #include <vector>
 
-#include <Eigen/Core>
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/point_matrix.h>
 
 namespace pcl_hfl {
-
-/** N x 3 float points, row-major (the layout of a torch (N,3) tensor). */
-using PointMatrix = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
 
 /** Non-empty octants of one depth across the whole batch. */
 struct OctreeLevel {

@@ -8,45 +8,21 @@
 #include <vector>
 
 #include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/retrieval/index_params.h>
 #include <pcl_hfl/retrieval/positions.h>
 
 namespace pcl_hfl {
 namespace retrieval {
 
-/** How search() finds neighbours. */
-enum class SearchMode {
-  kExact,   ///< exact L2 over float32, blocked GEMM (BLAS); what the official evaluation's flat index computes
-  kKdTree,  ///< FLANN randomised kd-trees (approximate)
-  kKMeans,  ///< FLANN hierarchical k-means tree (approximate)
-  kInt8,    ///< int8 scan of all descriptors, then exact float32 re-ranking of a shortlist
-};
-
-/** "exact", "kdtree", "kmeans", "int8". */
-const char* toString(SearchMode mode);
-/** \throws InvalidInputError for an unknown name. */
-SearchMode parseSearchMode(const std::string& name);
-
-/** Search parameters. Defaults are documented in docs/retrieval.md and set here. */
-struct IndexParams {
-  SearchMode mode = SearchMode::kExact;
-  int kdtree_trees = 8;       ///< kdtree: number of randomised trees
-  int kmeans_branching = 32;  ///< kmeans: branching factor of the tree
-  int kmeans_iterations = 11; ///< kmeans: k-means iterations per level
-  int checks = 256;           ///< kdtree/kmeans: leaves checked per query (more = slower, more accurate)
-  int rerank = 128;           ///< int8: shortlist size re-ranked with exact distances (at least k is used)
-  unsigned seed = 42;         ///< seeds FLANN before each build: kmeans trees repeat, kdtree trees do not (FLANN
-                              ///< shuffles them from std::random_device); save() stores the built structure
-};
-
-/** One result: row in the index and Euclidean (not squared) L2 distance. */
+/** One result: row id in the index and Euclidean (not squared) L2 distance. */
 struct Match {
-  std::size_t index = 0;
+  std::size_t id = 0;  ///< row in the index (the scan id of a PlaceRecognizer)
   float distance = 0.0f;
 };
 
 /** Descriptors (float32, row-major), their names, optional positions, and the search structures of the chosen mode.
  *  Approximate structures are built lazily on the first search after a change; search() is safe to call from
- *  several threads once built (call prepare() to build up front). */
+ *  several threads once built (call buildSearchStructure() to build up front). */
 class DescriptorIndex {
  public:
   using Ptr = std::shared_ptr<DescriptorIndex>;
@@ -54,7 +30,7 @@ class DescriptorIndex {
 
   /** An empty index that takes its dimension and model from the first add(). */
   DescriptorIndex();
-  DescriptorIndex(int dim, const io::ModelIdentity& model);
+  DescriptorIndex(int descriptor_size, const io::ModelIdentity& model);
   ~DescriptorIndex();
   DescriptorIndex(DescriptorIndex&&) noexcept;
   DescriptorIndex& operator=(DescriptorIndex&&) noexcept;
@@ -67,7 +43,7 @@ class DescriptorIndex {
   void add(const io::DescriptorSet& set);
 
   std::size_t size() const;
-  int getDimension() const;
+  int getDescriptorSize() const;
   const io::ModelIdentity& getModel() const;
   const std::string& getName(std::size_t i) const;
   const float* getDescriptor(std::size_t i) const;
@@ -80,9 +56,9 @@ class DescriptorIndex {
   std::size_t attachPositions(const std::vector<PositionRecord>& records);
 
   /** Builds the structures of the current mode now (otherwise the first search does). */
-  void prepare() const;
+  void buildSearchStructure() const;
 
-  /** The k nearest rows of one query (`getDimension()` floats), closest first. Fewer when the index is smaller. */
+  /** The k nearest rows of one query (`getDescriptorSize()` floats), closest first. Fewer when the index is smaller. */
   std::vector<Match> search(const float* query, int k) const;
   /** Batched: `num_queries` row-major queries. Exact mode runs one blocked GEMM per block of queries. */
   std::vector<std::vector<Match>> search(const float* queries, std::size_t num_queries, int k) const;

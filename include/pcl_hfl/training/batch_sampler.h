@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include <pcl_hfl/training/dataset_manifest.h>
+#include <pcl_hfl/datasets/dataset_manifest.h>
 
 namespace pcl_hfl {
 namespace training {
@@ -17,7 +17,7 @@ class BatchSampler {
   using Ptr = std::shared_ptr<BatchSampler>;
 
   /** \param batch_size elements per batch (even; pairs = batch_size / 2). \throws InvalidInputError if < 2 or odd. */
-  BatchSampler(const TrainingTuples& tuples, int batch_size, std::uint64_t seed);
+  BatchSampler(const datasets::TrainingTuples& tuples, int batch_size, std::uint64_t seed);
 
   /** The batches of one epoch: repeatedly a random unused element, then a random unused positive of it (any
    *  positive if none is unused). Elements without positives never appear. A final partial batch is kept if it
@@ -30,7 +30,7 @@ class BatchSampler {
   void setState(const std::string& state);
 
  private:
-  const TrainingTuples& tuples_;
+  const datasets::TrainingTuples& tuples_;
   int batch_size_;
   std::mt19937_64 rng_;
 };
@@ -41,7 +41,7 @@ struct BatchMasks {
   int size = 0;
   std::vector<std::uint8_t> positives, negatives;
 };
-BatchMasks batchMasks(const TrainingTuples& tuples, const std::vector<int>& batch);
+BatchMasks batchMasks(const datasets::TrainingTuples& tuples, const std::vector<int>& batch);
 
 }  // namespace training
 }  // namespace pcl_hfl

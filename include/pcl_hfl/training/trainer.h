@@ -16,8 +16,9 @@
 
 #include <pcl_hfl/model/model_config.h>
 #include <pcl_hfl/training/augmentation.h>
-#include <pcl_hfl/training/dataset_manifest.h>
+#include <pcl_hfl/datasets/dataset_manifest.h>
 #include <pcl_hfl/training/lr_schedule.h>
+#include <pcl_hfl/training/training_report.h>
 
 namespace pcl_hfl {
 namespace training {
@@ -44,7 +45,7 @@ struct TrainerOptions {
   double mesa_start_ratio = 0.15;    ///< active when epoch / epochs > this
   double ema_decay = 0.9998;
 
-  TupleOptions tuples;
+  datasets::TupleOptions tuples;
   AugmentationOptions augmentation;  ///< `normalize` is taken from model.normalize_points
 
   int val_every = 5;                 ///< validate every N epochs (and before training, and at the end); 0 = never
@@ -58,28 +59,12 @@ struct TrainerOptions {
   std::size_t cloud_cache_bytes = std::size_t(2) << 30;
 };
 
-struct ValidationResult {
-  double ar1 = 0, ar5 = 0, ar1_percent = 0, mrr = 0;
-  std::size_t num_queries = 0, num_evaluated = 0;
-};
-
-struct EpochRecord {
-  int epoch = 0;
-  double lr = 0;
-  double loss = 0;                  ///< mean training loss over the epoch's batches
-  int batches = 0, clouds = 0;
-  double train_seconds = 0, clouds_per_second = 0;
-  bool validated = false;
-  ValidationResult validation;
-  double peak_rss_mib = 0;
-};
-
 class Trainer {
  public:
   using Ptr = std::shared_ptr<Trainer>;
 
   /** \throws InvalidInputError (no training pairs, bad options), ModelError, IOError (clouds, output dir). */
-  Trainer(const TrainerOptions& options, const DatasetManifest& manifest);
+  Trainer(const TrainerOptions& options, const datasets::DatasetManifest& manifest);
   ~Trainer();
   Trainer(const Trainer&) = delete;
   Trainer& operator=(const Trainer&) = delete;
@@ -110,12 +95,6 @@ class Trainer {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
-
-/** training_log.csv rows from records (header + one line per epoch). */
-std::string epochLogCsv(const std::vector<EpochRecord>& records);
-
-/** PNG with the training loss and the validation AR@1 over the epochs. Atomic. */
-void writeTrainingCurves(const std::string& path, const std::vector<EpochRecord>& records);
 
 }  // namespace training
 }  // namespace pcl_hfl

@@ -1,5 +1,4 @@
 #pragma once
-#include <cmath>
 #include <string>
 
 #include <pcl/console/print.h>
@@ -9,55 +8,37 @@
 
 namespace pcl_hfl {
 
-template <typename PointT>
-PointMatrix toPointMatrix(const pcl::PointCloud<PointT>& cloud, const pcl::Indices* indices) {
-  const std::size_t n = indices ? indices->size() : cloud.size();
-  PointMatrix m(static_cast<Eigen::Index>(n), 3);
-  Eigen::Index rows = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const PointT& p = cloud[indices ? static_cast<std::size_t>((*indices)[i]) : i];
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) continue;
-    m.row(rows++) << p.x, p.y, p.z;
-  }
-  m.conservativeResize(rows, 3);
-  return m;
-}
-
 template <typename PointInT, typename PointOutT>
 void GlobalDescriptorEstimation<PointInT, PointOutT>::setModel(const HotFormerLoc::ConstPtr& model) {
   if (model && model->getDescriptorSize() != PointOutT::descriptorSize())
     throw ModelError("the model gives " + std::to_string(model->getDescriptorSize()) +
                      "-d descriptors, the output point type holds " + std::to_string(PointOutT::descriptorSize()));
-  model_ = model;
-  pipeline_ = model ? std::make_shared<DescriptorPipeline>(model) : nullptr;
+  ModelEstimator::setModel(model);
 }
 
 template <typename PointInT, typename PointOutT>
-void GlobalDescriptorEstimation<PointInT, PointOutT>::setPreprocessing(const PreprocessingOptions& options) {
-  if (!pipeline_) throw InvalidInputError("GlobalDescriptorEstimation::setPreprocessing: call setModel first");
-  pipeline_->setPreprocessing(options);
+bool GlobalDescriptorEstimation<PointInT, PointOutT>::initCompute() {
+  if (!pcl::PCLBase<PointInT>::initCompute()) return false;
+  return this->checkInput(*this->input_, *this->indices_, this->getClassName());
 }
 
 template <typename PointInT, typename PointOutT>
 void GlobalDescriptorEstimation<PointInT, PointOutT>::compute(PointCloudOut& output) {
-  output.clear();
-  if (!pipeline_) {
-    PCL_ERROR("[pcl_hfl::%s::compute] No model given (setModel).\n", this->getClassName().c_str());
+  if (!initCompute()) {
+    output.width = output.height = 0;
+    output.clear();
     return;
   }
-  if (!this->input_ || this->input_->empty()) {
-    PCL_ERROR("[pcl_hfl::%s::compute] No input cloud or an empty one.\n", this->getClassName().c_str());
-    return;
-  }
+  output.header = this->input_->header;
   computeFeature(output);
+  this->deinitCompute();
 }
 
 template <typename PointInT, typename PointOutT>
 void GlobalDescriptorEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output) {
   output.clear();
   try {
-    const bool use_indices = this->indices_ && !this->fake_indices_;
-    const PointMatrix prepared = pipeline_->prepare(toPointMatrix(*this->input_, use_indices ? this->indices_.get() : nullptr));
+    const PointMatrix prepared = pipeline_->prepare(toPointMatrix(*this->input_, this->indices_.get()));
     const std::vector<float> d = pipeline_->describeBatch({prepared});
     PointOutT point;
     std::copy(d.begin(), d.end(), point.descriptor);
@@ -68,7 +49,7 @@ void GlobalDescriptorEstimation<PointInT, PointOutT>::computeFeature(PointCloudO
   }
   output.width = static_cast<std::uint32_t>(output.size());
   output.height = 1;
-  output.is_dense = true;
+  output.is_dense = true;  // descriptors are finite (the network normalises them)
 }
 
 template <typename PointInT, typename PointOutT>
@@ -86,14 +67,15 @@ void GlobalDescriptorEstimation<PointInT, PointOutT>::computeBatch(const std::ve
     }
   }
   const std::vector<float> d = pipeline_->describe(prepared, batch_size);
-  const std::size_t dim = static_cast<std::size_t>(pipeline_->getDescriptorSize());
+  const std::size_t size = static_cast<std::size_t>(pipeline_->getDescriptorSize());
   output.clear();
   output.resize(clouds.size());
   for (std::size_t i = 0; i < clouds.size(); ++i)
-    std::copy(d.begin() + static_cast<std::ptrdiff_t>(i * dim), d.begin() + static_cast<std::ptrdiff_t>((i + 1) * dim),
+    std::copy(d.begin() + static_cast<std::ptrdiff_t>(i * size), d.begin() + static_cast<std::ptrdiff_t>((i + 1) * size),
               output[i].descriptor);
   output.width = static_cast<std::uint32_t>(output.size());
   output.height = 1;
+  output.is_dense = true;
 }
 
 }  // namespace pcl_hfl

@@ -1,19 +1,67 @@
-#include "io/checkpoint.h"
+#include "model/checkpoint.h"
 
+#include <map>
+#include <mutex>
 #include <unordered_set>
 
 #include <pcl_hfl/exceptions.h>
 
+#include "io/torch_archive.h"
+
 namespace pcl_hfl {
-namespace io {
+namespace model {
+
+using io::PickleValue;
+using io::ScalarType;
 
 namespace {
 
 bool isStateDict(const PickleValue& v) {
   if (!v.isDict()) return false;
   for (const auto& item : v.toDict().items())
-    if (!item.first.isString() || !item.second.isTensor()) return false;
+    if (!item.first.isString() || !item.second.isArray()) return false;
   return true;
+}
+
+at::ScalarType atType(ScalarType t) {
+  switch (t) {
+    case ScalarType::kFloat32: return at::kFloat;
+    case ScalarType::kFloat64: return at::kDouble;
+    case ScalarType::kFloat16: return at::kHalf;
+    case ScalarType::kBFloat16: return at::kBFloat16;
+    case ScalarType::kInt64: return at::kLong;
+    case ScalarType::kInt32: return at::kInt;
+    case ScalarType::kInt16: return at::kShort;
+    case ScalarType::kInt8: return at::kChar;
+    case ScalarType::kUInt8: return at::kByte;
+    case ScalarType::kBool: return at::kBool;
+  }
+  throw InvalidInputError("unknown array type");
+}
+
+ScalarType arrayType(at::ScalarType t) {
+  for (ScalarType s : {ScalarType::kFloat32, ScalarType::kFloat64, ScalarType::kFloat16, ScalarType::kBFloat16,
+                       ScalarType::kInt64, ScalarType::kInt32, ScalarType::kInt16, ScalarType::kInt8,
+                       ScalarType::kUInt8, ScalarType::kBool})
+    if (atType(s) == t) return s;
+  throw InvalidInputError(std::string("cannot save tensors of dtype ") + c10::toString(t));
+}
+
+// Arrays made from tensors of one storage must share one ArrayStorage, or the storage would be written twice. An
+// entry lives as long as the arrays do (the ArrayStorage holds the tensor, hence its storage, so a key is never
+// reused while its entry is alive).
+std::shared_ptr<io::ArrayStorage> sharedStorage(const at::Tensor& t) {
+  static std::mutex mutex;
+  static std::map<const void*, std::weak_ptr<io::ArrayStorage>> live;
+  std::lock_guard<std::mutex> lock(mutex);
+  for (auto it = live.begin(); it != live.end();) it = it->second.expired() ? live.erase(it) : std::next(it);
+  const void* key = t.storage().unsafeGetStorageImpl();
+  if (auto existing = live[key].lock()) return existing;
+  auto owner = std::make_shared<at::Tensor>(t);
+  auto storage = std::make_shared<io::ArrayStorage>(io::ArrayStorage{
+      static_cast<char*>(t.storage().data()), t.storage().nbytes(), arrayType(t.scalar_type()), owner});
+  live[key] = storage;
+  return storage;
 }
 
 const PickleValue& entryOf(const PickleValue& top, const std::string& key, const std::string& path) {
@@ -24,22 +72,45 @@ const PickleValue& entryOf(const PickleValue& top, const std::string& key, const
 
 }  // namespace
 
+at::Tensor toTensor(const PickleValue& v) {
+  const io::NdArray& a = v.toArray();  // FormatError unless an array
+  const auto options = at::TensorOptions().dtype(atType(a.dtype()));
+  const std::shared_ptr<io::ArrayStorage> storage = a.storage;
+  const at::Tensor flat = storage->nbytes == 0
+                              ? at::empty({0}, options)
+                              : at::from_blob(storage->data, {storage->numel()}, [storage](void*) {}, options);
+  return flat.as_strided(a.shape, a.strides, a.offset);
+}
+
+PickleValue toPickle(const at::Tensor& tensor) {
+  if (!tensor.defined()) throw InvalidInputError("cannot save an undefined tensor");
+  if (tensor.layout() != at::kStrided || tensor.is_quantized())
+    throw InvalidInputError("cannot save a non-strided tensor");
+  const at::Tensor t = tensor.device().is_cpu() ? tensor : tensor.cpu();
+  io::NdArray a;
+  a.storage = sharedStorage(t);
+  a.shape.assign(t.sizes().begin(), t.sizes().end());
+  a.strides.assign(t.strides().begin(), t.strides().end());
+  a.offset = t.storage_offset();
+  return PickleValue(std::move(a));
+}
+
 StateDict stateDictFromPickle(const PickleValue& v, const std::string& what) {
   if (!v.isDict()) throw FormatError(what + " is a " + PickleValue::kindName(v.kind()) + ", not a state dict");
   StateDict sd;
   sd.reserve(v.toDict().size());
   for (const auto& item : v.toDict().items()) {
     if (!item.first.isString()) throw FormatError(what + " has a non-string key");
-    if (!item.second.isTensor())
+    if (!item.second.isArray())
       throw FormatError(what + " maps '" + item.first.toString() + "' to a " +
                         PickleValue::kindName(item.second.kind()) + ", not a tensor");
-    sd.push_back({item.first.toString(), item.second.toTensor()});
+    sd.push_back({item.first.toString(), toTensor(item.second)});
   }
   return sd;
 }
 
 StateDict loadStateDict(const std::string& path, CheckpointEntry entry) {
-  const PickleValue top = loadPickleFile(path);
+  const PickleValue top = io::loadTorchArchive(path);
   if (!top.isDict())
     throw FormatError("'" + path + "' holds a " + PickleValue::kindName(top.kind()) + ", not a checkpoint");
   switch (entry) {
@@ -79,13 +150,13 @@ PickleValue stateDictToPickle(const StateDict& sd) {
     if (!names.insert(nt.name).second) throw InvalidInputError("state dict repeats the key '" + nt.name + "'");
     for (size_t dot = nt.name.find('.'); dot != std::string::npos; dot = nt.name.find('.', dot + 1))
       addPrefix(nt.name.substr(0, dot));
-    dict.toDict().set(nt.name, nt.tensor);
+    dict.toDict().set(nt.name, toPickle(nt.tensor));
   }
   dict.toDict().attributes.emplace_back("_metadata", metadata);
   return dict;
 }
 
-void saveStateDict(const std::string& path, const StateDict& sd) { savePickleFile(path, stateDictToPickle(sd)); }
+void saveStateDict(const std::string& path, const StateDict& sd) { io::saveTorchArchive(path, stateDictToPickle(sd)); }
 
 void saveTrainingCheckpoint(const std::string& path, int64_t epoch, const StateDict& model,
                             const std::vector<std::pair<std::string, PickleValue>>& extra) {
@@ -96,8 +167,8 @@ void saveTrainingCheckpoint(const std::string& path, int64_t epoch, const StateD
     if (top.toDict().find(entry.first)) throw InvalidInputError("checkpoint entry '" + entry.first + "' repeated");
     top.toDict().set(entry.first, entry.second);
   }
-  savePickleFile(path, top);
+  io::saveTorchArchive(path, top);
 }
 
-}  // namespace io
+}  // namespace model
 }  // namespace pcl_hfl

@@ -1,19 +1,19 @@
-#include <pcl_hfl/training/dataset_manifest.h>
+#include <pcl_hfl/datasets/dataset_manifest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <fstream>
 #include <map>
 #include <sstream>
-#include <sys/stat.h>
 #include <unordered_map>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
 namespace pcl_hfl {
-namespace training {
+namespace datasets {
 namespace {
 
 std::string trim(const std::string& s) {
@@ -42,8 +42,8 @@ double parseNumber(const std::string& s, const std::string& where) {
 }
 
 bool fileExists(const std::string& p) {
-  struct stat st;
-  return ::stat(p.c_str(), &st) == 0;
+  std::error_code ec;
+  return std::filesystem::exists(p, ec);
 }
 
 std::string directoryOf(const std::string& path) {
@@ -203,5 +203,5 @@ TrainingTuples buildTuples(const std::vector<ManifestEntry>& entries, const Tupl
   return t;
 }
 
-}  // namespace training
+}  // namespace datasets
 }  // namespace pcl_hfl

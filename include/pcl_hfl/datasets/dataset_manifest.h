@@ -13,7 +13,7 @@
 #include <vector>
 
 namespace pcl_hfl {
-namespace training {
+namespace datasets {
 
 struct ManifestEntry {
   std::string file;   ///< absolute, or relative to the working directory once loaded
@@ -62,5 +62,5 @@ struct TrainingTuples {
 /** \throws InvalidInputError if negative_distance < positive_distance or a distance is not positive. */
 TrainingTuples buildTuples(const std::vector<ManifestEntry>& entries, const TupleOptions& options);
 
-}  // namespace training
+}  // namespace datasets
 }  // namespace pcl_hfl

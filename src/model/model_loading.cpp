@@ -1,9 +1,11 @@
-#include <pcl_hfl/features/model_loading.h>
+#include <pcl_hfl/model/model_loading.h>
 
 #include <sstream>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/digest.h>
+
+#include "model/model_source_json.h"
 
 namespace pcl_hfl {
 
@@ -36,9 +38,7 @@ LoadedModel loadModel(const ModelSource& source) {
     }
     out.identity.weights_hash = io::digestFileHex(source.weights_path);
   }
-  out.preprocessing.normalize = config.normalize_points;
-  out.preprocessing.coordinates = parseCoordinateSystem(config.coordinates);
-  out.preprocessing.crop_radius = config.crop_radius;
+  out.preprocessing = config.preprocessing();
   out.identity.preset = source.config_path.empty() ? source.preset : std::string();
   // The structural fields that change descriptors; inference extras go into the preprocessing string.
   std::string structure;
@@ -57,6 +57,30 @@ LoadedModel loadModel(const ModelSource& source) {
     out.identity.preprocessing += ";crop=" + radius.str();
   }
   return out;
+}
+
+nlohmann::json toJson(const ModelSource& s) {
+  nlohmann::json j = {{"preset", s.preset}, {"config_path", s.config_path}, {"weights_path", s.weights_path},
+                      {"random_weights", s.random_weights}, {"seed", s.seed}};
+  if (s.octree_depth) j["octree_depth"] = *s.octree_depth;
+  if (s.normalize_points) j["normalize_points"] = *s.normalize_points;
+  if (s.coordinates) j["coordinates"] = *s.coordinates;
+  if (s.crop_radius) j["crop_radius"] = *s.crop_radius;
+  return j;
+}
+
+ModelSource modelSourceFromJson(const nlohmann::json& j) {
+  ModelSource s;
+  s.preset = j.at("preset").get<std::string>();
+  s.config_path = j.at("config_path").get<std::string>();
+  s.weights_path = j.at("weights_path").get<std::string>();
+  s.random_weights = j.at("random_weights").get<bool>();
+  s.seed = j.at("seed").get<std::uint64_t>();
+  if (j.contains("octree_depth")) s.octree_depth = j.at("octree_depth").get<int>();
+  if (j.contains("normalize_points")) s.normalize_points = j.at("normalize_points").get<bool>();
+  if (j.contains("coordinates")) s.coordinates = j.at("coordinates").get<std::string>();
+  if (j.contains("crop_radius")) s.crop_radius = j.at("crop_radius").get<double>();
+  return s;
 }
 
 }  // namespace pcl_hfl

@@ -1,6 +1,7 @@
 #pragma once
-/** \file checkpoint.h Reading and writing official HOTFormerLoc weights (.pth state dicts, .ckpt training
- *  checkpoints) natively: LibTorch 1.13's torch::pickle_load rejects the OrderedDict torch.save writes. */
+/** \file checkpoint.h Official HOTFormerLoc weights (.pth state dicts, .ckpt training checkpoints) as LibTorch
+ *  tensors: the archive and pickle are read and written by the core (io/torch_archive.h; LibTorch 1.13's
+ *  torch::pickle_load rejects the OrderedDict torch.save writes), this turns their arrays into tensors and back. */
 #include <cstdint>
 #include <string>
 #include <utility>
@@ -11,7 +12,7 @@
 #include "io/pickle.h"
 
 namespace pcl_hfl {
-namespace io {
+namespace model {
 
 struct NamedTensor {
   std::string name;
@@ -27,6 +28,14 @@ enum class CheckpointEntry {
   ModelEma  ///< 'model_ema_state_dict' of a training checkpoint, with timm's 'module.' key prefix removed
 };
 
+/** A pickled array as a tensor over the same memory (the tensor keeps the array's storage alive).
+ *  \throws FormatError unless \p v is an array. */
+at::Tensor toTensor(const io::PickleValue& v);
+/** A tensor as a pickled array over the same memory (moved to the CPU first if needed). Tensors that share a
+ *  storage give arrays that share one, so they are written once. \throws InvalidInputError for tensors that cannot
+ *  be written (undefined, sparse, quantized, of an unsupported dtype). */
+io::PickleValue toPickle(const at::Tensor& t);
+
 /** \throws IOError if the file cannot be read, FormatError if it is not a torch archive, is corrupt, or lacks the
  *  requested entry, or the entry is not a mapping of names to tensors. */
 StateDict loadStateDict(const std::string& path, CheckpointEntry entry = CheckpointEntry::Auto);
@@ -37,17 +46,17 @@ StateDict loadStateDict(const std::string& path, CheckpointEntry entry = Checkpo
 void saveStateDict(const std::string& path, const StateDict& sd);
 
 /** The OrderedDict (with `_metadata`) that saveStateDict writes: for embedding in training checkpoints. */
-PickleValue stateDictToPickle(const StateDict& sd);
+io::PickleValue stateDictToPickle(const StateDict& sd);
 /** The inverse; `what` names the value in errors (e.g. "'x.ckpt' model_state_dict").
  *  \throws FormatError unless `v` is a dict of string keys to tensors. */
-StateDict stateDictFromPickle(const PickleValue& v, const std::string& what);
+StateDict stateDictFromPickle(const io::PickleValue& v, const std::string& what);
 
 /** Writes a training checkpoint dict {'epoch', 'model_state_dict', <extra entries in order>}, the layout of the
  *  official trainer, which adds 'optim_state_dict', 'sched_state_dict', 'model_ema_state_dict' (keys prefixed
  *  'module.'), 'wandb_id' and 'best_avg_AR_1' (the parity fixtures use 'optimizer_state_dict'). Atomic.
  *  \throws InvalidInputError if an extra entry repeats a key, IOError on write failure. */
 void saveTrainingCheckpoint(const std::string& path, int64_t epoch, const StateDict& model,
-                            const std::vector<std::pair<std::string, PickleValue>>& extra = {});
+                            const std::vector<std::pair<std::string, io::PickleValue>>& extra = {});
 
-}  // namespace io
+}  // namespace model
 }  // namespace pcl_hfl

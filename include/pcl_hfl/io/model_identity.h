@@ -1,0 +1,26 @@
+#pragma once
+/** \file model_identity.h What made a descriptor: descriptors are comparable only when their identities agree, so
+ *  descriptor files, indexes and saved maps record it and refuse to mix. */
+#include <string>
+
+namespace pcl_hfl {
+namespace io {
+
+/** Which model (and input pipeline) produced a descriptor. Descriptors are comparable only when all fields agree. */
+struct ModelIdentity {
+  std::string preset;         ///< preset name (e.g. "cswp"), empty for a custom configuration
+  std::string config_hash;    ///< digest of the model configuration
+  std::string weights_hash;   ///< digest of the weights file
+  std::string preprocessing;  ///< the preprocessing used, e.g. "normalise=bbox;coords=cartesian;depth=7"
+
+  bool operator==(const ModelIdentity& o) const {
+    return preset == o.preset && config_hash == o.config_hash && weights_hash == o.weights_hash &&
+           preprocessing == o.preprocessing;
+  }
+  bool operator!=(const ModelIdentity& o) const { return !(*this == o); }
+  /** One line for error messages: "preset=cswp config=ab12.. weights=cd34.. preprocessing=..". */
+  std::string toString() const;
+};
+
+}  // namespace io
+}  // namespace pcl_hfl

@@ -1,0 +1,38 @@
+#pragma once
+/** \file index_params.h How a DescriptorIndex searches: the mode and its parameters, with their defaults
+ *  (docs/retrieval.md). Saved in .hfli files and PlaceRecognizer maps through one JSON reader/writer. */
+#include <string>
+
+namespace pcl_hfl {
+namespace retrieval {
+
+/** How search() finds neighbours. */
+enum class SearchMode {
+  kExact,   ///< exact L2 over float32, blocked GEMM (BLAS); what the official evaluation's flat index computes
+  kKdTree,  ///< FLANN randomised kd-trees (approximate)
+  kKMeans,  ///< FLANN hierarchical k-means tree (approximate)
+  kInt8,    ///< int8 scan of all descriptors, then exact float32 re-ranking of a shortlist
+};
+
+/** "exact", "kdtree", "kmeans", "int8". */
+const char* toString(SearchMode mode);
+/** \throws InvalidInputError for an unknown name. */
+SearchMode parseSearchMode(const std::string& name);
+
+/** Search parameters. Defaults are documented in docs/retrieval.md and set here. */
+struct IndexParams {
+  SearchMode mode = SearchMode::kExact;
+  int kdtree_trees = 8;       ///< kdtree: number of randomised trees
+  int kmeans_branching = 32;  ///< kmeans: branching factor of the tree
+  int kmeans_iterations = 11; ///< kmeans: k-means iterations per level
+  int checks = 256;           ///< kdtree/kmeans: leaves checked per query (more = slower, more accurate)
+  int rerank = 128;           ///< int8: shortlist size re-ranked with exact distances (at least k is used)
+  unsigned seed = 42;         ///< seeds FLANN before each build: kmeans trees repeat, kdtree trees do not (FLANN
+                              ///< shuffles them from std::random_device); save() stores the built structure
+};
+
+/** \throws InvalidInputError naming the first parameter out of range. */
+void validate(const IndexParams& params);
+
+}  // namespace retrieval
+}  // namespace pcl_hfl

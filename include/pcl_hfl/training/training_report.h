@@ -1,0 +1,34 @@
+#pragma once
+/** \file training_report.h What a training run records per epoch, and its two outputs for people: the CSV log and
+ *  the curves (loss and validation AR@1 over the epochs). */
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace pcl_hfl {
+namespace training {
+
+struct ValidationResult {
+  double ar1 = 0, ar5 = 0, ar1_percent = 0, mrr = 0;
+  std::size_t num_queries = 0, num_evaluated = 0;
+};
+
+struct EpochRecord {
+  int epoch = 0;
+  double lr = 0;
+  double loss = 0;                  ///< mean training loss over the epoch's batches
+  int batches = 0, clouds = 0;
+  double train_seconds = 0, clouds_per_second = 0;
+  bool validated = false;
+  ValidationResult validation;
+  double peak_rss_mib = 0;
+};
+
+/** training_log.csv rows from records (header + one line per epoch). */
+std::string epochLogCsv(const std::vector<EpochRecord>& records);
+
+/** PNG with the training loss and the validation AR@1 over the epochs. Atomic. */
+void writeTrainingCurves(const std::string& path, const std::vector<EpochRecord>& records);
+
+}  // namespace training
+}  // namespace pcl_hfl

@@ -1,0 +1,112 @@
+#include "evaluation/plot.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace pcl_hfl {
+namespace evaluation {
+namespace detail {
+
+namespace {
+
+std::string tickLabel(double v, int decimals) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.*f", decimals, std::abs(v) < 1e-12 ? 0.0 : v);
+  return buf;
+}
+
+}  // namespace
+
+Rgb paletteColour(std::size_t i) {
+  static const Rgb palette[] = {{31, 119, 180}, {214, 39, 40}, {44, 160, 44}, {255, 127, 14},
+                                {148, 103, 189}, {140, 86, 75}, {227, 119, 194}, {23, 190, 207}};
+  return palette[i % (sizeof(palette) / sizeof(palette[0]))];
+}
+
+double niceTick(double min, double max, int ticks) {
+  const double span = max > min ? max - min : 1.0;
+  const double raw = span / std::max(1, ticks);
+  const double mag = std::pow(10.0, std::floor(std::log10(raw)));
+  for (double m : {1.0, 2.0, 5.0, 10.0})
+    if (m * mag >= raw) return m * mag;
+  return 10.0 * mag;
+}
+
+std::string renderPlot(const PlotSpec& s) {
+  const Rgb white{255, 255, 255}, black{0, 0, 0}, grid{225, 225, 225};
+  const int left = 100, right = s.y_right ? 100 : 30, top = 60, bottom = 80;
+  Canvas cv(s.width, s.height, white);
+  const double pw = s.width - left - right, ph = s.height - top - bottom;
+  auto span = [](const PlotAxis& a) { return a.max > a.min ? a.max - a.min : 1.0; };
+  auto px = [&](double x) { return left + (x - s.x.min) / span(s.x) * pw; };
+  auto pyOf = [&](const PlotAxis& a) { return [&, a](double y) { return top + (1.0 - (y - a.min) / span(a)) * ph; }; };
+  const auto py = pyOf(s.y);
+
+  // Grid and tick labels.
+  for (double x = s.x.min; x <= s.x.max + 1e-9 * span(s.x); x += s.x.tick) {
+    cv.line(px(x), top, px(x), top + ph, grid);
+    const std::string t = tickLabel(x, s.x.decimals);
+    cv.text(static_cast<int>(px(x)) - Canvas::textWidth(t) / 2, top + static_cast<int>(ph) + 10, t, black);
+  }
+  const Rgb left_colour = s.y_right && !s.series.empty() ? s.series.front().colour : black;
+  for (double y = s.y.min; y <= s.y.max + 1e-9 * span(s.y); y += s.y.tick) {
+    cv.line(left, py(y), left + pw, py(y), grid);
+    const std::string t = tickLabel(y, s.y.decimals);
+    cv.text(left - 10 - Canvas::textWidth(t), static_cast<int>(py(y)) - 7, t, left_colour);
+  }
+  if (s.y_right) {
+    const auto pr = pyOf(*s.y_right);
+    Rgb right_colour = black;
+    for (const auto& series : s.series)
+      if (series.right_axis) right_colour = series.colour;
+    for (double y = s.y_right->min; y <= s.y_right->max + 1e-9 * span(*s.y_right); y += s.y_right->tick) {
+      const std::string t = tickLabel(y, s.y_right->decimals);
+      cv.text(left + static_cast<int>(pw) + 10, static_cast<int>(pr(y)) - 7, t, right_colour);
+    }
+    cv.line(left + pw, top, left + pw, top + ph, black, 2);
+    cv.text(s.width - 10 - Canvas::textWidth(s.y_right->title), 35, s.y_right->title, right_colour);
+  }
+  cv.line(left, top, left, top + ph, black, 2);
+  cv.line(left, top + ph, left + pw, top + ph, black, 2);
+  cv.text(left + static_cast<int>(pw) / 2 - Canvas::textWidth(s.x.title) / 2, s.height - 35, s.x.title, black);
+  cv.text(10, 35, s.y.title, left_colour);
+  cv.text(s.width / 2 - Canvas::textWidth(s.title) / 2, 8, s.title, black);
+
+  // Series, clipped to the plot area.
+  for (const auto& series : s.series) {
+    const auto y_of = series.right_axis && s.y_right ? pyOf(*s.y_right) : py;
+    auto inside = [&](double x, double y) {
+      return std::isfinite(x) && std::isfinite(y) && px(x) >= left - 1 && px(x) <= left + pw + 1 && y_of(y) >= top - 1 &&
+             y_of(y) <= top + ph + 1;
+    };
+    for (std::size_t i = 1; i < series.points.size(); ++i) {
+      const auto& a = series.points[i - 1];
+      const auto& b = series.points[i];
+      if (inside(a.first, a.second) && inside(b.first, b.second))
+        cv.line(px(a.first), y_of(a.second), px(b.first), y_of(b.second), series.colour, 3);
+    }
+    if (series.markers)
+      for (const auto& p : series.points)
+        if (inside(p.first, p.second)) {
+          const int x = static_cast<int>(px(p.first)), y = static_cast<int>(y_of(p.second));
+          cv.fillRect(x - 3, y - 3, x + 3, y + 3, series.colour);
+        }
+  }
+  // Legend, lower right inside the plot.
+  int labelled = 0;
+  for (const auto& series : s.series) labelled += !series.label.empty();
+  int row = 0;
+  for (const auto& series : s.series) {
+    if (series.label.empty()) continue;
+    const int ly = top + static_cast<int>(ph) - 24 * (labelled - row++) - 10;
+    const int lx = left + static_cast<int>(pw) - 300;
+    cv.fillRect(lx, ly + 4, lx + 30, ly + 9, series.colour);
+    cv.text(lx + 40, ly, series.label.substr(0, 21), black);
+  }
+  return cv.encodePng();
+}
+
+}  // namespace detail
+}  // namespace evaluation
+}  // namespace pcl_hfl

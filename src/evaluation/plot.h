@@ -1,0 +1,49 @@
+#pragma once
+// Line charts with labelled axes, units, a title and a legend, drawn on the PNG canvas: the one plotting layer of
+// the recall plot, the precision-recall curve and the training curves.
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "evaluation/png_canvas.h"
+
+namespace pcl_hfl {
+namespace evaluation {
+namespace detail {
+
+struct PlotAxis {
+  std::string title;  ///< with its unit, e.g. "AR@N (%)"
+  double min = 0.0, max = 1.0;
+  double tick = 0.1;  ///< spacing of the labelled ticks
+  int decimals = 1;   ///< of the tick labels
+};
+
+struct PlotSeries {
+  std::string label;
+  Rgb colour{0, 0, 0};
+  std::vector<std::pair<double, double>> points;  ///< (x, y); non-finite values break the line
+  bool markers = true;
+  bool right_axis = false;  ///< plotted against PlotSpec::y_right
+};
+
+struct PlotSpec {
+  std::string title;
+  PlotAxis x, y;
+  std::optional<PlotAxis> y_right;
+  std::vector<PlotSeries> series;
+  int width = 900, height = 600;
+};
+
+/** The i-th colour of a qualitative palette (distinct for the first 8). */
+Rgb paletteColour(std::size_t i);
+
+/** PNG bytes of the chart. */
+std::string renderPlot(const PlotSpec& spec);
+
+/** A tick spacing giving about \p ticks labelled ticks over [min, max] (1, 2 or 5 times a power of ten). */
+double niceTick(double min, double max, int ticks = 5);
+
+}  // namespace detail
+}  // namespace evaluation
+}  // namespace pcl_hfl

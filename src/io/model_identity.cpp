@@ -1,0 +1,36 @@
+#include <pcl_hfl/io/model_identity.h>
+
+#include <pcl_hfl/exceptions.h>
+
+#include "io/model_identity_json.h"
+
+namespace pcl_hfl {
+namespace io {
+
+std::string ModelIdentity::toString() const {
+  return "preset=" + (preset.empty() ? std::string("-") : preset) + " config=" + config_hash +
+         " weights=" + weights_hash + " preprocessing=" + preprocessing;
+}
+
+nlohmann::json toJson(const ModelIdentity& m) {
+  return {{"preset", m.preset},
+          {"config_hash", m.config_hash},
+          {"weights_hash", m.weights_hash},
+          {"preprocessing", m.preprocessing}};
+}
+
+ModelIdentity modelIdentityFromJson(const nlohmann::json& j, const std::string& where) {
+  try {
+    ModelIdentity m;
+    m.preset = j.at("preset").get<std::string>();
+    m.config_hash = j.at("config_hash").get<std::string>();
+    m.weights_hash = j.at("weights_hash").get<std::string>();
+    m.preprocessing = j.at("preprocessing").get<std::string>();
+    return m;
+  } catch (const nlohmann::json::exception& e) {
+    throw FormatError(where + ": bad model identity (" + e.what() + ")");
+  }
+}
+
+}  // namespace io
+}  // namespace pcl_hfl

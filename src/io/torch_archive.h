@@ -1,0 +1,25 @@
+#pragma once
+/** \file torch_archive.h torch.save's file layout (.pth/.ckpt): a zip archive holding data.pkl and one record per
+ *  tensor storage. Read and written without LibTorch; the model library turns the arrays into tensors. */
+#include <string>
+
+#include "io/pickle.h"
+
+namespace pcl_hfl {
+namespace io {
+
+/** Reads a torch.save archive (any top folder name) and unpickles its data.pkl, reading each tensor storage once
+ *  (tensors that share a storage in the file share it in memory). Every record's CRC-32 is verified. Storages stored
+ *  uncompressed (all that torch.save writes) are used in place from a copy-on-write mapping of the file: no heap
+ *  copy, writes stay private, and pages return to the system as the arrays die. Copy arrays you keep for long (as
+ *  loading into a model does): a file truncated in place while mapped would fault on access.
+ *  \throws IOError if the file cannot be read, FormatError if it is not a torch archive, is truncated or corrupt,
+ *  or uses an opcode/global outside the whitelist. */
+PickleValue loadTorchArchive(const std::string& path);
+
+/** Writes `value` the way torch.save does (zip, protocol 2, one record per storage, "archive/" folder, little
+ *  endian), atomically. \throws InvalidInputError for values that cannot be pickled, IOError on write failure. */
+void saveTorchArchive(const std::string& path, const PickleValue& value);
+
+}  // namespace io
+}  // namespace pcl_hfl

@@ -1,0 +1,95 @@
+#pragma once
+// The zip container of torch.save archives (.pth/.ckpt), read from a private mapping and written as torch writes it:
+// every record stored (uncompressed) with its data 64-byte aligned, so tensors can be used in place. No LibTorch.
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <ostream>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "io/mapped_file.h"
+
+namespace pcl_hfl {
+namespace io {
+
+/** Reads the records of a zip file. Every record's CRC-32 is verified when it is read (PyTorch's own reader checks
+ *  none, so a flipped byte in a tensor would load silently). Records are named relative to the archive's top folder
+ *  (torch.save's "<name>/"), as torch's reader takes it from the first entry. */
+class ZipArchiveReader {
+ public:
+  /** A stored record's bytes inside the mapping (writable: the mapping is copy-on-write). */
+  struct Span {
+    char* data = nullptr;
+    std::size_t size = 0;
+    std::size_t offset = 0;  ///< in the file
+  };
+
+  /** Maps \p path copy-on-write and parses the central directory.
+   *  \throws IOError if unreadable, FormatError if it is not a zip file or its directory is corrupt. */
+  explicit ZipArchiveReader(const std::string& path);
+
+  const std::string& path() const { return path_; }
+  /** "archive/" for torch.save's default name. */
+  const std::string& prefix() const { return prefix_; }
+  bool has(const std::string& name) const;
+  /** Uncompressed size of a record. \throws FormatError if absent. */
+  std::uint64_t size(const std::string& name) const;
+  /** True when the record is stored uncompressed (what torch.save writes). */
+  bool isStored(const std::string& name) const;
+
+  /** Where a stored record lies in the mapping, after checking its CRC. \throws FormatError if absent, compressed,
+   *  outside the file or corrupt. */
+  Span stored(const std::string& name) const;
+  /** A record's bytes, inflated when compressed, CRC-checked. \throws FormatError. */
+  std::string read(const std::string& name) const;
+
+  /** The file mapping: keep it alive as long as spans are used. */
+  const std::shared_ptr<const MappedFile>& mapping() const { return mapping_; }
+
+ private:
+  struct Entry {
+    std::uint32_t crc = 0;
+    std::uint16_t method = 0;
+    std::uint64_t compressed_size = 0;
+    std::uint64_t size = 0;
+    std::uint64_t local_header = 0;
+  };
+  const Entry& entry(const std::string& name) const;
+  std::uint64_t dataOffset(const std::string& name, const Entry& e) const;
+  [[noreturn]] void bad(const std::string& why) const;
+
+  std::string path_;
+  std::shared_ptr<const MappedFile> mapping_;
+  std::string prefix_;
+  std::unordered_map<std::string, Entry> entries_;
+};
+
+/** Writes a zip file the way torch.save does: records under "<prefix>", stored, data aligned to 64 bytes by a
+ *  padding extra field, then the central directory. Files beyond 4 GiB are refused (no zip64). */
+class ZipArchiveWriter {
+ public:
+  ZipArchiveWriter(std::ostream& out, std::string prefix);
+  /** \throws IOError on a write failure or a file beyond 4 GiB. */
+  void add(const std::string& name, const void* data, std::size_t size);
+  /** Writes the central directory. \throws IOError. */
+  void finish();
+
+ private:
+  struct Entry {
+    std::string name;
+    std::uint32_t crc = 0;
+    std::uint64_t size = 0;
+    std::uint64_t offset = 0;
+  };
+  void write(const void* data, std::size_t size);
+
+  std::ostream& out_;
+  std::string prefix_;
+  std::uint64_t position_ = 0;
+  std::vector<Entry> entries_;
+};
+
+}  // namespace io
+}  // namespace pcl_hfl

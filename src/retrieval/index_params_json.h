@@ -1,0 +1,15 @@
+#pragma once
+// The one JSON form of IndexParams, used by .hfli files and PlaceRecognizer maps.
+#include <nlohmann/json.hpp>
+
+#include <pcl_hfl/retrieval/index_params.h>
+
+namespace pcl_hfl {
+namespace retrieval {
+
+nlohmann::json toJson(const IndexParams& params);
+/** \throws nlohmann::json::exception for missing or mistyped fields, InvalidInputError for an unknown mode. */
+IndexParams indexParamsFromJson(const nlohmann::json& j);
+
+}  // namespace retrieval
+}  // namespace pcl_hfl
