@@ -1,0 +1,617 @@
+// Cloth Simulation Filter, written from shared/spec/csf.md (section numbers below refer to it). Every
+// floating-point expression is evaluated as the reference evaluates it, in double, so cloth heights match the
+// reference's bit for bit and the labels exactly.
+#include <pcl_hfl/filters/cloth_simulation.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <pcl_hfl/exceptions.h>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace pcl_hfl {
+
+namespace {
+
+// Fixed constants of the reference (spec section 1).
+constexpr double kGravity = 0.2;
+constexpr double kDampingFactor = 1.0 - 0.01;
+constexpr double kClothOffset = 0.05;
+constexpr int kPadding = 2;
+constexpr double kStopThreshold = 0.005;
+constexpr double kSmoothThreshold = 0.3;
+constexpr double kHeightThreshold = 9999;
+constexpr int kMinComponent = 50;  // a component is post-processed if it has more particles than this
+constexpr double kNoHeight = -9999999999.0;
+constexpr double kFarDistance = 9999999999.0;
+
+// Spring factors indexed by rigidness (section 7), the reference's literal decimals.
+constexpr double kSingleMove[15] = {0,       0.3,     0.51,    0.657,   0.7599,  0.83193, 0.88235, 0.91765,
+                                    0.94235, 0.95965, 0.97175, 0.98023, 0.98616, 0.99031, 0.99322};
+constexpr double kDoubleMove[15] = {0,      0.3,    0.42,   0.468, 0.4872, 0.4949, 0.498, 0.4992,
+                                    0.4997, 0.4999, 0.4999, 0.5,   0.5,    0.5,    0.5};
+
+// Neighbour-list order of every particle (section 4): the Gauss-Seidel order of the sweep and the BFS order.
+constexpr int kNumNeighbours = 16;
+constexpr int kNeighbourDi[kNumNeighbours] = {-1, -1, -1, 0, 1, 1, 0, 1, -2, -2, -2, 0, 2, 2, 0, 2};
+constexpr int kNeighbourDj[kNumNeighbours] = {-1, 0, 1, -1, -1, 0, 1, 1, -2, 0, 2, -2, -2, 0, 2, 2};
+
+// Rows relaxed together in the wavefront, and the column lag between consecutive rows. A particle's spring block
+// touches only particles within 2 columns and 2 rows, so blocks more than 4 columns apart are disjoint: with a lag
+// of 5, every pair of blocks that share a particle still runs in the serial order (see sweepRows).
+constexpr int kLanes = 4;
+constexpr int kLag = 5;
+
+// {x, y} pairs in one SSE2 register (GCC/Clang vector extension; the x86-64 baseline has SSE2).
+typedef double Pair __attribute__((vector_size(16)));
+
+}  // namespace
+
+ClothSimulationParams ClothSimulationParams::hotFormerLoc() {
+  ClothSimulationParams p;
+  p.cloth_resolution = 1.0;
+  p.rigidness = 2;
+  p.class_threshold = 0.5;
+  p.slope_smoothing = true;
+  p.time_step = 0.65;
+  p.iterations = 500;
+  return p;
+}
+
+void ClothSimulationParams::validate() const {
+  if (!(std::isfinite(cloth_resolution) && cloth_resolution > 0))
+    throw InvalidInputError("CSF: cloth_resolution must be finite and > 0, got " + std::to_string(cloth_resolution));
+  if (rigidness < 0) throw InvalidInputError("CSF: rigidness must be >= 0, got " + std::to_string(rigidness));
+  if (!(std::isfinite(time_step) && time_step > 0))
+    throw InvalidInputError("CSF: time_step must be finite and > 0, got " + std::to_string(time_step));
+  if (!(std::isfinite(class_threshold) && class_threshold >= 0))
+    throw InvalidInputError("CSF: class_threshold must be finite and >= 0, got " + std::to_string(class_threshold));
+  if (iterations < 0) throw InvalidInputError("CSF: iterations must be >= 0, got " + std::to_string(iterations));
+}
+
+/** All per-run state. Particles are stored as structure of arrays, node k = j * W + i (x fastest). */
+struct ClothSimulation::Workspace {
+  // Grid (section 3).
+  int W = 0, H = 0;
+  double r = 1, ox = 0, oy = 0, oz = 0;
+  std::vector<double> node_x, node_z;  // positions of columns and rows (they never change)
+  int offset[kNumNeighbours] = {};     // linear index offsets of the 16 neighbours of an interior particle
+
+  // Terrain (section 5).
+  std::vector<double> terrain;        // T: own nearest-point height, else the filled height
+  std::vector<double> best_dist;      // squared distance of the nearest point so far
+  std::vector<std::uint8_t> has_point;
+  std::vector<std::uint8_t> fill;     // 0 own, 1 scanline, 2 BFS
+  std::vector<std::uint8_t> visited;  // shared by the BFS fill and the slope post-processing (section 5.3)
+  std::vector<int> queue, popped;
+
+  // Particles (sections 6-8).
+  std::vector<double> y, y_old;
+  std::vector<std::uint8_t> movable;
+  // factors[k] = {movable ? D : S, movable ? 1 : 0}: for a spring (p, q) the step factors are
+  // {factors[q].x * factors[p].y, factors[q].y * factors[p].x} = {factor for p, factor for q} (exact products).
+  std::vector<Pair> factors;
+  double D = 0, S = 0;
+  int num_movable = 0;
+
+  // Slope post-processing (section 10).
+  std::vector<int> c_pos, comp, adj_start, adj, edges;
+  std::vector<std::uint8_t> local_visited;
+
+  // Input in the internal frame (section 2): x = X, y = -Z, z = Y.
+  std::vector<double> px, py, pz;
+
+  void setupGrid(const double* xyz, std::size_t n, double resolution);
+  void rasterise(std::size_t n);
+  void fillTerrain(ClothSimulationStats& stats);
+  double neighbourSearch(int p);
+  void simulate(const ClothSimulationParams& params, ClothSimulationStats& stats, ClothSimulationTrace* trace);
+  void sweepRow(int j);
+  void sweepRows(int j0, int lanes);
+  void sweepGeneric(int i, int j);
+  template <int L>
+  void sweepInterior(const int* p);
+  void integrateRows(int from, int to, double gravity_step);
+  double collideRows(int from, int to);
+  void freeze(int k) {
+    movable[k] = 0;
+    factors[k] = Pair{S, 0.0};
+    --num_movable;
+  }
+  void slopeSmoothing();
+  void processComponent();
+  void snapshot(std::vector<double>& z, std::vector<std::uint8_t>& mov) const;
+};
+
+ClothSimulation::ClothSimulation(const ClothSimulationParams& params)
+    : params_(params), work_(std::make_unique<Workspace>()) {}
+ClothSimulation::~ClothSimulation() = default;
+ClothSimulation::ClothSimulation(const ClothSimulation& other)
+    : params_(other.params_), num_threads_(other.num_threads_), work_(std::make_unique<Workspace>()) {}
+ClothSimulation& ClothSimulation::operator=(const ClothSimulation& other) {
+  params_ = other.params_;
+  num_threads_ = other.num_threads_;
+  return *this;
+}
+ClothSimulation::ClothSimulation(ClothSimulation&&) noexcept = default;
+ClothSimulation& ClothSimulation::operator=(ClothSimulation&&) noexcept = default;
+
+// Section 2 (axis inversion) and section 3 (bounding box over all points, origin, size, node positions).
+void ClothSimulation::Workspace::setupGrid(const double* xyz, std::size_t n, double resolution) {
+  px.resize(n);
+  py.resize(n);
+  pz.resize(n);
+  double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                  std::numeric_limits<double>::infinity()};
+  double hi[3] = {-lo[0], -lo[1], -lo[2]};
+  for (std::size_t k = 0; k < n; ++k) {
+    const double x = xyz[3 * k], y_ = -xyz[3 * k + 2], z = xyz[3 * k + 1];
+    if (!(std::isfinite(x) && std::isfinite(y_) && std::isfinite(z)))
+      throw InvalidInputError("CSF: point " + std::to_string(k) + " has a non-finite coordinate");
+    px[k] = x;
+    py[k] = y_;
+    pz[k] = z;
+    lo[0] = std::min(lo[0], x), hi[0] = std::max(hi[0], x);
+    lo[1] = std::min(lo[1], y_), hi[1] = std::max(hi[1], y_);
+    lo[2] = std::min(lo[2], z), hi[2] = std::max(hi[2], z);
+  }
+  r = resolution;
+  ox = lo[0] - kPadding * r;
+  oy = hi[1] + kClothOffset;
+  oz = lo[2] - kPadding * r;
+  const double cells_x = std::floor((hi[0] - lo[0]) / r), cells_z = std::floor((hi[2] - lo[2]) / r);
+  // Particles are indexed with int; refuse grids beyond that (a cloud in millimetres, a tiny resolution).
+  const double limit = std::numeric_limits<int>::max() / 2;
+  if (!(cells_x + 2 * kPadding <= limit && cells_z + 2 * kPadding <= limit &&
+        (cells_x + 2 * kPadding) * (cells_z + 2 * kPadding) <= limit))
+    throw InvalidInputError("CSF: a cloth of " + std::to_string(cells_x + 2 * kPadding) + " x " +
+                            std::to_string(cells_z + 2 * kPadding) +
+                            " nodes is too large (check the coordinate unit and the cloth resolution)");
+  W = static_cast<int>(cells_x) + 2 * kPadding;
+  H = static_cast<int>(cells_z) + 2 * kPadding;
+  node_x.resize(W);
+  node_z.resize(H);
+  for (int i = 0; i < W; ++i) node_x[i] = ox + i * r;
+  for (int j = 0; j < H; ++j) node_z[j] = oz + j * r;
+  for (int n_ = 0; n_ < kNumNeighbours; ++n_) offset[n_] = kNeighbourDj[n_] * W + kNeighbourDi[n_];
+}
+
+// Section 5.1: each node takes the height of the horizontally nearest point among those rounding to it (the first
+// on a tie). Serial: the result depends on the point order only through ties, and this loop is not the cost.
+void ClothSimulation::Workspace::rasterise(std::size_t n) {
+  const std::size_t nodes = static_cast<std::size_t>(W) * H;
+  terrain.assign(nodes, kNoHeight);
+  best_dist.assign(nodes, kFarDistance);
+  has_point.assign(nodes, 0);
+  for (std::size_t k = 0; k < n; ++k) {
+    const double dx = px[k] - ox, dz = pz[k] - oz;
+    // Round to the nearest node; by construction 0 <= col < W, the clamp only guards memory.
+    const int col = std::min(static_cast<int>(dx / r + 0.5), W - 1);
+    const int row = std::min(static_cast<int>(dz / r + 0.5), H - 1);
+    const int node = row * W + col;
+    const double ex = px[k] - node_x[col], ez = pz[k] - node_z[row];
+    const double d = ex * ex + ez * ez;
+    if (d < best_dist[node]) {
+      best_dist[node] = d;
+      terrain[node] = py[k];
+      has_point[node] = 1;
+    }
+  }
+}
+
+// Sections 5.2 and 5.3. A row that owns any point gives each empty node the nearest owned node to its right, else
+// to its left; a row without points searches its column downwards (j - 1 ... 0), then upwards; the rest use the
+// neighbour BFS, in node order, because of its visited flags.
+void ClothSimulation::Workspace::fillTerrain(ClothSimulationStats& stats) {
+  const std::size_t nodes = static_cast<std::size_t>(W) * H;
+  fill.assign(nodes, 0);
+  visited.assign(nodes, 0);
+  std::vector<std::uint8_t> row_empty(H, 1);
+  for (int j = 0; j < H; ++j) {
+    const int base = j * W;
+    int next = -1;  // nearest owned node to the right
+    for (int i = W - 1; i >= 0; --i) {
+      if (has_point[base + i]) {
+        next = base + i;
+        row_empty[j] = 0;
+      } else if (next >= 0) {
+        terrain[base + i] = terrain[next];
+        fill[base + i] = 1;
+      }
+    }
+    if (row_empty[j]) continue;
+    int last = -1;  // nearest owned node to the left, for the nodes right of the row's last point
+    for (int i = 0; i < W; ++i) {
+      if (has_point[base + i])
+        last = base + i;
+      else if (fill[base + i] == 0 && last >= 0) {
+        terrain[base + i] = terrain[last];
+        fill[base + i] = 1;
+      }
+    }
+  }
+  // Empty rows: upwards first (it is the lower priority, overwritten by a hit downwards).
+  std::vector<int> column_owner(W, -1);
+  for (int j = H - 1; j >= 0; --j) {
+    for (int i = 0; i < W; ++i) {
+      const int k = j * W + i;
+      if (has_point[k])
+        column_owner[i] = k;
+      else if (row_empty[j] && column_owner[i] >= 0) {
+        terrain[k] = terrain[column_owner[i]];
+        fill[k] = 1;
+      }
+    }
+  }
+  std::fill(column_owner.begin(), column_owner.end(), -1);
+  for (int j = 0; j < H; ++j) {
+    for (int i = 0; i < W; ++i) {
+      const int k = j * W + i;
+      if (has_point[k])
+        column_owner[i] = k;
+      else if (row_empty[j] && column_owner[i] >= 0) {
+        terrain[k] = terrain[column_owner[i]];
+        fill[k] = 1;
+      }
+    }
+  }
+  stats.nodes_with_point = stats.nodes_filled_scanline = stats.nodes_filled_bfs = 0;
+  for (std::size_t k = 0; k < nodes; ++k) {
+    if (has_point[k])
+      ++stats.nodes_with_point;
+    else if (fill[k] == 1)
+      ++stats.nodes_filled_scanline;
+    else {
+      terrain[k] = neighbourSearch(static_cast<int>(k));
+      fill[k] = 2;
+      ++stats.nodes_filled_bfs;
+    }
+  }
+}
+
+// Section 5.3, literally: the start's neighbours are queued without marking them, the start stays marked, and on
+// success every popped or still queued node is unmarked.
+double ClothSimulation::Workspace::neighbourSearch(int p) {
+  queue.clear();
+  popped.clear();
+  const int pi = p % W, pj = p / W;
+  for (int n_ = 0; n_ < kNumNeighbours; ++n_) {
+    const int i = pi + kNeighbourDi[n_], j = pj + kNeighbourDj[n_];
+    if (i < 0 || i >= W || j < 0 || j >= H) continue;
+    visited[p] = 1;
+    queue.push_back(j * W + i);
+  }
+  for (std::size_t head = 0; head < queue.size(); ++head) {
+    const int u = queue[head];
+    popped.push_back(u);
+    if (has_point[u]) {
+      for (const int v : popped) visited[v] = 0;
+      for (std::size_t t = head + 1; t < queue.size(); ++t) visited[queue[t]] = 0;
+      return terrain[u];
+    }
+    const int ui = u % W, uj = u / W;
+    for (int n_ = 0; n_ < kNumNeighbours; ++n_) {
+      const int i = ui + kNeighbourDi[n_], j = uj + kNeighbourDj[n_];
+      if (i < 0 || i >= W || j < 0 || j >= H) continue;
+      const int v = j * W + i;
+      if (!visited[v]) {
+        visited[v] = 1;
+        queue.push_back(v);
+      }
+    }
+  }
+  return kNoHeight;
+}
+
+// One particle's spring block (section 7) for any particle, with bounds checks (used at the border).
+void ClothSimulation::Workspace::sweepGeneric(int i, int j) {
+  const int p = j * W + i;
+  const Pair fp = factors[p];
+  const Pair own = {fp[1], fp[0]};  // {movable_p, movable_p ? D : S}
+  double yp = y[p];
+  for (int n_ = 0; n_ < kNumNeighbours; ++n_) {
+    const int qi = i + kNeighbourDi[n_], qj = j + kNeighbourDj[n_];
+    if (qi < 0 || qi >= W || qj < 0 || qj >= H) continue;
+    const int q = qj * W + qi;
+    const Pair f = factors[q] * own;  // {factor for p, factor for q}
+    const double yq = y[q];
+    const double c = yq - yp;
+    const Pair cf = c * f;
+    yp = yp + cf[0];
+    y[q] = yq - cf[1];
+  }
+  y[p] = yp;
+}
+
+// L interior spring blocks (all 16 neighbours exist) whose particle sets are disjoint, interleaved operation by
+// operation so that their dependency chains overlap; each block's own operations keep their order.
+template <int L>
+void ClothSimulation::Workspace::sweepInterior(const int* p) {
+  double yp[L];
+  Pair own[L];
+  for (int l = 0; l < L; ++l) {
+    const Pair fp = factors[p[l]];
+    own[l] = Pair{fp[1], fp[0]};
+    yp[l] = y[p[l]];
+  }
+  for (int n_ = 0; n_ < kNumNeighbours; ++n_) {
+    const int off = offset[n_];
+    for (int l = 0; l < L; ++l) {
+      const int q = p[l] + off;
+      const Pair f = factors[q] * own[l];
+      const double yq = y[q];
+      const double c = yq - yp[l];
+      const Pair cf = c * f;
+      yp[l] = yp[l] + cf[0];
+      y[q] = yq - cf[1];
+    }
+  }
+  for (int l = 0; l < L; ++l) y[p[l]] = yp[l];
+}
+
+void ClothSimulation::Workspace::sweepRow(int j) {
+  for (int i = 0; i < W; ++i) sweepGeneric(i, j);
+}
+
+// Rows j0 .. j0 + lanes - 1 (all interior rows) in a wavefront: at step t, row j0 + l relaxes column t - l * kLag.
+// Two blocks that share a particle are at most 4 columns and 4 rows apart. For rows a < b of the group, block
+// (ia, a) runs before (ib, b) iff ia + a * kLag < ib + b * kLag; when they share a particle, ia - ib <= 4 <
+// kLag <= (b - a) * kLag, so it does, as in the serial row-major order. Blocks of one step are >= kLag columns
+// apart, hence disjoint, and may run in any order or interleaved. Same-row blocks keep their order.
+void ClothSimulation::Workspace::sweepRows(int j0, int lanes) {
+  const int steps = W + (lanes - 1) * kLag;
+  int interior[kLanes];
+  for (int t = 0; t < steps; ++t) {
+    int count = 0;
+    for (int l = 0; l < lanes; ++l) {
+      const int i = t - l * kLag;
+      if (i < 0 || i >= W) continue;
+      if (i >= 2 && i < W - 2)
+        interior[count++] = (j0 + l) * W + i;
+      else
+        sweepGeneric(i, j0 + l);
+    }
+    switch (count) {
+      case 4: sweepInterior<4>(interior); break;
+      case 3: sweepInterior<3>(interior); break;
+      case 2: sweepInterior<2>(interior); break;
+      case 1: sweepInterior<1>(interior); break;
+      default: break;
+    }
+  }
+}
+static_assert(kLanes == 4, "sweepRows dispatches 1..4 lanes");
+
+// Section 6: Verlet step of the movable particles of rows [from, to).
+void ClothSimulation::Workspace::integrateRows(int from, int to, double gravity_step) {
+  for (int k = from * W, end = to * W; k < end; ++k) {
+    if (!movable[k]) continue;
+    const double cur = y[k];
+    y[k] = (cur + (cur - y_old[k]) * kDampingFactor) + gravity_step;
+    y_old[k] = cur;
+  }
+}
+
+// Sections 9.3 and 8 for rows [from, to): the largest change of the movable particles, then the collision.
+double ClothSimulation::Workspace::collideRows(int from, int to) {
+  double max_diff = 0;
+  for (int k = from * W, end = to * W; k < end; ++k) {
+    if (!movable[k]) continue;
+    max_diff = std::max(max_diff, std::fabs(y_old[k] - y[k]));
+    if (y[k] < terrain[k]) {
+      y[k] = y[k] + (terrain[k] - y[k]);
+      freeze(k);
+    }
+  }
+  return max_diff;
+}
+
+void ClothSimulation::Workspace::snapshot(std::vector<double>& z, std::vector<std::uint8_t>& mov) const {
+  z.resize(y.size());
+  for (std::size_t k = 0; k < y.size(); ++k) z[k] = -y[k];
+  mov = movable;
+}
+
+// Section 9. Within one time step, the Verlet step of a row is done just before the first spring block that touches
+// it (2 rows earlier) and the measure + collision of a row just after the last one (2 rows later): each particle sees
+// the same operations in the same order as with three full passes, while the rows in flight stay in cache.
+void ClothSimulation::Workspace::simulate(const ClothSimulationParams& params, ClothSimulationStats& stats,
+                                          ClothSimulationTrace* trace) {
+  const std::size_t nodes = static_cast<std::size_t>(W) * H;
+  const int rig = params.rigidness;
+  D = rig > 14 ? 0.5 : kDoubleMove[rig];
+  S = rig > 14 ? 1.0 : kSingleMove[rig];
+  y.assign(nodes, oy);
+  y_old.assign(nodes, oy);
+  movable.assign(nodes, 1);
+  factors.assign(nodes, Pair{D, 1.0});
+  num_movable = static_cast<int>(nodes);
+  const double dt2 = params.time_step * params.time_step;
+  const double acceleration = 0.0 + (-kGravity * dt2) / 1.0;  // the force is added once, mass 1 (section 6)
+  const double gravity_step = acceleration * dt2;
+  stats.max_diff.clear();
+  stats.early_stop = false;
+  stats.iterations_run = 0;
+  for (int it = 1; it <= params.iterations && num_movable > 0; ++it) {
+    int integrated = 0, collided = 0;
+    double max_diff = 0;
+    auto integrateTo = [&](int row) {
+      row = std::min(row, H);
+      if (row > integrated) integrateRows(integrated, row, gravity_step), integrated = row;
+    };
+    auto collideTo = [&](int row) {
+      row = std::min(row, H);
+      if (row > collided) max_diff = std::max(max_diff, collideRows(collided, row)), collided = row;
+    };
+    int j = 0;
+    for (; j < std::min(2, H); ++j) {
+      integrateTo(j + 3);
+      sweepRow(j);
+      collideTo(j - 1);
+    }
+    while (j < H - 2) {
+      const int lanes = std::min(kLanes, H - 2 - j);
+      integrateTo(j + lanes + 2);
+      sweepRows(j, lanes);
+      j += lanes;
+      collideTo(j - 2);
+    }
+    for (; j < H; ++j) {
+      integrateTo(j + 3);
+      sweepRow(j);
+      collideTo(j - 1);
+    }
+    collideTo(H);
+    stats.max_diff.push_back(max_diff);
+    stats.iterations_run = it;
+    if (trace) {
+      const auto& want = trace->snapshot_iterations;
+      if (std::find(want.begin(), want.end(), it) != want.end()) {
+        trace->snapshots.emplace_back();
+        trace->snapshots.back().iteration = it;
+        snapshot(trace->snapshots.back().cloth_z, trace->snapshots.back().movable);
+      }
+    }
+    if (max_diff != 0 && max_diff < kStopThreshold) {
+      stats.early_stop = true;
+      break;
+    }
+  }
+}
+
+// Section 10.1: 4-connected components of movable particles, seeds scanned column-major.
+void ClothSimulation::Workspace::slopeSmoothing() {
+  c_pos.assign(static_cast<std::size_t>(W) * H, 0);
+  for (int i = 0; i < W; ++i) {
+    for (int j = 0; j < H; ++j) {
+      const int seed = j * W + i;
+      if (!movable[seed] || visited[seed]) continue;
+      comp.assign(1, seed);
+      visited[seed] = 1;
+      adj_start.assign(1, 0);
+      adj.clear();
+      // comp doubles as the FIFO queue: particles are dequeued in the order they were added.
+      for (std::size_t head = 0; head < comp.size(); ++head) {
+        const int u = comp[head];
+        const int ui = u % W, uj = u / W;
+        const int cand[4] = {ui > 0 ? u - 1 : -1, ui < W - 1 ? u + 1 : -1, uj > 0 ? u - W : -1,
+                             uj < H - 1 ? u + W : -1};
+        for (const int v : cand) {
+          if (v < 0 || !movable[v]) continue;
+          if (!visited[v]) {
+            visited[v] = 1;
+            c_pos[v] = static_cast<int>(comp.size());
+            adj.push_back(c_pos[v]);
+            comp.push_back(v);
+          } else {
+            adj.push_back(c_pos[v]);
+          }
+        }
+        adj_start.push_back(static_cast<int>(adj.size()));
+      }
+      if (comp.size() > static_cast<std::size_t>(kMinComponent)) processComponent();
+    }
+  }
+}
+
+// Sections 10.2 (edge particles, cascading in component order) and 10.3 (propagation along smooth terrain).
+void ClothSimulation::Workspace::processComponent() {
+  edges.clear();
+  for (std::size_t m = 0; m < comp.size(); ++m) {
+    const int u = comp[m];
+    const int ui = u % W, uj = u / W;
+    const int cand[4] = {ui > 0 ? u - 1 : -1, ui < W - 1 ? u + 1 : -1, uj > 0 ? u - W : -1, uj < H - 1 ? u + W : -1};
+    for (const int v : cand) {
+      if (v < 0 || movable[v]) continue;
+      if (std::fabs(terrain[u] - terrain[v]) < kSmoothThreshold && (y[u] - terrain[u]) < kHeightThreshold) {
+        y[u] = y[u] + (terrain[u] - y[u]);
+        freeze(u);
+        edges.push_back(static_cast<int>(m));
+        break;
+      }
+    }
+  }
+  local_visited.assign(comp.size(), 0);
+  for (const int m : edges) local_visited[m] = 1;
+  // edges doubles as the FIFO queue.
+  for (std::size_t head = 0; head < edges.size(); ++head) {
+    const int m = edges[head];
+    const int u = comp[m];
+    for (int a = adj_start[m]; a < adj_start[m + 1]; ++a) {
+      const int nl = adj[a];
+      const int v = comp[nl];
+      if (std::fabs(terrain[u] - terrain[v]) < kSmoothThreshold && std::fabs(y[v] - terrain[v]) < kHeightThreshold) {
+        if (movable[v]) {
+          y[v] = y[v] + (terrain[v] - y[v]);
+          freeze(v);
+        }
+        if (!local_visited[nl]) {
+          local_visited[nl] = 1;
+          edges.push_back(nl);
+        }
+      }
+    }
+  }
+}
+
+void ClothSimulation::classify(const double* xyz, std::size_t n, std::uint8_t* labels, ClothSimulationStats* stats,
+                               ClothSimulationTrace* trace) {
+  params_.validate();
+  if (n == 0) throw InvalidInputError("CSF: empty point cloud");
+  ClothSimulationStats local;
+  ClothSimulationStats& st = stats ? *stats : local;
+  st = ClothSimulationStats();
+  if (trace) trace->snapshots.clear();
+  Workspace& w = *work_;
+  w.setupGrid(xyz, n, params_.cloth_resolution);
+  st.grid_width = w.W;
+  st.grid_height = w.H;
+  st.origin[0] = w.ox;
+  st.origin[1] = w.oy;
+  st.origin[2] = w.oz;
+  w.rasterise(n);
+  w.fillTerrain(st);
+  w.simulate(params_, st, trace);
+  st.movable_before_slope = w.num_movable;
+  if (trace) {
+    trace->terrain_z.resize(w.terrain.size());
+    for (std::size_t k = 0; k < w.terrain.size(); ++k) trace->terrain_z[k] = -w.terrain[k];
+    trace->fill = w.fill;
+    w.snapshot(trace->cloth_z_before_slope, trace->movable_before_slope);
+  }
+  if (params_.slope_smoothing) w.slopeSmoothing();
+  st.movable_after_slope = w.num_movable;
+  if (trace) w.snapshot(trace->cloth_z_final, trace->movable_final);
+
+  // Section 11: bilinear cloth height over the cell containing the point; independent per point.
+  const double r = w.r, ox = w.ox, oz = w.oz, threshold = params_.class_threshold;
+  const int W = w.W, H = w.H;
+  const double* cy = w.y.data();
+  const double *px = w.px.data(), *py = w.py.data(), *pz = w.pz.data();
+  const long long count = static_cast<long long>(n);
+  std::size_t ground = 0;
+#ifdef _OPENMP
+  const int threads = num_threads_ > 0 ? static_cast<int>(num_threads_) : omp_get_max_threads();
+#pragma omp parallel for num_threads(threads) reduction(+ : ground) schedule(static) if (count > 20000)
+#endif
+  for (long long k = 0; k < count; ++k) {
+    const double dx = px[k] - ox, dz = pz[k] - oz;
+    // Truncate to the cell; by construction c0 + 1 < W and r0 + 1 < H, the clamp only guards memory.
+    const int c0 = std::min(static_cast<int>(dx / r), W - 2), r0 = std::min(static_cast<int>(dz / r), H - 2);
+    const double fx = (dx - c0 * r) / r, fz = (dz - r0 * r) / r;
+    const int k00 = r0 * W + c0;
+    const double cloth = cy[k00] * (1 - fx) * (1 - fz) + cy[k00 + W] * (1 - fx) * fz + cy[k00 + W + 1] * fx * fz +
+                         cy[k00 + 1] * fx * (1 - fz);
+    const bool is_ground = std::fabs(cloth - py[k]) < threshold;
+    labels[k] = is_ground ? 1 : 0;
+    ground += is_ground;
+  }
+  st.num_ground = ground;
+}
+
+}  // namespace pcl_hfl
