@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <type_traits>
 
 #include <pcl_hfl/exceptions.h>
 
@@ -44,8 +45,19 @@ constexpr int kNeighbourDj[kNumNeighbours] = {-1, 0, 1, -1, -1, 0, 1, 1, -2, 0, 
 // Rows relaxed together in the wavefront, and the column lag between consecutive rows. A particle's spring block
 // touches only particles within 2 columns and 2 rows, so blocks more than 4 columns apart are disjoint: with a lag
 // of 5, every pair of blocks that share a particle still runs in the serial order (see sweepRows).
-constexpr int kLanes = 4;
+constexpr int kLanes = 8;
 constexpr int kLag = 5;
+
+// Calls f(std::integral_constant<int, count>), for 0 < count <= L, so that kernels get a compile-time lane count.
+template <int L, class F>
+inline void withLanes(int count, F&& f) {
+  if constexpr (L > 0) {
+    if (count == L)
+      f(std::integral_constant<int, L>());
+    else
+      withLanes<L - 1>(count, f);
+  }
+}
 
 // {x, y} pairs in one SSE2 register (GCC/Clang vector extension; the x86-64 baseline has SSE2).
 typedef double Pair __attribute__((vector_size(16)));
@@ -74,13 +86,16 @@ void ClothSimulationParams::validate() const {
   if (iterations < 0) throw InvalidInputError("CSF: iterations must be >= 0, got " + std::to_string(iterations));
 }
 
-/** All per-run state. Particles are stored as structure of arrays, node k = j * W + i (x fastest). */
+/** All per-run state, structure of arrays. Terrain arrays use the node index k = j * W + i (x fastest). Particle
+ *  arrays use a grid padded with 2 ghost nodes on each side, index pk = (j + 2) * Wp + i + 2: a ghost has the step
+ *  factors 0, so its springs change nothing, and every particle's block runs the same unchecked code. */
 struct ClothSimulation::Workspace {
   // Grid (section 3).
-  int W = 0, H = 0;
+  int W = 0, H = 0, Wp = 0;
   double r = 1, ox = 0, oy = 0, oz = 0;
   std::vector<double> node_x, node_z;  // positions of columns and rows (they never change)
-  int offset[kNumNeighbours] = {};     // linear index offsets of the 16 neighbours of an interior particle
+  int offset[kNumNeighbours] = {};     // padded index offsets of the 16 neighbours
+  std::vector<int> row_start;          // wavefront step at which each row starts (sweep)
 
   // Terrain (section 5).
   std::vector<double> terrain;        // T: own nearest-point height, else the filled height
@@ -90,37 +105,46 @@ struct ClothSimulation::Workspace {
   std::vector<std::uint8_t> visited;  // shared by the BFS fill and the slope post-processing (section 5.3)
   std::vector<int> queue, popped;
 
-  // Particles (sections 6-8).
-  std::vector<double> y, y_old;
+  // Particles (sections 6-8), padded index.
+  std::vector<double> y, y_old, height;  // height: T of the node, for the collision
   std::vector<std::uint8_t> movable;
-  // factors[k] = {movable ? D : S, movable ? 1 : 0}: for a spring (p, q) the step factors are
-  // {factors[q].x * factors[p].y, factors[q].y * factors[p].x} = {factor for p, factor for q} (exact products).
-  std::vector<Pair> factors;
+  // Spring factors (see sweepMixed): movable ? D : S and movable ? 1 : 0, both 0 for a ghost.
+  std::vector<double> step_factor, movable_factor;
+  std::vector<std::uint8_t> movable_around;  // movable particles among a particle and its neighbours
+  // The spare block: a ghost in the middle of 5 ghost rows past the grid's end (y 0, factors 0), so relaxing it
+  // changes nothing; it fills the second lane of an odd lane count.
+  int spare_block = 0;
   double D = 0, S = 0;
   int num_movable = 0;
+  int integrated = 0, collided = 0;  // rows done in the current time step
+  double max_diff = 0;
 
-  // Slope post-processing (section 10).
+  // Slope post-processing (section 10), node index.
   std::vector<int> c_pos, comp, adj_start, adj, edges;
   std::vector<std::uint8_t> local_visited;
 
   // Input in the internal frame (section 2): x = X, y = -Z, z = Y.
   std::vector<double> px, py, pz;
 
+  int padded(int i, int j) const { return (j + 2) * Wp + i + 2; }
+  int padded(int k) const { return padded(k % W, k / W); }
+
   void setupGrid(const double* xyz, std::size_t n, double resolution);
   void rasterise(std::size_t n);
   void fillTerrain(ClothSimulationStats& stats);
   double neighbourSearch(int p);
   void simulate(const ClothSimulationParams& params, ClothSimulationStats& stats, ClothSimulationTrace* trace);
-  void sweepRow(int j);
-  void sweepRows(int j0, int lanes);
-  void sweepGeneric(int i, int j);
+  void timeStep(double gravity_step);
   template <int L>
-  void sweepInterior(const int* p);
-  void integrateRows(int from, int to, double gravity_step);
-  double collideRows(int from, int to);
-  void freeze(int k) {
-    movable[k] = 0;
-    factors[k] = Pair{S, 0.0};
+  void sweepMovable(const int* p);
+  template <int L>
+  void sweepMixed(const int* p);
+  void integrateTo(int row, double gravity_step);
+  void collideTo(int row);
+  void freeze(int pk) {
+    movable[pk] = 0;
+    step_factor[pk] = S;
+    movable_factor[pk] = 0.0;
     --num_movable;
   }
   void slopeSmoothing();
@@ -178,7 +202,13 @@ void ClothSimulation::Workspace::setupGrid(const double* xyz, std::size_t n, dou
   node_z.resize(H);
   for (int i = 0; i < W; ++i) node_x[i] = ox + i * r;
   for (int j = 0; j < H; ++j) node_z[j] = oz + j * r;
-  for (int n_ = 0; n_ < kNumNeighbours; ++n_) offset[n_] = kNeighbourDj[n_] * W + kNeighbourDi[n_];
+  Wp = W + 4;
+  for (int n_ = 0; n_ < kNumNeighbours; ++n_) offset[n_] = kNeighbourDj[n_] * Wp + kNeighbourDi[n_];
+  // Row r starts kLag steps after row r - 1, and not before row r - kLanes has finished (at most kLanes rows are
+  // in flight).
+  row_start.resize(H);
+  for (int j = 0; j < H; ++j)
+    row_start[j] = std::max(j > 0 ? row_start[j - 1] + kLag : 0, j >= kLanes ? row_start[j - kLanes] + W : 0);
 }
 
 // Section 5.1: each node takes the height of the horizontally nearest point among those rounding to it (the first
@@ -308,165 +338,195 @@ double ClothSimulation::Workspace::neighbourSearch(int p) {
   return kNoHeight;
 }
 
-// One particle's spring block (section 7) for any particle, with bounds checks (used at the border).
-void ClothSimulation::Workspace::sweepGeneric(int i, int j) {
-  const int p = j * W + i;
-  const Pair fp = factors[p];
-  const Pair own = {fp[1], fp[0]};  // {movable_p, movable_p ? D : S}
-  double yp = y[p];
-  for (int n_ = 0; n_ < kNumNeighbours; ++n_) {
-    const int qi = i + kNeighbourDi[n_], qj = j + kNeighbourDj[n_];
-    if (qi < 0 || qi >= W || qj < 0 || qj >= H) continue;
-    const int q = qj * W + qi;
-    const Pair f = factors[q] * own;  // {factor for p, factor for q}
-    const double yq = y[q];
-    const double c = yq - yp;
-    const Pair cf = c * f;
-    yp = yp + cf[0];
-    y[q] = yq - cf[1];
-  }
-  y[p] = yp;
-}
-
-// L interior spring blocks (all 16 neighbours exist) whose particle sets are disjoint, interleaved operation by
-// operation so that their dependency chains overlap; each block's own operations keep their order.
+// Spring blocks (section 7) of 2 * L particles whose particle sets are disjoint, interleaved operation by operation
+// so that their dependency chains overlap, two blocks per SSE2 register (packed IEEE operations give each lane the
+// result of the scalar operation); each block's own operations keep their order. p[2l], p[2l + 1] are the
+// particles of lane pair l. Here every particle of the blocks is movable, so every step factor is D (section 7,
+// first case).
 template <int L>
-void ClothSimulation::Workspace::sweepInterior(const int* p) {
-  double yp[L];
-  Pair own[L];
-  for (int l = 0; l < L; ++l) {
-    const Pair fp = factors[p[l]];
-    own[l] = Pair{fp[1], fp[0]};
-    yp[l] = y[p[l]];
-  }
+void ClothSimulation::Workspace::sweepMovable(const int* p) {
+  double* const yv = y.data();
+  Pair yp[L];
+#pragma GCC unroll 8
+  for (int l = 0; l < L; ++l) yp[l] = Pair{yv[p[2 * l]], yv[p[2 * l + 1]]};
+  const Pair d = {D, D};
+#pragma GCC unroll 16
   for (int n_ = 0; n_ < kNumNeighbours; ++n_) {
     const int off = offset[n_];
+#pragma GCC unroll 8
     for (int l = 0; l < L; ++l) {
-      const int q = p[l] + off;
-      const Pair f = factors[q] * own[l];
-      const double yq = y[q];
-      const double c = yq - yp[l];
-      const Pair cf = c * f;
-      yp[l] = yp[l] + cf[0];
-      y[q] = yq - cf[1];
+      const int qa = p[2 * l] + off, qb = p[2 * l + 1] + off;
+      Pair yq = {yv[qa], yv[qb]};
+      const Pair cd = (yq - yp[l]) * d;
+      yp[l] = yp[l] + cd;
+      yq = yq - cd;
+      yv[qa] = yq[0];
+      yv[qb] = yq[1];
     }
   }
-  for (int l = 0; l < L; ++l) y[p[l]] = yp[l];
+#pragma GCC unroll 8
+  for (int l = 0; l < L; ++l) {
+    yv[p[2 * l]] = yp[l][0];
+    yv[p[2 * l + 1]] = yp[l][1];
+  }
 }
 
-void ClothSimulation::Workspace::sweepRow(int j) {
-  for (int i = 0; i < W; ++i) sweepGeneric(i, j);
+// As sweepMovable, for any blocks: the factors come from the movable flags (and are 0 towards ghosts). For a
+// spring (p, q) the step factor of p is step_factor[q] * movable_factor[p] and that of q is
+// movable_factor[q] * step_factor[p]: exact products equal to the reference's case analysis.
+template <int L>
+void ClothSimulation::Workspace::sweepMixed(const int* p) {
+  double* const yv = y.data();
+  const double* const sf = step_factor.data();
+  const double* const mf = movable_factor.data();
+  Pair yp[L], own_mov[L], own_step[L];
+#pragma GCC unroll 8
+  for (int l = 0; l < L; ++l) {
+    const int a = p[2 * l], b = p[2 * l + 1];
+    yp[l] = Pair{yv[a], yv[b]};
+    own_mov[l] = Pair{mf[a], mf[b]};
+    own_step[l] = Pair{sf[a], sf[b]};
+  }
+#pragma GCC unroll 16
+  for (int n_ = 0; n_ < kNumNeighbours; ++n_) {
+    const int off = offset[n_];
+#pragma GCC unroll 8
+    for (int l = 0; l < L; ++l) {
+      const int qa = p[2 * l] + off, qb = p[2 * l + 1] + off;
+      const Pair for_p = Pair{sf[qa], sf[qb]} * own_mov[l];
+      const Pair for_q = Pair{mf[qa], mf[qb]} * own_step[l];
+      Pair yq = {yv[qa], yv[qb]};
+      const Pair c = yq - yp[l];
+      yp[l] = yp[l] + c * for_p;
+      yq = yq - c * for_q;
+      yv[qa] = yq[0];
+      yv[qb] = yq[1];
+    }
+  }
+#pragma GCC unroll 8
+  for (int l = 0; l < L; ++l) {
+    yv[p[2 * l]] = yp[l][0];
+    yv[p[2 * l + 1]] = yp[l][1];
+  }
 }
 
-// Rows j0 .. j0 + lanes - 1 (all interior rows) in a wavefront: at step t, row j0 + l relaxes column t - l * kLag.
-// Two blocks that share a particle are at most 4 columns and 4 rows apart. For rows a < b of the group, block
-// (ia, a) runs before (ib, b) iff ia + a * kLag < ib + b * kLag; when they share a particle, ia - ib <= 4 <
-// kLag <= (b - a) * kLag, so it does, as in the serial row-major order. Blocks of one step are >= kLag columns
-// apart, hence disjoint, and may run in any order or interleaved. Same-row blocks keep their order.
-void ClothSimulation::Workspace::sweepRows(int j0, int lanes) {
-  const int steps = W + (lanes - 1) * kLag;
-  int interior[kLanes];
-  for (int t = 0; t < steps; ++t) {
+// Section 6: Verlet step of the movable particles of the rows not yet integrated, up to row (exclusive).
+void ClothSimulation::Workspace::integrateTo(int row, double gravity_step) {
+  row = std::min(row, H);
+  for (; integrated < row; ++integrated) {
+    double* yr = y.data() + padded(0, integrated);
+    double* old = y_old.data() + padded(0, integrated);
+    const std::uint8_t* mov = movable.data() + padded(0, integrated);
+    for (int i = 0; i < W; ++i) {  // branch-free: the frozen pattern is irregular
+      const double cur = yr[i];
+      const double next = (cur + (cur - old[i]) * kDampingFactor) + gravity_step;
+      yr[i] = mov[i] ? next : cur;
+      old[i] = mov[i] ? cur : old[i];
+    }
+  }
+}
+
+// Sections 9.3 and 8 for the rows not yet collided, up to row (exclusive): the largest change of the movable
+// particles, then the collision.
+void ClothSimulation::Workspace::collideTo(int row) {
+  row = std::min(row, H);
+  for (; collided < row; ++collided) {
+    for (int pk = padded(0, collided), end = pk + W; pk < end; ++pk) {
+      if (!movable[pk]) continue;
+      max_diff = std::max(max_diff, std::fabs(y_old[pk] - y[pk]));
+      if (y[pk] < height[pk]) {
+        y[pk] = y[pk] + (height[pk] - y[pk]);
+        freeze(pk);
+        for (const int off : offset) --movable_around[pk + off];
+        --movable_around[pk];
+      }
+    }
+  }
+}
+
+// One time step (section 9, steps 1-4) as one wavefront over the rows. Block (i, j) runs at step
+// row_start[j] + i. Two blocks that share a particle are at most 4 columns and 4 rows apart; for rows a < b,
+// row_start[b] - row_start[a] >= kLag (b - a) >= 5, so such a block of row a runs strictly before the one of row b,
+// as in the serial row-major order; blocks of one step are >= kLag columns apart, hence disjoint, and may run in
+// any order or interleaved. Same-row blocks keep their order. A block whose particles are all unmovable changes
+// nothing and is skipped. The Verlet step of a row is done just before the first block that touches it (the start
+// of the row 2 below) and the measure + collision of a row once every block touching it is done (the end of the row
+// 2 above): each particle sees the same operations in the same order as with three full passes, while the rows in
+// flight stay in cache. The collision changes flags only of rows no block in flight touches.
+void ClothSimulation::Workspace::timeStep(double gravity_step) {
+  integrated = collided = 0;
+  max_diff = 0;
+  int first = 0, last = 0;  // rows in flight: [first, last)
+  int blocks[kLanes];
+  for (int t = 0; first < H; ++t) {
+    for (; last < H && row_start[last] <= t; ++last) integrateTo(last + 3, gravity_step);
+    for (; first < last && row_start[first] + W <= t; ++first) collideTo(first - 1);
+    // One kernel per step: two would run one after the other, each waiting on its own dependency chains.
     int count = 0;
-    for (int l = 0; l < lanes; ++l) {
-      const int i = t - l * kLag;
-      if (i < 0 || i >= W) continue;
-      if (i >= 2 && i < W - 2)
-        interior[count++] = (j0 + l) * W + i;
-      else
-        sweepGeneric(i, j0 + l);
+    bool all_movable = true;
+    for (int j = first; j < last; ++j) {
+      const int pk = padded(t - row_start[j], j);
+      const int around = movable_around[pk];
+      blocks[count] = pk;
+      count += around > 0;
+      all_movable &= around == kNumNeighbours + 1;
     }
-    switch (count) {
-      case 4: sweepInterior<4>(interior); break;
-      case 3: sweepInterior<3>(interior); break;
-      case 2: sweepInterior<2>(interior); break;
-      case 1: sweepInterior<1>(interior); break;
-      default: break;
-    }
+    if (count & 1) blocks[count++] = spare_block;  // lanes go in pairs
+    if (all_movable)
+      withLanes<kLanes / 2>(count / 2, [&](auto pairs) { sweepMovable<decltype(pairs)::value>(blocks); });
+    else
+      withLanes<kLanes / 2>(count / 2, [&](auto pairs) { sweepMixed<decltype(pairs)::value>(blocks); });
   }
-}
-static_assert(kLanes == 4, "sweepRows dispatches 1..4 lanes");
-
-// Section 6: Verlet step of the movable particles of rows [from, to).
-void ClothSimulation::Workspace::integrateRows(int from, int to, double gravity_step) {
-  for (int k = from * W, end = to * W; k < end; ++k) {
-    if (!movable[k]) continue;
-    const double cur = y[k];
-    y[k] = (cur + (cur - y_old[k]) * kDampingFactor) + gravity_step;
-    y_old[k] = cur;
-  }
-}
-
-// Sections 9.3 and 8 for rows [from, to): the largest change of the movable particles, then the collision.
-double ClothSimulation::Workspace::collideRows(int from, int to) {
-  double max_diff = 0;
-  for (int k = from * W, end = to * W; k < end; ++k) {
-    if (!movable[k]) continue;
-    max_diff = std::max(max_diff, std::fabs(y_old[k] - y[k]));
-    if (y[k] < terrain[k]) {
-      y[k] = y[k] + (terrain[k] - y[k]);
-      freeze(k);
-    }
-  }
-  return max_diff;
+  collideTo(H);
 }
 
 void ClothSimulation::Workspace::snapshot(std::vector<double>& z, std::vector<std::uint8_t>& mov) const {
-  z.resize(y.size());
-  for (std::size_t k = 0; k < y.size(); ++k) z[k] = -y[k];
-  mov = movable;
+  z.resize(static_cast<std::size_t>(W) * H);
+  mov.resize(z.size());
+  for (int j = 0, k = 0; j < H; ++j)
+    for (int i = 0; i < W; ++i, ++k) {
+      z[k] = -y[padded(i, j)];
+      mov[k] = movable[padded(i, j)];
+    }
 }
 
-// Section 9. Within one time step, the Verlet step of a row is done just before the first spring block that touches
-// it (2 rows earlier) and the measure + collision of a row just after the last one (2 rows later): each particle sees
-// the same operations in the same order as with three full passes, while the rows in flight stay in cache.
 void ClothSimulation::Workspace::simulate(const ClothSimulationParams& params, ClothSimulationStats& stats,
                                           ClothSimulationTrace* trace) {
-  const std::size_t nodes = static_cast<std::size_t>(W) * H;
+  const std::size_t padded_nodes = static_cast<std::size_t>(Wp) * (H + 4 + 5);
   const int rig = params.rigidness;
   D = rig > 14 ? 0.5 : kDoubleMove[rig];
   S = rig > 14 ? 1.0 : kSingleMove[rig];
-  y.assign(nodes, oy);
-  y_old.assign(nodes, oy);
-  movable.assign(nodes, 1);
-  factors.assign(nodes, Pair{D, 1.0});
-  num_movable = static_cast<int>(nodes);
+  y.assign(padded_nodes, 0.0);
+  y_old.assign(padded_nodes, 0.0);
+  height.assign(padded_nodes, 0.0);
+  movable.assign(padded_nodes, 0);
+  step_factor.assign(padded_nodes, 0.0);
+  movable_factor.assign(padded_nodes, 0.0);
+  // Ghosts never reach 0, so they never count as dead blocks, and are never read anyway.
+  movable_around.assign(padded_nodes, kNumNeighbours + 1);
+  for (int j = 0, k = 0; j < H; ++j)
+    for (int i = 0; i < W; ++i, ++k) {
+      const int pk = padded(i, j);
+      y[pk] = y_old[pk] = oy;
+      height[pk] = terrain[k];
+      movable[pk] = 1;
+      step_factor[pk] = D;
+      movable_factor[pk] = 1.0;
+      int around = 1;
+      for (int n_ = 0; n_ < kNumNeighbours; ++n_) {
+        const int qi = i + kNeighbourDi[n_], qj = j + kNeighbourDj[n_];
+        around += qi >= 0 && qi < W && qj >= 0 && qj < H;
+      }
+      movable_around[pk] = static_cast<std::uint8_t>(around);
+    }
+  spare_block = padded(0, H + 4);
+  num_movable = W * H;
   const double dt2 = params.time_step * params.time_step;
   const double acceleration = 0.0 + (-kGravity * dt2) / 1.0;  // the force is added once, mass 1 (section 6)
   const double gravity_step = acceleration * dt2;
-  stats.max_diff.clear();
-  stats.early_stop = false;
-  stats.iterations_run = 0;
+  // Once no particle can move a step changes nothing, so the loop ends there (the reference runs on idle).
   for (int it = 1; it <= params.iterations && num_movable > 0; ++it) {
-    int integrated = 0, collided = 0;
-    double max_diff = 0;
-    auto integrateTo = [&](int row) {
-      row = std::min(row, H);
-      if (row > integrated) integrateRows(integrated, row, gravity_step), integrated = row;
-    };
-    auto collideTo = [&](int row) {
-      row = std::min(row, H);
-      if (row > collided) max_diff = std::max(max_diff, collideRows(collided, row)), collided = row;
-    };
-    int j = 0;
-    for (; j < std::min(2, H); ++j) {
-      integrateTo(j + 3);
-      sweepRow(j);
-      collideTo(j - 1);
-    }
-    while (j < H - 2) {
-      const int lanes = std::min(kLanes, H - 2 - j);
-      integrateTo(j + lanes + 2);
-      sweepRows(j, lanes);
-      j += lanes;
-      collideTo(j - 2);
-    }
-    for (; j < H; ++j) {
-      integrateTo(j + 3);
-      sweepRow(j);
-      collideTo(j - 1);
-    }
-    collideTo(H);
+    timeStep(gravity_step);
     stats.max_diff.push_back(max_diff);
     stats.iterations_run = it;
     if (trace) {
@@ -490,7 +550,7 @@ void ClothSimulation::Workspace::slopeSmoothing() {
   for (int i = 0; i < W; ++i) {
     for (int j = 0; j < H; ++j) {
       const int seed = j * W + i;
-      if (!movable[seed] || visited[seed]) continue;
+      if (!movable[padded(i, j)] || visited[seed]) continue;
       comp.assign(1, seed);
       visited[seed] = 1;
       adj_start.assign(1, 0);
@@ -502,7 +562,7 @@ void ClothSimulation::Workspace::slopeSmoothing() {
         const int cand[4] = {ui > 0 ? u - 1 : -1, ui < W - 1 ? u + 1 : -1, uj > 0 ? u - W : -1,
                              uj < H - 1 ? u + W : -1};
         for (const int v : cand) {
-          if (v < 0 || !movable[v]) continue;
+          if (v < 0 || !movable[padded(v)]) continue;
           if (!visited[v]) {
             visited[v] = 1;
             c_pos[v] = static_cast<int>(comp.size());
@@ -527,10 +587,11 @@ void ClothSimulation::Workspace::processComponent() {
     const int ui = u % W, uj = u / W;
     const int cand[4] = {ui > 0 ? u - 1 : -1, ui < W - 1 ? u + 1 : -1, uj > 0 ? u - W : -1, uj < H - 1 ? u + W : -1};
     for (const int v : cand) {
-      if (v < 0 || movable[v]) continue;
-      if (std::fabs(terrain[u] - terrain[v]) < kSmoothThreshold && (y[u] - terrain[u]) < kHeightThreshold) {
-        y[u] = y[u] + (terrain[u] - y[u]);
-        freeze(u);
+      if (v < 0 || movable[padded(v)]) continue;
+      double& yu = y[padded(u)];
+      if (std::fabs(terrain[u] - terrain[v]) < kSmoothThreshold && (yu - terrain[u]) < kHeightThreshold) {
+        yu = yu + (terrain[u] - yu);
+        freeze(padded(u));
         edges.push_back(static_cast<int>(m));
         break;
       }
@@ -545,10 +606,11 @@ void ClothSimulation::Workspace::processComponent() {
     for (int a = adj_start[m]; a < adj_start[m + 1]; ++a) {
       const int nl = adj[a];
       const int v = comp[nl];
-      if (std::fabs(terrain[u] - terrain[v]) < kSmoothThreshold && std::fabs(y[v] - terrain[v]) < kHeightThreshold) {
-        if (movable[v]) {
-          y[v] = y[v] + (terrain[v] - y[v]);
-          freeze(v);
+      const int pv = padded(v);
+      if (std::fabs(terrain[u] - terrain[v]) < kSmoothThreshold && std::fabs(y[pv] - terrain[v]) < kHeightThreshold) {
+        if (movable[pv]) {
+          y[pv] = y[pv] + (terrain[v] - y[pv]);
+          freeze(pv);
         }
         if (!local_visited[nl]) {
           local_visited[nl] = 1;
@@ -590,7 +652,7 @@ void ClothSimulation::classify(const double* xyz, std::size_t n, std::uint8_t* l
 
   // Section 11: bilinear cloth height over the cell containing the point; independent per point.
   const double r = w.r, ox = w.ox, oz = w.oz, threshold = params_.class_threshold;
-  const int W = w.W, H = w.H;
+  const int W = w.W, H = w.H, Wp = w.Wp;
   const double* cy = w.y.data();
   const double *px = w.px.data(), *py = w.py.data(), *pz = w.pz.data();
   const long long count = static_cast<long long>(n);
@@ -604,8 +666,8 @@ void ClothSimulation::classify(const double* xyz, std::size_t n, std::uint8_t* l
     // Truncate to the cell; by construction c0 + 1 < W and r0 + 1 < H, the clamp only guards memory.
     const int c0 = std::min(static_cast<int>(dx / r), W - 2), r0 = std::min(static_cast<int>(dz / r), H - 2);
     const double fx = (dx - c0 * r) / r, fz = (dz - r0 * r) / r;
-    const int k00 = r0 * W + c0;
-    const double cloth = cy[k00] * (1 - fx) * (1 - fz) + cy[k00 + W] * (1 - fx) * fz + cy[k00 + W + 1] * fx * fz +
+    const int k00 = (r0 + 2) * Wp + c0 + 2;
+    const double cloth = cy[k00] * (1 - fx) * (1 - fz) + cy[k00 + Wp] * (1 - fx) * fz + cy[k00 + Wp + 1] * fx * fz +
                          cy[k00 + 1] * fx * (1 - fz);
     const bool is_ground = std::fabs(cloth - py[k]) < threshold;
     labels[k] = is_ground ? 1 : 0;
