@@ -123,13 +123,13 @@ struct ClothSimulation::Workspace {
   std::vector<int> c_pos, comp, adj_start, adj, edges;
   std::vector<std::uint8_t> local_visited;
 
-  // Input in the internal frame (section 2): x = X, y = -Z, z = Y.
-  std::vector<double> px, py, pz;
+  // Input rows (X, Y, Z); the internal frame (section 2) is x = X, y = -Z, z = Y.
+  const double* xyz = nullptr;
 
   int padded(int i, int j) const { return (j + 2) * Wp + i + 2; }
   int padded(int k) const { return padded(k % W, k / W); }
 
-  void setupGrid(const double* xyz, std::size_t n, double resolution);
+  void setupGrid(const double* points, std::size_t n, double resolution);
   void rasterise(std::size_t n);
   void fillTerrain(ClothSimulationStats& stats);
   double neighbourSearch(int p);
@@ -166,10 +166,8 @@ ClothSimulation::ClothSimulation(ClothSimulation&&) noexcept = default;
 ClothSimulation& ClothSimulation::operator=(ClothSimulation&&) noexcept = default;
 
 // Section 2 (axis inversion) and section 3 (bounding box over all points, origin, size, node positions).
-void ClothSimulation::Workspace::setupGrid(const double* xyz, std::size_t n, double resolution) {
-  px.resize(n);
-  py.resize(n);
-  pz.resize(n);
+void ClothSimulation::Workspace::setupGrid(const double* points, std::size_t n, double resolution) {
+  xyz = points;
   double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
                   std::numeric_limits<double>::infinity()};
   double hi[3] = {-lo[0], -lo[1], -lo[2]};
@@ -177,9 +175,6 @@ void ClothSimulation::Workspace::setupGrid(const double* xyz, std::size_t n, dou
     const double x = xyz[3 * k], y_ = -xyz[3 * k + 2], z = xyz[3 * k + 1];
     if (!(std::isfinite(x) && std::isfinite(y_) && std::isfinite(z)))
       throw InvalidInputError("CSF: point " + std::to_string(k) + " has a non-finite coordinate");
-    px[k] = x;
-    py[k] = y_;
-    pz[k] = z;
     lo[0] = std::min(lo[0], x), hi[0] = std::max(hi[0], x);
     lo[1] = std::min(lo[1], y_), hi[1] = std::max(hi[1], y_);
     lo[2] = std::min(lo[2], z), hi[2] = std::max(hi[2], z);
@@ -219,16 +214,17 @@ void ClothSimulation::Workspace::rasterise(std::size_t n) {
   best_dist.assign(nodes, kFarDistance);
   has_point.assign(nodes, 0);
   for (std::size_t k = 0; k < n; ++k) {
-    const double dx = px[k] - ox, dz = pz[k] - oz;
+    const double x = xyz[3 * k], z = xyz[3 * k + 1];
+    const double dx = x - ox, dz = z - oz;
     // Round to the nearest node; by construction 0 <= col < W, the clamp only guards memory.
     const int col = std::min(static_cast<int>(dx / r + 0.5), W - 1);
     const int row = std::min(static_cast<int>(dz / r + 0.5), H - 1);
     const int node = row * W + col;
-    const double ex = px[k] - node_x[col], ez = pz[k] - node_z[row];
+    const double ex = x - node_x[col], ez = z - node_z[row];
     const double d = ex * ex + ez * ez;
     if (d < best_dist[node]) {
       best_dist[node] = d;
-      terrain[node] = py[k];
+      terrain[node] = -xyz[3 * k + 2];
       has_point[node] = 1;
     }
   }
@@ -654,7 +650,6 @@ void ClothSimulation::classify(const double* xyz, std::size_t n, std::uint8_t* l
   const double r = w.r, ox = w.ox, oz = w.oz, threshold = params_.class_threshold;
   const int W = w.W, H = w.H, Wp = w.Wp;
   const double* cy = w.y.data();
-  const double *px = w.px.data(), *py = w.py.data(), *pz = w.pz.data();
   const long long count = static_cast<long long>(n);
   std::size_t ground = 0;
 #ifdef _OPENMP
@@ -662,14 +657,14 @@ void ClothSimulation::classify(const double* xyz, std::size_t n, std::uint8_t* l
 #pragma omp parallel for num_threads(threads) reduction(+ : ground) schedule(static) if (count > 20000)
 #endif
   for (long long k = 0; k < count; ++k) {
-    const double dx = px[k] - ox, dz = pz[k] - oz;
+    const double dx = xyz[3 * k] - ox, dz = xyz[3 * k + 1] - oz;
     // Truncate to the cell; by construction c0 + 1 < W and r0 + 1 < H, the clamp only guards memory.
     const int c0 = std::min(static_cast<int>(dx / r), W - 2), r0 = std::min(static_cast<int>(dz / r), H - 2);
     const double fx = (dx - c0 * r) / r, fz = (dz - r0 * r) / r;
     const int k00 = (r0 + 2) * Wp + c0 + 2;
     const double cloth = cy[k00] * (1 - fx) * (1 - fz) + cy[k00 + Wp] * (1 - fx) * fz + cy[k00 + Wp + 1] * fx * fz +
                          cy[k00 + 1] * fx * (1 - fz);
-    const bool is_ground = std::fabs(cloth - py[k]) < threshold;
+    const bool is_ground = std::fabs(cloth - -xyz[3 * k + 2]) < threshold;
     labels[k] = is_ground ? 1 : 0;
     ground += is_ground;
   }

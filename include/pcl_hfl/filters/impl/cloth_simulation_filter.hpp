@@ -11,16 +11,17 @@ namespace pcl_hfl {
 template <typename PointT>
 bool ClothSimulationFilter<PointT>::computeLabels() {
   labels_.assign(indices_->size(), kInvalid);
-  xyz_.clear();
-  xyz_.reserve(3 * indices_->size());
-  for (const auto idx : *indices_) {
-    const PointT& p = (*input_)[idx];
+  xyz_.resize(3 * indices_->size());
+  std::size_t n = 0;
+  for (std::size_t pos = 0; pos < indices_->size(); ++pos) {
+    const PointT& p = (*input_)[(*indices_)[pos]];
     if (!(std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z))) continue;
-    xyz_.push_back(p.x);
-    xyz_.push_back(p.y);
-    xyz_.push_back(p.z);
+    labels_[pos] = kOffGround;  // finite: classified below
+    xyz_[3 * n] = p.x;
+    xyz_[3 * n + 1] = p.y;
+    xyz_[3 * n + 2] = p.z;
+    ++n;
   }
-  const std::size_t n = xyz_.size() / 3;
   stats_ = ClothSimulationStats();
   if (n == 0) {
     PCL_ERROR("[pcl_hfl::%s::applyFilter] No finite point selected.\n", filter_name_.c_str());
@@ -37,10 +38,8 @@ bool ClothSimulationFilter<PointT>::computeLabels() {
     return false;
   }
   std::size_t next = 0;
-  for (std::size_t pos = 0; pos < indices_->size(); ++pos) {
-    const PointT& p = (*input_)[(*indices_)[pos]];
-    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z)) labels_[pos] = finite_labels_[next++];
-  }
+  for (auto& label : labels_)
+    if (label != kInvalid) label = finite_labels_[next++];
   return true;
 }
 
