@@ -1,5 +1,5 @@
-// Cloth Simulation Filter on the reference fixtures: median time of ClothSimulationFilter::filter next to the
-// reference's recorded CPU time, label agreement with the reference, and ISPRS scores against the ground truth.
+// Cloth Simulation Filter on the reference fixtures: median wall and CPU time of ClothSimulationFilter::filter next
+// to the reference's recorded CPU time, label agreement with the reference, and ISPRS scores against the ground truth.
 //
 // usage: bench_csf SHARED_DIR [--runs N] [--threads N] [--case NAME] [--setting NAME]
 //   e.g. build/bench/bench_csf ../shared --runs 5 --threads 2
@@ -81,8 +81,9 @@ int main(int argc, char** argv) {
   }
   const nlohmann::json fx = nlohmann::json::parse(in);
 
-  std::printf("%-10s %-15s %8s %10s %10s %8s %9s %8s  %s\n", "case", "setting", "points", "median s", "cpu s",
-              "ref cpu", "speed-up", "agree", "ISPRS ours (reference): type I / type II / total % / kappa");
+  // The reference times are process CPU seconds on a loaded machine: compare with our CPU time as well as wall time.
+  std::printf("%-10s %-15s %8s %9s %9s %8s %7s %7s %8s  %s\n", "case", "setting", "points", "wall s", "cpu s",
+              "ref cpu", "x wall", "x cpu", "agree", "ISPRS ours (reference): type I / type II / total % / kappa");
   for (const auto& [name, c] : fx.at("cases").items()) {
     if (!only_case.empty() && name != only_case) continue;
     Cloud::Ptr cloud(new Cloud);
@@ -121,8 +122,9 @@ int main(int argc, char** argv) {
       std::size_t same = 0;
       for (std::size_t k = 0; k < ref.size() && k < labels.size(); ++k) same += ref[k] == labels[k];
       const double ref_cpu = run.at("cpu_seconds").get<double>();
-      std::printf("%-10s %-15s %8zu %10.4f %10.4f %8.3f %8.1fx %8.6f", name.c_str(), setting.c_str(), cloud->size(),
-                  median, median_cpu, ref_cpu, ref_cpu / median, ref.empty() ? 0.0 : double(same) / ref.size());
+      std::printf("%-10s %-15s %8zu %9.4f %9.4f %8.3f %6.1fx %6.1fx %8.6f", name.c_str(), setting.c_str(),
+                  cloud->size(), median, median_cpu, ref_cpu, ref_cpu / median, ref_cpu / median_cpu,
+                  ref.empty() ? 0.0 : double(same) / ref.size());
       if (!gt.empty()) {
         const Isprs o = isprs(labels, gt);
         const auto& r = run.at("isprs");
