@@ -44,9 +44,10 @@ constexpr int kNeighbourDj[kNumNeighbours] = {-1, 0, 1, -1, -1, 0, 1, 1, -2, 0, 
 
 // Rows relaxed together in the wavefront, and the column lag between consecutive rows. A particle's spring block
 // touches only particles within 2 columns and 2 rows, so blocks more than 4 columns apart are disjoint: with a lag
-// of 5, every pair of blocks that share a particle still runs in the serial order (see sweepRows).
+// of 5, every pair of blocks that share a particle still runs in the serial order (see timeStep).
 constexpr int kLanes = 8;
 constexpr int kLag = 5;
+static_assert(kLanes % 2 == 0, "the kernels take lanes in pairs");
 
 // Calls f(std::integral_constant<int, count>), for 0 < count <= L, so that kernels get a compile-time lane count.
 template <int L, class F>
