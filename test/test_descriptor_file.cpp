@@ -125,7 +125,38 @@ TEST(DescriptorFile, RejectsTruncatedCorruptForeignAndNewerFiles) {
   const TempDir scratch;
   const std::string& dir = scratch.path();
   pcl::io::savePCDFileBinary(dir + "/plain.pcd", io::toPointCloud(set));
-  expectFormatError(io::readFile(dir + "/plain.pcd"), "no '# pcl_hfl.desc'");
+  expectFormatError(io::readFile(dir + "/plain.pcd"), "--assume-model");
+}
+
+TEST(DescriptorFile, PlainPclDescriptorCloudsReadWithAnAssumedModel) {
+  // What pcl::io::savePCDFile writes (ascii by default, or binary): accepted only with a model vouched for.
+  const io::DescriptorSet set = makeSet(3, 256, 11);
+  const TempDir scratch;
+  io::DescriptorReadOptions options;
+  options.assume_model = set.model;
+  for (bool binary : {false, true}) {
+    const std::string path = scratch / (binary ? "plain_binary.pcd" : "plain_ascii.pcd");
+    ASSERT_EQ(0, pcl::io::savePCDFile(path, io::toPointCloud(set), binary));
+    EXPECT_THROW(io::readDescriptorFile(path), FormatError);
+    const io::DescriptorSet back = io::readDescriptorFile(path, options);
+    ASSERT_EQ(back.size(), 3u);
+    EXPECT_EQ(back.model, set.model);
+    EXPECT_EQ(back.names[2], path + "#2");
+    for (std::size_t i = 0; i < set.data.size(); ++i) ASSERT_FLOAT_EQ(back.data[i], set.data[i]) << binary << " " << i;
+  }
+  // One point (a GlobalDescriptorEstimation output) is named by its path; fromPointCloud + writeDescriptorFile is
+  // the call that keeps the metadata.
+  pcl::PointCloud<GlobalDescriptorSignature256> one = io::toPointCloud(set);
+  one.resize(1);
+  const std::string single = scratch / "single.pcd";
+  ASSERT_EQ(0, pcl::io::savePCDFile(single, one));
+  EXPECT_EQ(io::readDescriptorFile(single, options).names, std::vector<std::string>{single});
+  io::writeDescriptorFile(scratch / "kept.pcd", io::fromPointCloud(one, {"scan7"}, set.model), io::DescriptorFileFormat::kPcd);
+  EXPECT_EQ(io::readDescriptorFile(scratch / "kept.pcd").names, std::vector<std::string>{"scan7"});
+  // A point cloud that is not a descriptor cloud stays refused.
+  std::ofstream(scratch / "xyz.pcd") << "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\n"
+                                        "HEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n";
+  EXPECT_THROW(io::readDescriptorFile(scratch / "xyz.pcd", options), FormatError);
 }
 
 TEST(DescriptorFile, ReadingSeveralFilesRefusesMixedModelsOrDims) {

@@ -233,6 +233,47 @@ TEST(Evaluation, PooledTemporalExclusion) {
   EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).average.num_evaluated, 0u);
 }
 
+TEST(Evaluation, PrecisionRecallOverTheMatchDistance) {
+  // The scenario's top matches: q1 -> db2 and q2 -> db3, both at distance 0 (q1 correct, q2 has no true
+  // neighbour), q0 -> db1 farther (wrong, its true place db0 ranks second). Accepting below a threshold: at 0, q1
+  // and q2 (precision 50, recall 50 of the 2 evaluated queries); at the end all three (precision 33.3, recall 50).
+  Scenario s;
+  EvaluationOptions opt;
+  opt.threshold = 5;
+  const auto report = evaluatePlaceRecognition(s.db, s.q, s.meta, opt);
+  ASSERT_EQ(report.outcomes.size(), 3u);
+  const auto pr = precisionRecall(report);
+  ASSERT_EQ(pr.size(), 2u);
+  EXPECT_NEAR(pr.front().threshold, 0.0, 1e-6);
+  EXPECT_DOUBLE_EQ(pr.front().precision, 50.0);
+  EXPECT_DOUBLE_EQ(pr.front().recall, 50.0);
+  EXPECT_NEAR(pr.back().precision, 100.0 / 3.0, 1e-9);
+  EXPECT_DOUBLE_EQ(pr.back().recall, 50.0);
+  for (std::size_t i = 1; i < pr.size(); ++i) EXPECT_GT(pr[i].threshold, pr[i - 1].threshold);
+  const TempDir scratch;
+  writePrecisionRecallPlot(scratch / "pr.png", report, "TEST");
+  EXPECT_EQ(io::readFile(scratch / "pr.png").substr(1, 3), "PNG");
+}
+
+TEST(Evaluation, MissingRunsOrTimesAreReportedNotIgnored) {
+  // A plain name,x,y CSV (no run column): every pair is same-run; this used to give "0 pairs", NaN and success.
+  Scenario s;
+  for (auto& r : s.meta) r.run.clear();
+  try {
+    evaluatePlaceRecognition(s.db, s.q, s.meta, EvaluationOptions());
+    ADD_FAILURE() << "nothing evaluated, no error";
+  } catch (const InvalidInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("no 'run' column"), std::string::npos) << e.what();
+  }
+  EvaluationOptions pooled;
+  pooled.pooled = true;
+  pooled.skip_same_run = false;
+  EXPECT_EQ(evaluatePlaceRecognition(s.db, s.q, s.meta, pooled).average.num_queries, 3u);
+  // A time window without times: refused, not ignored.
+  pooled.exclude_time_window = 30;
+  EXPECT_THROW(evaluatePlaceRecognition(s.db, s.q, s.meta, pooled), InvalidInputError);
+}
+
 TEST(Plot, PngHasSignatureSizeAndDrawnCurves) {
   detail::Canvas c(40, 30, {255, 255, 255});
   c.text(2, 2, "AR@1", {0, 0, 0}, 1);

@@ -86,7 +86,7 @@ TEST_P(FeatureParity, LocalFeaturesMatchOfficialAndCentresSitOnThePoints) {
   est.setModel(loaded.model);
   est.setInputCloud(cloud);
   std::vector<pcl_hfl::OctreeLocalFeatures> levels;
-  est.compute(levels);
+  est.computeLevels(levels);
   ASSERT_EQ(levels.size(), 3u);
   const int last_block = loaded.model->getConfig().num_blocks.back() - 1;
   for (std::size_t j = 0; j < levels.size(); ++j) {
@@ -212,6 +212,46 @@ TEST(GlobalDescriptorEstimation, SetModelUsesTheConfigsCrop) {
   pcl_hfl::DescriptorPipeline pipeline(model);
   const auto d = pipeline.describeBatch({pipeline.prepare(pcl_hfl::toPointMatrix(*with_far))});
   for (int i = 0; i < 256; ++i) EXPECT_EQ(d[static_cast<std::size_t>(i)], b[0].descriptor[i]) << i;
+}
+
+TEST(OctreeAttentionEstimation, LocalFeaturesAsAPclCloudWriteToPcd) {
+  // A 256-wide pyramid (the released structure, random weights): compute() gives one registered point per octant
+  // of every level, finest first, equal to computeLevels(), and the cloud round-trips through a PCD file.
+  const auto model = std::make_shared<pcl_hfl::HotFormerLoc>(pcl_hfl::ModelConfig::preset("cs-wild-places"), 5);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  for (int i = 0; i < 3000; ++i)
+    cloud->push_back(pcl::PointXYZ(10.0f * std::cos(0.1f * i), 10.0f * std::sin(0.13f * i), 0.01f * (i % 300)));
+  cloud->header.frame_id = "base";
+  pcl_hfl::OctreeAttentionEstimation<pcl::PointXYZ> est;
+  est.setModel(model);
+  est.setInputCloud(cloud);
+  pcl::PointCloud<pcl_hfl::OctreeLocalFeature256> features;
+  est.compute(features);
+  std::vector<pcl_hfl::OctreeLocalFeatures> levels;
+  est.computeLevels(levels);
+  ASSERT_EQ(levels.size(), 3u);
+  std::size_t total = 0;
+  for (const auto& l : levels) total += l.centres.size();
+  ASSERT_EQ(features.size(), total);
+  EXPECT_EQ(features.header.frame_id, "base");
+  EXPECT_EQ(features[0].depth, levels[0].depth);
+  EXPECT_EQ(features.back().depth, levels.back().depth);
+  const auto& last = levels.back();
+  const std::size_t i = last.centres.size() - 1;
+  EXPECT_EQ(features.back().x, last.centres[i].x);
+  for (int c = 0; c < 256; ++c) ASSERT_EQ(features.back().feature[c], last.features[i * 256 + static_cast<std::size_t>(c)]);
+  pcl_hfl_test::TempDir tmp;
+  ASSERT_EQ(pcl::io::savePCDFileBinary(tmp / "local.pcd", features), 0);
+  pcl::PointCloud<pcl_hfl::OctreeLocalFeature256> back;
+  ASSERT_EQ(pcl::io::loadPCDFile(tmp / "local.pcd", back), 0);
+  ASSERT_EQ(back.size(), features.size());
+  EXPECT_EQ(back[7].depth, features[7].depth);
+  EXPECT_EQ(back[7].feature[100], features[7].feature[100]);
+  // A pyramid of another width refuses the 256-channel type (computeLevels serves it).
+  est.setModel(std::make_shared<pcl_hfl::HotFormerLoc>(
+      pcl_hfl::ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg")));
+  est.compute(features);
+  EXPECT_TRUE(features.empty());
 }
 
 // ---- the tool ----

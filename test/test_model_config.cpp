@@ -140,6 +140,70 @@ TEST(ModelConfig, ShippedPresets) {
   }
 }
 
+// The released [MODEL]-only configs (models/hotformerloc_*_cfg.txt of the official code), key for key as spec §1
+// lists them.
+std::string releasedConfig(const std::string& name, bool adape, int patch, const std::string& pooled,
+                           const std::string& coordinates) {
+  return "[MODEL]\nmodel = HOTFormerLoc-" + name +
+         "\nchannels = 128,256\nnum_blocks = 4,10\nnum_heads = 8,16\nnum_pyramid_levels = 3\nct_size = 1\n"
+         "ct_propagation = False\n" + (adape ? "ADaPE_mode = cov\n" : "") + "patch_size = " + std::to_string(patch) +
+         "\ninput_features = P\ndownsample_input_embeddings = True\nnum_input_downsamples = 2\ndisable_RPE = False\n"
+         "grad_checkpoint = True\nconv_norm = layernorm\nfeature_size = 256\noutput_dim = 256\n"
+         "pooling = PyramidAttnPoolMixer\nk_pooled_tokens = " + pooled + "\ncoordinates = " + coordinates +
+         "\nnormalize_embeddings = True\n";
+}
+
+TEST(ModelConfig, ReleasedConfigsLoadWithTheirDatasetsEvaluationSettings) {
+  struct Released {
+    const char* name;
+    const char* preset;
+    bool adape;
+    int patch;
+    const char* pooled;
+    const char* coordinates;
+  };
+  const Released released[] = {{"CSWildPlaces", "cs-wild-places", true, 64, "74,36,18", "cartesian"},
+                               {"WildPlaces", "wild-places", false, 48, "148,72,36", "cylindrical"},
+                               {"Oxford", "oxford", true, 48, "74,36,18", "cartesian"},
+                               {"CSCampus3D", "cs-campus3d", true, 64, "148,72,36", "cartesian"}};
+  pcl_hfl_test::TempDir tmp;
+  for (const auto& r : released) {
+    SCOPED_TRACE(r.name);
+    const std::string path = tmp / (std::string("hotformerloc_") + r.preset + "_cfg.txt");
+    std::ofstream(path) << releasedConfig(r.name, r.adape, r.patch, r.pooled, r.coordinates);
+    const ModelConfig c = ModelConfig::fromFile(path);  // used to be refused: 'HOTFormerLoc-...' is not supported
+    const ModelConfig p = ModelConfig::preset(r.preset);
+    EXPECT_TRUE(c.inference_known);
+    EXPECT_EQ(c.octree_depth, p.octree_depth);
+    EXPECT_EQ(c.normalize_points, p.normalize_points);  // used to be silently off
+    EXPECT_EQ(c.val_batch_size, p.val_batch_size);
+    EXPECT_EQ(c.preprocessing().normalize, p.normalize_points);
+    EXPECT_EQ(c.patch_size, p.patch_size);
+    EXPECT_EQ(c.useAdape(), p.useAdape());
+    EXPECT_EQ(c.cylindrical(), p.cylindrical());
+  }
+  // The name is matched as the official factory matches it: case-insensitively, anything containing it.
+  std::ofstream(tmp / "lower.cfg") << replaced(releasedConfig("Oxford", true, 48, "74,36,18", "cartesian"),
+                                               "HOTFormerLoc-Oxford", "hotformerloc-oxford");
+  EXPECT_EQ(ModelConfig::fromFile(tmp / "lower.cfg").octree_depth, 9);
+  std::ofstream(tmp / "other.cfg") << replaced(kTiny, "model=HOTFormerLoc", "model=PointNetVLAD");
+  EXPECT_THROW(ModelConfig::fromFile(tmp / "other.cfg"), pcl_hfl::ModelError);
+}
+
+TEST(ModelConfig, UnknownInferenceSettingsAreRefusedNotGuessed) {
+  // A [MODEL]-only config whose name names no dataset: preprocessing is refused with the flags to give.
+  const ModelConfig c = ModelConfig::fromString(kTiny, "tiny.cfg");
+  EXPECT_FALSE(c.inference_known);
+  try {
+    (void)c.preprocessing();
+    ADD_FAILURE() << "unknown inference settings accepted";
+  } catch (const pcl_hfl::ModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("--normalize"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--octree-depth"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(ModelConfig::fromString(kTiny + "[INFERENCE]\noctree_depth=7\nnormalize_points=True\n").inference_known);
+}
+
 TEST(ModelConfig, ModelsDirEnvironmentVariableComesFirst) {
   char tmpl[] = "/tmp/pcl_hfl_models_XXXXXX";
   ASSERT_NE(mkdtemp(tmpl), nullptr);

@@ -363,6 +363,17 @@ TEST_F(PipelineTools, BatchScriptDescribesATreeAndIsResumable) {
   EXPECT_EQ(std::count(log.begin(), log.end(), '\n'), 1) << log;
   EXPECT_EQ(pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / "map/map.hfli").size(), 5u);
 
+  // Symlinked directories are followed (find -L), and progress is printed while stderr is a file.
+  fs::create_directories(tmp_ / "elsewhere");
+  pcl_hfl_test::writeScenePcd(tmp_ / "elsewhere/far.pcd", 9, 300);
+  fs::create_directory_symlink(tmp_ / "elsewhere", tree + "/linked");
+  fs::remove(tree + "/run2/bad.pcd");
+  r = run("PCL_HFL_PROGRESS_SECONDS=0.2 " + script);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(fs::exists(tmp_ / "map/desc/linked/far.desc"));
+  EXPECT_EQ(pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / "map/map.hfli").size(), 6u);
+  EXPECT_NE(r.err.find("progress"), std::string::npos) << r.err;
+
   const std::string bare = std::string(PCL_HFL_SOURCE_DIR) + "/share/scripts/batch_index.sh ";
   EXPECT_EQ(run(bare + "--bogus").status, 2);
   EXPECT_EQ(run(bare + "--mode fastest " + quote(tree) + " " + quote(tmp_ / "m2") + " -- " + model_args_).status, 2);
@@ -371,6 +382,74 @@ TEST_F(PipelineTools, BatchScriptDescribesATreeAndIsResumable) {
   r = run(bare + "--bin " + quote(kBin) + " " + quote(tmp_ / "nowhere") + " " + quote(tmp_ / "m2") + " -- " + model_args_);
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("nowhere"), std::string::npos) << r.err;
+}
+
+TEST_F(PipelineTools, CombinedResumeRefusesAnotherModel) {
+  // A database of seed-1 descriptors must not receive a seed-9 one (it used to: exit 0, header still seed 1).
+  const auto clouds = writeClouds(3);
+  const std::string list = tmp_ / "two.list";
+  std::ofstream(list) << clouds[0] << "\n" << clouds[1] << "\n";
+  const std::string base = kBin + "/pcl_hfl_describe -q --threads 1 --normalize --model-config " +
+                           quote(model_.config_path) + " --random-weights --combine ";
+  ASSERT_EQ(run(base + "--seed 1 --list " + quote(list) + " " + quote(tmp_ / "two.desc")).status, 0);
+  std::ofstream(list, std::ios::app) << clouds[2] << "\n";
+  const Result r = run(base + "--seed 9 --resume --list " + quote(list) + " " + quote(tmp_ / "two.desc"));
+  EXPECT_EQ(r.status, 1) << r.err;
+  EXPECT_NE(r.err.find("another model"), std::string::npos) << r.err;
+  EXPECT_EQ(pcl_hfl::io::readDescriptorFile(tmp_ / "two.desc").size(), 2u);  // untouched
+  // The same model resumes: only the new cloud is described.
+  const Result same = run(base + "--seed 1 --resume --list " + quote(list) + " " + quote(tmp_ / "two.desc"));
+  EXPECT_EQ(same.status, 0) << same.err;
+  EXPECT_NE(same.err.find("1 done, 2 skipped"), std::string::npos) << same.err;
+}
+
+TEST_F(PipelineTools, OutputsToADirectoryOrStdoutAndQueriesFromAList) {
+  const auto clouds = writeClouds(2);
+  // One input into an existing directory (it used to be refused: "give a file").
+  fs::create_directories(tmp_ / "od");
+  Result r = describe(quote(clouds[0]) + " " + quote(tmp_ / "od"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(fs::exists(tmp_ / "od/c00.desc"));
+  // '-' is stdout: text by default, one line per cloud, and no file named '-'.
+  r = run("cd " + quote(tmp_.path()) + " && " + kBin + "/pcl_hfl_describe -q " + model_args_ + joined(clouds) + " -");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_FALSE(fs::exists(tmp_ / "-"));
+  std::istringstream lines(r.out);
+  std::vector<std::string> rows;
+  for (std::string l; std::getline(lines, l);) rows.push_back(l);
+  ASSERT_EQ(rows.size(), 2u) << r.out;
+  EXPECT_EQ(rows[0].rfind(clouds[0] + " ", 0), 0u) << rows[0];
+  // pcl_hfl_query reads its queries from a list too.
+  ASSERT_EQ(describe("--combine" + joined(clouds) + " " + quote(tmp_ / "db.desc")).status, 0);
+  ASSERT_EQ(run(kBin + "/pcl_hfl_index -o " + quote(tmp_ / "db.hfli") + " " + quote(tmp_ / "db.desc")).status, 0);
+  std::ofstream(tmp_ / "q.list") << tmp_ / "db.desc" << "\n";
+  r = run(kBin + "/pcl_hfl_query -i " + quote(tmp_ / "db.hfli") + " -k 1 --list " + quote(tmp_ / "q.list"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3) << r.out;  // header + one row per query
+}
+
+TEST_F(PipelineTools, ProgressLinesWhenStderrIsNotATerminal) {
+  const auto clouds = writeClouds(4);
+  fs::create_directories(tmp_ / "p");
+  const Result r = run("PCL_HFL_PROGRESS_SECONDS=0.001 " + kBin + "/pcl_hfl_describe " + model_args_ + joined(clouds) +
+                       " " + quote(tmp_ / "p"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("pcl_hfl_describe: progress "), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find('\r'), std::string::npos) << "no terminal control characters in a log";
+}
+
+TEST_F(PipelineTools, ModelOnlyConfigWithoutDatasetIsRefusedWithTheFlagToGive) {
+  // An official-style [MODEL]-only config of a generic name: no silent guess of the normalisation.
+  const auto clouds = writeClouds(1);
+  const std::string cfg = tmp_ / "generic_cfg.txt";
+  std::ofstream(cfg) << pcl_hfl_test::tinyModelConfig();
+  const Result r = run(kBin + "/pcl_hfl_describe -q --random-weights --model-config " + quote(cfg) + " " +
+                       quote(clouds[0]) + " " + quote(tmp_ / "x.desc"));
+  EXPECT_EQ(r.status, 1) << r.err;
+  EXPECT_NE(r.err.find("--normalize"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(tmp_ / "x.desc"));
+  EXPECT_EQ(run(kBin + "/pcl_hfl_describe -q --random-weights --no-normalize --model-config " + quote(cfg) + " " +
+                quote(clouds[0]) + " " + quote(tmp_ / "x.desc")).status, 0);
 }
 
 }  // namespace

@@ -1,4 +1,5 @@
 // Official evaluation preprocessing, the cylindrical filter and the PCD reader on every shared sample layout.
+#include <algorithm>
 #include <cmath>
 #include <dirent.h>
 #include <fstream>
@@ -12,6 +13,7 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/filters/cylindrical_coordinates.h>
+#include <pcl_hfl/filters/unit_box_normalization.h>
 #include <pcl_hfl/filters/preprocessing.h>
 #include <pcl_hfl/io/pcd_reader.h>
 
@@ -125,6 +127,76 @@ TEST(CylindricalCoordinatesFilter, ForwardMasksAndInverseRestores) {
   ASSERT_EQ(back.size(), 1u);
   EXPECT_NEAR(back[0].x, 0.3f, 1e-6);
   EXPECT_NEAR(back[0].y, -0.4f, 1e-6);
+}
+
+TEST(CylindricalCoordinatesFilter, IndicesAndNegativeAsAnyFilterIndices) {
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  cloud->push_back(pcl::PointXYZ(0.3f, -0.4f, 0.1f));  // inside
+  cloud->push_back(pcl::PointXYZ(0.9f, 0.9f, 0.0f));   // rho > 1
+  cloud->push_back(pcl::PointXYZ(0.1f, 0.1f, 1.5f));   // |z| > 1
+  cloud->push_back(pcl::PointXYZ(-0.5f, 0.5f, -0.9f)); // inside
+  pcl_hfl::CylindricalCoordinates<pcl::PointXYZ> filter;
+  filter.setInputCloud(cloud);
+  pcl::Indices kept;
+  filter.filter(kept);
+  EXPECT_EQ(kept, (pcl::Indices{0, 3}));
+  EXPECT_EQ(*filter.getRemovedIndices(), (pcl::Indices{1, 2}));
+  filter.setNegative(true);
+  filter.filter(kept);
+  EXPECT_EQ(kept, (pcl::Indices{1, 2}));
+  pcl::PointCloud<pcl::PointXYZ> removed;
+  filter.filter(removed);  // the removed points, as they were
+  ASSERT_EQ(removed.size(), 2u);
+  EXPECT_EQ(removed[0].x, 0.9f);
+  // setIndices restricts the input as usual.
+  filter.setNegative(false);
+  filter.setIndices(std::make_shared<pcl::Indices>(pcl::Indices{1, 3}));
+  filter.filter(kept);
+  EXPECT_EQ(kept, (pcl::Indices{3}));
+}
+
+TEST(UnitBoxNormalizationFilter, EqualsThePipelinesNormalisationAndInverts) {
+  // Raw metres normalised by the PCL filter land where preparePoints puts them, bit for bit, so a PCL pipeline of
+  // UnitBoxNormalization + CylindricalCoordinates reproduces the official preprocessing.
+  pcl::PointCloud<pcl::PointXYZI>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZI>);
+  pcl_hfl::PointMatrix raw(200, 3);
+  for (int i = 0; i < 200; ++i) {
+    pcl::PointXYZI p;
+    p.x = 30.0f * std::sin(0.3f * i) + 512.5f;
+    p.y = 12.0f * std::cos(0.7f * i) - 80.25f;
+    p.z = 0.05f * i;
+    p.intensity = static_cast<float>(i);
+    cloud->push_back(p);
+    raw.row(i) << p.x, p.y, p.z;
+  }
+  pcl::PointXYZI bad;
+  bad.x = std::nanf("");
+  cloud->push_back(bad);
+  pcl_hfl::UnitBoxNormalization<pcl::PointXYZI> norm;
+  norm.setInputCloud(cloud);
+  pcl::PointCloud<pcl::PointXYZI> out;
+  norm.filter(out);
+  pcl_hfl::PreprocessingOptions options;
+  options.normalize = true;
+  const pcl_hfl::PointMatrix expected = pcl_hfl::preparePoints(raw, options);
+  // Rounding leaves an extreme point just past 1 (1e-6 is below float precision at 60 m): the mask drops it in
+  // both, so the filter's output is the pipeline's, point for point.
+  ASSERT_EQ(out.size(), static_cast<std::size_t>(expected.rows()));
+  const auto& removed = *norm.getRemovedIndices();
+  EXPECT_NE(std::find(removed.begin(), removed.end(), 200), removed.end());  // the NaN
+  EXPECT_EQ(norm.getRemovedIndices()->size(), 200u - out.size() + 1);
+  for (Eigen::Index i = 0; i < expected.rows(); ++i) {
+    ASSERT_EQ(out[i].x, expected(i, 0)) << i;
+    ASSERT_EQ(out[i].y, expected(i, 1)) << i;
+    ASSERT_EQ(out[i].z, expected(i, 2)) << i;
+  }
+  norm.setMaskOutside(false);
+  norm.filter(out);
+  ASSERT_EQ(out.size(), 200u);
+  EXPECT_EQ(out[50].intensity, 50.0f);
+  const Eigen::Vector3f back = norm.getTransform().inverse(out[17].getVector3fMap());
+  EXPECT_NEAR(back.x(), (*cloud)[17].x, 1e-3);
+  EXPECT_NEAR(back.y(), (*cloud)[17].y, 1e-3);
 }
 
 TEST(PcdReader, ReadsEverySharedSampleLayout) {

@@ -452,6 +452,11 @@ TEST(MatchReport, TsvAndJsonCarryRankNameDistanceAndPosition) {
   EXPECT_EQ(j[0]["matches"][2]["rank"], 3);
   // A distance threshold keeps only the exact copy.
   EXPECT_EQ(retrieval::queryIndex(index, q, 3, 1e-3f)[0].matches.size(), 1u);
+  // Positions print as the shortest text that reads back, as in JSON (they used to carry 17 digits).
+  index.setPosition(4, {-3.86624, 1e-7, 355.1, true});
+  std::ostringstream short_tsv;
+  retrieval::writeMatchesTsv(short_tsv, index, retrieval::queryIndex(index, q, 1));
+  EXPECT_NE(short_tsv.str().find("\t-3.86624\t1e-07\t355.1\n"), std::string::npos) << short_tsv.str();
   q.model.weights_hash = "other";
   EXPECT_THROW(retrieval::queryIndex(index, q, 3), InvalidInputError);
 }

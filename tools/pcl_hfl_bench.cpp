@@ -15,7 +15,7 @@
 #include <pcl_hfl/octree/octree.h>
 #include <pcl_hfl/threading.h>
 
-#include "tool_common.h"
+#include "model_tool_options.h"
 
 namespace po = boost::program_options;
 using namespace pcl_hfl_tools;
@@ -38,39 +38,38 @@ double peakRssMiB() {
 
 int main(int argc, char** argv) {
   return runTool("pcl_hfl_bench", [&]() -> int {
-    std::string cloud_path, preset = "cs-wild-places", config_path, weights;
-    int runs = 5, warmup = 1, threads = 0, batch = 1, synthetic = 0;
+    std::string cloud_path;
+    int runs = 5, warmup = 1, batch = 1, synthetic = 0;
+    ModelOptions model_opts;
     po::options_description opts(
         "Usage: pcl_hfl_bench --cloud scan.pcd | --synthetic N [options]\n"
         "Times preprocessing + octree + network for one cloud (repeated --batch times in one batch).\n"
+        "Without --weights the network has seeded random weights (the cost does not depend on the values).\n"
         "Example: pcl_hfl_bench --cloud karawatha.voxel0.8.pcd --preset cs-wild-places --threads 2\n"
         "Options");
     opts.add_options()("help,h", "print this help")(
         "cloud", po::value(&cloud_path), "input PCD (x y z)")(
         "synthetic", po::value(&synthetic), "instead of --cloud: N seeded random points in [-1,1]^3")(
-        "preset", po::value(&preset)->default_value(preset), "model preset name")(
-        "config", po::value(&config_path), "model config file (overrides --preset)")(
-        "weights", po::value(&weights), ".pth/.ckpt weights (default: seeded random weights)")(
         "runs", po::value(&runs)->default_value(runs), "timed runs")(
         "warmup", po::value(&warmup)->default_value(warmup), "untimed runs first")(
-        "batch", po::value(&batch)->default_value(batch), "clouds per batch (copies of the input)")(
-        "threads", po::value(&threads)->default_value(threads), "threads (0: OMP_NUM_THREADS or all cores)");
+        "batch", po::value(&batch)->default_value(batch), "clouds per batch (copies of the input)");
+    opts.add(modelOptionsDescription(model_opts));
     po::variables_map vm;
     if (!parseCommandLine(argc, argv, opts, vm)) return kExitOk;
     if (cloud_path.empty() == (synthetic <= 0)) throw po::error("give exactly one of --cloud FILE and --synthetic N");
     if (runs < 1 || warmup < 0 || batch < 1) throw po::error("--runs and --batch must be >= 1, --warmup >= 0");
 
-    const int used_threads = pcl_hfl::setNumThreads(threads);
-    const pcl_hfl::ModelConfig cfg =
-        config_path.empty() ? pcl_hfl::ModelConfig::preset(preset) : pcl_hfl::ModelConfig::fromFile(config_path);
-    pcl_hfl::HotFormerLoc model(cfg);
-    if (!weights.empty()) model.loadWeights(weights);
+    if (model_opts.weights_path.empty()) model_opts.random_weights = true;
+    const pcl_hfl::LoadedModel loaded = pcl_hfl::loadModel(toModelSource(model_opts));
+    const int used_threads = pcl_hfl::getNumThreads();
+    const pcl_hfl::ModelConfig& cfg = loaded.model->getConfig();
+    const pcl_hfl::HotFormerLoc& model = *loaded.model;
     const double model_rss = peakRssMiB();
     const pcl_hfl::PointMatrix raw =
         synthetic > 0 ? pcl_hfl::PointMatrix(pcl_hfl::PointMatrix::Random(synthetic, 3)) : pcl_hfl::io::loadPointsPCD(cloud_path).points;
     if (synthetic > 0) cloud_path = "synthetic";
 
-    const pcl_hfl::PreprocessingOptions popts = cfg.preprocessing();
+    const pcl_hfl::PreprocessingOptions& popts = loaded.preprocessing;
     std::vector<double> t_prep, t_octree, t_net, t_total;
     std::size_t leaves = 0;
     pcl_hfl::ModelCost cost;

@@ -2,9 +2,12 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/descriptor_pipeline.h>
@@ -24,9 +27,10 @@ const char* kUsage =
     "Usage: pcl_hfl_describe [options] IN.pcd... OUT\n"
     "       pcl_hfl_describe [options] --list FILE|- OUT\n"
     "Turns each lidar submap into a HOTFormerLoc global descriptor.\n"
-    "  one input            -> OUT is the descriptor file\n"
-    "  several inputs       -> OUT is a directory receiving <name>.desc per input\n"
-    "  --combine / text     -> OUT is one file holding every descriptor (a database)\n"
+    "  OUT an existing directory, or several inputs -> <name>.desc per input in the directory OUT\n"
+    "  one input, OUT not a directory                -> OUT is the descriptor file\n"
+    "  --combine / --format text                     -> OUT is one file holding every descriptor (a database)\n"
+    "  OUT is -                                      -> every descriptor to stdout (text unless --format)\n"
     "Exit status: 0 all done, 1 failure, 2 bad usage, 3 some inputs failed (the others were written).\n"
     "Example:\n"
     "  pcl_hfl_describe --preset cs-wild-places --weights hotformerloc_cs-wild-places.pth submap.pcd submap.desc\n"
@@ -77,19 +81,27 @@ int run(int argc, char** argv) {
   const std::vector<std::string> inputs = collectInputs(positional, list_file);
   if (inputs.empty()) throw po::error("no input clouds");
   if (batch_size < 1) throw po::error("--batch-size must be >= 1");
-  const auto format = pcl_hfl::io::parseDescriptorFileFormat(format_name);
+  auto format = pcl_hfl::io::parseDescriptorFileFormat(format_name);
+  const bool to_stdout = out_path == "-";
+  if (to_stdout) {
+    // One stream: every descriptor goes into it, as text unless another format is asked for (not onto a terminal).
+    combine = true;
+    if (vm["format"].defaulted()) format = pcl_hfl::io::DescriptorFileFormat::kText;
+    if (format != pcl_hfl::io::DescriptorFileFormat::kText && ::isatty(STDOUT_FILENO))
+      throw po::error("refusing to write binary descriptors to a terminal (use --format text, or redirect stdout)");
+  }
   if (format == pcl_hfl::io::DescriptorFileFormat::kText) combine = true;
-  const bool out_is_directory = !combine && inputs.size() > 1;
-  if (!out_is_directory && isDirectory(out_path)) throw po::error("OUT '" + out_path + "' is a directory; give a file");
+  // OUT is a directory (one file per input) when it is one, or when several inputs are not combined.
+  const bool out_is_directory = !combine && (inputs.size() > 1 || isDirectory(out_path));
+  if (combine && isDirectory(out_path)) throw po::error("OUT '" + out_path + "' is a directory; --combine needs a file");
   if (out_is_directory && !isDirectory(out_path))
     throw po::error("several inputs need OUT to be an existing directory (or use --combine)");
   const pcl_hfl::ModelSource source = toModelSource(model_opts);
+  const int descriptor_size = pcl_hfl::resolveModelConfig(source).output_dim;
 
   Stopwatch clock;
-  const pcl_hfl::LoadedModel loaded = pcl_hfl::loadModel(source);
-  pcl_hfl::DescriptorPipeline pipeline(loaded.model);
-  pipeline.setPreprocessing(loaded.preprocessing);
-  if (timing) logInfo("pcl_hfl_describe: model ready in " + std::to_string(clock.seconds()) + " s");
+  // The identity first (cheap): what is already done is known before the network is built.
+  const pcl_hfl::io::ModelIdentity identity = pcl_hfl::modelIdentity(source);
 
   // Where each input goes; refuse silent overwrites of one output by two inputs.
   std::vector<std::string> targets(inputs.size(), out_path);
@@ -97,7 +109,7 @@ int run(int argc, char** argv) {
     const std::string ext = format == pcl_hfl::io::DescriptorFileFormat::kPcd ? ".desc.pcd" : ".desc";
     std::map<std::string, std::string> seen;
     for (std::size_t i = 0; i < inputs.size(); ++i) {
-      targets[i] = out_path + "/" + stemOf(inputs[i]) + ext;
+      targets[i] = (std::filesystem::path(out_path) / (stemOf(inputs[i]) + ext)).string();
       if (!seen.emplace(targets[i], inputs[i]).second)
         throw pcl_hfl::InvalidInputError("'" + inputs[i] + "' and '" + seen[targets[i]] + "' would both write '" +
                                          targets[i] + "'");
@@ -105,8 +117,8 @@ int run(int argc, char** argv) {
   }
 
   pcl_hfl::io::DescriptorSet combined;
-  combined.descriptor_size = pipeline.getDescriptorSize();
-  combined.model = loaded.identity;
+  combined.descriptor_size = descriptor_size;
+  combined.model = identity;
   std::set<std::string> already;
   std::size_t skipped = 0, done = 0, failed = 0;
   std::vector<std::size_t> todo;
@@ -114,7 +126,7 @@ int run(int argc, char** argv) {
     // One output per input (a file, or a file in the OUT directory): a valid one from the same model is kept.
     if (resume && !combine && fileExists(targets[i])) {
       try {
-        if (pcl_hfl::io::readDescriptorFile(targets[i]).model == loaded.identity) {
+        if (pcl_hfl::io::readDescriptorFile(targets[i]).model == identity) {
           ++skipped;
           continue;
         }
@@ -123,9 +135,13 @@ int run(int argc, char** argv) {
     }
     todo.push_back(i);
   }
-  if (resume && combine && fileExists(out_path) && format != pcl_hfl::io::DescriptorFileFormat::kText) {
+  if (resume && combine && !to_stdout && fileExists(out_path) && format != pcl_hfl::io::DescriptorFileFormat::kText) {
     pcl_hfl::io::DescriptorSet previous = pcl_hfl::io::readDescriptorFile(out_path);
-    combined.append(previous);  // throws on a model mismatch: never mix models in one database
+    std::string reason;
+    if (!pcl_hfl::io::isCompatible(combined, previous, &reason))  // never mix models in one database
+      throw pcl_hfl::InvalidInputError("--resume: '" + out_path + "' holds descriptors of another model (" + reason +
+                                       "); describe into a new file, or drop --resume to replace it");
+    combined.append(previous);
     already.insert(previous.names.begin(), previous.names.end());
     std::vector<std::size_t> rest;
     for (std::size_t i : todo) {
@@ -135,7 +151,16 @@ int run(int argc, char** argv) {
     todo = rest;
   }
 
-  ProgressBar progress(todo.size(), !quiet);
+  std::optional<pcl_hfl::LoadedModel> loaded;
+  std::optional<pcl_hfl::DescriptorPipeline> pipeline_storage;
+  if (!todo.empty()) {
+    loaded = pcl_hfl::loadModel(source);
+    pipeline_storage.emplace(loaded->model);
+    pipeline_storage->setPreprocessing(loaded->preprocessing);
+    if (timing) logInfo("pcl_hfl_describe: model ready in " + std::to_string(clock.seconds()) + " s");
+  }
+
+  ProgressBar progress(todo.size(), !quiet, "pcl_hfl_describe");
   const std::size_t dim = static_cast<std::size_t>(combined.descriptor_size);
   double last_flush = clock.seconds();
   for (std::size_t first = 0; first < todo.size(); first += static_cast<std::size_t>(batch_size)) {
@@ -146,8 +171,16 @@ int run(int argc, char** argv) {
       const std::string& in = inputs[todo[j]];
       try {
         const auto cloud = pcl_hfl::io::loadPointsPCD(in);
-        prepared.push_back(pipeline.prepare(cloud.points));
+        pcl_hfl::PreprocessingStats stats;
+        prepared.push_back(pipeline_storage->prepare(cloud.points, &stats));
         members.push_back(todo[j]);
+        if (stats.keptFraction() < pcl_hfl::kLowKeptFraction)
+          progress.message("pcl_hfl_describe: warning: " + in + ": only " +
+                           std::to_string(prepared.back().rows()) + " of " +
+                           std::to_string(stats.num_input - stats.num_cropped) +
+                           " points lie in the model's unit box after preprocessing (normalise=" +
+                           (pipeline_storage->getPreprocessing().normalize ? "on" : "off") +
+                           "): are the points in the frame the model expects? (--normalize / --no-normalize)");
       } catch (const pcl_hfl::InvalidInputError& e) {  // preprocessing: name the file
         ++failed;
         progress.message("pcl_hfl_describe: error: " + in + ": " + e.what());
@@ -157,13 +190,13 @@ int run(int argc, char** argv) {
       }
     }
     if (!prepared.empty()) {
-      const std::vector<float> d = pipeline.describeBatch(prepared);
+      const std::vector<float> d = pipeline_storage->describeBatch(prepared);
       for (std::size_t m = 0; m < members.size(); ++m) {
         const float* row = d.data() + m * dim;
         if (!combine) {
           pcl_hfl::io::DescriptorSet one;
           one.descriptor_size = combined.descriptor_size;
-          one.model = loaded.identity;
+          one.model = identity;
           one.append(inputs[members[m]], row);
           pcl_hfl::io::writeDescriptorFile(targets[members[m]], one, format);
         } else {
@@ -174,13 +207,21 @@ int run(int argc, char** argv) {
     }
     progress.update(last);
     // A combined database is rewritten atomically now and then, so a killed run leaves a valid, resumable file.
-    if (combine && format != pcl_hfl::io::DescriptorFileFormat::kText && clock.seconds() - last_flush > 30.0) {
+    if (combine && !to_stdout && format != pcl_hfl::io::DescriptorFileFormat::kText &&
+        clock.seconds() - last_flush > 30.0) {
       pcl_hfl::io::writeDescriptorFile(out_path, combined, format);
       last_flush = clock.seconds();
     }
   }
   progress.finish();
-  if (combine && !combined.empty()) pcl_hfl::io::writeDescriptorFile(out_path, combined, format);
+  if (to_stdout) {
+    const std::string bytes = pcl_hfl::io::encodeDescriptorFile(combined, format);
+    std::cout.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    std::cout.flush();
+    if (!std::cout) throw pcl_hfl::IOError("cannot write to stdout");
+  } else if (combine && !combined.empty()) {
+    pcl_hfl::io::writeDescriptorFile(out_path, combined, format);
+  }
 
   std::cerr << "pcl_hfl_describe: " << done << " done, " << skipped << " skipped, " << failed << " failed";
   if (timing && done) std::cerr << ", " << clock.seconds() << " s total, " << clock.seconds() / done << " s/cloud";

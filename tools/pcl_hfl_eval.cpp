@@ -18,7 +18,7 @@ using namespace pcl_hfl;
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_eval", [&]() -> int {
     std::vector<std::string> database_paths, query_paths;
-    std::string metadata_path, database_runs, csv, plot;
+    std::string metadata_path, database_runs, csv, plot, pr_plot, assume_model;
     evaluation::EvaluationOptions opt;
     bool keep_same_run = false;
     po::options_description opts(
@@ -43,7 +43,10 @@ int main(int argc, char** argv) {
          "drop same-run database entries within this many seconds of the query")
         ("database-runs", po::value(&database_runs), "comma-separated runs used as database (default all)")
         ("csv", po::value(&csv), "write the full table (AR@1..25) as CSV")
-        ("plot", po::value(&plot), "write the recall@N curves as PNG");
+        ("plot", po::value(&plot), "write the recall@N curves as PNG")
+        ("pr-plot", po::value(&pr_plot), "write the precision-recall curve over the top match's descriptor distance "
+         "as PNG (for choosing pcl_hfl_query --max-distance)");
+    opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
     po::variables_map vm;
     if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm)) return pcl_hfl_tools::kExitOk;
     if (database_paths.empty()) throw po::error("--database is required");
@@ -54,17 +57,18 @@ int main(int argc, char** argv) {
     opt.skip_same_run = !keep_same_run;
     std::istringstream runs(database_runs);
     for (std::string r; std::getline(runs, r, ',');) opt.database_runs.push_back(r);
-    const auto database = io::readDescriptorFiles(database_paths);
-    const auto queries = io::readDescriptorFiles(query_paths);
+    const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_eval");
+    const auto database = io::readDescriptorFiles(database_paths, read_options);
+    const auto queries = io::readDescriptorFiles(query_paths, read_options);
     const auto metadata = retrieval::readPositionsCsv(metadata_path);
     const auto report = evaluation::evaluatePlaceRecognition(database, queries, metadata, opt);
     evaluation::printReport(std::cout, report);
     if (!csv.empty()) evaluation::writeReportCsv(csv, report);
-    if (!plot.empty())
-      evaluation::writeRecallPlot(plot, report,
-                                  "RECALL@N, " + (database.model.preset.empty() ? std::string("CUSTOM MODEL") : database.model.preset) +
-                                      ": " + std::to_string(database.size()) + " DATABASE, " +
-                                      std::to_string(queries.size()) + " QUERIES");
+    const std::string sets = (database.model.preset.empty() ? std::string("CUSTOM MODEL") : database.model.preset) +
+                             ": " + std::to_string(database.size()) + " DATABASE, " + std::to_string(queries.size()) +
+                             " QUERIES";
+    if (!plot.empty()) evaluation::writeRecallPlot(plot, report, "RECALL@N, " + sets);
+    if (!pr_plot.empty()) evaluation::writePrecisionRecallPlot(pr_plot, report, "PRECISION-RECALL, " + sets);
     pcl_hfl_tools::logInfo("pcl_hfl_eval: " + std::to_string(report.pairs.size()) + " pairs over " +
                            std::to_string(report.locations.size()) + " locations");
     return pcl_hfl_tools::kExitOk;

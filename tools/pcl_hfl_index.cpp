@@ -17,7 +17,7 @@ using namespace pcl_hfl;
 
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_index", [&]() -> int {
-    std::string output, base, positions, info;
+    std::string output, base, positions, info, assume_model;
     std::vector<std::string> inputs;
     pcl_hfl_tools::IndexOptions index_opts;
     po::options_description opts(
@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
         ("info", po::value(&info), "print a summary of an index and exit")
         ("inputs", po::value(&inputs)->multitoken(), ".desc files");
     opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, true));
+    opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
     po::variables_map vm;
     if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
     if (!info.empty()) {
@@ -55,8 +56,9 @@ int main(int argc, char** argv) {
     retrieval::DescriptorIndex index = base.empty() ? retrieval::DescriptorIndex() : retrieval::DescriptorIndex::load(base);
     const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
     index.setParams(params);
+    const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_index");
     for (const auto& path : inputs) {
-      const io::DescriptorSet set = io::readDescriptorFile(path);
+      const io::DescriptorSet set = io::readDescriptorFile(path, read_options);
       try {
         index.add(set);
       } catch (const InvalidInputError& e) {

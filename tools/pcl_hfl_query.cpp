@@ -84,7 +84,7 @@ io::DescriptorSet describeClouds(const std::vector<std::string>& clouds, const p
 
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_query", [&]() -> int {
-    std::string index_path, format = "tsv", output, list_file;
+    std::string index_path, format = "tsv", output, list_file, assume_model;
     std::vector<std::string> positional;
     int k = 25;
     float max_distance = std::numeric_limits<float>::infinity();
@@ -108,6 +108,7 @@ int main(int argc, char** argv) {
         ("list", po::value(&list_file), "read query paths from FILE, one per line ('-' = stdin)")
         ("inputs", po::value(&positional)->multitoken(), "query .desc files or .pcd clouds");
     opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, false));
+    opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
     opts.add(pcl_hfl_tools::modelOptionsDescription(model_opts));
     po::variables_map vm;
     if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
@@ -121,11 +122,12 @@ int main(int argc, char** argv) {
     index.setParams(params);
 
     // Descriptor files are read here; the other inputs are clouds, described together in one run.
+    const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_query");
     std::vector<io::DescriptorSet> sets;
     std::vector<std::string> set_sources, clouds;
     for (const auto& path : inputs) {
       try {
-        sets.push_back(io::readDescriptorFile(path));
+        sets.push_back(io::readDescriptorFile(path, read_options));
         set_sources.push_back(path);
       } catch (const FormatError& e) {
         // Not a descriptor file: a .pcd is a raw cloud to describe (descriptor PCDs carry pcl_hfl metadata).

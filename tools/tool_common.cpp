@@ -132,6 +132,27 @@ pcl_hfl::retrieval::IndexParams applyIndexOptions(const IndexOptions& o, pcl_hfl
   return p;
 }
 
+po::options_description descriptorInputOptions(std::string& ref) {
+  po::options_description d("Descriptor input");
+  d.add_options()("assume-model", po::value(&ref),
+                  "accept descriptor clouds written by pcl::io::savePCDFile (no pcl_hfl metadata) as made by the "
+                  "model of REF (a .desc or .hfli of that model)");
+  return d;
+}
+
+pcl_hfl::io::DescriptorReadOptions descriptorReadOptions(const std::string& ref, const char* tool) {
+  pcl_hfl::io::DescriptorReadOptions options;
+  if (ref.empty()) return options;
+  try {
+    options.assume_model = pcl_hfl::io::readDescriptorFile(ref).model;
+  } catch (const pcl_hfl::FormatError&) {
+    options.assume_model = pcl_hfl::retrieval::DescriptorIndex::load(ref).getModel();
+  }
+  logInfo(std::string(tool) + ": warning: descriptor clouds without pcl_hfl metadata are taken as made by [" +
+          options.assume_model->toString() + "] (--assume-model " + ref + ")");
+  return options;
+}
+
 std::vector<std::string> collectInputs(const std::vector<std::string>& args, const std::string& list_file) {
   std::vector<std::string> inputs;
   const auto readList = [&inputs](std::istream& in) {

@@ -81,6 +81,12 @@ boost::program_options::options_description indexOptionsDescription(IndexOptions
 /** \p params with the given overrides. \throws boost::program_options::error for bad names or values. */
 pcl_hfl::retrieval::IndexParams applyIndexOptions(const IndexOptions& options, pcl_hfl::retrieval::IndexParams params);
 
+/** --assume-model REF: read descriptor clouds without pcl_hfl metadata (pcl::io::savePCDFile's) as made by the
+ *  model of REF (a .desc, a pcl_hfl descriptor PCD or a .hfli). */
+boost::program_options::options_description descriptorInputOptions(std::string& assume_model_ref);
+/** The read options for \p assume_model_ref (empty: none); logs which identity is assumed. \throws on a bad REF. */
+pcl_hfl::io::DescriptorReadOptions descriptorReadOptions(const std::string& assume_model_ref, const char* tool);
+
 /** Input paths from arguments, a list file, or '-' (stdin), one per line; blank lines and '#' comments skipped. */
 std::vector<std::string> collectInputs(const std::vector<std::string>& args, const std::string& list_file);
 

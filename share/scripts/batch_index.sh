@@ -41,14 +41,7 @@ if [ "${1:-}" = "--worker" ]; then
   rel_dir=$(dirname "$first")
   out_dir="$PCL_HFL_BATCH_OUT/desc/$rel_dir"
   mkdir -p "$out_dir" || exit 1
-  count=$(wc -l < "$chunk")
-  # pcl_hfl_describe takes a directory for several inputs and a file name for one.
-  if [ "$count" -eq 1 ]; then
-    base=$(basename "$first")
-    target="$out_dir/${base%.pcd}.desc"
-  else
-    target="$out_dir"
-  fi
+  target="$out_dir"  # pcl_hfl_describe writes <name>.desc per input into an existing directory
   # One thread per process (the parallelism is across processes), unless MODEL_OPTIONS say otherwise.
   threads=(--threads 1)
   for a in "${model_args[@]}"; do case "$a" in --threads|--threads=*) threads=() ;; esac; done
@@ -114,7 +107,7 @@ printf '%s\0' "${model_args[@]}" > "$jobs_dir/describe.args"
 
 # The inputs, grouped by directory (so a chunk writes into one output directory), cut into chunks.
 inputs="$jobs_dir/inputs.txt"
-(cd "$tree" && find . -type f -name '*.pcd' -printf '%P\n') \
+(cd "$tree" && find -L . -type f -name '*.pcd' -printf '%P\n') \
   | awk '{ d = $0; sub(/\/[^\/]*$/, "", d); if (d == $0) d = "."; print d "\t" $0 }' \
   | LC_ALL=C sort -t "$(printf '\t')" -k1,1 -k2,2 | cut -f2- > "$inputs"
 total=$(wc -l < "$inputs")
@@ -128,11 +121,22 @@ echo "batch_index.sh: describing $total clouds with $jobs processes" >&2
 export PCL_HFL_BATCH_JOBS="$jobs_dir" PCL_HFL_BATCH_OUT="$out" PCL_HFL_BATCH_TREE="$tree" \
        PCL_HFL_BATCH_DESCRIBE="$describe"
 self=$(realpath "$0")
+chunks=$(find "$jobs_dir" -name 'chunk-*.list' | wc -l)
+# A progress line every PCL_HFL_PROGRESS_SECONDS (10 s) while the workers run, also into logs and pipes.
+(
+  while sleep "${PCL_HFL_PROGRESS_SECONDS:-10}"; do
+    finished=$(find "$jobs_dir" -name 'chunk-*.list.rc' | wc -l)
+    echo "batch_index.sh: progress $finished/$chunks chunks described" >&2
+  done
+) 9>&- &  # without the lock's descriptor: a lingering sleep must not hold the lock
+progress_pid=$!
 if command -v parallel > /dev/null 2>&1; then
   find "$jobs_dir" -name 'chunk-*.list' | sort | parallel --will-cite -j "$jobs" "$self" --worker {}
 else
   find "$jobs_dir" -name 'chunk-*.list' -print0 | sort -z | xargs -0 -n 1 -P "$jobs" "$self" --worker
 fi
+kill "$progress_pid" 2> /dev/null
+wait "$progress_pid" 2> /dev/null
 
 # Collect: one line per failed cloud into describe.log; a usage error means bad MODEL_OPTIONS.
 : > "$out/describe.log"

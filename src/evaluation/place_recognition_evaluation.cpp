@@ -1,6 +1,7 @@
 #include <pcl_hfl/evaluation/place_recognition_evaluation.h>
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -14,6 +15,7 @@
 #include <pcl_hfl/evaluation/ranking.h>
 
 #include "evaluation/plot.h"
+#include "retrieval/exact_search.h"
 
 namespace pcl_hfl {
 namespace evaluation {
@@ -60,7 +62,7 @@ std::vector<const PositionRecord*> lookup(const io::DescriptorSet& set,
 RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<const PositionRecord*>& db_meta,
                            const Group& db, const io::DescriptorSet& queries,
                            const std::vector<const PositionRecord*>& q_meta, const Group& qs,
-                           const EvaluationOptions& opt) {
+                           const EvaluationOptions& opt, std::vector<QueryOutcome>& outcomes) {
   std::vector<float> rows;
   rows.reserve(db.rows.size() * database.descriptor_size);
   for (std::size_t r : db.rows) rows.insert(rows.end(), database.row(r), database.row(r) + database.descriptor_size);
@@ -93,6 +95,19 @@ RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<
   const auto retrieved = rankExact(
       rows.data(), db.rows.size(), qdata.data(), qs.rows.size(), database.descriptor_size, kNumNeighbours,
       [&skip](std::size_t q, std::size_t row) { return skip[q].count(row) > 0; }, max_excluded);
+  for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) {
+    QueryOutcome o;
+    o.query = qs.rows[qi];
+    o.evaluated = !truth[qi].empty();
+    if (!retrieved[qi].empty()) {
+      const std::size_t best = retrieved[qi][0];
+      o.top_match = db.rows[best];
+      o.distance = std::sqrt(retrieval::detail::squaredDistance(queries.row(qs.rows[qi]), database.row(db.rows[best]),
+                                                                database.descriptor_size));
+      o.correct = std::find(truth[qi].begin(), truth[qi].end(), best) != truth[qi].end();
+    }
+    outcomes.push_back(o);
+  }
   return computeRecall(retrieved, truth, db.rows.size());
 }
 
@@ -118,6 +133,13 @@ EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, con
   const auto db_meta = lookup(database, by_name, "database");
   const auto q_meta = lookup(queries, by_name, "query");
   const std::unordered_set<std::string> db_runs(opt.database_runs.begin(), opt.database_runs.end());
+  // Settings that need metadata columns: refused when the columns are not there, instead of silently ignored.
+  if (opt.exclude_time_window > 0)
+    for (const auto* meta : {&db_meta, &q_meta})
+      for (const PositionRecord* r : *meta)
+        if (!std::isfinite(r->time))
+          throw InvalidInputError("the time window exclusion needs a 'time' for every descriptor ('" + r->name +
+                                  "' has none): add a time column to the metadata or drop --exclude-time");
 
   std::vector<std::string> locations;
   std::map<std::string, std::pair<std::vector<std::size_t>, std::vector<std::size_t>>> rows;
@@ -137,11 +159,23 @@ EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, con
     for (const auto& db : db_groups)
       for (const auto& qs : q_groups) {
         if (!opt.pooled && opt.skip_same_run && db.run == qs.run) continue;
-        PairResult pr{loc, db.run, qs.run, evaluatePair(database, db_meta, db, queries, q_meta, qs, opt)};
+        PairResult pr{loc, db.run, qs.run, evaluatePair(database, db_meta, db, queries, q_meta, qs, opt, report.outcomes)};
         pair_metrics.push_back(pr.metrics);
         report.pairs.push_back(std::move(pr));
       }
     if (!pair_metrics.empty()) report.locations.push_back({loc, meanMetrics(pair_metrics)});
+  }
+  if (report.pairs.empty()) {
+    bool one_run = true;
+    for (const auto* meta : {&db_meta, &q_meta})
+      for (const PositionRecord* r : *meta) one_run = one_run && r->run == db_meta.front()->run;
+    throw InvalidInputError(
+        one_run && !opt.pooled && opt.skip_same_run
+            ? std::string("every descriptor belongs to one run") +
+                  (db_meta.front()->run.empty() ? " (the metadata has no 'run' column)" : "") +
+                  ", so every (database run, query run) pair is skipped as same-run: give runs, --keep-same-run, "
+                  "or --pooled (with --exclude-time for temporal exclusion)"
+            : "no (database run, query run) pair to evaluate (check --database-runs and the metadata's runs)");
   }
   std::vector<RecallMetrics> loc_metrics;
   for (const auto& l : report.locations) loc_metrics.push_back(l.metrics);
@@ -184,6 +218,54 @@ void writeReportCsv(const std::string& path, const EvaluationReport& report) {
   for (const auto& l : report.locations) row("location", l.location, "", "", l.metrics);
   row("average", "", "", "", report.average);
   io::writeFileAtomically(path, out.str());
+}
+
+std::vector<PrecisionRecallPoint> precisionRecall(const EvaluationReport& report) {
+  std::vector<const QueryOutcome*> ranked;
+  std::size_t evaluated = 0;
+  for (const auto& o : report.outcomes) {
+    evaluated += o.evaluated;
+    if (o.top_match != SIZE_MAX) ranked.push_back(&o);
+  }
+  std::sort(ranked.begin(), ranked.end(), [](const QueryOutcome* a, const QueryOutcome* b) {
+    return a->distance < b->distance;
+  });
+  std::vector<PrecisionRecallPoint> out;
+  std::size_t accepted = 0, correct = 0;
+  for (std::size_t i = 0; i < ranked.size(); ++i) {
+    ++accepted;
+    correct += ranked[i]->correct;
+    if (i + 1 < ranked.size() && ranked[i + 1]->distance == ranked[i]->distance) continue;  // one point per threshold
+    out.push_back({ranked[i]->distance, 100.0 * correct / accepted,
+                   evaluated ? 100.0 * correct / evaluated : std::numeric_limits<double>::quiet_NaN()});
+  }
+  return out;
+}
+
+void writePrecisionRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title) {
+  const auto pr = precisionRecall(report);
+  detail::PlotSpec plot;
+  plot.title = title.empty() ? "PRECISION-RECALL OVER THE MATCH DISTANCE" : title;
+  plot.x = {"RECALL (% OF EVALUATED QUERIES)", 0.0, 100.0, 10.0, 0};
+  plot.y = {"PRECISION (%)", 0.0, 100.0, 10.0, 0};
+  detail::PlotSeries curve{"top-1 match accepted below a distance", detail::paletteColour(0), {}, false, false};
+  const PrecisionRecallPoint* best = nullptr;
+  double best_f1 = -1.0;
+  for (const auto& p : pr) {
+    curve.points.push_back({p.recall, p.precision});
+    const double f1 = p.precision + p.recall > 0 ? 2.0 * p.precision * p.recall / (p.precision + p.recall) : 0.0;
+    if (std::isfinite(f1) && f1 > best_f1) {
+      best_f1 = f1;
+      best = &p;
+    }
+  }
+  plot.series.push_back(curve);
+  if (best) {
+    char label[96];
+    std::snprintf(label, sizeof(label), "best F1 at distance %.3f", best->threshold);
+    plot.series.push_back({label, detail::paletteColour(1), {{best->recall, best->precision}}, true, false});
+  }
+  io::writeFileAtomically(path, detail::renderPlot(plot));
 }
 
 void writeRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title) {

@@ -15,19 +15,23 @@ CoordinateSystem parseCoordinateSystem(const std::string& name) {
 
 std::string toString(CoordinateSystem c) { return c == CoordinateSystem::Cartesian ? "cartesian" : "cylindrical"; }
 
-NormalizationTransform normalizeToUnitBox(PointMatrix& points) {
+NormalizationTransform unitBoxTransform(const PointMatrix& points) {
   if (points.rows() == 0) throw InvalidInputError("cannot normalise an empty cloud");
   // float32 throughout, in the order of the official Normalize(): centre, then one scalar scale.
   const Eigen::RowVector3f lo = points.colwise().minCoeff();
   const Eigen::RowVector3f hi = points.colwise().maxCoeff();
   const Eigen::RowVector3f centre = (lo + hi) * 0.5f;
   const float box = (hi - lo).maxCoeff() + 1e-6f;
-  const float scale = 2.0f / box;
-  for (Eigen::Index i = 0; i < points.rows(); ++i)
-    for (int a = 0; a < 3; ++a) points(i, a) = (points(i, a) - centre[a]) * scale;
   NormalizationTransform t;
   t.centre = centre.transpose();
-  t.scale = scale;
+  t.scale = 2.0f / box;
+  return t;
+}
+
+NormalizationTransform normalizeToUnitBox(PointMatrix& points) {
+  const NormalizationTransform t = unitBoxTransform(points);
+  for (Eigen::Index i = 0; i < points.rows(); ++i)
+    for (int a = 0; a < 3; ++a) points(i, a) = t.forward(points(i, a), a);
   return t;
 }
 

@@ -19,5 +19,16 @@ pcl::PointCloud<GlobalDescriptorSignature256> toPointCloud(const DescriptorSet& 
   return cloud;
 }
 
+DescriptorSet fromPointCloud(const pcl::PointCloud<GlobalDescriptorSignature256>& cloud,
+                             const std::vector<std::string>& names, const ModelIdentity& model) {
+  if (names.size() != cloud.size())
+    throw InvalidInputError(std::to_string(names.size()) + " names for " + std::to_string(cloud.size()) + " descriptors");
+  DescriptorSet set;
+  set.descriptor_size = GlobalDescriptorSignature256::descriptorSize();
+  set.model = model;
+  for (std::size_t i = 0; i < cloud.size(); ++i) set.append(names[i], cloud[i].descriptor);
+  return set;
+}
+
 }  // namespace io
 }  // namespace pcl_hfl

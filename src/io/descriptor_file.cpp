@@ -94,7 +94,55 @@ std::string encodePcd(const DescriptorSet& set) {
 
 bool startsWith(const std::string& s, const std::string& prefix) { return s.compare(0, prefix.size(), prefix) == 0; }
 
-DescriptorSet decodePcd(const std::string& bytes, const std::string& path) {
+// A descriptor cloud pcl::io::savePCDFile wrote (no pcl_hfl metadata): names are the path (one point) or
+// "<path>#<i>", the model is the one the caller vouches for.
+DescriptorSet decodePlainPcd(const std::string& bytes, std::size_t pos, const std::string& path,
+                             const std::string& fields, const std::string& size, const std::string& type,
+                             const std::string& count, const std::string& points, const std::string& data,
+                             const ModelIdentity& model) {
+  std::size_t n = 0, d = 0;
+  try {
+    d = std::stoul(count);
+    n = std::stoul(points);
+  } catch (const std::exception&) {
+    throw FormatError(path + ": PCD header has a bad COUNT or POINTS");
+  }
+  if (fields != "descriptor" || size != "4" || type != "F" || d == 0 || d > (1u << 20) ||
+      (data != "ascii" && data != "binary"))
+    throw FormatError(path + ": not a descriptor cloud (expected FIELDS descriptor, SIZE 4, TYPE F, DATA ascii or "
+                             "binary; binary_compressed is not read)");
+  DescriptorSet set;
+  set.descriptor_size = static_cast<int>(d);
+  set.model = model;
+  if (data == "binary") {
+    if (n > (bytes.size() - pos) / (d * sizeof(float)) || bytes.size() - pos != n * d * sizeof(float))
+      throw FormatError(path + ": payload does not hold the " + points + " points of its header");
+    set.data.resize(n * d);
+    std::memcpy(set.data.data(), bytes.data() + pos, n * d * sizeof(float));
+  } else {
+    if (n > bytes.size() - pos) throw FormatError(path + ": header claims " + points + " points, the file is shorter");
+    std::istringstream in(bytes.substr(pos));
+    set.data.reserve(n * d);
+    std::string line;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!std::getline(in, line)) throw FormatError(path + ": " + std::to_string(i) + " of " + points + " points");
+      std::istringstream ls(line);
+      float v;
+      std::size_t got = 0;
+      while (ls >> v) {
+        set.data.push_back(v);
+        ++got;
+      }
+      if (got != d || !ls.eof())
+        throw FormatError(path + ": point " + std::to_string(i) + " has " + std::to_string(got) + " values, COUNT says " +
+                          count);
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) set.names.push_back(n == 1 ? path : path + "#" + std::to_string(i));
+  return set;
+}
+
+DescriptorSet decodePcd(const std::string& bytes, const std::string& path, const DescriptorReadOptions& options) {
   std::size_t pos = 0;
   nlohmann::json meta;
   std::string fields, size, type, count, points, data;
@@ -119,8 +167,12 @@ DescriptorSet decodePcd(const std::string& bytes, const std::string& path) {
     else if (key == "POINTS") points = value;
     else if (key == "DATA") data = value;
   }
-  if (meta.is_null())
-    throw FormatError(path + ": PCD without pcl_hfl descriptor metadata (no '# pcl_hfl.desc' line): model unknown");
+  if (meta.is_null()) {
+    if (options.assume_model)
+      return decodePlainPcd(bytes, pos, path, fields, size, type, count, points, data, *options.assume_model);
+    throw FormatError(path + ": PCD without pcl_hfl descriptor metadata: model unknown (assume one with "
+                             "--assume-model REF, or write the cloud with io::writeDescriptorFile in PCD format)");
+  }
   DescriptorSet set;
   std::uint32_t crc = 0;
   try {
@@ -212,23 +264,26 @@ std::string encodeDescriptorFile(const DescriptorSet& set, DescriptorFileFormat 
   throw InvalidInputError("unknown descriptor format");
 }
 
-DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path) {
+DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path,
+                                   const DescriptorReadOptions& options) {
   if (bytes.size() >= sizeof(kMagic) && bytes.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) == 0)
     return decodeBinary(bytes, path);
   if (startsWith(bytes, "# .PCD") || startsWith(bytes, "VERSION") || startsWith(bytes, kPcdMetaTag))
-    return decodePcd(bytes, path);
+    return decodePcd(bytes, path, options);
   if (bytes.empty()) throw FormatError(path + ": empty file, not a descriptor file");
   if (bytes.size() < sizeof(kMagic) && bytes.compare(0, bytes.size(), kMagic, bytes.size()) == 0)
     throw FormatError(path + ": truncated file (inside the magic)");
   throw FormatError(path + ": not a pcl_hfl descriptor file (neither the .desc magic nor a PCD header)");
 }
 
-DescriptorSet readDescriptorFile(const std::string& path) { return decodeDescriptorFile(readFile(path), path); }
+DescriptorSet readDescriptorFile(const std::string& path, const DescriptorReadOptions& options) {
+  return decodeDescriptorFile(readFile(path), path, options);
+}
 
-DescriptorSet readDescriptorFiles(const std::vector<std::string>& paths) {
+DescriptorSet readDescriptorFiles(const std::vector<std::string>& paths, const DescriptorReadOptions& options) {
   DescriptorSet all;
   for (const auto& path : paths) {
-    DescriptorSet set = readDescriptorFile(path);
+    DescriptorSet set = readDescriptorFile(path, options);
     std::string reason;
     if (!all.empty() && !isCompatible(all, set, &reason))
       throw InvalidInputError(path + ": " + reason + " (with '" + paths.front() + "')");

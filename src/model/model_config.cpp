@@ -150,6 +150,31 @@ ModelConfig ModelConfig::fromString(const std::string& text, const std::string& 
     }
   }
   if (!any_model_section) throw ModelError(origin + ": no [MODEL] section");
+  if (!seen.count("octree_depth") && !seen.count("normalize_points")) {
+    // An official [MODEL]-only config: the evaluation settings of its dataset come from the preset of the same
+    // model name; a name that names no dataset leaves them unknown (preprocessing() then refuses).
+    cfg.inference_known = false;
+    static thread_local bool searching = false;  // a preset without settings must not search the presets again
+    struct Guard {
+      bool was;
+      Guard() : was(searching) { searching = true; }
+      ~Guard() { searching = was; }
+    } guard;
+    for (const auto& name : guard.was ? std::vector<std::string>() : pcl_hfl::presetNames()) {
+      const std::string path = findModelFile(name + ".cfg");
+      if (path == origin) continue;
+      const ModelConfig preset = fromFile(path);
+      if (lower(preset.model) != lower(cfg.model)) continue;
+      cfg.octree_depth = preset.octree_depth;
+      cfg.normalize_points = preset.normalize_points;
+      cfg.val_batch_size = preset.val_batch_size;
+      cfg.inference_known = true;
+      cfg.inference_origin = "the '" + name + "' preset, the official evaluation settings of " + cfg.model;
+      break;
+    }
+  } else {
+    cfg.inference_origin = origin;
+  }
   cfg.validate();
   return cfg;
 }
@@ -174,6 +199,11 @@ ModelConfig ModelConfig::preset(const std::string& name) {
 std::vector<std::string> ModelConfig::presetNames() { return pcl_hfl::presetNames(); }
 
 PreprocessingOptions ModelConfig::preprocessing() const {
+  if (!inference_known)
+    throw ModelError("model '" + model + "' comes without inference settings ([INFERENCE] normalize_points, "
+                     "octree_depth) and its name names no known dataset: give --normalize or --no-normalize, and "
+                     "--octree-depth N unless 7 (official: CS-Wild-Places and Wild-Places normalise at depth 7, "
+                     "Oxford does not at depth 9, CS-Campus3D not at depth 7)");
   PreprocessingOptions p;
   p.normalize = normalize_points;
   p.coordinates = parseCoordinateSystem(coordinates);
@@ -185,7 +215,10 @@ void ModelConfig::validate() const {
   auto bad = [](const std::string& key, const std::string& why) {
     throw ModelError("model config: " + key + ": " + why);
   };
-  if (model != "HOTFormerLoc") bad("model", "'" + model + "' is not supported (only HOTFormerLoc)");
+  // The official model factory takes any name containing "hotformerloc" (the released configs say
+  // HOTFormerLoc-CSWildPlaces, -WildPlaces, -Oxford, -CSCampus3D).
+  if (lower(model).find("hotformerloc") == std::string::npos)
+    bad("model", "'" + model + "' is not supported (only HOTFormerLoc models)");
   if (num_octf_levels != 1) bad("num_octf_levels", "only 1 is supported");
   if (channels.size() != 2)
     bad("channels", "expected 2 entries (OctFormer width, pyramid width); per-level widths are not supported");

@@ -16,30 +16,22 @@ ModelConfig resolveModelConfig(const ModelSource& source) {
   if (source.normalize_points) config.normalize_points = *source.normalize_points;
   if (source.coordinates) config.coordinates = *source.coordinates;
   if (source.crop_radius) config.crop_radius = *source.crop_radius;
+  if (!config.inference_known && source.normalize_points) {  // the octree depth keeps its default (7) unless given
+    config.inference_known = true;
+    config.inference_origin = "the given overrides";
+  }
   config.validate();
   return config;
 }
 
-LoadedModel loadModel(const ModelSource& source) {
-  const ModelConfig config = resolveModelConfig(source);
+namespace {
 
-  LoadedModel out;
-  out.model = std::make_shared<HotFormerLoc>(config, source.seed);
-  if (source.random_weights) {
-    out.identity.weights_hash = "random-seed-" + std::to_string(source.seed);
-  } else {
-    if (source.weights_path.empty()) throw ModelError("no weights given (a .pth or .ckpt file)");
-    try {
-      out.model->loadWeights(source.weights_path);
-    } catch (const ModelError& e) {  // the key is named; say which file and model too
-      throw ModelError("weights '" + source.weights_path + "' do not fit the " +
-                       (source.config_path.empty() ? "preset '" + source.preset + "'" : "config '" + source.config_path + "'") +
-                       ": " + e.what());
-    }
-    out.identity.weights_hash = io::digestFileHex(source.weights_path);
-  }
-  out.preprocessing = config.preprocessing();
-  out.identity.preset = source.config_path.empty() ? source.preset : std::string();
+io::ModelIdentity identityOf(const ModelSource& source, const ModelConfig& config) {
+  if (!source.random_weights && source.weights_path.empty()) throw ModelError("no weights given (a .pth or .ckpt file)");
+  io::ModelIdentity id;
+  id.weights_hash =
+      source.random_weights ? "random-seed-" + std::to_string(source.seed) : io::digestFileHex(source.weights_path);
+  id.preset = source.config_path.empty() ? source.preset : std::string();
   // The structural fields that change descriptors; inference extras go into the preprocessing string.
   std::string structure;
   for (int c : config.channels) structure += "c" + std::to_string(c);
@@ -48,13 +40,39 @@ LoadedModel loadModel(const ModelSource& source) {
   for (int k : config.k_pooled_tokens) structure += "k" + std::to_string(k);
   structure += "K" + std::to_string(config.patch_size) + "A" + config.adape_mode + "o" + std::to_string(config.output_dim) +
                "f" + std::to_string(config.feature_size) + "n" + std::to_string(config.normalize_embeddings);
-  out.identity.config_hash = io::digestHex(structure);
-  out.identity.preprocessing = std::string("normalise=") + (config.normalize_points ? "bbox" : "none") +
-                               ";coords=" + config.coordinates + ";depth=" + std::to_string(config.octree_depth);
+  id.config_hash = io::digestHex(structure);
+  id.preprocessing = std::string("normalise=") + (config.normalize_points ? "bbox" : "none") +
+                     ";coords=" + config.coordinates + ";depth=" + std::to_string(config.octree_depth);
   if (config.crop_radius > 0.0) {  // absent otherwise, so identities of uncropped models stay as they were
     std::ostringstream radius;
     radius << config.crop_radius;
-    out.identity.preprocessing += ";crop=" + radius.str();
+    id.preprocessing += ";crop=" + radius.str();
+  }
+  return id;
+}
+
+}  // namespace
+
+io::ModelIdentity modelIdentity(const ModelSource& source) {
+  const ModelConfig config = resolveModelConfig(source);
+  (void)config.preprocessing();  // refuses unknown inference settings, as loadModel does
+  return identityOf(source, config);
+}
+
+LoadedModel loadModel(const ModelSource& source) {
+  const ModelConfig config = resolveModelConfig(source);
+  LoadedModel out;
+  out.preprocessing = config.preprocessing();
+  out.identity = identityOf(source, config);
+  out.model = std::make_shared<HotFormerLoc>(config, source.seed);
+  if (!source.random_weights) {
+    try {
+      out.model->loadWeights(source.weights_path);
+    } catch (const ModelError& e) {  // the key is named; say which file and model too
+      throw ModelError("weights '" + source.weights_path + "' do not fit the " +
+                       (source.config_path.empty() ? "preset '" + source.preset + "'" : "config '" + source.config_path + "'") +
+                       ": " + e.what());
+    }
   }
   return out;
 }

@@ -1,5 +1,7 @@
 #include <pcl_hfl/retrieval/match_report.h>
 
+#include <charconv>
+
 #include <cstdio>
 #include <ostream>
 
@@ -29,24 +31,29 @@ std::vector<QueryResult> queryIndex(const DescriptorIndex& index, const io::Desc
   return out;
 }
 
+namespace {
+
+// The shortest text that reads back to the same value, as the JSON writer prints numbers (-3.86624, not
+// -3.8662399999999999).
+template <typename T>
+std::string shortest(T v) {
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof(buf), v);
+  return std::string(buf, r.ptr);
+}
+
+}  // namespace
+
 void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std::vector<QueryResult>& results) {
   out << "query\trank\tname\tdistance\tx\ty\tz\n";
-  char buf[128];
   for (const auto& r : results)
     for (std::size_t i = 0; i < r.matches.size(); ++i) {
       const Match& m = r.matches[i];
-      std::snprintf(buf, sizeof(buf), "%.9g", static_cast<double>(m.distance));
-      out << r.query << '\t' << i + 1 << '\t' << index.getName(m.id) << '\t' << buf;
-      if (const auto p = index.getPosition(m.id)) {
-        std::snprintf(buf, sizeof(buf), "\t%.17g\t%.17g\t", p->x, p->y);
-        out << buf;
-        if (p->has_z) {
-          std::snprintf(buf, sizeof(buf), "%.17g", p->z);
-          out << buf;
-        }
-      } else {
+      out << r.query << '\t' << i + 1 << '\t' << index.getName(m.id) << '\t' << shortest(m.distance);
+      if (const auto p = index.getPosition(m.id))
+        out << '\t' << shortest(p->x) << '\t' << shortest(p->y) << '\t' << (p->has_z ? shortest(p->z) : "");
+      else
         out << "\t\t\t";
-      }
       out << '\n';
     }
 }

@@ -1,6 +1,7 @@
 #pragma once
 /** \file place_recognition_evaluation.h The §6 protocol over descriptor sets: true positives from positions,
  *  database/query pairs per run, per-location (split) and average tables, CSV and a recall@N plot. */
+#include <cstdint>
 #include <iosfwd>
 #include <string>
 #include <vector>
@@ -36,8 +37,19 @@ struct LocationResult {
   RecallMetrics metrics;  ///< meanMetrics over its pairs
 };
 
+/** The best match of one query in one (database run, query run) pair: what the precision-recall curve and the map
+ *  picture are drawn from. Rows index the database and query sets given to evaluatePlaceRecognition. */
+struct QueryOutcome {
+  std::size_t query = 0;                  ///< row in the query set
+  std::size_t top_match = SIZE_MAX;       ///< row in the database set (SIZE_MAX when nothing was retrieved)
+  float distance = 0.0f;                  ///< L2 descriptor distance of the top match
+  bool evaluated = false;                 ///< the query has a true neighbour in this pair
+  bool correct = false;                   ///< the top match is one of them
+};
+
 struct EvaluationReport {
   std::vector<PairResult> pairs;
+  std::vector<QueryOutcome> outcomes;  ///< every query of every pair
   std::vector<LocationResult> locations;
   RecallMetrics average;  ///< unweighted mean over locations
 };
@@ -53,6 +65,17 @@ void printReport(std::ostream& out, const EvaluationReport& report);
 
 /** CSV: level,location,database_run,query_run,num_queries,num_evaluated,ar@1..ar@25,ar@1%,mrr. Atomic write. */
 void writeReportCsv(const std::string& path, const EvaluationReport& report);
+
+/** Precision and recall of accepting a query's top match when its descriptor distance is below a threshold, for
+ *  every threshold (the outcomes' distances): for choosing pcl_hfl_query --max-distance. Recall is over evaluated
+ *  queries. Returns (threshold, precision %, recall %) rows, threshold ascending. */
+struct PrecisionRecallPoint {
+  double threshold = 0, precision = 0, recall = 0;
+};
+std::vector<PrecisionRecallPoint> precisionRecall(const EvaluationReport& report);
+
+/** PNG of the precision-recall curve over the match distance, with the threshold of the best F1 marked. Atomic. */
+void writePrecisionRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title = "");
 
 /** PNG of AR@N (0-100 %) over N = 1..25: one curve per location (and the average when there are several), under
  *  \p title (e.g. the model and the sets). Atomic write. */

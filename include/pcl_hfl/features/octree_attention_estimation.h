@@ -8,6 +8,7 @@
 #include <pcl/point_types.h>
 
 #include <pcl_hfl/features/model_estimator.h>
+#include <pcl_hfl/point_types.h>
 
 namespace pcl_hfl {
 
@@ -19,14 +20,36 @@ struct OctreeLocalFeatures {
   std::vector<float> features;  ///< centres.size() x channels, row-major
 };
 
-template <typename PointInT>
+/** Usage:
+ *  \code
+ *  pcl_hfl::OctreeAttentionEstimation<pcl::PointXYZ> est;
+ *  est.setModel(model);
+ *  est.setInputCloud(cloud);
+ *  pcl::PointCloud<pcl_hfl::OctreeLocalFeature256> features;  // every level, finest first, `depth` per point
+ *  est.compute(features);
+ *  \endcode
+ *  As GlobalDescriptorEstimation: initCompute() checks the model, the input and the indices; the output carries the
+ *  input's header; misuse gives PCL_ERROR and an empty output. */
+template <typename PointInT, typename PointOutT = OctreeLocalFeature256>
 class OctreeAttentionEstimation : public pcl::PCLBase<PointInT>, public ModelEstimator {
  public:
-  using Ptr = pcl::shared_ptr<OctreeAttentionEstimation<PointInT>>;
-  using ConstPtr = pcl::shared_ptr<const OctreeAttentionEstimation<PointInT>>;
+  using Ptr = pcl::shared_ptr<OctreeAttentionEstimation<PointInT, PointOutT>>;
+  using ConstPtr = pcl::shared_ptr<const OctreeAttentionEstimation<PointInT, PointOutT>>;
+  using PointCloudOut = pcl::PointCloud<PointOutT>;
 
-  /** Finest level first. On misuse or bad input: PCL_ERROR and an empty output. */
-  void compute(std::vector<OctreeLocalFeatures>& output);
+  OctreeAttentionEstimation() { this->feature_name_ = "OctreeAttentionEstimation"; }
+
+  /** Local features of every pyramid level as one cloud of PointOutT, finest level first. Needs a model whose
+   *  pyramid width is PointOutT::descriptorSize() (PCL_ERROR and an empty output otherwise). */
+  void compute(PointCloudOut& output);
+
+  /** The same for a pyramid of any width: one OctreeLocalFeatures per level, finest first. */
+  void computeLevels(std::vector<OctreeLocalFeatures>& output);
+
+  const std::string& getClassName() const { return feature_name_; }
+
+ private:
+  std::string feature_name_;
 };
 
 }  // namespace pcl_hfl

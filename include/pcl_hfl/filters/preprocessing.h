@@ -28,9 +28,15 @@ struct PreprocessingOptions {
 struct NormalizationTransform {
   Eigen::Vector3f centre = Eigen::Vector3f::Zero();
   float scale = 1.0f;
+  /** One coordinate into the normalised frame, float32 as the official Normalize() computes it. */
+  float forward(float v, int axis) const { return (v - centre[axis]) * scale; }
   /** Back to the input frame. */
   Eigen::Vector3f inverse(const Eigen::Vector3f& normalised) const { return normalised / scale + centre; }
 };
+
+/** The official normalisation of \p points: centre = bbox centre, scale = 2 / (longest bbox extent + 1e-6).
+ *  \throws InvalidInputError if empty. */
+NormalizationTransform unitBoxTransform(const PointMatrix& points);
 
 /** In place: p = (p - bbox_centre) * 2 / (longest bbox extent + 1e-6). \throws InvalidInputError if empty. */
 NormalizationTransform normalizeToUnitBox(PointMatrix& points);
@@ -51,7 +57,16 @@ struct PreprocessingStats {
   std::size_t num_input = 0;
   std::size_t num_cropped = 0;     ///< dropped by crop_radius
   std::size_t num_masked_out = 0;  ///< dropped by the |p| <= 1 (and cylinder) mask
+  /** Fraction of the cropped cloud that survived the mask: well below 1 means the cloud is not in the frame the
+   *  model expects (e.g. metres without normalisation). */
+  double keptFraction() const {
+    const std::size_t after_crop = num_input - num_cropped;
+    return after_crop ? double(after_crop - num_masked_out) / double(after_crop) : 0.0;
+  }
 };
+
+/** Below this kept fraction the tools and the PCL classes warn that the preprocessing looks wrong. */
+constexpr double kLowKeptFraction = 0.05;
 
 /** The whole evaluation path: [crop], [normalise], mask, [cylindrical]. The result is what the octree is built from.
  *  \throws InvalidInputError if the cloud is empty or nothing survives the crop or the mask. */

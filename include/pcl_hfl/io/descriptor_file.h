@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <iosfwd>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -48,12 +49,18 @@ enum class DescriptorFileFormat {
 /** "desc"/"binary", "text", "pcd". \throws InvalidInputError for anything else. */
 DescriptorFileFormat parseDescriptorFileFormat(const std::string& name);
 
+struct DescriptorReadOptions {
+  /** Accept descriptor clouds without pcl_hfl metadata (what pcl::io::savePCDFile writes, ascii or binary) as made
+   *  by this model. Off by default: descriptors of unknown origin must not mix with others silently. */
+  std::optional<ModelIdentity> assume_model;
+};
+
 /** Reads a binary `.desc` or a pcl_hfl PCD descriptor file (detected from the content).
  *  \throws IOError (unreadable), FormatError (truncated, corrupt, foreign or unsupported version), naming the file. */
-DescriptorSet readDescriptorFile(const std::string& path);
+DescriptorSet readDescriptorFile(const std::string& path, const DescriptorReadOptions& options = {});
 
 /** Reads several files into one set. \throws InvalidInputError (naming the file) when they mix models or dims. */
-DescriptorSet readDescriptorFiles(const std::vector<std::string>& paths);
+DescriptorSet readDescriptorFiles(const std::vector<std::string>& paths, const DescriptorReadOptions& options = {});
 
 /** Atomically writes `set` in the given format (a PCD with descriptor_size != 256 is valid but is not a
  *  GlobalDescriptorSignature256 cloud). \throws InvalidInputError (inconsistent set), IOError. */
@@ -65,7 +72,8 @@ void writeDescriptorText(std::ostream& out, const DescriptorSet& set);
 
 /** In-memory encode/decode of the binary and PCD forms (`path` names the source in errors). */
 std::string encodeDescriptorFile(const DescriptorSet& set, DescriptorFileFormat format);
-DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path);
+DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path,
+                                   const DescriptorReadOptions& options = {});
 
 }  // namespace io
 }  // namespace pcl_hfl

@@ -5,7 +5,8 @@
  * A file has a `[MODEL]` section (keys of `HFL: misc/utils.py::ModelParams`) and optionally an `[INFERENCE]`
  * section holding octree_depth, normalize_points, val_batch_size (coordinates may sit in either section, as it does
  * in the released model configs). Unknown keys and sections are rejected, so a typo never silently changes the
- * network.
+ * network. A file without inference settings (the released `*_cfg.txt` are [MODEL] only) takes those of the preset
+ * with the same model name (e.g. `HOTFormerLoc-CSWildPlaces`), the official evaluation settings of its dataset.
  */
 #include <cstdint>
 #include <memory>
@@ -51,6 +52,11 @@ struct ModelConfig {
   bool normalize_points = false;
   int val_batch_size = 128;
   double crop_radius = 0.0;  ///< pcl_hfl extension: PreprocessingOptions::crop_radius (0 = the official pipeline)
+  /** False for a [MODEL]-only file whose model name matches no preset (an official *_cfg.txt of another name):
+   *  its octree depth and normalisation are unknown until set, and preprocessing() refuses. */
+  bool inference_known = true;
+  /** Where the inference settings came from (the file, or the preset of the same model name), for messages. */
+  std::string inference_origin;
 
   /** Parse a config file. \throws IOError if unreadable, ModelError on syntax, unknown keys or invalid values. */
   static ModelConfig fromFile(const std::string& path);

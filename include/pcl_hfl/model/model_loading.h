@@ -35,4 +35,8 @@ ModelConfig resolveModelConfig(const ModelSource& source);
 /** \throws ModelError / IOError / FormatError naming the file or key. */
 LoadedModel loadModel(const ModelSource& source);
 
+/** The identity loadModel would give, without building the network (reads the weights file only to digest it):
+ *  lets tools decide what is left to do before paying for the model. \throws ModelError / IOError. */
+io::ModelIdentity modelIdentity(const ModelSource& source);
+
 }  // namespace pcl_hfl

@@ -38,7 +38,13 @@ template <typename PointInT, typename PointOutT>
 void GlobalDescriptorEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output) {
   output.clear();
   try {
-    const PointMatrix prepared = pipeline_->prepare(toPointMatrix(*this->input_, this->indices_.get()));
+    PreprocessingStats stats;
+    const PointMatrix prepared = pipeline_->prepare(toPointMatrix(*this->input_, this->indices_.get()), &stats);
+    if (stats.keptFraction() < kLowKeptFraction)
+      PCL_WARN("[pcl_hfl::%s::compute] Only %zu of %zu points lie in the model's unit box after preprocessing: is "
+               "the cloud in the frame the model expects (setPreprocessing, normalize)?\n",
+               this->getClassName().c_str(), static_cast<std::size_t>(prepared.rows()),
+               stats.num_input - stats.num_cropped);
     const std::vector<float> d = pipeline_->describeBatch({prepared});
     PointOutT point;
     std::copy(d.begin(), d.end(), point.descriptor);

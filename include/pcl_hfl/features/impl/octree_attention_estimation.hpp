@@ -1,4 +1,6 @@
 #pragma once
+#include <algorithm>
+
 #include <pcl/console/print.h>
 
 #include <pcl_hfl/exceptions.h>
@@ -6,11 +8,11 @@
 
 namespace pcl_hfl {
 
-template <typename PointInT>
-void OctreeAttentionEstimation<PointInT>::compute(std::vector<OctreeLocalFeatures>& output) {
+template <typename PointInT, typename PointOutT>
+void OctreeAttentionEstimation<PointInT, PointOutT>::computeLevels(std::vector<OctreeLocalFeatures>& output) {
   output.clear();
-  if (!this->initCompute()) return;
-  if (!this->checkInput(*this->input_, *this->indices_, "OctreeAttentionEstimation")) return;
+  if (!pcl::PCLBase<PointInT>::initCompute()) return;
+  if (!this->checkInput(*this->input_, *this->indices_, feature_name_)) return;
   try {
     for (auto& level : pipeline_->localFeatures(toPointMatrix(*this->input_, this->indices_.get()))) {
       OctreeLocalFeatures out;
@@ -24,10 +26,39 @@ void OctreeAttentionEstimation<PointInT>::compute(std::vector<OctreeLocalFeature
       output.push_back(std::move(out));
     }
   } catch (const Exception& e) {
-    PCL_ERROR("[pcl_hfl::OctreeAttentionEstimation::compute] %s\n", e.what());
+    PCL_ERROR("[pcl_hfl::%s::compute] %s\n", feature_name_.c_str(), e.what());
     output.clear();
   }
   this->deinitCompute();
+}
+
+template <typename PointInT, typename PointOutT>
+void OctreeAttentionEstimation<PointInT, PointOutT>::compute(PointCloudOut& output) {
+  output.clear();
+  if (pipeline_ && pipeline_->getModel().getConfig().channels.back() != PointOutT::descriptorSize()) {
+    PCL_ERROR("[pcl_hfl::%s::compute] The model's pyramid is %d wide, the output point type holds %d (use "
+              "computeLevels).\n", feature_name_.c_str(), pipeline_->getModel().getConfig().channels.back(),
+              PointOutT::descriptorSize());
+    return;
+  }
+  std::vector<OctreeLocalFeatures> levels;
+  computeLevels(levels);
+  for (const auto& level : levels) {
+    for (std::size_t i = 0; i < level.centres.size(); ++i) {
+      PointOutT p;
+      p.x = level.centres[i].x;
+      p.y = level.centres[i].y;
+      p.z = level.centres[i].z;
+      p.depth = level.depth;
+      const float* f = level.features.data() + i * static_cast<std::size_t>(level.channels);
+      std::copy(f, f + level.channels, p.feature);
+      output.push_back(p);
+    }
+  }
+  if (this->input_) output.header = this->input_->header;
+  output.width = static_cast<std::uint32_t>(output.size());
+  output.height = 1;
+  output.is_dense = true;
 }
 
 }  // namespace pcl_hfl

@@ -7,28 +7,43 @@
 namespace pcl_hfl {
 
 template <typename PointT>
-void CylindricalCoordinates<PointT>::applyFilter(PointCloud& output) {
-  output.clear();
-  output.reserve(indices_->size());
+bool CylindricalCoordinates<PointT>::keep(const PointT& p) const {
+  if (inverse_ || !mask_outside_) return true;
+  return std::abs(p.x) <= 1.0f && std::abs(p.y) <= 1.0f && std::abs(p.z) <= 1.0f &&
+         std::sqrt(p.x * p.x + p.y * p.y) <= 1.0f;
+}
+
+template <typename PointT>
+void CylindricalCoordinates<PointT>::applyFilter(pcl::Indices& indices) {
+  indices.clear();
   if (extract_removed_indices_) removed_indices_->clear();
   for (const auto idx : *indices_) {
-    const PointT& p = (*input_)[idx];
-    const float in[3] = {p.x, p.y, p.z};
-    if (!inverse_ && mask_outside_ &&
-        !(std::abs(in[0]) <= 1.0f && std::abs(in[1]) <= 1.0f && std::abs(in[2]) <= 1.0f &&
-          std::sqrt(in[0] * in[0] + in[1] * in[1]) <= 1.0f)) {
-      if (extract_removed_indices_) removed_indices_->push_back(idx);
-      continue;
+    if (keep((*input_)[idx]) != negative_)
+      indices.push_back(idx);
+    else if (extract_removed_indices_)
+      removed_indices_->push_back(idx);
+  }
+}
+
+template <typename PointT>
+void CylindricalCoordinates<PointT>::applyFilter(PointCloud& output) {
+  pcl::Indices kept;
+  applyFilter(kept);
+  output.clear();
+  output.reserve(kept.size());
+  for (const auto idx : kept) {
+    PointT q = (*input_)[idx];
+    if (!negative_) {  // the removed points are returned as they were
+      const float in[3] = {q.x, q.y, q.z};
+      float out[3];
+      if (inverse_)
+        cylindricalToCartesian(in, out);
+      else
+        cartesianToCylindrical(in, out);
+      q.x = out[0];
+      q.y = out[1];
+      q.z = out[2];
     }
-    float out[3];
-    if (inverse_)
-      cylindricalToCartesian(in, out);
-    else
-      cartesianToCylindrical(in, out);
-    PointT q = p;
-    q.x = out[0];
-    q.y = out[1];
-    q.z = out[2];
     output.push_back(q);
   }
   output.width = static_cast<std::uint32_t>(output.size());
