@@ -1,0 +1,318 @@
+// MatchVerifier: known poses recovered on synthetic scans of one world (yaw up to 180°, metres of translation,
+// noise, partial overlap), unrelated worlds not verified, re-ranking, determinism, bad input; and on the real
+// sequences (skipped without ../shared): revisits verify with a bounded pose error, distant pairs do not.
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <omp.h>
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/verification/match_verifier.h>
+
+#include "test_support.h"
+
+using pcl_hfl::MatchVerifier;
+using pcl_hfl::PointMatrix;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+Eigen::Matrix4d planar(double yaw_deg, double x, double y, double z = 0.0) {
+  Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
+  t.topLeftCorner<3, 3>() = Eigen::AngleAxisd(yaw_deg * kPi / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  t.topRightCorner<3, 1>() << x, y, z;
+  return t;
+}
+
+double yawDeg(const Eigen::Matrix4d& t) { return std::atan2(t(1, 0), t(0, 0)) * 180 / kPi; }
+
+/** |translation difference| in m and |yaw difference| in degrees between two relative poses. */
+std::pair<double, double> poseError(const Eigen::Matrix4d& est, const Eigen::Matrix4d& gt) {
+  const double dyaw = std::remainder(yawDeg(est) - yawDeg(gt), 360.0);
+  return {(est.topRightCorner<3, 1>() - gt.topRightCorner<3, 1>()).norm(), std::abs(dyaw)};
+}
+
+/** A world of ground, walls, poles and boxes (layout from `seed`), sampled as a scan taken at `world_T_sensor`:
+ *  the surfaces within `range` m of the sensor (and within its forward field of view when fov_deg < 360), in the
+ *  sensor frame, with Gaussian noise. Each call samples afresh (`sample_seed`), as two real scans would. */
+PointMatrix scan(unsigned seed, const Eigen::Matrix4d& world_T_sensor, unsigned sample_seed, double range = 35.0,
+                 double fov_deg = 360.0, double noise = 0.02) {
+  std::mt19937 layout(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  struct Wall { Eigen::Vector2d a, b; double h; };
+  std::vector<Wall> walls;
+  for (int i = 0; i < 10; ++i) {
+    const Eigen::Vector2d a(u(layout) * 80 - 40, u(layout) * 80 - 40);
+    const double ang = u(layout) * 2 * kPi, len = 4 + 14 * u(layout);
+    walls.push_back({a, a + len * Eigen::Vector2d(std::cos(ang), std::sin(ang)), 2 + 6 * u(layout)});
+  }
+  std::vector<Eigen::Vector3d> poles;  // x, y, radius
+  for (int i = 0; i < 14; ++i) poles.emplace_back(u(layout) * 80 - 40, u(layout) * 80 - 40, 0.15 + 0.3 * u(layout));
+
+  std::mt19937 rng(sample_seed);
+  std::normal_distribution<double> gauss(0.0, noise);
+  const Eigen::Matrix4d sensor_T_world = world_T_sensor.inverse();
+  const Eigen::Vector2d centre = world_T_sensor.topRightCorner<2, 1>();
+  std::vector<Eigen::Vector3f> out;
+  const auto keep = [&](const Eigen::Vector3d& w) {
+    if ((w.head<2>() - centre).norm() > range) return;
+    Eigen::Vector3d s = sensor_T_world.topLeftCorner<3, 3>() * w + sensor_T_world.topRightCorner<3, 1>();
+    if (fov_deg < 360.0 && std::abs(std::atan2(s.y(), s.x())) > fov_deg * kPi / 360) return;
+    s += Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
+    out.push_back(s.cast<float>());
+  };
+  for (int i = 0; i < 9000; ++i)  // ground, slightly undulating
+    keep({centre.x() + (u(rng) * 2 - 1) * range, centre.y() + (u(rng) * 2 - 1) * range, 0.0});
+  for (const Wall& w : walls)
+    for (int i = 0; i < 900; ++i) {
+      const Eigen::Vector2d p = w.a + u(rng) * (w.b - w.a);
+      keep({p.x(), p.y(), u(rng) * w.h});
+    }
+  for (const Eigen::Vector3d& p : poles)
+    for (int i = 0; i < 150; ++i) {
+      const double a = u(rng) * 2 * kPi;
+      keep({p.x() + p.z() * std::cos(a), p.y() + p.z() * std::sin(a), u(rng) * 5});
+    }
+  PointMatrix m(static_cast<Eigen::Index>(out.size()), 3);
+  for (std::size_t i = 0; i < out.size(); ++i) m.row(static_cast<Eigen::Index>(i)) = out[i].transpose();
+  return m;
+}
+
+struct PoseCase {
+  double yaw_deg, x, y;
+};
+
+class KnownPose : public ::testing::TestWithParam<PoseCase> {};
+
+// Candidate at a world pose, query moved from it by a known pose: candidate_T_query is that motion.
+TEST_P(KnownPose, RecoveredWithinTolerance) {
+  const PoseCase c = GetParam();
+  const Eigen::Matrix4d world_T_cand = planar(20.0, 3.0, -4.0);
+  const Eigen::Matrix4d cand_T_query = planar(c.yaw_deg, c.x, c.y, 0.1);
+  const PointMatrix candidate = scan(7, world_T_cand, 1);
+  const PointMatrix query = scan(7, world_T_cand * cand_T_query, 2);
+  const MatchVerifier::Verification v = MatchVerifier().verify(query, candidate);
+  const auto [dt, dyaw] = poseError(v.candidate_T_query, cand_T_query);
+  EXPECT_TRUE(v.verified) << "fitness " << v.fitness << " rmse " << v.rmse << " constraint " << v.constraint;
+  EXPECT_LT(dt, 0.2) << "estimated yaw " << yawDeg(v.candidate_T_query);
+  EXPECT_LT(dyaw, 1.0);
+}
+
+INSTANTIATE_TEST_SUITE_P(YawAndTranslation, KnownPose,
+                         ::testing::Values(PoseCase{180.0, 3.0, -2.0}, PoseCase{90.0, -5.0, 4.0},
+                                           PoseCase{-135.0, 6.0, 1.0}, PoseCase{45.0, 0.0, -6.0},
+                                           PoseCase{8.0, 2.0, 2.0}, PoseCase{-170.0, -4.0, -4.0}));
+
+// The yaw seeds start at zero translation: they find any yaw, but only for translations of a metre or two.
+TEST(MatchVerifier, YawSeedsRecoverAnyYawNearby) {
+  MatchVerifier::Params params;
+  params.initial_guess = MatchVerifier::InitialGuess::kYawSeeds;
+  params.yaw_step_deg = 30.0;
+  const MatchVerifier verifier(params);
+  for (const double yaw : {180.0, -100.0, 40.0}) {
+    const Eigen::Matrix4d cand_T_query = planar(yaw, 1.0, -1.0);
+    const MatchVerifier::Verification v = verifier.verify(scan(7, cand_T_query, 2), scan(7, planar(0, 0, 0), 1));
+    const auto [dt, dyaw] = poseError(v.candidate_T_query, cand_T_query);
+    EXPECT_TRUE(v.verified) << "yaw " << yaw << " fitness " << v.fitness;
+    EXPECT_LT(dt, 0.2) << "yaw " << yaw;
+    EXPECT_LT(dyaw, 1.0) << "yaw " << yaw;
+  }
+}
+
+TEST(MatchVerifier, ForwardFieldOfViewPartialOverlap) {
+  // Two 120° scans of a revisit 6 m aside, heading 25° apart: they share part of their views only.
+  const Eigen::Matrix4d world_T_cand = planar(-30.0, 0.0, 0.0);
+  const Eigen::Matrix4d cand_T_query = planar(25.0, 6.0, -1.5);
+  const PointMatrix candidate = scan(11, world_T_cand, 1, 40.0, 120.0);
+  const PointMatrix query = scan(11, world_T_cand * cand_T_query, 2, 40.0, 120.0);
+  const MatchVerifier::Verification v = MatchVerifier().verify(query, candidate);
+  const auto [dt, dyaw] = poseError(v.candidate_T_query, cand_T_query);
+  EXPECT_TRUE(v.verified) << "fitness " << v.fitness;
+  EXPECT_LT(dt, 0.3);
+  EXPECT_LT(dyaw, 1.0);
+}
+
+TEST(MatchVerifier, UnrelatedScenesAreNotVerified) {
+  const MatchVerifier verifier;
+  for (unsigned other : {21u, 22u, 23u}) {
+    const MatchVerifier::Verification v =
+        verifier.verify(scan(7, planar(0, 0, 0), 1), scan(other, planar(0, 0, 0), 2));
+    EXPECT_FALSE(v.verified) << "world " << other << " fitness " << v.fitness;
+    EXPECT_LT(v.fitness, verifier.getParams().min_fitness);
+  }
+}
+
+TEST(MatchVerifier, RerankPutsTheTrueMatchFirst) {
+  const MatchVerifier verifier;
+  const Eigen::Matrix4d cand_T_query = planar(120.0, 4.0, -3.0);
+  const auto query = verifier.prepare(scan(7, cand_T_query, 2));
+  // The true place has the worst descriptor distance; the others are different worlds.
+  std::vector<MatchVerifier::Candidate> candidates = {
+      {10, 0.1f, verifier.prepare(scan(31, planar(0, 0, 0), 3))},
+      {11, 0.2f, verifier.prepare(scan(32, planar(0, 0, 0), 4))},
+      {12, 0.3f, verifier.prepare(scan(7, planar(0, 0, 0), 5))},
+      {13, 0.4f, verifier.prepare(scan(33, planar(0, 0, 0), 6))},
+  };
+  const std::vector<MatchVerifier::VerifiedMatch> ranked = verifier.rerank(*query, candidates);
+  ASSERT_EQ(ranked.size(), 4u);
+  EXPECT_EQ(ranked[0].id, 12u);
+  EXPECT_EQ(ranked[0].rank_before, 2u);
+  EXPECT_FLOAT_EQ(ranked[0].distance, 0.3f);
+  EXPECT_TRUE(ranked[0].verification.verified);
+  EXPECT_LT(poseError(ranked[0].verification.candidate_T_query, cand_T_query).first, 0.2);
+  for (std::size_t i = 1; i < ranked.size(); ++i) {
+    EXPECT_FALSE(ranked[i].verification.verified);
+    EXPECT_GE(ranked[i - 1].verification.fitness, ranked[i].verification.fitness);
+  }
+}
+
+TEST(MatchVerifier, DeterministicAcrossCallsAndThreadCounts) {
+  const MatchVerifier verifier;
+  const auto query = verifier.prepare(scan(7, planar(75.0, 2.0, 3.0), 2));
+  const auto candidate = verifier.prepare(scan(7, planar(0, 0, 0), 1));
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const MatchVerifier::Verification a = verifier.verify(*query, *candidate);
+  omp_set_num_threads(2);
+  const MatchVerifier::Verification b = verifier.verify(*query, *candidate);
+  const MatchVerifier::Verification c = verifier.verify(*query, *candidate);
+  omp_set_num_threads(threads);
+  EXPECT_EQ(a.candidate_T_query, b.candidate_T_query);
+  EXPECT_EQ(b.candidate_T_query, c.candidate_T_query);
+  EXPECT_EQ(a.fitness, b.fitness);
+  EXPECT_EQ(a.rmse, c.rmse);
+}
+
+TEST(MatchVerifier, BadInputThrowsTypedErrors) {
+  const MatchVerifier verifier;
+  const PointMatrix good = scan(7, planar(0, 0, 0), 1);
+  EXPECT_THROW(verifier.prepare(PointMatrix(0, 3)), pcl_hfl::InvalidInputError);
+  PointMatrix nan = good;
+  nan(5, 1) = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(verifier.prepare(nan), pcl_hfl::InvalidInputError);
+  PointMatrix inf = good;
+  inf(0, 2) = std::numeric_limits<float>::infinity();
+  EXPECT_THROW(verifier.verify(good, inf), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(verifier.prepare(PointMatrix::Zero(50, 3)), pcl_hfl::InvalidInputError);  // one voxel
+
+  MatchVerifier::Params bad;
+  bad.voxel_size = 0.0;
+  EXPECT_THROW(MatchVerifier{bad}, pcl_hfl::InvalidInputError);
+  bad = MatchVerifier::Params();
+  bad.min_fitness = 1.5;
+  EXPECT_THROW(MatchVerifier().setParams(bad), pcl_hfl::InvalidInputError);
+  bad = MatchVerifier::Params();
+  bad.yaw_step_deg = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(MatchVerifier().setParams(bad), pcl_hfl::InvalidInputError);
+
+  // A cloud prepared under another voxel size is refused, not silently misused.
+  MatchVerifier::Params other;
+  other.voxel_size = 0.8;
+  const auto foreign = MatchVerifier(other).prepare(good);
+  const auto mine = verifier.prepare(good);
+  EXPECT_THROW(verifier.verify(*mine, *foreign), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(verifier.rerank(*mine, {{0, 0.0f, foreign}}), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(verifier.rerank(*mine, {{0, 0.0f, nullptr}}), pcl_hfl::InvalidInputError);
+  EXPECT_TRUE(verifier.rerank(*mine, {}).empty());
+}
+
+// ---- real sequences ----
+
+using Poses = std::vector<Eigen::Matrix4d, Eigen::aligned_allocator<Eigen::Matrix4d>>;
+
+Poses readPoses(const std::string& path) {
+  std::ifstream in(path);
+  Poses poses;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream s(line);
+    Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c) s >> t(r, c);
+    if (s) poses.push_back(t);
+  }
+  return poses;
+}
+
+PointMatrix keyframe(const std::string& dir, std::size_t i) {
+  char name[32];
+  std::snprintf(name, sizeof(name), "/scans/%06zu.pcd", i);
+  return pcl_hfl::io::loadPointsPCD(dir + name).points;
+}
+
+TEST(MatchVerifierRealData, HkuLivoxRevisitsVerifyWithBoundedPoseError) {
+  PCL_HFL_REQUIRE_SHARED("data/hku_livox_loop1/optimized_poses.txt");
+  const std::string dir = pcl_hfl_test::sharedDir() + "/data/hku_livox_loop1";
+  const Poses poses = readPoses(dir + "/optimized_poses.txt");
+  ASSERT_EQ(poses.size(), 314u);
+  std::vector<double> along(poses.size(), 0.0);
+  for (std::size_t i = 1; i < poses.size(); ++i)
+    along[i] = along[i - 1] + (poses[i].topRightCorner<3, 1>() - poses[i - 1].topRightCorner<3, 1>()).norm();
+  const MatchVerifier verifier;
+  int checked = 0, verified = 0;
+  // Five revisit queries spread over the closing part of the loop, each against its nearest earlier keyframe.
+  for (std::size_t qi : {262u, 274u, 286u, 298u, 310u}) {
+    std::size_t best = 0;
+    double best_d = 1e9;
+    for (std::size_t j = 0; j < qi; ++j) {
+      const double d = (poses[qi].topRightCorner<3, 1>() - poses[j].topRightCorner<3, 1>()).norm();
+      if (along[j] < along[qi] - 30.0 && d < best_d) best_d = d, best = j;
+    }
+    if (best_d > 5.0) continue;
+    ++checked;
+    std::cout << "[revisit " << qi << " -> " << best << ", " << best_d << " m apart]\n";
+    const MatchVerifier::Verification v = verifier.verify(keyframe(dir, qi), keyframe(dir, best));
+    const Eigen::Matrix4d gt = poses[best].inverse() * poses[qi];
+    const auto [dt, dyaw] = poseError(v.candidate_T_query, gt);
+    SCOPED_TRACE("query " + std::to_string(qi) + " candidate " + std::to_string(best));
+    if (v.verified) {
+      ++verified;
+      EXPECT_LT(dt, 1.0);
+      EXPECT_LT(dyaw, 3.0);
+    }
+  }
+  ASSERT_GE(checked, 4);
+  EXPECT_GE(verified, checked - 1) << "of " << checked << " revisits";
+}
+
+TEST(MatchVerifierRealData, MulranNeighboursVerifyAndDistantPairsDoNot) {
+  PCL_HFL_REQUIRE_SHARED("data/mulran_riverside02_part1/optimized_poses.txt");
+  const std::string dir = pcl_hfl_test::sharedDir() + "/data/mulran_riverside02_part1";
+  const Poses poses = readPoses(dir + "/optimized_poses.txt");
+  ASSERT_EQ(poses.size(), 281u);
+  const auto dist = [&](std::size_t a, std::size_t b) {
+    return (poses[a].topRightCorner<3, 1>() - poses[b].topRightCorner<3, 1>()).norm();
+  };
+  const MatchVerifier verifier;
+  int verified = 0;
+  for (std::size_t i : {20u, 90u, 160u, 230u}) {  // consecutive keyframes, ~8.6 m apart
+    const MatchVerifier::Verification v = verifier.verify(keyframe(dir, i + 1), keyframe(dir, i));
+    const auto [dt, dyaw] = poseError(v.candidate_T_query, poses[i].inverse() * poses[i + 1]);
+    SCOPED_TRACE("pair " + std::to_string(i + 1) + " -> " + std::to_string(i));
+    if (v.verified) {
+      ++verified;
+      EXPECT_LT(dt, 1.0);
+      EXPECT_LT(dyaw, 3.0);
+    }
+  }
+  EXPECT_GE(verified, 3);
+  for (const auto& [a, b] : std::vector<std::pair<std::size_t, std::size_t>>{{10, 150}, {60, 200}, {120, 260}, {200, 30}}) {
+    ASSERT_GT(dist(a, b), 100.0);
+    const MatchVerifier::Verification v = verifier.verify(keyframe(dir, a), keyframe(dir, b));
+    EXPECT_FALSE(v.verified) << a << " -> " << b << " fitness " << v.fitness;
+  }
+}
+
+}  // namespace
