@@ -447,6 +447,7 @@ int main(int argc, char** argv) {
     }
   }
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // figures appear as each sequence finishes, also when redirected
   MatchVerifier verifier(params);
   std::printf("mode %s, yaw step %.0f deg, voxel %.2f m, min fitness %.2f, k %d\n",
               params.initial_guess == MatchVerifier::InitialGuess::kYawSeeds ? "seeds" : "bev", params.yaw_step_deg,

@@ -44,6 +44,8 @@ constexpr float kMinStructureExtent = 0.5f;
 // Points whose surface normal is this close to vertical (|n_z| above it: ground, roofs, car tops) are left out of
 // the fitness: flat ground fits flat ground anywhere, so counting it would verify unrelated places.
 constexpr float kMaxStructureNormalZ = 0.7f;
+// Structure points at least this far above the lowest point of their BEV cell are off the ground.
+constexpr float kGroundClearance = 0.3f;
 // Vertical extents above this weigh the same: a tall facade should not outvote many small structures.
 constexpr float kMaxStructureExtent = 4.0f;
 
@@ -207,6 +209,27 @@ InlierStats inlierStats(const Cloud& source, const std::vector<Eigen::Vector3f>*
   return s;
 }
 
+/** The rotation that takes the cloud's "up" to +z: up is the mean of the normals within 45° of the current
+ *  estimate (ground, floors, roofs, car tops are level whatever the sensor's tilt), refined twice from +z.
+ *  Without such surfaces the sensor frame is taken as level. */
+Eigen::Matrix3d levelling(const std::vector<Eigen::Vector3f>& normals) {
+  constexpr double kMinAlignment = 0.7;  // cos 45°
+  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  for (int round = 0; round < 3; ++round) {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    std::size_t count = 0;
+    for (const Eigen::Vector3f& n : normals) {
+      const double along = n.cast<double>().dot(up);
+      if (std::abs(along) < kMinAlignment) continue;
+      sum += (along < 0 ? -1.0 : 1.0) * n.cast<double>();
+      ++count;
+    }
+    if (count < kMinFinePoints) break;
+    up = sum.normalized();
+  }
+  return Eigen::Quaterniond::FromTwoVectors(up, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
+
 Eigen::Matrix4d planarPose(double yaw, double x, double y) {
   Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
   t.topLeftCorner<3, 3>() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
@@ -226,6 +249,7 @@ struct MatchVerifier::PreparedCloud::Data {
   std::shared_ptr<Covariances> covariances;  ///< of the sample's points, from their neighbours in dense
   std::vector<Eigen::Vector3f> normals;      ///< of the sample's points
   std::vector<std::uint8_t> structure;       ///< sample points off horizontal surfaces: the ones the fitness counts
+  Eigen::Matrix3d level = Eigen::Matrix3d::Identity();  ///< levelled_R_sensor: BEV and coarse cloud use that frame
   int bev_size = 0;                    ///< the BEV image is bev_size x bev_size cells, row-major in (y, x)
   std::vector<float> bev_image;        ///< structure weight per cell, spread over the 3x3 neighbourhood
   std::vector<Eigen::Vector3f> bev_cells;  ///< (x, y, weight) of the cells with structure, unspread
@@ -280,25 +304,36 @@ MatchVerifier::PreparedCloud::ConstPtr MatchVerifier::prepare(const PointMatrix&
     throw InvalidInputError("MatchVerifier::prepare: fewer than 10 points remain on the " +
                             std::to_string(p.voxel_size) + " m voxel grid");
   d->sample = thin(d->dense, static_cast<std::size_t>(p.max_points));
-  d->coarse = voxelGridCapped(raw, p.coarse_voxel_size, static_cast<std::size_t>(p.max_coarse_points));
   d->dense_tree = makeTree(d->dense);
   d->sample_tree = makeTree(d->sample);
-  d->coarse_tree = makeTree(d->coarse);
   d->covariances = std::make_shared<Covariances>();
   surfaceModel(*d->sample, *d->dense, *d->dense_tree, p.covariance_neighbours, *d->covariances, d->normals);
-  for (const Eigen::Vector3f& n : d->normals) d->structure.push_back(std::abs(n.z()) < kMaxStructureNormalZ);
+  d->level = levelling(d->normals);
+  for (const Eigen::Vector3f& n : d->normals)
+    d->structure.push_back(std::abs((d->level * n.cast<double>()).z()) < kMaxStructureNormalZ);
 
-  // BEV: vertical extent of the raw points per cell, around the sensor.
+  // The yaw search and the coarse ICP work in the levelled frame (z along the estimated up), so a tilted sensor
+  // (hand-held, on a slope) still gives a meaningful bird's-eye view.
+  Cloud::Ptr levelled(new Cloud);
+  levelled->resize(raw->size());
+  const Eigen::Matrix3f level = d->level.cast<float>();
+  for (std::size_t i = 0; i < raw->size(); ++i)
+    (*levelled)[i].getVector3fMap() = level * (*raw)[i].getVector3fMap();
+
+  // BEV: vertical extent of the levelled points per cell, around the sensor.
   const int g = static_cast<int>(std::ceil(2.0 * p.bev_range / p.bev_cell));
   d->bev_size = g;
   const float inv_cell = static_cast<float>(1.0 / p.bev_cell), range = static_cast<float>(p.bev_range);
-  std::vector<float> lo(static_cast<std::size_t>(g) * g, std::numeric_limits<float>::infinity());
-  std::vector<float> hi(lo.size(), -std::numeric_limits<float>::infinity());
-  for (const Point& q : *raw) {
+  const auto cellOf = [&](const Point& q) -> std::ptrdiff_t {
     const int cx = static_cast<int>(std::floor((q.x + range) * inv_cell));
     const int cy = static_cast<int>(std::floor((q.y + range) * inv_cell));
-    if (cx < 0 || cy < 0 || cx >= g || cy >= g) continue;
-    const std::size_t c = static_cast<std::size_t>(cy) * g + cx;
+    return cx < 0 || cy < 0 || cx >= g || cy >= g ? -1 : static_cast<std::ptrdiff_t>(cy) * g + cx;
+  };
+  std::vector<float> lo(static_cast<std::size_t>(g) * g, std::numeric_limits<float>::infinity());
+  std::vector<float> hi(lo.size(), -std::numeric_limits<float>::infinity());
+  for (const Point& q : *levelled) {
+    const std::ptrdiff_t c = cellOf(q);
+    if (c < 0) continue;
     lo[c] = std::min(lo[c], q.z);
     hi[c] = std::max(hi[c], q.z);
   }
@@ -319,6 +354,17 @@ MatchVerifier::PreparedCloud::ConstPtr MatchVerifier::prepare(const PointMatrix&
           d->bev_image[static_cast<std::size_t>(y) * g + x] += (dx == 0 && dy == 0) ? 2.0f * w : w;
         }
     }
+
+  // Coarse cloud: the structure above the ground of each BEV cell. A planar ICP ignores z, so ground points
+  // would pair with anything near them in x, y and hold every hypothesis where it started.
+  Cloud::Ptr structure(new Cloud);
+  for (const Point& q : *levelled) {
+    const std::ptrdiff_t c = cellOf(q);
+    if (c >= 0 && hi[c] - lo[c] >= kMinStructureExtent && q.z - lo[c] >= kGroundClearance) structure->push_back(q);
+  }
+  d->coarse = voxelGridCapped(structure->size() >= kMinFinePoints ? structure : levelled, p.coarse_voxel_size,
+                              static_cast<std::size_t>(p.max_coarse_points));
+  d->coarse_tree = makeTree(d->coarse);
   return PreparedCloud::ConstPtr(new PreparedCloud(std::move(d)));
 }
 
@@ -421,7 +467,11 @@ MatchVerifier::Verification MatchVerifier::verify(const PreparedCloud& query_clo
   const int best = static_cast<int>(std::max_element(coarse_fitness.begin(), coarse_fitness.end()) -
                                     coarse_fitness.begin());
 
-  // 3. GICP (6-DoF) on the fine grids from the best hypothesis, with the prepared trees and covariances.
+  // 3. GICP (6-DoF) in the sensor frames from the best hypothesis, with the prepared trees and covariances.
+  Eigen::Matrix4d q_level = Eigen::Matrix4d::Identity(), c_unlevel = Eigen::Matrix4d::Identity();
+  q_level.topLeftCorner<3, 3>() = q.level;
+  c_unlevel.topLeftCorner<3, 3>() = c.level.transpose();
+  const Eigen::Matrix4d guess = c_unlevel * refined[best] * q_level;
   Gicp gicp;
   gicp.setInputSource(q.sample);
   gicp.setSourceCovariances(q.covariances);
@@ -432,11 +482,11 @@ MatchVerifier::Verification MatchVerifier::verify(const PreparedCloud& query_clo
   gicp.setMaxCorrespondenceDistance(p.max_correspondence_distance);
   gicp.setMaximumIterations(p.gicp_iterations);
   Cloud aligned;
-  gicp.align(aligned, refined[best].cast<float>());
+  gicp.align(aligned, guess.cast<float>());
 
   Verification v;
   v.converged = gicp.hasConverged();
-  v.candidate_T_query = v.converged ? gicp.getFinalTransformation().cast<double>() : refined[best];
+  v.candidate_T_query = v.converged ? gicp.getFinalTransformation().cast<double>() : guess;
   const InlierStats stats =
       inlierStats(*q.sample, &q.normals, &q.structure, v.candidate_T_query, *c.dense_tree, p.inlier_distance);
   v.fitness = stats.fitness;
