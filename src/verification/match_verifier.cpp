@@ -412,18 +412,26 @@ MatchVerifier::Verification MatchVerifier::verify(const PreparedCloud& query_clo
         offsets.push_back(static_cast<std::ptrdiff_t>(y + 2 * w) * gp + (x + 2 * w));
         weights.push_back(cell.z());
       }
+      // Shifts on a 2-cell lattice first, then the 3x3 around the best of them: the 3x3-spread image is smooth
+      // enough for that, and the window costs a quarter.
+      const auto score = [&](int dx, int dy) {
+        const std::ptrdiff_t shift = static_cast<std::ptrdiff_t>(dy) * gp + dx;
+        float s = 0.0f;
+        for (std::size_t i = 0; i < weights.size(); ++i) s += weights[i] * padded[offsets[i] + shift];
+        return s;
+      };
       float best = 0.0f;
       int bx = 0, by = 0;
-      for (int dy = -w; dy <= w; ++dy)
-        for (int dx = -w; dx <= w; ++dx) {
-          const std::ptrdiff_t shift = static_cast<std::ptrdiff_t>(dy) * gp + dx;
-          float s = 0.0f;
-          for (std::size_t i = 0; i < weights.size(); ++i) s += weights[i] * padded[offsets[i] + shift];
-          if (s > best) {
-            best = s;
-            bx = dx;
-            by = dy;
-          }
+      for (int dy = -w + (w % 2); dy <= w; dy += 2)
+        for (int dx = -w + (w % 2); dx <= w; dx += 2) {
+          const float s = score(dx, dy);
+          if (s > best) best = s, bx = dx, by = dy;
+        }
+      const int cx = bx, cy = by;
+      for (int dy = std::max(-w, cy - 1); dy <= std::min(w, cy + 1); ++dy)
+        for (int dx = std::max(-w, cx - 1); dx <= std::min(w, cx + 1); ++dx) {
+          const float s = score(dx, dy);
+          if (s > best) best = s, bx = dx, by = dy;
         }
       best_score[j] = best;
       best_dx[j] = bx;

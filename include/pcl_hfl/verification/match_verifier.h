@@ -45,7 +45,7 @@ class MatchVerifier {
     double yaw_step_deg = 10.0;      ///< yaw grid of the BEV search, or the spacing of the yaw seeds
     double bev_cell = 2.0;           ///< BEV image cell
     double bev_range = 50.0;         ///< BEV images cover |x|, |y| <= bev_range around each sensor
-    double max_translation = 12.0;   ///< BEV search window for the relative x, y
+    double max_translation = 24.0;   ///< BEV search window for the relative x, y
     int num_hypotheses = 3;          ///< BEV: best distinct yaw peaks passed to the coarse ICP
     int coarse_iterations = 15;      ///< planar (x, y, yaw) ICP iterations per hypothesis
     double coarse_correspondence_distance = 4.0;  ///< of the coarse ICP
@@ -54,7 +54,7 @@ class MatchVerifier {
     double inlier_distance = 0.5;    ///< a query point is an inlier when a candidate point is this close
     double min_fitness = 0.5;        ///< verified needs fitness (inlier fraction) >= this ...
     double max_rmse = std::numeric_limits<double>::infinity();  ///< ... inlier RMSE <= this ...
-    double min_constraint = 0.0;     ///< ... constraint >= this (0 disables), and convergence
+    double min_constraint = 0.04;    ///< ... constraint >= this (0 disables), and convergence
   };
 
   /** A cloud ready for registration: voxel grids, search trees, GICP covariances and BEV image. Made by prepare()
