@@ -6,8 +6,10 @@
 // ring key computed here (per 2 m range ring, the mean over 60 sectors of the highest point above the cloud's
 // lowest 5%, Scan Context's ring key), or the rows of --candidates (HOTFormerLoc's top-k, for instance).
 //
-// Usage (from the project root; --data defaults to ../shared/data): bench_verification [--data DIR] [--k 10] [--mode bev|seeds] [--yaw-step DEG] [--min-fitness F] [--min-constraint C]
-//                           [--sequences hku,mulran,cost] [--candidates FILE --candidates-for hku|mulran]
+// Usage (from the project root; --data defaults to ../shared/data):
+//   bench_verification [--data DIR] [--k 10] [--mode bev|seeds] [--yaw-step DEG] [--min-fitness F]
+//                      [--min-constraint C] [--sequences hku,mulran,cost]
+//                      [--candidates FILE --candidates-for hku|mulran]
 //   --candidates: TSV rows `query candidate distance` (keyframe numbers, e.g. 000123 or 123; '#' lines and a header
 //   row starting with "query" are skipped), replacing the ring-key top-k of that sequence's queries.
 #include <algorithm>
@@ -86,7 +88,8 @@ std::vector<float> ringKey(const PointMatrix& p) {
     const double r = std::hypot(p(i, 0), p(i, 1));
     const int ring = static_cast<int>(r / kRingWidth);
     if (ring >= kRings) continue;
-    const int sector = std::min(kSectors - 1, static_cast<int>((std::atan2(p(i, 1), p(i, 0)) + kPi) / (2 * kPi) * kSectors));
+    const double azimuth = std::atan2(p(i, 1), p(i, 0)) + kPi;
+    const int sector = std::min(kSectors - 1, static_cast<int>(azimuth / (2 * kPi) * kSectors));
     float& t = top[ring * kSectors + sector];
     t = std::max(t, p(i, 2) - base);
   }
@@ -150,7 +153,8 @@ struct Query {
 void rankByRingKey(const Sequence& s, std::vector<Query>& queries, int k) {
   for (Query& q : queries) {
     for (const std::size_t j : q.database) q.ranked.emplace_back(j, l2(s.keys[q.index], s.keys[j]));
-    std::stable_sort(q.ranked.begin(), q.ranked.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
+    std::stable_sort(q.ranked.begin(), q.ranked.end(),
+                     [](const auto& a, const auto& b) { return a.second < b.second; });
     if (q.ranked.size() > static_cast<std::size_t>(k)) q.ranked.resize(k);
   }
 }
@@ -201,7 +205,8 @@ void printPoseErrors(const char* label, const std::vector<PoseError>& errs) {
     t.push_back(e.translation);
     y.push_back(e.yaw_deg);
   }
-  std::printf("  pose error, %s (%zu pairs): translation median %.2f m, p90 %.2f m; yaw median %.2f deg, p90 %.2f deg\n",
+  std::printf("  pose error, %s (%zu pairs): translation median %.2f m, p90 %.2f m; yaw median %.2f deg, "
+              "p90 %.2f deg\n",
               label, errs.size(), quantile(t, 0.5), quantile(t, 0.9), quantile(y, 0.5), quantile(y, 0.9));
 }
 
@@ -375,7 +380,8 @@ void runCost(const std::string& data, const MatchVerifier& verifier) {
   PointMatrix query(cand.rows(), 3);
   std::uint64_t state = 99;
   for (Eigen::Index i = 0; i < cand.rows(); ++i) {
-    Eigen::Vector3d p = q_T_c.topLeftCorner<3, 3>() * cand.row(i).transpose().cast<double>() + q_T_c.topRightCorner<3, 1>();
+    Eigen::Vector3d p =
+        q_T_c.topLeftCorner<3, 3>() * cand.row(i).transpose().cast<double>() + q_T_c.topRightCorner<3, 1>();
     for (int a = 0; a < 3; ++a) {
       state = state * 6364136223846793005ULL + 1442695040888963407ULL;
       p[a] += 0.04 * (static_cast<double>(state >> 11) / 9007199254740992.0 - 0.5);

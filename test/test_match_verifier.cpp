@@ -310,7 +310,8 @@ TEST(MatchVerifierRealData, MulranNeighboursVerifyAndDistantPairsDoNot) {
     }
   }
   EXPECT_GE(verified, 3);
-  for (const auto& [a, b] : std::vector<std::pair<std::size_t, std::size_t>>{{10, 150}, {60, 200}, {120, 260}, {200, 30}}) {
+  const std::vector<std::pair<std::size_t, std::size_t>> distant = {{10, 150}, {60, 200}, {120, 260}, {200, 30}};
+  for (const auto& [a, b] : distant) {
     ASSERT_GT(dist(a, b), 100.0);
     const MatchVerifier::Verification v = verifier.verify(keyframe(dir, a), keyframe(dir, b));
     EXPECT_FALSE(v.verified) << a << " -> " << b << " fitness " << v.fitness;

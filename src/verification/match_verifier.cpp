@@ -2,9 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <memory>
-#include <numeric>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <tuple>
 
@@ -30,7 +29,7 @@ using Point = pcl::PointXYZ;
 using Cloud = pcl::PointCloud<Point>;
 using Covariances = pcl::GeneralizedIterativeClosestPoint<Point, Point>::MatricesVector;
 
-/** PCL's GICP also reports convergence when it stops at the iteration cap; the count tells them apart. */
+/** Exposes GICP's iteration count: PCL reports convergence also when the cap stopped it. */
 class Gicp : public pcl::GeneralizedIterativeClosestPoint<Point, Point> {
  public:
   int iters() const { return nr_iterations_; }
@@ -51,8 +50,8 @@ constexpr float kMaxStructureExtent = 4.0f;
 
 /** The parameters that shape a prepared cloud, compared when it is used. */
 auto shapingKey(const MatchVerifier::Params& p) {
-  return std::make_tuple(p.voxel_size, p.coarse_voxel_size, p.max_points, p.max_coarse_points, p.covariance_neighbours, p.bev_cell,
-                         p.bev_range);
+  return std::make_tuple(p.voxel_size, p.coarse_voxel_size, p.max_points, p.max_coarse_points,
+                         p.covariance_neighbours, p.bev_cell, p.bev_range);
 }
 using ShapingKey = decltype(shapingKey(MatchVerifier::Params()));
 
@@ -277,10 +276,11 @@ void MatchVerifier::setParams(const Params& p) {
   if (!(p.max_translation >= 0.0) || !std::isfinite(p.max_translation))
     throw InvalidInputError("MatchVerifier: max_translation must be >= 0 and finite");
   if (p.yaw_step_deg > 360.0) throw InvalidInputError("MatchVerifier: yaw_step_deg must be <= 360");
-  if (p.max_points < static_cast<int>(kMinFinePoints) || p.max_coarse_points < static_cast<int>(kMinFinePoints) || p.covariance_neighbours < 3 || p.num_hypotheses < 1 ||
-      p.coarse_iterations < 1 || p.gicp_iterations < 1)
-    throw InvalidInputError("MatchVerifier: max_points and max_coarse_points >= 10, covariance_neighbours >= 3, num_hypotheses, "
-                            "coarse_iterations and gicp_iterations >= 1 are required");
+  const int min_points = static_cast<int>(kMinFinePoints);
+  if (p.max_points < min_points || p.max_coarse_points < min_points || p.covariance_neighbours < 3 ||
+      p.num_hypotheses < 1 || p.coarse_iterations < 1 || p.gicp_iterations < 1)
+    throw InvalidInputError("MatchVerifier: max_points and max_coarse_points >= 10, covariance_neighbours >= 3, "
+                            "num_hypotheses, coarse_iterations and gicp_iterations >= 1 are required");
   if (!(p.min_fitness >= 0.0 && p.min_fitness <= 1.0))
     throw InvalidInputError("MatchVerifier: min_fitness must lie in [0, 1]");
   if (!(p.max_rmse > 0.0)) throw InvalidInputError("MatchVerifier: max_rmse must be positive");
@@ -493,8 +493,10 @@ MatchVerifier::Verification MatchVerifier::verify(const PreparedCloud& query_clo
   gicp.align(aligned, guess.cast<float>());
 
   Verification v;
-  v.converged = gicp.hasConverged();
-  v.candidate_T_query = v.converged ? gicp.getFinalTransformation().cast<double>() : guess;
+  // PCL's GICP also reports convergence when it stops at the iteration cap: only a stop before it counts here.
+  // Its pose is kept either way unless the optimisation failed (too few correspondences).
+  v.converged = gicp.hasConverged() && gicp.iters() < p.gicp_iterations;
+  v.candidate_T_query = gicp.hasConverged() ? gicp.getFinalTransformation().cast<double>() : guess;
   const InlierStats stats =
       inlierStats(*q.sample, &q.normals, &q.structure, v.candidate_T_query, *c.dense_tree, p.inlier_distance);
   v.fitness = stats.fitness;

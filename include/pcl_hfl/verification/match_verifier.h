@@ -64,7 +64,7 @@ class MatchVerifier {
    public:
     using Ptr = std::shared_ptr<PreparedCloud>;
     using ConstPtr = std::shared_ptr<const PreparedCloud>;
-    /** Points kept on the fine grid (after max_points). */
+    /** GICP points kept (at most max_points). */
     std::size_t size() const;
 
    private:
@@ -84,7 +84,7 @@ class MatchVerifier {
                               ///< fit pins the translation in its weakest direction (0: slides, e.g. a straight
                               ///< tunnel-like road; 1/3: isotropic)
     bool verified = false;  ///< converged, fitness >= min_fitness, rmse <= max_rmse, constraint >= min_constraint
-    bool converged = false; ///< GICP reported convergence within gicp_iterations
+    bool converged = false; ///< GICP stopped by its own criterion before gicp_iterations
     EIGEN_MAKE_ALIGNED_OPERATOR_NEW
   };
 
