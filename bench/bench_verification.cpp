@@ -48,11 +48,14 @@ double msSince(Clock::time_point t) { return std::chrono::duration<double, std::
 
 // CPU time of the calling thread: on the shared 2-core machine wall times swing with the other users' load, the
 // work done does not.
-double threadCpuMs() {
+double cpuMs(clockid_t clock) {
   timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  clock_gettime(clock, &t);
   return t.tv_sec * 1e3 + t.tv_nsec * 1e-6;
 }
+double threadCpuMs() { return cpuMs(CLOCK_THREAD_CPUTIME_ID); }
+// All threads of the process: with 2 threads, wall on two idle cores ~ this / 2 when the work splits evenly.
+double processCpuMs() { return cpuMs(CLOCK_PROCESS_CPUTIME_ID); }
 
 double quantile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");
@@ -114,6 +117,8 @@ struct Sequence {
   std::vector<MatchVerifier::PreparedCloud::ConstPtr> prepared;
   std::vector<std::vector<float>> keys;
   double prepare_ms_median = 0;
+  /** Whether the keyframe's pose is trusted for pose errors (see markInconsistentHeadings); all by default. */
+  std::vector<char> heading_ok;
 };
 
 Sequence loadSequence(const std::string& dir, const std::string& name, const MatchVerifier& verifier) {
@@ -137,11 +142,25 @@ Sequence loadSequence(const std::string& dir, const std::string& name, const Mat
     s.keys[i] = ringKey(s.clouds[i]);
   }
   s.prepare_ms_median = quantile(ms, 0.5);
+  s.heading_ok.assign(s.poses.size(), 1);
   return s;
 }
 
 Eigen::Vector3d position(const Sequence& s, std::size_t i) { return s.poses[i].topRightCorner<3, 1>(); }
 double distance(const Sequence& s, std::size_t a, std::size_t b) { return (position(s, a) - position(s, b)).norm(); }
+
+// A car moves along its heading: where a pose file's step between keyframes points more than 10° off the sensor's
+// x axis (either way), its rotation disagrees with the motion, and relative poses from it are not ground truth.
+// MulRan riverside02 part1 has this from keyframe ~168 on (the step turns up to 135° off while the relative yaw
+// stays ~0), so pose errors are also reported over the pairs whose keyframes' steps are consistent.
+void markInconsistentHeadings(Sequence& s) {
+  for (std::size_t i = 0; i + 1 < s.poses.size(); ++i) {
+    const Eigen::Vector3d t = (s.poses[i].inverse() * s.poses[i + 1]).topRightCorner<3, 1>();
+    const double off = std::abs(std::atan2(t.y(), std::abs(t.x()))) * 180 / kPi;
+    if (off > 10.0) s.heading_ok[i] = s.heading_ok[i + 1] = 0;
+  }
+}
+bool trusted(const Sequence& s, std::size_t a, std::size_t b) { return s.heading_ok[a] && s.heading_ok[b]; }
 
 struct Query {
   std::size_t index;
@@ -216,9 +235,10 @@ void evaluateRanking(const Sequence& s, const std::vector<Query>& queries, doubl
                      const MatchVerifier& verifier) {
   std::size_t before = 0, after = 0, in_list = 0, verified = 0, verified_true = 0, true_pairs = 0,
               top1_verified = 0, top1_verified_true = 0, mismatches = 0, pairs = 0;
-  std::vector<double> ms1, cpu1, ms2;
+  std::vector<double> ms1, cpu1, ms2, cpu2;
   std::vector<PoseError> errs_all, errs_verified;
-  std::size_t verified_pose_ok = 0;
+  std::size_t verified_pose_ok = 0, trusted_verified = 0, trusted_verified_pose_ok = 0;
+  std::vector<PoseError> errs_trusted_verified;
   std::vector<double> fit_ok, fit_bad, con_ok, con_bad;  // by whether the estimated pose is right
   for (const Query& q : queries) {
     if (q.ranked.empty()) continue;
@@ -237,6 +257,11 @@ void evaluateRanking(const Sequence& s, const std::vector<Query>& queries, doubl
       const PoseError err = poseError(s, q.index, row, single.back().candidate_T_query);
       const bool pose_ok = err.translation < kPoseOkMetres && err.yaw_deg < kPoseOkDegrees;
       verified_pose_ok += single.back().verified && pose_ok;
+      if (trusted(s, q.index, row) && single.back().verified) {
+        ++trusted_verified;
+        trusted_verified_pose_ok += pose_ok;
+        if (is_true) errs_trusted_verified.push_back(err);
+      }
       (pose_ok ? fit_ok : fit_bad).push_back(single.back().fitness);
       (pose_ok ? con_ok : con_bad).push_back(single.back().constraint);
       any_true |= is_true;
@@ -251,7 +276,9 @@ void evaluateRanking(const Sequence& s, const std::vector<Query>& queries, doubl
     }
     omp_set_num_threads(2);
     const auto t0 = Clock::now();
+    const double c0 = processCpuMs();
     const auto reranked = verifier.rerank(*s.prepared[q.index], cands);
+    cpu2.push_back((processCpuMs() - c0) / cands.size());
     ms2.push_back(msSince(t0) / cands.size());
     for (const auto& m : reranked)
       if (!single[m.rank_before].candidate_T_query.isApprox(m.verification.candidate_T_query, 0.0) ||
@@ -286,9 +313,15 @@ void evaluateRanking(const Sequence& s, const std::vector<Query>& queries, doubl
               top1_verified, top1_verified_true, top1_verified ? 100.0 * top1_verified_true / top1_verified : 0.0);
   printPoseErrors("all true candidates", errs_all);
   printPoseErrors("verified true candidates", errs_verified);
-  std::printf("  cost per candidate (medians): 1 thread %.1f ms wall, %.1f ms CPU (verify); 2 threads %.1f ms wall "
-              "(rerank wall / k); query prepare %.1f ms CPU; 1- and 2-thread results %s\n",
-              quantile(ms1, 0.5), quantile(cpu1, 0.5), quantile(ms2, 0.5), s.prepare_ms_median,
+  if (trusted_verified < verified) {
+    std::printf("  over the pairs with trusted poses only: verified precision by pose %.1f%% (%zu/%zu)\n",
+                trusted_verified ? 100.0 * trusted_verified_pose_ok / trusted_verified : 0.0,
+                trusted_verified_pose_ok, trusted_verified);
+    printPoseErrors("verified true candidates with trusted poses", errs_trusted_verified);
+  }
+  std::printf("  cost per candidate (medians): 1 thread %.1f ms wall, %.1f ms CPU (verify); 2 threads %.1f ms wall, "
+              "%.1f ms CPU of both threads (rerank / k); query prepare %.1f ms CPU; 1- and 2-thread results %s\n",
+              quantile(ms1, 0.5), quantile(cpu1, 0.5), quantile(ms2, 0.5), quantile(cpu2, 0.5), s.prepare_ms_median,
               mismatches ? "DIFFER" : "identical");
 }
 
@@ -296,12 +329,13 @@ void evaluateRanking(const Sequence& s, const std::vector<Query>& queries, doubl
 void evaluatePairs(const Sequence& s, const std::vector<std::pair<std::size_t, std::size_t>>& positives,
                    const std::vector<std::pair<std::size_t, std::size_t>>& negatives, const MatchVerifier& verifier) {
   omp_set_num_threads(1);
-  std::vector<PoseError> errs;
+  std::vector<PoseError> errs, errs_trusted;
   std::vector<double> fit_pos, fit_neg;
   std::size_t pos_verified = 0, neg_verified = 0;
   for (const auto& [a, b] : positives) {
     const auto v = verifier.verify(*s.prepared[a], *s.prepared[b]);
     errs.push_back(poseError(s, a, b, v.candidate_T_query));
+    if (trusted(s, a, b)) errs_trusted.push_back(errs.back());
     pos_verified += v.verified;
     fit_pos.push_back(v.fitness);
   }
@@ -316,6 +350,7 @@ void evaluatePairs(const Sequence& s, const std::vector<std::pair<std::size_t, s
               neg_verified, quantile(fit_neg, 0.5), quantile(fit_neg, 0.9),
               pos_verified + neg_verified ? 100.0 * pos_verified / (pos_verified + neg_verified) : 0.0);
   printPoseErrors("positive pairs", errs);
+  if (errs_trusted.size() < errs.size()) printPoseErrors("positive pairs with trusted poses", errs_trusted);
 }
 
 void runHku(const std::string& data, const MatchVerifier& verifier, int k, const std::string& candidates) {
@@ -341,7 +376,10 @@ void runHku(const std::string& data, const MatchVerifier& verifier, int k, const
 }
 
 void runMulran(const std::string& data, const MatchVerifier& verifier, int k, const std::string& candidates) {
-  const Sequence s = loadSequence(data + "/mulran_riverside02_part1", "mulran_riverside02_part1", verifier);
+  Sequence s = loadSequence(data + "/mulran_riverside02_part1", "mulran_riverside02_part1", verifier);
+  markInconsistentHeadings(s);
+  std::printf("MulRan: %ld of %zu keyframes have poses trusted for pose errors\n",
+              static_cast<long>(std::count(s.heading_ok.begin(), s.heading_ok.end(), 1)), s.poses.size());
   // Odd keyframes query the even ones; a true match lies within 10 m (the neighbours, ~8.6 m away).
   std::vector<Query> queries;
   for (std::size_t i = 1; i < s.poses.size(); i += 2) {
@@ -392,7 +430,7 @@ void runCost(const std::string& data, const MatchVerifier& verifier) {
               path.c_str(), static_cast<long>(cand.rows()));
   for (const int threads : {1, 2}) {
     omp_set_num_threads(threads);
-    std::vector<double> prep, ver, ver_cpu, rr;
+    std::vector<double> prep, ver, ver_cpu, rr, rr_cpu;
     MatchVerifier::Verification v;
     for (int rep = 0; rep < 5; ++rep) {
       auto t0 = Clock::now();
@@ -406,14 +444,17 @@ void runCost(const std::string& data, const MatchVerifier& verifier) {
       ver.push_back(msSince(t0));
       std::vector<MatchVerifier::Candidate> ten(10, {0, 0.0f, pc});
       t0 = Clock::now();
+      const double p0 = processCpuMs();
       verifier.rerank(*pq, ten);
+      rr_cpu.push_back((processCpuMs() - p0) / 10);
       rr.push_back(msSince(t0) / 10);
     }
     const Eigen::Matrix4d e = gt.inverse() * v.candidate_T_query;
     std::printf("  %d thread(s): prepare %.1f ms, verify %.1f ms wall (%.1f ms CPU of the calling thread), rerank of "
-                "10 candidates %.1f ms wall per candidate (medians of 5); fitness %.2f, verified %d, error %.3f m / "
-                "%.2f deg\n",
+                "10 candidates %.1f ms wall, %.1f ms CPU of all threads per candidate (medians of 5); fitness %.2f, "
+                "verified %d, error %.3f m / %.2f deg\n",
                 threads, quantile(prep, 0.5), quantile(ver, 0.5), quantile(ver_cpu, 0.5), quantile(rr, 0.5),
+                quantile(rr_cpu, 0.5),
                 v.fitness, v.verified,
                 e.topRightCorner<3, 1>().norm(),
                 std::acos(std::clamp((e.topLeftCorner<3, 3>().trace() - 1) / 2, -1.0, 1.0)) * 180 / kPi);

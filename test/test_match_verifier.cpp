@@ -299,7 +299,9 @@ TEST(MatchVerifierRealData, MulranNeighboursVerifyAndDistantPairsDoNot) {
   };
   const MatchVerifier verifier;
   int verified = 0;
-  for (std::size_t i : {20u, 90u, 160u, 230u}) {  // consecutive keyframes, ~8.6 m apart
+  // Consecutive keyframes, ~8.6 m apart, from the first part of the drive: from keyframe ~168 on, the pose file's
+  // headings disagree with the direction of travel (a car moving sideways), so its relative poses are not truth.
+  for (std::size_t i : {20u, 60u, 90u, 140u}) {
     const MatchVerifier::Verification v = verifier.verify(keyframe(dir, i + 1), keyframe(dir, i));
     const auto [dt, dyaw] = poseError(v.candidate_T_query, poses[i].inverse() * poses[i + 1]);
     SCOPED_TRACE("pair " + std::to_string(i + 1) + " -> " + std::to_string(i));
