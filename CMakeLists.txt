@@ -19,7 +19,7 @@ include(CMakePackageConfigHelpers)
 # Installed tools and libraries find their libraries relative to themselves.
 set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 
-find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters)
+find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters registration)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Torch REQUIRED)
@@ -60,7 +60,8 @@ target_compile_definitions(pcl_hfl_core PUBLIC ${PCL_DEFINITIONS}
   PRIVATE PCL_HFL_DATA_DIR_BUILD="${CMAKE_CURRENT_SOURCE_DIR}"
           PCL_HFL_DATA_DIR_INSTALL="${CMAKE_INSTALL_FULL_DATADIR}/pcl_hfl")
 target_link_libraries(pcl_hfl_core
-  PUBLIC pcl_common pcl_io pcl_kdtree pcl_search pcl_filters Eigen3::Eigen OpenMP::OpenMP_CXX ${PCL_HFL_LZ4_LIBRARY}
+  PUBLIC pcl_common pcl_io pcl_kdtree pcl_search pcl_filters pcl_registration Eigen3::Eigen OpenMP::OpenMP_CXX
+         ${PCL_HFL_LZ4_LIBRARY}
   PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS ${CMAKE_DL_LIBS})
 
 add_library(pcl_hfl_model SHARED ${PCL_HFL_MODEL_SOURCES})
