@@ -16,11 +16,16 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/descriptor_pipeline.h>
+#include <pcl/filters/voxel_grid.h>
+
 #include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/io/pcd_writer.h>
 
 #include "io/model_identity_json.h"
 #include "model/model_source_json.h"
 #include "retrieval/index_params_json.h"
+#include "verification/match_verifier_json.h"
 
 namespace pcl_hfl {
 
@@ -39,6 +44,7 @@ void validateConfig(const PlaceRecognizer::Config& c) {
   if (c.exclude_recent < 0)
     throw InvalidInputError("PlaceRecognizer: exclude_recent must be >= 0, got " + std::to_string(c.exclude_recent));
   if (c.top_k < 1) throw InvalidInputError("PlaceRecognizer: top_k must be >= 1, got " + std::to_string(c.top_k));
+  if (c.verify_k < 1) throw InvalidInputError("PlaceRecognizer: verify_k must be >= 1, got " + std::to_string(c.verify_k));
   if (std::isnan(c.max_distance)) throw InvalidInputError("PlaceRecognizer: max_distance is NaN");
 }
 
@@ -50,7 +56,8 @@ void validateName(const std::string& name) {
 
 json configToJson(const PlaceRecognizer::Config& c) {
   json out = {{"model", toJson(c.model)}, {"index", retrieval::toJson(c.index)}, {"batch_size", c.batch_size},
-              {"exclude_recent", c.exclude_recent}, {"top_k", c.top_k}};
+              {"exclude_recent", c.exclude_recent}, {"top_k", c.top_k}, {"verify", c.verify},
+              {"verify_k", c.verify_k}, {"verification", toJson(c.verification)}};
   // JSON has no infinity: "no threshold" is stored as null.
   out["max_distance"] = std::isfinite(c.max_distance) ? json(c.max_distance) : json(nullptr);
   return out;
@@ -59,6 +66,11 @@ json configToJson(const PlaceRecognizer::Config& c) {
 PlaceRecognizer::Config configFromJson(const json& j) {
   PlaceRecognizer::Config c;
   c.model = modelSourceFromJson(j.at("model"));
+  if (j.contains("verify")) {  // maps saved before verification existed do not verify
+    c.verify = j.at("verify").get<bool>();
+    c.verify_k = j.at("verify_k").get<int>();
+    c.verification = matchVerifierParamsFromJson(j.at("verification"));
+  }
   c.index = retrieval::indexParamsFromJson(j.at("index"));
   c.batch_size = j.at("batch_size").get<int>();
   c.exclude_recent = j.at("exclude_recent").get<int>();
@@ -115,6 +127,32 @@ struct PlaceRecognizer::Impl {
   LoadedModel loaded;
   std::unique_ptr<DescriptorPipeline> pipeline;
   retrieval::DescriptorIndex index;
+  // With Config::verify: per scan, its voxelised points (saved with the map) and their prepared form; empty for
+  // scans added as descriptors.
+  MatchVerifier verifier;
+  std::vector<PointMatrix> submaps;
+  std::vector<MatchVerifier::PreparedCloud::ConstPtr> prepared;
+
+  /** The points a verifying map keeps of a scan: its voxel grid at the verifier's resolution. */
+  PointMatrix keptPoints(const PointMatrix& points) const {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+    for (Eigen::Index i = 0; i < points.rows(); ++i)
+      if (points.row(i).allFinite()) cloud->push_back(pcl::PointXYZ(points(i, 0), points(i, 1), points(i, 2)));
+    pcl::VoxelGrid<pcl::PointXYZ> grid;
+    const float leaf = static_cast<float>(0.5 * config.verification.voxel_size);
+    grid.setLeafSize(leaf, leaf, leaf);
+    grid.setInputCloud(cloud);
+    pcl::PointCloud<pcl::PointXYZ> out;
+    grid.filter(out);
+    return toPointMatrix(out);
+  }
+
+  /** A scan without points (added as a descriptor) has no submap to verify against. */
+  void keepNoScan() {
+    if (!config.verify) return;
+    submaps.emplace_back();
+    prepared.push_back(nullptr);
+  }
 
   std::string nameFor(const std::string& name, std::size_t id) const {
     const std::string n = name.empty() ? "scan" + std::to_string(id) : name;
@@ -138,6 +176,7 @@ PlaceRecognizer::PlaceRecognizer(const Config& config) : impl_(std::make_unique<
   m.pipeline = std::make_unique<DescriptorPipeline>(m.loaded.model);
   m.pipeline->setPreprocessing(m.loaded.preprocessing);
   m.index = retrieval::DescriptorIndex(m.pipeline->getDescriptorSize(), m.loaded.identity);
+  m.verifier.setParams(config.verification);
   m.index.setParams(config.index);
 }
 
@@ -150,9 +189,11 @@ const PlaceRecognizer::Config& PlaceRecognizer::getConfig() const { return impl_
 void PlaceRecognizer::setConfig(const Config& config) {
   validateConfig(config);
   impl_->index.setParams(config.index);
-  const ModelSource model = impl_->config.model;
+  const Config fixed = impl_->config;  // the model and whether/how scans are kept for verification
   impl_->config = config;
-  impl_->config.model = model;
+  impl_->config.model = fixed.model;
+  impl_->config.verify = fixed.verify;
+  impl_->config.verification = fixed.verification;
 }
 
 const io::ModelIdentity& PlaceRecognizer::getModelIdentity() const { return impl_->loaded.identity; }
@@ -164,7 +205,21 @@ std::vector<float> PlaceRecognizer::describe(const PointMatrix& points) const {
 
 std::size_t PlaceRecognizer::addScan(const PointMatrix& points, const std::optional<retrieval::Position>& position,
                                      const std::string& name) {
-  return addDescriptor(describe(points), position, name);
+  const std::vector<float> d = describe(points);
+  Impl& m = *impl_;
+  // Prepared before the descriptor is added, so a cloud the verifier refuses leaves the map unchanged.
+  PointMatrix kept;
+  MatchVerifier::PreparedCloud::ConstPtr ready;
+  if (m.config.verify) {
+    kept = m.keptPoints(points);
+    ready = m.verifier.prepare(kept);
+  }
+  const std::size_t id = addDescriptor(d, position, name);
+  if (m.config.verify) {
+    m.submaps.back() = std::move(kept);
+    m.prepared.back() = std::move(ready);
+  }
+  return id;
 }
 
 std::vector<std::size_t> PlaceRecognizer::addScans(const std::vector<PointMatrix>& clouds,
@@ -186,7 +241,19 @@ std::vector<std::size_t> PlaceRecognizer::addScans(const std::vector<PointMatrix
   const std::size_t first = m.index.size();
   for (std::size_t i = 0; i < clouds.size(); ++i) set.names.push_back(m.nameFor(names.empty() ? "" : names[i], first + i));
   set.data = m.pipeline->describe(prepared, m.config.batch_size);
+  std::vector<PointMatrix> kept;
+  std::vector<MatchVerifier::PreparedCloud::ConstPtr> ready;
+  for (std::size_t i = 0; m.config.verify && i < clouds.size(); ++i) {
+    kept.push_back(m.keptPoints(clouds[i]));
+    try {
+      ready.push_back(m.verifier.prepare(kept.back()));
+    } catch (const InvalidInputError& e) {
+      throw InvalidInputError("addScans: cloud " + std::to_string(i) + ": " + e.what());
+    }
+  }
   m.index.add(set);  // all or nothing (duplicate names)
+  m.submaps.insert(m.submaps.end(), std::make_move_iterator(kept.begin()), std::make_move_iterator(kept.end()));
+  m.prepared.insert(m.prepared.end(), ready.begin(), ready.end());
   std::vector<std::size_t> ids(clouds.size());
   for (std::size_t i = 0; i < ids.size(); ++i) ids[i] = first + i;
   return ids;
@@ -204,11 +271,38 @@ std::size_t PlaceRecognizer::addDescriptor(const std::vector<float>& descriptor,
   set.append(m.nameFor(name, id), descriptor.data());
   m.index.add(set);
   if (position) m.index.setPosition(id, *position);
+  m.keepNoScan();
   return id;
 }
 
 std::vector<PlaceRecognizer::Match> PlaceRecognizer::query(const PointMatrix& points, int k) const {
-  return queryDescriptor(describe(points), k);
+  const Impl& m = *impl_;
+  if (k <= 0) k = m.config.top_k;
+  if (!m.config.verify) return queryDescriptor(describe(points), k);
+  std::vector<Match> found = queryDescriptor(describe(points), std::max(k, m.config.verify_k));
+  std::vector<MatchVerifier::Candidate> candidates;
+  std::vector<Match> unverifiable;  // scans added as descriptors: no points to register, kept after the others
+  for (const auto& match : found) {
+    if (m.prepared[match.id])
+      candidates.push_back({match.id, match.distance, m.prepared[match.id]});
+    else
+      unverifiable.push_back(match);
+  }
+  std::vector<Match> out;
+  if (!candidates.empty()) {
+    for (const auto& v : m.verifier.rerank(points, candidates)) {
+      Match match{v.id, m.index.getName(v.id), v.distance, m.index.getPosition(v.id), retrieval::MatchCheck()};
+      match.verification->verified = v.verification.verified;
+      match.verification->fitness = v.verification.fitness;
+      match.verification->rmse = v.verification.rmse;
+      match.verification->candidate_T_query = v.verification.candidate_T_query;
+      match.verification->rank_before = v.rank_before;
+      out.push_back(std::move(match));
+    }
+  }
+  out.insert(out.end(), unverifiable.begin(), unverifiable.end());
+  if (out.size() > static_cast<std::size_t>(k)) out.resize(static_cast<std::size_t>(k));
+  return out;
 }
 
 std::vector<PlaceRecognizer::Match> PlaceRecognizer::queryDescriptor(const std::vector<float>& descriptor,
@@ -227,7 +321,7 @@ std::vector<PlaceRecognizer::Match> PlaceRecognizer::queryDescriptor(const std::
   for (const auto& r : m.index.search(descriptor.data(), wanted)) {
     if (r.id >= candidates) continue;
     if (!(r.distance <= m.config.max_distance) || static_cast<int>(out.size()) == k) break;
-    out.push_back({r.id, m.index.getName(r.id), r.distance, m.index.getPosition(r.id)});
+    out.push_back({r.id, m.index.getName(r.id), r.distance, m.index.getPosition(r.id), std::nullopt});
   }
   return out;
 }
@@ -263,6 +357,11 @@ void PlaceRecognizer::save(const std::string& dir) const {
     io::writeDescriptorFile((gen / "descriptors.desc").string(), all);
     m.index.save((gen / "index.hfli").string());
     io::writeFileAtomically((gen / "positions.csv").string(), positionsCsv(m.index));
+    if (m.config.verify) {
+      fs::create_directory(gen / "submaps", ec);
+      for (std::size_t i = 0; i < m.submaps.size(); ++i)
+        if (m.submaps[i].rows() > 0) io::writePointsPCD((gen / "submaps" / (std::to_string(i) + ".pcd")).string(), m.submaps[i]);
+    }
     const json manifest = {{"format", kFormatName}, {"version", kFormatVersion},
                            {"scans", m.index.size()}, {"dimension", getDescriptorSize()},
                            {"model_identity", io::toJson(m.loaded.identity)}, {"config", configToJson(m.config)}};
@@ -308,7 +407,19 @@ void PlaceRecognizer::load(const std::string& dir) {
                       std::to_string(index.getDescriptorSize()) + " values, recognizer.json says " + std::to_string(scans) +
                       " of " + std::to_string(getDescriptorSize()) + ")");
   index.setParams(m.config.index);
+  std::vector<PointMatrix> submaps;
+  std::vector<MatchVerifier::PreparedCloud::ConstPtr> prepared;
+  if (m.config.verify) {  // scans without a saved submap (added as descriptors, or by a non-verifying map) stay unverified
+    for (std::size_t i = 0; i < index.size(); ++i) {
+      const fs::path p = fs::path(where) / "submaps" / (std::to_string(i) + ".pcd");
+      std::error_code exists_ec;
+      submaps.push_back(fs::exists(p, exists_ec) ? io::loadPointsPCD(p.string()).points : PointMatrix());
+      prepared.push_back(submaps.back().rows() > 0 ? m.verifier.prepare(submaps.back()) : nullptr);
+    }
+  }
   m.index = std::move(index);
+  m.submaps = std::move(submaps);
+  m.prepared = std::move(prepared);
 }
 
 PlaceRecognizer::Config PlaceRecognizer::loadConfig(const std::string& dir) {

@@ -16,6 +16,7 @@
 #include <pcl_hfl/io/atomic_file.h>
 
 #include "evaluation/png_canvas.h"
+#include "png_probe.h"
 
 using namespace pcl_hfl;
 using namespace pcl_hfl::evaluation;
@@ -253,6 +254,23 @@ TEST(Evaluation, PrecisionRecallOverTheMatchDistance) {
   const TempDir scratch;
   writePrecisionRecallPlot(scratch / "pr.png", report, "TEST");
   EXPECT_EQ(io::readFile(scratch / "pr.png").substr(1, 3), "PNG");
+}
+
+TEST(Evaluation, MatchMapDrawsRightAndWrongTopMatches) {
+  // q1's top match is right (green), q0's is wrong (red): both colours appear, and nothing without positions.
+  Scenario s;
+  EvaluationOptions opt;
+  opt.threshold = 5;
+  const auto report = evaluatePlaceRecognition(s.db, s.q, s.meta, opt);
+  const TempDir scratch;
+  writeMatchMap(scratch / "map.png", report, s.db, s.q, s.meta, "MAP");
+  const auto pixels = pcl_hfl_test::decodePng(io::readFile(scratch / "map.png"));
+  ASSERT_EQ(pixels.width, 900);
+  EXPECT_GT(pcl_hfl_test::countColour(pixels, 44, 160, 44), 10u);   // q1 -> db2, right
+  EXPECT_GT(pcl_hfl_test::countColour(pixels, 214, 39, 40), 10u);   // q0 -> db1, wrong
+  EXPECT_GT(pcl_hfl_test::countColour(pixels, 170, 170, 170), 4u);  // the database
+  EXPECT_THROW(writeMatchMap(scratch / "none.png", report, s.db, s.q, {}, "MAP"), InvalidInputError);
+  EXPECT_FALSE(std::ifstream(scratch / "none.png").good());
 }
 
 TEST(Evaluation, MissingRunsOrTimesAreReportedNotIgnored) {

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -12,12 +13,17 @@
 #include <pcl/point_types.h>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/features/attention_windows.h>
 #include <pcl_hfl/features/global_descriptor_estimation.h>
 #include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/features/octree_attention_estimation.h>
 #include <pcl_hfl/threading.h>
 
 #include "fixture_support.h"
+#include "png_probe.h"
+
+#include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/octree/octree.h>
 
 using namespace pcl_hfl_test;
 
@@ -252,6 +258,44 @@ TEST(OctreeAttentionEstimation, LocalFeaturesAsAPclCloudWriteToPcd) {
       pcl_hfl::ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg")));
   est.compute(features);
   EXPECT_TRUE(features.empty());
+}
+
+TEST(AttentionWindows, EveryOctantOfADepthInItsWindowAndPictures) {
+  // Windows are K consecutive octants: at every attention depth the points' windows cover 0..ceil(N_d/K)-1 (every
+  // octant holds a point), dilated windows permute within blocks of K * dilation, and points stay in the input frame.
+  const pcl_hfl::ModelConfig cfg =
+      pcl_hfl::ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg");
+  const auto model = std::make_shared<pcl_hfl::HotFormerLoc>(cfg, 3);
+  pcl_hfl::DescriptorPipeline pipeline(model);
+  pcl_hfl::PointMatrix raw(5000, 3);
+  for (int i = 0; i < 5000; ++i) raw.row(i) << 20.0f * std::cos(0.01f * i), 15.0f * std::sin(0.013f * i), 0.002f * i;
+  const pcl_hfl::AttentionWindows w = pcl_hfl::attentionWindows(pipeline, raw);
+  ASSERT_EQ(w.levels.size(), 2u + static_cast<std::size_t>(cfg.num_pyramid_levels));
+  EXPECT_EQ(w.levels[0].depth, cfg.getStageDepth());
+  EXPECT_EQ(w.levels[1].dilation, cfg.dilation);
+  EXPECT_EQ(w.levels[2].depth, cfg.getPyramidDepth(0));
+  ASSERT_EQ(static_cast<std::size_t>(w.points.rows()), w.levels[0].window.size());
+  pcl_hfl::Octree octree(cfg.octree_depth);
+  octree.build({pipeline.prepare(raw)});
+  for (const auto& l : w.levels) {
+    const std::size_t octants = octree.getLevel(l.depth).size();
+    const std::size_t windows = (octants + cfg.patch_size - 1) / cfg.patch_size;
+    std::set<std::int64_t> seen(l.window.begin(), l.window.end());
+    if (l.dilation == 1) {
+      EXPECT_EQ(seen.size(), windows) << "depth " << l.depth;
+      EXPECT_EQ(*seen.rbegin(), static_cast<std::int64_t>(windows) - 1);
+    }
+    EXPECT_GE(*seen.begin(), 0);
+  }
+  EXPECT_NEAR(w.points.col(0).maxCoeff(), 20.0f, 0.05f);  // metres again
+  pcl_hfl_test::TempDir tmp;
+  const auto files = pcl_hfl::writeAttentionWindows(tmp / "scan", w);
+  ASSERT_EQ(files.size(), w.levels.size() + 1);
+  pcl::PointCloud<pcl::PointXYZRGB> coloured;
+  ASSERT_EQ(pcl::io::loadPCDFile(files[0], coloured), 0);
+  EXPECT_EQ(coloured.size(), static_cast<std::size_t>(w.points.rows()));
+  const auto png = pcl_hfl_test::decodePng(pcl_hfl::io::readFile(files.back()));
+  EXPECT_EQ(png.width, static_cast<int>(w.levels.size()) * 430 + 10);
 }
 
 // ---- the tool ----

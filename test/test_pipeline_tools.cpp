@@ -428,6 +428,33 @@ TEST_F(PipelineTools, OutputsToADirectoryOrStdoutAndQueriesFromAList) {
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3) << r.out;  // header + one row per query
 }
 
+TEST_F(PipelineTools, QueryVerifyAddsPosesAndDumpWindowsWritesPictures) {
+  // Descriptor names are the cloud paths, so --verify finds the submaps by name; a cloud queried against itself
+  // is verified at the identity pose. --dump-windows writes the window clouds and the picture per input.
+  const auto clouds = writeClouds(3, "v", 6000);
+  fs::create_directories(tmp_ / "w");
+  ASSERT_EQ(describe("--combine --dump-windows " + quote(tmp_ / "w") + joined(clouds) + " " + quote(tmp_ / "db.desc")).status, 0);
+  EXPECT_TRUE(fs::exists(tmp_ / "w/v01.windows.png"));
+  EXPECT_TRUE(fs::exists(tmp_ / "w/v01.windows_d5.pcd"));
+  ASSERT_EQ(run(kBin + "/pcl_hfl_index -o " + quote(tmp_ / "db.hfli") + " " + quote(tmp_ / "db.desc")).status, 0);
+  const Result r = run(kBin + "/pcl_hfl_query -i " + quote(tmp_ / "db.hfli") + " -k 2 --verify --verify-k 3 " +
+                       quote(tmp_ / "db.desc"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::istringstream lines(r.out);
+  std::string header, first;
+  std::getline(lines, header);
+  std::getline(lines, first);
+  EXPECT_NE(header.find("\tverified\tfitness\trmse\ttx\tty\ttz\troll\tpitch\tyaw\trank_before"), std::string::npos);
+  std::vector<std::string> f;
+  std::istringstream cells(first);
+  for (std::string c; std::getline(cells, c, '\t');) f.push_back(c);
+  ASSERT_EQ(f.size(), 17u) << first;
+  EXPECT_EQ(f[0], f[2]) << "the query's own cloud comes first";
+  EXPECT_EQ(f[7], "1") << first;
+  EXPECT_LT(std::abs(std::stod(f[10])), 0.05) << first;  // tx
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1 + 3 * 2) << r.out;
+}
+
 TEST_F(PipelineTools, ProgressLinesWhenStderrIsNotATerminal) {
   const auto clouds = writeClouds(4);
   fs::create_directories(tmp_ / "p");

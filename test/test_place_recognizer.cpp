@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
 #include <pcl_hfl/exceptions.h>
@@ -233,6 +234,52 @@ TEST_F(PlaceRecognizerTest, SavedMapKeepsTheCropOverride) {
   EXPECT_EQ(back.getModelIdentity(), r.getModelIdentity());
   EXPECT_NO_THROW(back.load(dir));
   EXPECT_EQ(back.size(), r.size());
+}
+
+TEST_F(PlaceRecognizerTest, VerifyReRanksAndGivesTheRelativePose) {
+  // The query is scene 3 seen from 2 m / 1 m away, turned by 30 degrees: verification registers it to scan 3 and
+  // returns the pose that maps the query into scan 3's frame; the map keeps doing so after save/load.
+  PlaceRecognizer::Config config = tinyConfig(model_);
+  config.verify = true;
+  config.verify_k = kScenes;
+  PlaceRecognizer r(config);
+  std::vector<pcl_hfl::PointMatrix> dense;
+  for (int i = 0; i < kScenes; ++i) {
+    dense.push_back(syntheticScene(static_cast<unsigned>(i), 8000));
+    r.addScan(dense.back(), positionOf(i));
+  }
+  Eigen::Matrix4d scan_T_query = Eigen::Matrix4d::Identity();
+  const double yaw = 30.0 * M_PI / 180.0;
+  scan_T_query.topLeftCorner<3, 3>() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  scan_T_query.topRightCorner<3, 1>() << 2.0, 1.0, 0.0;
+  const Eigen::Matrix4d query_T_scan = scan_T_query.inverse();
+  pcl_hfl::PointMatrix query = dense[3];
+  for (Eigen::Index i = 0; i < query.rows(); ++i) {
+    const Eigen::Vector4d p(dense[3](i, 0), dense[3](i, 1), dense[3](i, 2), 1.0);
+    query.row(i) = (query_T_scan * p).head<3>().cast<float>().transpose();
+  }
+  auto check = [&](const PlaceRecognizer& rec) {
+    const auto m = rec.query(query, 2);
+    ASSERT_EQ(m.size(), 2u);
+    EXPECT_EQ(m[0].id, 3u);
+    ASSERT_TRUE(m[0].verification.has_value());
+    EXPECT_TRUE(m[0].verification->verified) << "fitness " << m[0].verification->fitness;
+    const Eigen::Matrix4d& got = m[0].verification->candidate_T_query;
+    EXPECT_LT((got.topRightCorner<3, 1>() - scan_T_query.topRightCorner<3, 1>()).norm(), 0.5) << got;
+    const double yaw_got = std::atan2(got(1, 0), got(0, 0));
+    EXPECT_LT(std::abs(yaw_got - yaw) * 180.0 / M_PI, 3.0);
+  };
+  check(r);
+  EXPECT_FALSE(r.queryDescriptor(r.describe(query), 1).at(0).verification.has_value());
+  const std::string dir = tmp_ / "verifying";
+  r.save(dir);
+  EXPECT_TRUE(fs::exists(dir + "/current/submaps/3.pcd"));
+  const PlaceRecognizer::Config saved = PlaceRecognizer::loadConfig(dir);
+  EXPECT_TRUE(saved.verify);
+  EXPECT_EQ(saved.verify_k, kScenes);
+  PlaceRecognizer back(saved);
+  back.load(dir);
+  check(back);
 }
 
 TEST_F(PlaceRecognizerTest, LoadRefusesAnotherModelAndBrokenMaps) {

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/features/attention_windows.h>
 #include <pcl_hfl/features/descriptor_pipeline.h>
 #include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/io/descriptor_file.h>
@@ -56,7 +57,7 @@ bool fileExists(const std::string& p) {
 
 int run(int argc, char** argv) {
   ModelOptions model_opts;
-  std::string list_file, format_name = "desc";
+  std::string list_file, format_name = "desc", dump_windows;
   int batch_size = 1;
   bool combine = false, resume = false, quiet = false, timing = false;
   std::vector<std::string> positional;
@@ -71,6 +72,9 @@ int run(int argc, char** argv) {
       ("resume", po::bool_switch(&resume), "skip inputs whose valid output already exists")
       ("quiet,q", po::bool_switch(&quiet), "no progress bar")
       ("time", po::bool_switch(&timing), "print timing on stderr")
+      ("dump-windows", po::value(&dump_windows),
+       "also write, into the existing directory DIR, each input's attention windows at every attention depth: "
+       "<name>.windows_d<depth>.pcd (x y z rgb) and a bird's-eye <name>.windows.png")
       ("inputs", po::value(&positional)->multitoken(), "IN.pcd... OUT (the positional arguments)");
   opts.add(modelOptionsDescription(model_opts));
   po::variables_map vm;
@@ -81,6 +85,8 @@ int run(int argc, char** argv) {
   const std::vector<std::string> inputs = collectInputs(positional, list_file);
   if (inputs.empty()) throw po::error("no input clouds");
   if (batch_size < 1) throw po::error("--batch-size must be >= 1");
+  if (!dump_windows.empty() && !isDirectory(dump_windows))
+    throw po::error("--dump-windows '" + dump_windows + "' is not an existing directory");
   auto format = pcl_hfl::io::parseDescriptorFileFormat(format_name);
   const bool to_stdout = out_path == "-";
   if (to_stdout) {
@@ -174,6 +180,9 @@ int run(int argc, char** argv) {
         pcl_hfl::PreprocessingStats stats;
         prepared.push_back(pipeline_storage->prepare(cloud.points, &stats));
         members.push_back(todo[j]);
+        if (!dump_windows.empty())
+          pcl_hfl::writeAttentionWindows((std::filesystem::path(dump_windows) / stemOf(in)).string(),
+                                         pcl_hfl::attentionWindows(*pipeline_storage, cloud.points));
         if (stats.keptFraction() < pcl_hfl::kLowKeptFraction)
           progress.message("pcl_hfl_describe: warning: " + in + ": only " +
                            std::to_string(prepared.back().rows()) + " of " +

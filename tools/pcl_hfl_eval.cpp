@@ -18,7 +18,7 @@ using namespace pcl_hfl;
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_eval", [&]() -> int {
     std::vector<std::string> database_paths, query_paths;
-    std::string metadata_path, database_runs, csv, plot, pr_plot, assume_model;
+    std::string metadata_path, database_runs, csv, plot, pr_plot, map_plot, assume_model;
     evaluation::EvaluationOptions opt;
     bool keep_same_run = false;
     po::options_description opts(
@@ -45,7 +45,9 @@ int main(int argc, char** argv) {
         ("csv", po::value(&csv), "write the full table (AR@1..25) as CSV")
         ("plot", po::value(&plot), "write the recall@N curves as PNG")
         ("pr-plot", po::value(&pr_plot), "write the precision-recall curve over the top match's descriptor distance "
-         "as PNG (for choosing pcl_hfl_query --max-distance)");
+         "as PNG (for choosing pcl_hfl_query --max-distance)")
+        ("map-plot", po::value(&map_plot), "write a bird's-eye PNG of the database and each query's top match "
+         "(green right, red wrong)");
     opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
     po::variables_map vm;
     if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm)) return pcl_hfl_tools::kExitOk;
@@ -69,6 +71,7 @@ int main(int argc, char** argv) {
                              " QUERIES";
     if (!plot.empty()) evaluation::writeRecallPlot(plot, report, "RECALL@N, " + sets);
     if (!pr_plot.empty()) evaluation::writePrecisionRecallPlot(pr_plot, report, "PRECISION-RECALL, " + sets);
+    if (!map_plot.empty()) evaluation::writeMatchMap(map_plot, report, database, queries, metadata, "TOP MATCHES, " + sets);
     pcl_hfl_tools::logInfo("pcl_hfl_eval: " + std::to_string(report.pairs.size()) + " pairs over " +
                            std::to_string(report.locations.size()) + " locations");
     return pcl_hfl_tools::kExitOk;

@@ -3,6 +3,7 @@
 // pcl_hfl_describe (installed beside this tool), so queries of .desc files never start LibTorch.
 #include <cerrno>
 #include <cstring>
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 #include <limits>
@@ -20,7 +21,9 @@
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
+#include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/retrieval/match_report.h>
+#include <pcl_hfl/verification/result_verification.h>
 
 #include "tool_common.h"
 
@@ -84,9 +87,11 @@ io::DescriptorSet describeClouds(const std::vector<std::string>& clouds, const p
 
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_query", [&]() -> int {
-    std::string index_path, format = "tsv", output, list_file, assume_model;
+    std::string index_path, format = "tsv", output, list_file, assume_model, submap_root;
     std::vector<std::string> positional;
-    int k = 25;
+    int k = 25, verify_k = 10;
+    bool verify = false;
+    pcl_hfl::MatchVerifier::Params verification;
     float max_distance = std::numeric_limits<float>::infinity();
     pcl_hfl_tools::IndexOptions index_opts;
     pcl_hfl_tools::ModelOptions model_opts;
@@ -95,8 +100,11 @@ int main(int argc, char** argv) {
         "Prints the k best database matches of every query descriptor. Raw .pcd clouds are described first (by\n"
         "pcl_hfl_describe) with the model options, which must give the model the index was built with.\n"
         "Exit status: 0 done, 1 failed input or model mismatch, 2 bad usage.\n"
+        "With --verify, the best --verify-k matches are registered to the query (their submaps are the clouds the\n"
+        "names point to, under --submap-root), re-ranked verified first, and get a relative pose (docs/verification.md).\n"
         "Example: pcl_hfl_query -i map.hfli -k 5 --max-distance 0.8 scans.desc > matches.tsv\n"
         "         pcl_hfl_query -i map.hfli --weights w.pth scan.pcd\n"
+        "         pcl_hfl_query -i map.hfli -k 1 --verify --submap-root /data/submaps queries.desc\n"
         "Options");
     opts.add_options()
         ("help,h", "print this help")
@@ -106,6 +114,11 @@ int main(int argc, char** argv) {
         ("max-distance", po::value(&max_distance), "drop matches with a larger L2 descriptor distance")
         ("output,o", po::value(&output), "write here (atomic) instead of stdout")
         ("list", po::value(&list_file), "read query paths from FILE, one per line ('-' = stdin)")
+        ("verify", po::bool_switch(&verify), "register the best matches to the query and re-rank them")
+        ("verify-k", po::value(&verify_k)->default_value(verify_k), "--verify: matches registered per query")
+        ("submap-root", po::value(&submap_root), "--verify: relative submap names (cloud paths) are under DIR")
+        ("min-fitness", po::value(&verification.min_fitness)->default_value(verification.min_fitness),
+         "--verify: inlier fraction a verified match needs")
         ("inputs", po::value(&positional)->multitoken(), "query .desc files or .pcd clouds");
     opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, false));
     opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
@@ -115,6 +128,13 @@ int main(int argc, char** argv) {
     if (index_path.empty()) throw po::error("--index is required");
     if (format != "tsv" && format != "json") throw po::error("--format must be tsv or json, not '" + format + "'");
     if (k < 1) throw po::error("-k must be >= 1");
+    if (verify_k < 1) throw po::error("--verify-k must be >= 1");
+    pcl_hfl::MatchVerifier verifier;
+    try {
+      verifier.setParams(verification);
+    } catch (const InvalidInputError& e) {
+      throw po::error(e.what());
+    }
     const std::vector<std::string> inputs = pcl_hfl_tools::collectInputs(positional, list_file);
     if (inputs.empty()) throw po::error("no query .desc files");
     retrieval::DescriptorIndex index = retrieval::DescriptorIndex::load(index_path);
@@ -152,11 +172,20 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i < sets.size(); ++i) {
       std::vector<retrieval::QueryResult> r;
       try {
-        r = retrieval::queryIndex(index, sets[i], k, max_distance);
+        r = retrieval::queryIndex(index, sets[i], verify ? std::max(k, verify_k) : k, max_distance);
       } catch (const InvalidInputError& e) {
         throw InvalidInputError(set_sources[i] + ": " + e.what());
       }
       results.insert(results.end(), r.begin(), r.end());
+    }
+    if (verify) {
+      pcl_hfl::ResultVerifier verifier_run(verifier, [&submap_root](const std::string& name) {
+        const std::filesystem::path p(name);
+        return io::loadPointsPCD((p.is_relative() && !submap_root.empty() ? std::filesystem::path(submap_root) / p : p)
+                                     .string())
+            .points;
+      });
+      verifier_run.verify(results, index, static_cast<std::size_t>(k));
     }
     auto write = [&](std::ostream& out) {
       if (format == "json") retrieval::writeMatchesJson(out, index, results);

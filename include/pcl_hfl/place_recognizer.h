@@ -30,7 +30,9 @@
 #include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
+#include <pcl_hfl/retrieval/match_report.h>
 #include <pcl_hfl/retrieval/positions.h>
+#include <pcl_hfl/verification/match_verifier.h>
 
 namespace pcl_hfl {
 
@@ -47,6 +49,12 @@ class PlaceRecognizer {
     int exclude_recent = 0;             ///< the last N added scans are never candidates (loop closure: e.g. 50)
     int top_k = 1;                      ///< matches returned when query() is given no k
     float max_distance = std::numeric_limits<float>::infinity();  ///< matches farther (L2) are dropped
+    /** Verify query()'s best verify_k candidates by registration and re-rank them verified first; each Match then
+     *  carries the relative pose. Scans added while this is on keep a voxelised copy of their points (saved with
+     *  the map). Fixed at construction, as the model. */
+    bool verify = false;
+    int verify_k = 10;
+    MatchVerifier::Params verification;
   };
 
   /** One candidate place, closest first. */
@@ -55,6 +63,9 @@ class PlaceRecognizer {
     std::string name;
     float distance = 0.0f;                        ///< L2 distance between the descriptors
     std::optional<retrieval::Position> position;  ///< when the scan was added with a pose
+    /** With Config::verify: what registration found (the pose maps the query into this scan's frame); empty for
+     *  scans without points (addDescriptor) and for queryDescriptor(). */
+    std::optional<retrieval::MatchCheck> verification;
   };
 
   /** Loads the model. \throws ModelError / IOError / FormatError (weights, config), InvalidInputError (config). */
@@ -64,8 +75,8 @@ class PlaceRecognizer {
   PlaceRecognizer& operator=(PlaceRecognizer&&) noexcept;
 
   const Config& getConfig() const;
-  /** exclude_recent, top_k, max_distance and the index params take effect at once; the model part is ignored
-   *  (it is fixed at construction). \throws InvalidInputError for negative or zero counts. */
+  /** exclude_recent, top_k, max_distance, verify_k and the index params take effect at once; the model, verify and
+   *  verification are fixed at construction. \throws InvalidInputError for negative or zero counts. */
   void setConfig(const Config& config);
   /** The identity recorded in descriptor files and saved maps. */
   const io::ModelIdentity& getModelIdentity() const;
@@ -100,7 +111,8 @@ class PlaceRecognizer {
                             const std::string& name = std::string());
 
   /** The best matches of a cloud among the scans added so far, except the last exclude_recent ones and those
-   *  farther than max_distance. k <= 0 means Config::top_k. The cloud is not added. */
+   *  farther than max_distance. k <= 0 means Config::top_k. The cloud is not added. With Config::verify the best
+   *  verify_k are registered and re-ranked (verified first) before the first k are returned. */
   std::vector<Match> query(const PointMatrix& points, int k = 0) const;
   template <typename PointT>
   std::vector<Match> query(const pcl::PointCloud<PointT>& cloud, int k = 0) const {

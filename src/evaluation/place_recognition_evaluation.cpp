@@ -23,6 +23,7 @@ namespace evaluation {
 namespace {
 
 using retrieval::PositionRecord;
+using detail::Rgb;
 
 struct Group {
   std::string run;
@@ -268,10 +269,60 @@ void writePrecisionRecallPlot(const std::string& path, const EvaluationReport& r
   io::writeFileAtomically(path, detail::renderPlot(plot));
 }
 
+void writeMatchMap(const std::string& path, const EvaluationReport& report, const io::DescriptorSet& database,
+                   const io::DescriptorSet& queries, const std::vector<PositionRecord>& metadata,
+                   const std::string& title) {
+  std::unordered_map<std::string, const PositionRecord*> by_name;
+  for (const auto& r : metadata) by_name.emplace(r.name, &r);
+  auto position = [&](const io::DescriptorSet& set, std::size_t row) -> const PositionRecord* {
+    const auto it = by_name.find(set.names[row]);
+    return it == by_name.end() ? nullptr : it->second;
+  };
+  detail::PlotSeries db{"database", Rgb{170, 170, 170}, {}, true, false, false, false, 1};
+  detail::PlotSeries right{"top match right", Rgb{44, 160, 44}, {}, false, false, true, true};
+  detail::PlotSeries wrong{"top match wrong", Rgb{214, 39, 40}, {}, false, false, true, true};
+  detail::PlotSeries query_right{"", Rgb{44, 160, 44}, {}, true, false, false, false, 2};
+  detail::PlotSeries query_wrong{"", Rgb{214, 39, 40}, {}, true, false, false, false, 2};
+  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+  auto extend = [&](const PositionRecord* r) {
+    x0 = std::min(x0, r->position.x);
+    x1 = std::max(x1, r->position.x);
+    y0 = std::min(y0, r->position.y);
+    y1 = std::max(y1, r->position.y);
+  };
+  for (std::size_t i = 0; i < database.size(); ++i)
+    if (const auto* r = position(database, i)) {
+      db.points.push_back({r->position.x, r->position.y});
+      extend(r);
+    }
+  for (const auto& o : report.outcomes) {
+    if (!o.evaluated || o.top_match == SIZE_MAX) continue;  // queries without a true place say nothing here
+    const auto* q = position(queries, o.query);
+    const auto* m = position(database, o.top_match);
+    if (!q || !m) continue;
+    extend(q);
+    auto& line = o.correct ? right : wrong;
+    line.points.push_back({q->position.x, q->position.y});
+    line.points.push_back({m->position.x, m->position.y});
+    (o.correct ? query_right : query_wrong).points.push_back({q->position.x, q->position.y});
+  }
+  if (x0 > x1) throw InvalidInputError("map picture: no positions to draw");
+  const double margin = 0.05 * std::max({x1 - x0, y1 - y0, 1.0});
+  detail::PlotSpec plot;
+  plot.title = title.empty() ? "TOP MATCHES" : title;
+  plot.width = plot.height = 900;
+  plot.equal_aspect = true;
+  const double tick = detail::niceTick(0.0, std::max(x1 - x0, y1 - y0) + 2 * margin, 6);
+  plot.x = {"X (M)", x0 - margin, x1 + margin, tick, tick < 1 ? 1 : 0};
+  plot.y = {"Y (M)", y0 - margin, y1 + margin, tick, tick < 1 ? 1 : 0};
+  plot.series = {db, right, wrong, query_right, query_wrong};
+  io::writeFileAtomically(path, detail::renderPlot(plot));
+}
+
 void writeRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title) {
   detail::PlotSpec plot;
   plot.title = title.empty() ? "RECALL@N" : title;
-  plot.x = {"N (CANDIDATES RETRIEVED)", 1.0, static_cast<double>(kNumNeighbours), 4.0, 0};
+  plot.x = {"N (CANDIDATES RETRIEVED)", 1.0, static_cast<double>(kNumNeighbours), 5.0, 0};
   plot.y = {"AR@N (%)", 0.0, 100.0, 10.0, 0};
   std::vector<std::pair<std::string, const RecallMetrics*>> curves;
   for (const auto& l : report.locations) curves.push_back({l.location.empty() ? "all" : l.location, &l.metrics});

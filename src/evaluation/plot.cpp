@@ -33,24 +33,33 @@ double niceTick(double min, double max, int ticks) {
   return 10.0 * mag;
 }
 
-std::string renderPlot(const PlotSpec& s) {
+std::string renderPlot(const PlotSpec& spec) {
   const Rgb white{255, 255, 255}, black{0, 0, 0}, grid{225, 225, 225};
-  const int left = 100, right = s.y_right ? 100 : 30, top = 60, bottom = 80;
-  Canvas cv(s.width, s.height, white);
-  const double pw = s.width - left - right, ph = s.height - top - bottom;
+  const int left = 100, right = spec.y_right ? 100 : 30, top = 60, bottom = 80;
+  Canvas cv(spec.width, spec.height, white);
+  const double pw = spec.width - left - right, ph = spec.height - top - bottom;
+  PlotSpec s = spec;
+  if (s.equal_aspect) {  // metres per pixel equal on both axes
+    const double per_px = std::max((s.x.max - s.x.min) / pw, (s.y.max - s.y.min) / ph);
+    const double cx = 0.5 * (s.x.min + s.x.max), cy = 0.5 * (s.y.min + s.y.max);
+    s.x.min = cx - 0.5 * per_px * pw;
+    s.x.max = cx + 0.5 * per_px * pw;
+    s.y.min = cy - 0.5 * per_px * ph;
+    s.y.max = cy + 0.5 * per_px * ph;
+  }
   auto span = [](const PlotAxis& a) { return a.max > a.min ? a.max - a.min : 1.0; };
   auto px = [&](double x) { return left + (x - s.x.min) / span(s.x) * pw; };
   auto pyOf = [&](const PlotAxis& a) { return [&, a](double y) { return top + (1.0 - (y - a.min) / span(a)) * ph; }; };
   const auto py = pyOf(s.y);
 
-  // Grid and tick labels.
-  for (double x = s.x.min; x <= s.x.max + 1e-9 * span(s.x); x += s.x.tick) {
+  // Grid and tick labels, on multiples of the tick.
+  for (double x = std::ceil(s.x.min / s.x.tick - 1e-9) * s.x.tick; x <= s.x.max + 1e-9 * span(s.x); x += s.x.tick) {
     cv.line(px(x), top, px(x), top + ph, grid);
     const std::string t = tickLabel(x, s.x.decimals);
     cv.text(static_cast<int>(px(x)) - Canvas::textWidth(t) / 2, top + static_cast<int>(ph) + 10, t, black);
   }
   const Rgb left_colour = s.y_right && !s.series.empty() ? s.series.front().colour : black;
-  for (double y = s.y.min; y <= s.y.max + 1e-9 * span(s.y); y += s.y.tick) {
+  for (double y = std::ceil(s.y.min / s.y.tick - 1e-9) * s.y.tick; y <= s.y.max + 1e-9 * span(s.y); y += s.y.tick) {
     cv.line(left, py(y), left + pw, py(y), grid);
     const std::string t = tickLabel(y, s.y.decimals);
     cv.text(left - 10 - Canvas::textWidth(t), static_cast<int>(py(y)) - 7, t, left_colour);
@@ -80,17 +89,17 @@ std::string renderPlot(const PlotSpec& s) {
       return std::isfinite(x) && std::isfinite(y) && px(x) >= left - 1 && px(x) <= left + pw + 1 && y_of(y) >= top - 1 &&
              y_of(y) <= top + ph + 1;
     };
-    for (std::size_t i = 1; i < series.points.size(); ++i) {
+    for (std::size_t i = 1; series.lines && i < series.points.size(); i += series.segments ? 2 : 1) {
       const auto& a = series.points[i - 1];
       const auto& b = series.points[i];
       if (inside(a.first, a.second) && inside(b.first, b.second))
-        cv.line(px(a.first), y_of(a.second), px(b.first), y_of(b.second), series.colour, 3);
+        cv.line(px(a.first), y_of(a.second), px(b.first), y_of(b.second), series.colour, series.segments ? 1 : 3);
     }
     if (series.markers)
       for (const auto& p : series.points)
         if (inside(p.first, p.second)) {
-          const int x = static_cast<int>(px(p.first)), y = static_cast<int>(y_of(p.second));
-          cv.fillRect(x - 3, y - 3, x + 3, y + 3, series.colour);
+          const int x = static_cast<int>(px(p.first)), y = static_cast<int>(y_of(p.second)), m = series.marker_size;
+          cv.fillRect(x - m, y - m, x + m, y + m, series.colour);
         }
   }
   // Legend, lower right inside the plot.

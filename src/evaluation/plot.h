@@ -25,6 +25,9 @@ struct PlotSeries {
   std::vector<std::pair<double, double>> points;  ///< (x, y); non-finite values break the line
   bool markers = true;
   bool right_axis = false;  ///< plotted against PlotSpec::y_right
+  bool lines = true;        ///< join the points (false: markers only)
+  bool segments = false;    ///< with lines: points 2i and 2i+1 are one segment each, not one polyline
+  int marker_size = 3;      ///< half-width of the square markers, pixels
 };
 
 struct PlotSpec {
@@ -33,6 +36,8 @@ struct PlotSpec {
   std::optional<PlotAxis> y_right;
   std::vector<PlotSeries> series;
   int width = 900, height = 600;
+  /** One unit is as long on both axes (maps): the shorter axis range is widened around its centre. */
+  bool equal_aspect = false;
 };
 
 /** The i-th colour of a qualitative palette (distinct for the first 8). */

@@ -98,6 +98,29 @@ Octree::Octree(int depth) : depth_(depth) {
                             std::to_string(kMinDepth) + ", " + std::to_string(kMaxDepth) + "]");
 }
 
+std::vector<std::int32_t> Octree::pointRows(const PointMatrix& cloud, int depth, int batch_index) const {
+  if (depth < 0 || depth > depth_) throw InvalidInputError("pointRows: depth " + std::to_string(depth) + " out of range");
+  if (batch_index < 0 || batch_index >= batch_size_)
+    throw InvalidInputError("pointRows: cloud " + std::to_string(batch_index) + " is not in the batch");
+  const OctreeLevel& lv = getLevel(depth);
+  const std::uint64_t coord_mask = (std::uint64_t(1) << depth_) - 1;
+  const float scale = std::ldexp(1.0f, depth_ - 1);
+  const std::uint64_t batch_bits = static_cast<std::uint64_t>(batch_index) << kBatchShift;
+  std::vector<std::int32_t> rows(static_cast<std::size_t>(cloud.rows()));
+  for (Eigen::Index i = 0; i < cloud.rows(); ++i) {
+    std::uint32_t c[3];
+    for (int a = 0; a < 3; ++a)  // the leaf coordinates exactly as build() computes them, then the ancestor's
+      c[a] = static_cast<std::uint32_t>((static_cast<std::int64_t>((cloud(i, a) + 1.0f) * scale) & coord_mask) >>
+                                        (depth_ - depth));
+    const std::uint64_t key = batch_bits | mortonKey(c[0], c[1], c[2]);
+    const auto it = std::lower_bound(lv.keys.begin(), lv.keys.end(), key);
+    if (it == lv.keys.end() || *it != key)
+      throw InvalidInputError("pointRows: point " + std::to_string(i) + " lies in no octant of the built octree");
+    rows[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(it - lv.keys.begin());
+  }
+  return rows;
+}
+
 const OctreeLevel& Octree::getLevel(int d) const {
   if (d < 0 || d >= static_cast<int>(levels_.size()))
     throw InvalidInputError("octree depth " + std::to_string(d) + " is not built (tree depth " +

@@ -1,6 +1,9 @@
 #include <pcl_hfl/retrieval/match_report.h>
 
+#include <algorithm>
+#include <array>
 #include <charconv>
+#include <cmath>
 
 #include <cstdio>
 #include <ostream>
@@ -42,10 +45,26 @@ std::string shortest(T v) {
   return std::string(buf, r.ptr);
 }
 
+// x y z roll pitch yaw (metres, degrees) of a rigid transform, ZYX Euler angles as pcl::getEulerAngles gives them.
+std::array<double, 6> xyzRpy(const Eigen::Matrix4d& t) {
+  const Eigen::Matrix3d r = t.topLeftCorner<3, 3>();
+  const double deg = 180.0 / M_PI;
+  return {t(0, 3), t(1, 3), t(2, 3), std::atan2(r(2, 1), r(2, 2)) * deg,
+          std::asin(std::max(-1.0, std::min(1.0, -r(2, 0)))) * deg, std::atan2(r(1, 0), r(0, 0)) * deg};
+}
+
+bool anyChecks(const std::vector<QueryResult>& results) {
+  for (const auto& r : results)
+    if (!r.checks.empty()) return true;
+  return false;
+}
+
 }  // namespace
 
 void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std::vector<QueryResult>& results) {
-  out << "query\trank\tname\tdistance\tx\ty\tz\n";
+  const bool verified = anyChecks(results);
+  out << "query\trank\tname\tdistance\tx\ty\tz"
+      << (verified ? "\tverified\tfitness\trmse\ttx\tty\ttz\troll\tpitch\tyaw\trank_before" : "") << '\n';
   for (const auto& r : results)
     for (std::size_t i = 0; i < r.matches.size(); ++i) {
       const Match& m = r.matches[i];
@@ -54,6 +73,16 @@ void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std:
         out << '\t' << shortest(p->x) << '\t' << shortest(p->y) << '\t' << (p->has_z ? shortest(p->z) : "");
       else
         out << "\t\t\t";
+      if (verified) {
+        if (i < r.checks.size()) {
+          const MatchCheck& c = r.checks[i];
+          out << '\t' << (c.verified ? 1 : 0) << '\t' << shortest(c.fitness) << '\t' << shortest(c.rmse);
+          for (double v : xyzRpy(c.candidate_T_query)) out << '\t' << shortest(v);
+          out << '\t' << c.rank_before + 1;
+        } else {
+          out << "\t\t\t\t\t\t\t\t\t\t";
+        }
+      }
       out << '\n';
     }
 }
@@ -68,6 +97,19 @@ void writeMatchesJson(std::ostream& out, const DescriptorIndex& index, const std
       if (const auto p = index.getPosition(r.matches[i].id)) {
         m["position"] = {{"x", p->x}, {"y", p->y}};
         if (p->has_z) m["position"]["z"] = p->z;
+      }
+      if (i < r.checks.size()) {
+        const MatchCheck& c = r.checks[i];
+        std::vector<double> pose;
+        for (int row = 0; row < 4; ++row)
+          for (int col = 0; col < 4; ++col) pose.push_back(c.candidate_T_query(row, col));
+        const auto x = xyzRpy(c.candidate_T_query);
+        m["verification"] = {{"verified", c.verified},
+                             {"fitness", c.fitness},
+                             {"rmse", std::isfinite(c.rmse) ? nlohmann::json(c.rmse) : nlohmann::json(nullptr)},
+                             {"rank_before", c.rank_before + 1},
+                             {"candidate_T_query", pose},
+                             {"xyz_rpy", std::vector<double>(x.begin(), x.end())}};
       }
       matches.push_back(std::move(m));
     }

@@ -77,6 +77,13 @@ std::vector<PrecisionRecallPoint> precisionRecall(const EvaluationReport& report
 /** PNG of the precision-recall curve over the match distance, with the threshold of the best F1 marked. Atomic. */
 void writePrecisionRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title = "");
 
+/** Bird's-eye PNG of the evaluation (equal axes, metres): the database positions, and every evaluated query's
+ *  position joined to its top match, green when right, red when wrong. Atomic. \throws InvalidInputError when no
+ *  position is known. */
+void writeMatchMap(const std::string& path, const EvaluationReport& report, const io::DescriptorSet& database,
+                   const io::DescriptorSet& queries, const std::vector<retrieval::PositionRecord>& metadata,
+                   const std::string& title = "");
+
 /** PNG of AR@N (0-100 %) over N = 1..25: one curve per location (and the average when there are several), under
  *  \p title (e.g. the model and the sets). Atomic write. */
 void writeRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title = "");

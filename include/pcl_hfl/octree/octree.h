@@ -60,6 +60,11 @@ class Octree {
   /** Depth d in [0, D]. */
   const OctreeLevel& getLevel(int d) const;
 
+  /** For each point of \p cloud (cloud \p batch_index of the batch built, as given to build()): the row at depth
+   *  \p depth of the octant that holds it, e.g. to colour points by the attention window of their octant.
+   *  \throws InvalidInputError for a depth or batch index out of range, or a point that is in no octant. */
+  std::vector<std::int32_t> pointRows(const PointMatrix& cloud, int depth, int batch_index = 0) const;
+
   /** The 3-channel input feature 'P' (spec §2.6): leaf average mapped back to [-1,1], N_D x 3 row-major. */
   const std::vector<float>& getInputFeatureP() const { return feature_p_; }
 

@@ -1,18 +1,32 @@
 #pragma once
 /** \file match_report.h Query results as TSV or JSON, with database names, distances and known positions. */
+#include <cstddef>
 #include <iosfwd>
 #include <limits>
 #include <string>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include <pcl_hfl/retrieval/descriptor_index.h>
 
 namespace pcl_hfl {
 namespace retrieval {
 
+/** What geometric verification (verification/result_verification.h) found for one match. */
+struct MatchCheck {
+  bool verified = false;
+  double fitness = 0.0;  ///< inlier fraction of the query's structure points
+  double rmse = std::numeric_limits<double>::infinity();
+  Eigen::Matrix4d candidate_T_query = Eigen::Matrix4d::Identity();  ///< maps query points into the match's frame
+  std::size_t rank_before = 0;  ///< 0-based rank by descriptor distance, before re-ranking
+  EIGEN_MAKE_ALIGNED_OPERATOR_NEW
+};
+
 struct QueryResult {
   std::string query;           ///< the query's name
-  std::vector<Match> matches;  ///< closest first
+  std::vector<Match> matches;  ///< closest first (verified first after verification)
+  std::vector<MatchCheck, Eigen::aligned_allocator<MatchCheck>> checks;  ///< empty, or one per match
 };
 
 /** Searches every descriptor of `queries` (top k, batched) and drops matches farther than `max_distance`.
@@ -20,11 +34,15 @@ struct QueryResult {
 std::vector<QueryResult> queryIndex(const DescriptorIndex& index, const io::DescriptorSet& queries, int k,
                                     float max_distance = std::numeric_limits<float>::infinity());
 
-/** Header `query rank name distance x y z`, one row per match, rank from 1, empty x/y/z when unknown. */
+/** Header `query rank name distance x y z`, one row per match, rank from 1, empty x/y/z when unknown; when the
+ *  results were verified, also `verified fitness rmse tx ty tz roll pitch yaw rank_before` (metres, degrees; the
+ *  pose maps the query into the match's frame; rank_before from 1). Names are written as they are: names with tabs
+ *  or line breaks are refused where they are made. */
 void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std::vector<QueryResult>& results);
 
 /** `[{"query":..,"matches":[{"rank":1,"name":..,"distance":..,"position":{"x":..,"y":..[,"z":..]}}]}]`
- *  (position omitted when unknown). */
+ *  (position omitted when unknown); verified results add `"verification":{"verified","fitness","rmse","rank_before",
+ *  "candidate_T_query":[16 numbers, row-major],"xyz_rpy":[6]}`. */
 void writeMatchesJson(std::ostream& out, const DescriptorIndex& index, const std::vector<QueryResult>& results);
 
 }  // namespace retrieval

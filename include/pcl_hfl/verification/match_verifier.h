@@ -18,7 +18,7 @@
 
 #include <Eigen/Core>
 
-#include <pcl_hfl/octree/octree.h>  // PointMatrix (moves to point_matrix.h)
+#include <pcl_hfl/point_matrix.h>
 
 namespace pcl_hfl {
 

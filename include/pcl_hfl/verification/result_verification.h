@@ -1,0 +1,39 @@
+#pragma once
+/** \file result_verification.h Geometric verification of retrieval results: the step between an index's top-k and
+ *  a loop closure, for query reports (pcl_hfl_query --verify) over submaps reachable by name. */
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <pcl_hfl/retrieval/descriptor_index.h>
+#include <pcl_hfl/retrieval/match_report.h>
+#include <pcl_hfl/verification/match_verifier.h>
+
+namespace pcl_hfl {
+
+/** Re-ranks query results by registration: each query's matches are verified against their submaps, sorted
+ *  verified first (MatchVerifier::rerank's order), and get a MatchCheck each. Submaps come from a loader by name
+ *  (the index's names, the queries' names): a database submap is loaded and prepared once, however many queries
+ *  meet it. */
+class ResultVerifier {
+ public:
+  /** Points of the submap of a name (sensor frame). \throws (anything) when it cannot be read. */
+  using CloudLoader = std::function<PointMatrix(const std::string& name)>;
+
+  ResultVerifier(const MatchVerifier& verifier, CloudLoader loader);
+
+  /** Verifies every match of \p results (in place) against \p index's submaps; \p keep limits each result to its
+   *  first `keep` matches after re-ranking (0: all). \throws what the loader or the verifier throw, with the name. */
+  void verify(std::vector<retrieval::QueryResult>& results, const retrieval::DescriptorIndex& index,
+              std::size_t keep = 0);
+
+ private:
+  MatchVerifier::PreparedCloud::ConstPtr prepared(const std::string& name);
+
+  const MatchVerifier& verifier_;
+  CloudLoader loader_;
+  std::map<std::string, MatchVerifier::PreparedCloud::ConstPtr> cache_;
+};
+
+}  // namespace pcl_hfl

@@ -1,0 +1,51 @@
+#include <pcl_hfl/verification/result_verification.h>
+
+#include <pcl_hfl/exceptions.h>
+
+namespace pcl_hfl {
+
+ResultVerifier::ResultVerifier(const MatchVerifier& verifier, CloudLoader loader)
+    : verifier_(verifier), loader_(std::move(loader)) {}
+
+MatchVerifier::PreparedCloud::ConstPtr ResultVerifier::prepared(const std::string& name) {
+  auto it = cache_.find(name);
+  if (it != cache_.end()) return it->second;
+  try {
+    return cache_.emplace(name, verifier_.prepare(loader_(name))).first->second;
+  } catch (const InvalidInputError& e) {
+    throw InvalidInputError("submap '" + name + "': " + e.what());
+  }
+}
+
+void ResultVerifier::verify(std::vector<retrieval::QueryResult>& results, const retrieval::DescriptorIndex& index,
+                            std::size_t keep) {
+  for (auto& r : results) {
+    std::vector<MatchVerifier::Candidate> candidates;
+    for (const auto& m : r.matches) candidates.push_back({m.id, m.distance, prepared(index.getName(m.id))});
+    // The query's own cloud is used once: it is not kept in the cache.
+    MatchVerifier::PreparedCloud::ConstPtr query;
+    try {
+      query = verifier_.prepare(loader_(r.query));
+    } catch (const InvalidInputError& e) {
+      throw InvalidInputError("query '" + r.query + "': " + e.what());
+    }
+    const auto ranked = verifier_.rerank(*query, candidates);
+    const std::size_t n = keep ? std::min(keep, ranked.size()) : ranked.size();
+    std::vector<retrieval::Match> matches;
+    r.checks.clear();
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto& v = ranked[i];
+      matches.push_back({v.id, v.distance});
+      retrieval::MatchCheck c;
+      c.verified = v.verification.verified;
+      c.fitness = v.verification.fitness;
+      c.rmse = v.verification.rmse;
+      c.candidate_T_query = v.verification.candidate_T_query;
+      c.rank_before = v.rank_before;
+      r.checks.push_back(c);
+    }
+    r.matches = std::move(matches);
+  }
+}
+
+}  // namespace pcl_hfl
