@@ -4,14 +4,32 @@
 #include <filesystem>
 #include <set>
 
+#include <dlfcn.h>
+
 namespace pcl_hfl {
 
 namespace fs = std::filesystem;
+
+namespace {
+
+// <prefix>/share/pcl_hfl/models beside <prefix>/lib*/libpcl_hfl_core.so, wherever the package was installed to.
+std::string installedBesideTheLibrary() {
+  Dl_info info{};
+  if (!dladdr(reinterpret_cast<void*>(&modelDirectories), &info) || !info.dli_fname) return {};
+  std::error_code ec;
+  const fs::path lib = fs::canonical(info.dli_fname, ec);
+  if (ec) return {};
+  return (lib.parent_path().parent_path() / "share" / "pcl_hfl" / "models").string();
+}
+
+}  // namespace
 
 std::vector<std::string> modelDirectories() {
   std::vector<std::string> dirs;
   if (const char* env = std::getenv("PCL_HFL_MODELS_DIR"); env && *env) dirs.emplace_back(env);
   dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_BUILD) + "/models");
+  const std::string relocated = installedBesideTheLibrary();
+  if (!relocated.empty()) dirs.push_back(relocated);
   dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_INSTALL) + "/models");
   return dirs;
 }

@@ -298,6 +298,50 @@ TEST(AttentionWindows, EveryOctantOfADepthInItsWindowAndPictures) {
   EXPECT_EQ(png.width, static_cast<int>(w.levels.size()) * 430 + 10);
 }
 
+TEST(DefaultModel, FoundInTheModelsDirAndUsedWithoutSetModel) {
+  // A default model: models/default.cfg naming its weights (relative to the config). Tools' and classes' model
+  // when none is given; $PCL_HFL_DEFAULT_MODEL names another config.
+  pcl_hfl_test::TempDir tmp;
+  const pcl_hfl::ModelConfig cfg =
+      pcl_hfl::ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg");
+  const pcl_hfl::HotFormerLoc seeded(cfg, 11);
+  seeded.saveWeights(tmp / "w.pth");
+  std::ifstream in(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg");
+  std::stringstream text;
+  text << in.rdbuf() << "weights=w.pth\n";
+  std::ofstream(tmp / "default.cfg") << text.str();
+  setenv("PCL_HFL_MODELS_DIR", tmp.path().c_str(), 1);
+  const pcl_hfl::ModelConfig found = pcl_hfl::ModelConfig::preset(pcl_hfl::kDefaultPreset);
+  EXPECT_EQ(found.weights_path, tmp / "w.pth");
+  const pcl_hfl::LoadedModel loaded = pcl_hfl::loadModel(pcl_hfl::ModelSource());
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  for (int i = 0; i < 800; ++i) cloud->push_back(pcl::PointXYZ(0.05f * (i % 40), 0.07f * (i / 40), 0.3f * (i % 3)));
+  pcl_hfl::GlobalDescriptorEstimation<pcl::PointXYZ> implicit, explicit_model;
+  implicit.setInputCloud(cloud);
+  explicit_model.setModel(loaded.model);
+  explicit_model.setInputCloud(cloud);
+  pcl::PointCloud<pcl_hfl::GlobalDescriptorSignature256> a, b;
+  implicit.compute(a);
+  explicit_model.compute(b);
+  ASSERT_EQ(a.size(), 1u);
+  ASSERT_EQ(b.size(), 1u);
+  for (int i = 0; i < 256; ++i) ASSERT_EQ(a[0].descriptor[i], b[0].descriptor[i]);
+  // The environment variable wins for the default; a missing default is a clear error.
+  setenv("PCL_HFL_DEFAULT_MODEL", (tmp / "missing.cfg").c_str(), 1);
+  EXPECT_THROW(pcl_hfl::loadModel(pcl_hfl::ModelSource()), pcl_hfl::IOError);
+  unsetenv("PCL_HFL_DEFAULT_MODEL");
+  setenv("PCL_HFL_MODELS_DIR", (tmp / "empty").c_str(), 1);
+  if (!pcl_hfl_test::pathExists(std::string(PCL_HFL_SOURCE_DIR) + "/models/default.cfg")) {
+    try {
+      pcl_hfl::loadModel(pcl_hfl::ModelSource());
+      ADD_FAILURE() << "no default model, no error";
+    } catch (const pcl_hfl::ModelError& e) {
+      EXPECT_NE(std::string(e.what()).find("default"), std::string::npos) << e.what();
+    }
+  }
+  unsetenv("PCL_HFL_MODELS_DIR");
+}
+
 // ---- the tool ----
 
 TEST(DescribeTool, TextOutputMatchesOfficialDescriptorsWithBatching) {

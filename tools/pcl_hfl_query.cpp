@@ -149,12 +149,9 @@ int main(int argc, char** argv) {
       try {
         sets.push_back(io::readDescriptorFile(path, read_options));
         set_sources.push_back(path);
-      } catch (const FormatError& e) {
+      } catch (const FormatError&) {
         // Not a descriptor file: a .pcd is a raw cloud to describe (descriptor PCDs carry pcl_hfl metadata).
         if (!endsWith(path, ".pcd")) throw;
-        if (!model_opts.hasModel())
-          throw po::error(std::string(e.what()) + "; to query with a point cloud give the model (--weights FILE, "
-                          "or --random-weights for tests)");
         clouds.push_back(path);
       }
     }

@@ -44,7 +44,9 @@ po::options_description modelOptionsDescription(ModelOptions& o) {
   for (const auto& n : pcl_hfl::presetNames()) presets += (presets.empty() ? "" : ", ") + n;
   po::options_description d("Model");
   d.add_options()
-    ("preset", po::value(&o.preset)->default_value(o.preset), ("shipped model preset: " + presets).c_str())
+    ("preset", po::value(&o.preset)->default_value(o.preset),
+     ("shipped model: " + presets + " ('default' is the trained default model, the others are the official "
+      "structures and need --weights)").c_str())
     ("model-config", po::value(&o.config_path), "official [MODEL] config file instead of a preset")
     ("weights", po::value(&o.weights_path), "official weights: .pth state dict or .ckpt checkpoint")
     ("random-weights", po::bool_switch(&o.random_weights),
@@ -69,7 +71,6 @@ void validateModelOptions(const ModelOptions& o) {
   if (!o.coordinates.empty() && o.coordinates != "cartesian" && o.coordinates != "cylindrical")
     throw po::error("--coordinates must be cartesian or cylindrical, not '" + o.coordinates + "'");
   if (o.threads < 0) throw po::error("--threads must be >= 0");
-  if (!o.hasModel()) throw po::error("--weights FILE is required (or --random-weights for pipeline tests)");
 }
 
 std::vector<std::string> modelArguments(const ModelOptions& o) {
@@ -81,7 +82,7 @@ std::vector<std::string> modelArguments(const ModelOptions& o) {
   if (o.config_path.empty()) add("--preset", o.preset);
   else add("--model-config", o.config_path);
   if (o.random_weights) a.push_back("--random-weights");
-  else add("--weights", o.weights_path);
+  else if (!o.weights_path.empty()) add("--weights", o.weights_path);
   add("--seed", std::to_string(o.seed));
   if (o.octree_depth) add("--octree-depth", std::to_string(*o.octree_depth));
   if (o.normalize) a.push_back("--normalize");

@@ -53,7 +53,7 @@ boost::program_options::typed_value<T>* optionalValue(std::optional<T>* target) 
 /** The model-selection options every model-using tool shares (and pcl_hfl_query forwards to pcl_hfl_describe).
  *  Values as given; model_tool_options.h turns them into a pcl_hfl::ModelSource. */
 struct ModelOptions {
-  std::string preset = "cs-wild-places";
+  std::string preset = "default";  ///< the shipped default model (pcl_hfl::kDefaultPreset)
   std::string config_path, weights_path;
   bool random_weights = false;
   std::uint64_t seed = 0;
@@ -62,8 +62,6 @@ struct ModelOptions {
   std::optional<double> crop_radius;
   std::string coordinates;
   int threads = 0;
-  /** True when weights or random weights were given, i.e. a model can be loaded. */
-  bool hasModel() const { return random_weights || !weights_path.empty(); }
 };
 boost::program_options::options_description modelOptionsDescription(ModelOptions& options);
 /** Checks combinations and values. \throws boost::program_options::error. */

@@ -7,7 +7,8 @@
 namespace pcl_hfl {
 
 /** The folders searched for models, in order: $PCL_HFL_MODELS_DIR (if set), the source tree's models/ (a build
- *  tree), the installed data directory's models/. */
+ *  tree), `<prefix>/share/pcl_hfl/models` of the prefix the core library was installed to (found from the library's
+ *  own path, so an installed tree may be moved), the configured installation's data directory. */
 std::vector<std::string> modelDirectories();
 
 /** The first `<dir>/<file>` that exists, or an empty string. */

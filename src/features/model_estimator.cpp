@@ -1,6 +1,9 @@
 #include <pcl_hfl/features/model_estimator.h>
 
+#include <pcl/console/print.h>
+
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/model/model_loading.h>
 
 namespace pcl_hfl {
 
@@ -16,6 +19,19 @@ void ModelEstimator::setPreprocessing(const PreprocessingOptions& options) {
 const PreprocessingOptions& ModelEstimator::getPreprocessing() const {
   if (!pipeline_) throw InvalidInputError("getPreprocessing: call setModel first");
   return pipeline_->getPreprocessing();
+}
+
+bool ModelEstimator::ensureModel(const std::string& name) {
+  if (pipeline_) return true;
+  try {
+    const LoadedModel& model = defaultModel();
+    setModel(model.model);
+    pipeline_->setPreprocessing(model.preprocessing);
+    return true;
+  } catch (const Exception& e) {
+    PCL_ERROR("[pcl_hfl::%s::initCompute] No model set and no default model: %s\n", name.c_str(), e.what());
+    return false;
+  }
 }
 
 }  // namespace pcl_hfl

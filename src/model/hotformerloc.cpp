@@ -41,6 +41,13 @@ HotFormerLoc& HotFormerLoc::operator=(HotFormerLoc&&) noexcept = default;
 
 void HotFormerLoc::loadWeights(const std::string& path) { model::loadWeightsFile(*impl_->net, path); }
 
+void HotFormerLoc::saveWeights(const std::string& path) const {
+  model::StateDict sd;
+  for (const auto& p : impl_->net->named_parameters(true)) sd.push_back({p.key(), p.value().detach()});
+  for (const auto& b : impl_->net->named_buffers(true)) sd.push_back({b.key(), b.value().detach()});
+  model::saveStateDict(path, sd);
+}
+
 const ModelConfig& HotFormerLoc::getConfig() const { return impl_->net->config; }
 
 int HotFormerLoc::getDescriptorSize() const { return impl_->net->config.output_dim; }

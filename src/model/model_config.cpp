@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cctype>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -109,6 +111,8 @@ const std::map<std::string, Setter>& inferenceKeys() {
       {"normalize_points", [](ModelConfig& c, const Field& f) { c.normalize_points = f.toBool(); }},
       {"val_batch_size", [](ModelConfig& c, const Field& f) { c.val_batch_size = f.toInt(); }},
       {"crop_radius", [](ModelConfig& c, const Field& f) { c.crop_radius = f.toDouble(); }},
+      // The weights a shipped model comes with, relative to the config's folder (the default model).
+      {"weights", [](ModelConfig& c, const Field& f) { c.weights_path = f.value; }},
   };
   return keys;
 }
@@ -150,6 +154,8 @@ ModelConfig ModelConfig::fromString(const std::string& text, const std::string& 
     }
   }
   if (!any_model_section) throw ModelError(origin + ": no [MODEL] section");
+  if (!cfg.weights_path.empty() && std::filesystem::path(cfg.weights_path).is_relative())
+    cfg.weights_path = (std::filesystem::path(origin).parent_path() / cfg.weights_path).lexically_normal().string();
   if (!seen.count("octree_depth") && !seen.count("normalize_points")) {
     // An official [MODEL]-only config: the evaluation settings of its dataset come from the preset of the same
     // model name; a name that names no dataset leaves them unknown (preprocessing() then refuses).
@@ -189,8 +195,13 @@ ModelConfig ModelConfig::fromFile(const std::string& path) {
 }
 
 ModelConfig ModelConfig::preset(const std::string& name) {
+  if (const char* env = std::getenv("PCL_HFL_DEFAULT_MODEL"); name == kDefaultPreset && env && *env)
+    return fromFile(env);
   const std::string path = findModelFile(name + ".cfg");
   if (!path.empty()) return fromFile(path);
+  if (name == kDefaultPreset)
+    throw ModelError("the default model is not installed (no models/default.cfg): give a model (--preset or "
+                     "--model-config with --weights FILE), or --random-weights for pipeline tests");
   std::string known;
   for (const auto& n : pcl_hfl::presetNames()) known += (known.empty() ? "" : ", ") + n;
   throw ModelError("unknown model preset '" + name + "' (known: " + (known.empty() ? "none found" : known) + ")");

@@ -1,5 +1,7 @@
 #include <pcl_hfl/model/model_loading.h>
 
+#include <memory>
+#include <mutex>
 #include <sstream>
 
 #include <pcl_hfl/exceptions.h>
@@ -26,11 +28,21 @@ ModelConfig resolveModelConfig(const ModelSource& source) {
 
 namespace {
 
+// The weights to load: those given, else those the config ships with.
+std::string weightsOf(const ModelSource& source, const ModelConfig& config) {
+  if (source.random_weights) return {};
+  if (!source.weights_path.empty()) return source.weights_path;
+  if (!config.weights_path.empty()) return config.weights_path;
+  throw ModelError(source.config_path.empty() && source.preset == kDefaultPreset
+                       ? "the default model is not installed (no models/default.cfg with its weights): give a model "
+                         "(--preset/--model-config with --weights FILE), or --random-weights for pipeline tests"
+                       : "no weights given (a .pth or .ckpt file)");
+}
+
 io::ModelIdentity identityOf(const ModelSource& source, const ModelConfig& config) {
-  if (!source.random_weights && source.weights_path.empty()) throw ModelError("no weights given (a .pth or .ckpt file)");
   io::ModelIdentity id;
   id.weights_hash =
-      source.random_weights ? "random-seed-" + std::to_string(source.seed) : io::digestFileHex(source.weights_path);
+      source.random_weights ? "random-seed-" + std::to_string(source.seed) : io::digestFileHex(weightsOf(source, config));
   id.preset = source.config_path.empty() ? source.preset : std::string();
   // The structural fields that change descriptors; inference extras go into the preprocessing string.
   std::string structure;
@@ -66,15 +78,24 @@ LoadedModel loadModel(const ModelSource& source) {
   out.identity = identityOf(source, config);
   out.model = std::make_shared<HotFormerLoc>(config, source.seed);
   if (!source.random_weights) {
+    const std::string weights = weightsOf(source, config);
     try {
-      out.model->loadWeights(source.weights_path);
+      out.model->loadWeights(weights);
     } catch (const ModelError& e) {  // the key is named; say which file and model too
-      throw ModelError("weights '" + source.weights_path + "' do not fit the " +
+      throw ModelError("weights '" + weights + "' do not fit the " +
                        (source.config_path.empty() ? "preset '" + source.preset + "'" : "config '" + source.config_path + "'") +
                        ": " + e.what());
     }
   }
   return out;
+}
+
+const LoadedModel& defaultModel() {
+  static std::mutex mutex;
+  static std::unique_ptr<LoadedModel> loaded;
+  std::lock_guard<std::mutex> lock(mutex);
+  if (!loaded) loaded = std::make_unique<LoadedModel>(loadModel(ModelSource()));
+  return *loaded;
 }
 
 nlohmann::json toJson(const ModelSource& s) {

@@ -48,7 +48,7 @@ class GlobalDescriptorEstimation : public pcl::Feature<PointInT, PointOutT>, pub
   /** Many clouds: one output point per cloud, in order, run in consecutive octree batches of \p batch_size
    *  (1 = each cloud alone; the official evaluation used 128 or 256, spec §3.11).
    *  \throws InvalidInputError / ModelError naming the failing cloud's index. */
-  void computeBatch(const std::vector<PointCloudInConstPtr>& clouds, PointCloudOut& output, int batch_size = 1) const;
+  void computeBatch(const std::vector<PointCloudInConstPtr>& clouds, PointCloudOut& output, int batch_size = 1);
 
  protected:
   /** PCLBase's checks plus: a model, a non-empty input, every index inside the cloud. No search tree is built (a

@@ -13,7 +13,8 @@ namespace pcl_hfl {
 
 class ModelEstimator {
  public:
-  /** The network (shared, read-only). Resets the preprocessing to the model config's. */
+  /** The network (shared, read-only). Resets the preprocessing to the model config's. Without a call, compute()
+   *  uses the shipped default model (pcl_hfl::defaultModel()). */
   void setModel(const HotFormerLoc::ConstPtr& model);
   HotFormerLoc::ConstPtr getModel() const { return pipeline_ ? pipeline_->getModelPtr() : nullptr; }
 
@@ -24,12 +25,15 @@ class ModelEstimator {
   const PreprocessingOptions& getPreprocessing() const;
 
  protected:
-  /** PCL-style checks for an estimator named \p name: a model, a non-empty input, every index inside the cloud.
-   *  Reports the first problem with PCL_ERROR and returns false. */
+  /** PCL-style checks for an estimator named \p name: a model (the shipped default model when none was set), a
+   *  non-empty input, every index inside the cloud. Reports the first problem with PCL_ERROR and returns false. */
   template <typename PointT>
-  bool checkInput(const pcl::PointCloud<PointT>& input, const pcl::Indices& indices, const std::string& name) const;
+  bool checkInput(const pcl::PointCloud<PointT>& input, const pcl::Indices& indices, const std::string& name);
 
-  DescriptorPipeline::Ptr pipeline_;  ///< null until setModel
+  /** Sets the default model when none was set; false (with PCL_ERROR) when it is not installed. */
+  bool ensureModel(const std::string& name);
+
+  DescriptorPipeline::Ptr pipeline_;  ///< null until setModel (or the first compute with the default model)
 };
 
 }  // namespace pcl_hfl

@@ -39,6 +39,10 @@ class HotFormerLoc {
    *  \throws IOError / FormatError for unreadable files, ModelError for a missing, unexpected or mis-shaped key. */
   void loadWeights(const std::string& path);
 
+  /** Writes the current weights in the official .pth layout (torch.save of an OrderedDict state dict), which
+   *  loadWeights and Python's torch.load + load_state_dict read. Atomic. \throws IOError. */
+  void saveWeights(const std::string& path) const;
+
   const ModelConfig& getConfig() const;
   int getDescriptorSize() const;
 

@@ -17,6 +17,10 @@
 
 namespace pcl_hfl {
 
+/** The preset tools and classes use when no model is given: the shipped default model (models/default.cfg and
+ *  its weights), or the config file $PCL_HFL_DEFAULT_MODEL names. */
+constexpr const char* kDefaultPreset = "default";
+
 struct ModelConfig {
   using Ptr = std::shared_ptr<ModelConfig>;
   using ConstPtr = std::shared_ptr<const ModelConfig>;
@@ -57,6 +61,9 @@ struct ModelConfig {
   bool inference_known = true;
   /** Where the inference settings came from (the file, or the preset of the same model name), for messages. */
   std::string inference_origin;
+  /** The weights this config ships with ([INFERENCE] weights, relative to the config's folder): the default model
+   *  names its .pth this way. Empty for the official configs (their weights are given with --weights). */
+  std::string weights_path;
 
   /** Parse a config file. \throws IOError if unreadable, ModelError on syntax, unknown keys or invalid values. */
   static ModelConfig fromFile(const std::string& path);

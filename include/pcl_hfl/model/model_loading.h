@@ -12,9 +12,9 @@
 namespace pcl_hfl {
 
 struct ModelSource {
-  std::string preset = "cs-wild-places";  ///< used when config_path is empty
+  std::string preset = kDefaultPreset;    ///< used when config_path is empty (the shipped default model)
   std::string config_path;                ///< an official [MODEL] config instead of a preset
-  std::string weights_path;               ///< .pth / .ckpt; empty only with random_weights
+  std::string weights_path;               ///< .pth / .ckpt; empty: the config's own weights, or random_weights
   bool random_weights = false;            ///< seeded random weights: for testing pipelines, not for places
   std::uint64_t seed = 0;
   std::optional<int> octree_depth;        ///< overrides of the config's inference settings
@@ -34,6 +34,11 @@ ModelConfig resolveModelConfig(const ModelSource& source);
 
 /** \throws ModelError / IOError / FormatError naming the file or key. */
 LoadedModel loadModel(const ModelSource& source);
+
+/** The shipped default model (ModelSource{}: models/default.cfg and its weights, or $PCL_HFL_DEFAULT_MODEL), loaded
+ *  once per process and shared: what the PCL estimators use when no model was set.
+ *  \throws ModelError when it is not installed. */
+const LoadedModel& defaultModel();
 
 /** The identity loadModel would give, without building the network (reads the weights file only to digest it):
  *  lets tools decide what is left to do before paying for the model. \throws ModelError / IOError. */

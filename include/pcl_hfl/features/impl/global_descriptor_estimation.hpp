@@ -60,8 +60,9 @@ void GlobalDescriptorEstimation<PointInT, PointOutT>::computeFeature(PointCloudO
 
 template <typename PointInT, typename PointOutT>
 void GlobalDescriptorEstimation<PointInT, PointOutT>::computeBatch(const std::vector<PointCloudInConstPtr>& clouds,
-                                                                   PointCloudOut& output, int batch_size) const {
-  if (!pipeline_) throw InvalidInputError("GlobalDescriptorEstimation::computeBatch: no model given (setModel)");
+                                                                   PointCloudOut& output, int batch_size) {
+  if (!ensureModel(this->getClassName()))
+    throw ModelError("GlobalDescriptorEstimation::computeBatch: no model set and no default model installed");
   std::vector<PointMatrix> prepared;
   prepared.reserve(clouds.size());
   for (std::size_t i = 0; i < clouds.size(); ++i) {

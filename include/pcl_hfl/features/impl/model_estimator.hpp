@@ -7,11 +7,8 @@ namespace pcl_hfl {
 
 template <typename PointT>
 bool ModelEstimator::checkInput(const pcl::PointCloud<PointT>& input, const pcl::Indices& indices,
-                                const std::string& name) const {
-  if (!pipeline_) {
-    PCL_ERROR("[pcl_hfl::%s::initCompute] No model given (setModel).\n", name.c_str());
-    return false;
-  }
+                                const std::string& name) {
+  if (!ensureModel(name)) return false;
   if (input.empty() || indices.empty()) {
     PCL_ERROR("[pcl_hfl::%s::initCompute] The input cloud (or its indices) is empty.\n", name.c_str());
     return false;
