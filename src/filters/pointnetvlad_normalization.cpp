@@ -1,0 +1,7 @@
+#include <pcl/impl/instantiate.hpp>
+#include <pcl/point_types.h>
+
+#include <pcl_hfl/filters/impl/pointnetvlad_normalization.hpp>
+
+#define PCL_INSTANTIATE_PointNetVladNormalization(T) template class pcl_hfl::PointNetVladNormalization<T>;
+PCL_INSTANTIATE(PointNetVladNormalization, (pcl::PointXYZ)(pcl::PointXYZI)(pcl::PointXYZRGB))
