@@ -38,14 +38,44 @@ std::string storageTypeName(ScalarType dtype) {
   throw InvalidInputError(std::string("cannot save arrays of type ") + toString(dtype));
 }
 
-bool isWhitelistedGlobal(const std::string& name) {
+// Which globals a file may name: torch checkpoints and dataset pickles never share one.
+enum class Profile { kTorch, kDataset };
+
+const std::string kTrainingTuple = "datasets.base_datasets.TrainingTuple";
+const std::string kNumpyDtype = "numpy.dtype";
+// numpy >= 2 moved numpy.core to numpy._core; pickles name whichever module made them.
+bool isNumpyFrombuffer(const std::string& name) {
+  return name == "numpy.core.numeric._frombuffer" || name == "numpy._core.numeric._frombuffer";
+}
+bool isNumpyScalar(const std::string& name) {
+  return name == "numpy.core.multiarray.scalar" || name == "numpy._core.multiarray.scalar";
+}
+
+// numpy dtype codes (as numpy.dtype's reduce spells them) of the element types an NdArray holds.
+const std::map<std::string, ScalarType>& numpyTypes() {
+  static const std::map<std::string, ScalarType> types = {
+      {"f8", ScalarType::kFloat64}, {"f4", ScalarType::kFloat32}, {"f2", ScalarType::kFloat16},
+      {"i8", ScalarType::kInt64},   {"i4", ScalarType::kInt32},   {"i2", ScalarType::kInt16},
+      {"i1", ScalarType::kInt8},    {"u1", ScalarType::kUInt8},   {"b1", ScalarType::kBool}};
+  return types;
+}
+
+std::string numpyTypeCode(ScalarType dtype) {
+  for (const auto& entry : numpyTypes())
+    if (entry.second == dtype) return entry.first;
+  throw InvalidInputError(std::string("cannot save numpy arrays of type ") + toString(dtype));
+}
+
+bool isWhitelistedGlobal(const std::string& name, Profile profile) {
+  if (profile == Profile::kDataset)
+    return name == kTrainingTuple || name == kNumpyDtype || isNumpyFrombuffer(name) || isNumpyScalar(name);
   return name == kOrderedDict || name == kRebuildTensor || name == kRebuildParameter || storageTypes().count(name);
 }
 
 class Unpickler {
  public:
-  Unpickler(const char* data, size_t size, const StorageLoader& loader, std::string where)
-      : data_(data), size_(size), loader_(loader), where_(std::move(where)) {}
+  Unpickler(const char* data, size_t size, const StorageLoader& loader, std::string where, Profile profile)
+      : data_(data), size_(size), loader_(loader), where_(std::move(where)), profile_(profile) {}
 
   ~Unpickler() {
     // Emptying every container breaks cycles and deep chains a hostile file may have built; what the result
@@ -54,6 +84,8 @@ class Unpickler {
       if (kept_.count(c.containerId())) continue;
       if (c.kind() == PickleValue::Kind::Dict)
         c.toDict().clear();
+      else if (c.isObject())
+        c.toObject().clear();
       else
         c.toList().clear();
     }
@@ -117,9 +149,7 @@ class Unpickler {
     return items;
   }
   void push(PickleValue v) {
-    const auto k = v.kind();
-    if (k == PickleValue::Kind::List || k == PickleValue::Kind::Tuple || k == PickleValue::Kind::Dict)
-      created_.push_back(v);
+    if (v.containerId()) created_.push_back(v);
     stack_.push_back(std::move(v));
   }
   void pushTuple(std::vector<PickleValue> items) { push(PickleValue::tuple(std::move(items))); }
@@ -165,6 +195,10 @@ class Unpickler {
         break;
       }
       case 'X': push(readString(readLE(4))); break;     // BINUNICODE
+      case 'C': push(PickleValue::bytes(readString(readByte()))); break;  // SHORT_BINBYTES
+      case 'B': push(PickleValue::bytes(readString(readLE(4)))); break;   // BINBYTES
+      case 0x8e: push(PickleValue::bytes(readString(readLE(8)))); break;  // BINBYTES8
+      case 0x96: push(PickleValue::bytes(readString(readLE(8)))); break;  // BYTEARRAY8: a mutable copy is the same here
       case 0x8c: push(readString(readByte())); break;   // SHORT_BINUNICODE
       case 0x8d: push(readString(readLE(8))); break;    // BINUNICODE8
       case 'J': push(static_cast<int64_t>(static_cast<int32_t>(readLE(4)))); break;  // BININT
@@ -230,6 +264,7 @@ class Unpickler {
         break;
       }
       case 'R': reduce(); break;
+      case 0x81: newObject(); break;  // NEWOBJ
       case 'b': build(); break;
       case 'Q': persistentLoad(); break;
       default: {
@@ -255,7 +290,7 @@ class Unpickler {
   }
 
   void pushGlobal(const std::string& name) {
-    if (!isWhitelistedGlobal(name)) fail("uses forbidden global '" + name + "'");
+    if (!isWhitelistedGlobal(name, profile_)) fail("uses forbidden global '" + name + "'");
     push(PickleValue::global(name));
   }
 
@@ -289,7 +324,18 @@ class Unpickler {
       fail("REDUCE without a class and an argument tuple");
     const std::string& name = callable.toGlobal();
     const auto& a = args.toList();
-    if (name == kOrderedDict) {
+    if (name == kNumpyDtype) {
+      // numpy.dtype(code, align=False, copy=True); the byte order comes with the BUILD that follows.
+      if (a.size() != 3 || !a[0].isString() || !numpyTypes().count(a[0].toString()))
+        fail("numpy.dtype of an unsupported type" + (a.empty() || !a[0].isString() ? "" : " '" + a[0].toString() + "'"));
+      PickleValue dtype = PickleValue::object(kNumpyDtype);
+      dtype.toObject().set("code", a[0]);
+      push(dtype);
+    } else if (isNumpyFrombuffer(name)) {
+      push(numpyArray(a));
+    } else if (isNumpyScalar(name)) {
+      push(numpyScalar(a));
+    } else if (name == kOrderedDict) {
       if (!a.empty()) fail("OrderedDict with constructor arguments");
       push(PickleValue::dict(true));
     } else if (name == kRebuildTensor) {
@@ -341,10 +387,101 @@ class Unpickler {
     return v.toInt();
   }
 
+  // cls.__new__(cls): only the dataset classes, with no arguments; BUILD then sets the attributes.
+  void newObject() {
+    const PickleValue args = pop();
+    const PickleValue cls = pop();
+    if (cls.kind() != PickleValue::Kind::Global || cls.toGlobal() != kTrainingTuple)
+      fail("NEWOBJ of '" + (cls.kind() == PickleValue::Kind::Global ? cls.toGlobal() : std::string("?")) + "'");
+    if (args.kind() != PickleValue::Kind::Tuple || !args.toList().empty()) fail("NEWOBJ with constructor arguments");
+    push(PickleValue::object(cls.toGlobal()));
+  }
+
+  ScalarType dtypeOf(const PickleValue& v) {
+    if (!v.isObject() || v.toObject().class_name != kNumpyDtype) fail("numpy data without a numpy.dtype");
+    const PickleDict& d = v.toObject();
+    if (const PickleValue* order = d.find("byteorder"))
+      if (order->toString() == ">") fail("big-endian numpy data is unsupported");
+    return numpyTypes().at(d.find("code")->toString());
+  }
+
+  // _frombuffer(buffer, dtype, shape, order)
+  PickleValue numpyArray(const std::vector<PickleValue>& a) {
+    if (a.size() != 4 || a[0].kind() != PickleValue::Kind::Bytes || a[2].kind() != PickleValue::Kind::Tuple ||
+        !a[3].isString() || (a[3].toString() != "C" && a[3].toString() != "F"))
+      fail("numpy _frombuffer with unexpected arguments");
+    const ScalarType type = dtypeOf(a[1]);
+    std::vector<int64_t> shape;
+    int64_t numel = 1;
+    for (const auto& v : a[2].toList()) {
+      const int64_t n = intOf(v);
+      if (n < 0 || __builtin_mul_overflow(numel, n, &numel)) fail("numpy array with a bad shape");
+      shape.push_back(n);
+    }
+    const std::string& bytes = a[0].toBytes();
+    if (static_cast<uint64_t>(numel) * elementSize(type) != bytes.size())
+      fail("numpy array of " + std::to_string(numel) + " elements over " + std::to_string(bytes.size()) + " bytes");
+    NdArray array = NdArray::fromBytes(type, shape, bytes.data(), bytes.size());
+    if (a[3].toString() == "F") {  // column-major: the first index varies fastest
+      int64_t stride = 1;
+      for (size_t d = 0; d < shape.size(); ++d) {
+        array.strides[d] = stride;
+        stride *= shape[d];
+      }
+    }
+    return PickleValue(std::move(array));
+  }
+
+  // scalar(dtype, bytes): one element, as the plain value Python code uses it as.
+  PickleValue numpyScalar(const std::vector<PickleValue>& a) {
+    if (a.size() != 2 || a[1].kind() != PickleValue::Kind::Bytes) fail("numpy scalar with unexpected arguments");
+    const ScalarType type = dtypeOf(a[0]);
+    const std::string& b = a[1].toBytes();
+    if (b.size() != elementSize(type)) fail("numpy scalar of " + std::to_string(b.size()) + " bytes");
+    auto as = [&b](auto v) {
+      std::memcpy(&v, b.data(), sizeof v);
+      return v;
+    };
+    switch (type) {
+      case ScalarType::kFloat64: return as(double());
+      case ScalarType::kFloat32: return static_cast<double>(as(float()));
+      case ScalarType::kInt64: return as(int64_t());
+      case ScalarType::kInt32: return static_cast<int64_t>(as(int32_t()));
+      case ScalarType::kInt16: return static_cast<int64_t>(as(int16_t()));
+      case ScalarType::kInt8: return static_cast<int64_t>(as(int8_t()));
+      case ScalarType::kUInt8: return static_cast<int64_t>(as(uint8_t()));
+      case ScalarType::kBool: return as(uint8_t()) != 0;
+      default: fail(std::string("numpy scalar of type ") + toString(type) + " is unsupported");
+    }
+  }
+
+  // numpy.dtype state: (version, byteorder, subarray, names, fields, elsize, alignment, flags[, metadata]).
+  void buildDtype(PickleDict& dtype, const PickleValue& state) {
+    if (state.kind() != PickleValue::Kind::Tuple) fail("numpy.dtype state is not a tuple");
+    const auto& f = state.toList();
+    if (f.size() < 5 || !f[1].isString() || !f[2].isNone() || !f[3].isNone() || !f[4].isNone())
+      fail("numpy.dtype state of a structured or sub-array type");
+    const std::string& order = f[1].toString();
+    if (order != "<" && order != "|" && order != "=" && order != ">") fail("numpy.dtype byte order '" + order + "'");
+    dtype.set("byteorder", f[1]);
+  }
+
   void build() {
     const PickleValue state = pop();
     PickleValue& inst = top();
-    if (!inst.isDict() || !state.isDict()) fail("BUILD on a " + std::string(PickleValue::kindName(inst.kind())));
+    if (inst.isObject()) {
+      PickleDict& object = inst.toObject();
+      if (object.class_name == kNumpyDtype) return buildDtype(object, state);
+      if (!state.isDict()) fail("BUILD of a " + object.class_name + " without a state dict");
+      for (const auto& item : state.toDict().items()) {
+        if (!item.first.isString()) fail("BUILD with a non-string attribute name");
+        object.set(item.first, item.second);
+      }
+      return;
+    }
+    // Only torch's OrderedDict carries instance attributes (a state dict's _metadata); a plain dict cannot.
+    if (profile_ != Profile::kTorch || !inst.isDict() || !state.isDict())
+      fail("BUILD on a " + std::string(PickleValue::kindName(inst.kind())));
     for (const auto& item : state.toDict().items()) {
       if (!item.first.isString()) fail("BUILD with a non-string attribute name");
       inst.toDict().attributes.emplace_back(item.first.toString(), item.second);
@@ -375,6 +512,8 @@ class Unpickler {
       if (v.isDict()) {
         for (const auto& item : v.toDict().items()) f.children.push_back(&item.second);
         for (const auto& attr : v.toDict().attributes) f.children.push_back(&attr.second);
+      } else if (v.isObject()) {
+        for (const auto& item : v.toObject().items()) f.children.push_back(&item.second);
       } else {
         for (const auto& item : v.toList()) f.children.push_back(&item);
       }
@@ -397,6 +536,7 @@ class Unpickler {
   size_t size_;
   const StorageLoader& loader_;
   std::string where_;
+  Profile profile_;
   size_t pos_ = 0;
   std::vector<PickleValue> stack_;
   std::vector<size_t> marks_;
@@ -411,8 +551,11 @@ class Unpickler {
 
 class Pickler {
  public:
+  explicit Pickler(Profile profile) : profile_(profile) {}
+
   std::string pickle(const PickleValue& v) {
-    out_ = "\x80\x02";  // PROTO 2, what torch.save uses
+    // PROTO 2 is what torch.save uses; the dataset generators dump with pickle.HIGHEST_PROTOCOL (5).
+    out_ = profile_ == Profile::kTorch ? "\x80\x02" : "\x80\x05";
     write(v, 0);
     out_ += '.';
     return out_;
@@ -446,6 +589,22 @@ class Pickler {
     le(s.size(), 4);
     out_ += s;
   }
+  void writeBytes(const std::string& b) {
+    if (b.size() < 256) {
+      op('C');
+      le(b.size(), 1);
+    } else {
+      op('\x8e');
+      le(b.size(), 8);
+    }
+    out_ += b;
+  }
+  void requireDataset(const char* what) {
+    if (profile_ != Profile::kDataset) throw InvalidInputError(std::string("a torch pickle cannot hold ") + what);
+  }
+  void requireTorch(const char* what) {
+    if (profile_ != Profile::kTorch) throw InvalidInputError(std::string("a dataset pickle cannot hold ") + what);
+  }
   void writeTuple(const std::vector<PickleValue>& items, int depth) {
     if (items.empty()) return op(')');
     if (items.size() > 3) op('(');
@@ -473,7 +632,30 @@ class Pickler {
         return;
       }
       case PickleValue::Kind::String: return writeString(v.toString());
-      case PickleValue::Kind::Array: return writeArray(v.toArray());
+      case PickleValue::Kind::Bytes:
+        requireDataset("bytes");
+        return writeBytes(v.toBytes());
+      case PickleValue::Kind::Array:
+        return profile_ == Profile::kTorch ? writeArray(v.toArray()) : writeNumpyArray(v.toArray());
+      case PickleValue::Kind::Object: {
+        requireDataset("objects");
+        const PickleDict& o = v.toObject();
+        const auto dot = o.class_name.rfind('.');
+        if (dot == std::string::npos) throw InvalidInputError("object class '" + o.class_name + "' has no module");
+        global(o.class_name.substr(0, dot), o.class_name.substr(dot + 1));
+        op(')');
+        op('\x81');  // NEWOBJ: cls.__new__(cls), as pickle does for plain classes
+        op('}');
+        if (o.size()) {
+          op('(');
+          for (const auto& item : o.items()) {
+            write(item.first, depth + 1);
+            write(item.second, depth + 1);
+          }
+          op('u');
+        }
+        return op('b');
+      }
       case PickleValue::Kind::Tuple: return writeTuple(v.toList(), depth);
       case PickleValue::Kind::List:
         op(']');
@@ -483,6 +665,7 @@ class Pickler {
         return op('e');
       case PickleValue::Kind::Dict: {
         const PickleDict& d = v.toDict();
+        if (d.ordered || !d.attributes.empty()) requireTorch("an OrderedDict or dict attributes");
         if (d.ordered)
           writeEmptyOrderedDict();
         else
@@ -547,6 +730,52 @@ class Pickler {
     op('R');
   }
 
+  // numpy.dtype(code, False, True) with the state numpy writes for a plain little-endian (or 1-byte) type.
+  void writeNumpyDtype(ScalarType type) {
+    global("numpy", "dtype");
+    writeString(numpyTypeCode(type));
+    op('\x89');
+    op('\x88');
+    op('\x87');
+    op('R');
+    op('(');
+    writeInt(3);
+    writeString(elementSize(type) == 1 ? "|" : "<");
+    op('N');
+    op('N');
+    op('N');
+    writeInt(-1);
+    writeInt(-1);
+    writeInt(0);
+    op('t');
+    op('b');
+  }
+
+  // numpy.core.numeric._frombuffer(bytearray, dtype, shape, 'C'): numpy's own protocol-5 reduction, in band.
+  void writeNumpyArray(const NdArray& a) {
+    if (!a.storage) throw InvalidInputError("cannot pickle an array without storage");
+    int64_t expected = 1;
+    for (size_t d = a.shape.size(); d-- > 0;) {
+      if (a.shape[d] != 1 && a.strides[d] != expected) throw InvalidInputError("cannot pickle a non-contiguous array");
+      expected *= a.shape[d];
+    }
+    const size_t nbytes = static_cast<size_t>(a.numel()) * elementSize(a.dtype());
+    const size_t begin = static_cast<size_t>(a.offset) * elementSize(a.dtype());
+    if (begin + nbytes > a.storage->nbytes) throw InvalidInputError("array view exceeds its storage");
+    global("numpy.core.numeric", "_frombuffer");
+    op('(');
+    op('\x96');  // BYTEARRAY8
+    le(nbytes, 8);
+    out_.append(a.storage->data + begin, nbytes);
+    writeNumpyDtype(a.dtype());
+    std::vector<PickleValue> shape(a.shape.begin(), a.shape.end());
+    writeTuple(shape, 0);
+    writeString("C");
+    op('t');
+    op('R');
+  }
+
+  Profile profile_;
   std::string out_;
   std::vector<std::shared_ptr<ArrayStorage>> storages_;  // in key order
   std::unordered_map<const void*, size_t> storage_keys_;
@@ -579,6 +808,19 @@ PickleValue PickleValue::dict(bool ordered) {
   return v;
 }
 
+PickleValue PickleValue::bytes(std::string data) {
+  PickleValue v(std::move(data));
+  v.kind_ = Kind::Bytes;
+  return v;
+}
+
+PickleValue PickleValue::object(std::string qualified_name) {
+  PickleValue v = dict();
+  v.kind_ = Kind::Object;
+  v.toObject().class_name = std::move(qualified_name);
+  return v;
+}
+
 PickleValue PickleValue::global(std::string qualified_name) {
   PickleValue v(std::move(qualified_name));
   v.kind_ = Kind::Global;
@@ -599,6 +841,8 @@ const char* PickleValue::kindName(Kind kind) {
     case Kind::Int: return "int";
     case Kind::Double: return "float";
     case Kind::String: return "str";
+    case Kind::Bytes: return "bytes";
+    case Kind::Object: return "object";
     case Kind::Array: return "tensor";
     case Kind::List: return "list";
     case Kind::Tuple: return "tuple";
@@ -636,6 +880,16 @@ const std::string& PickleValue::toString() const {
   return std::get<std::string>(v_);
 }
 
+const std::string& PickleValue::toBytes() const {
+  if (kind_ != Kind::Bytes) wrongKind("bytes", kind_);
+  return std::get<std::string>(v_);
+}
+
+PickleDict& PickleValue::toObject() const {
+  if (kind_ != Kind::Object) wrongKind("object", kind_);
+  return *std::get<std::shared_ptr<PickleDict>>(v_);
+}
+
 const NdArray& PickleValue::toArray() const {
   if (kind_ != Kind::Array) wrongKind("tensor", kind_);
   return *std::get<std::shared_ptr<NdArray>>(v_);
@@ -663,7 +917,7 @@ const std::shared_ptr<ArrayStorage>& PickleValue::toStorage() const {
 
 const void* PickleValue::containerId() const {
   if (kind_ == Kind::List || kind_ == Kind::Tuple) return std::get<std::shared_ptr<std::vector<PickleValue>>>(v_).get();
-  if (kind_ == Kind::Dict) return std::get<std::shared_ptr<PickleDict>>(v_).get();
+  if (kind_ == Kind::Dict || kind_ == Kind::Object) return std::get<std::shared_ptr<PickleDict>>(v_).get();
   return nullptr;
 }
 
@@ -753,12 +1007,20 @@ NdArray NdArray::fromBytes(ScalarType dtype, std::vector<std::int64_t> shape, co
 }
 
 PickleValue unpickle(const char* data, std::size_t size, const std::string& where, const StorageLoader& storages) {
-  Unpickler unpickler(data, size, storages, where);
+  Unpickler unpickler(data, size, storages, where, Profile::kTorch);
   return unpickler.load();
 }
 
+PickleValue unpickleDataset(const char* data, std::size_t size, const std::string& where) {
+  const StorageLoader no_storages;  // dataset pickles hold their data in band
+  Unpickler unpickler(data, size, no_storages, where, Profile::kDataset);
+  return unpickler.load();
+}
+
+std::string pickleDataset(const PickleValue& value) { return Pickler(Profile::kDataset).pickle(value); }
+
 std::string pickle(const PickleValue& value, std::vector<std::shared_ptr<ArrayStorage>>* storages) {
-  Pickler pickler;
+  Pickler pickler(Profile::kTorch);
   std::string out = pickler.pickle(value);
   if (storages) *storages = pickler.storages();
   return out;

@@ -1,10 +1,11 @@
 #pragma once
 /** \file pickle.h A safe subset of Python pickle, reading and writing, with no LibTorch: the data.pkl of torch.save
- *  archives (tensors as strided views of storages) and, later, the official dataset pickles.
+ *  archives (tensors as strided views of storages) and the official dataset pickles (numpy arrays, TrainingTuple).
  *
- *  Only the opcodes those files use are understood, and only whitelisted globals are resolved; nothing is ever
- *  executed: anything else is a FormatError naming the opcode or global. Tensors are held as NdArray (a dtype, a
- *  shape, strides and a shared storage); the model library converts them to and from at::Tensor. */
+ *  Only the opcodes those files use are understood, and only the globals of one profile are resolved: a torch
+ *  checkpoint never resolves numpy or dataset classes, a dataset pickle never resolves torch ones. Nothing is ever
+ *  executed: anything else is a FormatError naming the opcode or global. Tensors and numpy arrays are held as
+ *  NdArray (a dtype, a shape, strides and a shared storage); the model library converts them to and from at::Tensor. */
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -52,8 +53,9 @@ class PickleDict;
 class PickleValue {
  public:
   /** Global and Storage only exist while unpickling (a whitelisted class reference, a tensor storage); loaded
-   *  results never contain them and the writer rejects them. */
-  enum class Kind { None, Bool, Int, Double, String, Array, List, Tuple, Dict, Global, Storage };
+   *  results never contain them and the writer rejects them. Bytes (Python bytes or bytearray) and Object (an
+   *  instance of a whitelisted class, e.g. a TrainingTuple) belong to the dataset profile. */
+  enum class Kind { None, Bool, Int, Double, String, Bytes, Array, List, Tuple, Dict, Object, Global, Storage };
 
   PickleValue() = default;
   PickleValue(bool b) : kind_(Kind::Bool), v_(b) {}
@@ -68,6 +70,9 @@ class PickleValue {
   static PickleValue tuple(std::vector<PickleValue> items = {});
   /** A plain dict, or a collections.OrderedDict when `ordered` (both keep insertion order here). */
   static PickleValue dict(bool ordered = false);
+  static PickleValue bytes(std::string data);
+  /** An instance of the class `qualified_name` (module.Class) whose attributes are the items of toObject(). */
+  static PickleValue object(std::string qualified_name);
   static PickleValue global(std::string qualified_name);
   static PickleValue storage(std::shared_ptr<ArrayStorage> storage);
 
@@ -77,21 +82,26 @@ class PickleValue {
   bool isString() const { return kind_ == Kind::String; }
   bool isArray() const { return kind_ == Kind::Array; }
   bool isDict() const { return kind_ == Kind::Dict; }
+  bool isObject() const { return kind_ == Kind::Object; }
 
   /** Typed access. \throws FormatError naming the expected and the actual kind. */
   bool toBool() const;
   int64_t toInt() const;
   double toDouble() const;  ///< also accepts an Int, as Python arithmetic would
   const std::string& toString() const;
+  const std::string& toBytes() const;
   const NdArray& toArray() const;
   /** The items of a List or a Tuple. */
   std::vector<PickleValue>& toList() const;
   PickleDict& toDict() const;
+  /** An Object's attributes (string keys, in the order BUILD set them); its class is PickleDict::class_name. */
+  PickleDict& toObject() const;
   const std::string& toGlobal() const;
   const std::shared_ptr<ArrayStorage>& toStorage() const;
 
   static const char* kindName(Kind kind);
-  /** Identity of the shared container (List/Tuple/Dict), nullptr otherwise: lets walkers detect sharing/cycles. */
+  /** Identity of the shared container (List/Tuple/Dict/Object), nullptr otherwise: lets walkers detect sharing and
+   *  cycles. */
   const void* containerId() const;
 
  private:
@@ -121,6 +131,8 @@ class PickleDict {
   bool ordered = false;
   /** Instance attributes restored by BUILD, e.g. the `_metadata` of a state dict. */
   std::vector<std::pair<std::string, PickleValue>> attributes;
+  /** Only for an Object: its class, e.g. "datasets.base_datasets.TrainingTuple". */
+  std::string class_name;
 
  private:
   std::vector<Item> items_;
@@ -144,6 +156,21 @@ PickleValue unpickle(const char* data, std::size_t size, const std::string& wher
  *  \throws InvalidInputError for values that cannot be written (Global/Storage kinds, nesting deeper than 100,
  *  cycles, arrays sharing a storage with different dtypes). */
 std::string pickle(const PickleValue& value, std::vector<std::shared_ptr<ArrayStorage>>* storages);
+
+/** Unpickles one of the official dataset pickles (spec §6): protocol 2 to 5, plain values, bytes and bytearrays,
+ *  numpy arrays (`numpy.core.numeric._frombuffer` over a little-endian `numpy.dtype` of bool, int8..64, uint8 or
+ *  float16..64, C or Fortran order) as NdArray, numpy scalars (`numpy.core.multiarray.scalar`) as Bool, Int or Double,
+ *  and `datasets.base_datasets.TrainingTuple` instances as Objects. numpy >= 2 spells the two numpy functions
+ *  `numpy._core.…`; both spellings are accepted. No other global (no torch, no collections) is resolved.
+ *  \throws FormatError as unpickle does, and for dtypes or arguments outside that set. */
+PickleValue unpickleDataset(const char* data, std::size_t size, const std::string& where);
+
+/** Pickles \p value as Python's pickle.dump(protocol=5) of the official generators would: arrays become
+ *  `numpy.core.numeric._frombuffer(bytearray, numpy.dtype, shape, 'C')`, Objects `Class.__new__` + BUILD of their
+ *  attributes, Bytes SHORT_BINBYTES/BINBYTES. Readable by Python with numpy (or any module providing those names).
+ *  \throws InvalidInputError for Global/Storage kinds, OrderedDicts, dict attributes, non-contiguous arrays,
+ *  nesting deeper than 100 or cycles. */
+std::string pickleDataset(const PickleValue& value);
 
 }  // namespace io
 }  // namespace pcl_hfl
