@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <cstdio>
 #include <fstream>
+#include <iomanip>
 #include <map>
 #include <sstream>
 #include <unordered_map>
@@ -69,12 +70,19 @@ DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
     const std::string where = path + ":" + std::to_string(lineno);
     if (header_allowed && std::find(fields.begin(), fields.end(), "file") != fields.end()) {
       columns = fields;
+      static const std::vector<std::string> known = {"file", "x", "y", "z", "run", "split", "time",
+                                                     "qx", "qy", "qz", "qw"};
       for (const auto& c : columns)
-        if (c != "file" && c != "x" && c != "y" && c != "z" && c != "run" && c != "split")
-          throw FormatError(where + ": unknown column '" + c + "' (expected file, x, y, z, run, split)");
+        if (std::find(known.begin(), known.end(), c) == known.end())
+          throw FormatError(where + ": unknown column '" + c + "' (expected file, x, y, z, run, split, time, qx, qy, qz, qw)");
       for (const char* need : {"file", "x", "y"})
         if (std::find(columns.begin(), columns.end(), need) == columns.end())
           throw FormatError(where + ": the header lacks the column '" + std::string(need) + "'");
+      const auto quaternion_columns = std::count_if(columns.begin(), columns.end(), [](const std::string& c) {
+        return c == "qx" || c == "qy" || c == "qz" || c == "qw";
+      });
+      if (quaternion_columns != 0 && quaternion_columns != 4)
+        throw FormatError(where + ": an orientation needs all of qx, qy, qz, qw");
       header_allowed = false;
       continue;
     }
@@ -99,8 +107,14 @@ DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
         }
       } else if (name == "run") {
         e.run = fields[c];
-      } else if (!fields[c].empty()) {
-        e.split = fields[c];
+      } else if (name == "split") {
+        if (!fields[c].empty()) e.split = fields[c];
+      } else if (name == "time") {
+        if (!fields[c].empty()) e.time = parseNumber(fields[c], where);
+      } else if (!fields[c].empty()) {  // qx, qy, qz, qw
+        const double q = parseNumber(fields[c], where);
+        (name == "qx" ? e.qx : name == "qy" ? e.qy : name == "qz" ? e.qz : e.qw) = q;
+        e.has_orientation = true;
       }
     }
     m.entries.push_back(std::move(e));
@@ -110,13 +124,25 @@ DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
 }
 
 void DatasetManifest::writeCsv(const std::string& path) const {
+  const bool times = std::any_of(entries.begin(), entries.end(), [](const ManifestEntry& e) { return std::isfinite(e.time); });
+  const bool orientations = std::any_of(entries.begin(), entries.end(), [](const ManifestEntry& e) { return e.has_orientation; });
   std::ostringstream out;
   out.precision(12);
-  out << "file,x,y,z,run,split\n";
+  out << "file,x,y,z,run,split" << (times ? ",time" : "") << (orientations ? ",qx,qy,qz,qw" : "") << "\n";
   for (const auto& e : entries) {
     out << e.file << "," << e.x << "," << e.y << ",";
     if (e.has_z) out << e.z;
-    out << "," << e.run << "," << e.split << "\n";
+    out << "," << e.run << "," << e.split;
+    if (times) {
+      out << ",";
+      if (std::isfinite(e.time)) out << std::setprecision(17) << e.time << std::setprecision(12);
+    }
+    if (orientations) {
+      out << ",";
+      if (e.has_orientation) out << e.qx << "," << e.qy << "," << e.qz << "," << e.qw;
+      else out << ",,,";
+    }
+    out << "\n";
   }
   io::writeFileAtomically(path, out.str());
 }

@@ -2,12 +2,14 @@
 /** \file dataset_manifest.h The training dataset: a CSV manifest of clouds with their positions, and the training
  *  tuples (positives / non-negatives by distance) that the batch sampler and the loss use (spec §5.1, §6).
  *
- * Manifest format (docs/training.md): one cloud per line, `file,x,y[,z][,run][,split]`. A first line holding a
- * field `file` is a header and may list the columns in any order (required: file, x, y). Relative file paths are
- * relative to the manifest's directory. `split` is `train` (the default), `val` or anything else (ignored, e.g.
- * `test`). Blank lines and lines starting with '#' are skipped.
+ * Manifest format (docs/training.md, docs/datasets.md): one cloud per line, `file,x,y[,z][,run][,split]`. A first
+ * line holding a field `file` is a header and may list the columns in any order (required: file, x, y; optional
+ * also `time` in seconds and the orientation `qx,qy,qz,qw`, all four or none, which submap manifests carry).
+ * Relative file paths are relative to the manifest's directory. `split` is `train` (the default), `val` or anything
+ * else (ignored by training, e.g. `test`). Blank lines and lines starting with '#' are skipped.
  */
 #include <cstddef>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -21,6 +23,10 @@ struct ManifestEntry {
   bool has_z = false;
   std::string run;    ///< sequence id (same-run exclusion); empty = one run
   std::string split = "train";
+  double time = std::numeric_limits<double>::quiet_NaN();  ///< seconds; NaN = unknown
+  /** Orientation of the cloud's frame in the map (unit quaternion x, y, z, w), with (x, y, z) its position. */
+  double qx = 0.0, qy = 0.0, qz = 0.0, qw = 1.0;
+  bool has_orientation = false;
 };
 
 struct DatasetManifest {
@@ -31,7 +37,8 @@ struct DatasetManifest {
 
   /** \throws IOError if unreadable, FormatError naming "file:line" for malformed rows or unknown columns. */
   static DatasetManifest fromCsv(const std::string& path);
-  /** Writes a header and every entry (paths as stored). Atomic. \throws IOError. */
+  /** Writes a header and every entry (paths as stored); `time` and `qx,qy,qz,qw` columns only when some entry has
+   *  them. Atomic. \throws IOError. */
   void writeCsv(const std::string& path) const;
   /** The entries of one split, in manifest order. */
   std::vector<ManifestEntry> split(const std::string& name) const;
