@@ -57,17 +57,36 @@ std::vector<const PositionRecord*> lookup(const io::DescriptorSet& set,
   return out;
 }
 
+// get_recall over the given rows: exact top 25 of every query (without its excluded rows), scored against truth
+// (indices into db_rows).
+RecallMetrics rankAndScore(const io::DescriptorSet& database, const std::vector<std::size_t>& db_rows,
+                           const io::DescriptorSet& queries, const std::vector<std::size_t>& q_rows,
+                           const std::vector<std::vector<std::size_t>>& truth,
+                           const std::vector<std::vector<std::size_t>>& excluded) {
+  std::vector<float> rows;
+  rows.reserve(db_rows.size() * database.descriptor_size);
+  for (std::size_t r : db_rows) rows.insert(rows.end(), database.row(r), database.row(r) + database.descriptor_size);
+  std::vector<float> qdata;
+  qdata.reserve(q_rows.size() * queries.descriptor_size);
+  for (std::size_t r : q_rows) qdata.insert(qdata.end(), queries.row(r), queries.row(r) + queries.descriptor_size);
+  std::size_t max_excluded = 0;
+  std::vector<std::unordered_set<std::size_t>> skip(q_rows.size());
+  for (std::size_t qi = 0; qi < excluded.size(); ++qi) {
+    skip[qi].insert(excluded[qi].begin(), excluded[qi].end());
+    max_excluded = std::max(max_excluded, excluded[qi].size());
+  }
+  const auto retrieved = rankExact(
+      rows.data(), db_rows.size(), qdata.data(), q_rows.size(), database.descriptor_size, kNumNeighbours,
+      [&skip](std::size_t q, std::size_t row) { return skip[q].count(row) > 0; }, max_excluded);
+  return computeRecall(retrieved, truth, db_rows.size());
+}
+
 RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<const PositionRecord*>& db_meta,
                            const Group& db, const io::DescriptorSet& queries,
                            const std::vector<const PositionRecord*>& q_meta, const Group& qs,
                            const EvaluationOptions& opt) {
-  std::vector<float> rows;
-  rows.reserve(db.rows.size() * database.descriptor_size);
-  for (std::size_t r : db.rows) rows.insert(rows.end(), database.row(r), database.row(r) + database.descriptor_size);
-
   const double r2 = opt.threshold * opt.threshold;
   std::vector<std::vector<std::size_t>> truth(qs.rows.size()), excluded(qs.rows.size());
-  std::size_t max_excluded = 0;
   for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) {
     const PositionRecord& q = *q_meta[qs.rows[qi]];
     for (std::size_t j = 0; j < db.rows.size(); ++j) {
@@ -83,17 +102,37 @@ RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<
       const double dx = d.position.x - q.position.x, dy = d.position.y - q.position.y;
       if (dx * dx + dy * dy <= r2) truth[qi].push_back(j);
     }
-    max_excluded = std::max(max_excluded, excluded[qi].size());
   }
-  std::vector<float> qdata;
-  qdata.reserve(qs.rows.size() * queries.descriptor_size);
-  for (std::size_t r : qs.rows) qdata.insert(qdata.end(), queries.row(r), queries.row(r) + queries.descriptor_size);
-  std::vector<std::unordered_set<std::size_t>> skip(qs.rows.size());
-  for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) skip[qi].insert(excluded[qi].begin(), excluded[qi].end());
-  const auto retrieved = rankExact(
-      rows.data(), db.rows.size(), qdata.data(), qs.rows.size(), database.descriptor_size, kNumNeighbours,
-      [&skip](std::size_t q, std::size_t row) { return skip[q].count(row) > 0; }, max_excluded);
-  return computeRecall(retrieved, truth, db.rows.size());
+  return rankAndScore(database, db.rows, queries, qs.rows, truth, excluded);
+}
+
+// Pair results become a location row (pairs averaged), locations the average row.
+void addLocation(EvaluationReport& report, const std::string& location, std::vector<PairResult> pairs) {
+  std::vector<RecallMetrics> pair_metrics;
+  for (auto& p : pairs) {
+    pair_metrics.push_back(p.metrics);
+    report.pairs.push_back(std::move(p));
+  }
+  if (!pair_metrics.empty()) report.locations.push_back({location, meanMetrics(pair_metrics)});
+}
+
+void averageLocations(EvaluationReport& report) {
+  std::vector<RecallMetrics> loc_metrics;
+  for (const auto& l : report.locations) loc_metrics.push_back(l.metrics);
+  report.average = meanMetrics(loc_metrics);
+}
+
+// Rows of the named descriptors, in order. \throws InvalidInputError naming the first unknown name.
+std::vector<std::size_t> rowsOf(const std::vector<std::string>& names,
+                                const std::unordered_map<std::string, std::size_t>& row_of, const std::string& what) {
+  std::vector<std::size_t> rows;
+  rows.reserve(names.size());
+  for (const auto& n : names) {
+    const auto it = row_of.find(n);
+    if (it == row_of.end()) throw InvalidInputError(what + ": no descriptor is named '" + n + "'");
+    rows.push_back(it->second);
+  }
+  return rows;
 }
 
 std::string fmt(double v, int decimals = 2) {
@@ -133,19 +172,62 @@ EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, con
   for (const auto& loc : locations) {
     const auto db_groups = groupBy(rows[loc].first, db_meta, !opt.pooled);
     const auto q_groups = groupBy(rows[loc].second, q_meta, !opt.pooled);
-    std::vector<RecallMetrics> pair_metrics;
+    std::vector<PairResult> pairs;
     for (const auto& db : db_groups)
       for (const auto& qs : q_groups) {
         if (!opt.pooled && opt.skip_same_run && db.run == qs.run) continue;
-        PairResult pr{loc, db.run, qs.run, evaluatePair(database, db_meta, db, queries, q_meta, qs, opt)};
-        pair_metrics.push_back(pr.metrics);
-        report.pairs.push_back(std::move(pr));
+        pairs.push_back({loc, db.run, qs.run, evaluatePair(database, db_meta, db, queries, q_meta, qs, opt)});
       }
-    if (!pair_metrics.empty()) report.locations.push_back({loc, meanMetrics(pair_metrics)});
+    addLocation(report, loc, std::move(pairs));
   }
-  std::vector<RecallMetrics> loc_metrics;
-  for (const auto& l : report.locations) loc_metrics.push_back(l.metrics);
-  report.average = meanMetrics(loc_metrics);
+  averageLocations(report);
+  return report;
+}
+
+EvaluationReport evaluateWithNeighbours(const io::DescriptorSet& database, const io::DescriptorSet& queries,
+                                        const std::vector<NeighbourSets>& locations, bool skip_same_run) {
+  database.validate();
+  queries.validate();
+  std::string reason;
+  if (!isCompatible(database, queries, &reason)) throw InvalidInputError("database vs queries: " + reason);
+  std::unordered_map<std::string, std::size_t> db_row, q_row;
+  for (std::size_t i = 0; i < database.size(); ++i) db_row.emplace(database.names[i], i);
+  for (std::size_t i = 0; i < queries.size(); ++i) q_row.emplace(queries.names[i], i);
+  EvaluationReport report;
+  for (const auto& loc : locations) {
+    if (loc.true_neighbours.size() != loc.queries.size())
+      throw InvalidInputError(loc.location + ": neighbour lists for " + std::to_string(loc.true_neighbours.size()) +
+                              " of " + std::to_string(loc.queries.size()) + " query sets");
+    std::vector<PairResult> pairs;
+    for (std::size_t m = 0; m < loc.database.size(); ++m) {
+      if (loc.database[m].empty()) continue;  // the official code skips sets without embeddings
+      const auto db_rows = rowsOf(loc.database[m], db_row, loc.location + " database set " + std::to_string(m));
+      for (std::size_t n = 0; n < loc.queries.size(); ++n) {
+        if ((skip_same_run && m == n) || loc.queries[n].empty()) continue;
+        const std::string what = loc.location + " query set " + std::to_string(n);
+        const auto q_rows = rowsOf(loc.queries[n], q_row, what);
+        std::vector<std::vector<std::size_t>> truth(q_rows.size());
+        for (std::size_t i = 0; i < q_rows.size(); ++i) {
+          const auto& lists = loc.true_neighbours[n].at(i);
+          const auto it = lists.find(static_cast<int>(m));
+          if (it == lists.end())
+            throw InvalidInputError(what + " element " + std::to_string(i) + " has no neighbour list for set " +
+                                    std::to_string(m));
+          for (int j : it->second) {
+            if (j < 0 || static_cast<std::size_t>(j) >= db_rows.size())
+              throw InvalidInputError(what + " element " + std::to_string(i) + " names element " + std::to_string(j) +
+                                      " of database set " + std::to_string(m) + ", which has " +
+                                      std::to_string(db_rows.size()));
+            truth[i].push_back(static_cast<std::size_t>(j));
+          }
+        }
+        pairs.push_back({loc.location, std::to_string(m), std::to_string(n),
+                         rankAndScore(database, db_rows, queries, q_rows, truth, {})});
+      }
+    }
+    addLocation(report, loc.location, std::move(pairs));
+  }
+  averageLocations(report);
   return report;
 }
 

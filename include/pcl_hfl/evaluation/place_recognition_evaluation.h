@@ -2,6 +2,7 @@
 /** \file place_recognition_evaluation.h The §6 protocol over descriptor sets: true positives from positions,
  *  database/query pairs per run, per-location (split) and average tables, CSV and a recall@N plot. */
 #include <iosfwd>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -47,6 +48,23 @@ struct EvaluationReport {
 EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, const io::DescriptorSet& queries,
                                           const std::vector<retrieval::PositionRecord>& metadata,
                                           const EvaluationOptions& options);
+
+/** One location whose true neighbours are given rather than derived from positions: the official evaluation
+ *  pickles (spec §6). Sets are runs; names are descriptor names. */
+struct NeighbourSets {
+  std::string location;
+  std::vector<std::vector<std::string>> database;  ///< database set m: its descriptor names
+  std::vector<std::vector<std::string>> queries;   ///< query set n: its descriptor names
+  /** true_neighbours[n][i][m]: indices into database[m] of the true neighbours of query i of set n. */
+  std::vector<std::vector<std::map<int, std::vector<int>>>> true_neighbours;
+};
+
+/** `evaluate_dataset` over given neighbours: every (database set m, query set n) pair with both sets non-empty,
+ *  m != n when \p skip_same_run, scored as evaluatePlaceRecognition scores a pair (pair runs are the set indices).
+ *  \throws InvalidInputError for a name without a descriptor, a missing neighbour list of an evaluated pair, or an
+ *  index outside its set. */
+EvaluationReport evaluateWithNeighbours(const io::DescriptorSet& database, const io::DescriptorSet& queries,
+                                        const std::vector<NeighbourSets>& locations, bool skip_same_run = true);
 
 /** Human-readable table: one row per pair, per location and the average (AR@1, AR@5, AR@10, AR@25, AR@1%, MRR). */
 void printReport(std::ostream& out, const EvaluationReport& report);
