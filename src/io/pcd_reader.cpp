@@ -106,13 +106,17 @@ void validatePcd(const std::string& path, std::uint64_t file_size) {
   }
 }
 
-}  // namespace
-
-LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options) {
+void checkedValidate(const std::string& path) {
   struct stat st;
   if (::stat(path.c_str(), &st) != 0) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
   if (S_ISDIR(st.st_mode)) throw IOError("'" + path + "' is a directory");
   validatePcd(path, static_cast<std::uint64_t>(st.st_size));
+}
+
+}  // namespace
+
+LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options) {
+  checkedValidate(path);
 
   pcl::PCLPointCloud2 cloud;
   pcl::PCDReader reader;
@@ -167,6 +171,83 @@ LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options
   for (std::size_t i = 0; i < m; ++i)
     for (int a = 0; a < 3; ++a) out.points(static_cast<Eigen::Index>(i), a) = static_cast<float>(xyz[3 * i + a] - out.origin[a]);
   return out;
+}
+
+std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
+                            const std::function<void(const std::vector<Eigen::Vector3d>&)>& chunk) {
+  checkedValidate(path);
+  chunk_points = std::max<std::size_t>(chunk_points, 1);
+  pcl::PCLPointCloud2 header;
+  Eigen::Vector4f origin;
+  Eigen::Quaternionf orientation;
+  int version = 0, data_type = 0;
+  unsigned int data_idx = 0;
+  if (pcl::PCDReader().readHeader(path, header, origin, orientation, version, data_type, data_idx) < 0)
+    throw FormatError("'" + path + "' is not a readable PCD file");
+  std::vector<Eigen::Vector3d> buffer;
+  buffer.reserve(std::min<std::size_t>(chunk_points, 1 << 20));
+  const auto add = [&](const double v[3]) {
+    if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]))) return;
+    buffer.emplace_back(v[0], v[1], v[2]);
+    if (buffer.size() == chunk_points) {
+      chunk(buffer);
+      buffer.clear();
+    }
+  };
+  const std::size_t n = static_cast<std::size_t>(header.width) * header.height;
+  if (data_type == 2) {  // binary_compressed: decompressed whole, then handed out in chunks
+    const LoadedCloud cloud = loadPointsPCD(path, PcdReadOptions());
+    for (Eigen::Index i = 0; i < cloud.points.rows(); ++i) {
+      const double v[3] = {cloud.points(i, 0) + cloud.origin.x(), cloud.points(i, 1) + cloud.origin.y(),
+                           cloud.points(i, 2) + cloud.origin.z()};
+      add(v);
+    }
+  } else {
+    const pcl::PCLPointField* fields[3] = {&findField(header, "x", path), &findField(header, "y", path),
+                                           &findField(header, "z", path)};
+    std::ifstream in(path, std::ios::binary);
+    in.seekg(data_idx);
+    if (data_type == 1) {
+      std::vector<std::uint8_t> rows(chunk_points * header.point_step);
+      for (std::size_t done = 0; done < n;) {
+        const std::size_t take = std::min(chunk_points, n - done);
+        if (!in.read(reinterpret_cast<char*>(rows.data()), static_cast<std::streamsize>(take * header.point_step)))
+          throw FormatError("'" + path + "' is truncated");
+        for (std::size_t i = 0; i < take; ++i) {
+          double v[3];
+          for (int a = 0; a < 3; ++a)
+            v[a] = readScalar(rows.data() + i * header.point_step + fields[a]->offset, fields[a]->datatype);
+          add(v);
+        }
+        done += take;
+      }
+    } else {
+      // ascii: one point per line, one token per field element; x, y, z are the tokens where their fields start.
+      std::size_t token_of[3] = {0, 0, 0};
+      for (int a = 0; a < 3; ++a)
+        for (const auto& f : header.fields) {
+          if (&f == fields[a]) break;
+          token_of[a] += std::max<std::uint32_t>(f.count, 1);
+        }
+      std::string line;
+      std::vector<std::string> tokens;
+      for (std::size_t done = 0; done < n && std::getline(in, line);) {
+        std::istringstream ss(line);
+        tokens.clear();
+        for (std::string t; ss >> t;) tokens.push_back(t);
+        if (tokens.empty()) continue;
+        double v[3];
+        for (int a = 0; a < 3; ++a) {
+          if (token_of[a] >= tokens.size()) throw FormatError("'" + path + "': short ascii line " + std::to_string(done + 1));
+          v[a] = std::strtod(tokens[token_of[a]].c_str(), nullptr);
+        }
+        add(v);
+        ++done;
+      }
+    }
+  }
+  if (!buffer.empty()) chunk(buffer);
+  return n;
 }
 
 }  // namespace io

@@ -2,7 +2,9 @@
 /** \file pcd_reader.h Read the XYZ of any PCD layout PCL reads (ascii incl. v0.5, binary, binary_compressed, extra
  *  fields, xyz anywhere, organised clouds with NaNs, any numeric field type) into a float32 point matrix. */
 #include <cstddef>
+#include <functional>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -27,6 +29,13 @@ struct LoadedCloud {
 
 /** \throws IOError if the file cannot be read, FormatError if it is not a PCD or lacks x, y or z. */
 LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options = PcdReadOptions());
+
+/** The finite x, y, z of a PCD, in double and file order, handed to \p chunk at most \p chunk_points at a time:
+ *  binary and ascii files are read piece by piece, so memory holds one chunk however large the file is (a multi-GB
+ *  aerial map). binary_compressed files have no random access and are loaded whole first. \return the number of
+ *  points in the file (finite or not). \throws as loadPointsPCD. */
+std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
+                            const std::function<void(const std::vector<Eigen::Vector3d>&)>& chunk);
 
 }  // namespace io
 }  // namespace pcl_hfl
