@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <cstdio>
 #include <fstream>
 #include <iomanip>
 #include <map>
@@ -11,6 +10,7 @@
 #include <unordered_map>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/io/atomic_file.h>
 
 namespace pcl_hfl {
@@ -40,11 +40,6 @@ double parseNumber(const std::string& s, const std::string& where) {
   } catch (const std::exception&) {
   }
   throw FormatError(where + ": '" + s + "' is not a finite number");
-}
-
-bool fileExists(const std::string& p) {
-  std::error_code ec;
-  return std::filesystem::exists(p, ec);
 }
 
 std::string directoryOf(const std::string& path) {
@@ -159,35 +154,15 @@ DatasetManifest manifestFromKittiPoses(const std::string& dir, const std::string
   if (!(val_begin >= 0.0 && val_begin <= val_end && val_end <= 1.0))
     throw InvalidInputError("validation stretch [" + std::to_string(val_begin) + ", " + std::to_string(val_end) +
                             ") is not inside [0, 1]");
-  const std::string root = dir.empty() || dir.back() == '/' ? dir : dir + "/";
-  const std::string pose_path = root + poses;
-  std::ifstream in(pose_path);
-  if (!in) throw IOError("cannot read pose file '" + pose_path + "'");
-  DatasetManifest m;
-  std::string line;
-  for (int lineno = 1; std::getline(in, line); ++lineno) {
-    if (trim(line).empty()) continue;
-    std::istringstream ss(line);
-    double v[12];
-    for (double& x : v)
-      if (!(ss >> x) || !std::isfinite(x))
-        throw FormatError(pose_path + ":" + std::to_string(lineno) + ": expected 12 numbers (3x4 KITTI pose)");
-    char name[32];
-    std::snprintf(name, sizeof(name), "scans/%06zu.pcd", m.entries.size());
-    ManifestEntry e;
-    e.file = root + name;
-    if (!fileExists(e.file)) throw InvalidInputError("pose line " + std::to_string(lineno) + ": '" + e.file + "' is missing");
-    e.x = v[3];
-    e.y = v[7];
-    e.z = v[11];
-    e.has_z = true;
-    e.run = run;
-    m.entries.push_back(std::move(e));
-  }
-  if (m.entries.empty()) throw FormatError("pose file '" + pose_path + "' holds no pose");
+  LayoutOptions layout;
+  layout.poses_file = poses;
+  DatasetManifest m = readSequence(dir, SequenceLayout::kSequence, layout).toManifest();
   const double n = static_cast<double>(m.entries.size());
-  for (std::size_t i = 0; i < m.entries.size(); ++i)
-    if (i >= std::llround(val_begin * n) && i < std::llround(val_end * n)) m.entries[i].split = "val";
+  for (std::size_t i = 0; i < m.entries.size(); ++i) {
+    m.entries[i].run = run;
+    const auto k = static_cast<long long>(i);
+    if (k >= std::llround(val_begin * n) && k < std::llround(val_end * n)) m.entries[i].split = "val";
+  }
   return m;
 }
 

@@ -1,0 +1,112 @@
+#pragma once
+/** \file sequence.h A lidar sequence (clouds, each with a pose and a time) and the public layouts it is read from and
+ *  written to: one abstraction, so that every layout feeds the same submap generation, manifests and pickles.
+ *
+ *  Layouts (docs/datasets.md):
+ *  | layout         | clouds                                   | poses                                                  |
+ *  |----------------|------------------------------------------|--------------------------------------------------------|
+ *  | sequence       | `scans/NNNNNN.pcd`                       | `poses.txt` (KITTI 3x4 map_T_sensor), `times.txt` (s)  |
+ *  | kitti          | `velodyne/NNNNNN.bin` (float32 x y z i)  | `poses.txt` (camera frame, corrected by `calib.txt` Tr), `times.txt` |
+ *  | wild-places    | `Clouds/<time>.pcd`                      | `poses*.csv`: timestamp,x,y,z,qx,qy,qz,qw              |
+ *  | pointnetvlad   | `pointcloud_20m_10overlap/<µs>.bin` (float64 x y z) | `pointcloud_locations_20m_10overlap.csv`: timestamp,northing,easting |
+ *  `sequence` is also the simulator's run layout and the MulRan/HKU keyframe samples (with `optimized_poses.txt`).
+ *  CS-Wild-Places is a folder per forest of wild-places runs (readForest). */
+#include <cstddef>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include <pcl_hfl/datasets/dataset_manifest.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/point_matrix.h>
+
+namespace pcl_hfl {
+namespace datasets {
+
+enum class SequenceLayout { kSequence, kKitti, kWildPlaces, kPointNetVlad };
+
+/** "sequence", "kitti", "wild-places", "pointnetvlad" (also "mulran" = sequence). \throws InvalidInputError. */
+SequenceLayout parseSequenceLayout(const std::string& name);
+std::string toString(SequenceLayout layout);
+
+/** How cloud files are encoded. */
+enum class CloudEncoding {
+  kPcd,             ///< any PCD the reader takes
+  kFloat32XYZI,     ///< KITTI / MulRan `.bin`: float32 x y z intensity records
+  kFloat64XYZ,      ///< PointNetVLAD `.bin`: float64 x y z records
+};
+
+/** Reads a cloud file of the given encoding (PCDs of UTM size are re-centred, see io::loadPointsPCD).
+ *  \throws IOError, FormatError. */
+io::LoadedCloud loadCloud(const std::string& path, CloudEncoding encoding);
+
+/** Writes \p points (in the frame of the file) atomically; x y z i records get intensity 0. \throws IOError. */
+void writeCloud(const std::string& path, const PointMatrix& points, CloudEncoding encoding);
+
+struct SequenceFrame {
+  std::string file;                                          ///< cloud path
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();    ///< map_T_cloud
+  double time = std::numeric_limits<double>::quiet_NaN();    ///< seconds; NaN = unknown
+};
+
+/** The manifest entry of a frame: file, position, time, run, and the orientation when \p with_orientation. */
+ManifestEntry toManifestEntry(const SequenceFrame& frame, const std::string& run, bool with_orientation = true);
+
+struct Sequence {
+  using Ptr = std::shared_ptr<Sequence>;
+
+  std::string name;  ///< the run
+  CloudEncoding encoding = CloudEncoding::kPcd;
+  bool has_orientation = true;  ///< false where the layout stores positions only (PointNetVLAD)
+  std::vector<SequenceFrame> frames;
+
+  std::size_t size() const { return frames.size(); }
+  io::LoadedCloud loadFrame(std::size_t i) const { return loadCloud(frames[i].file, encoding); }
+  /** One manifest entry per frame: file, position, orientation (if any), time, run = name. */
+  DatasetManifest toManifest() const;
+};
+
+/** File names inside a layout; empty = the layout's default (see the table above; wild-places takes the first of
+ *  poses_fixed.csv, poses_aligned.csv, poses.csv that exists). */
+struct LayoutOptions {
+  std::string clouds_dir;
+  std::string poses_file;
+  std::string times_file;   ///< sequence / kitti
+  std::string calib_file;   ///< kitti; applied when it exists
+};
+
+/** Reads the sequence in \p dir (named after the folder unless \p name is given). wild-places clouds are matched to
+ *  the pose rows by the time in their file name (within 1 ms); clouds without a pose are skipped.
+ *  \throws IOError, FormatError naming the file and line, InvalidInputError for missing clouds. */
+Sequence readSequence(const std::string& dir, SequenceLayout layout, const LayoutOptions& options = LayoutOptions(),
+                      const std::string& name = "");
+
+/** Every wild-places run below \p forest_dir (the sub-folders holding a clouds folder), named `<forest>/<run>`, in
+ *  name order: how a CS-Wild-Places forest holds its ground runs and its aerial submaps. \throws as readSequence. */
+std::vector<Sequence> readForest(const std::string& forest_dir, const LayoutOptions& options = LayoutOptions());
+
+/** Writes a sequence in a layout, one cloud at a time (nothing but the pose table is kept), and the pose/time
+ *  files in finish(). Clouds are named by index (sequence, kitti), by time (wild-places: %.6f s; pointnetvlad:
+ *  integer µs). Destroying an unfinished writer leaves the clouds written so far but no pose file. */
+class SequenceWriter {
+ public:
+  /** \throws IOError if \p dir cannot be created. */
+  SequenceWriter(const std::string& dir, SequenceLayout layout, const LayoutOptions& options = LayoutOptions());
+  /** \p points in the cloud's own frame; \p pose its map_T_cloud. \throws IOError, InvalidInputError (a time-named
+   *  layout without a time). \return the cloud's path. */
+  std::string add(const PointMatrix& points, const Eigen::Isometry3d& pose, double time);
+  /** \throws IOError. */
+  void finish();
+
+ private:
+  std::string dir_, clouds_dir_, poses_file_, times_file_;
+  SequenceLayout layout_;
+  std::string poses_, times_;
+  std::size_t count_ = 0;
+};
+
+}  // namespace datasets
+}  // namespace pcl_hfl
