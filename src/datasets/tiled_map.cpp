@@ -1,0 +1,176 @@
+#include <pcl_hfl/datasets/tiled_map.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/io/pcd_writer.h>
+
+namespace pcl_hfl {
+namespace datasets {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::vector<std::string> splitCsv(const std::string& line) {
+  std::vector<std::string> out;
+  std::stringstream ss(line);
+  for (std::string f; std::getline(ss, f, ',');) {
+    const auto b = f.find_first_not_of(" \t\r");
+    out.push_back(b == std::string::npos ? "" : f.substr(b, f.find_last_not_of(" \t\r") - b + 1));
+  }
+  return out;
+}
+
+}  // namespace
+
+TiledMap TiledMap::readTilesCsv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw IOError("cannot read tile list '" + path + "'");
+  const fs::path base = fs::path(path).parent_path();
+  TiledMap map;
+  std::string line;
+  bool header = true;
+  for (int lineno = 1; std::getline(in, line); ++lineno) {
+    const auto f = splitCsv(line);
+    if (f.empty() || f[0].empty() || f[0][0] == '#') continue;
+    const std::string where = path + ":" + std::to_string(lineno);
+    if (header) {
+      if (f[0] != "file") throw FormatError(where + ": expected the header file,xmin,ymin,xmax,ymax[,ox,oy,oz]");
+      header = false;
+      continue;
+    }
+    if (f.size() != 5 && f.size() != 8) throw FormatError(where + ": expected 5 or 8 fields");
+    double v[7] = {0, 0, 0, 0, 0, 0, 0};
+    for (std::size_t i = 1; i < f.size(); ++i) {
+      char* end = nullptr;
+      v[i - 1] = std::strtod(f[i].c_str(), &end);
+      if (f[i].empty() || *end != '\0' || !std::isfinite(v[i - 1])) throw FormatError(where + ": '" + f[i] + "' is not a number");
+    }
+    MapTile t;
+    t.file = fs::path(f[0]).is_absolute() ? f[0] : (base / f[0]).string();
+    t.xmin = v[0];
+    t.ymin = v[1];
+    t.xmax = v[2];
+    t.ymax = v[3];
+    t.origin = Eigen::Vector3d(v[4], v[5], v[6]);
+    if (!(t.xmin <= t.xmax && t.ymin <= t.ymax)) throw FormatError(where + ": empty extent");
+    map.tiles.push_back(std::move(t));
+  }
+  if (map.tiles.empty()) throw FormatError("tile list '" + path + "' lists no tile");
+  return map;
+}
+
+void TiledMap::writeTilesCsv(const std::string& path) const {
+  std::ostringstream out;
+  out.precision(12);
+  out << "file,xmin,ymin,xmax,ymax,ox,oy,oz\n";
+  for (const auto& t : tiles)
+    out << t.file << "," << t.xmin << "," << t.ymin << "," << t.xmax << "," << t.ymax << "," << t.origin.x() << ","
+        << t.origin.y() << "," << t.origin.z() << "\n";
+  io::writeFileAtomically(path, out.str());
+}
+
+Eigen::Vector4d TiledMap::bounds() const {
+  Eigen::Vector4d b(INFINITY, INFINITY, -INFINITY, -INFINITY);
+  for (const auto& t : tiles) {
+    b[0] = std::min(b[0], t.xmin);
+    b[1] = std::min(b[1], t.ymin);
+    b[2] = std::max(b[2], t.xmax);
+    b[3] = std::max(b[3], t.ymax);
+  }
+  return b;
+}
+
+TiledMap retileMap(const std::vector<std::string>& pcd_files, const std::string& dir, double tile_size,
+                   std::size_t max_buffered_points) {
+  if (!(tile_size > 0.0)) throw InvalidInputError("the tile size must be positive");
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw IOError("cannot create '" + dir + "': " + ec.message());
+  for (const auto& entry : fs::directory_iterator(dir, ec))  // a killed earlier run's spill files would add twice
+    if (entry.path().filename().string().rfind(".spill_", 0) == 0) fs::remove(entry.path(), ec);
+  using Key = std::pair<long long, long long>;
+  std::map<Key, std::vector<float>> buffers;  // x y z relative to the origin
+  std::map<Key, std::size_t> spilled;         // points per spill file
+  std::size_t buffered = 0;
+  bool have_origin = false;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  const auto spillName = [&](const Key& k) {
+    return (fs::path(dir) / (".spill_" + std::to_string(k.first) + "_" + std::to_string(k.second) + ".xyz")).string();
+  };
+  const auto spill = [&] {
+    for (auto& b : buffers) {
+      if (b.second.empty()) continue;
+      std::ofstream out(spillName(b.first), std::ios::binary | std::ios::app);
+      out.write(reinterpret_cast<const char*>(b.second.data()), static_cast<std::streamsize>(b.second.size() * sizeof(float)));
+      if (!out) throw IOError("cannot write the spill file '" + spillName(b.first) + "'");
+      spilled[b.first] += b.second.size() / 3;
+      b.second.clear();
+      b.second.shrink_to_fit();
+    }
+    buffered = 0;
+  };
+  for (const auto& file : pcd_files)
+    io::streamPointsPCD(file, std::size_t(1) << 20, [&](const std::vector<Eigen::Vector3d>& chunk) {
+      if (!have_origin && !chunk.empty()) {
+        // Float32 keeps ~7 digits: coordinates beyond 1e4 m are stored relative to a rounded first point.
+        for (int a = 0; a < 3; ++a)
+          origin[a] = std::abs(chunk[0][a]) > 1e4 ? std::round(chunk[0][a] / 1000.0) * 1000.0 : 0.0;
+        have_origin = true;
+      }
+      for (const auto& p : chunk) {
+        const Eigen::Vector3d q = p - origin;
+        auto& b = buffers[{static_cast<long long>(std::floor(q.x() / tile_size)),
+                           static_cast<long long>(std::floor(q.y() / tile_size))}];
+        b.insert(b.end(), {static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z())});
+        if (++buffered >= max_buffered_points) spill();
+      }
+    });
+  std::map<Key, bool> keys;
+  for (const auto& b : buffers)
+    if (!b.second.empty()) keys[b.first] = true;
+  for (const auto& s : spilled) keys[s.first] = true;
+  if (keys.empty()) throw InvalidInputError("the map holds no finite point");
+  TiledMap map;
+  for (const auto& entry : keys) {
+    const Key& k = entry.first;
+    std::vector<float> xyz;
+    const auto s = spilled.find(k);
+    if (s != spilled.end()) {
+      xyz.resize(3 * s->second);
+      std::ifstream in(spillName(k), std::ios::binary);
+      in.read(reinterpret_cast<char*>(xyz.data()), static_cast<std::streamsize>(xyz.size() * sizeof(float)));
+      if (!in) throw IOError("cannot read back the spill file '" + spillName(k) + "'");
+    }
+    auto& tail = buffers[k];
+    xyz.insert(xyz.end(), tail.begin(), tail.end());
+    std::vector<float>().swap(tail);
+    const PointMatrix points = Eigen::Map<const PointMatrix>(xyz.data(), static_cast<Eigen::Index>(xyz.size() / 3), 3);
+    const std::string name = "tile_" + std::to_string(k.first) + "_" + std::to_string(k.second) + ".pcd";
+    io::writePointsPCD((fs::path(dir) / name).string(), points);
+    std::remove(spillName(k).c_str());
+    MapTile t;
+    t.file = (fs::path(dir) / name).string();
+    t.xmin = origin.x() + tile_size * static_cast<double>(k.first);
+    t.ymin = origin.y() + tile_size * static_cast<double>(k.second);
+    t.xmax = t.xmin + tile_size;
+    t.ymax = t.ymin + tile_size;
+    t.origin = origin;
+    map.tiles.push_back(std::move(t));
+  }
+  TiledMap listed = map;  // tiles.csv names the files relative to itself
+  for (auto& t : listed.tiles) t.file = fs::path(t.file).filename().string();
+  listed.writeTilesCsv((fs::path(dir) / "tiles.csv").string());
+  return map;
+}
+
+}  // namespace datasets
+}  // namespace pcl_hfl
