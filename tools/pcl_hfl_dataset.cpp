@@ -1,0 +1,587 @@
+// pcl_hfl_dataset: the CS-Wild-Places data protocol on any lidar data (docs/datasets.md): submaps, ground removal,
+// voxels, public layouts, region splits and the official pickles. Argument parsing only; the work is in
+// pcl_hfl/datasets and pcl_hfl/filters.
+#include <cstdio>
+#include <limits>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <unistd.h>
+#include <vector>
+
+#include <boost/program_options.hpp>
+
+#include <pcl_hfl/datasets/dataset_manifest.h>
+#include <pcl_hfl/datasets/official_pickles.h>
+#include <pcl_hfl/datasets/regions.h>
+#include <pcl_hfl/datasets/sequence.h>
+#include <pcl_hfl/datasets/submap_generator.h>
+#include <pcl_hfl/datasets/tiled_map.h>
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/io/pcd_writer.h>
+#include <pcl_hfl/threading.h>
+
+#include "progress.h"
+#include "tool_common.h"
+
+namespace po = boost::program_options;
+namespace fs = std::filesystem;
+namespace ds = pcl_hfl::datasets;
+using namespace pcl_hfl_tools;
+
+namespace {
+
+const char* kTool = "pcl_hfl_dataset";
+
+const char* kUsage =
+    "Usage: pcl_hfl_dataset COMMAND [options]   (pcl_hfl_dataset COMMAND -h for each)\n"
+    "The CS-Wild-Places data protocol on any lidar data (docs/datasets.md).\n"
+    "Commands:\n"
+    "  submaps ground DIR   ground submaps of a sequence: scans aggregated around samples, 30 m, CSF, voxels\n"
+    "  submaps aerial       aerial submaps on a 10 m grid over a tiled map (tiles.csv) or PCD map files\n"
+    "  ground PCD...        CSF ground removal of clouds\n"
+    "  voxel PCD...         Open3D-style voxel downsampling (and PointNetVLAD normalisation) of clouds\n"
+    "  import LAYOUT DIR    a manifest of a public layout (sequence, mulran, kitti, wild-places, cs-wild-places,\n"
+    "                       pointnetvlad), optionally converted to another layout\n"
+    "  split MANIFEST...    train/val/database/query manifests by test and validation regions\n"
+    "  pickles              official training and evaluation pickles from manifests, or manifests from pickles\n"
+    "Exit status: 0 done, 1 failure, 2 bad usage, 3 some inputs failed (ground, voxel).";
+
+// ---- shared option groups ----------------------------------------------------------------------------------
+
+struct CsfOptions {
+  pcl_hfl::ClothSimulationParams params = pcl_hfl::ClothSimulationParams::hotFormerLoc();
+  bool no_slope_smoothing = false;
+};
+
+po::options_description csfDescription(CsfOptions& o) {
+  po::options_description d("Ground removal (CSF; defaults: HOTFormerLoc's)");
+  d.add_options()
+      ("cloth-resolution", po::value(&o.params.cloth_resolution)->default_value(o.params.cloth_resolution), "m")
+      ("rigidness", po::value(&o.params.rigidness)->default_value(o.params.rigidness), "0..14")
+      ("class-threshold", po::value(&o.params.class_threshold)->default_value(o.params.class_threshold), "m")
+      ("csf-iterations", po::value(&o.params.iterations)->default_value(o.params.iterations), "time steps")
+      ("no-slope-smoothing", po::bool_switch(&o.no_slope_smoothing), "turn off bSloopSmooth");
+  return d;
+}
+
+pcl_hfl::ClothSimulationParams csfParams(const CsfOptions& o) {
+  pcl_hfl::ClothSimulationParams p = o.params;
+  p.slope_smoothing = !o.no_slope_smoothing;
+  p.validate();
+  return p;
+}
+
+struct ProcessingOptions {
+  ds::SubmapProcessing p;
+  bool keep_ground = false;
+  CsfOptions csf;
+};
+
+po::options_description processingDescription(ProcessingOptions& o) {
+  po::options_description d("Submap pipeline (defaults: the paper's)");
+  d.add_options()
+      ("radius", po::value(&o.p.radius)->default_value(o.p.radius), "horizontal radius in the submap frame (m)")
+      ("min-points", po::value(&o.p.min_points)->default_value(o.p.min_points),
+       "drop submaps with fewer points after CSF and after the voxels")
+      ("voxel", po::value(&o.p.voxel_size)->default_value(o.p.voxel_size), "voxel leaf (m); 0 = none")
+      ("keep-ground", po::bool_switch(&o.keep_ground), "skip the CSF ground removal")
+      ("pnv-normalise", po::bool_switch(&o.p.pointnetvlad_normalise),
+       "store PointNetVLAD-normalised points (spec 7 step 6)");
+  d.add(csfDescription(o.csf));
+  return d;
+}
+
+// Progress on stderr: a bar on a terminal, a line every 5 s otherwise (logs of batch jobs).
+std::function<void(std::size_t, std::size_t)> progressReporter(const std::string& what, bool quiet) {
+  if (quiet) return nullptr;
+  auto bar = std::make_shared<ProgressBar>(0, true);
+  auto clock = std::make_shared<Stopwatch>();
+  auto last = std::make_shared<double>(-10.0);
+  const bool tty = ::isatty(STDERR_FILENO);
+  return [=](std::size_t done, std::size_t total) {
+    if (tty) {
+      *bar = ProgressBar(total, true);
+      bar->update(done);
+      if (done == total) bar->finish();
+      return;
+    }
+    const double t = clock->seconds();
+    if (t - *last < 5.0 && done < total) return;
+    *last = t;
+    char line[160];
+    std::snprintf(line, sizeof line, "%s: %zu/%zu %s (%.1f/s)", kTool, done, total, what.c_str(), t > 0 ? done / t : 0.0);
+    logInfo(line);
+  };
+}
+
+/** The positional arguments of `submaps KIND [DIR]` and `import LAYOUT DIR`: \p names of them, the later optional
+ *  from \p required on. \throws po::error for too many or too few. */
+std::vector<std::string> positionals(const std::vector<std::string>& given, const std::vector<std::string>& names,
+                                     std::size_t required) {
+  if (given.size() < required || given.size() > names.size()) {
+    std::string list;
+    for (const auto& n : names) list += " " + n;
+    throw po::error("expected the arguments" + list);
+  }
+  std::vector<std::string> out = given;
+  out.resize(names.size());
+  return out;
+}
+
+po::options_description layoutDescription(ds::LayoutOptions& lo) {
+  po::options_description d("Layout file names (defaults: the layout's, docs/datasets.md)");
+  d.add_options()
+      ("clouds-dir", po::value(&lo.clouds_dir), "cloud folder inside the sequence")
+      ("poses", po::value(&lo.poses_file), "pose file inside the sequence (sequence/kitti: poses.txt)")
+      ("times", po::value(&lo.times_file), "time file inside the sequence (times.txt)")
+      ("calib", po::value(&lo.calib_file), "KITTI calibration file (calib.txt)");
+  return d;
+}
+
+std::vector<ds::Region> collectRegions(const std::vector<std::string>& texts, const std::string& file) {
+  std::vector<ds::Region> out = file.empty() ? std::vector<ds::Region>() : ds::readRegions(file);
+  for (const auto& t : texts) out.push_back(ds::Region::parse(t));
+  return out;
+}
+
+std::vector<std::string> splitList(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');)
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+// Manifests read from anywhere and written elsewhere keep working: their paths become absolute.
+ds::DatasetManifest readManifests(const std::vector<std::string>& paths) {
+  ds::DatasetManifest all;
+  for (const auto& p : paths) {
+    auto m = ds::DatasetManifest::fromCsv(p);
+    for (auto& e : m.entries) {
+      e.file = fs::absolute(e.file).lexically_normal().string();
+      all.entries.push_back(std::move(e));
+    }
+  }
+  return all;
+}
+
+void makeDirectory(const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw pcl_hfl::IOError("cannot create '" + dir + "': " + ec.message());
+}
+
+void reportSubmaps(const ds::SubmapReport& r, const std::string& out) {
+  char line[400];
+  std::snprintf(line, sizeof line,
+                "%s: %zu submaps planned, %zu written, %zu kept from an earlier run, dropped: %zu empty, %zu too few "
+                "after CSF, %zu too few after voxels; %zu inputs read, at most %zu input points held; %.1f s "
+                "(%.2f submaps/s); manifest %s/submaps.csv",
+                kTool, r.planned, r.written, r.existing, r.empty, r.too_few_after_ground, r.too_few_after_voxels,
+                r.inputs_loaded, r.peak_points_held, r.seconds, r.seconds > 0 ? (r.written + r.too_few_after_ground +
+                r.too_few_after_voxels + r.empty) / r.seconds : 0.0, out.c_str());
+  logInfo(line);
+}
+
+// ---- submaps -------------------------------------------------------------------------------------------------
+
+int submaps(int argc, char** argv) {
+  std::string output, layout = "sequence", run, regions_file, tiles;
+  std::vector<std::string> args;
+  std::vector<std::string> regions, maps;
+  ds::LayoutOptions lo;
+  ds::GroundSampling g;
+  ds::AerialGrid a;
+  ProcessingOptions proc;
+  double tile_size = 100.0;
+  bool resume = false, quiet = false;
+  int threads = 0;
+  std::size_t batch = 0;
+  po::options_description opts(
+      "Usage: pcl_hfl_dataset submaps ground SEQUENCE_DIR --output DIR [options]\n"
+      "       pcl_hfl_dataset submaps aerial (--tiles tiles.csv | --map MAP.pcd...) --output DIR [options]\n"
+      "Ground: one submap per sample (--rate Hz, --every-metres M or --every-frame), aggregating the scans of\n"
+      "--window seconds (or --window-frames K on each side) in the sample frame's coordinates. Aerial: a grid of\n"
+      "centres every --spacing m inside the regions (default: the map's extent), map axes. Then the pipeline below.\n"
+      "Writes DIR/clouds/*.pcd and DIR/submaps.csv (a manifest: file,x,y,z,run,split,time,qx,qy,qz,qw = each\n"
+      "submap's pose map_T_submap). Streams scans and tiles; --resume keeps finished submaps.\n"
+      "Examples:\n"
+      "  pcl_hfl_dataset submaps ground ../shared/data/mulran_riverside02_part1 --poses optimized_poses.txt \\\n"
+      "      --every-frame --window-frames 2 --output riverside_submaps\n"
+      "  pcl_hfl_dataset submaps aerial --tiles world/aerial/tiles.csv --region box,0,0,500,500 --output aerial\n"
+      "Options");
+  opts.add_options()("help,h", "this help")
+      ("args", po::value(&args)->multitoken(), "ground SEQUENCE_DIR | aerial (positional)")
+      ("output,o", po::value(&output), "output folder")
+      ("layout", po::value(&layout)->default_value(layout), "sequence layout (ground): sequence, kitti, wild-places, pointnetvlad")
+      ("rate", po::value(&g.rate_hz)->default_value(g.rate_hz), "ground samples per second of sequence time")
+      ("every-metres", po::value(&g.every_metres)->default_value(0.0), "or one ground sample per M m of trajectory")
+      ("every-frame", po::bool_switch(&g.every_frame), "or one ground sample per frame (keyframes)")
+      ("window", po::value(&g.window)->default_value(g.window), "seconds of scans aggregated around a sample")
+      ("window-frames", po::value(&g.window_frames)->default_value(-1), "or +-K frames around a sample")
+      ("tiles", po::value(&tiles), "aerial map as tiles: tiles.csv (file,xmin,ymin,xmax,ymax[,ox,oy,oz])")
+      ("map", po::value(&maps)->multitoken(), "aerial map as PCD files: streamed into DIR/tiles first")
+      ("tile-size", po::value(&tile_size)->default_value(tile_size), "tile size (m) for --map")
+      ("spacing", po::value(&a.spacing)->default_value(a.spacing), "aerial grid spacing (m)")
+      ("region", po::value(&regions)->multitoken(), "aerial area: box,xmin,ymin,xmax,ymax | circle,x,y,r | polygon,x1,y1,...")
+      ("regions", po::value(&regions_file), "file of regions, one per line")
+      ("run", po::value(&run), "run name in the manifest (default: the sequence folder, or aerial)")
+      ("resume", po::bool_switch(&resume), "keep submaps whose cloud exists and is valid")
+      ("threads", po::value(&threads)->default_value(0), "threads (0: $OMP_NUM_THREADS or all cores)")
+      ("batch", po::value(&batch)->default_value(0), "submaps per parallel batch (0: 4 per thread)")
+      ("quiet,q", po::bool_switch(&quiet), "no progress");
+  opts.add(processingDescription(proc)).add(layoutDescription(lo));
+  po::variables_map vm;
+  if (!parseCommandLine(argc, argv, opts, vm, "args")) return kExitOk;
+  const auto pos = positionals(args, {"KIND", "SEQUENCE_DIR"}, 1);
+  const std::string &kind = pos[0], &input = pos[1];
+  if (output.empty()) throw po::error("--output DIR is required");
+  if (threads < 0) throw po::error("--threads must be >= 0");
+  pcl_hfl::setNumThreads(threads);
+  proc.p.remove_ground = !proc.keep_ground;
+  proc.p.csf = csfParams(proc.csf);
+  ds::SubmapGenerator::Config config;
+  config.processing = proc.p;
+  config.output_dir = output;
+  config.run = run;
+  config.resume = resume;
+  config.batch = batch;
+  ds::SubmapGenerator generator(config);
+  generator.setProgressCallback(progressReporter("submaps", quiet));
+  ds::SubmapReport report;
+  if (kind == "ground") {
+    if (input.empty()) throw po::error("submaps ground needs the sequence folder");
+    if (!tiles.empty() || !maps.empty() || !regions.empty()) throw po::error("--tiles, --map and --region are for aerial submaps");
+    report = generator.generateGround(ds::readSequence(input, ds::parseSequenceLayout(layout), lo), g);
+  } else if (kind == "aerial") {
+    if (!input.empty()) throw po::error("submaps aerial takes no positional input: use --tiles or --map");
+    if (tiles.empty() == maps.empty()) throw po::error("submaps aerial needs exactly one of --tiles and --map");
+    a.regions = collectRegions(regions, regions_file);
+    ds::TiledMap map;
+    const std::string tile_dir = (fs::path(output) / "tiles").string();
+    if (!tiles.empty()) {
+      map = ds::TiledMap::readTilesCsv(tiles);
+    } else if (resume && fs::exists(fs::path(tile_dir) / "tiles.csv")) {
+      map = ds::TiledMap::readTilesCsv((fs::path(tile_dir) / "tiles.csv").string());
+    } else {
+      if (!quiet) logInfo(std::string(kTool) + ": streaming the map into tiles of " + std::to_string(tile_size) + " m");
+      map = ds::retileMap(maps, tile_dir, tile_size);
+    }
+    report = generator.generateAerial(map, a);
+  } else {
+    throw po::error("submaps needs 'ground' or 'aerial'");
+  }
+  if (!quiet) reportSubmaps(report, output);
+  return kExitOk;
+}
+
+// ---- ground / voxel ------------------------------------------------------------------------------------------
+
+/** Runs \p filter on every input PCD and writes the result to OUTPUT_DIR/<name>; exit 3 when some failed. */
+int perCloud(const std::vector<std::string>& inputs, const std::string& out_dir,
+             const std::function<pcl_hfl::PointMatrix(const pcl_hfl::PointMatrix&)>& filter) {
+  if (inputs.empty()) throw po::error("no input cloud");
+  if (out_dir.empty()) throw po::error("--output-dir DIR is required");
+  makeDirectory(out_dir);
+  std::size_t failed = 0;
+  for (const auto& in : inputs) {
+    try {
+      const pcl_hfl::io::LoadedCloud c = pcl_hfl::io::loadPointsPCD(in);
+      if (!c.origin.isZero()) throw pcl_hfl::InvalidInputError("'" + in + "' has UTM-sized coordinates: re-centre it first");
+      pcl_hfl::io::writePointsPCD((fs::path(out_dir) / fs::path(in).filename()).string(), filter(c.points));
+    } catch (const pcl_hfl::Exception& e) {
+      std::cerr << kTool << ": error: " << e.what() << "\n";
+      ++failed;
+    }
+  }
+  logInfo(std::string(kTool) + ": " + std::to_string(inputs.size() - failed) + " of " + std::to_string(inputs.size()) +
+          " clouds written to " + out_dir);
+  return failed == 0 ? kExitOk : failed == inputs.size() ? kExitFailed : kExitPartial;
+}
+
+// The submap pipeline without crop or counts: what the ground and voxel commands apply to whole clouds.
+ds::SubmapProcessing wholeCloud() {
+  ds::SubmapProcessing p;
+  p.radius = std::numeric_limits<double>::infinity();
+  p.remove_ground = false;
+  p.min_points = 0;
+  p.voxel_size = 0.0;
+  return p;
+}
+
+int runPipeline(const std::vector<std::string>& inputs, const std::string& out_dir, const ds::SubmapProcessing& p) {
+  return perCloud(inputs, out_dir, [&](const pcl_hfl::PointMatrix& points) {
+    ds::SubmapStatus status;
+    return ds::processSubmap(points, p, &status);
+  });
+}
+
+int ground(int argc, char** argv) {
+  std::vector<std::string> inputs;
+  std::string list, out_dir;
+  CsfOptions csf;
+  po::options_description opts(
+      "Usage: pcl_hfl_dataset ground PCD... --output-dir DIR [options]\n"
+      "Cloth Simulation Filter ground removal of each cloud (Z up); writes the off-ground points as binary\n"
+      "x y z PCDs of the same names.\n"
+      "Example: pcl_hfl_dataset ground scans/*.pcd --output-dir objects\n"
+      "Options");
+  opts.add_options()("help,h", "this help")
+      ("input", po::value(&inputs)->multitoken(), "clouds")
+      ("list", po::value(&list), "file of cloud paths, one per line ('-' = stdin)")
+      ("output-dir,o", po::value(&out_dir), "output folder");
+  opts.add(csfDescription(csf));
+  po::variables_map vm;
+  if (!parseCommandLine(argc, argv, opts, vm, "input")) return kExitOk;
+  ds::SubmapProcessing p = wholeCloud();
+  p.remove_ground = true;
+  p.csf = csfParams(csf);
+  return runPipeline(collectInputs(inputs, list), out_dir, p);
+}
+
+int voxel(int argc, char** argv) {
+  std::vector<std::string> inputs;
+  std::string list, out_dir;
+  double leaf = 0.8;
+  bool normalise = false;
+  po::options_description opts(
+      "Usage: pcl_hfl_dataset voxel PCD... --output-dir DIR [--leaf 0.8] [--pnv-normalise]\n"
+      "Open3D voxel_down_sample (grid from the minimum minus half a leaf, voxel means) of each cloud, then\n"
+      "optionally the PointNetVLAD normalisation (mean centroid, 0.5 / mean distance, |p| <= 1).\n"
+      "Example: pcl_hfl_dataset voxel submaps/*.pcd --leaf 0.8 --output-dir voxels\n"
+      "Options");
+  opts.add_options()("help,h", "this help")
+      ("input", po::value(&inputs)->multitoken(), "clouds")
+      ("list", po::value(&list), "file of cloud paths, one per line ('-' = stdin)")
+      ("output-dir,o", po::value(&out_dir), "output folder")
+      ("leaf", po::value(&leaf)->default_value(leaf), "voxel size (m); 0 = none")
+      ("pnv-normalise", po::bool_switch(&normalise), "PointNetVLAD normalisation after the voxels");
+  po::variables_map vm;
+  if (!parseCommandLine(argc, argv, opts, vm, "input")) return kExitOk;
+  if (leaf < 0) throw po::error("--leaf must be >= 0");
+  ds::SubmapProcessing p = wholeCloud();
+  p.voxel_size = leaf;
+  p.pointnetvlad_normalise = normalise;
+  return runPipeline(collectInputs(inputs, list), out_dir, p);
+}
+
+// ---- import ----------------------------------------------------------------------------------------------------
+
+int importLayout(int argc, char** argv) {
+  std::string manifest, convert, to = "sequence", run;
+  std::vector<std::string> args;
+  ds::LayoutOptions lo;
+  po::options_description opts(
+      "Usage: pcl_hfl_dataset import LAYOUT DIR (--manifest OUT.csv | --convert OUT_DIR [--to LAYOUT])\n"
+      "Reads a public layout: sequence | mulran (scans/ + KITTI poses + times.txt), kitti (velodyne/*.bin +\n"
+      "poses.txt [+ calib.txt] + times.txt), wild-places (Clouds/ + poses*.csv), cs-wild-places (a forest\n"
+      "folder of wild-places runs), pointnetvlad (<run>/pointcloud_20m_10overlap/*.bin + locations CSV).\n"
+      "Writes a manifest of its clouds (file,x,y,z,run,split,time,qx,qy,qz,qw) and/or converts the clouds and\n"
+      "poses into another layout (cs-wild-places: one run folder each).\n"
+      "Example: pcl_hfl_dataset import mulran ../shared/data/mulran_riverside02_part1 --poses optimized_poses.txt \\\n"
+      "           --manifest riverside.csv\n"
+      "Options");
+  opts.add_options()("help,h", "this help")
+      ("args", po::value(&args)->multitoken(), "LAYOUT DIR (positional)")
+      ("manifest", po::value(&manifest), "write the manifest of the clouds")
+      ("convert", po::value(&convert), "write the sequence(s) in --to layout under this folder")
+      ("to", po::value(&to)->default_value(to), "layout of --convert")
+      ("run", po::value(&run), "run name (default: the folder name)");
+  opts.add(layoutDescription(lo));
+  po::variables_map vm;
+  if (!parseCommandLine(argc, argv, opts, vm, "args")) return kExitOk;
+  const auto pos = positionals(args, {"LAYOUT", "DIR"}, 2);
+  const std::string &layout = pos[0], &dir = pos[1];
+  if (manifest.empty() && convert.empty()) throw po::error("import needs --manifest and/or --convert");
+  std::vector<ds::Sequence> sequences;
+  if (layout == "cs-wild-places")
+    sequences = ds::readForest(dir, lo);
+  else
+    sequences.push_back(ds::readSequence(dir, ds::parseSequenceLayout(layout), lo, run));
+  ds::DatasetManifest all;
+  std::size_t frames = 0;
+  for (const auto& s : sequences) {
+    for (auto& e : s.toManifest().entries) all.entries.push_back(std::move(e));
+    frames += s.size();
+    if (convert.empty()) continue;
+    const ds::SequenceLayout out_layout = ds::parseSequenceLayout(to);
+    const std::string out_dir = sequences.size() > 1 ? (fs::path(convert) / s.name).string() : convert;
+    ds::SequenceWriter writer(out_dir, out_layout);
+    for (std::size_t i = 0; i < s.size(); ++i) {
+      const pcl_hfl::io::LoadedCloud c = s.loadFrame(i);
+      // A re-centred cloud goes back to its own frame by its offset (exactly representable after rounding).
+      writer.add(c.points, s.frames[i].pose * Eigen::Translation3d(c.origin), s.frames[i].time);
+    }
+    writer.finish();
+  }
+  if (!manifest.empty()) all.writeCsv(manifest);
+  logInfo(std::string(kTool) + ": " + std::to_string(frames) + " clouds in " + std::to_string(sequences.size()) +
+          " run(s)" + (manifest.empty() ? "" : ", manifest " + manifest) + (convert.empty() ? "" : ", converted to " + convert));
+  return kExitOk;
+}
+
+// ---- split -----------------------------------------------------------------------------------------------------
+
+int split(int argc, char** argv) {
+  std::vector<std::string> manifests, tests, vals;
+  std::string regions_file, val_file, out_dir, database_runs, query_runs;
+  ds::SplitOptions o;
+  bool whole_runs = false;
+  po::options_description opts(
+      "Usage: pcl_hfl_dataset split MANIFEST... --test-region R... [--val-region R...] --output-dir DIR\n"
+      "Splits submaps by regions (map coordinates) as the Wild-Places/CS-Wild-Places generators do: queries are\n"
+      "the clouds of the query runs inside a test region; the database is the clouds of the database runs inside\n"
+      "a test region (--database-whole-runs: all of them, as CS-Wild-Places uses every aerial submap); training\n"
+      "clouds are those whose --buffer disc meets no test or validation region; validation clouds lie inside a\n"
+      "validation region. Writes DIR/train.csv (split train/val), DIR/database.csv, DIR/queries.csv.\n"
+      "Regions: box,xmin,ymin,xmax,ymax | circle,x,y,r | polygon,x1,y1,x2,y2,x3,y3,...\n"
+      "Example: pcl_hfl_dataset split ground/submaps.csv aerial/submaps.csv --database-runs aerial \\\n"
+      "           --database-whole-runs --test-region box,100,-50,400,250 --output-dir split\n"
+      "Options");
+  opts.add_options()("help,h", "this help")
+      ("manifest", po::value(&manifests)->multitoken(), "submap manifests (pcl_hfl_dataset submaps / import)")
+      ("test-region", po::value(&tests)->multitoken(), "a test region")
+      ("test-regions", po::value(&regions_file), "file of test regions, one per line")
+      ("val-region", po::value(&vals)->multitoken(), "a validation region")
+      ("val-regions", po::value(&val_file), "file of validation regions")
+      ("buffer", po::value(&o.buffer)->default_value(o.buffer), "training clouds this close to a region are left out (m)")
+      ("database-runs", po::value(&database_runs), "comma-separated runs forming the database (default: all)")
+      ("query-runs", po::value(&query_runs), "comma-separated runs giving queries (default: the others)")
+      ("database-whole-runs", po::bool_switch(&whole_runs), "every cloud of the database runs, not only in test regions")
+      ("output-dir,o", po::value(&out_dir), "output folder");
+  po::variables_map vm;
+  if (!parseCommandLine(argc, argv, opts, vm, "manifest")) return kExitOk;
+  if (manifests.empty()) throw po::error("split needs at least one manifest");
+  if (out_dir.empty()) throw po::error("--output-dir DIR is required");
+  o.test_regions = collectRegions(tests, regions_file);
+  o.val_regions = collectRegions(vals, val_file);
+  if (o.test_regions.empty()) throw po::error("split needs a test region");
+  o.database_runs = splitList(database_runs);
+  o.query_runs = splitList(query_runs);
+  o.database_inside_regions = !whole_runs;
+  const ds::DatasetSplit s = ds::splitByRegions(readManifests(manifests).entries, o);
+  makeDirectory(out_dir);
+  ds::DatasetManifest train{s.train};
+  train.entries.insert(train.entries.end(), s.val.begin(), s.val.end());
+  const auto write = [&](const char* name, std::vector<ds::ManifestEntry> entries) {
+    ds::DatasetManifest m{std::move(entries)};
+    if (m.entries.empty()) throw pcl_hfl::InvalidInputError(std::string("the split leaves ") + name + " empty");
+    m.writeCsv((fs::path(out_dir) / name).string());
+  };
+  write("train.csv", train.entries);
+  write("database.csv", s.database);
+  write("queries.csv", s.queries);
+  logInfo(std::string(kTool) + ": " + std::to_string(s.train.size()) + " train, " + std::to_string(s.val.size()) +
+          " val, " + std::to_string(s.excluded) + " left out near the regions; " + std::to_string(s.database.size()) +
+          " database, " + std::to_string(s.queries.size()) + " queries -> " + out_dir);
+  return kExitOk;
+}
+
+// ---- pickles ---------------------------------------------------------------------------------------------------
+
+int pickles(int argc, char** argv) {
+  std::string train, database, queries, root, out_dir, prefix = "pcl_hfl", from, to_manifest;
+  ds::TupleOptions t;
+  double threshold = 30.0;
+  po::options_description opts(
+      "Usage: pcl_hfl_dataset pickles [--train train.csv] [--database db.csv --queries q.csv] --dataset-root ROOT\n"
+      "           --output-dir DIR [--prefix NAME]\n"
+      "       pcl_hfl_dataset pickles --from FILE.pickle --dataset-root ROOT --manifest OUT.csv\n"
+      "Writes the official HOTFormerLoc pickles: NAME_training_queries.pickle from the 'train' entries (and\n"
+      "NAME_validation_queries.pickle from the 'val' ones): {id: TrainingTuple} with positives closer than\n"
+      "--pos-dist and non-negatives closer than --neg-dist; NAME_evaluation_database.pickle and\n"
+      "NAME_evaluation_query.pickle: one set per run, query elements with their true neighbours (within\n"
+      "--eval-threshold) in every other set. Paths inside are relative to --dataset-root. --from reads an\n"
+      "official pickle (training or evaluation) into a manifest.\n"
+      "Example: pcl_hfl_dataset pickles --train split/train.csv --database split/database.csv \\\n"
+      "           --queries split/queries.csv --dataset-root . --prefix forest --output-dir pickles\n"
+      "Options");
+  opts.add_options()("help,h", "this help")
+      ("train", po::value(&train), "manifest with train (and val) entries")
+      ("database", po::value(&database), "manifest of the database clouds")
+      ("queries", po::value(&queries), "manifest of the query clouds")
+      ("dataset-root", po::value(&root), "folder the pickle paths are relative to")
+      ("output-dir,o", po::value(&out_dir), "output folder")
+      ("prefix", po::value(&prefix)->default_value(prefix), "file name prefix (e.g. the location)")
+      ("pos-dist", po::value(&t.positive_distance)->default_value(t.positive_distance), "positives closer than (m)")
+      ("neg-dist", po::value(&t.negative_distance)->default_value(t.negative_distance), "non-negatives closer than (m)")
+      ("eval-threshold", po::value(&threshold)->default_value(threshold), "true neighbours within (m; CS-WP 30)")
+      ("from", po::value(&from), "read this official pickle")
+      ("manifest", po::value(&to_manifest), "manifest written from --from");
+  po::variables_map vm;
+  if (!parseCommandLine(argc, argv, opts, vm)) return kExitOk;
+  if (root.empty()) throw po::error("--dataset-root is required");
+  if (!from.empty()) {
+    if (to_manifest.empty()) throw po::error("--from needs --manifest OUT.csv");
+    ds::DatasetManifest m;
+    std::string what;
+    try {
+      m = ds::manifestFromTrainingPickle(ds::readTrainingPickle(from), root, "train", nullptr);
+      what = "training tuples";
+    } catch (const pcl_hfl::FormatError&) {
+      const auto sets = ds::readEvaluationPickle(from);  // not a training pickle: an evaluation one, or an error
+      for (std::size_t n = 0; n < sets.size(); ++n)
+        for (const auto& e : sets[n]) {
+          ds::ManifestEntry entry;
+          entry.file = ds::resolveDatasetPath(root, e.query);
+          entry.x = e.easting;
+          entry.y = e.northing;
+          entry.run = std::to_string(n);
+          entry.split = "test";
+          m.entries.push_back(std::move(entry));
+        }
+      what = "evaluation elements in " + std::to_string(sets.size()) + " sets";
+    }
+    m.writeCsv(to_manifest);
+    logInfo(std::string(kTool) + ": " + std::to_string(m.entries.size()) + " " + what + " -> " + to_manifest);
+    return kExitOk;
+  }
+  if (out_dir.empty()) throw po::error("--output-dir DIR is required");
+  if (train.empty() && database.empty()) throw po::error("give --train and/or --database with --queries");
+  if (database.empty() != queries.empty()) throw po::error("--database and --queries go together");
+  makeDirectory(out_dir);
+  const auto file = [&](const std::string& name) { return (fs::path(out_dir) / (prefix + "_" + name)).string(); };
+  if (!train.empty()) {
+    const auto m = readManifests({train});
+    for (const char* split : {"train", "val"}) {
+      const auto entries = m.split(split);
+      if (entries.empty()) continue;
+      const std::string name = std::string(split == std::string("train") ? "training" : "validation") + "_queries.pickle";
+      ds::writeTrainingPickle(file(name), ds::trainingPickleFromManifest(entries, ds::buildTuples(entries, t), root));
+      logInfo(std::string(kTool) + ": " + std::to_string(entries.size()) + " tuples -> " + file(name));
+    }
+  }
+  if (!database.empty()) {
+    std::vector<ds::EvaluationSet> db_sets, q_sets;
+    ds::evaluationPicklesFromManifest(readManifests({database}).entries, readManifests({queries}).entries, threshold,
+                                      root, &db_sets, &q_sets);
+    ds::writeEvaluationPickle(file("evaluation_database.pickle"), db_sets);
+    ds::writeEvaluationPickle(file("evaluation_query.pickle"), q_sets);
+    logInfo(std::string(kTool) + ": " + std::to_string(db_sets.size()) + " sets -> " + file("evaluation_{database,query}.pickle"));
+  }
+  return kExitOk;
+}
+
+int run(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help") {
+    std::cout << kUsage << "\n";
+    return argc < 2 ? kExitUsage : kExitOk;
+  }
+  const std::string command = argv[1];
+  static const std::map<std::string, int (*)(int, char**)> commands = {
+      {"submaps", submaps}, {"ground", ground}, {"voxel", voxel}, {"import", importLayout},
+      {"split", split},     {"pickles", pickles}};
+  const auto it = commands.find(command);
+  if (it == commands.end()) throw po::error("unknown command '" + command + "'");
+  return it->second(argc - 1, argv + 1);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return runTool(kTool, [&] { return run(argc, argv); });
+}
