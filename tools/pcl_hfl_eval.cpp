@@ -6,6 +6,7 @@
 
 #include <boost/program_options.hpp>
 
+#include <pcl_hfl/datasets/official_pickles.h>
 #include <pcl_hfl/evaluation/place_recognition_evaluation.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/retrieval/positions.h>
@@ -17,15 +18,21 @@ using namespace pcl_hfl;
 
 int main(int argc, char** argv) {
   return pcl_hfl_tools::runTool("pcl_hfl_eval", [&]() -> int {
-    std::vector<std::string> database_paths, query_paths;
-    std::string metadata_path, database_runs, csv, plot;
+    std::vector<std::string> database_paths, query_paths, official_database, official_queries;
+    std::string metadata_path, database_runs, csv, plot, dataset_root;
     evaluation::EvaluationOptions opt;
     bool keep_same_run = false;
     po::options_description opts(
         "Usage: pcl_hfl_eval --database DB.desc... --queries Q.desc... --metadata META.csv [options]\n"
+        "       pcl_hfl_eval --database D.desc... --official-database L_evaluation_database.pickle... \\\n"
+        "           --official-queries L_evaluation_query.pickle... --dataset-root ROOT [options]\n"
         "Evaluates retrieval as HOTFormerLoc's eval/pnv_evaluate.py does: exact L2 top-25, true positives within\n"
         "--threshold metres (2-D), one database per run and every (database run, query run) pair, per-location\n"
         "tables and their average. META.csv has a header: name,x,y[,z][,run][,time][,location].\n"
+        "With the official pickles (one database/query pair per location, spec 6) the sets and their true\n"
+        "neighbours come from the pickles: a pickle path P is the cloud ROOT/P, and the descriptor named after\n"
+        "that path (the path pcl_hfl_describe was given; compared as absolute, normalised paths) is used. Queries\n"
+        "are looked up in --queries, or in the --database files when --queries is not given.\n"
         "Example: pcl_hfl_eval --database db.desc --queries q.desc --metadata meta.csv --threshold 30 \\\n"
         "           --csv results.csv --plot recall.png\n"
         "Options");
@@ -34,6 +41,9 @@ int main(int argc, char** argv) {
         ("database", po::value(&database_paths)->multitoken(), "database .desc files")
         ("queries", po::value(&query_paths)->multitoken(), "query .desc files")
         ("metadata", po::value(&metadata_path), "positions (and run/time/location) of every name")
+        ("official-database", po::value(&official_database)->multitoken(), "official *_evaluation_database.pickle files")
+        ("official-queries", po::value(&official_queries)->multitoken(), "the matching *_evaluation_query.pickle files")
+        ("dataset-root", po::value(&dataset_root), "folder the official pickles' paths are relative to")
         ("threshold", po::value(&opt.threshold)->default_value(opt.threshold),
          "true-positive radius in metres (CS-WP 30, WP 3, Oxford 25)")
         ("keep-same-run", po::bool_switch(&keep_same_run),
@@ -47,17 +57,37 @@ int main(int argc, char** argv) {
     po::variables_map vm;
     if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm)) return pcl_hfl_tools::kExitOk;
     if (database_paths.empty()) throw po::error("--database is required");
-    if (query_paths.empty()) throw po::error("--queries is required");
-    if (metadata_path.empty()) throw po::error("--metadata is required");
-    if (!(opt.threshold > 0)) throw po::error("--threshold must be positive");
-    if (opt.exclude_time_window < 0) throw po::error("--exclude-time must be >= 0");
     opt.skip_same_run = !keep_same_run;
+    const bool official = !official_database.empty() || !official_queries.empty();
+    if (official) {
+      if (official_database.size() != official_queries.size())
+        throw po::error("--official-database and --official-queries take one file per location each");
+      if (!metadata_path.empty()) throw po::error("--metadata and the official pickles exclude each other");
+      for (const char* o : {"threshold", "exclude-time"})
+        if (!vm[o].defaulted()) throw po::error(std::string("--") + o + " has no effect: the pickles give the neighbours");
+      if (opt.pooled || !database_runs.empty()) throw po::error("--pooled and --database-runs do not apply to the pickles");
+    } else {
+      if (query_paths.empty()) throw po::error("--queries is required");
+      if (metadata_path.empty()) throw po::error("--metadata is required");
+      if (!(opt.threshold > 0)) throw po::error("--threshold must be positive");
+      if (opt.exclude_time_window < 0) throw po::error("--exclude-time must be >= 0");
+    }
     std::istringstream runs(database_runs);
     for (std::string r; std::getline(runs, r, ',');) opt.database_runs.push_back(r);
     const auto database = io::readDescriptorFiles(database_paths);
-    const auto queries = io::readDescriptorFiles(query_paths);
-    const auto metadata = retrieval::readPositionsCsv(metadata_path);
-    const auto report = evaluation::evaluatePlaceRecognition(database, queries, metadata, opt);
+    const auto queries = query_paths.empty() ? database : io::readDescriptorFiles(query_paths);
+    evaluation::EvaluationReport report;
+    if (official) {
+      std::vector<std::string> names = database.names;
+      names.insert(names.end(), queries.names.begin(), queries.names.end());
+      std::vector<evaluation::NeighbourSets> locations;
+      for (std::size_t i = 0; i < official_database.size(); ++i)
+        locations.push_back(
+            datasets::neighbourSetsFromPickles(official_database[i], official_queries[i], dataset_root, names));
+      report = evaluation::evaluateWithNeighbours(database, queries, locations, opt.skip_same_run);
+    } else {
+      report = evaluation::evaluatePlaceRecognition(database, queries, retrieval::readPositionsCsv(metadata_path), opt);
+    }
     evaluation::printReport(std::cout, report);
     if (!csv.empty()) evaluation::writeReportCsv(csv, report);
     if (!plot.empty())
@@ -66,7 +96,8 @@ int main(int argc, char** argv) {
                                       ": " + std::to_string(database.size()) + " DATABASE, " +
                                       std::to_string(queries.size()) + " QUERIES");
     pcl_hfl_tools::logInfo("pcl_hfl_eval: " + std::to_string(report.pairs.size()) + " pairs over " +
-                           std::to_string(report.locations.size()) + " locations");
+                           std::to_string(report.locations.size()) + " locations" +
+                           (official ? " (official pickles)" : ""));
     return pcl_hfl_tools::kExitOk;
   });
 }

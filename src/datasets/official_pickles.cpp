@@ -294,5 +294,39 @@ void evaluationPicklesFromManifest(const std::vector<ManifestEntry>& database, c
   *query_sets = std::move(qs);
 }
 
+evaluation::NeighbourSets neighbourSetsFromPickles(const std::string& database_pickle, const std::string& query_pickle,
+                                                   const std::string& root,
+                                                   const std::vector<std::string>& descriptor_names) {
+  const auto canonical = [](const std::string& p) { return fs::absolute(p).lexically_normal().string(); };
+  std::unordered_map<std::string, std::string> name_of;
+  for (const auto& n : descriptor_names) name_of.emplace(canonical(n), n);
+  const auto names = [&](const EvaluationSet& set, const std::string& pickle) {
+    std::vector<std::string> out;
+    for (const auto& e : set) {
+      const std::string path = resolveDatasetPath(root, e.query);
+      const auto it = name_of.find(canonical(path));
+      if (it == name_of.end())
+        throw InvalidInputError("'" + pickle + "' names '" + e.query + "' (" + path +
+                                "), which no descriptor is named after (descriptor names are the cloud paths given to "
+                                "pcl_hfl_describe; pass the folder the pickle paths are relative to as the root)");
+      out.push_back(it->second);
+    }
+    return out;
+  };
+  evaluation::NeighbourSets loc;
+  std::string name = fs::path(database_pickle).filename().string();
+  const std::string suffix = "_evaluation_database.pickle";
+  loc.location = name.size() > suffix.size() && name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0
+                     ? name.substr(0, name.size() - suffix.size())
+                     : fs::path(database_pickle).stem().string();
+  for (const auto& set : readEvaluationPickle(database_pickle)) loc.database.push_back(names(set, database_pickle));
+  for (const auto& set : readEvaluationPickle(query_pickle)) {
+    loc.queries.push_back(names(set, query_pickle));
+    loc.true_neighbours.emplace_back();
+    for (const auto& e : set) loc.true_neighbours.back().push_back(e.true_neighbours);
+  }
+  return loc;
+}
+
 }  // namespace datasets
 }  // namespace pcl_hfl

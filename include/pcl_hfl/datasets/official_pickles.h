@@ -9,6 +9,7 @@
 #include <vector>
 
 #include <pcl_hfl/datasets/dataset_manifest.h>
+#include <pcl_hfl/evaluation/place_recognition_evaluation.h>
 
 namespace pcl_hfl {
 namespace datasets {
@@ -77,6 +78,15 @@ std::vector<OfficialTrainingTuple> trainingPickleFromManifest(const std::vector<
 void evaluationPicklesFromManifest(const std::vector<ManifestEntry>& database, const std::vector<ManifestEntry>& queries,
                                    double threshold, const std::string& root, std::vector<EvaluationSet>* database_sets,
                                    std::vector<EvaluationSet>* query_sets);
+
+/** One location of the official evaluation (a database and a query pickle) as evaluation::NeighbourSets over
+ *  descriptor names: a pickle path p names the cloud root/p, and a descriptor whose name is the same file path
+ *  matches it (both made absolute against the working directory and normalised, so `a/./b.pcd` and an absolute
+ *  spelling agree). The location is named after the database file without `_evaluation_database.pickle`.
+ *  \throws IOError, FormatError (the pickles), InvalidInputError naming a cloud without a descriptor. */
+evaluation::NeighbourSets neighbourSetsFromPickles(const std::string& database_pickle, const std::string& query_pickle,
+                                                   const std::string& root,
+                                                   const std::vector<std::string>& descriptor_names);
 
 }  // namespace datasets
 }  // namespace pcl_hfl
