@@ -19,6 +19,7 @@
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
 
+#include "synthetic_scenes.h"
 #include "test_support.h"
 
 using namespace pcl_hfl;
@@ -227,6 +228,35 @@ TEST(DatasetTool, GroundAndVoxelCommandsReportPartialFailures) {
   EXPECT_EQ(run(kDataset + " ground " + tmp / "a.pcd " + tmp / "broken.pcd --output-dir " + tmp / "g", &out), 3) << out;
   EXPECT_NE(out.find("broken.pcd"), std::string::npos) << out;
   EXPECT_EQ(loadCloud(tmp / "g/a.pcd", CloudEncoding::kPcd).points.rows(), 16);  // the 16 raised points
+}
+
+TEST(DatasetTool, TrainerTakesAnOfficialTrainingPickle) {
+  const std::string trainer = std::string(PCL_HFL_BINARY_DIR) + "/pcl_hfl_train";
+  if (!fs::exists(trainer)) GTEST_SKIP() << "pcl_hfl_train (model library) is not built";
+  TempDir tmp;
+  // Eight synthetic clouds 2 m apart written as an official pickle (positives within 3 m).
+  std::vector<ManifestEntry> entries;
+  for (int i = 0; i < 8; ++i) {
+    ManifestEntry e;
+    e.file = tmp / ("clouds/" + std::to_string(i) + ".pcd");
+    e.x = 2.0 * i;
+    e.time = 10.0 + i;
+    fs::create_directories(tmp / "clouds");
+    pcl_hfl_test::writeScenePcd(e.file, static_cast<unsigned>(i / 2), 600);
+    entries.push_back(e);
+  }
+  TupleOptions t;
+  t.positive_distance = 3.0;
+  t.negative_distance = 6.0;
+  writeTrainingPickle(tmp / "train.pickle", trainingPickleFromManifest(entries, buildTuples(entries, t), tmp.path()));
+  io::writeFileAtomically(tmp / "tiny.cfg", pcl_hfl_test::tinyModelConfig());
+  std::string out;
+  ASSERT_EQ(run(trainer + " --official-train " + tmp / "train.pickle --dataset-root " + tmp.path() + " --model-config " +
+                tmp / "tiny.cfg --random-weights --epochs 1 --batch-size 4 --batch-split-size 4 --val-every 0 --output-dir " +
+                tmp / "run -q", &out), 0) << out;
+  EXPECT_NE(out.find("8 clouds"), std::string::npos) << out;
+  EXPECT_TRUE(fs::exists(tmp / "run/final.ckpt"));
+  EXPECT_EQ(run(trainer + " --official-train " + tmp / "train.pickle --manifest x.csv --output-dir " + tmp / "run2"), 2);
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <unistd.h>
 #include <vector>
 
+#include <pcl_hfl/datasets/official_pickles.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/training/trainer.h>
 
@@ -17,11 +18,15 @@ namespace {
 
 const char* kUsage =
     "Usage: pcl_hfl_train [options] --manifest FILE --output-dir DIR\n"
+    "       pcl_hfl_train [options] --official-train T.pickle [--official-val V.pickle] --dataset-root ROOT\n"
+    "           --output-dir DIR\n"
     "       pcl_hfl_train --make-manifest DATASET_DIR [--val-stretch 0.4:0.6] --output-manifest FILE\n"
     "Trains HOTFormerLoc with the official recipe: pair batches, augmentations, multistaged backpropagation of\n"
     "TruncatedSmoothAP (+ optional MESA), Adam with warm-up and milestones. Writes latest/best/final .ckpt files\n"
     "(official layout, loadable by the other pcl_hfl tools with --weights), training_log.csv and\n"
-    "training_curves.png into DIR. Manifest format: docs/training.md.\n"
+    "training_curves.png into DIR. Manifest format: docs/training.md. An official training pickle ({id:\n"
+    "TrainingTuple}, docs/datasets.md) replaces the manifest: its clouds are ROOT/rel_scan_filepath and its\n"
+    "positives and non-negatives are used as given (--pos-dist/--neg-dist then do not apply to training).\n"
     "Exit status: 0 done, 1 failure, 2 bad usage.\n"
     "Example:\n"
     "  pcl_hfl_train --make-manifest ../shared/data/mulran_riverside02_part1 --val-stretch 0.4:0.6 \\\n"
@@ -70,12 +75,15 @@ int run(int argc, char** argv) {
   ModelOptions model_opts;
   pcl_hfl::training::TrainerOptions t;
   std::string manifest_path, milestones = "50", make_manifest, poses = "optimized_poses.txt", run_name, stretch,
-              out_manifest;
+              out_manifest, official_train, official_val, dataset_root;
   bool quiet = false;
   long long cache_mib = static_cast<long long>(pcl_hfl::training::TrainerOptions().cloud_cache_bytes >> 20);
   po::options_description opts(kUsage);
   opts.add_options()("help,h", "this help")
       ("manifest", po::value(&manifest_path), "CSV manifest: file,x,y[,z][,run][,split] (docs/training.md)")
+      ("official-train", po::value(&official_train), "official training pickle instead of a manifest")
+      ("official-val", po::value(&official_val), "official pickle of the validation clouds (their tuples are unused)")
+      ("dataset-root", po::value(&dataset_root), "folder the official pickles' paths are relative to")
       ("output-dir,o", po::value(&t.output_dir), "checkpoints, training_log.csv, training_curves.png")
       ("resume", po::value(&t.resume), "continue from a .ckpt (model, optimiser, schedule position, RNG, log)")
       ("device", po::value(&t.device)->default_value("cpu"), "cpu | cuda | cuda:N | auto")
@@ -125,7 +133,9 @@ int run(int argc, char** argv) {
   po::variables_map vm;
   if (!parseCommandLine(argc, argv, opts, vm)) return kExitOk;
   if (!make_manifest.empty()) return makeManifest(make_manifest, poses, run_name, stretch, out_manifest);
-  if (manifest_path.empty()) throw po::error("--manifest FILE is required");
+  if (manifest_path.empty() == official_train.empty())
+    throw po::error("give one of --manifest FILE and --official-train PICKLE");
+  if (!official_val.empty() && official_train.empty()) throw po::error("--official-val goes with --official-train");
   if (t.output_dir.empty()) throw po::error("--output-dir DIR is required");
   t.initial_weights = model_opts.weights_path;
   // Without --weights the network starts from the official initialisation, seeded.
@@ -137,8 +147,18 @@ int run(int argc, char** argv) {
   if (cache_mib < 0) throw po::error("--cloud-cache-mib must be >= 0");
   t.cloud_cache_bytes = static_cast<std::size_t>(cache_mib) << 20;
 
-  const auto manifest = pcl_hfl::datasets::DatasetManifest::fromCsv(manifest_path);
-  pcl_hfl::training::Trainer trainer(t, manifest);
+  namespace ds = pcl_hfl::datasets;
+  ds::DatasetManifest manifest;
+  ds::TrainingTuples tuples;
+  if (official_train.empty()) {
+    manifest = ds::DatasetManifest::fromCsv(manifest_path);
+  } else {
+    manifest = ds::manifestFromTrainingPickle(ds::readTrainingPickle(official_train), dataset_root, "train", &tuples);
+    if (!official_val.empty())
+      for (auto& e : ds::manifestFromTrainingPickle(ds::readTrainingPickle(official_val), dataset_root, "val", nullptr).entries)
+        manifest.entries.push_back(std::move(e));
+  }
+  pcl_hfl::training::Trainer trainer(t, manifest, official_train.empty() ? nullptr : &tuples);
   logInfo("pcl_hfl_train: " + std::to_string(trainer.numClouds()) + " clouds, " +
           std::to_string(trainer.numCachedClouds()) + " kept in memory (--cloud-cache-mib)");
   const bool tty = isatty(STDERR_FILENO);

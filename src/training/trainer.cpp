@@ -291,7 +291,9 @@ struct Trainer::Impl {
   }
 };
 
-Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest& manifest) : impl_(std::make_unique<Impl>()) {
+Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest& manifest,
+                 const datasets::TrainingTuples* train_tuples)
+    : impl_(std::make_unique<Impl>()) {
   auto& s = *impl_;
   s.opt = options;
   auto& o = s.opt;
@@ -302,7 +304,10 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
   s.device = parseDevice(o.device);
   const auto train_entries = manifest.split("train");
   const auto val_entries = manifest.split("val");
-  s.tuples = buildTuples(train_entries, o.tuples);
+  if (train_tuples && train_tuples->size() != train_entries.size())
+    throw InvalidInputError("training tuples for " + std::to_string(train_tuples->size()) + " clouds, but the 'train' "
+                            "split holds " + std::to_string(train_entries.size()));
+  s.tuples = train_tuples ? *train_tuples : buildTuples(train_entries, o.tuples);
   std::size_t with_pos = 0;
   for (const auto& p : s.tuples.positives) with_pos += !p.empty();
   if (with_pos < 2)

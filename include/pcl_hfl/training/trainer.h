@@ -63,8 +63,12 @@ class Trainer {
  public:
   using Ptr = std::shared_ptr<Trainer>;
 
-  /** \throws InvalidInputError (no training pairs, bad options), ModelError, IOError (clouds, output dir). */
-  Trainer(const TrainerOptions& options, const datasets::DatasetManifest& manifest);
+  /** \p train_tuples, when given, are the positives / non-negatives of the 'train' entries (in manifest order),
+   *  e.g. from an official training pickle; otherwise they are built from the positions (options.tuples).
+   *  \throws InvalidInputError (no training pairs, bad options, tuples of another size), ModelError, IOError
+   *  (clouds, output dir). */
+  Trainer(const TrainerOptions& options, const datasets::DatasetManifest& manifest,
+          const datasets::TrainingTuples* train_tuples = nullptr);
   ~Trainer();
   Trainer(const Trainer&) = delete;
   Trainer& operator=(const Trainer&) = delete;
