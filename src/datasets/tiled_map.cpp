@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -97,26 +98,40 @@ TiledMap retileMap(const std::vector<std::string>& pcd_files, const std::string&
   if (ec) throw IOError("cannot create '" + dir + "': " + ec.message());
   for (const auto& entry : fs::directory_iterator(dir, ec))  // a killed earlier run's spill files would add twice
     if (entry.path().filename().string().rfind(".spill_", 0) == 0) fs::remove(entry.path(), ec);
+  // One flat buffer, allocated once (per-tile vectors that grow and shrink fragment the heap): points wait in it
+  // with their tile until it is full, then go to the tiles' spill files grouped by tile, in input order.
   using Key = std::pair<long long, long long>;
-  std::map<Key, std::vector<float>> buffers;  // x y z relative to the origin
-  std::map<Key, std::size_t> spilled;         // points per spill file
-  std::size_t buffered = 0;
+  std::map<Key, std::uint32_t> tile_of;
+  std::vector<Key> keys;
+  std::vector<std::size_t> spilled;  // points per tile's spill file
+  max_buffered_points = std::max<std::size_t>(max_buffered_points, 1);
+  std::vector<float> xyz, grouped;
+  std::vector<std::uint32_t> tiles;
+  xyz.reserve(3 * max_buffered_points);
+  tiles.reserve(max_buffered_points);
   bool have_origin = false;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-  const auto spillName = [&](const Key& k) {
-    return (fs::path(dir) / (".spill_" + std::to_string(k.first) + "_" + std::to_string(k.second) + ".xyz")).string();
+  const auto spillName = [&](std::uint32_t t) {
+    return (fs::path(dir) / (".spill_" + std::to_string(keys[t].first) + "_" + std::to_string(keys[t].second) + ".xyz"))
+        .string();
   };
   const auto spill = [&] {
-    for (auto& b : buffers) {
-      if (b.second.empty()) continue;
-      std::ofstream out(spillName(b.first), std::ios::binary | std::ios::app);
-      out.write(reinterpret_cast<const char*>(b.second.data()), static_cast<std::streamsize>(b.second.size() * sizeof(float)));
-      if (!out) throw IOError("cannot write the spill file '" + spillName(b.first) + "'");
-      spilled[b.first] += b.second.size() / 3;
-      b.second.clear();
-      b.second.shrink_to_fit();
+    std::vector<std::size_t> start(keys.size() + 1, 0);
+    for (std::uint32_t t : tiles) ++start[t + 1];
+    for (std::size_t t = 1; t < start.size(); ++t) start[t] += start[t - 1];
+    grouped.resize(xyz.size());
+    std::vector<std::size_t> next(start.begin(), start.end() - 1);
+    for (std::size_t i = 0; i < tiles.size(); ++i) std::copy_n(&xyz[3 * i], 3, &grouped[3 * next[tiles[i]]++]);
+    for (std::uint32_t t = 0; t < keys.size(); ++t) {
+      const std::size_t count = start[t + 1] - start[t];
+      if (count == 0) continue;
+      std::ofstream out(spillName(t), std::ios::binary | std::ios::app);
+      out.write(reinterpret_cast<const char*>(&grouped[3 * start[t]]), static_cast<std::streamsize>(3 * count * sizeof(float)));
+      if (!out) throw IOError("cannot write the spill file '" + spillName(t) + "'");
+      spilled[t] += count;
     }
-    buffered = 0;
+    xyz.clear();
+    tiles.clear();
   };
   for (const auto& file : pcd_files)
     io::streamPointsPCD(file, std::size_t(1) << 20, [&](const std::vector<Eigen::Vector3d>& chunk) {
@@ -128,43 +143,41 @@ TiledMap retileMap(const std::vector<std::string>& pcd_files, const std::string&
       }
       for (const auto& p : chunk) {
         const Eigen::Vector3d q = p - origin;
-        auto& b = buffers[{static_cast<long long>(std::floor(q.x() / tile_size)),
-                           static_cast<long long>(std::floor(q.y() / tile_size))}];
-        b.insert(b.end(), {static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z())});
-        if (++buffered >= max_buffered_points) spill();
+        const Key k{static_cast<long long>(std::floor(q.x() / tile_size)), static_cast<long long>(std::floor(q.y() / tile_size))};
+        const auto it = tile_of.emplace(k, static_cast<std::uint32_t>(keys.size())).first;
+        if (it->second == keys.size()) {
+          keys.push_back(k);
+          spilled.push_back(0);
+        }
+        xyz.insert(xyz.end(), {static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z())});
+        tiles.push_back(it->second);
+        if (tiles.size() == max_buffered_points) spill();
       }
     });
-  std::map<Key, bool> keys;
-  for (const auto& b : buffers)
-    if (!b.second.empty()) keys[b.first] = true;
-  for (const auto& s : spilled) keys[s.first] = true;
+  spill();
+  std::vector<float>().swap(xyz);
+  std::vector<float>().swap(grouped);
   if (keys.empty()) throw InvalidInputError("the map holds no finite point");
   TiledMap map;
-  for (const auto& entry : keys) {
+  for (const auto& entry : tile_of) {  // in tile order
+    const std::uint32_t t = entry.second;
+    PointMatrix points(static_cast<Eigen::Index>(spilled[t]), 3);
+    std::ifstream in(spillName(t), std::ios::binary);
+    in.read(reinterpret_cast<char*>(points.data()), static_cast<std::streamsize>(points.size() * sizeof(float)));
+    if (!in) throw IOError("cannot read back the spill file '" + spillName(t) + "'");
+    in.close();
     const Key& k = entry.first;
-    std::vector<float> xyz;
-    const auto s = spilled.find(k);
-    if (s != spilled.end()) {
-      xyz.resize(3 * s->second);
-      std::ifstream in(spillName(k), std::ios::binary);
-      in.read(reinterpret_cast<char*>(xyz.data()), static_cast<std::streamsize>(xyz.size() * sizeof(float)));
-      if (!in) throw IOError("cannot read back the spill file '" + spillName(k) + "'");
-    }
-    auto& tail = buffers[k];
-    xyz.insert(xyz.end(), tail.begin(), tail.end());
-    std::vector<float>().swap(tail);
-    const PointMatrix points = Eigen::Map<const PointMatrix>(xyz.data(), static_cast<Eigen::Index>(xyz.size() / 3), 3);
     const std::string name = "tile_" + std::to_string(k.first) + "_" + std::to_string(k.second) + ".pcd";
     io::writePointsPCD((fs::path(dir) / name).string(), points);
-    std::remove(spillName(k).c_str());
-    MapTile t;
-    t.file = (fs::path(dir) / name).string();
-    t.xmin = origin.x() + tile_size * static_cast<double>(k.first);
-    t.ymin = origin.y() + tile_size * static_cast<double>(k.second);
-    t.xmax = t.xmin + tile_size;
-    t.ymax = t.ymin + tile_size;
-    t.origin = origin;
-    map.tiles.push_back(std::move(t));
+    std::remove(spillName(t).c_str());
+    MapTile tile;
+    tile.file = (fs::path(dir) / name).string();
+    tile.xmin = origin.x() + tile_size * static_cast<double>(k.first);
+    tile.ymin = origin.y() + tile_size * static_cast<double>(k.second);
+    tile.xmax = tile.xmin + tile_size;
+    tile.ymax = tile.ymin + tile_size;
+    tile.origin = origin;
+    map.tiles.push_back(std::move(tile));
   }
   TiledMap listed = map;  // tiles.csv names the files relative to itself
   for (auto& t : listed.tiles) t.file = fs::path(t.file).filename().string();

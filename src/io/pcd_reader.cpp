@@ -46,8 +46,41 @@ const pcl::PCLPointField& findField(const pcl::PCLPointCloud2& cloud, const char
   throw FormatError("'" + path + "' has no field '" + std::string(name) + "'");
 }
 
+/** What the header says about the data (so a file can be streamed without PCL, whose readHeader allocates the data). */
+struct PcdLayout {
+  struct Field {
+    std::string name;
+    std::uint8_t datatype;
+    std::size_t offset;  // bytes into a binary record
+    std::size_t token;   // index of its first value on an ascii line
+  };
+  std::vector<Field> fields;
+  std::size_t point_step = 0;
+  std::uint64_t points = 0;
+  std::string data;
+  std::uint64_t data_offset = 0;
+
+  const Field& field(const char* name, const std::string& path) const {
+    for (const auto& f : fields)
+      if (f.name == name) return f;
+    throw FormatError("'" + path + "' has no field '" + std::string(name) + "'");
+  }
+};
+
+std::uint8_t datatypeOf(const std::string& size, const std::string& type) {
+  const int s = std::stoi(size);
+  if (type == "F") return s == 8 ? pcl::PCLPointField::FLOAT64 : s == 4 ? pcl::PCLPointField::FLOAT32 : 0;
+  const bool u = type == "U";
+  switch (s) {
+    case 1: return u ? pcl::PCLPointField::UINT8 : pcl::PCLPointField::INT8;
+    case 2: return u ? pcl::PCLPointField::UINT16 : pcl::PCLPointField::INT16;
+    case 4: return u ? pcl::PCLPointField::UINT32 : pcl::PCLPointField::INT32;
+    default: return 0;  // 64-bit integers: PCL has no such field type
+  }
+}
+
 /** PCL 1.13's reader can crash on garbage or truncated files, so the header and the data size are checked first. */
-void validatePcd(const std::string& path, std::uint64_t file_size) {
+PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
   const auto fail = [&](const std::string& why) { throw FormatError("'" + path + "' is not a valid PCD file: " + why); };
@@ -75,7 +108,9 @@ void validatePcd(const std::string& path, std::uint64_t file_size) {
   const std::size_t nf = header["FIELDS"].size();
   if (header["SIZE"].size() != nf || header["TYPE"].size() != nf || (header.count("COUNT") && header["COUNT"].size() != nf))
     fail("FIELDS, SIZE, TYPE and COUNT disagree");
+  PcdLayout layout;
   std::uint64_t point_step = 0;
+  std::size_t token = 0;
   for (std::size_t i = 0; i < nf; ++i) {
     const std::string& sz = header["SIZE"][i];
     const std::string& ty = header["TYPE"][i];
@@ -83,7 +118,9 @@ void validatePcd(const std::string& path, std::uint64_t file_size) {
     if (ty != "I" && ty != "U" && ty != "F") fail("bad TYPE " + ty);
     const long count = header.count("COUNT") ? std::atol(header["COUNT"][i].c_str()) : 1;
     if (count < 1) fail("bad COUNT");
+    layout.fields.push_back({header["FIELDS"][i], datatypeOf(sz, ty), static_cast<std::size_t>(point_step), token});
     point_step += static_cast<std::uint64_t>(std::stoul(sz)) * static_cast<std::uint64_t>(count);
+    token += static_cast<std::size_t>(count);
   }
   const auto parseCount = [&](const std::string& k) {
     const std::string& v = header[k][0];
@@ -104,13 +141,18 @@ void validatePcd(const std::string& path, std::uint64_t file_size) {
   } else if (data_kind != "ascii") {
     fail("unknown DATA '" + data_kind + "'");
   }
+  layout.point_step = static_cast<std::size_t>(point_step);
+  layout.points = points;
+  layout.data = data_kind;
+  layout.data_offset = data_offset;
+  return layout;
 }
 
-void checkedValidate(const std::string& path) {
+PcdLayout checkedValidate(const std::string& path) {
   struct stat st;
   if (::stat(path.c_str(), &st) != 0) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
   if (S_ISDIR(st.st_mode)) throw IOError("'" + path + "' is a directory");
-  validatePcd(path, static_cast<std::uint64_t>(st.st_size));
+  return validatePcd(path, static_cast<std::uint64_t>(st.st_size));
 }
 
 }  // namespace
@@ -175,15 +217,8 @@ LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options
 
 std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
                             const std::function<void(const std::vector<Eigen::Vector3d>&)>& chunk) {
-  checkedValidate(path);
+  const PcdLayout layout = checkedValidate(path);
   chunk_points = std::max<std::size_t>(chunk_points, 1);
-  pcl::PCLPointCloud2 header;
-  Eigen::Vector4f origin;
-  Eigen::Quaternionf orientation;
-  int version = 0, data_type = 0;
-  unsigned int data_idx = 0;
-  if (pcl::PCDReader().readHeader(path, header, origin, orientation, version, data_type, data_idx) < 0)
-    throw FormatError("'" + path + "' is not a readable PCD file");
   std::vector<Eigen::Vector3d> buffer;
   buffer.reserve(std::min<std::size_t>(chunk_points, 1 << 20));
   const auto add = [&](const double v[3]) {
@@ -194,8 +229,8 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
       buffer.clear();
     }
   };
-  const std::size_t n = static_cast<std::size_t>(header.width) * header.height;
-  if (data_type == 2) {  // binary_compressed: decompressed whole, then handed out in chunks
+  const auto n = static_cast<std::size_t>(layout.points);
+  if (layout.data == "binary_compressed") {  // decompressed whole, then handed out in chunks
     const LoadedCloud cloud = loadPointsPCD(path, PcdReadOptions());
     for (Eigen::Index i = 0; i < cloud.points.rows(); ++i) {
       const double v[3] = {cloud.points(i, 0) + cloud.origin.x(), cloud.points(i, 1) + cloud.origin.y(),
@@ -203,32 +238,25 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
       add(v);
     }
   } else {
-    const pcl::PCLPointField* fields[3] = {&findField(header, "x", path), &findField(header, "y", path),
-                                           &findField(header, "z", path)};
+    const PcdLayout::Field* f[3] = {&layout.field("x", path), &layout.field("y", path), &layout.field("z", path)};
+    for (const auto* field : f)
+      if (field->datatype == 0) throw FormatError("'" + path + "': field '" + field->name + "' has an unsupported type");
     std::ifstream in(path, std::ios::binary);
-    in.seekg(data_idx);
-    if (data_type == 1) {
-      std::vector<std::uint8_t> rows(chunk_points * header.point_step);
+    in.seekg(static_cast<std::streamoff>(layout.data_offset));
+    if (layout.data == "binary") {
+      std::vector<std::uint8_t> rows(chunk_points * layout.point_step);
       for (std::size_t done = 0; done < n;) {
         const std::size_t take = std::min(chunk_points, n - done);
-        if (!in.read(reinterpret_cast<char*>(rows.data()), static_cast<std::streamsize>(take * header.point_step)))
+        if (!in.read(reinterpret_cast<char*>(rows.data()), static_cast<std::streamsize>(take * layout.point_step)))
           throw FormatError("'" + path + "' is truncated");
         for (std::size_t i = 0; i < take; ++i) {
           double v[3];
-          for (int a = 0; a < 3; ++a)
-            v[a] = readScalar(rows.data() + i * header.point_step + fields[a]->offset, fields[a]->datatype);
+          for (int a = 0; a < 3; ++a) v[a] = readScalar(rows.data() + i * layout.point_step + f[a]->offset, f[a]->datatype);
           add(v);
         }
         done += take;
       }
-    } else {
-      // ascii: one point per line, one token per field element; x, y, z are the tokens where their fields start.
-      std::size_t token_of[3] = {0, 0, 0};
-      for (int a = 0; a < 3; ++a)
-        for (const auto& f : header.fields) {
-          if (&f == fields[a]) break;
-          token_of[a] += std::max<std::uint32_t>(f.count, 1);
-        }
+    } else {  // ascii: one point per line, one token per field element
       std::string line;
       std::vector<std::string> tokens;
       for (std::size_t done = 0; done < n && std::getline(in, line);) {
@@ -238,8 +266,8 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
         if (tokens.empty()) continue;
         double v[3];
         for (int a = 0; a < 3; ++a) {
-          if (token_of[a] >= tokens.size()) throw FormatError("'" + path + "': short ascii line " + std::to_string(done + 1));
-          v[a] = std::strtod(tokens[token_of[a]].c_str(), nullptr);
+          if (f[a]->token >= tokens.size()) throw FormatError("'" + path + "': short ascii line " + std::to_string(done + 1));
+          v[a] = std::strtod(tokens[f[a]->token].c_str(), nullptr);
         }
         add(v);
         ++done;

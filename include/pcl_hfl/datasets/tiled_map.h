@@ -31,11 +31,12 @@ struct TiledMap {
 
 /** Splits the PCD files of a map into square tiles of \p tile_size metres under \p dir (`tile_<i>_<j>.pcd`, float32
  *  relative to a per-map origin chosen when coordinates exceed 1e4 m, so UTM maps keep their precision, plus
- *  `tiles.csv`). The files are streamed (io::streamPointsPCD); at most \p max_buffered_points points are held in
- *  memory, the rest wait in spill files under \p dir. Each tile is then written from its spill file alone.
+ *  `tiles.csv`). The files are streamed (io::streamPointsPCD); at most \p max_buffered_points points wait in memory
+ *  (28 bytes each, allocated once), then go to per-tile spill files under \p dir; each tile is finally written from
+ *  its spill file alone, so memory is bounded by the buffer and the largest tile, whatever the map's size.
  *  \throws IOError, FormatError, InvalidInputError (no point, bad tile size). */
 TiledMap retileMap(const std::vector<std::string>& pcd_files, const std::string& dir, double tile_size = 100.0,
-                   std::size_t max_buffered_points = std::size_t(1) << 24);
+                   std::size_t max_buffered_points = std::size_t(1) << 23);
 
 }  // namespace datasets
 }  // namespace pcl_hfl
