@@ -6,9 +6,9 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
-#include <unistd.h>
 #include <vector>
 
 #include <boost/program_options.hpp>
@@ -95,26 +95,14 @@ po::options_description processingDescription(ProcessingOptions& o) {
   return d;
 }
 
-// Progress on stderr: a bar on a terminal, a line every 5 s otherwise (logs of batch jobs).
-std::function<void(std::size_t, std::size_t)> progressReporter(const std::string& what, bool quiet) {
+// Progress on stderr (ProgressBar: a bar on a terminal, plain lines in logs); made once the plan's size is known.
+std::function<void(std::size_t, std::size_t)> progressReporter(bool quiet) {
   if (quiet) return nullptr;
-  auto bar = std::make_shared<ProgressBar>(0, true);
-  auto clock = std::make_shared<Stopwatch>();
-  auto last = std::make_shared<double>(-10.0);
-  const bool tty = ::isatty(STDERR_FILENO);
-  return [=](std::size_t done, std::size_t total) {
-    if (tty) {
-      *bar = ProgressBar(total, true);
-      bar->update(done);
-      if (done == total) bar->finish();
-      return;
-    }
-    const double t = clock->seconds();
-    if (t - *last < 5.0 && done < total) return;
-    *last = t;
-    char line[160];
-    std::snprintf(line, sizeof line, "%s: %zu/%zu %s (%.1f/s)", kTool, done, total, what.c_str(), t > 0 ? done / t : 0.0);
-    logInfo(line);
+  auto bar = std::make_shared<std::unique_ptr<ProgressBar>>();
+  return [bar](std::size_t done, std::size_t total) {
+    if (!*bar) *bar = std::make_unique<ProgressBar>(total, true, kTool);
+    (*bar)->update(done);
+    if (done == total) (*bar)->finish();
   };
 }
 
@@ -251,7 +239,7 @@ int submaps(int argc, char** argv) {
   config.resume = resume;
   config.batch = batch;
   ds::SubmapGenerator generator(config);
-  generator.setProgressCallback(progressReporter("submaps", quiet));
+  generator.setProgressCallback(progressReporter(quiet));
   ds::SubmapReport report;
   if (kind == "ground") {
     if (input.empty()) throw po::error("submaps ground needs the sequence folder");
