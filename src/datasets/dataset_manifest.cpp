@@ -3,13 +3,14 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <cstdio>
 #include <fstream>
+#include <iomanip>
 #include <map>
 #include <sstream>
 #include <unordered_map>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/io/atomic_file.h>
 
 namespace pcl_hfl {
@@ -41,11 +42,6 @@ double parseNumber(const std::string& s, const std::string& where) {
   throw FormatError(where + ": '" + s + "' is not a finite number");
 }
 
-bool fileExists(const std::string& p) {
-  std::error_code ec;
-  return std::filesystem::exists(p, ec);
-}
-
 std::string directoryOf(const std::string& path) {
   const auto slash = path.find_last_of('/');
   return slash == std::string::npos ? std::string() : path.substr(0, slash + 1);
@@ -69,12 +65,19 @@ DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
     const std::string where = path + ":" + std::to_string(lineno);
     if (header_allowed && std::find(fields.begin(), fields.end(), "file") != fields.end()) {
       columns = fields;
+      static const std::vector<std::string> known = {"file", "x", "y", "z", "run", "split", "time",
+                                                     "qx", "qy", "qz", "qw"};
       for (const auto& c : columns)
-        if (c != "file" && c != "x" && c != "y" && c != "z" && c != "run" && c != "split")
-          throw FormatError(where + ": unknown column '" + c + "' (expected file, x, y, z, run, split)");
+        if (std::find(known.begin(), known.end(), c) == known.end())
+          throw FormatError(where + ": unknown column '" + c + "' (expected file, x, y, z, run, split, time, qx, qy, qz, qw)");
       for (const char* need : {"file", "x", "y"})
         if (std::find(columns.begin(), columns.end(), need) == columns.end())
           throw FormatError(where + ": the header lacks the column '" + std::string(need) + "'");
+      const auto quaternion_columns = std::count_if(columns.begin(), columns.end(), [](const std::string& c) {
+        return c == "qx" || c == "qy" || c == "qz" || c == "qw";
+      });
+      if (quaternion_columns != 0 && quaternion_columns != 4)
+        throw FormatError(where + ": an orientation needs all of qx, qy, qz, qw");
       header_allowed = false;
       continue;
     }
@@ -99,8 +102,14 @@ DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
         }
       } else if (name == "run") {
         e.run = fields[c];
-      } else if (!fields[c].empty()) {
-        e.split = fields[c];
+      } else if (name == "split") {
+        if (!fields[c].empty()) e.split = fields[c];
+      } else if (name == "time") {
+        if (!fields[c].empty()) e.time = parseNumber(fields[c], where);
+      } else if (!fields[c].empty()) {  // qx, qy, qz, qw
+        const double q = parseNumber(fields[c], where);
+        (name == "qx" ? e.qx : name == "qy" ? e.qy : name == "qz" ? e.qz : e.qw) = q;
+        e.has_orientation = true;
       }
     }
     m.entries.push_back(std::move(e));
@@ -110,13 +119,25 @@ DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
 }
 
 void DatasetManifest::writeCsv(const std::string& path) const {
+  const bool times = std::any_of(entries.begin(), entries.end(), [](const ManifestEntry& e) { return std::isfinite(e.time); });
+  const bool orientations = std::any_of(entries.begin(), entries.end(), [](const ManifestEntry& e) { return e.has_orientation; });
   std::ostringstream out;
   out.precision(12);
-  out << "file,x,y,z,run,split\n";
+  out << "file,x,y,z,run,split" << (times ? ",time" : "") << (orientations ? ",qx,qy,qz,qw" : "") << "\n";
   for (const auto& e : entries) {
     out << e.file << "," << e.x << "," << e.y << ",";
     if (e.has_z) out << e.z;
-    out << "," << e.run << "," << e.split << "\n";
+    out << "," << e.run << "," << e.split;
+    if (times) {
+      out << ",";
+      if (std::isfinite(e.time)) out << std::setprecision(17) << e.time << std::setprecision(12);
+    }
+    if (orientations) {
+      out << ",";
+      if (e.has_orientation) out << e.qx << "," << e.qy << "," << e.qz << "," << e.qw;
+      else out << ",,,";
+    }
+    out << "\n";
   }
   io::writeFileAtomically(path, out.str());
 }
@@ -133,35 +154,15 @@ DatasetManifest manifestFromKittiPoses(const std::string& dir, const std::string
   if (!(val_begin >= 0.0 && val_begin <= val_end && val_end <= 1.0))
     throw InvalidInputError("validation stretch [" + std::to_string(val_begin) + ", " + std::to_string(val_end) +
                             ") is not inside [0, 1]");
-  const std::string root = dir.empty() || dir.back() == '/' ? dir : dir + "/";
-  const std::string pose_path = root + poses;
-  std::ifstream in(pose_path);
-  if (!in) throw IOError("cannot read pose file '" + pose_path + "'");
-  DatasetManifest m;
-  std::string line;
-  for (int lineno = 1; std::getline(in, line); ++lineno) {
-    if (trim(line).empty()) continue;
-    std::istringstream ss(line);
-    double v[12];
-    for (double& x : v)
-      if (!(ss >> x) || !std::isfinite(x))
-        throw FormatError(pose_path + ":" + std::to_string(lineno) + ": expected 12 numbers (3x4 KITTI pose)");
-    char name[32];
-    std::snprintf(name, sizeof(name), "scans/%06zu.pcd", m.entries.size());
-    ManifestEntry e;
-    e.file = root + name;
-    if (!fileExists(e.file)) throw InvalidInputError("pose line " + std::to_string(lineno) + ": '" + e.file + "' is missing");
-    e.x = v[3];
-    e.y = v[7];
-    e.z = v[11];
-    e.has_z = true;
-    e.run = run;
-    m.entries.push_back(std::move(e));
-  }
-  if (m.entries.empty()) throw FormatError("pose file '" + pose_path + "' holds no pose");
+  LayoutOptions layout;
+  layout.poses_file = poses;
+  DatasetManifest m = readSequence(dir, SequenceLayout::kSequence, layout).toManifest();
   const double n = static_cast<double>(m.entries.size());
-  for (std::size_t i = 0; i < m.entries.size(); ++i)
-    if (i >= std::llround(val_begin * n) && i < std::llround(val_end * n)) m.entries[i].split = "val";
+  for (std::size_t i = 0; i < m.entries.size(); ++i) {
+    m.entries[i].run = run;
+    const auto k = static_cast<long long>(i);
+    if (k >= std::llround(val_begin * n) && k < std::llround(val_end * n)) m.entries[i].split = "val";
+  }
   return m;
 }
 
