@@ -1,17 +1,21 @@
 #include <pcl_hfl/io/descriptor_file.h>
 
 #include <cinttypes>
+#include <cmath>
 #include <cstdio>
 #include <ostream>
 #include <sstream>
+#include <unordered_set>
 
 #include <nlohmann/json.hpp>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/limits.h>
 
 #include "io/descriptor_file_codec.h"
 #include "io/model_identity_json.h"
+#include "io/reader_guard.h"
 
 namespace pcl_hfl {
 namespace io {
@@ -56,7 +60,7 @@ DescriptorSet decodeBinary(const std::string& bytes, const std::string& path) {
   DescriptorSet set;
   const auto dim = r.get<std::uint32_t>("dimension");
   const auto count = r.get<std::uint64_t>("count");
-  if (dim == 0 || dim > (1u << 20)) throw FormatError(path + ": implausible dimension " + std::to_string(dim));
+  if (dim == 0 || dim > kMaxDescriptorSize) throw FormatError(path + ": implausible dimension " + std::to_string(dim));
   set.descriptor_size = static_cast<int>(dim);
   const auto meta = parseJson(r.string("metadata"), path);
   if (!meta.contains("model")) throw FormatError(path + ": metadata lacks the model identity");
@@ -69,7 +73,7 @@ DescriptorSet decodeBinary(const std::string& bytes, const std::string& path) {
   const std::size_t payload = static_cast<std::size_t>(count) * dim * sizeof(float);
   const char* values = r.take(payload, "descriptor payload");
   set.data.resize(static_cast<std::size_t>(count) * dim);
-  std::memcpy(set.data.data(), values, payload);
+  if (payload > 0) std::memcpy(set.data.data(), values, payload);
   r.get<std::uint32_t>("checksum");
   if (r.remaining() != 0)
     throw FormatError(path + ": " + std::to_string(r.remaining()) + " unexpected bytes after the checksum");
@@ -143,9 +147,9 @@ DescriptorSet decodePcd(const std::string& bytes, const std::string& path) {
     throw FormatError(path + ": truncated file (payload needs " + std::to_string(payload) + " bytes, " +
                       std::to_string(bytes.size() - pos) + " present)");
   if (bytes.size() - pos > payload) throw FormatError(path + ": unexpected bytes after the PCD payload");
-  if (codec::crc32(bytes.data() + pos, payload) != crc) throw FormatError(path + ": checksum mismatch (file is corrupt)");
+  if (!codec::checksumMatches(codec::crc32(bytes.data() + pos, payload), crc)) throw FormatError(path + ": checksum mismatch (file is corrupt)");
   set.data.resize(set.size() * static_cast<std::size_t>(set.descriptor_size));
-  std::memcpy(set.data.data(), bytes.data() + pos, payload);
+  if (payload > 0) std::memcpy(set.data.data(), bytes.data() + pos, payload);
   return set;
 }
 
@@ -170,11 +174,59 @@ void DescriptorSet::append(const DescriptorSet& other) {
 }
 
 void DescriptorSet::validate() const {
-  if (descriptor_size <= 0)
-    throw InvalidInputError("descriptor set has descriptor size " + std::to_string(descriptor_size));
+  if (descriptor_size <= 0 || static_cast<std::uint32_t>(descriptor_size) > kMaxDescriptorSize)
+    throw InvalidInputError("descriptor set has descriptor size " + std::to_string(descriptor_size) + " (1.." +
+                            std::to_string(kMaxDescriptorSize) + ")");
+  if (names.size() > kMaxDescriptors)
+    throw InvalidInputError(std::to_string(names.size()) + " descriptors, more than one file holds (" +
+                            std::to_string(kMaxDescriptors) + ")");
   if (data.size() != names.size() * static_cast<std::size_t>(descriptor_size))
     throw InvalidInputError("descriptor set has " + std::to_string(data.size()) + " values for " +
                             std::to_string(names.size()) + " names of size " + std::to_string(descriptor_size));
+  std::unordered_set<std::string> seen;
+  seen.reserve(names.size());
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    validateDescriptorName(names[i]);
+    if (!seen.insert(names[i]).second) throw InvalidInputError("duplicate descriptor name '" + clipped(names[i]) + "'");
+    validateDescriptorValues(row(i), static_cast<std::size_t>(descriptor_size), names[i]);
+  }
+}
+
+void validateDescriptorName(const std::string& name) {
+  if (name.empty()) throw InvalidInputError("empty descriptor name");
+  if (name.size() > kMaxNameBytes)
+    throw InvalidInputError("descriptor name '" + clipped(name) + "' is " + std::to_string(name.size()) +
+                            " bytes long (at most " + std::to_string(kMaxNameBytes) + ")");
+  const auto refuse = [&name](std::size_t at, const char* why) {
+    char byte[8];
+    std::snprintf(byte, sizeof(byte), "0x%02x", static_cast<unsigned char>(name[at]));
+    throw InvalidInputError("descriptor name '" + clipped(name) + "' holds " + why + " " + byte + " at byte " +
+                            std::to_string(at));
+  };
+  // UTF-8 as RFC 3629 defines it (what JSON writers accept): no overlong forms, surrogates or code points > U+10FFFF.
+  for (std::size_t i = 0; i < name.size();) {
+    const auto c = static_cast<unsigned char>(name[i]);
+    if (c < 0x20 || c == 0x7f) refuse(i, "the control character");
+    std::size_t len = 1;
+    unsigned char lo = 0x80, hi = 0xbf;  // the range of the second byte
+    if (c >= 0xc2 && c <= 0xdf) len = 2;
+    else if (c >= 0xe0 && c <= 0xef) len = 3, lo = c == 0xe0 ? 0xa0 : 0x80, hi = c == 0xed ? 0x9f : 0xbf;
+    else if (c >= 0xf0 && c <= 0xf4) len = 4, lo = c == 0xf0 ? 0x90 : 0x80, hi = c == 0xf4 ? 0x8f : 0xbf;
+    else if (c >= 0x80) refuse(i, "the invalid UTF-8 byte");
+    if (len > name.size() - i) refuse(i, "a truncated UTF-8 sequence at");
+    for (std::size_t k = 1; k < len; ++k) {
+      const auto b = static_cast<unsigned char>(name[i + k]);
+      if (b < (k == 1 ? lo : 0x80) || b > (k == 1 ? hi : 0xbf)) refuse(i + k, "the invalid UTF-8 byte");
+    }
+    i += len;
+  }
+}
+
+void validateDescriptorValues(const float* values, std::size_t size, const std::string& name) {
+  for (std::size_t d = 0; d < size; ++d)
+    if (!std::isfinite(values[d]))
+      throw InvalidInputError("descriptor '" + clipped(name) + "' holds " + (std::isnan(values[d]) ? "NaN" : "an infinite value") +
+                              " at index " + std::to_string(d));
 }
 
 bool isCompatible(const DescriptorSet& a, const DescriptorSet& b, std::string* reason) {
@@ -213,14 +265,25 @@ std::string encodeDescriptorFile(const DescriptorSet& set, DescriptorFileFormat 
 }
 
 DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path) {
-  if (bytes.size() >= sizeof(kMagic) && bytes.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) == 0)
-    return decodeBinary(bytes, path);
-  if (startsWith(bytes, "# .PCD") || startsWith(bytes, "VERSION") || startsWith(bytes, kPcdMetaTag))
-    return decodePcd(bytes, path);
-  if (bytes.empty()) throw FormatError(path + ": empty file, not a descriptor file");
-  if (bytes.size() < sizeof(kMagic) && bytes.compare(0, bytes.size(), kMagic, bytes.size()) == 0)
-    throw FormatError(path + ": truncated file (inside the magic)");
-  throw FormatError(path + ": not a pcl_hfl descriptor file (neither the .desc magic nor a PCD header)");
+  return guardReader(path, [&] {
+    DescriptorSet set;
+    if (bytes.size() >= sizeof(kMagic) && bytes.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) == 0)
+      set = decodeBinary(bytes, path);
+    else if (startsWith(bytes, "# .PCD") || startsWith(bytes, "VERSION") || startsWith(bytes, kPcdMetaTag))
+      set = decodePcd(bytes, path);
+    else if (bytes.empty())
+      throw FormatError(path + ": empty file, not a descriptor file");
+    else if (bytes.size() < sizeof(kMagic) && bytes.compare(0, bytes.size(), kMagic, bytes.size()) == 0)
+      throw FormatError(path + ": truncated file (inside the magic)");
+    else
+      throw FormatError(path + ": not a pcl_hfl descriptor file (neither the .desc magic nor a PCD header)");
+    try {  // a reader refuses what a writer would refuse
+      set.validate();
+    } catch (const InvalidInputError& e) {
+      throw FormatError(path + ": " + e.what());
+    }
+    return set;
+  });
 }
 
 DescriptorSet readDescriptorFile(const std::string& path) { return decodeDescriptorFile(readFile(path), path); }
@@ -238,7 +301,13 @@ DescriptorSet readDescriptorFiles(const std::vector<std::string>& paths) {
 }
 
 void writeDescriptorFile(const std::string& path, const DescriptorSet& set, DescriptorFileFormat format) {
-  writeFileAtomically(path, encodeDescriptorFile(set, format));
+  std::string bytes;
+  try {
+    bytes = encodeDescriptorFile(set, format);
+  } catch (const InvalidInputError& e) {
+    throw InvalidInputError("not writing '" + path + "': " + e.what());
+  }
+  writeFileAtomically(path, bytes);
 }
 
 void writeDescriptorText(std::ostream& out, const DescriptorSet& set) {

@@ -14,8 +14,23 @@ namespace codec {
 
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "the file formats are little-endian; add byte swapping");
 
+/** CRC-32 of \p size bytes, continuing \p crc. Nothing to add leaves \p crc as it is (zlib returns 0 for a null
+ *  buffer instead, which is what an empty vector's data() is). */
 inline std::uint32_t crc32(const char* data, std::size_t size, std::uint32_t crc = 0) {
+  if (size == 0) return crc;
   return static_cast<std::uint32_t>(::crc32_z(crc, reinterpret_cast<const Bytef*>(data), size));
+}
+
+/** The one comparison of a stored checksum. Fuzzing builds (FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION, fuzz/) accept
+ *  every checksum, so that mutated inputs reach the parsers behind the check instead of stopping at it. */
+inline bool checksumMatches(std::uint32_t computed, std::uint32_t stored) {
+#ifdef FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION
+  (void)computed;
+  (void)stored;
+  return true;
+#else
+  return computed == stored;
+#endif
 }
 
 /** Appends little-endian fields to a byte string. */
@@ -82,7 +97,7 @@ inline void verifyTrailingCrc(const char* bytes, std::size_t size, const std::st
   if (size < 4) throw FormatError(path + ": truncated file (no checksum)");
   std::uint32_t stored;
   std::memcpy(&stored, bytes + size - 4, 4);
-  if (crc32(bytes, size - 4) != stored)
+  if (!checksumMatches(crc32(bytes, size - 4), stored))
     throw FormatError(path + ": checksum mismatch (file is corrupt)");
 }
 

@@ -124,7 +124,7 @@ ZipArchiveReader::Span ZipArchiveReader::stored(const std::string& name) const {
   if (e.compressed_size != e.size) bad("record '" + name + "' has two sizes");
   const std::uint64_t begin = dataOffset(name, e);
   Span s{mapping_->writableData() + begin, static_cast<std::size_t>(e.size), static_cast<std::size_t>(begin)};
-  if (codec::crc32(s.data, s.size) != e.crc) bad("record '" + name + "' fails its CRC check");
+  if (!codec::checksumMatches(codec::crc32(s.data, s.size), e.crc)) bad("record '" + name + "' fails its CRC check");
   return s;
 }
 
@@ -157,7 +157,7 @@ std::string ZipArchiveReader::read(const std::string& name) const {
   }
   inflateEnd(&z);
   if (rc != Z_STREAM_END || out_done != e.size) bad("record '" + name + "' does not inflate to its size");
-  if (codec::crc32(out.data(), out.size()) != e.crc) bad("record '" + name + "' fails its CRC check");
+  if (!codec::checksumMatches(codec::crc32(out.data(), out.size()), e.crc)) bad("record '" + name + "' fails its CRC check");
   return out;
 }
 

@@ -31,9 +31,18 @@ struct DescriptorSet {
   void append(const std::string& name, const float* values);
   /** Append all of `other`. \throws InvalidInputError when it is not compatible (model or dimension). */
   void append(const DescriptorSet& other);
-  /** \throws InvalidInputError when descriptor_size <= 0 or data.size() != size() * descriptor_size. */
+  /** What every writer and reader of descriptors insists on. \throws InvalidInputError for a descriptor size outside
+   *  1..kMaxDescriptorSize, more than kMaxDescriptors descriptors, data.size() != size() * descriptor_size, a name
+   *  that validateDescriptorName refuses or that repeats, or a NaN/infinite value. */
   void validate() const;
 };
+
+/** \throws InvalidInputError unless \p name is 1..kMaxNameBytes bytes of UTF-8 without control characters
+ *  (<pcl_hfl/limits.h>): a name is one field of a TSV row, a CSV line and a JSON string. */
+void validateDescriptorName(const std::string& name);
+
+/** \throws InvalidInputError naming \p name when one of the \p size values is NaN or infinite. */
+void validateDescriptorValues(const float* values, std::size_t size, const std::string& name);
 
 /** True when `a` and `b` have the same dimension and model identity; otherwise `reason` (if given) says why. */
 bool isCompatible(const DescriptorSet& a, const DescriptorSet& b, std::string* reason = nullptr);
