@@ -14,11 +14,14 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/limits.h>
 
 #include "io/descriptor_file_codec.h"
 #include "io/mapped_file.h"
 #include "io/model_identity_json.h"
+#include "io/reader_guard.h"
 #include "retrieval/exact_search.h"
+#include "retrieval/flann_structure.h"
 #include "retrieval/index_params_json.h"
 #include "retrieval/int8_scan.h"
 
@@ -122,17 +125,14 @@ struct DescriptorIndex::Impl {
     return out;
   }
 
+  // FLANN's loader trusts its input (and throws from a destructor when it ends early), so it only sees a structure
+  // that checkFlannStructure has read through first.
   void loadFlann(const char* data, std::size_t length, const std::string& path) {
+    detail::checkFlannStructure(data, length, params, size(), static_cast<std::size_t>(dim), path);
     const std::unique_ptr<FILE, int (*)(FILE*)> f(fmemopen(const_cast<char*>(data), length, "rb"), &std::fclose);
     if (!f) throw IOError(path + ": cannot read the search structure");
     auto index = newFlannIndex();
-    try {
-      index->loadIndex(f.get());
-    } catch (const flann::FLANNException& e) {
-      throw FormatError(path + ": corrupt search structure (" + e.what() + ")");
-    }
-    if (index->size() != size() || index->veclen() != static_cast<std::size_t>(dim))
-      throw FormatError(path + ": the stored search structure does not match the descriptors");
+    index->loadIndex(f.get());
     flann_index = std::move(index);
   }
 
@@ -351,75 +351,88 @@ void DescriptorIndex::save(const std::string& path) const {
 }
 
 DescriptorIndex DescriptorIndex::load(const std::string& path) {
-  // Parsed in place from a read-only mapping; the float32 rows stay there (see Impl::rows).
-  auto mapping = std::make_unique<io::MappedFile>(path);
-  const char* bytes = mapping->data();
-  const std::size_t size = mapping->size();
-  io::codec::Reader r(bytes, size, path);
-  if (size < sizeof(kMagic) || std::memcmp(bytes, kMagic, sizeof(kMagic)) != 0)
-    throw FormatError(path + ": not a pcl_hfl index file (bad magic)");
-  r.take(sizeof(kMagic), "magic");
-  const auto version = r.get<std::uint32_t>("version");
-  if (version == 0 || version > kVersion)
-    throw FormatError(path + ": unsupported index version " + std::to_string(version));
-  const auto dim = r.get<std::uint32_t>("dimension");
-  const auto count = r.get<std::uint64_t>("count");
-  if (dim == 0 || dim > (1u << 20)) throw FormatError(path + ": implausible dimension " + std::to_string(dim));
-  if (count > r.remaining() / 29) throw FormatError(path + ": truncated file (header claims " + std::to_string(count) +
-                                                    " descriptors)");
-  io::ModelIdentity model;
-  IndexParams params;
-  try {
-    const auto meta = nlohmann::json::parse(r.string("metadata"));
-    model = io::modelIdentityFromJson(meta.at("model"), path);
-    params = indexParamsFromJson(meta.at("params"));
-    validate(params);
-  } catch (const nlohmann::json::exception& e) {
-    throw FormatError(path + ": corrupt index metadata (" + e.what() + ")");
-  } catch (const InvalidInputError& e) {
-    throw FormatError(path + ": bad index parameters (" + e.what() + ")");
-  }
-  std::vector<std::string> names;
-  names.reserve(count);
-  for (std::uint64_t i = 0; i < count; ++i) names.push_back(r.string("descriptor name"));
-  std::vector<std::pair<std::uint8_t, Position>> pos(count);
-  for (auto& p : pos) {
-    p.first = r.get<std::uint8_t>("position flags");
-    p.second.x = r.get<double>("position");
-    p.second.y = r.get<double>("position");
-    p.second.z = r.get<double>("position");
-    p.second.has_z = (p.first & 2) != 0;
-  }
-  r.skipTo(kPayloadAlignment, "padding");
-  const std::size_t payload = static_cast<std::size_t>(count) * dim * sizeof(float);
-  const char* values = r.take(payload, "descriptor payload");
-  std::uint64_t structure_bytes = 0;
-  const char* structure = nullptr;
-  if (version >= 2) {
-    structure_bytes = r.get<std::uint64_t>("search structure size");
-    structure = r.take(static_cast<std::size_t>(structure_bytes), "search structure");
-  }
-  r.get<std::uint32_t>("checksum");
-  if (r.remaining() != 0) throw FormatError(path + ": unexpected bytes after the checksum");
-  io::codec::verifyTrailingCrc(bytes, size, path);
+  return io::guardReader(path, [&]() -> DescriptorIndex {
+    // Parsed in place from a read-only mapping; the float32 rows stay there (see Impl::rows).
+    auto mapping = std::make_unique<io::MappedFile>(path);
+    const char* bytes = mapping->data();
+    const std::size_t size = mapping->size();
+    io::codec::Reader r(bytes, size, path);
+    if (size < sizeof(kMagic) || std::memcmp(bytes, kMagic, sizeof(kMagic)) != 0)
+      throw FormatError(path + ": not a pcl_hfl index file (bad magic)");
+    r.take(sizeof(kMagic), "magic");
+    const auto version = r.get<std::uint32_t>("version");
+    if (version == 0 || version > kVersion)
+      throw FormatError(path + ": unsupported index version " + std::to_string(version));
+    const auto dim = r.get<std::uint32_t>("dimension");
+    const auto count = r.get<std::uint64_t>("count");
+    if (dim == 0 || dim > kMaxDescriptorSize) throw FormatError(path + ": implausible dimension " + std::to_string(dim));
+    if (count > r.remaining() / 29) throw FormatError(path + ": truncated file (header claims " + std::to_string(count) +
+                                                      " descriptors)");
+    io::ModelIdentity model;
+    IndexParams params;
+    try {
+      const auto meta = nlohmann::json::parse(r.string("metadata"));
+      model = io::modelIdentityFromJson(meta.at("model"), path);
+      params = indexParamsFromJson(meta.at("params"));
+      validate(params);
+    } catch (const nlohmann::json::exception& e) {
+      throw FormatError(path + ": corrupt index metadata (" + e.what() + ")");
+    } catch (const InvalidInputError& e) {
+      throw FormatError(path + ": bad index parameters (" + e.what() + ")");
+    }
+    std::vector<std::string> names;
+    names.reserve(count);
+    for (std::uint64_t i = 0; i < count; ++i) names.push_back(r.string("descriptor name"));
+    std::vector<std::pair<std::uint8_t, Position>> pos(count);
+    for (auto& p : pos) {
+      p.first = r.get<std::uint8_t>("position flags");
+      p.second.x = r.get<double>("position");
+      p.second.y = r.get<double>("position");
+      p.second.z = r.get<double>("position");
+      p.second.has_z = (p.first & 2) != 0;
+      // Flags 0 (unknown), 1 (x, y) or 3 (x, y, z); a known position is finite, as the positions CSV insists.
+      const bool finite = std::isfinite(p.second.x) && std::isfinite(p.second.y) && std::isfinite(p.second.z);
+      if (p.first > 3 || p.first == 2 || (p.first != 0 && !finite))
+        throw FormatError(path + ": bad position record at offset " + std::to_string(r.position() - 25));
+    }
+    r.skipTo(kPayloadAlignment, "padding");
+    const std::size_t payload = static_cast<std::size_t>(count) * dim * sizeof(float);
+    const char* values = r.take(payload, "descriptor payload");
+    std::uint64_t structure_bytes = 0;
+    const char* structure = nullptr;
+    if (version >= 2) {
+      structure_bytes = r.get<std::uint64_t>("search structure size");
+      structure = r.take(static_cast<std::size_t>(structure_bytes), "search structure");
+    }
+    r.get<std::uint32_t>("checksum");
+    if (r.remaining() != 0) throw FormatError(path + ": unexpected bytes after the checksum");
+    io::codec::verifyTrailingCrc(bytes, size, path);
 
-  DescriptorIndex index(static_cast<int>(dim), model);
-  Impl& m = *index.impl_;
-  try {
-    m.appendNames(names);
-  } catch (const InvalidInputError& e) {
-    throw FormatError(path + ": " + e.what());
-  }
-  m.rows = reinterpret_cast<const float*>(values);  // 64-byte aligned in the file, and mmap is page aligned
-  m.norms = detail::squaredNorms(m.rows, count, m.dim);
-  m.mapping = std::move(mapping);
-  index.setParams(params);
-  for (std::size_t i = 0; i < count; ++i)
-    if (pos[i].first & 1) index.setPosition(i, pos[i].second);
-  if (structure_bytes > 0 && m.usesFlann())
-    m.loadFlann(structure, static_cast<std::size_t>(structure_bytes), path);
-  if (params.mode == SearchMode::kInt8) index.buildSearchStructure();  // encode now, and drop the rows from RSS
-  return index;
+    if (structure_bytes > 0 && params.mode != SearchMode::kKdTree && params.mode != SearchMode::kKMeans)
+      throw FormatError(path + ": a search structure in " + toString(params.mode) + " mode");
+
+    DescriptorIndex index(static_cast<int>(dim), model);
+    Impl& m = *index.impl_;
+    m.rows = reinterpret_cast<const float*>(values);  // 64-byte aligned in the file, and mmap is page aligned
+    m.norms = detail::squaredNorms(m.rows, count, m.dim);
+    try {  // the rules of every descriptor file
+      for (const auto& name : names) io::validateDescriptorName(name);
+      m.appendNames(names);
+      // A NaN or infinite value makes the row's norm so: only those rows need a look.
+      for (std::size_t i = 0; i < count; ++i)
+        if (!std::isfinite(m.norms[i])) io::validateDescriptorValues(m.rows + i * m.dim, m.dim, names[i]);
+    } catch (const InvalidInputError& e) {
+      throw FormatError(path + ": " + e.what());
+    }
+    m.mapping = std::move(mapping);
+    index.setParams(params);
+    for (std::size_t i = 0; i < count; ++i)
+      if (pos[i].first & 1) index.setPosition(i, pos[i].second);
+    if (structure_bytes > 0)
+      m.loadFlann(structure, static_cast<std::size_t>(structure_bytes), path);
+    if (params.mode == SearchMode::kInt8) index.buildSearchStructure();  // encode now, and drop the rows from RSS
+    return index;
+  });
 }
 
 }  // namespace retrieval
