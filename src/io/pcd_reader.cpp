@@ -1,7 +1,9 @@
 #include <pcl_hfl/io/pcd_reader.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -13,9 +15,13 @@
 
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/console/print.h>
+#include <pcl/io/lzf.h>
 #include <pcl/io/pcd_io.h>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/limits.h>
+
+#include "io/reader_guard.h"
 
 namespace pcl_hfl {
 namespace io {
@@ -46,17 +52,39 @@ const pcl::PCLPointField& findField(const pcl::PCLPointCloud2& cloud, const char
   throw FormatError("'" + path + "' has no field '" + std::string(name) + "'");
 }
 
-/** PCL 1.13's reader can crash on garbage or truncated files, so the header and the data size are checked first. */
-void validatePcd(const std::string& path, std::uint64_t file_size) {
+/** What validatePcd learnt from the header, to explain a failure of PCL's reader. */
+struct PcdLayout {
+  std::string data_kind;
+  std::uint64_t data_bytes = 0;  ///< points x point_step: what binary data holds, what LZF must decompress to
+  std::uint64_t lzf_offset = 0, lzf_bytes = 0;  ///< binary_compressed: where the LZF data lies
+};
+
+/** PCL 1.13's reader can crash on garbage or truncated files and allocates what a header claims, so the header is
+ *  checked first, every claim against the file's size, and ascii data line by line (PCL skips a line whose value
+ *  count disagrees with the header and keeps zeros in its place). Messages name the file and the line or offset. */
+PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
-  const auto fail = [&](const std::string& why) { throw FormatError("'" + path + "' is not a valid PCD file: " + why); };
+  const auto fail = [&](const std::string& why) -> void {
+    throw FormatError("'" + path + "' is not a valid PCD file: " + why);
+  };
   std::map<std::string, std::vector<std::string>> header;
+  std::map<std::string, std::size_t> header_line;
   std::string line;
-  std::string data_kind;
-  while (data_kind.empty()) {
-    if (!std::getline(in, line)) fail("header ends before DATA");
-    if (line.size() > 65536) fail("header line too long");
+  PcdLayout layout;
+  std::size_t line_no = 0;
+  constexpr std::size_t kMaxHeaderLine = 65536;
+  while (layout.data_kind.empty()) {
+    line.clear();
+    ++line_no;
+    for (int c; (c = in.get()) != '\n';) {  // bounded: a binary file without newlines is not read whole
+      if (c == EOF) {
+        if (line.empty()) fail("header ends before DATA");
+        break;
+      }
+      if (line.size() == kMaxHeaderLine) fail("header line " + std::to_string(line_no) + " is too long");
+      line.push_back(static_cast<char>(c));
+    }
     if (line.empty() || line[0] == '#') continue;
     std::istringstream ss(line);
     std::string key, tok;
@@ -65,54 +93,113 @@ void validatePcd(const std::string& path, std::uint64_t file_size) {
     while (ss >> tok) values.push_back(tok);
     static const char* known[] = {"VERSION", "FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT",
                                   "VIEWPOINT", "POINTS", "DATA"};
-    if (std::find(std::begin(known), std::end(known), key) == std::end(known)) fail("unknown header line '" + key + "'");
-    if (key == "DATA") data_kind = values.empty() ? "?" : values[0];
+    if (std::find(std::begin(known), std::end(known), key) == std::end(known))
+      fail("unknown header line " + std::to_string(line_no) + " '" + clipped(key) + "'");
+    if (key == "DATA") layout.data_kind = values.empty() ? "?" : values[0];
     header[key == "COLUMNS" ? "FIELDS" : key] = values;
+    header_line[key == "COLUMNS" ? "FIELDS" : key] = line_no;
   }
-  const std::uint64_t data_offset = static_cast<std::uint64_t>(in.tellg());
+  const std::uint64_t data_offset = in.eof() ? file_size : static_cast<std::uint64_t>(in.tellg());
+  in.clear();
   for (const char* k : {"FIELDS", "SIZE", "TYPE", "WIDTH", "POINTS"})
     if (!header.count(k) || header[k].empty()) fail(std::string("missing ") + k);
+  // A count of the header: decimal digits, at most `max`.
+  const auto parseCount = [&](const std::string& key, const std::string& v, std::uint64_t max) {
+    const std::string where = key + " '" + clipped(v) + "' (line " + std::to_string(header_line[key]) + ")";
+    if (v.empty() || v.find_first_not_of("0123456789") != std::string::npos) fail(where + " is not a count");
+    errno = 0;
+    const unsigned long long n = std::strtoull(v.c_str(), nullptr, 10);
+    if (errno == ERANGE || n > max) fail(where + " exceeds " + std::to_string(max));
+    return static_cast<std::uint64_t>(n);
+  };
   const std::size_t nf = header["FIELDS"].size();
   if (header["SIZE"].size() != nf || header["TYPE"].size() != nf || (header.count("COUNT") && header["COUNT"].size() != nf))
     fail("FIELDS, SIZE, TYPE and COUNT disagree");
-  std::uint64_t point_step = 0;
+  std::uint64_t point_step = 0, values_per_point = 0;
   for (std::size_t i = 0; i < nf; ++i) {
     const std::string& sz = header["SIZE"][i];
     const std::string& ty = header["TYPE"][i];
-    if (sz != "1" && sz != "2" && sz != "4" && sz != "8") fail("bad SIZE " + sz);
-    if (ty != "I" && ty != "U" && ty != "F") fail("bad TYPE " + ty);
-    const long count = header.count("COUNT") ? std::atol(header["COUNT"][i].c_str()) : 1;
-    if (count < 1) fail("bad COUNT");
-    point_step += static_cast<std::uint64_t>(std::stoul(sz)) * static_cast<std::uint64_t>(count);
+    if (sz != "1" && sz != "2" && sz != "4" && sz != "8") fail("bad SIZE " + clipped(sz));
+    if (ty != "I" && ty != "U" && ty != "F") fail("bad TYPE " + clipped(ty));
+    const std::uint64_t count = header.count("COUNT") ? parseCount("COUNT", header["COUNT"][i], 1u << 20) : 1;
+    if (count < 1) fail("COUNT 0 for field '" + clipped(header["FIELDS"][i]) + "'");
+    point_step += static_cast<std::uint64_t>(sz[0] - '0') * count;
+    values_per_point += count;
   }
-  const auto parseCount = [&](const std::string& k) {
-    const std::string& v = header[k][0];
-    if (v.empty() || v.find_first_not_of("0123456789") != std::string::npos) fail("bad " + k + " '" + v + "'");
-    return std::stoull(v);
-  };
-  const std::uint64_t points = parseCount("POINTS");
-  const std::uint64_t width = parseCount("WIDTH");
-  const std::uint64_t height = header.count("HEIGHT") && !header["HEIGHT"].empty() ? parseCount("HEIGHT") : 1;
+  if (point_step > 0xffffffffu) fail("a point of " + std::to_string(point_step) + " bytes");
+  const std::uint64_t points = parseCount("POINTS", header["POINTS"][0], kMaxPointsPerCloud);
+  const std::uint64_t width = parseCount("WIDTH", header["WIDTH"][0], kMaxPointsPerCloud);
+  const std::uint64_t height =
+      header.count("HEIGHT") && !header["HEIGHT"].empty() ? parseCount("HEIGHT", header["HEIGHT"][0], kMaxPointsPerCloud) : 1;
   if (width * height != points) fail("WIDTH x HEIGHT differs from POINTS");
-  if (data_kind == "binary") {
-    if (file_size < data_offset + points * point_step) throw FormatError("'" + path + "' is truncated");
-  } else if (data_kind == "binary_compressed") {
-    std::uint32_t sizes[2] = {0, 0};
-    if (!in.read(reinterpret_cast<char*>(sizes), sizeof(sizes))) throw FormatError("'" + path + "' is truncated");
-    if (file_size < data_offset + 8 + sizes[0] || sizes[1] != points * point_step)
-      throw FormatError("'" + path + "' is truncated or corrupt");
-  } else if (data_kind != "ascii") {
-    fail("unknown DATA '" + data_kind + "'");
+  layout.data_bytes = points * point_step;
+  const std::uint64_t available = file_size - std::min(file_size, data_offset);
+  const auto truncated = [&](std::uint64_t needed) {
+    throw FormatError("'" + path + "' is truncated: POINTS " + std::to_string(points) + " needs " +
+                      (layout.data_kind == "ascii" ? "at least " : "") + std::to_string(needed) + " bytes of " +
+                      layout.data_kind + " data after offset " + std::to_string(data_offset) + ", the file has " +
+                      std::to_string(available));
+  };
+  if (layout.data_kind == "binary") {
+    if (available < layout.data_bytes) truncated(layout.data_bytes);
+  } else if (layout.data_kind == "binary_compressed") {
+    std::uint32_t sizes[2] = {0, 0};  // compressed, uncompressed
+    if (available < 8 || !in.read(reinterpret_cast<char*>(sizes), sizeof(sizes))) truncated(8);
+    if (available - 8 < sizes[0]) truncated(8 + static_cast<std::uint64_t>(sizes[0]));
+    if (sizes[1] != layout.data_bytes)
+      fail("its compressed data holds " + std::to_string(sizes[1]) + " bytes, POINTS x point size is " +
+           std::to_string(layout.data_bytes));
+    // An LZF back reference of 3 bytes expands to at most 264: a larger claim is not LZF data.
+    if (sizes[1] > 88 * static_cast<std::uint64_t>(sizes[0]))
+      fail("LZF cannot expand " + std::to_string(sizes[0]) + " bytes to " + std::to_string(sizes[1]));
+    layout.lzf_offset = data_offset + 8;
+    layout.lzf_bytes = sizes[0];
+  } else if (layout.data_kind == "ascii") {
+    // Every value takes a digit and a separator (the last one may lack its newline).
+    if (points > 0 && available + 1 < 2 * points * values_per_point) truncated(2 * points * values_per_point - 1);
+    std::uint64_t rows = 0;
+    while (std::getline(in, line)) {
+      ++line_no;
+      std::istringstream ss(line);
+      std::uint64_t n = 0;
+      for (std::string tok; ss >> tok; ++n) {
+        char* end = nullptr;
+        std::strtod(tok.c_str(), &end);
+        if (end == tok.c_str() || *end != '\0')
+          fail("line " + std::to_string(line_no) + ": '" + clipped(tok) + "' is not a number");
+      }
+      if (n == 0) continue;  // PCL skips empty lines
+      if (n != values_per_point)
+        fail("line " + std::to_string(line_no) + " holds " + std::to_string(n) + " values, FIELDS and COUNT say " +
+             std::to_string(values_per_point));
+      if (++rows > points) fail("line " + std::to_string(line_no) + ": more data lines than POINTS " + std::to_string(points));
+    }
+    if (rows < points) truncated(2 * points * values_per_point - 1);
+  } else {
+    fail("unknown DATA '" + clipped(layout.data_kind) + "'");
   }
+  return layout;
 }
 
-}  // namespace
+/** Why PCL's reader refused a file that validatePcd accepted: for LZF data, whether it decompresses. */
+std::string readFailure(const std::string& path, const PcdLayout& layout) {
+  if (layout.data_kind == "binary_compressed" && layout.data_bytes > 0) {
+    std::vector<char> lzf(layout.lzf_bytes), out(layout.data_bytes);
+    std::ifstream in(path, std::ios::binary);
+    in.seekg(static_cast<std::streamoff>(layout.lzf_offset));
+    if (!in.read(lzf.data(), static_cast<std::streamsize>(lzf.size())) ||
+        pcl::lzfDecompress(lzf.data(), static_cast<unsigned>(lzf.size()), out.data(), static_cast<unsigned>(out.size())) != out.size())
+      return "its LZF data (" + std::to_string(layout.lzf_bytes) + " bytes at offset " +
+             std::to_string(layout.lzf_offset) + ") does not decompress to " + std::to_string(layout.data_bytes) + " bytes";
+  }
+  return "PCL's reader refused its " + layout.data_kind + " data";
+}
 
-LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options) {
+LoadedCloud readPoints(const std::string& path, const PcdReadOptions& options) {
   struct stat st;
   if (::stat(path.c_str(), &st) != 0) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
   if (S_ISDIR(st.st_mode)) throw IOError("'" + path + "' is a directory");
-  validatePcd(path, static_cast<std::uint64_t>(st.st_size));
+  const PcdLayout layout = validatePcd(path, static_cast<std::uint64_t>(st.st_size));
 
   pcl::PCLPointCloud2 cloud;
   pcl::PCDReader reader;
@@ -124,10 +211,11 @@ LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options
     rc = reader.read(path, cloud);
   } catch (const std::exception& e) {
     pcl::console::setVerbosityLevel(level);
-    throw FormatError("'" + path + "' is not a readable PCD file: " + e.what());
+    throw FormatError("'" + path + "' is not a readable PCD file: " + clipped(e.what(), 120));
   }
   pcl::console::setVerbosityLevel(level);
-  if (rc < 0) throw FormatError("'" + path + "' is not a readable PCD file");
+  if (rc < 0)
+    throw FormatError("'" + path + "' is not a readable PCD file: " + readFailure(path, layout));
 
   const pcl::PCLPointField* fields[3] = {&findField(cloud, "x", path), &findField(cloud, "y", path),
                                          &findField(cloud, "z", path)};
@@ -167,6 +255,12 @@ LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options
   for (std::size_t i = 0; i < m; ++i)
     for (int a = 0; a < 3; ++a) out.points(static_cast<Eigen::Index>(i), a) = static_cast<float>(xyz[3 * i + a] - out.origin[a]);
   return out;
+}
+
+}  // namespace
+
+LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options) {
+  return guardReader("'" + path + "'", [&] { return readPoints(path, options); });
 }
 
 }  // namespace io
