@@ -12,6 +12,9 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
+#include "io/csv.h"
+#include "io/reader_guard.h"
+
 namespace pcl_hfl {
 namespace datasets {
 namespace {
@@ -20,25 +23,6 @@ std::string trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t\r");
   if (b == std::string::npos) return "";
   return s.substr(b, s.find_last_not_of(" \t\r") - b + 1);
-}
-
-std::vector<std::string> splitCsv(const std::string& line) {
-  std::vector<std::string> out;
-  std::stringstream ss(line);
-  std::string field;
-  while (std::getline(ss, field, ',')) out.push_back(trim(field));
-  if (!line.empty() && line.back() == ',') out.emplace_back();
-  return out;
-}
-
-double parseNumber(const std::string& s, const std::string& where) {
-  try {
-    std::size_t used = 0;
-    const double v = std::stod(s, &used);
-    if (used == s.size() && std::isfinite(v)) return v;
-  } catch (const std::exception&) {
-  }
-  throw FormatError(where + ": '" + s + "' is not a finite number");
 }
 
 bool fileExists(const std::string& p) {
@@ -54,59 +38,34 @@ std::string directoryOf(const std::string& path) {
 }  // namespace
 
 DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw IOError("cannot read manifest '" + path + "'");
-  const std::string base = directoryOf(path);
-  // Column order: positional file,x,y[,z] unless a header names them.
-  std::vector<std::string> columns = {"file", "x", "y", "z"};
-  bool header_allowed = true;
-  DatasetManifest m;
-  std::string line;
-  for (int lineno = 1; std::getline(in, line); ++lineno) {
-    const std::string t = trim(line);
-    if (t.empty() || t[0] == '#') continue;
-    const auto fields = splitCsv(t);
-    const std::string where = path + ":" + std::to_string(lineno);
-    if (header_allowed && std::find(fields.begin(), fields.end(), "file") != fields.end()) {
-      columns = fields;
-      for (const auto& c : columns)
-        if (c != "file" && c != "x" && c != "y" && c != "z" && c != "run" && c != "split")
-          throw FormatError(where + ": unknown column '" + c + "' (expected file, x, y, z, run, split)");
-      for (const char* need : {"file", "x", "y"})
-        if (std::find(columns.begin(), columns.end(), need) == columns.end())
-          throw FormatError(where + ": the header lacks the column '" + std::string(need) + "'");
+  return io::guardReader(path, [&] {
+    const std::string base = directoryOf(path);
+    // file,x,y[,z] without a header; a first line holding a field "file" is a header that may order and add columns.
+    io::CsvColumns columns({"file", "x", "y", "z", "run", "split"}, {"file", "x", "y", "z"}, {"file", "x", "y"});
+    bool header_allowed = true;
+    DatasetManifest m;
+    io::forEachCsvRow(path, [&](const std::vector<std::string>& fields, const std::string& where) {
+      const bool header = header_allowed && std::find(fields.begin(), fields.end(), "file") != fields.end();
       header_allowed = false;
-      continue;
-    }
-    header_allowed = false;
-    if (fields.size() < 3 || fields.size() > columns.size())
-      throw FormatError(where + ": expected " + std::to_string(columns.size()) + " fields (file,x,y at least), got " +
-                        std::to_string(fields.size()));
-    ManifestEntry e;
-    for (std::size_t c = 0; c < fields.size(); ++c) {
-      const std::string& name = columns[c];
-      if (name == "file") {
-        if (fields[c].empty()) throw FormatError(where + ": empty file name");
-        e.file = fields[c][0] == '/' ? fields[c] : base + fields[c];
-      } else if (name == "x") {
-        e.x = parseNumber(fields[c], where);
-      } else if (name == "y") {
-        e.y = parseNumber(fields[c], where);
-      } else if (name == "z") {
-        if (!fields[c].empty()) {
-          e.z = parseNumber(fields[c], where);
-          e.has_z = true;
-        }
-      } else if (name == "run") {
-        e.run = fields[c];
-      } else if (!fields[c].empty()) {
-        e.split = fields[c];
+      if (header) return columns.setHeader(fields, where);
+      columns.checkRow(fields, where);
+      ManifestEntry e;
+      const std::string& file = columns.field(fields, "file");
+      if (file.empty()) throw FormatError(where + ": empty file name");
+      e.file = file[0] == '/' ? file : base + file;
+      e.x = io::parseFiniteNumber(columns.field(fields, "x"), where, "x");
+      e.y = io::parseFiniteNumber(columns.field(fields, "y"), where, "y");
+      if (!columns.field(fields, "z").empty()) {
+        e.z = io::parseFiniteNumber(columns.field(fields, "z"), where, "z");
+        e.has_z = true;
       }
-    }
-    m.entries.push_back(std::move(e));
-  }
-  if (m.entries.empty()) throw FormatError("manifest '" + path + "' lists no cloud");
-  return m;
+      e.run = columns.field(fields, "run");
+      if (!columns.field(fields, "split").empty()) e.split = columns.field(fields, "split");
+      m.entries.push_back(std::move(e));
+    });
+    if (m.entries.empty()) throw FormatError("manifest '" + path + "' lists no cloud");
+    return m;
+  });
 }
 
 void DatasetManifest::writeCsv(const std::string& path) const {
