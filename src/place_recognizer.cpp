@@ -268,7 +268,9 @@ void PlaceRecognizer::save(const std::string& dir) const {
                            {"model_identity", io::toJson(m.loaded.identity)}, {"config", configToJson(m.config)}};
     io::writeFileAtomically((gen / "recognizer.json").string(), manifest.dump(2) + "\n");
     // The switch: a relative symlink renamed over the old one (rename is atomic, replacing a symlink is not).
-    const fs::path tmp_link = root / (std::string(kCurrentLink) + ".tmp." + std::to_string(::getpid()));
+    // Named as AtomicFileWriter names temporaries, so that the links of killed saves are found and removed.
+    io::removeStaleTemporaries(root.string(), {kCurrentLink});
+    const fs::path tmp_link = root / (std::string(kCurrentLink) + ".tmp." + std::to_string(::getpid()) + ".0");
     fs::remove(tmp_link, ec);
     fs::create_symlink(generation, tmp_link, ec);
     if (ec) throw IOError("cannot create '" + tmp_link.string() + "': " + ec.message());

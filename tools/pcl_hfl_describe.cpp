@@ -9,6 +9,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/descriptor_pipeline.h>
 #include <pcl_hfl/model/model_loading.h>
+#include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/io/pcd_reader.h>
 
@@ -76,6 +77,7 @@ int run(int argc, char** argv) {
   positional.pop_back();
   const std::vector<std::string> inputs = collectInputs(positional, list_file);
   if (inputs.empty()) throw po::error("no input clouds");
+  refuseRepeatedInputs(inputs);
   if (batch_size < 1) throw po::error("--batch-size must be >= 1");
   const auto format = pcl_hfl::io::parseDescriptorFileFormat(format_name);
   if (format == pcl_hfl::io::DescriptorFileFormat::kText) combine = true;
@@ -103,6 +105,16 @@ int run(int argc, char** argv) {
                                          targets[i] + "'");
     }
   }
+  std::vector<std::string> read = inputs;
+  read.push_back(list_file);
+  refuseOutputOverInput(targets, read);
+  // What killed runs left behind: temporaries of these outputs whose writer is gone.
+  std::map<std::string, std::set<std::string>> outputs_by_dir;
+  for (const auto& t : targets) {
+    const std::filesystem::path p(t);
+    outputs_by_dir[p.parent_path().string()].insert(p.filename().string());
+  }
+  for (const auto& [dir, names] : outputs_by_dir) pcl_hfl::io::removeStaleTemporaries(dir, names);
 
   pcl_hfl::io::DescriptorSet combined;
   combined.descriptor_size = pipeline.getDescriptorSize();
@@ -156,8 +168,15 @@ int run(int argc, char** argv) {
         progress.message(std::string("pcl_hfl_describe: error: ") + e.what());
       }
     }
-    if (!prepared.empty()) {
-      const std::vector<float> d = pipeline.describeBatch(prepared);
+    std::vector<float> d;
+    try {  // a descriptor that is not finite (or zero where the model normalises) fails its clouds
+      if (!prepared.empty()) d = pipeline.describeBatch(prepared);
+    } catch (const pcl_hfl::InvalidInputError& e) {
+      for (std::size_t m : members) progress.message("pcl_hfl_describe: error: " + inputs[m] + ": " + e.what());
+      failed += members.size();
+      members.clear();
+    }
+    if (!members.empty()) {
       for (std::size_t m = 0; m < members.size(); ++m) {
         const float* row = d.data() + m * dim;
         if (!combine) {

@@ -49,6 +49,10 @@ int main(int argc, char** argv) {
     if (database_paths.empty()) throw po::error("--database is required");
     if (query_paths.empty()) throw po::error("--queries is required");
     if (metadata_path.empty()) throw po::error("--metadata is required");
+    std::vector<std::string> read = database_paths;
+    read.insert(read.end(), query_paths.begin(), query_paths.end());
+    read.push_back(metadata_path);
+    pcl_hfl_tools::refuseOutputOverInput({csv, plot}, read);
     if (!(opt.threshold > 0)) throw po::error("--threshold must be positive");
     if (opt.exclude_time_window < 0) throw po::error("--exclude-time must be >= 0");
     opt.skip_same_run = !keep_same_run;

@@ -1,11 +1,14 @@
 // pcl_hfl_index: build, grow and inspect a descriptor index (.hfli) from .desc files.
+#include <filesystem>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <boost/program_options.hpp>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
 #include <pcl_hfl/retrieval/positions.h>
@@ -51,7 +54,13 @@ int main(int argc, char** argv) {
     }
     if (output.empty()) throw po::error("--output is required");
     if (inputs.empty() && base.empty()) throw po::error("no input .desc files");
+    std::vector<std::string> read_only = inputs;  // the base is replaced only when it is the output
+    if (!positions.empty()) read_only.push_back(positions);
+    pcl_hfl_tools::refuseOutputOverInput({output}, read_only);
 
+    // Appends to one index are serialised: each reads the index the previous one wrote (none is lost).
+    std::optional<io::FileUpdateLock> lock;
+    if (std::filesystem::exists(output)) lock.emplace(output);
     retrieval::DescriptorIndex index = base.empty() ? retrieval::DescriptorIndex() : retrieval::DescriptorIndex::load(base);
     const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
     index.setParams(params);
@@ -70,6 +79,8 @@ int main(int argc, char** argv) {
       pcl_hfl_tools::logInfo("pcl_hfl_index: " + positions + ": " + std::to_string(matched) + " of " +
                              std::to_string(records.size()) + " positions matched a descriptor name");
     }
+    const std::filesystem::path out(output);
+    io::removeStaleTemporaries(out.parent_path().string(), {out.filename().string()});
     index.save(output);
     pcl_hfl_tools::logInfo("pcl_hfl_index: wrote " + output + " (" + std::to_string(index.size()) +
                            " descriptors, mode " + retrieval::toString(params.mode) + ")");

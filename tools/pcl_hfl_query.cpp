@@ -116,6 +116,9 @@ int main(int argc, char** argv) {
     if (k < 1) throw po::error("-k must be >= 1");
     const std::vector<std::string> inputs = pcl_hfl_tools::collectInputs(positional, list_file);
     if (inputs.empty()) throw po::error("no query .desc files");
+    std::vector<std::string> read = inputs;
+    read.insert(read.end(), {index_path, list_file});
+    pcl_hfl_tools::refuseOutputOverInput({output}, read);
     retrieval::DescriptorIndex index = retrieval::DescriptorIndex::load(index_path);
     const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
     index.setParams(params);

@@ -3,7 +3,11 @@
 #include <cmath>
 #include <fstream>
 #include <iostream>
+#include <map>
+#include <set>
 #include <sstream>
+
+#include <sys/stat.h>
 
 #include <boost/program_options/errors.hpp>
 
@@ -155,6 +159,25 @@ std::vector<std::string> collectInputs(const std::vector<std::string>& args, con
     else inputs.push_back(a);
   }
   return inputs;
+}
+
+void refuseOutputOverInput(const std::vector<std::string>& outputs, const std::vector<std::string>& inputs) {
+  std::map<std::pair<dev_t, ino_t>, std::string> files;
+  struct stat st;
+  for (const auto& in : inputs)
+    if (::stat(in.c_str(), &st) == 0) files.emplace(std::make_pair(st.st_dev, st.st_ino), in);
+  for (const auto& out : outputs) {
+    if (::stat(out.c_str(), &st) != 0) continue;  // not there yet: no input
+    const auto it = files.find({st.st_dev, st.st_ino});
+    if (it != files.end())
+      throw po::error("the output '" + out + "' is the input '" + it->second + "': refusing to overwrite it");
+  }
+}
+
+void refuseRepeatedInputs(const std::vector<std::string>& inputs) {
+  std::set<std::string> seen;
+  for (const auto& in : inputs)
+    if (!seen.insert(in).second) throw po::error("the input '" + in + "' is given twice");
 }
 
 void logInfo(const std::string& line) { std::cerr << line << "\n"; }

@@ -84,6 +84,15 @@ pcl_hfl::retrieval::IndexParams applyIndexOptions(const IndexOptions& options, p
 /** Input paths from arguments, a list file, or '-' (stdin), one per line; blank lines and '#' comments skipped. */
 std::vector<std::string> collectInputs(const std::vector<std::string>& args, const std::string& list_file);
 
+/** \throws boost::program_options::error (exit 2) when one of \p outputs is the same file as one of \p inputs (by
+ *  device and inode, so links and other spellings count): writing it would destroy the input. Where overwriting is
+ *  the point (pcl_hfl_index --base X -o X), leave that input out. */
+void refuseOutputOverInput(const std::vector<std::string>& outputs, const std::vector<std::string>& inputs);
+
+/** \throws boost::program_options::error when a path appears twice in \p inputs (names are the paths as given, and
+ *  one file holds each name once). */
+void refuseRepeatedInputs(const std::vector<std::string>& inputs);
+
 /** Log a line to stderr (stdout carries data in pipelines). */
 void logInfo(const std::string& line);
 

@@ -4,9 +4,14 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <regex>
 #include <sstream>
 
+#include <dirent.h>
 #include <fcntl.h>
+#include <signal.h>
+#include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <pcl_hfl/exceptions.h>
@@ -15,8 +20,18 @@ namespace pcl_hfl {
 namespace io {
 
 namespace {
+
 std::atomic<unsigned> g_tmp_counter{0};
+
+/** The writer's process id when \p name is `<target>.tmp.<pid>.<n>` for one of \p targets (any, if empty), else 0. */
+pid_t temporaryWriter(const std::string& name, const std::set<std::string>& targets) {
+  static const std::regex kTemporary(R"((.+)\.tmp\.([0-9]{1,9})\.[0-9]+)");
+  std::smatch m;
+  if (!std::regex_match(name, m, kTemporary) || (!targets.empty() && !targets.count(m[1]))) return 0;
+  return static_cast<pid_t>(std::stol(m[2]));
 }
+
+}  // namespace
 
 AtomicFileWriter::AtomicFileWriter(const std::string& path) : path_(path) {
   std::ostringstream name;
@@ -50,6 +65,42 @@ void AtomicFileWriter::commit() {
   }
   committed_ = true;
 }
+
+std::size_t removeStaleTemporaries(const std::string& dir, const std::set<std::string>& targets) {
+  DIR* d = ::opendir(dir.empty() ? "." : dir.c_str());
+  if (!d) return 0;
+  std::size_t removed = 0;
+  while (const dirent* e = ::readdir(d)) {
+    const pid_t writer = temporaryWriter(e->d_name, targets);
+    // kill(pid, 0) fails with ESRCH only when no such process exists (EPERM: it runs under another user).
+    if (writer > 0 && ::kill(writer, 0) != 0 && errno == ESRCH &&
+        std::remove(((dir.empty() ? std::string(".") : dir) + "/" + e->d_name).c_str()) == 0)
+      ++removed;
+  }
+  ::closedir(d);
+  return removed;
+}
+
+FileUpdateLock::FileUpdateLock(const std::string& path) {
+  while (true) {
+    fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd_ < 0) throw IOError("cannot open '" + path + "' to lock it: " + std::strerror(errno));
+    int rc;
+    while ((rc = ::flock(fd_, LOCK_EX)) != 0 && errno == EINTR) {}
+    if (rc != 0) {
+      const std::string reason = std::strerror(errno);
+      ::close(fd_);
+      throw IOError("cannot lock '" + path + "': " + reason);
+    }
+    struct stat locked, now;
+    if (::fstat(fd_, &locked) == 0 && ::stat(path.c_str(), &now) == 0 && locked.st_dev == now.st_dev &&
+        locked.st_ino == now.st_ino)
+      return;
+    ::close(fd_);  // replaced (or removed) while we waited: lock what the path names now
+  }
+}
+
+FileUpdateLock::~FileUpdateLock() { ::close(fd_); }
 
 void writeFileAtomically(const std::string& path, const std::string& bytes) {
   AtomicFileWriter writer(path);

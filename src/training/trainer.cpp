@@ -332,7 +332,10 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
   ao.lr = o.schedule.at(1);
   ao.weight_decay = o.weight_decay;
   s.adam = std::make_unique<Adam>(s.net->parameters(true), ao);
-  if (!o.output_dir.empty()) makeDirectory(o.output_dir);
+  if (!o.output_dir.empty()) {
+    makeDirectory(o.output_dir);
+    io::removeStaleTemporaries(o.output_dir);  // checkpoints of killed runs half-written
+  }
   if (!o.resume.empty()) s.resume(o.resume);
 }
 
