@@ -11,6 +11,9 @@
 
 #include <pcl_hfl/data_files.h>
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/limits.h>
+
+#include "io/reader_guard.h"
 
 namespace pcl_hfl {
 namespace {
@@ -30,7 +33,7 @@ std::string lower(std::string s) {
 struct Field {
   std::string origin, key, value;
   [[noreturn]] void fail(const std::string& why) const {
-    throw ModelError(origin + ": key '" + key + "' = '" + value + "': " + why);
+    throw ModelError(origin + ": key '" + io::clipped(key) + "' = '" + io::clipped(value) + "': " + why);
   }
   int toInt() const {
     try {
@@ -128,25 +131,25 @@ ModelConfig ModelConfig::fromString(const std::string& text, const std::string& 
     if (t.empty() || t[0] == '#' || t[0] == ';') continue;
     const std::string where = origin + ":" + std::to_string(line_no);
     if (t.front() == '[') {
-      if (t.back() != ']') throw ModelError(where + ": malformed section header '" + t + "'");
+      if (t.back() != ']') throw ModelError(where + ": malformed section header '" + io::clipped(t) + "'");
       section = lower(trim(t.substr(1, t.size() - 2)));
       if (section != "model" && section != "inference")
-        throw ModelError(where + ": unknown section [" + section + "] (expected [MODEL] or [INFERENCE])");
+        throw ModelError(where + ": unknown section [" + io::clipped(section) + "] (expected [MODEL] or [INFERENCE])");
       any_model_section = any_model_section || section == "model";
       continue;
     }
     const auto eq = t.find_first_of("=:");
-    if (eq == std::string::npos) throw ModelError(where + ": expected key=value, got '" + t + "'");
+    if (eq == std::string::npos) throw ModelError(where + ": expected key=value, got '" + io::clipped(t) + "'");
     if (section.empty()) throw ModelError(where + ": key outside a [MODEL] or [INFERENCE] section");
     const std::string key = lower(trim(t.substr(0, eq)));
     const Field field{where, key, trim(t.substr(eq + 1))};
-    if (!seen.insert(key).second) throw ModelError(where + ": duplicate key '" + key + "'");
+    if (!seen.insert(key).second) throw ModelError(where + ": duplicate key '" + io::clipped(key) + "'");
     if (auto it = inferenceKeys().find(key); it != inferenceKeys().end()) {
       it->second(cfg, field);
     } else if (auto it2 = modelKeys().find(key); it2 != modelKeys().end() && section == "model") {
       it2->second(cfg, field);
     } else {
-      throw ModelError(where + ": unknown key '" + key + "' in [" + section + "]");
+      throw ModelError(where + ": unknown key '" + io::clipped(key) + "' in [" + section + "]");
     }
   }
   if (!any_model_section) throw ModelError(origin + ": no [MODEL] section");
@@ -212,17 +215,19 @@ void ModelConfig::validate() const {
   if (feature_size != channels[1]) bad("feature_size", "must equal the pyramid width channels[1]");
   if (static_cast<int>(k_pooled_tokens.size()) != num_pyramid_levels)
     bad("k_pooled_tokens", "needs one entry per pyramid level");
-  int k_sum = 0;
+  long long k_sum = 0;
   for (int k : k_pooled_tokens) {
     if (k < 1) bad("k_pooled_tokens", "entries must be positive");
     k_sum += k;
   }
   if (k_sum % 4 != 0) bad("k_pooled_tokens", "the sum must be divisible by 4 (mixer token reduction)");
-  if (output_dim < 1 || output_dim % (k_sum / 4) != 0)
+  if (output_dim < 1 || static_cast<std::uint32_t>(output_dim) > kMaxDescriptorSize)
+    bad("output_dim", "must be in 1.." + std::to_string(kMaxDescriptorSize) + " (the largest descriptor files hold)");
+  if (output_dim % (k_sum / 4) != 0)
     bad("output_dim", "must be a multiple of sum(k_pooled_tokens)/4 = " + std::to_string(k_sum / 4));
   if (coordinates != "cartesian" && coordinates != "cylindrical")
     bad("coordinates", "'" + coordinates + "' (cartesian or cylindrical)");
-  if (octree_depth > 16) bad("octree_depth", "must be <= 16");
+  if (octree_depth < 1 || octree_depth > 16) bad("octree_depth", "must be in 1..16");
   if (getPyramidDepth(num_pyramid_levels - 1) < 2)
     bad("octree_depth", "too shallow: the coarsest pyramid level would be above depth 2");
   if (val_batch_size < 1) bad("val_batch_size", "must be >= 1");
