@@ -12,12 +12,16 @@
 #include <pcl/point_types.h>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/features/descriptor_pipeline.h>
 #include <pcl_hfl/features/global_descriptor_estimation.h>
 #include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/features/octree_attention_estimation.h>
 #include <pcl_hfl/threading.h>
 
 #include "fixture_support.h"
+#include "model/checkpoint.h"
+#include "model/network.h"
+#include "synthetic_scenes.h"
 
 using namespace pcl_hfl_test;
 
@@ -266,3 +270,25 @@ TEST(DescribeTool, UsageErrorsExitTwoAndLeaveNoOutput) {
 }
 
 }  // namespace
+
+// No descriptor file takes NaN or infinite values, nor a zero vector from a model that normalises its descriptors:
+// the pipeline refuses them where they are made (pcl_hfl_describe reports the cloud and goes on).
+TEST(DescriptorPipeline, RefusesNonFiniteAndZeroDescriptors) {
+  const TempDir tmp;
+  const pcl_hfl::ModelConfig config = pcl_hfl::ModelConfig::fromString(tinyModelConfig());
+  pcl_hfl::model::HotFormerLocNet net(config);
+  for (const float fill : {std::numeric_limits<float>::quiet_NaN(), 0.0f}) {
+    pcl_hfl::model::StateDict weights;
+    for (const auto& p : net->named_parameters(true)) weights.push_back({p.key(), at::full_like(p.value(), fill)});
+    for (const auto& b : net->named_buffers(true)) weights.push_back({b.key(), b.value().clone()});
+    pcl_hfl::model::saveStateDict(tmp / "w.pth", weights);
+    auto model = std::make_shared<pcl_hfl::HotFormerLoc>(config);
+    model->loadWeights(tmp / "w.pth");
+    pcl_hfl::DescriptorPipeline pipeline(model);
+    pcl_hfl::PreprocessingOptions prep;
+    prep.normalize = true;
+    pipeline.setPreprocessing(prep);
+    const pcl_hfl::PointMatrix cloud = pipeline.prepare(syntheticScene(1, 600));
+    EXPECT_THROW(pipeline.describeBatch({cloud}), pcl_hfl::InvalidInputError) << "weights filled with " << fill;
+  }
+}

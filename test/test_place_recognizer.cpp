@@ -1,9 +1,17 @@
 // The place-recognition facade: add / query / exclude-recent / thresholds / save-load round trip / model refusal.
 #include <pcl_hfl/place_recognizer.h>
 
+#include <chrono>
 #include <cmath>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
+#include <random>
+#include <set>
+#include <thread>
+
+#include <spawn.h>
+#include <sys/wait.h>
 
 #include <gtest/gtest.h>
 
@@ -11,6 +19,8 @@
 #include <pcl_hfl/io/atomic_file.h>
 
 #include "synthetic_scenes.h"
+
+extern char** environ;
 
 using pcl_hfl::PlaceRecognizer;
 using pcl_hfl_test::syntheticScene;
@@ -264,6 +274,64 @@ TEST_F(PlaceRecognizerTest, LoadRefusesAnotherModelAndBrokenMaps) {
   EXPECT_EQ(r.size(), static_cast<std::size_t>(kScenes));
   std::ofstream(dir + "/current/recognizer.json", std::ios::trunc) << "{\"format\":\"something else\"}";
   EXPECT_THROW(PlaceRecognizer::loadConfig(dir), pcl_hfl::FormatError);
+}
+
+// SIGKILL at random moments of save() (a child process of this test binary saving in a loop) always leaves a map
+// that loads, holding at least what the last complete save held.
+TEST_F(PlaceRecognizerTest, KilledSavesAlwaysLeaveACompleteMap) {
+  if (const char* dir = std::getenv("PCL_HFL_SAVE_LOOP_DIR")) {  // the child: grow and save until killed
+    PlaceRecognizer r = filled(tinyConfig(model_));
+    for (int i = 0;; ++i) {
+      r.addScan(scenes_[static_cast<std::size_t>(i % kScenes)], positionOf(i), "loop" + std::to_string(i));
+      r.save(dir);
+    }
+  }
+  const std::string map = tmp_ / "map";
+  filled(tinyConfig(model_)).save(map);
+  const std::string self = fs::read_symlink("/proc/self/exe").string();
+  const std::string child = "PCL_HFL_SAVE_LOOP_DIR='" + map + "' exec '" + self +
+                            "' --gtest_filter=PlaceRecognizerTest.KilledSavesAlwaysLeaveACompleteMap >/dev/null 2>&1";
+  // Generation folders other than the one `current` names: saves in progress, or interrupted by a kill.
+  const auto otherGenerations = [&map] {
+    std::set<std::string> out;
+    std::error_code ec;
+    const std::string current = fs::read_symlink(fs::path(map) / "current", ec).string();
+    for (const auto& e : fs::directory_iterator(map, ec)) {
+      const std::string name = e.path().filename().string();
+      if (name.rfind("map-", 0) == 0 && name != current) out.insert(name);
+    }
+    return out;
+  };
+  const auto newSaveStarted = [&](const std::set<std::string>& before) {
+    for (const auto& g : otherGenerations())
+      if (!before.count(g)) return true;
+    return false;
+  };
+  std::mt19937 rng(4);
+  std::size_t last = kScenes;
+  int inside_saves = 0;
+  for (int i = 0; i < 8; ++i) {
+    const std::set<std::string> before = otherGenerations();
+    const char* argv[] = {"/bin/sh", "-c", child.c_str(), nullptr};
+    pid_t pid = 0;
+    ASSERT_EQ(::posix_spawn(&pid, "/bin/sh", nullptr, nullptr, const_cast<char**>(argv), environ), 0);
+    // Wait for a save to start, then kill somewhere in it (or soon after: saves of a few scans take milliseconds).
+    for (int waited = 0; waited < 120000 && !newSaveStarted(before); ++waited)
+      std::this_thread::sleep_for(std::chrono::microseconds(500));
+    std::this_thread::sleep_for(std::chrono::microseconds(std::uniform_int_distribution<int>(0, 20000)(rng)));
+    ::kill(pid, SIGKILL);
+    ::waitpid(pid, nullptr, 0);
+    inside_saves += newSaveStarted(before);
+    PlaceRecognizer loaded(tinyConfig(model_));
+    ASSERT_NO_THROW(loaded.load(map)) << "after kill " << i;
+    EXPECT_GE(loaded.size(), last);
+    last = loaded.size();
+  }
+  std::cerr << "note: " << inside_saves << " of 8 kills interrupted a save; the last map held " << last << " scans\n";
+  // Temporary links of killed saves are removed by the next save.
+  filled(tinyConfig(model_)).save(map);
+  for (const auto& e : fs::directory_iterator(map))
+    EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos) << e.path();
 }
 
 }  // namespace
