@@ -13,6 +13,12 @@ endif()
 option(PCL_HFL_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(PCL_HFL_BUILD_TOOLS "Build the pcl_hfl_* command line tools" ON)
 option(PCL_HFL_BUILD_BENCHMARKS "Build the benchmark programs" ON)
+option(PCL_HFL_BUILD_FUZZERS "Build the libFuzzer targets of every reader (clang; a build of its own: fuzz/)" OFF)
+set(PCL_HFL_SANITIZE "" CACHE STRING "Build everything with these sanitizers, e.g. address,undefined (scripts/sanitize.sh)")
+if(PCL_HFL_SANITIZE)
+  add_compile_options(-fsanitize=${PCL_HFL_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=${PCL_HFL_SANITIZE})
+endif()
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -91,6 +97,10 @@ endif()
 
 if(PCL_HFL_BUILD_BENCHMARKS)
   add_subdirectory(bench)
+endif()
+
+if(PCL_HFL_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()
 
 # ---- install + package ----

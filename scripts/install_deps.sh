@@ -8,7 +8,9 @@ PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev 
           # cblas.h and libblas.so for the exact descriptor search (the run-time BLAS is OpenBLAS, below)
           libblas-dev
           # LibTorch falls back to Debian's reference BLAS without this: matrix products ~20x slower.
-          libopenblas0-pthread)
+          libopenblas0-pthread
+          # the fuzz targets of the readers (scripts/fuzz.sh: libFuzzer, the sanitizers, OpenMP for clang)
+          clang-14 libclang-rt-14-dev libomp-14-dev)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

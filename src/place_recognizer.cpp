@@ -19,6 +19,7 @@
 #include <pcl_hfl/io/atomic_file.h>
 
 #include "io/model_identity_json.h"
+#include "io/reader_guard.h"
 #include "model/model_source_json.h"
 #include "retrieval/index_params_json.h"
 
@@ -76,7 +77,7 @@ json readManifest(const std::string& dir) {
   try {
     j = json::parse(text);
   } catch (const json::exception& e) {
-    throw FormatError(path + ": corrupt map metadata (" + e.what() + ")");
+    throw FormatError(path + ": corrupt map metadata (" + io::clipped(e.what(), 100) + ")");
   }
   if (!j.is_object() || j.value("format", "") != kFormatName)
     throw FormatError(path + ": not a pcl_hfl place-recognizer map");
@@ -303,7 +304,7 @@ void PlaceRecognizer::load(const std::string& dir) {
   try {
     scans = manifest.at("scans").get<std::size_t>();
   } catch (const json::exception& e) {
-    throw FormatError(where + "/recognizer.json: " + e.what());
+    throw FormatError(where + "/recognizer.json: " + io::clipped(e.what(), 100));
   }
   if (index.size() != scans || (index.size() > 0 && index.getDescriptorSize() != getDescriptorSize()))
     throw FormatError(where + ": inconsistent map (index.hfli holds " + std::to_string(index.size()) + " scans of " +
@@ -320,9 +321,9 @@ PlaceRecognizer::Config PlaceRecognizer::loadConfig(const std::string& dir) {
     validateConfig(c);
     return c;
   } catch (const json::exception& e) {
-    throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + e.what() + ")");
+    throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + io::clipped(e.what(), 100) + ")");
   } catch (const InvalidInputError& e) {
-    throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + e.what() + ")");
+    throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + io::clipped(e.what(), 100) + ")");
   }
 }
 

@@ -30,7 +30,7 @@ nlohmann::json parseJson(const std::string& text, const std::string& path) {
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
-    throw FormatError(path + ": corrupt metadata (" + e.what() + ")");
+    throw FormatError(path + ": corrupt metadata (" + clipped(e.what(), 100) + ")");
   }
 }
 
@@ -134,7 +134,7 @@ DescriptorSet decodePcd(const std::string& bytes, const std::string& path) {
     set.names = meta.at("names").get<std::vector<std::string>>();
     crc = meta.at("crc32").get<std::uint32_t>();
   } catch (const nlohmann::json::exception& e) {
-    throw FormatError(path + ": bad pcl_hfl.desc metadata (" + e.what() + ")");
+    throw FormatError(path + ": bad pcl_hfl.desc metadata (" + clipped(e.what(), 100) + ")");
   }
   set.model = modelIdentityFromJson(meta.at("model"), path);
   if (fields != "descriptor" || size != "4" || type != "F" || count != std::to_string(set.descriptor_size) ||

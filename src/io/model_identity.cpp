@@ -3,6 +3,7 @@
 #include <pcl_hfl/exceptions.h>
 
 #include "io/model_identity_json.h"
+#include "io/reader_guard.h"
 
 namespace pcl_hfl {
 namespace io {
@@ -28,7 +29,7 @@ ModelIdentity modelIdentityFromJson(const nlohmann::json& j, const std::string& 
     m.preprocessing = j.at("preprocessing").get<std::string>();
     return m;
   } catch (const nlohmann::json::exception& e) {
-    throw FormatError(where + ": bad model identity (" + e.what() + ")");
+    throw FormatError(where + ": bad model identity (" + clipped(e.what(), 100) + ")");
   }
 }
 

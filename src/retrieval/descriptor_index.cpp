@@ -376,7 +376,7 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
       params = indexParamsFromJson(meta.at("params"));
       validate(params);
     } catch (const nlohmann::json::exception& e) {
-      throw FormatError(path + ": corrupt index metadata (" + e.what() + ")");
+      throw FormatError(path + ": corrupt index metadata (" + io::clipped(e.what(), 100) + ")");
     } catch (const InvalidInputError& e) {
       throw FormatError(path + ": bad index parameters (" + e.what() + ")");
     }

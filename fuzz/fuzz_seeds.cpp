@@ -1,0 +1,128 @@
+// Writes the seed corpora of the fuzz targets into DIR/<target>/: small valid files of every form each reader takes,
+// written by the library itself (and PCL for the clouds). scripts/fuzz.sh adds the small files of ../shared.
+// Usage: fuzz_seeds DIR
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <random>
+
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
+
+#include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/retrieval/descriptor_index.h>
+
+#include "io/torch_archive.h"
+#include "io/zip_archive.h"
+
+namespace fs = std::filesystem;
+using namespace pcl_hfl;
+
+namespace {
+
+pcl::PointCloud<pcl::PointXYZI> smallCloud(int n, bool organised) {
+  std::mt19937 rng(static_cast<unsigned>(n));
+  std::uniform_real_distribution<float> u(-20.0f, 20.0f);
+  pcl::PointCloud<pcl::PointXYZI> c;
+  for (int i = 0; i < n; ++i) c.push_back(pcl::PointXYZI(u(rng), u(rng), u(rng), static_cast<float>(i)));
+  if (organised) {
+    c.width = static_cast<std::uint32_t>(n / 4);
+    c.height = 4;
+    c[1].x = std::numeric_limits<float>::quiet_NaN();
+  }
+  return c;
+}
+
+io::DescriptorSet smallSet(std::size_t n, int dim) {
+  io::DescriptorSet s;
+  s.descriptor_size = dim;
+  s.model = {"cs-wild-places", "0123456789abcdef", "fedcba9876543210", "normalise=none;coords=cartesian;depth=7"};
+  std::mt19937 rng(static_cast<unsigned>(n * 31 + dim));
+  std::normal_distribution<float> g;
+  std::vector<float> v(static_cast<std::size_t>(dim));
+  for (std::size_t i = 0; i < n; ++i) {
+    for (auto& x : v) x = g(rng);
+    s.append("run1/" + std::to_string(100000 + i) + ".pcd", v.data());
+  }
+  return s;
+}
+
+io::PickleValue smallStateDict() {
+  io::PickleValue sd = io::PickleValue::dict(true);
+  const float w[6] = {0.5f, -1.0f, 2.0f, 0.0f, 1e-3f, 3.0f};
+  const std::int64_t steps[2] = {7, 8};
+  sd.toDict().set("backbone.weight", io::NdArray::fromBytes(io::ScalarType::kFloat32, {2, 3}, w, sizeof(w)));
+  sd.toDict().set("backbone.steps", io::NdArray::fromBytes(io::ScalarType::kInt64, {2}, steps, sizeof(steps)));
+  io::PickleValue top = io::PickleValue::dict();
+  top.toDict().set("epoch", 3);
+  top.toDict().set("model_state_dict", sd);
+  top.toDict().set("best_avg_AR_1", 87.5);
+  top.toDict().set("history", io::PickleValue::list({io::PickleValue::tuple({1, "a", true}), io::PickleValue()}));
+  return top;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::cerr << "usage: fuzz_seeds DIR\n";
+    return 2;
+  }
+  const fs::path dir = argv[1];
+  for (const char* t : {"pcd", "descriptor_file", "index", "torch_archive", "unpickle", "positions", "manifest",
+                        "model_config"})
+    fs::create_directories(dir / t);
+  const auto at = [&](const char* target, const std::string& name) { return (dir / target / name).string(); };
+
+  const auto cloud = smallCloud(40, false), organised = smallCloud(40, true);
+  pcl::io::savePCDFileASCII(at("pcd", "ascii.pcd"), cloud);
+  pcl::io::savePCDFileBinary(at("pcd", "binary.pcd"), cloud);
+  pcl::io::savePCDFileBinaryCompressed(at("pcd", "compressed.pcd"), cloud);
+  pcl::io::savePCDFileBinary(at("pcd", "organised.pcd"), organised);
+  pcl::io::savePCDFileBinaryCompressed(at("pcd", "organised_compressed.pcd"), organised);
+  pcl::PointCloud<pcl::PointXYZ> xyz;
+  pcl::copyPointCloud(cloud, xyz);
+  pcl::io::savePCDFileASCII(at("pcd", "xyz_ascii.pcd"), xyz);
+  io::writeFileAtomically(at("pcd", "v05_double.pcd"),
+                          "# .PCD v.5\nVERSION .5\nFIELDS x y z rgb\nSIZE 8 8 8 4\nTYPE F F F U\nCOUNT 1 1 1 1\n"
+                          "WIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA ascii\n1 2 3 4\nnan 0 1 5\n-1e5 2.5 3e-3 6\n");
+
+  for (const std::size_t n : {0, 1, 5}) {
+    io::writeDescriptorFile(at("descriptor_file", "set" + std::to_string(n) + ".desc"), smallSet(n, 8));
+    io::writeDescriptorFile(at("descriptor_file", "set" + std::to_string(n) + ".desc.pcd"), smallSet(n, 8),
+                            io::DescriptorFileFormat::kPcd);
+  }
+  for (const auto mode : {retrieval::SearchMode::kExact, retrieval::SearchMode::kKdTree, retrieval::SearchMode::kKMeans,
+                          retrieval::SearchMode::kInt8}) {
+    retrieval::DescriptorIndex index;
+    retrieval::IndexParams p;
+    p.mode = mode;
+    p.kdtree_trees = 2;
+    p.kmeans_branching = 3;
+    index.setParams(p);
+    index.add(smallSet(12, 8));
+    index.setPosition(1, {5.0, 6.0, 7.0, true});
+    index.setPosition(2, {-1.0, 2.0, 0.0, false});
+    index.save(at("index", std::string(retrieval::toString(mode)) + ".hfli"));
+  }
+  retrieval::DescriptorIndex empty(8, smallSet(0, 8).model);
+  empty.save(at("index", "empty.hfli"));
+
+  io::saveTorchArchive(at("torch_archive", "checkpoint.ckpt"), smallStateDict());
+  io::saveTorchArchive(at("torch_archive", "state_dict.pth"), smallStateDict().toDict().find("model_state_dict")[0]);
+  for (const char* archive : {"checkpoint.ckpt", "state_dict.pth"}) {
+    const std::string pickled = io::ZipArchiveReader(at("torch_archive", archive)).read("data.pkl");
+    io::writeFileAtomically(at("unpickle", std::string(archive) + ".pkl"), pickled);
+  }
+
+  io::writeFileAtomically(at("positions", "plain.csv"), "run1/a.pcd,1.5,2\nrun1/b.pcd,-3,4e2,5\n# comment\n\n");
+  io::writeFileAtomically(at("positions", "header.csv"),
+                          "name,x,y,z,run,time,location\nq1,8,7,1,r2,10.5,Venman\nq2,9,6,,r2,11,Venman\n");
+  io::writeFileAtomically(at("manifest", "plain.csv"), "scans/000001.pcd,1,2\n/abs/000002.pcd,3,4,5\n");
+  io::writeFileAtomically(at("manifest", "header.csv"), "file,x,y,z,run,split\na.pcd,1,2,3,r1,train\nb.pcd,4,5,,r2,val\n");
+  io::writeFileAtomically(at("model_config", "minimal.cfg"), "[MODEL]\nchannels=16,32\nfeature_size=32\n"
+                                                             "[INFERENCE]\noctree_depth=7\nnormalize_points=True\n");
+  return 0;
+}

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Builds the libFuzzer targets of every reader (fuzz/, clang-14, AddressSanitizer + UndefinedBehaviorSanitizer) in
+# $PCL_HFL_FUZZ_BUILD_DIR (default /tmp/fuzz-build), writes their seed corpora (fuzz_seeds, plus the small files of
+# ../shared when it is there) and runs each target on its corpus. Any crash, leak, sanitizer report, foreign
+# exception or over-long message stops the script with the target's exit status; the reproducer is left in the
+# build directory (crash-*, leak-*, timeout-*).
+#   scripts/fuzz.sh [SECONDS] [TARGET...]      each target for SECONDS (default 60), all targets by default
+#   FUZZ_RUNS=1000000 scripts/fuzz.sh 1800 pcd  stop after 1M executions or 30 minutes, whichever comes first
+# docs/reliability.md records the figures of the long runs and the command that made them.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BUILD=${PCL_HFL_FUZZ_BUILD_DIR:-/tmp/fuzz-build}
+CORPUS=${PCL_HFL_FUZZ_CORPUS:-$BUILD/corpus}
+SECONDS_EACH=${1:-60}
+shift || true
+TARGETS=("$@")
+[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(pcd descriptor_file index torch_archive unpickle positions manifest model_config)
+
+cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
+  -DPCL_HFL_BUILD_FUZZERS=ON -DPCL_HFL_BUILD_TESTS=OFF -DPCL_HFL_BUILD_TOOLS=OFF -DPCL_HFL_BUILD_BENCHMARKS=OFF >/dev/null
+cmake --build "$BUILD" --target pcl_hfl_fuzzers -j"${JOBS:-$(nproc)}"
+
+"$BUILD/fuzz/fuzz_seeds" "$CORPUS/seeds"
+SHARED=../shared
+small() { find "$@" -type f -size -64k 2>/dev/null || true; }
+if [ -d "$SHARED" ]; then
+  for f in $(small "$SHARED/data/pcd_samples" "$SHARED/fixtures/hotformerloc" -name '*.pcd'); do
+    cp "$f" "$CORPUS/seeds/pcd/shared_$(echo "$f" | tr '/' '_')"
+  done
+  for f in $(small "$SHARED/fixtures/official_pickles" -name '*.pickle'); do cp "$f" "$CORPUS/seeds/unpickle/"; done
+  for f in $(small "$SHARED/fixtures/hotformerloc" -name 'model.cfg'); do
+    cp "$f" "$CORPUS/seeds/model_config/shared_$(echo "$f" | tr '/' '_')"
+  done
+fi
+for f in models/*.cfg share/training/*.cfg; do cp "$f" "$CORPUS/seeds/model_config/"; done
+
+for t in "${TARGETS[@]}"; do
+  mkdir -p "$CORPUS/$t"
+  log="$BUILD/fuzz_$t.log"
+  echo "== fuzz_$t: ${SECONDS_EACH} s${FUZZ_RUNS:+ or $FUZZ_RUNS runs}, log $log"
+  status=0
+  max_len=65536
+  [ "$t" = pcd ] && max_len=8192  # PCL's reader is slow on large inputs; headers and short data find the bugs
+  (cd "$BUILD" && "$BUILD/fuzz/fuzz_$t" -max_total_time="$SECONDS_EACH" ${FUZZ_RUNS:+-runs=$FUZZ_RUNS} \
+     -max_len=$max_len -timeout=20 -rss_limit_mb=2048 -print_final_stats=1 "$CORPUS/$t" "$CORPUS/seeds/$t" \
+     >"$log" 2>&1) || status=$?
+  grep -E '^(#[0-9]+.*(INITED|DONE)|Done [0-9]+ runs|stat::(number_of_executed_units|peak_rss_mb))|SUMMARY|ERROR|message of|foreign' \
+    "$log" || true
+  [ "$status" = 0 ] || { echo "fuzz_$t failed (exit $status): see $log"; exit "$status"; }
+done
