@@ -23,6 +23,7 @@
 #include <pcl_hfl/io/pcd_writer.h>
 
 #include "io/model_identity_json.h"
+#include "io/reader_guard.h"
 #include "model/model_source_json.h"
 #include "retrieval/index_params_json.h"
 #include "verification/match_verifier_json.h"
@@ -88,7 +89,7 @@ json readManifest(const std::string& dir) {
   try {
     j = json::parse(text);
   } catch (const json::exception& e) {
-    throw FormatError(path + ": corrupt map metadata (" + e.what() + ")");
+    throw FormatError(path + ": corrupt map metadata (" + io::clipped(e.what(), 100) + ")");
   }
   if (!j.is_object() || j.value("format", "") != kFormatName)
     throw FormatError(path + ": not a pcl_hfl place-recognizer map");
@@ -367,7 +368,9 @@ void PlaceRecognizer::save(const std::string& dir) const {
                            {"model_identity", io::toJson(m.loaded.identity)}, {"config", configToJson(m.config)}};
     io::writeFileAtomically((gen / "recognizer.json").string(), manifest.dump(2) + "\n");
     // The switch: a relative symlink renamed over the old one (rename is atomic, replacing a symlink is not).
-    const fs::path tmp_link = root / (std::string(kCurrentLink) + ".tmp." + std::to_string(::getpid()));
+    // Named as AtomicFileWriter names temporaries, so that the links of killed saves are found and removed.
+    io::removeStaleTemporaries(root.string(), {kCurrentLink});
+    const fs::path tmp_link = root / (std::string(kCurrentLink) + ".tmp." + std::to_string(::getpid()) + ".0");
     fs::remove(tmp_link, ec);
     fs::create_symlink(generation, tmp_link, ec);
     if (ec) throw IOError("cannot create '" + tmp_link.string() + "': " + ec.message());
@@ -400,7 +403,7 @@ void PlaceRecognizer::load(const std::string& dir) {
   try {
     scans = manifest.at("scans").get<std::size_t>();
   } catch (const json::exception& e) {
-    throw FormatError(where + "/recognizer.json: " + e.what());
+    throw FormatError(where + "/recognizer.json: " + io::clipped(e.what(), 100));
   }
   if (index.size() != scans || (index.size() > 0 && index.getDescriptorSize() != getDescriptorSize()))
     throw FormatError(where + ": inconsistent map (index.hfli holds " + std::to_string(index.size()) + " scans of " +
@@ -429,9 +432,9 @@ PlaceRecognizer::Config PlaceRecognizer::loadConfig(const std::string& dir) {
     validateConfig(c);
     return c;
   } catch (const json::exception& e) {
-    throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + e.what() + ")");
+    throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + io::clipped(e.what(), 100) + ")");
   } catch (const InvalidInputError& e) {
-    throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + e.what() + ")");
+    throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + io::clipped(e.what(), 100) + ")");
   }
 }
 

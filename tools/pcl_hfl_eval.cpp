@@ -78,6 +78,12 @@ int main(int argc, char** argv) {
       if (!(opt.threshold > 0)) throw po::error("--threshold must be positive");
       if (opt.exclude_time_window < 0) throw po::error("--exclude-time must be >= 0");
     }
+    std::vector<std::string> read = database_paths;
+    read.insert(read.end(), query_paths.begin(), query_paths.end());
+    read.insert(read.end(), official_database.begin(), official_database.end());
+    read.insert(read.end(), official_queries.begin(), official_queries.end());
+    if (!metadata_path.empty()) read.push_back(metadata_path);
+    pcl_hfl_tools::refuseOutputOverInput({csv, plot, pr_plot, map_plot}, read);
     std::istringstream runs(database_runs);
     for (std::string r; std::getline(runs, r, ',');) opt.database_runs.push_back(r);
     const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_eval");
