@@ -1,0 +1,57 @@
+#pragma once
+/** \file tiled_map_writer.h Writes the aerial map as one global cloud cut into square tiles (aerial/tile_<i>_<j>.pcd,
+ *  map frame, x y z intensity, i along x and j along y from the map origin) plus aerial/tiles.csv and, in truth/, one
+ *  material code per point. Points arrive in flight order and are buffered per tile, spilling to temporary files
+ *  when the buffer is full, so a map of any size is written in bounded memory and in a deterministic order. */
+#include <cstdint>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <pcl_hfl/simulation/lidar_simulator.h>
+
+namespace pcl_hfl {
+namespace simulation {
+
+class TiledMapWriter {
+ public:
+  /** \p bounds: the map area (tile (0, 0) starts at its minimum corner); \p labels_dir: where per-tile label files
+   *  go (empty: none); \p buffer_points: points held in memory before spilling. \throws IOError,
+   *  InvalidInputError for a non-positive tile size. */
+  TiledMapWriter(const std::string& aerial_dir, const std::string& labels_dir, const Eigen::AlignedBox2d& bounds,
+                 double tile_size, std::size_t buffer_points = std::size_t(1) << 22);
+  ~TiledMapWriter();
+  TiledMapWriter(const TiledMapWriter&) = delete;
+  TiledMapWriter& operator=(const TiledMapWriter&) = delete;
+
+  /** Adds map-frame points (outside the bounds they go to the nearest edge tile). \throws IOError on spilling. */
+  void add(const std::vector<ScanPoint>& points);
+  /** Writes every non-empty tile, its labels and tiles.csv; removes the spill files. \throws IOError. */
+  void finish();
+
+  std::size_t getPoints() const { return points_; }
+  std::size_t getTiles() const { return tiles_written_; }
+
+ private:
+  struct Record {
+    float x, y, z, intensity;
+    std::uint8_t label;
+  };
+  void spill();
+  std::string spillPath(const std::pair<int, int>& tile) const;
+
+  std::string dir_, labels_dir_;
+  Eigen::AlignedBox2d bounds_;
+  double tile_;
+  int nx_, ny_;
+  std::size_t buffer_limit_, buffered_ = 0, points_ = 0, tiles_written_ = 0;
+  std::map<std::pair<int, int>, std::vector<Record>> buffers_;
+  std::map<std::pair<int, int>, std::size_t> spilled_;  ///< records per tile already on disk
+};
+
+}  // namespace simulation
+}  // namespace pcl_hfl
