@@ -176,21 +176,21 @@ SimulationConfig SimulationConfig::preset(const std::string& scale, WorldKind ki
   c.world.seed = seed;
   const bool forest = kind == WorldKind::kForest;
   if (scale == "tiny") {
-    c.world.size_x = c.world.size_y = 300.0;
+    c.world.size_x = c.world.size_y = 250.0;
     c.world.variants = 4;
     c.traversal.runs = 2;
-    c.traversal.max_route_length = forest ? 100.0 : 200.0;
-    c.traversal.frame_stride = forest ? 5 : 2;
-    c.aerial.frame_stride = 8;
+    c.traversal.max_route_length = forest ? 60.0 : 150.0;
+    c.traversal.frame_stride = forest ? 10 : 5;
+    c.aerial.frame_stride = 16;
     c.aerial.speed = 10.0;
-    c.aerial.tile_size = 150.0;
+    c.aerial.tile_size = 125.0;
   } else if (scale == "standard") {
     c.world.size_x = c.world.size_y = 800.0;
     c.world.variants = 6;
     c.traversal.runs = 3;
-    c.traversal.max_route_length = forest ? 900.0 : 1800.0;
+    c.traversal.max_route_length = forest ? 700.0 : 1500.0;
     c.traversal.frame_stride = forest ? 10 : 5;
-    c.aerial.frame_stride = 4;
+    c.aerial.frame_stride = 8;
     c.aerial.speed = 10.0;
     c.aerial.tile_size = 200.0;
   } else {

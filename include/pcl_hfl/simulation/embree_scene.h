@@ -68,7 +68,7 @@ class EmbreeScene {
 
   /** Closest hits of \p n rays (thread-safe; call from several threads at once). \throws InvalidInputError before
    *  the first build(). */
-  void intersect(const Ray* rays, RayHit* hits, std::size_t n, TraversalMode mode = TraversalMode::kStream) const;
+  void intersect(const Ray* rays, RayHit* hits, std::size_t n, TraversalMode mode = TraversalMode::kSingle) const;
 
  private:
   struct Impl;

@@ -72,7 +72,7 @@ class LidarSimulator {
   ScannerModel model_;
   std::uint64_t seed_;
   float foliage_factor_ = 1.0f;
-  TraversalMode mode_ = TraversalMode::kStream;
+  TraversalMode mode_ = TraversalMode::kSingle;
   PointFrame point_frame_ = PointFrame::kRaw;
   int threads_ = 0;
   Eigen::Isometry3d mount_ = Eigen::Isometry3d::Identity();

@@ -28,10 +28,10 @@ struct SimulationConfig {
   bool realism = true;                       ///< compute realism.json after scanning
   bool pictures = false;                     ///< extra pictures in pictures/ (a scan, a submap pair, a tile)
   int threads = 0;                           ///< 0 = all cores
-  TraversalMode traversal_mode = TraversalMode::kStream;
+  TraversalMode traversal_mode = TraversalMode::kSingle;
   double chunk_length = 150.0;  ///< metres of trajectory covered by one scene region (plus the sensor's reach)
 
-  /** "tiny" (a few hundred metres, two short runs, seconds) or "standard" (1 km worlds, four runs, minutes).
+  /** "tiny" (250 m, two short runs, seconds to a minute) or "standard" (800 m, three runs, minutes).
    *  \throws InvalidInputError for other names. */
   static SimulationConfig preset(const std::string& scale, WorldKind kind, std::uint64_t seed);
 };
