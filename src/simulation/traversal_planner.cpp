@@ -72,9 +72,7 @@ std::vector<RunSpec> forestRoutes(const World& world, int runs, double max_len) 
     if (pattern == 0) {  // along the loop
       r.route = stretch(loop, shift, shift + len);
       r.route_description = describe("loop forward", shift, shift + len);
-    } else if (pattern == 1) {  // the same stretch the other way
-      r.route = stretch(loop, shift + len, shift);
-      r.route_description = describe("loop backward", shift + len, shift);
+    } else if (pattern == 1) {  // planRuns makes it the previous run backwards
     } else if (pattern == 2 && paths.size() > 1) {  // a cross trail, then back along the loop to where it began
       const Path& chord = paths[1 + round % (paths.size() - 1)];
       append(r.route, chord.points);
@@ -114,15 +112,17 @@ std::vector<RunSpec> urbanRoutes(const World& world, int runs, double max_len) {
     if (i1 + 1 < xs.size() && perimeter(i0, i1 + 1, j0, j1) <= max_len) ++i1, grew = true;
     if (j1 + 1 < ys.size() && perimeter(i0, i1, j0, j1 + 1) <= max_len) ++j1, grew = true;
   }
-  auto rectangle = [&](std::size_t a, std::size_t b, std::size_t c, std::size_t d, bool clockwise) {
-    std::vector<Eigen::Vector2d> corners = {{xs[a], ys[c]}, {xs[b], ys[c]}, {xs[b], ys[d]}, {xs[a], ys[d]}, {xs[a], ys[c]}};
-    if (clockwise) std::reverse(corners.begin(), corners.end());
-    return corners;
+  auto rectangle = [&](std::size_t a, std::size_t b, std::size_t c, std::size_t d) {  // counter-clockwise
+    return std::vector<Eigen::Vector2d>{{xs[a], ys[c]}, {xs[b], ys[c]}, {xs[b], ys[d]}, {xs[a], ys[d]}, {xs[a], ys[c]}};
   };
   std::vector<RunSpec> out;
   for (int k = 0; k < runs; ++k) {
     RunSpec r;
     const int pattern = k % 4;
+    if (pattern == 1) {  // planRuns makes it the previous run backwards
+      out.push_back(r);
+      continue;
+    }
     std::size_t a = i0, b = i1, c = j0, d = j1;
     if (pattern >= 2) {  // shifted by one street (sharing a side with the first loop) where the grid allows
       if (pattern == 2 && b + 1 < xs.size()) ++a, ++b;
@@ -130,10 +130,9 @@ std::vector<RunSpec> urbanRoutes(const World& world, int runs, double max_len) {
       if (a == b) --a;
       if (c == d) --c;
     }
-    const bool clockwise = pattern == 1;
-    r.route = rectangle(a, b, c, d, clockwise);
+    r.route = rectangle(a, b, c, d);
     std::ostringstream os;
-    os << "block loop streets x" << a << "-x" << b << " y" << c << "-y" << d << (clockwise ? " clockwise" : " counter-clockwise");
+    os << "block loop streets x" << a << "-x" << b << " y" << c << "-y" << d << " counter-clockwise";
     r.route_description = os.str();
     out.push_back(r);
   }
@@ -162,7 +161,10 @@ std::vector<RunSpec> planRuns(const World& world, const TraversalOptions& option
                      : urbanRoutes(world, options.runs, options.max_route_length);
   for (std::size_t k = 0; k < runs.size(); ++k) {
     RunSpec& r = runs[k];
-    r.route = clip(r.route, options.max_route_length);
+    // Run b repeats run a backwards (vehicles then keep to the other lane), the closest revisit there is.
+    r.route = k % 4 == 1 ? std::vector<Eigen::Vector2d>(runs[k - 1].route.rbegin(), runs[k - 1].route.rend())
+                         : clip(r.route, options.max_route_length);
+    if (k % 4 == 1) r.route_description = "run " + std::string(1, static_cast<char>('a' + (k - 1) % 26)) + " backwards";
     const auto& s = sensors[k % sensors.size()];
     r.scanner = s.first;
     r.platform = s.second;
