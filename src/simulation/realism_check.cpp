@@ -5,11 +5,10 @@
 #include <cstdio>
 #include <limits>
 #include <sstream>
+#include <unordered_map>
 #include <unordered_set>
 
 #include <nlohmann/json.hpp>
-#include <pcl/kdtree/kdtree_flann.h>
-#include <pcl/point_types.h>
 
 #include <pcl_hfl/simulation/world_reader.h>
 
@@ -42,22 +41,46 @@ Points nonGround(const Points& in, const Terrain& terrain, double height) {
   return out;
 }
 
+/** Points hashed into cells of the query distance: "is there a point within d" looks at 27 cells. Exact, and much
+ *  cheaper than a kd-tree per submap for this one fixed-radius question. */
+class RadiusGrid {
+ public:
+  RadiusGrid(const Points& points, double distance) : d_(distance) {
+    cells_.reserve(points.size());
+    for (const auto& p : points) cells_[key(cell(p.x()), cell(p.y()), cell(p.z()))].push_back(p);
+  }
+  bool hasNeighbour(const Eigen::Vector3f& q) const {
+    const std::int64_t cx = cell(q.x()), cy = cell(q.y()), cz = cell(q.z());
+    const float d2 = static_cast<float>(d_ * d_);
+    for (std::int64_t i = cx - 1; i <= cx + 1; ++i)
+      for (std::int64_t j = cy - 1; j <= cy + 1; ++j)
+        for (std::int64_t k = cz - 1; k <= cz + 1; ++k) {
+          const auto it = cells_.find(key(i, j, k));
+          if (it == cells_.end()) continue;
+          for (const auto& p : it->second)
+            if ((p - q).squaredNorm() <= d2) return true;
+        }
+    return false;
+  }
+
+ private:
+  std::int64_t cell(float v) const { return static_cast<std::int64_t>(std::floor(v / d_)); }
+  static std::uint64_t key(std::int64_t i, std::int64_t j, std::int64_t k) {
+    return (static_cast<std::uint64_t>(i) & 0x1FFFFF) | ((static_cast<std::uint64_t>(j) & 0x1FFFFF) << 21) |
+           ((static_cast<std::uint64_t>(k) & 0x1FFFFF) << 42);
+  }
+  double d_;
+  std::unordered_map<std::uint64_t, Points> cells_;
+};
+
 /** Fraction of (a subsample of) \p query with a point of \p reference within \p distance. */
 double overlap(const Points& query, const Points& reference, double distance) {
   if (query.empty()) return kNaN;
   if (reference.empty()) return 0.0;
-  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
-  for (const auto& p : reference) cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
-  tree.setInputCloud(cloud);
+  const RadiusGrid grid(reference, distance);
   const std::size_t step = std::max<std::size_t>(1, query.size() / kMaxQueries);
   std::size_t hits = 0, tried = 0;
-  std::vector<int> index(1);
-  std::vector<float> d2(1);
-  for (std::size_t i = 0; i < query.size(); i += step, ++tried) {
-    const pcl::PointXYZ q(query[i].x(), query[i].y(), query[i].z());
-    if (tree.nearestKSearch(q, 1, index, d2) > 0 && d2[0] <= distance * distance) ++hits;
-  }
+  for (std::size_t i = 0; i < query.size(); i += step, ++tried) hits += grid.hasNeighbour(query[i]);
   return static_cast<double>(hits) / tried;
 }
 

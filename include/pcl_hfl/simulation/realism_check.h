@@ -3,7 +3,8 @@
  *  per scan and per 30 m submap, how ground-scan density falls with range, and the overlaps that make cross-source
  *  place recognition possible (or hard): the fraction of ground-submap points with an aerial point within 1 m, and
  *  the same between two ground runs at the same place. Computed from the written files (so it checks them too), on
- *  submaps aggregated from scans around a pose, with ground taken from the true terrain (a stand-in for CSF). */
+ *  submaps aggregated from scans around a pose, with ground taken from the true terrain (a stand-in for CSF); the
+ *  1 m neighbour questions are answered exactly with a hash grid of 1 m cells. */
 #include <string>
 #include <vector>
 
