@@ -182,23 +182,26 @@ RealismFigures RealismCheck::compute(const std::string& world_dir) const {
   fig.aerial_submap_points = mean(aerial_raw);
   fig.aerial_submap_voxels_nonground = mean(aerial_vox);
 
-  // Ground runs against each other, where their submaps lie within revisit_distance.
+  // Ground runs against each other: each submap of run a against run b's submap at b's nearest pose.
   for (std::size_t a = 0; a < submaps.size(); ++a)
     for (std::size_t b = a + 1; b < submaps.size(); ++b) {
       RealismFigures::Pair pair;
       pair.a = runs[a].name;
       pair.b = runs[b].name;
       std::vector<double> ov, ov_ng;
+      const auto& poses = runs[b].poses;
       for (const auto& sa : submaps[a]) {
-        const Submap* best = nullptr;
+        std::size_t best = poses.size();
         double best_d = o.revisit_distance;
-        for (const auto& sb : submaps[b]) {
-          const double d = (sa.centre - sb.centre).norm();
-          if (d <= best_d) best_d = d, best = &sb;
+        for (std::size_t i = 0; i < poses.size(); ++i) {
+          const double d = (poses[i].translation().head<2>() - sa.centre).norm();
+          if (d <= best_d) best_d = d, best = i;
         }
-        if (!best) continue;
-        ov.push_back(overlap(sa.thin, best->thin, o.overlap_distance));
-        ov_ng.push_back(overlap(sa.thin_nonground, best->thin_nonground, o.overlap_distance));
+        if (best == poses.size()) continue;
+        const Points sub = reader.aggregate(b, runs[b].times[best], o.window, o.submap_radius);
+        ov.push_back(overlap(sa.thin, voxelThin(sub, kPairVoxel), o.overlap_distance));
+        ov_ng.push_back(overlap(sa.thin_nonground, voxelThin(nonGround(sub, terrain, o.ground_height), kPairVoxel),
+                                o.overlap_distance));
       }
       pair.submaps = ov.size();
       pair.overlap = mean(ov);

@@ -19,7 +19,7 @@ struct RealismOptions {
   double overlap_distance = 1.0; ///< metres
   double voxel = 0.8;            ///< metres, for the post-processing point counts
   double ground_height = 0.5;    ///< points within this height of the terrain are ground
-  double revisit_distance = 5.0; ///< metres between submap centres of two runs to pair them
+  double revisit_distance = 5.0; ///< metres from a submap centre to the other run's nearest pose to pair them
   double range_bin = 10.0;       ///< metres per bin of the density-by-range profile
 };
 
