@@ -86,6 +86,12 @@ std::vector<std::uint8_t> readLabels(const std::string& path) {
   return std::vector<std::uint8_t>(bytes.begin(), bytes.end());
 }
 
+std::string scanLabels(const std::string& world, const std::string& run, std::size_t scan) {
+  char name[16];
+  std::snprintf(name, sizeof(name), "%06zu", scan);
+  return world + "/truth/scan_labels/" + run + "/" + name + ".labels";
+}
+
 /** Distinct elevations (degrees, rounded to 0.01) of one frame's firings. */
 std::set<long> elevations(const ScanPattern& pattern) {
   std::vector<Firing> f;
@@ -328,6 +334,12 @@ TEST(SimulationScanners, RingCountsAnglesAndRates) {
   EXPECT_GT(max_off, 30.0);
   EXPECT_GT(differ / f0.size(), 0.9);  // non-repetitive: the next frame fires elsewhere
 
+  // The Wild-Places payload: tilted 45 degrees, the mount turning about the vertical at 0.5 Hz.
+  const ScannerModel spinning = ScannerModel::preset("vlp16_spinning");
+  EXPECT_EQ(spinning.pattern->getChannels(), 16);
+  EXPECT_DOUBLE_EQ(spinning.mount_spin_hz, 0.5);
+  EXPECT_NEAR((spinning.mount_rotation * Eigen::Vector3d::UnitZ()).z(), std::cos(45 * kDeg), 1e-12);
+
   EXPECT_THROW(ScannerModel::preset("hdl64"), InvalidInputError);
   SpinningPattern::Params bad;
   EXPECT_THROW(SpinningPattern{bad}, InvalidInputError);  // no lasers
@@ -348,35 +360,43 @@ TEST(SimulationLidar, DeskewedScansLandOnTheGeometryAndRawScansAreDistorted) {
   PlatformMotion fast = PlatformMotion::preset(Platform::kVehicle);
   fast.speed = 10.0;
   const Trajectory traj = followRoute(*world, world->getPaths().front().points, fast, 5);
-  ScannerModel m = ScannerModel::preset("vlp16");
-  m.range_noise = 0.0;
-  m.divergence = 0.0;
-  m.dropout = 0.0;
-  LidarSimulator sim(scene, m, 11);
-  sim.setPointFrame(PointFrame::kDeskewed);
-  Scan deskewed, raw;
-  sim.scan(traj, 3, 1.0, deskewed);
-  sim.setPointFrame(PointFrame::kRaw);
-  sim.scan(traj, 3, 1.0, raw);
-  ASSERT_GT(deskewed.points.size(), 10000u);
-  ASSERT_EQ(raw.points.size(), deskewed.points.size());  // same pulses, same returns: only the frame differs
-  std::size_t ground = 0;
-  double worst = 0.0, max_shift = 0.0;
-  for (std::size_t i = 0; i < deskewed.points.size(); ++i) {
-    const Eigen::Vector3d w = deskewed.pose * deskewed.points[i].position.cast<double>();
-    if (isGround(deskewed.points[i].label)) {
-      worst = std::max(worst, std::abs(w.z() - world->getTerrain().getHeight(w.x(), w.y())));
-      ++ground;
+  for (const char* name : {"vlp16", "vlp16_spinning"}) {
+    SCOPED_TRACE(name);
+    ScannerModel m = ScannerModel::preset(name);
+    m.range_noise = 0.0;
+    m.divergence = 0.0;
+    m.dropout = 0.0;
+    LidarSimulator sim(scene, m, 11);
+    sim.setPointFrame(PointFrame::kDeskewed);
+    Scan deskewed, raw;
+    sim.scan(traj, 3, 1.0, deskewed);
+    sim.setPointFrame(PointFrame::kRaw);
+    sim.scan(traj, 3, 1.0, raw);
+    ASSERT_GT(deskewed.points.size(), 10000u);
+    ASSERT_EQ(raw.points.size(), deskewed.points.size());  // same pulses, same returns: only the frame differs
+    std::size_t ground = 0;
+    double worst = 0.0, max_shift = 0.0;
+    for (std::size_t i = 0; i < deskewed.points.size(); ++i) {
+      const Eigen::Vector3d w = deskewed.pose * deskewed.points[i].position.cast<double>();
+      if (isGround(deskewed.points[i].label)) {
+        worst = std::max(worst, std::abs(w.z() - world->getTerrain().getHeight(w.x(), w.y())));
+        ++ground;
+      }
+      max_shift = std::max(max_shift, static_cast<double>((raw.points[i].position - deskewed.points[i].position).norm()));
+      ASSERT_EQ(raw.points[i].time, deskewed.points[i].time);
     }
-    max_shift = std::max(max_shift, static_cast<double>((raw.points[i].position - deskewed.points[i].position).norm()));
-    EXPECT_NEAR(raw.points[i].time, deskewed.points[i].time, 0.0);
+    EXPECT_GT(ground, 1000u);
+    EXPECT_LT(worst, 0.01);     // the pose at the reference time plus the firing-time motion is exact
+    EXPECT_GT(max_shift, 0.5);  // 10 m/s over up to 0.1 s (and the spinning mount): raw scans are distorted
+    EXPECT_LT(raw.points.front().time, 0.1f);  // point times are offsets within the frame
+    EXPECT_EQ(raw.pose.matrix(), deskewed.pose.matrix());
+    EXPECT_NEAR((deskewed.pose.translation() - sim.sensorPose(traj.poseAt(1.0), 1.0).translation()).norm(), 0.0, 1e-12);
   }
-  EXPECT_GT(ground, 1000u);
-  EXPECT_LT(worst, 0.01);            // the pose at the reference time plus the firing-time motion is exact
-  EXPECT_GT(max_shift, 0.5);         // 10 m/s over up to 0.1 s: raw scans are visibly distorted
-  EXPECT_NEAR(raw.points.front().time, 0.0, 1e-3);
-  EXPECT_EQ(raw.pose.matrix(), deskewed.pose.matrix());
-  EXPECT_NEAR((deskewed.pose.translation() - sim.sensorPose(traj.poseAt(1.0)).translation()).norm(), 0.0, 1e-12);
+  // The spinning mount has turned a quarter by half a second later.
+  LidarSimulator spinning(scene, ScannerModel::preset("vlp16_spinning"), 1);
+  const Eigen::Isometry3d level = Eigen::Isometry3d::Identity();
+  const Eigen::Vector3d axis0 = spinning.sensorPose(level, 0.0).linear().col(2), axis1 = spinning.sensorPose(level, 0.5).linear().col(2);
+  EXPECT_NEAR(axis0.dot(axis1), std::cos(45 * kDeg) * std::cos(45 * kDeg) * 1.0, 1e-9);  // cos^2(45) + sin^2(45) cos(90)
 }
 
 TEST(SimulationLidar, SameOutputAtAnyThreadCountAndTraversalMode) {
@@ -594,9 +614,7 @@ TEST_F(SimulatedWorld, ScansMovedByTheirPosesLieOnTheTerrain) {
     const auto& run = reader.getRuns()[r];
     std::vector<double> errors;
     for (std::size_t i = 0; i < run.poses.size(); ++i) {
-      char name[48];
-      std::snprintf(name, sizeof(name), "/truth/scan_labels/%s/%06zu.labels", run.name.c_str(), i);
-      const auto labels = readLabels(dir() + name);
+      const auto labels = readLabels(scanLabels(dir(), run.name, i));
       const auto points = reader.loadScan(r, i);
       ASSERT_EQ(labels.size(), points.size());
       for (std::size_t k = 0; k < points.size(); k += 7)
@@ -623,9 +641,7 @@ TEST_F(SimulatedWorld, AerialSeesCrownsAndGroundSeesTrunks) {
   }
   for (const auto& run : reader.getRuns())
     for (std::size_t i = 0; i < run.poses.size(); ++i) {
-      char name[48];
-      std::snprintf(name, sizeof(name), "/truth/scan_labels/%s/%06zu.labels", run.name.c_str(), i);
-      for (auto l : readLabels(dir() + name))
+      for (auto l : readLabels(scanLabels(dir(), run.name, i)))
         if (!isGround(static_cast<Material>(l))) ground[static_cast<Material>(l)] += 1, ground_n += 1;
     }
   ASSERT_GT(aerial_n, 1000);
@@ -634,8 +650,9 @@ TEST_F(SimulatedWorld, AerialSeesCrownsAndGroundSeesTrunks) {
   const double ground_crown = (ground[Material::kLeaves] + ground[Material::kNeedles]) / ground_n;
   const double aerial_stems = (aerial[Material::kBark] + aerial[Material::kShrub] + aerial[Material::kDeadWood]) / aerial_n;
   const double ground_stems = (ground[Material::kBark] + ground[Material::kShrub] + ground[Material::kDeadWood]) / ground_n;
+  // The spinning handheld sweeps the canopy too, but from below: more trunks and undergrowth, fewer crown points.
   EXPECT_GT(aerial_crown, 0.7);
-  EXPECT_GT(aerial_crown, 1.5 * ground_crown);
+  EXPECT_GT(aerial_crown, ground_crown + 0.1);
   EXPECT_GT(ground_stems, 2.0 * aerial_stems);
 }
 

@@ -41,11 +41,20 @@ LidarSimulator::LidarSimulator(const EmbreeScene& scene, const ScannerModel& mod
   if (!(model_.range_max > model_.range_min) || model_.range_min < 0 || model_.max_returns < 1 ||
       model_.max_returns > 8 || model_.dropout < 0 || model_.dropout > 1 || model_.range_noise < 0)
     throw InvalidInputError("LidarSimulator: scanner '" + model_.name + "' has unusable physics parameters");
-  mount_.linear() = model_.mount_rotation;
-  mount_.translation() = model_.mount_offset;
 }
 
-Eigen::Isometry3d LidarSimulator::sensorPose(const Eigen::Isometry3d& platform) const { return platform * mount_; }
+Eigen::Isometry3d LidarSimulator::sensorPose(const Eigen::Isometry3d& platform, double time) const {
+  Eigen::Isometry3d mount = Eigen::Isometry3d::Identity();
+  mount.linear() = model_.mount_rotation;
+  mount.translation() = model_.mount_offset;
+  if (model_.mount_spin_hz != 0.0) {
+    const double turns = model_.mount_spin_hz * time;
+    Eigen::Isometry3d spin = Eigen::Isometry3d::Identity();
+    spin.linear() = Eigen::AngleAxisd(2.0 * EIGEN_PI * (turns - std::floor(turns)), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    mount = spin * mount;
+  }
+  return platform * mount;
+}
 
 double LidarSimulator::reach() const { return model_.range_max; }
 
@@ -54,7 +63,7 @@ void LidarSimulator::scan(const Trajectory& platform, std::uint64_t frame, doubl
   model_.pattern->generate(frame, firings);
   out.frame = frame;
   out.time = start;
-  out.pose = sensorPose(platform.poseAt(start));
+  out.pose = sensorPose(platform.poseAt(start), start);
   out.points.clear();
   out.pulses = firings.size();
   out.rays = 0;
@@ -75,7 +84,8 @@ void LidarSimulator::scan(const Trajectory& platform, std::uint64_t frame, doubl
     const std::size_t count = std::min(kBlock, firings.size() - first);
     // Poses at the block's first and last firing; in between (under a millisecond) interpolation is exact enough.
     const double ta = firings[first].time, tb = firings[first + count - 1].time;
-    const Eigen::Isometry3d pa = sensorPose(platform.poseAt(start + ta)), pb = sensorPose(platform.poseAt(start + tb));
+    const Eigen::Isometry3d pa = sensorPose(platform.poseAt(start + ta), start + ta);
+    const Eigen::Isometry3d pb = sensorPose(platform.poseAt(start + tb), start + tb);
     const Eigen::Quaterniond qa(pa.linear()), qb(pb.linear());
     std::vector<Pulse> pulses(count);
     for (std::size_t i = 0; i < count; ++i) {

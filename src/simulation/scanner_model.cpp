@@ -31,7 +31,7 @@ Eigen::Matrix3d lookingDown() { return Eigen::AngleAxisd(EIGEN_PI / 2, Eigen::Ve
 }  // namespace
 
 std::vector<std::string> ScannerModel::presetNames() {
-  return {"vlp16", "vlp32c", "livox_avia", "aerial_vlp32c", "pushbroom"};
+  return {"vlp16", "vlp16_spinning", "vlp32c", "livox_avia", "aerial_vlp32c", "pushbroom"};
 }
 
 ScannerModel ScannerModel::preset(const std::string& name) {
@@ -41,6 +41,14 @@ ScannerModel ScannerModel::preset(const std::string& name) {
     m.pattern = std::make_shared<SpinningPattern>(vlp16());
     m.range_max = 100.0;
     m.range_noise = 0.02;
+  } else if (name == "vlp16_spinning") {
+    auto p = vlp16();
+    p.name = "vlp16_spinning";
+    m.pattern = std::make_shared<SpinningPattern>(p);
+    m.range_max = 100.0;
+    m.range_noise = 0.02;
+    m.mount_rotation = Eigen::AngleAxisd(EIGEN_PI / 4, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    m.mount_spin_hz = 0.5;
   } else if (name == "vlp32c") {
     m.pattern = std::make_shared<SpinningPattern>(vlp32c());
     m.range_max = 200.0;

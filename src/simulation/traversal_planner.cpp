@@ -149,8 +149,8 @@ std::vector<RunSpec> planRuns(const World& world, const TraversalOptions& option
   const bool forest = world.getParams().kind == WorldKind::kForest;
   auto sensors = options.sensors;
   if (sensors.empty())
-    sensors = forest ? std::vector<std::pair<std::string, Platform>>{{"vlp16", Platform::kHandheld},
-                                                                     {"vlp16", Platform::kHandheld},
+    sensors = forest ? std::vector<std::pair<std::string, Platform>>{{"vlp16_spinning", Platform::kHandheld},
+                                                                     {"vlp16_spinning", Platform::kHandheld},
                                                                      {"vlp32c", Platform::kBackpack},
                                                                      {"livox_avia", Platform::kHandheld}}
                      : std::vector<std::pair<std::string, Platform>>{{"vlp32c", Platform::kVehicle},

@@ -60,8 +60,8 @@ class LidarSimulator {
   void setThreads(int threads) { threads_ = threads; }
   const ScannerModel& getModel() const { return model_; }
 
-  /** map_T_sensor of a platform pose (applies the mount). */
-  Eigen::Isometry3d sensorPose(const Eigen::Isometry3d& platform) const;
+  /** map_T_sensor of the platform pose at \p time (applies the mount, turned by its spin at that time). */
+  Eigen::Isometry3d sensorPose(const Eigen::Isometry3d& platform, double time) const;
   /** Simulates frame \p frame, starting at \p start on the trajectory's clock. */
   void scan(const Trajectory& platform, std::uint64_t frame, double start, Scan& out) const;
   /** Furthest any return can lie from the sensor, metres (scene regions must extend this far). */
@@ -75,7 +75,6 @@ class LidarSimulator {
   TraversalMode mode_ = TraversalMode::kSingle;
   PointFrame point_frame_ = PointFrame::kRaw;
   int threads_ = 0;
-  Eigen::Isometry3d mount_ = Eigen::Isometry3d::Identity();
 };
 
 }  // namespace simulation

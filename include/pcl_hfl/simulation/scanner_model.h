@@ -29,11 +29,15 @@ struct ScannerModel {
   /** Sensor-to-platform rotation (columns: the sensor axes in the platform frame) and offset. */
   Eigen::Matrix3d mount_rotation = Eigen::Matrix3d::Identity();
   Eigen::Vector3d mount_offset = Eigen::Vector3d::Zero();
+  /** Turns per second of the whole mount about the platform's z axis (0: fixed). CSIRO's handheld payloads, which
+   *  recorded Wild-Places, spin a tilted VLP-16 this way so that it sweeps the canopy overhead as well. */
+  double mount_spin_hz = 0.0;
 
   /** Names accepted by preset(). */
   static std::vector<std::string> presetNames();
-  /** "vlp16", "vlp32c", "livox_avia" (ground, upright), "aerial_vlp32c" and "pushbroom" (spin axis along the
-   *  platform's x, looking down). \throws InvalidInputError for other names. */
+  /** "vlp16", "vlp32c", "livox_avia" (ground, upright), "vlp16_spinning" (tilted 45 degrees and turned at 0.5 Hz
+   *  about the vertical, the Wild-Places payload), "aerial_vlp32c" and "pushbroom" (spin axis along the platform's
+   *  x, looking down). \throws InvalidInputError for other names. */
   static ScannerModel preset(const std::string& name);
 };
 

@@ -40,8 +40,8 @@ struct TraversalOptions {
   int runs = 4;                   ///< ground runs
   double max_route_length = 1500; ///< metres per run
   int frame_stride = 1;
-  /** Scanner/platform per run, cycled; empty = the kind's default rotation (forest: handheld VLP-16 twice, backpack
-   *  VLP-32C, handheld Livox; urban: vehicle VLP-32C twice, VLP-16, Livox). */
+  /** Scanner/platform per run, cycled; empty = the kind's default rotation (forest: the spinning handheld VLP-16 of
+   *  Wild-Places twice, backpack VLP-32C, handheld Livox; urban: vehicle VLP-32C twice, VLP-16, Livox). */
   std::vector<std::pair<std::string, Platform>> sensors;
 };
 
