@@ -58,8 +58,9 @@ int main(int argc, char** argv) {
       ("runs", po::value<int>(), "ground runs (tiny 2, standard 3)")
       ("route-length", po::value<double>(), "metres per ground run")
       ("frame-stride", po::value<int>(), "simulate and write every k-th sensor frame of the ground runs (forest/urban: 10/5)")
-      ("scanners", po::value<std::string>(), "comma-separated scanner:platform per run, cycled, e.g. "
-                                              "vlp16:handheld,vlp32c:backpack,livox_avia:handheld")
+      ("scanners", po::value<std::string>(), "comma-separated scanner:platform per run, cycled; scanners "
+                                              "vlp16 | vlp16_spinning | vlp32c | livox_avia, platforms handheld | "
+                                              "backpack | vehicle; e.g. vlp16_spinning:handheld,vlp32c:backpack")
       ("aerial-scanner", po::value<std::string>(), "aerial_vlp32c (default) | pushbroom")
       ("aerial-altitude", po::value<double>(), "metres above the canopy (default 60)")
       ("aerial-spacing", po::value<double>(), "metres between flight lines (default 70)")
@@ -144,10 +145,10 @@ int main(int argc, char** argv) {
     const SimulationSummary s = sim.run(out, vm.count("overwrite") > 0);
     char line[512];
     std::snprintf(line, sizeof(line),
-                  "done in %.1f s: world %.2f s, prototype BVHs %.2f s, %zu scene builds %.2f s, %.2f M rays/s "
-                  "(%zu threads requested), realism %.1f s",
+                  "done in %.1f s: world %.2f s, prototype BVHs %.2f s, %zu scene builds %.2f s (largest: %zu terrain "
+                  "and building triangles, %zu instanced), %.2f M rays/s, realism %.1f s",
                   s.total_seconds, s.world_seconds, s.prototype_bvh_seconds, s.scene_builds, s.scene_build_seconds,
-                  s.raysPerSecond() / 1e6, static_cast<std::size_t>(config.threads), s.realism_seconds);
+                  s.unique_triangles_max, s.instanced_triangles_max, s.raysPerSecond() / 1e6, s.realism_seconds);
     logLine(line);
     if (!s.realism_text.empty()) std::cerr << "realism:\n" << s.realism_text;
     logLine("wrote " + out);

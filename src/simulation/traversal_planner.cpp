@@ -73,14 +73,13 @@ std::vector<RunSpec> forestRoutes(const World& world, int runs, double max_len) 
       r.route = stretch(loop, shift, shift + len);
       r.route_description = describe("loop forward", shift, shift + len);
     } else if (pattern == 1) {  // planRuns makes it the previous run backwards
-    } else if (pattern == 2 && paths.size() > 1) {  // a cross trail, then back along the loop to where it began
+    } else if (pattern == 2 && paths.size() > 1) {
+      // Back along a third of run a's stretch to where a cross trail leaves the loop, then across the forest.
       const Path& chord = paths[1 + round % (paths.size() - 1)];
+      const double a = arcOf(loop, chord.points.front()), s0 = a + len / 3;
+      r.route = stretch(loop, s0, a);
       append(r.route, chord.points);
-      const double a = arcOf(loop, chord.points.back()), b = arcOf(loop, chord.points.front());
-      double e = b;
-      if (e < a) e += L;
-      append(r.route, stretch(loop, a, e));
-      r.route_description = chord.name + " then loop " + describe("forward", a, e);
+      r.route_description = describe("loop backward", s0, a) + " then " + chord.name;
     } else {  // the second half of the first stretch, overlapping runs 0 and 1, then beyond
       const double s0 = shift + 0.5 * len;
       r.route = stretch(loop, s0, s0 + len);

@@ -31,6 +31,9 @@ constexpr int kFormatVersion = 1;
 constexpr double kEpoch = 1.7e9;  // a UNIX-like clock: day d of the world starts at kEpoch + d days
 enum : std::uint64_t { kKeyRunMotion = 3001, kKeyRunRays, kKeyAerialMotion, kKeyAerialRays };
 
+/** A float setting as JSON shows it: 0.85, not 0.8500000238418579. */
+double decimal(float v) { return std::round(static_cast<double>(v) * 1e6) / 1e6; }
+
 double secondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -283,7 +286,7 @@ SimulationSummary WorldSimulation::run(const std::string& out_dir, bool overwrit
                {"scanner", scannerJson(model)},
                {"platform", {{"kind", toString(spec.platform)}, {"speed_mps", motion.speed}, {"height_m", motion.height}}},
                {"day", spec.day},
-               {"foliage_factor", state.foliage_factor},
+               {"foliage_factor", decimal(state.foliage_factor)},
                {"changes_since_day0", state.changes.size()},
                {"route", spec.route_description},
                {"length_m", rs.length},
@@ -349,7 +352,7 @@ SimulationSummary WorldSimulation::run(const std::string& out_dir, bool overwrit
                    {"line_spacing_m", a.line_spacing},
                    {"frame_stride", a.frame_stride},
                    {"day", a.day},
-                   {"foliage_factor", state.foliage_factor},
+                   {"foliage_factor", decimal(state.foliage_factor)},
                    {"tile_size_m", a.tile_size},
                    {"tiles", tiles.getTiles()},
                    {"points", tiles.getPoints()},
@@ -376,7 +379,7 @@ SimulationSummary WorldSimulation::run(const std::string& out_dir, bool overwrit
   json days_json = json::array();
   for (int d : std::set<int>(days.begin(), days.end())) {
     const WorldState s = world->getState(d);
-    days_json.push_back({{"day", d}, {"foliage_factor", s.foliage_factor}, {"changes", s.changes.size()}});
+    days_json.push_back({{"day", d}, {"foliage_factor", decimal(s.foliage_factor)}, {"changes", s.changes.size()}});
   }
   const WorldParams& p = config_.world;
   json world_json = {

@@ -6,7 +6,6 @@
  *  its reflected power is above the sensor's floor (range_max scales with sqrt(reflectivity x cos incidence)) and
  *  gets Gaussian range noise. Every random draw is keyed on (seed, frame, firing), and pulses are processed in
  *  blocks whose outputs are concatenated in firing order, so scans are identical at any thread count. */
-#include <atomic>
 #include <cstdint>
 #include <vector>
 
