@@ -1,5 +1,7 @@
 // The §6 metrics on hand-computed cases, the protocol over descriptor sets, the plot, and pcl_hfl_eval.
+#include <algorithm>
 #include <cmath>
+#include <random>
 #include <cstdlib>
 #include <sstream>
 
@@ -9,6 +11,7 @@
 
 #include <pcl_hfl/evaluation/place_recognition_evaluation.h>
 #include <pcl_hfl/evaluation/place_recognition_metrics.h>
+#include <pcl_hfl/evaluation/ranking.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
@@ -24,7 +27,7 @@ using pcl_hfl_test::TempDir;
 
 io::DescriptorSet set(int dim) {
   io::DescriptorSet s;
-  s.dim = dim;
+  s.descriptor_size = dim;
   s.model = {"cswp", "c", "w", "p"};
   return s;
 }
@@ -130,6 +133,34 @@ TEST(Metrics, NoEvaluatedQueryGivesNanAndMeanAverages) {
   EXPECT_EQ(m.num_evaluated, 7u);
 }
 
+TEST(Ranking, ExactOrderWithExclusionsAcrossQueryBlocks) {
+  // 1500 queries (more than one block) against 300 rows: the ids must be the brute-force order of the rows the
+  // filter lets through, k of them.
+  const std::size_t n = 300, nq = 1500, k = 7;
+  const int dim = 8;
+  std::mt19937 rng(5);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<float> db(n * dim), q(nq * dim);
+  for (auto& v : db) v = g(rng);
+  for (auto& v : q) v = g(rng);
+  auto excluded = [](std::size_t query, std::size_t row) { return (query + row) % 3 == 0; };
+  const auto got = rankExact(db.data(), n, q.data(), nq, dim, k, excluded, n / 3 + 1);
+  ASSERT_EQ(got.size(), nq);
+  for (std::size_t i = 0; i < nq; i += 97) {
+    std::vector<std::pair<double, std::size_t>> all;
+    for (std::size_t r = 0; r < n; ++r) {
+      if (excluded(i, r)) continue;
+      double d = 0;
+      for (int c = 0; c < dim; ++c) d += std::pow(double(q[i * dim + c]) - db[r * dim + c], 2);
+      all.push_back({d, r});
+    }
+    std::sort(all.begin(), all.end());
+    ASSERT_EQ(got[i].size(), k) << i;
+    for (std::size_t j = 0; j < k; ++j) EXPECT_EQ(got[i][j], all[j].second) << "query " << i << " rank " << j;
+  }
+  EXPECT_THROW(rankExact(db.data(), n, q.data(), nq, 0, k), InvalidInputError);
+}
+
 TEST(Evaluation, HandBuiltScenario) {
   Scenario s;
   EvaluationOptions opt;
@@ -200,6 +231,47 @@ TEST(Evaluation, PooledTemporalExclusion) {
   opt.exclude_time_window = 0;
   opt.skip_same_run = true;  // pooled: all same-run entries leave, so nothing is a true neighbour
   EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).average.num_evaluated, 0u);
+}
+
+TEST(Evaluation, PrecisionRecallOverTheMatchDistance) {
+  // The scenario's top matches: q1 -> db2 and q2 -> db3, both at distance 0 (q1 correct, q2 has no true
+  // neighbour), q0 -> db1 farther (wrong, its true place db0 ranks second). Accepting below a threshold: at 0, q1
+  // and q2 (precision 50, recall 50 of the 2 evaluated queries); at the end all three (precision 33.3, recall 50).
+  Scenario s;
+  EvaluationOptions opt;
+  opt.threshold = 5;
+  const auto report = evaluatePlaceRecognition(s.db, s.q, s.meta, opt);
+  ASSERT_EQ(report.outcomes.size(), 3u);
+  const auto pr = precisionRecall(report);
+  ASSERT_EQ(pr.size(), 2u);
+  EXPECT_NEAR(pr.front().threshold, 0.0, 1e-6);
+  EXPECT_DOUBLE_EQ(pr.front().precision, 50.0);
+  EXPECT_DOUBLE_EQ(pr.front().recall, 50.0);
+  EXPECT_NEAR(pr.back().precision, 100.0 / 3.0, 1e-9);
+  EXPECT_DOUBLE_EQ(pr.back().recall, 50.0);
+  for (std::size_t i = 1; i < pr.size(); ++i) EXPECT_GT(pr[i].threshold, pr[i - 1].threshold);
+  const TempDir scratch;
+  writePrecisionRecallPlot(scratch / "pr.png", report, "TEST");
+  EXPECT_EQ(io::readFile(scratch / "pr.png").substr(1, 3), "PNG");
+}
+
+TEST(Evaluation, MissingRunsOrTimesAreReportedNotIgnored) {
+  // A plain name,x,y CSV (no run column): every pair is same-run; this used to give "0 pairs", NaN and success.
+  Scenario s;
+  for (auto& r : s.meta) r.run.clear();
+  try {
+    evaluatePlaceRecognition(s.db, s.q, s.meta, EvaluationOptions());
+    ADD_FAILURE() << "nothing evaluated, no error";
+  } catch (const InvalidInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("no 'run' column"), std::string::npos) << e.what();
+  }
+  EvaluationOptions pooled;
+  pooled.pooled = true;
+  pooled.skip_same_run = false;
+  EXPECT_EQ(evaluatePlaceRecognition(s.db, s.q, s.meta, pooled).average.num_queries, 3u);
+  // A time window without times: refused, not ignored.
+  pooled.exclude_time_window = 30;
+  EXPECT_THROW(evaluatePlaceRecognition(s.db, s.q, s.meta, pooled), InvalidInputError);
 }
 
 TEST(Plot, PngHasSignatureSizeAndDrawnCurves) {

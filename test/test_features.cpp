@@ -1,4 +1,5 @@
 // End to end from the raw fixture PCDs: the PCL classes and pcl_hfl_describe give the official descriptors.
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -12,7 +13,7 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/global_descriptor_estimation.h>
-#include <pcl_hfl/features/model_loading.h>
+#include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/features/octree_attention_estimation.h>
 #include <pcl_hfl/threading.h>
 
@@ -85,7 +86,7 @@ TEST_P(FeatureParity, LocalFeaturesMatchOfficialAndCentresSitOnThePoints) {
   est.setModel(loaded.model);
   est.setInputCloud(cloud);
   std::vector<pcl_hfl::OctreeLocalFeatures> levels;
-  est.compute(levels);
+  est.computeLevels(levels);
   ASSERT_EQ(levels.size(), 3u);
   const int last_block = loaded.model->getConfig().num_blocks.back() - 1;
   for (std::size_t j = 0; j < levels.size(); ++j) {
@@ -150,6 +151,107 @@ TEST(GlobalDescriptorEstimation, MisuseGivesEmptyOutputAndBatchErrorsNameTheClou
   } catch (const pcl_hfl::InvalidInputError& e) {
     EXPECT_NE(std::string(e.what()).find("cloud 0"), std::string::npos);
   }
+}
+
+TEST(GlobalDescriptorEstimation, ChecksIndicesAndCopiesTheHeader) {
+  // As pcl::VFHEstimation: initCompute() refuses indices outside the cloud (they used to be read out of bounds),
+  // the output carries the input's header and is dense.
+  const auto model = std::make_shared<pcl_hfl::HotFormerLoc>(pcl_hfl::ModelConfig::fromFile(
+      std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg"));
+  pcl_hfl::GlobalDescriptorEstimation<pcl::PointXYZ> est;
+  est.setModel(model);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  for (int i = 0; i < 500; ++i) cloud->push_back(pcl::PointXYZ(0.01f * i, 0.002f * i * (i % 3), 0.1f * (i % 5)));
+  cloud->header.frame_id = "lidar";
+  cloud->header.stamp = 1234;
+  est.setInputCloud(cloud);
+  pcl::PointCloud<pcl_hfl::GlobalDescriptorSignature256> out;
+  est.compute(out);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out.header.frame_id, "lidar");
+  EXPECT_EQ(out.header.stamp, 1234u);
+  EXPECT_TRUE(out.is_dense);
+  auto bad = std::make_shared<pcl::Indices>(pcl::Indices{0, 1, 2, 100000});
+  est.setIndices(bad);
+  est.compute(out);
+  EXPECT_TRUE(out.empty());
+  auto good = std::make_shared<pcl::Indices>(pcl::Indices{0, 1, 2, 3, 4, 5, 6, 7, 8, 9});
+  est.setIndices(good);
+  est.compute(out);
+  EXPECT_EQ(out.size(), 1u);
+}
+
+TEST(GlobalDescriptorEstimation, SetModelUsesTheConfigsCrop) {
+  // A config with crop_radius describes cropped clouds through the PCL class, as the tools do (setModel used to
+  // ignore the crop).
+  pcl_hfl::ModelConfig cfg = pcl_hfl::ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg");
+  cfg.normalize_points = true;
+  cfg.crop_radius = 5.0;
+  const auto model = std::make_shared<pcl_hfl::HotFormerLoc>(cfg, 7);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr near_only(new pcl::PointCloud<pcl::PointXYZ>), with_far(new pcl::PointCloud<pcl::PointXYZ>);
+  for (int i = 0; i < 800; ++i) {
+    const pcl::PointXYZ p(4.0f * std::cos(0.37f * i) * (i % 7) / 7.0f, 4.0f * std::sin(0.37f * i) * (i % 5) / 5.0f,
+                          0.2f * (i % 9));
+    near_only->push_back(p);
+    with_far->push_back(p);
+  }
+  for (int i = 0; i < 200; ++i) with_far->push_back(pcl::PointXYZ(30.0f + 0.1f * i, -20.0f, 3.0f));
+  pcl_hfl::GlobalDescriptorEstimation<pcl::PointXYZ> est;
+  est.setModel(model);
+  EXPECT_EQ(est.getPreprocessing().crop_radius, 5.0);
+  pcl::PointCloud<pcl_hfl::GlobalDescriptorSignature256> a, b;
+  est.setInputCloud(near_only);
+  est.compute(a);
+  est.setInputCloud(with_far);
+  est.compute(b);
+  ASSERT_EQ(a.size(), 1u);
+  ASSERT_EQ(b.size(), 1u);
+  // The far points lie outside the crop: both clouds give the same descriptor.
+  for (int i = 0; i < 256; ++i) EXPECT_EQ(a[0].descriptor[i], b[0].descriptor[i]) << i;
+  // And the same as the tools' pipeline (loadModel with the config's crop).
+  pcl_hfl::DescriptorPipeline pipeline(model);
+  const auto d = pipeline.describeBatch({pipeline.prepare(pcl_hfl::toPointMatrix(*with_far))});
+  for (int i = 0; i < 256; ++i) EXPECT_EQ(d[static_cast<std::size_t>(i)], b[0].descriptor[i]) << i;
+}
+
+TEST(OctreeAttentionEstimation, LocalFeaturesAsAPclCloudWriteToPcd) {
+  // A 256-wide pyramid (the released structure, random weights): compute() gives one registered point per octant
+  // of every level, finest first, equal to computeLevels(), and the cloud round-trips through a PCD file.
+  const auto model = std::make_shared<pcl_hfl::HotFormerLoc>(pcl_hfl::ModelConfig::preset("cs-wild-places"), 5);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  for (int i = 0; i < 3000; ++i)
+    cloud->push_back(pcl::PointXYZ(10.0f * std::cos(0.1f * i), 10.0f * std::sin(0.13f * i), 0.01f * (i % 300)));
+  cloud->header.frame_id = "base";
+  pcl_hfl::OctreeAttentionEstimation<pcl::PointXYZ> est;
+  est.setModel(model);
+  est.setInputCloud(cloud);
+  pcl::PointCloud<pcl_hfl::OctreeLocalFeature256> features;
+  est.compute(features);
+  std::vector<pcl_hfl::OctreeLocalFeatures> levels;
+  est.computeLevels(levels);
+  ASSERT_EQ(levels.size(), 3u);
+  std::size_t total = 0;
+  for (const auto& l : levels) total += l.centres.size();
+  ASSERT_EQ(features.size(), total);
+  EXPECT_EQ(features.header.frame_id, "base");
+  EXPECT_EQ(features[0].depth, levels[0].depth);
+  EXPECT_EQ(features.back().depth, levels.back().depth);
+  const auto& last = levels.back();
+  const std::size_t i = last.centres.size() - 1;
+  EXPECT_EQ(features.back().x, last.centres[i].x);
+  for (int c = 0; c < 256; ++c) ASSERT_EQ(features.back().feature[c], last.features[i * 256 + static_cast<std::size_t>(c)]);
+  pcl_hfl_test::TempDir tmp;
+  ASSERT_EQ(pcl::io::savePCDFileBinary(tmp / "local.pcd", features), 0);
+  pcl::PointCloud<pcl_hfl::OctreeLocalFeature256> back;
+  ASSERT_EQ(pcl::io::loadPCDFile(tmp / "local.pcd", back), 0);
+  ASSERT_EQ(back.size(), features.size());
+  EXPECT_EQ(back[7].depth, features[7].depth);
+  EXPECT_EQ(back[7].feature[100], features[7].feature[100]);
+  // A pyramid of another width refuses the 256-channel type (computeLevels serves it).
+  est.setModel(std::make_shared<pcl_hfl::HotFormerLoc>(
+      pcl_hfl::ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg")));
+  est.compute(features);
+  EXPECT_TRUE(features.empty());
 }
 
 // ---- the tool ----

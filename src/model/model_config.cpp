@@ -3,15 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cctype>
-#include <cstdlib>
-#include <dirent.h>
 #include <fstream>
 #include <functional>
 #include <map>
 #include <set>
 #include <sstream>
-#include <sys/stat.h>
 
+#include <pcl_hfl/data_files.h>
 #include <pcl_hfl/exceptions.h>
 
 namespace pcl_hfl {
@@ -115,19 +113,6 @@ const std::map<std::string, Setter>& inferenceKeys() {
   return keys;
 }
 
-bool isDir(const std::string& p) {
-  struct stat st;
-  return ::stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
-}
-
-std::vector<std::string> presetDirs() {
-  std::vector<std::string> dirs;
-  if (const char* env = std::getenv("PCL_HFL_MODELS_DIR"); env && *env) dirs.emplace_back(env);
-  dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_BUILD) + "/models");
-  dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_INSTALL) + "/models");
-  return dirs;
-}
-
 }  // namespace
 
 ModelConfig ModelConfig::fromString(const std::string& text, const std::string& origin) {
@@ -165,6 +150,31 @@ ModelConfig ModelConfig::fromString(const std::string& text, const std::string& 
     }
   }
   if (!any_model_section) throw ModelError(origin + ": no [MODEL] section");
+  if (!seen.count("octree_depth") && !seen.count("normalize_points")) {
+    // An official [MODEL]-only config: the evaluation settings of its dataset come from the preset of the same
+    // model name; a name that names no dataset leaves them unknown (preprocessing() then refuses).
+    cfg.inference_known = false;
+    static thread_local bool searching = false;  // a preset without settings must not search the presets again
+    struct Guard {
+      bool was;
+      Guard() : was(searching) { searching = true; }
+      ~Guard() { searching = was; }
+    } guard;
+    for (const auto& name : guard.was ? std::vector<std::string>() : pcl_hfl::presetNames()) {
+      const std::string path = findModelFile(name + ".cfg");
+      if (path == origin) continue;
+      const ModelConfig preset = fromFile(path);
+      if (lower(preset.model) != lower(cfg.model)) continue;
+      cfg.octree_depth = preset.octree_depth;
+      cfg.normalize_points = preset.normalize_points;
+      cfg.val_batch_size = preset.val_batch_size;
+      cfg.inference_known = true;
+      cfg.inference_origin = "the '" + name + "' preset, the official evaluation settings of " + cfg.model;
+      break;
+    }
+  } else {
+    cfg.inference_origin = origin;
+  }
   cfg.validate();
   return cfg;
 }
@@ -179,35 +189,36 @@ ModelConfig ModelConfig::fromFile(const std::string& path) {
 }
 
 ModelConfig ModelConfig::preset(const std::string& name) {
-  for (const auto& dir : presetDirs()) {
-    const std::string p = dir + "/" + name + ".cfg";
-    if (std::ifstream(p).good()) return fromFile(p);
-  }
+  const std::string path = findModelFile(name + ".cfg");
+  if (!path.empty()) return fromFile(path);
   std::string known;
-  for (const auto& n : presetNames()) known += (known.empty() ? "" : ", ") + n;
+  for (const auto& n : pcl_hfl::presetNames()) known += (known.empty() ? "" : ", ") + n;
   throw ModelError("unknown model preset '" + name + "' (known: " + (known.empty() ? "none found" : known) + ")");
 }
 
-std::vector<std::string> ModelConfig::presetNames() {
-  std::set<std::string> names;
-  for (const auto& dir : presetDirs()) {
-    if (!isDir(dir)) continue;
-    DIR* d = ::opendir(dir.c_str());
-    if (!d) continue;
-    while (const dirent* e = ::readdir(d)) {
-      const std::string n = e->d_name;
-      if (n.size() > 4 && n.compare(n.size() - 4, 4, ".cfg") == 0) names.insert(n.substr(0, n.size() - 4));
-    }
-    ::closedir(d);
-  }
-  return {names.begin(), names.end()};
+std::vector<std::string> ModelConfig::presetNames() { return pcl_hfl::presetNames(); }
+
+PreprocessingOptions ModelConfig::preprocessing() const {
+  if (!inference_known)
+    throw ModelError("model '" + model + "' comes without inference settings ([INFERENCE] normalize_points, "
+                     "octree_depth) and its name names no known dataset: give --normalize or --no-normalize, and "
+                     "--octree-depth N unless 7 (official: CS-Wild-Places and Wild-Places normalise at depth 7, "
+                     "Oxford does not at depth 9, CS-Campus3D not at depth 7)");
+  PreprocessingOptions p;
+  p.normalize = normalize_points;
+  p.coordinates = parseCoordinateSystem(coordinates);
+  p.crop_radius = crop_radius;
+  return p;
 }
 
 void ModelConfig::validate() const {
   auto bad = [](const std::string& key, const std::string& why) {
     throw ModelError("model config: " + key + ": " + why);
   };
-  if (model != "HOTFormerLoc") bad("model", "'" + model + "' is not supported (only HOTFormerLoc)");
+  // The official model factory takes any name containing "hotformerloc" (the released configs say
+  // HOTFormerLoc-CSWildPlaces, -WildPlaces, -Oxford, -CSCampus3D).
+  if (lower(model).find("hotformerloc") == std::string::npos)
+    bad("model", "'" + model + "' is not supported (only HOTFormerLoc models)");
   if (num_octf_levels != 1) bad("num_octf_levels", "only 1 is supported");
   if (channels.size() != 2)
     bad("channels", "expected 2 entries (OctFormer width, pyramid width); per-level widths are not supported");

@@ -1,5 +1,7 @@
 #include <pcl_hfl/retrieval/match_report.h>
 
+#include <charconv>
+
 #include <cstdio>
 #include <ostream>
 
@@ -13,9 +15,9 @@ namespace retrieval {
 std::vector<QueryResult> queryIndex(const DescriptorIndex& index, const io::DescriptorSet& queries, int k,
                                     float max_distance) {
   queries.validate();
-  if (queries.dim != index.getDimension())
-    throw InvalidInputError("dimension mismatch: index has " + std::to_string(index.getDimension()) +
-                            ", queries have " + std::to_string(queries.dim));
+  if (queries.descriptor_size != index.getDescriptorSize())
+    throw InvalidInputError("dimension mismatch: index has " + std::to_string(index.getDescriptorSize()) +
+                            ", queries have " + std::to_string(queries.descriptor_size));
   if (queries.model != index.getModel())
     throw InvalidInputError("model mismatch: index [" + index.getModel().toString() + "] vs queries [" +
                             queries.model.toString() + "]");
@@ -29,24 +31,29 @@ std::vector<QueryResult> queryIndex(const DescriptorIndex& index, const io::Desc
   return out;
 }
 
+namespace {
+
+// The shortest text that reads back to the same value, as the JSON writer prints numbers (-3.86624, not
+// -3.8662399999999999).
+template <typename T>
+std::string shortest(T v) {
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof(buf), v);
+  return std::string(buf, r.ptr);
+}
+
+}  // namespace
+
 void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std::vector<QueryResult>& results) {
   out << "query\trank\tname\tdistance\tx\ty\tz\n";
-  char buf[128];
   for (const auto& r : results)
     for (std::size_t i = 0; i < r.matches.size(); ++i) {
       const Match& m = r.matches[i];
-      std::snprintf(buf, sizeof(buf), "%.9g", static_cast<double>(m.distance));
-      out << r.query << '\t' << i + 1 << '\t' << index.getName(m.index) << '\t' << buf;
-      if (const auto p = index.getPosition(m.index)) {
-        std::snprintf(buf, sizeof(buf), "\t%.17g\t%.17g\t", p->x, p->y);
-        out << buf;
-        if (p->has_z) {
-          std::snprintf(buf, sizeof(buf), "%.17g", p->z);
-          out << buf;
-        }
-      } else {
+      out << r.query << '\t' << i + 1 << '\t' << index.getName(m.id) << '\t' << shortest(m.distance);
+      if (const auto p = index.getPosition(m.id))
+        out << '\t' << shortest(p->x) << '\t' << shortest(p->y) << '\t' << (p->has_z ? shortest(p->z) : "");
+      else
         out << "\t\t\t";
-      }
       out << '\n';
     }
 }
@@ -56,9 +63,9 @@ void writeMatchesJson(std::ostream& out, const DescriptorIndex& index, const std
   for (const auto& r : results) {
     nlohmann::json matches = nlohmann::json::array();
     for (std::size_t i = 0; i < r.matches.size(); ++i) {
-      nlohmann::json m{{"rank", i + 1}, {"name", index.getName(r.matches[i].index)},
+      nlohmann::json m{{"rank", i + 1}, {"name", index.getName(r.matches[i].id)},
                        {"distance", r.matches[i].distance}};
-      if (const auto p = index.getPosition(r.matches[i].index)) {
+      if (const auto p = index.getPosition(r.matches[i].id)) {
         m["position"] = {{"x", p->x}, {"y", p->y}};
         if (p->has_z) m["position"]["z"] = p->z;
       }

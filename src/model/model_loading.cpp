@@ -1,0 +1,104 @@
+#include <pcl_hfl/model/model_loading.h>
+
+#include <sstream>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/digest.h>
+
+#include "model/model_source_json.h"
+
+namespace pcl_hfl {
+
+ModelConfig resolveModelConfig(const ModelSource& source) {
+  ModelConfig config = source.config_path.empty() ? ModelConfig::preset(source.preset)
+                                                  : ModelConfig::fromFile(source.config_path);
+  if (source.octree_depth) config.octree_depth = *source.octree_depth;
+  if (source.normalize_points) config.normalize_points = *source.normalize_points;
+  if (source.coordinates) config.coordinates = *source.coordinates;
+  if (source.crop_radius) config.crop_radius = *source.crop_radius;
+  if (!config.inference_known && source.normalize_points) {  // the octree depth keeps its default (7) unless given
+    config.inference_known = true;
+    config.inference_origin = "the given overrides";
+  }
+  config.validate();
+  return config;
+}
+
+namespace {
+
+io::ModelIdentity identityOf(const ModelSource& source, const ModelConfig& config) {
+  if (!source.random_weights && source.weights_path.empty()) throw ModelError("no weights given (a .pth or .ckpt file)");
+  io::ModelIdentity id;
+  id.weights_hash =
+      source.random_weights ? "random-seed-" + std::to_string(source.seed) : io::digestFileHex(source.weights_path);
+  id.preset = source.config_path.empty() ? source.preset : std::string();
+  // The structural fields that change descriptors; inference extras go into the preprocessing string.
+  std::string structure;
+  for (int c : config.channels) structure += "c" + std::to_string(c);
+  for (int b : config.num_blocks) structure += "b" + std::to_string(b);
+  for (int h : config.num_heads) structure += "h" + std::to_string(h);
+  for (int k : config.k_pooled_tokens) structure += "k" + std::to_string(k);
+  structure += "K" + std::to_string(config.patch_size) + "A" + config.adape_mode + "o" + std::to_string(config.output_dim) +
+               "f" + std::to_string(config.feature_size) + "n" + std::to_string(config.normalize_embeddings);
+  id.config_hash = io::digestHex(structure);
+  id.preprocessing = std::string("normalise=") + (config.normalize_points ? "bbox" : "none") +
+                     ";coords=" + config.coordinates + ";depth=" + std::to_string(config.octree_depth);
+  if (config.crop_radius > 0.0) {  // absent otherwise, so identities of uncropped models stay as they were
+    std::ostringstream radius;
+    radius << config.crop_radius;
+    id.preprocessing += ";crop=" + radius.str();
+  }
+  return id;
+}
+
+}  // namespace
+
+io::ModelIdentity modelIdentity(const ModelSource& source) {
+  const ModelConfig config = resolveModelConfig(source);
+  (void)config.preprocessing();  // refuses unknown inference settings, as loadModel does
+  return identityOf(source, config);
+}
+
+LoadedModel loadModel(const ModelSource& source) {
+  const ModelConfig config = resolveModelConfig(source);
+  LoadedModel out;
+  out.preprocessing = config.preprocessing();
+  out.identity = identityOf(source, config);
+  out.model = std::make_shared<HotFormerLoc>(config, source.seed);
+  if (!source.random_weights) {
+    try {
+      out.model->loadWeights(source.weights_path);
+    } catch (const ModelError& e) {  // the key is named; say which file and model too
+      throw ModelError("weights '" + source.weights_path + "' do not fit the " +
+                       (source.config_path.empty() ? "preset '" + source.preset + "'" : "config '" + source.config_path + "'") +
+                       ": " + e.what());
+    }
+  }
+  return out;
+}
+
+nlohmann::json toJson(const ModelSource& s) {
+  nlohmann::json j = {{"preset", s.preset}, {"config_path", s.config_path}, {"weights_path", s.weights_path},
+                      {"random_weights", s.random_weights}, {"seed", s.seed}};
+  if (s.octree_depth) j["octree_depth"] = *s.octree_depth;
+  if (s.normalize_points) j["normalize_points"] = *s.normalize_points;
+  if (s.coordinates) j["coordinates"] = *s.coordinates;
+  if (s.crop_radius) j["crop_radius"] = *s.crop_radius;
+  return j;
+}
+
+ModelSource modelSourceFromJson(const nlohmann::json& j) {
+  ModelSource s;
+  s.preset = j.at("preset").get<std::string>();
+  s.config_path = j.at("config_path").get<std::string>();
+  s.weights_path = j.at("weights_path").get<std::string>();
+  s.random_weights = j.at("random_weights").get<bool>();
+  s.seed = j.at("seed").get<std::uint64_t>();
+  if (j.contains("octree_depth")) s.octree_depth = j.at("octree_depth").get<int>();
+  if (j.contains("normalize_points")) s.normalize_points = j.at("normalize_points").get<bool>();
+  if (j.contains("coordinates")) s.coordinates = j.at("coordinates").get<std::string>();
+  if (j.contains("crop_radius")) s.crop_radius = j.at("crop_radius").get<double>();
+  return s;
+}
+
+}  // namespace pcl_hfl
