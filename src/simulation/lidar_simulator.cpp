@@ -3,10 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
-#include <omp.h>
-
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/simulation/random.h>
+#include <pcl_hfl/threading.h>
 
 namespace pcl_hfl {
 namespace simulation {
@@ -76,7 +75,7 @@ void LidarSimulator::scan(const Trajectory& platform, std::uint64_t frame, doubl
   const float range_max = static_cast<float>(m.range_max), range_min = static_cast<float>(m.range_min);
   const float sep = static_cast<float>(m.return_separation), noise = static_cast<float>(m.range_noise);
   const float jitter = static_cast<float>(m.divergence / 4.0);  // 2 sigma = the half-angle of the cone
-  const int threads = threads_ > 0 ? threads_ : omp_get_max_threads();
+  const int threads = threads_ > 0 ? threads_ : getNumThreads();
 
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
   for (long b = 0; b < blocks; ++b) {

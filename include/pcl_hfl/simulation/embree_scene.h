@@ -1,9 +1,9 @@
 #pragma once
-/** \file embree_scene.h The ray tracer: Intel Embree 3 BVHs over one region of a world on one day. Each object
- *  prototype is its own BVH, placed by instances (a forest of 20,000 trees holds a few dozen tree meshes); terrain
- *  and buildings are unique geometry meshed only over the region, so memory stays bounded for worlds of any size.
- *  Prototypes are cut into compact parts (a trunk segment, a crown clump), each instanced on its own, so the
- *  top-level BVH bounds geometry tightly instead of by whole trees. Embree stays behind this header. */
+/** \file embree_scene.h The ray tracer: Intel Embree 3 BVHs over one region of a world on one day. Object
+ *  prototypes are built once and placed by instances (a forest of 20,000 trees holds a few dozen tree meshes), each
+ *  prototype cut into compact parts (a trunk segment, a crown clump) instanced on their own, so the top-level BVH
+ *  bounds geometry tightly instead of by whole trees. Terrain (an Embree grid) and buildings are unique geometry
+ *  meshed only over the region, so memory stays bounded for worlds of any size. Embree stays behind this header. */
 #include <cstddef>
 #include <cstdint>
 #include <memory>

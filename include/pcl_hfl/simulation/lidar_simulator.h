@@ -55,7 +55,7 @@ class LidarSimulator {
   TraversalMode getTraversalMode() const { return mode_; }
   void setPointFrame(PointFrame frame) { point_frame_ = frame; }
   PointFrame getPointFrame() const { return point_frame_; }
-  /** OpenMP threads for one frame (0 = the OpenMP default). */
+  /** OpenMP threads for one frame (0 = pcl_hfl::getNumThreads()). */
   void setThreads(int threads) { threads_ = threads; }
   const ScannerModel& getModel() const { return model_; }
 

@@ -27,7 +27,7 @@ struct SimulationConfig {
   bool scan_labels = true;                   ///< per-point material codes of ground scans in truth/scan_labels/
   bool realism = true;                       ///< compute realism.json after scanning
   bool pictures = false;                     ///< extra pictures in pictures/ (a scan, a submap pair, a tile)
-  int threads = 0;                           ///< 0 = all cores
+  int threads = 0;                           ///< 0 = pcl_hfl::getNumThreads() (ray casting) / all cores (BVH builds)
   TraversalMode traversal_mode = TraversalMode::kSingle;
   double chunk_length = 150.0;  ///< metres of trajectory covered by one scene region (plus the sensor's reach)
 
