@@ -316,25 +316,14 @@ std::string encodeDescriptorFile(const DescriptorSet& set, DescriptorFileFormat 
   throw InvalidInputError("unknown descriptor format");
 }
 
-<<<<<<< HEAD
 DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path,
                                    const DescriptorReadOptions& options) {
-  if (bytes.size() >= sizeof(kMagic) && bytes.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) == 0)
-    return decodeBinary(bytes, path);
-  if (startsWith(bytes, "# .PCD") || startsWith(bytes, "VERSION") || startsWith(bytes, kPcdMetaTag))
-    return decodePcd(bytes, path, options);
-  if (bytes.empty()) throw FormatError(path + ": empty file, not a descriptor file");
-  if (bytes.size() < sizeof(kMagic) && bytes.compare(0, bytes.size(), kMagic, bytes.size()) == 0)
-    throw FormatError(path + ": truncated file (inside the magic)");
-  throw FormatError(path + ": not a pcl_hfl descriptor file (neither the .desc magic nor a PCD header)");
-=======
-DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& path) {
   return guardReader(path, [&] {
     DescriptorSet set;
     if (bytes.size() >= sizeof(kMagic) && bytes.compare(0, sizeof(kMagic), kMagic, sizeof(kMagic)) == 0)
       set = decodeBinary(bytes, path);
     else if (startsWith(bytes, "# .PCD") || startsWith(bytes, "VERSION") || startsWith(bytes, kPcdMetaTag))
-      set = decodePcd(bytes, path);
+      set = decodePcd(bytes, path, options);
     else if (bytes.empty())
       throw FormatError(path + ": empty file, not a descriptor file");
     else if (bytes.size() < sizeof(kMagic) && bytes.compare(0, bytes.size(), kMagic, bytes.size()) == 0)
@@ -348,7 +337,6 @@ DescriptorSet decodeDescriptorFile(const std::string& bytes, const std::string& 
     }
     return set;
   });
->>>>>>> rel
 }
 
 DescriptorSet readDescriptorFile(const std::string& path, const DescriptorReadOptions& options) {
