@@ -30,6 +30,9 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(BLAS REQUIRED)
 # FLANN's headers (through PCL's kd-tree templates) call LZ4; PCL's own targets do not carry it.
 find_library(PCL_HFL_LZ4_LIBRARY NAMES lz4 REQUIRED)
+# Weights digests (src/io/digest.cpp): XXH3 hashes a 140 MB weights file in tens of milliseconds.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 
 # Two libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
 #  core  - point types, PCD/descriptor/index files, filters, octree, retrieval, evaluation, datasets; no LibTorch,
@@ -62,7 +65,7 @@ target_compile_definitions(pcl_hfl_core PUBLIC ${PCL_DEFINITIONS}
 target_link_libraries(pcl_hfl_core
   PUBLIC pcl_common pcl_io pcl_kdtree pcl_search pcl_filters pcl_registration Eigen3::Eigen OpenMP::OpenMP_CXX
          ${PCL_HFL_LZ4_LIBRARY}
-  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS ${CMAKE_DL_LIBS})
+  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH ${CMAKE_DL_LIBS})
 
 add_library(pcl_hfl_model SHARED ${PCL_HFL_MODEL_SOURCES})
 add_library(pcl_hfl::model ALIAS pcl_hfl_model)

@@ -16,6 +16,8 @@
 #include <pcl_hfl/io/descriptor_cloud.h>
 #include <pcl_hfl/point_types.h>
 
+#include "io/model_identity_json.h"
+
 using namespace pcl_hfl;
 
 namespace {
@@ -176,6 +178,22 @@ TEST(DescriptorFile, ReadingSeveralFilesRefusesMixedModelsOrDims) {
       EXPECT_NE(std::string(e.what()).find("mismatch"), std::string::npos) << e.what();
     }
   }
+}
+
+TEST(DescriptorFile, PrecisionIsPartOfTheIdentity) {
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
+  auto bf16 = makeSet(2, 256, 9);
+  bf16.model.precision = "bf16";
+  io::writeDescriptorFile(dir + "/bf16.desc", bf16);
+  io::writeDescriptorFile(dir + "/fp32.desc", makeSet(2, 256, 10));
+  EXPECT_EQ(io::readDescriptorFile(dir + "/bf16.desc").model.precision, "bf16");
+  EXPECT_THROW(io::readDescriptorFiles({dir + "/fp32.desc", dir + "/bf16.desc"}), InvalidInputError);
+  // Identities written before the field existed are float32 ones.
+  const auto old = io::modelIdentityFromJson(
+      nlohmann::json{{"preset", "cswp"}, {"config_hash", "c"}, {"weights_hash", "w"}, {"preprocessing", "p"}}, "old");
+  EXPECT_EQ(old.precision, "fp32");
+  EXPECT_EQ(io::modelIdentityFromJson(io::toJson(bf16.model), "new"), bf16.model);
 }
 
 TEST(PointTypes, SignaturePcdRoundTripThroughPcl) {

@@ -12,11 +12,14 @@
 #include <torch/csrc/autograd/grad_mode.h>
 
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/model/hotformerloc.h>
+#include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/threading.h>
 
 #include "model/network.h"
 #include "fixture_support.h"
+#include "test_support.h"
 
 namespace {
 
@@ -172,12 +175,115 @@ TEST_P(ModelParity, FacadeMatchesAndCheckpointGivesSameWeights) {
   }
 }
 
+TEST_P(ModelParity, InferenceKernelsMatchTheDifferentiablePath) {
+  // Inference runs fused kernels (depth-wise conv, biased softmax); with autograd on, the LibTorch ops of training.
+  const Fixture fx = loadFixture(GetParam());
+  pcl_hfl::model::HotFormerLocNet net(fx.cfg);
+  pcl_hfl::model::loadWeightsFile(*net, fx.dir + "/weights.pth");
+  net->eval();
+  const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
+  const auto ctx = pcl_hfl::model::buildOctreeContext(buildOctree(golden, fx.cfg.octree_depth), fx.cfg);
+  const auto reference = net->forward(ctx).detach();
+  c10::InferenceMode guard;
+  EXPECT_LT((net->forward(ctx) - reference).abs().max().item<double>(), 1e-6);
+}
+
+TEST_P(ModelParity, LoadingWithoutRandomInitialisationGivesTheSameWeights) {
+  const Fixture fx = loadFixture(GetParam());
+  const std::string weights = fx.dir + "/weights.pth";
+  pcl_hfl::HotFormerLoc drawn(fx.cfg, 3);
+  drawn.loadWeights(weights);
+  const pcl_hfl::HotFormerLoc direct = pcl_hfl::HotFormerLoc::fromWeights(fx.cfg, weights);
+  const pcl_hfl_test::TempDir tmp;
+  drawn.saveWeights(tmp.file("drawn.pth"));
+  direct.saveWeights(tmp.file("direct.pth"));
+  EXPECT_TRUE(pcl_hfl::io::readFile(tmp.file("drawn.pth")) == pcl_hfl::io::readFile(tmp.file("direct.pth")));
+  const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
+  const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
+  EXPECT_EQ(drawn.computeDescriptors(octree), direct.computeDescriptors(octree));
+}
+
+/** Allows bf16 on CPUs without bf16 instructions (emulated by oneDNN) for the scope, as users can to check it. */
+class Bf16Emulation {
+ public:
+  Bf16Emulation() { ::setenv("PCL_HFL_BF16_EMULATION", "1", 1); }
+  ~Bf16Emulation() { ::unsetenv("PCL_HFL_BF16_EMULATION"); }
+};
+
+double cosine(const float* a, const float* b, std::size_t n) {
+  double ab = 0, aa = 0, bb = 0;
+  for (std::size_t i = 0; i < n; ++i) ab += double(a[i]) * b[i], aa += double(a[i]) * a[i], bb += double(b[i]) * b[i];
+  return ab / std::sqrt(aa * bb);
+}
+
+TEST_P(ModelParity, Bf16DescriptorsAgreeWithFloat32) {
+  const Fixture fx = loadFixture(GetParam());
+  const Bf16Emulation emulation;
+  pcl_hfl::HotFormerLoc model = pcl_hfl::HotFormerLoc::fromWeights(fx.cfg, fx.dir + "/weights.pth");
+  for (const auto& batch : fx.batches) {
+    const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + batch + ".pt");
+    const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
+    model.setPrecision(pcl_hfl::Precision::kFloat32);
+    const auto fp32 = model.computeDescriptors(octree);
+    model.setPrecision(pcl_hfl::Precision::kBFloat16);
+    const auto bf16 = model.computeDescriptors(octree);
+    EXPECT_NE(fp32, bf16);  // bf16 really ran
+    const std::size_t dim = static_cast<std::size_t>(model.getDescriptorSize());
+    for (std::size_t c = 0; c * dim < fp32.size(); ++c) {
+      const double cos = cosine(fp32.data() + c * dim, bf16.data() + c * dim, dim);
+      EXPECT_GE(cos, 0.999) << batch << " cloud " << c;
+      std::printf("[bf16] %s %s cloud %zu: cosine to fp32 %.6f\n", GetParam().c_str(), batch.c_str(), c, cos);
+    }
+  }
+}
+
 TEST_P(ModelParity, OctreeOfAnotherDepthIsRejected) {
   const Fixture fx = loadFixture(GetParam());
   const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_b1.pt");
   const Octree octree = buildOctree(golden, fx.cfg.octree_depth + 1);
   pcl_hfl::HotFormerLoc model(fx.cfg);
   EXPECT_THROW(model.computeDescriptors(octree), pcl_hfl::InvalidInputError);
+}
+
+TEST(Precision, Bf16IsRefusedWithoutBf16Instructions) {
+  if (pcl_hfl::cpuHasBf16()) GTEST_SKIP() << "this CPU has AVX512_BF16: nothing to refuse";
+  pcl_hfl::ModelSource source;
+  source.random_weights = true;
+  source.precision = pcl_hfl::Precision::kBFloat16;
+  EXPECT_THROW(pcl_hfl::loadModel(source), pcl_hfl::ModelError);  // refused before the network is built
+  PCL_HFL_REQUIRE_SHARED(kFixtures + "/tiny-cswp/weights.pth");
+  pcl_hfl::HotFormerLoc model(loadFixture("tiny-cswp").cfg);
+  try {
+    model.setPrecision(pcl_hfl::Precision::kBFloat16);
+    FAIL() << "bf16 accepted on a CPU without bf16 instructions";
+  } catch (const pcl_hfl::ModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("AVX512_BF16"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(model.getPrecision(), pcl_hfl::Precision::kFloat32);
+}
+
+TEST(Precision, IsPartOfTheModelIdentity) {
+  pcl_hfl::ModelSource source;
+  source.random_weights = true;
+  const auto fp32 = pcl_hfl::modelIdentity(source);
+  source.precision = pcl_hfl::Precision::kBFloat16;
+  const auto bf16 = pcl_hfl::modelIdentity(source);
+  EXPECT_EQ(fp32.precision, "fp32");
+  EXPECT_EQ(bf16.precision, "bf16");
+  EXPECT_NE(fp32, bf16);
+  EXPECT_EQ(pcl_hfl::parsePrecision(pcl_hfl::toString(pcl_hfl::Precision::kBFloat16)), pcl_hfl::Precision::kBFloat16);
+  EXPECT_THROW(pcl_hfl::parsePrecision("fp16"), pcl_hfl::InvalidInputError);
+}
+
+TEST(Precision, WeightsDigestIsVersioned) {
+  PCL_HFL_REQUIRE_SHARED(kFixtures + "/tiny-cswp/weights.pth");
+  const pcl_hfl_test::Fixture f = pcl_hfl_test::loadFixture("tiny-cswp");
+  pcl_hfl::ModelSource source;
+  source.config_path = f.dir + "/model.cfg";
+  source.weights_path = f.dir + "/weights.pth";
+  source.octree_depth = f.octree_depth;
+  source.normalize_points = f.normalize_points;
+  EXPECT_EQ(pcl_hfl::modelIdentity(source).weights_hash.rfind("xxh3-64:", 0), 0u);
 }
 
 INSTANTIATE_TEST_SUITE_P(Fixtures, ModelParity, ::testing::Values("tiny-cswp", "tiny-wildplaces", "tiny-oxford"),

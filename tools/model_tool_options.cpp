@@ -16,6 +16,7 @@ pcl_hfl::ModelSource toModelSource(const ModelOptions& o) {
   s.octree_depth = o.octree_depth;
   if (!o.coordinates.empty()) s.coordinates = o.coordinates;
   s.crop_radius = o.crop_radius;
+  s.precision = pcl_hfl::parsePrecision(o.precision);
   pcl_hfl::setNumThreads(o.threads);
   return s;
 }

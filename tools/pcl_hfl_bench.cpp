@@ -38,7 +38,7 @@ double peakRssMiB() {
 
 int main(int argc, char** argv) {
   return runTool("pcl_hfl_bench", [&]() -> int {
-    std::string cloud_path;
+    std::string cloud_path, save_weights;
     int runs = 5, warmup = 1, batch = 1, synthetic = 0;
     ModelOptions model_opts;
     po::options_description opts(
@@ -46,20 +46,29 @@ int main(int argc, char** argv) {
         "Times preprocessing + octree + network for one cloud (repeated --batch times in one batch).\n"
         "Without --weights the network has seeded random weights (the cost does not depend on the values).\n"
         "Example: pcl_hfl_bench --cloud karawatha.voxel0.8.pcd --preset cs-wild-places --threads 2\n"
+        "         pcl_hfl_bench --preset cs-wild-places --save-weights full.pth   (a full-size weights file)\n"
         "Options");
     opts.add_options()("help,h", "print this help")(
         "cloud", po::value(&cloud_path), "input PCD (x y z)")(
         "synthetic", po::value(&synthetic), "instead of --cloud: N seeded random points in [-1,1]^3")(
         "runs", po::value(&runs)->default_value(runs), "timed runs")(
         "warmup", po::value(&warmup)->default_value(warmup), "untimed runs first")(
-        "batch", po::value(&batch)->default_value(batch), "clouds per batch (copies of the input)");
+        "batch", po::value(&batch)->default_value(batch), "clouds per batch (copies of the input)")(
+        "save-weights", po::value(&save_weights),
+        "write the model's weights (the official .pth layout) to FILE and exit: with seeded random weights, a "
+        "full-size file for timing the loading");
     opts.add(modelOptionsDescription(model_opts));
     po::variables_map vm;
     if (!parseCommandLine(argc, argv, opts, vm)) return kExitOk;
+    if (model_opts.weights_path.empty()) model_opts.random_weights = true;
+    if (!save_weights.empty()) {
+      pcl_hfl::loadModel(toModelSource(model_opts)).model->saveWeights(save_weights);
+      std::printf("wrote %s\n", save_weights.c_str());
+      return kExitOk;
+    }
     if (cloud_path.empty() == (synthetic <= 0)) throw po::error("give exactly one of --cloud FILE and --synthetic N");
     if (runs < 1 || warmup < 0 || batch < 1) throw po::error("--runs and --batch must be >= 1, --warmup >= 0");
 
-    if (model_opts.weights_path.empty()) model_opts.random_weights = true;
     const pcl_hfl::LoadedModel loaded = pcl_hfl::loadModel(toModelSource(model_opts));
     const int used_threads = pcl_hfl::getNumThreads();
     const pcl_hfl::ModelConfig& cfg = loaded.model->getConfig();
@@ -91,8 +100,9 @@ int main(int argc, char** argv) {
       t_net.push_back(all - oct);
       t_total.push_back(all);
     }
-    std::printf("cloud %s: %zu points, %zu leaves at depth %d, batch %d, %d threads, %d runs\n", cloud_path.c_str(),
-                static_cast<std::size_t>(raw.rows()), leaves, cfg.octree_depth, batch, used_threads, runs);
+    std::printf("cloud %s: %zu points, %zu leaves at depth %d, batch %d, %d threads, %s, %d runs\n",
+                cloud_path.c_str(), static_cast<std::size_t>(raw.rows()), leaves, cfg.octree_depth, batch,
+                used_threads, pcl_hfl::toString(model.getPrecision()).c_str(), runs);
     std::printf("median seconds: total %.4f  preprocessing %.4f  octree %.4f  network %.4f\n", median(t_total),
                 median(t_prep), median(t_octree), median(t_net));
     std::printf("min total %.4f  max total %.4f  peak RSS %.1f MiB (%.1f MiB once the model was ready)\n",

@@ -57,6 +57,9 @@ po::options_description modelOptionsDescription(ModelOptions& o) {
     ("crop-radius", optionalValue(&o.crop_radius),
      "keep points within R m (horizontally) of the sensor first (0: all; default: the config's crop_radius). "
      "Raw 360-degree scans need one for training; describe with the value the model was trained with")
+    ("precision", po::value(&o.precision)->default_value(o.precision),
+     "fp32 | bf16: matrix products in bf16 (needs a CPU with AVX512_BF16; descriptors of the two precisions are "
+     "different models and never mix)")
     ("threads", po::value(&o.threads)->default_value(0), "threads (0: $OMP_NUM_THREADS or all cores)");
   return d;
 }
@@ -69,6 +72,8 @@ void validateModelOptions(const ModelOptions& o) {
   if (!o.coordinates.empty() && o.coordinates != "cartesian" && o.coordinates != "cylindrical")
     throw po::error("--coordinates must be cartesian or cylindrical, not '" + o.coordinates + "'");
   if (o.threads < 0) throw po::error("--threads must be >= 0");
+  if (o.precision != "fp32" && o.precision != "bf16")
+    throw po::error("--precision must be fp32 or bf16, not '" + o.precision + "'");
   if (!o.hasModel()) throw po::error("--weights FILE is required (or --random-weights for pipeline tests)");
 }
 
@@ -93,6 +98,7 @@ std::vector<std::string> modelArguments(const ModelOptions& o) {
     r << *o.crop_radius;
     add("--crop-radius", r.str());
   }
+  if (o.precision != "fp32") add("--precision", o.precision);
   add("--threads", std::to_string(o.threads));
   return a;
 }

@@ -61,6 +61,7 @@ struct ModelOptions {
   std::optional<int> octree_depth;
   std::optional<double> crop_radius;
   std::string coordinates;
+  std::string precision = "fp32";
   int threads = 0;
   /** True when weights or random weights were given, i.e. a model can be loaded. */
   bool hasModel() const { return random_weights || !weights_path.empty(); }

@@ -48,6 +48,7 @@ io::ModelIdentity identityOf(const ModelSource& source, const ModelConfig& confi
     radius << config.crop_radius;
     id.preprocessing += ";crop=" + radius.str();
   }
+  id.precision = toString(source.precision);
   return id;
 }
 
@@ -64,22 +65,26 @@ LoadedModel loadModel(const ModelSource& source) {
   LoadedModel out;
   out.preprocessing = config.preprocessing();
   out.identity = identityOf(source, config);
-  out.model = std::make_shared<HotFormerLoc>(config, source.seed);
-  if (!source.random_weights) {
+  HotFormerLoc::requirePrecision(source.precision);
+  if (source.random_weights) {
+    out.model = std::make_shared<HotFormerLoc>(config, source.seed);
+  } else {
     try {
-      out.model->loadWeights(source.weights_path);
+      out.model = std::make_shared<HotFormerLoc>(HotFormerLoc::fromWeights(config, source.weights_path));
     } catch (const ModelError& e) {  // the key is named; say which file and model too
       throw ModelError("weights '" + source.weights_path + "' do not fit the " +
                        (source.config_path.empty() ? "preset '" + source.preset + "'" : "config '" + source.config_path + "'") +
                        ": " + e.what());
     }
   }
+  out.model->setPrecision(source.precision);
   return out;
 }
 
 nlohmann::json toJson(const ModelSource& s) {
   nlohmann::json j = {{"preset", s.preset}, {"config_path", s.config_path}, {"weights_path", s.weights_path},
-                      {"random_weights", s.random_weights}, {"seed", s.seed}};
+                      {"random_weights", s.random_weights}, {"seed", s.seed},
+                      {"precision", toString(s.precision)}};
   if (s.octree_depth) j["octree_depth"] = *s.octree_depth;
   if (s.normalize_points) j["normalize_points"] = *s.normalize_points;
   if (s.coordinates) j["coordinates"] = *s.coordinates;
@@ -98,6 +103,7 @@ ModelSource modelSourceFromJson(const nlohmann::json& j) {
   if (j.contains("normalize_points")) s.normalize_points = j.at("normalize_points").get<bool>();
   if (j.contains("coordinates")) s.coordinates = j.at("coordinates").get<std::string>();
   if (j.contains("crop_radius")) s.crop_radius = j.at("crop_radius").get<double>();
+  if (j.contains("precision")) s.precision = parsePrecision(j.at("precision").get<std::string>());
   return s;
 }
 

@@ -1,6 +1,7 @@
 #include "model/network.h"
 
 #include "model/gradient_checkpoint.h"
+#include "model/inference_kernels.h"
 
 #include <algorithm>
 #include <atomic>
@@ -33,19 +34,29 @@ at::Tensor padRows(const at::Tensor& x, std::int64_t rows) {
   return rows == x.size(0) ? x : at::constant_pad_nd(x, {0, 0, 0, rows - x.size(0)});
 }
 
-/** softmax(q*scale @ k^T + bias) @ v over qkv (..., T, 3C) laid out as the official (T, 3, H, C/H).
+/** 1/sqrt(head dim) of qkv (..., 3C). */
+double attentionScale(const at::Tensor& qkv, int heads) {
+  return 1.0 / std::sqrt(static_cast<double>(qkv.size(-1) / 3 / heads));
+}
+
+/** softmax(q*scale @ k^T + bias) @ v over qkv (..., T, 3C) laid out as the official (T, 3, H, C/H), differentiable
+ *  (training; inference runs windowAttention of inference_kernels.h).
  *  \param bias broadcastable to (W, H, T, T), or undefined. \param leaky/leaky_mask windows needing the id mask. */
 at::Tensor attentionCore(const at::Tensor& qkv, int heads, const at::Tensor& bias, const at::Tensor& leaky,
                          const at::Tensor& leaky_mask) {
   const std::int64_t W = qkv.size(0), T = qkv.size(1), C = qkv.size(2) / 3, d = C / heads;
   const auto parts = qkv.view({W, T, 3, heads, d}).permute({2, 0, 3, 1, 4});
-  const double scale = 1.0 / std::sqrt(static_cast<double>(d));
-  auto attn = at::matmul(parts[0] * scale, parts[1].transpose(-2, -1));
+  auto attn = at::matmul(parts[0] * attentionScale(qkv, heads), parts[1].transpose(-2, -1));
   if (bias.defined()) attn = attn + bias;
   if (leaky.defined() && leaky.numel() > 0)
     attn.index_add_(0, leaky, leaky_mask.expand({leaky.size(0), heads, T, T}).contiguous());
   attn = at::softmax(attn, -1);
   return at::matmul(attn, parts[2]).transpose(1, 2).reshape({W, T, C});
+}
+
+/** A bf16 copy for the matrix products of bf16 mode, or undefined (float32 mode). */
+at::Tensor lowPrecisionCopy(const at::Tensor& t, bool bf16) {
+  return bf16 ? t.detach().to(at::kBFloat16).contiguous() : at::Tensor();
 }
 
 /** Cloud index of every row of a depth (rows are batch-major). */
@@ -79,20 +90,36 @@ void setChunkBytes(std::int64_t bytes) { chunk_bytes = std::max<std::int64_t>(1,
 
 // ---------------------------------------------------------------------------------------------------- primitives
 
+LinearImpl::LinearImpl(int in, int out) {
+  weight = register_parameter("weight", at::empty({out, in}));
+  bias = register_parameter("bias", at::empty({out}));
+}
+
+at::Tensor LinearImpl::forward(const at::Tensor& x) {
+  if (!weight_bf16.defined()) return at::linear(x, weight, bias);
+  return at::linear(x.to(at::kBFloat16), weight_bf16).to(at::kFloat).add_(bias);
+}
+
 OctreeConvImpl::OctreeConvImpl(int kdim, int in, int out, bool with_bias) {
-  weights = register_parameter("weights", at::zeros({kdim, in, out}));
-  if (with_bias) bias = register_parameter("bias", at::zeros({out}));
+  weights = register_parameter("weights", at::empty({kdim, in, out}));
+  if (with_bias) bias = register_parameter("bias", at::empty({out}));
 }
 
 at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
   // Gather (rows, k*Cin) and multiply once by W viewed as (k*Cin, Cout), as ocnn does; in row chunks so the gather
-  // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults).
-  const auto xz = withZeroRow(x);
-  const auto w = weights.view({-1, weights.size(2)});
+  // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults). In bf16
+  // mode the rows are gathered as bf16 (half the bytes).
+  const bool bf16 = weights_bf16.defined();
+  const auto xz = withZeroRow(bf16 ? x.to(at::kBFloat16) : x);
+  const auto w = bf16 ? weights_bf16 : weights.view({-1, weights.size(2)});
   const std::int64_t rows = idx.size(0), kdim = idx.size(1);
   const std::int64_t chunk = std::max<std::int64_t>(256, chunk_bytes.load() / (kdim * x.size(1) * 4));
   auto conv = [&](std::int64_t first, std::int64_t n) {
     const auto g = xz.index_select(0, idx.narrow(0, first, n).reshape({-1})).view({n, -1});
+    if (bf16) {
+      auto y = at::mm(g, w).to(at::kFloat);
+      return bias.defined() ? y.add_(bias) : y;
+    }
     return bias.defined() ? at::addmm(bias, g, w) : at::mm(g, w);
   };
   if (rows <= chunk) return conv(0, rows);
@@ -102,15 +129,16 @@ at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
 }
 
 OctreeDWConvImpl::OctreeDWConvImpl(int channels) {
-  weights = register_parameter("weights", at::zeros({27, 1, channels}));
+  weights = register_parameter("weights", at::empty({27, 1, channels}));
 }
 
-at::Tensor OctreeDWConvImpl::forward(const at::Tensor& x, const at::Tensor& neighbours_t) {
+at::Tensor OctreeDWConvImpl::forward(const at::Tensor& x, const DepthTables& dt) {
+  const auto w = weights.view({27, -1});
+  if (!at::GradMode::is_enabled()) return depthwiseConv(x.contiguous(), dt.neighbours, w);
   // Slot by slot: (N, C) buffers stay cache-sized instead of one (N, 27, C) gather.
   const auto xz = withZeroRow(x);
-  const auto w = weights.view({27, -1});
-  auto out = xz.index_select(0, neighbours_t[0]) * w[0];
-  for (int k = 1; k < 27; ++k) out.addcmul_(xz.index_select(0, neighbours_t[k]), w[k]);
+  auto out = xz.index_select(0, dt.neighbours_t[0]) * w[0];
+  for (int k = 1; k < 27; ++k) out.addcmul_(xz.index_select(0, dt.neighbours_t[k]), w[k]);
   return out;
 }
 
@@ -129,36 +157,63 @@ CpeImpl::CpeImpl(int channels) {
   norm = register_module("norm", layerNorm(channels));
 }
 
-at::Tensor CpeImpl::forward(const at::Tensor& x, const at::Tensor& neighbours_t) {
-  return norm->forward(conv->forward(x, neighbours_t));
-}
+at::Tensor CpeImpl::forward(const at::Tensor& x, const DepthTables& dt) { return norm->forward(conv->forward(x, dt)); }
 
 MlpImpl::MlpImpl(int in, int hidden, int out) {
-  fc1 = register_module("fc1", torch::nn::Linear(in, hidden));
-  fc2 = register_module("fc2", torch::nn::Linear(hidden, out));
+  fc1 = register_module("fc1", Linear(in, hidden));
+  fc2 = register_module("fc2", Linear(hidden, out));
 }
 
-at::Tensor MlpImpl::forward(const at::Tensor& x) {
+at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
   const std::int64_t rows = x.dim() == 2 ? x.size(0) : 0;
+  if (at::GradMode::is_enabled() || rows == 0) {
+    const auto y = fc2->forward(at::gelu(fc1->forward(x)));
+    return skip.defined() ? skip + y : y;
+  }
+  // Row chunks keep the 4x-wide hidden rows small; fc2 accumulates into the output rows (with the skip rows and
+  // the bias already there), so no separate copy or residual pass.
   const std::int64_t chunk = std::max<std::int64_t>(256, chunk_bytes.load() / (fc1->weight.size(0) * 4));
-  if (at::GradMode::is_enabled() || rows <= chunk) return fc2->forward(at::gelu(fc1->forward(x)));
   auto out = at::empty({rows, fc2->weight.size(0)}, x.options());
   for (std::int64_t s = 0; s < rows; s += chunk) {
     const std::int64_t n = std::min(chunk, rows - s);
-    out.narrow(0, s, n).copy_(fc2->forward(at::gelu(fc1->forward(x.narrow(0, s, n)))));
+    auto h = fc1->forward(x.narrow(0, s, n));
+    at::gelu_(h);
+    auto o = out.narrow(0, s, n);  // rows of a contiguous tensor: the products land in place
+    if (fc2->weight_bf16.defined()) {
+      o.copy_(fc2->forward(h));
+      if (skip.defined()) o.add_(skip.narrow(0, s, n));
+    } else if (skip.defined()) {
+      at::add_out(o, skip.narrow(0, s, n), fc2->bias);
+      o.addmm_(h, fc2->weight.t());
+    } else {
+      at::addmm_out(o, fc2->bias, h, fc2->weight.t());
+    }
   }
   return out;
 }
 
 RpeImpl::RpeImpl(int patch_size, int dilation, int heads) {
   const int bnd = rpeBound(patch_size, dilation);
-  rpe_table = register_parameter("rpe_table", at::zeros({3 * (2 * bnd + 1), heads}));
+  rpe_table = register_parameter("rpe_table", at::empty({3 * (2 * bnd + 1), heads}));
 }
 
-at::Tensor RpeImpl::forward(const WindowLayout& wl, std::int64_t first, std::int64_t count) {
+void RpeImpl::check(const WindowLayout& wl) const {
   if (rpe_table.size(0) != wl.rpe_rows)
     throw ModelError("RPE table of " + std::to_string(rpe_table.size(0)) + " rows used with a window layout of " +
                      std::to_string(wl.rpe_rows));
+}
+
+void RpeImpl::kernelBias(const WindowLayout& wl, RpeBias& b) const {
+  check(wl);
+  b.table = at::cat({rpe_table, at::zeros({1, rpe_table.size(1)}, rpe_table.options())}).t().contiguous();
+  b.xyz = wl.rpe_xyz.data_ptr<std::int64_t>();
+  b.rows = wl.rpe_rows;
+  b.bound = wl.rpe_bound;
+  b.relay = wl.relay;
+}
+
+at::Tensor RpeImpl::forward(const WindowLayout& wl, std::int64_t first, std::int64_t count) {
+  check(wl);
   // Sum of the three per-axis rows per (i, j) as one embedding-bag gather; row of axis a for token pair (i, j):
   // a * R + clamp(xyz_i - xyz_j, -bnd, bnd) + bnd. The relay token's index points at an appended zero row.
   const auto table = wl.relay ? withZeroRow(rpe_table) : rpe_table;
@@ -177,8 +232,8 @@ at::Tensor RpeImpl::forward(const WindowLayout& wl, std::int64_t first, std::int
 }
 
 OctreeAttentionImpl::OctreeAttentionImpl(int dim, int heads_, int patch_size, int dilation) : heads(heads_) {
-  qkv = register_module("qkv", torch::nn::Linear(dim, 3 * dim));
-  proj = register_module("proj", torch::nn::Linear(dim, dim));
+  qkv = register_module("qkv", Linear(dim, 3 * dim));
+  proj = register_module("proj", Linear(dim, dim));
   rpe = register_module("rpe", Rpe(patch_size, dilation, heads));
 }
 
@@ -188,25 +243,40 @@ void OctreeAttentionImpl::attend(const WindowLayout& wl,
   const std::int64_t T = wl.length, nw = wl.num_windows, dil = wl.dilation;
   // Logits/bias chunks are sized by chunk_bytes; the qkv and proj GEMMs get ~2048 rows per call at the default
   // (chunk_bytes / 512, at most 2048): 512-row calls cost ~10% of the forward here. Tiny chunk_bytes (tests) make
-  // both levels one dilation block.
+  // both levels one dilation block. Without autograd the fused kernel keeps no logits: only the GEMM chunks remain.
+  const bool fused = !at::GradMode::is_enabled();
   const std::int64_t bytes = chunk_bytes.load();
   const std::int64_t fit = std::max<std::int64_t>(1, bytes / (heads * T * T * 4));
   const std::int64_t inner = std::max<std::int64_t>(1, fit / dil) * dil;
   const std::int64_t gemm_rows = std::min<std::int64_t>(2048, bytes / 512);
-  const std::int64_t outer = std::max(inner, (gemm_rows / T + dil) / dil * dil);
+  const std::int64_t gemm_windows = (gemm_rows / T + dil) / dil * dil;
+  const std::int64_t outer = fused ? gemm_windows : std::max(inner, gemm_windows);
   const auto& leaky = wl.leaky_list;
+  RpeBias bias;
+  if (fused) rpe->kernelBias(wl, bias);
+  const float* masks = wl.leaky_mask.numel() ? wl.leaky_mask.data_ptr<float>() : nullptr;
   for (std::int64_t s = 0; s < nw; s += outer) {
     const std::int64_t n = std::min(outer, nw - s);
     const auto qkv = qkv_of(s, n);
+    const auto lo = std::lower_bound(leaky.begin(), leaky.end(), s) - leaky.begin();
+    const auto hi = std::lower_bound(leaky.begin(), leaky.end(), s + n) - leaky.begin();
+    if (fused) {
+      std::vector<std::int64_t> mask_of(hi > lo ? static_cast<std::size_t>(n) : 0, -1);
+      for (auto l = lo; l < hi; ++l) mask_of[static_cast<std::size_t>(leaky[l] - s)] = l;
+      RpeBias chunk = bias;
+      chunk.xyz += s * T * 3;
+      emit(s, n, windowAttention(qkv, heads, static_cast<float>(attentionScale(qkv, heads)), &chunk, masks, mask_of));
+      continue;
+    }
     std::vector<at::Tensor> parts;
     for (std::int64_t i = 0; i < n; i += inner) {
       const std::int64_t m = std::min(inner, n - i), first = s + i;
-      const auto lo = std::lower_bound(leaky.begin(), leaky.end(), first) - leaky.begin();
-      const auto hi = std::lower_bound(leaky.begin(), leaky.end(), first + m) - leaky.begin();
+      const auto l0 = std::lower_bound(leaky.begin() + lo, leaky.begin() + hi, first) - leaky.begin();
+      const auto l1 = std::lower_bound(leaky.begin() + lo, leaky.begin() + hi, first + m) - leaky.begin();
       at::Tensor lk, lm;
-      if (hi > lo) {
-        lk = wl.leaky.narrow(0, lo, hi - lo) - first;
-        lm = wl.leaky_mask.narrow(0, lo, hi - lo);
+      if (l1 > l0) {
+        lk = wl.leaky.narrow(0, l0, l1 - l0) - first;
+        lm = wl.leaky_mask.narrow(0, l0, l1 - l0);
       }
       parts.push_back(attentionCore(qkv.narrow(0, i, m), heads, rpe->forward(wl, first, m), lk, lm));
     }
@@ -247,7 +317,7 @@ at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const Window
 }
 
 at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt) {
-  x = x + cpe->forward(x, dt.neighbours_t);
+  x = x + cpe->forward(x, dt);
   auto a = attentionBranch(x, wl);
   if (is_training() && drop_path > 0.0) {
     const auto rows = rowClouds(dt.batch_count, x.device());
@@ -257,7 +327,7 @@ at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, con
   }
   x = x + a;
   a.reset();
-  return x + mlp->forward(norm2->forward(x));
+  return mlp->forward(norm2->forward(x), x);
 }
 
 HosaBlockImpl::HosaBlockImpl(int dim, int heads, int patch_size) {
@@ -292,7 +362,7 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::attentionBranch(const at::Tenso
 std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
                                                          const DepthTables& dt) {
   const WindowLayout& wl = ll.windows;
-  x = x + cpe->forward(x, dt.neighbours_t);
+  x = x + cpe->forward(x, dt);
   auto [ax, art] = attentionBranch(x, rt, wl);
   if (is_training() && drop_path > 0.0) {
     // Local tokens and relay tokens of one cloud share its draw per branch, as the official batch ids do.
@@ -311,14 +381,14 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tenso
   rt = rt + art;
   ax.reset();
   art.reset();
-  x = x + mlp->forward(norm2->forward(x));
-  rt = rt + mlp->forward(norm2->forward(rt));
+  x = mlp->forward(norm2->forward(x), x);
+  rt = mlp->forward(norm2->forward(rt), rt);
   return {x, rt};
 }
 
 RtAttentionImpl::RtAttentionImpl(int dim, int heads_) : heads(heads_) {
-  qkv = register_module("qkv", torch::nn::Linear(dim, 3 * dim));
-  proj = register_module("proj", torch::nn::Linear(dim, dim));
+  qkv = register_module("qkv", Linear(dim, 3 * dim));
+  proj = register_module("proj", Linear(dim, dim));
 }
 
 at::Tensor RtAttentionImpl::forward(const at::Tensor& x, const at::Tensor& mask) {
@@ -421,7 +491,7 @@ std::vector<at::Tensor> HotFormerStageImpl::forward(at::Tensor x, const OctreeCo
     const LevelLayout& ll = ctx.levels[j];
     const DepthTables& dt = ctx.tables.at(ll.depth);
     // Relay token = mean over the window's tokens of its owner cloud; without ADaPE the mean is of CPE features.
-    const auto src = rt_adape ? feats[j] : relay_tokeniser->cpe->forward(feats[j], dt.neighbours_t);
+    const auto src = rt_adape ? feats[j] : relay_tokeniser->cpe->forward(feats[j], dt);
     const auto windows = padRows(src, ll.windows.num_padded).view({ll.windows.num_windows, ll.windows.patch, -1});
     rts[j] = at::bmm(ll.pool_weights, windows).squeeze(1);
     rt_counts[j] = rts[j].size(0);
@@ -496,7 +566,7 @@ std::vector<at::Tensor> BackboneImpl::forward(const OctreeContext& ctx, Taps* ta
 
 // ---------------------------------------------------------------------------------------------------- pooling
 
-AdaptivePoolingImpl::AdaptivePoolingImpl(int k, int dim) { query = register_parameter("query", at::zeros({k, dim})); }
+AdaptivePoolingImpl::AdaptivePoolingImpl(int k, int dim) { query = register_parameter("query", at::empty({k, dim})); }
 
 at::Tensor AdaptivePoolingImpl::forward(const at::Tensor& x, const PoolLayout& pl) {
   const std::int64_t C = x.size(1);
@@ -508,8 +578,8 @@ at::Tensor AdaptivePoolingImpl::forward(const at::Tensor& x, const PoolLayout& p
 
 MixerLayerImpl::MixerLayerImpl(int dim) {
   // Indices 0..3 as in the official nn.Sequential (index 2 is the parameter-free GELU).
-  mix = register_module("mix", torch::nn::Sequential(layerNorm(dim), torch::nn::Linear(dim, dim), torch::nn::GELU(),
-                                                     torch::nn::Linear(dim, dim)));
+  mix = register_module("mix", torch::nn::Sequential(layerNorm(dim), Linear(dim, dim), torch::nn::GELU(),
+                                                     Linear(dim, dim)));
 }
 
 MixerImpl::MixerImpl(int dim, int tokens, int out_tokens, int out_dim) {
@@ -518,8 +588,8 @@ MixerImpl::MixerImpl(int dim, int tokens, int out_tokens, int out_dim) {
     mix_list.push_back(MixerLayer(dim));
     mix->push_back(mix_list.back());
   }
-  row_proj = register_module("row_proj", torch::nn::Linear(dim, out_dim));
-  channel_proj = register_module("channel_proj", torch::nn::Linear(tokens, out_tokens));
+  row_proj = register_module("row_proj", Linear(dim, out_dim));
+  channel_proj = register_module("channel_proj", Linear(tokens, out_tokens));
 }
 
 at::Tensor MixerImpl::forward(at::Tensor t) {
@@ -595,9 +665,9 @@ void HotFormerLocNetImpl::initialise(std::uint64_t seed) {
   auto trunc_normal = [&](at::Tensor& t, double std) { t.normal_(0.0, std, gen).clamp_(-2.0, 2.0); };
   for (const auto& item : named_modules()) {
     torch::nn::Module* m = item.value().get();
-    if (auto* lin = dynamic_cast<torch::nn::LinearImpl*>(m)) {
+    if (auto* lin = dynamic_cast<LinearImpl*>(m)) {
       trunc_normal(lin->weight, 0.02);
-      if (lin->bias.defined()) lin->bias.zero_();
+      lin->bias.zero_();
     } else if (auto* conv = dynamic_cast<OctreeConvImpl*>(m)) {
       // ocnn's Xavier-uniform over (k, Cin, Cout).
       const double fan_in = conv->weights.size(0) * conv->weights.size(1);
@@ -609,6 +679,9 @@ void HotFormerLocNetImpl::initialise(std::uint64_t seed) {
       const double fan_in = dw->weights.size(0), fan_out = dw->weights.size(0) * dw->weights.size(2);
       const double a = std::sqrt(3.0) * std::sqrt(2.0 / (fan_in + fan_out));
       dw->weights.uniform_(-a, a, gen);
+    } else if (auto* norm = dynamic_cast<torch::nn::LayerNormImpl*>(m)) {
+      norm->weight.fill_(1.0);
+      norm->bias.zero_();
     } else if (auto* rpe = dynamic_cast<RpeImpl*>(m)) {
       trunc_normal(rpe->rpe_table, 0.02);
     } else if (auto* pool = dynamic_cast<AdaptivePoolingImpl*>(m)) {
@@ -646,6 +719,23 @@ void HotFormerLocNetImpl::loadStateDict(model::StateDict state) {
   for (auto& b : named_buffers(true)) assign(b.key(), b.value());
   for (const auto& nt : state)
     if (!used.count(nt.name)) throw ModelError("state dict has unexpected key '" + nt.name + "'");
+}
+
+void HotFormerLocNetImpl::setLowPrecision(bool bf16) {
+  torch::NoGradGuard no_grad;
+  for (const auto& item : named_modules()) {
+    if (auto* lin = dynamic_cast<LinearImpl*>(item.value().get()))
+      lin->weight_bf16 = lowPrecisionCopy(lin->weight, bf16);
+    else if (auto* conv = dynamic_cast<OctreeConvImpl*>(item.value().get()))
+      conv->weights_bf16 = lowPrecisionCopy(conv->weights.view({-1, conv->weights.size(2)}), bf16);
+  }
+}
+
+StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix) {
+  StateDict sd;
+  for (const auto& p : m.named_parameters(true)) sd.push_back({prefix + p.key(), p.value().detach().cpu()});
+  for (const auto& b : m.named_buffers(true)) sd.push_back({prefix + b.key(), b.value().detach().cpu()});
+  return sd;
 }
 
 void loadWeightsFile(HotFormerLocNetImpl& net, const std::string& path) {

@@ -16,7 +16,6 @@
 #include <torch/nn/modules/activation.h>
 #include <torch/nn/modules/container/modulelist.h>
 #include <torch/nn/modules/container/sequential.h>
-#include <torch/nn/modules/linear.h>
 #include <torch/nn/modules/normalization.h>
 #include <torch/nn/pimpl.h>
 
@@ -28,6 +27,8 @@
 namespace pcl_hfl {
 namespace model {
 
+struct RpeBias;  // model/inference_kernels.h
+
 /** Size target of the large temporaries: convolution gathers, attention (qkv, logits) and MLP hidden rows run in
  *  chunks of about this many bytes (default 1 MiB: a lower memory peak and less heap fragmentation than 4 MiB, and
  *  measured as fast). Results do not depend on it; tests use it to exercise the chunked paths on small inputs. */
@@ -36,19 +37,30 @@ void setChunkBytes(std::int64_t bytes);
 /** Optional sink for intermediate tensors, named like the official golden fixtures (e.g. "stem_out"). */
 using Taps = std::map<std::string, at::Tensor>;
 
+/** nn.Linear with the official parameter names. Parameters start uninitialised: LibTorch's Linear draws Kaiming
+ *  weights at construction, 35 M values (~0.4 s) that initialise() or a state dict overwrite anyway. */
+struct LinearImpl : torch::nn::Module {
+  LinearImpl(int in, int out);
+  at::Tensor forward(const at::Tensor& x);
+  at::Tensor weight, bias;
+  at::Tensor weight_bf16;  ///< bf16 copy of weight when the network runs its products in bf16, else undefined
+};
+TORCH_MODULE(Linear);
+
 /** ocnn OctreeConv: out[n] = sum_k x[idx[n,k]] @ W[k], weights (k, Cin, Cout), optional bias. */
 struct OctreeConvImpl : torch::nn::Module {
   OctreeConvImpl(int kdim, int in, int out, bool bias);
   /** \param idx (N_out, kdim) rows of x; the value x.size(0) means "missing" (contributes 0). */
   at::Tensor forward(const at::Tensor& x, const at::Tensor& idx);
   at::Tensor weights, bias;
+  at::Tensor weights_bf16;  ///< (k*Cin, Cout) bf16 copy in bf16 mode, else undefined
 };
 TORCH_MODULE(OctreeConv);
 
 /** Depth-wise 3x3x3 octree conv, weights (27, 1, C), no bias. */
 struct OctreeDWConvImpl : torch::nn::Module {
   explicit OctreeDWConvImpl(int channels);
-  at::Tensor forward(const at::Tensor& x, const at::Tensor& neighbours);
+  at::Tensor forward(const at::Tensor& x, const DepthTables& dt);
   at::Tensor weights;
 };
 TORCH_MODULE(OctreeDWConv);
@@ -66,7 +78,7 @@ TORCH_MODULE(ConvNorm);
 /** Conditional positional encoding: LayerNorm(DWConv(x)). */
 struct CpeImpl : torch::nn::Module {
   explicit CpeImpl(int channels);
-  at::Tensor forward(const at::Tensor& x, const at::Tensor& neighbours);
+  at::Tensor forward(const at::Tensor& x, const DepthTables& dt);
   OctreeDWConv conv{nullptr};
   torch::nn::LayerNorm norm{nullptr};
 };
@@ -74,9 +86,10 @@ TORCH_MODULE(Cpe);
 
 struct MlpImpl : torch::nn::Module {
   MlpImpl(int in, int hidden, int out);
-  /** fc2(gelu(fc1(x))); without autograd, rows run in chunks so the 4x-wide hidden activation stays small. */
-  at::Tensor forward(const at::Tensor& x);
-  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+  /** skip + fc2(gelu(fc1(x))) (no skip when undefined); without autograd, rows run in chunks so the 4x-wide hidden
+   *  activation stays small. */
+  at::Tensor forward(const at::Tensor& x, const at::Tensor& skip = at::Tensor());
+  Linear fc1{nullptr}, fc2{nullptr};
 };
 TORCH_MODULE(Mlp);
 
@@ -85,6 +98,10 @@ struct RpeImpl : torch::nn::Module {
   RpeImpl(int patch_size, int dilation, int heads);
   /** (count, H, T, T) bias of windows [first, first+count) of a layout; relay rows/columns get 0. */
   at::Tensor forward(const WindowLayout& wl, std::int64_t first, std::int64_t count);
+  /** The table as windowAttention reads it, over the layout's windows (valid while \p wl lives). */
+  void kernelBias(const WindowLayout& wl, RpeBias& bias) const;
+  /** \throws ModelError if the table does not fit the layout's offsets. */
+  void check(const WindowLayout& wl) const;
   at::Tensor rpe_table;
 };
 TORCH_MODULE(Rpe);
@@ -99,7 +116,7 @@ struct OctreeAttentionImpl : torch::nn::Module {
    *  smaller sub-chunks than the qkv/proj GEMMs. */
   void attend(const WindowLayout& wl, const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
               const std::function<void(std::int64_t, std::int64_t, const at::Tensor&)>& emit);
-  torch::nn::Linear qkv{nullptr}, proj{nullptr};
+  Linear qkv{nullptr}, proj{nullptr};
   Rpe rpe{nullptr};
   int heads;
 };
@@ -142,7 +159,7 @@ TORCH_MODULE(HosaBlock);
 struct RtAttentionImpl : torch::nn::Module {
   RtAttentionImpl(int dim, int heads);
   at::Tensor forward(const at::Tensor& x, const at::Tensor& mask);
-  torch::nn::Linear qkv{nullptr}, proj{nullptr};
+  Linear qkv{nullptr}, proj{nullptr};
   int heads;
 };
 TORCH_MODULE(RtAttention);
@@ -237,7 +254,7 @@ struct MixerImpl : torch::nn::Module {
   MixerImpl(int dim, int tokens, int out_tokens, int out_dim);
   at::Tensor forward(at::Tensor t);
   torch::nn::ModuleList mix{nullptr};
-  torch::nn::Linear row_proj{nullptr}, channel_proj{nullptr};
+  Linear row_proj{nullptr}, channel_proj{nullptr};
   std::vector<MixerLayer> mix_list;
 };
 TORCH_MODULE(Mixer);
@@ -265,17 +282,24 @@ struct HotFormerLocNetImpl : torch::nn::Module {
    *  default, so inference and gradient checks are deterministic. Random draws use LibTorch's global generator. */
   void enableStochasticDepth(bool on);
 
-  /** Deterministic initialisation following the official schemes (spec §5.7), from \p seed. */
+  /** Deterministic initialisation following the official schemes (spec §5.7), from \p seed. A new network's
+   *  parameters are uninitialised until this or loadStateDict() runs. */
   void initialise(std::uint64_t seed);
   /** Strict load: every parameter must be present with its shape, and no other key may exist.
    *  \throws ModelError naming the first offending key. */
   void loadStateDict(model::StateDict state);
+  /** bf16 matrix products (linear layers and octree convolutions, bf16 weight copies, float32 accumulation and
+   *  everything else float32) or float32 throughout. Inference only. */
+  void setLowPrecision(bool bf16);
 
   ModelConfig config;
   Backbone backbone_impl{nullptr};
   PyramidPooling pooling_impl{nullptr};
 };
 TORCH_MODULE(HotFormerLocNet);
+
+/** Parameters then buffers of \p m in walk order (the official state_dict order), on the CPU, keys prefixed. */
+StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix = "");
 
 /** Strictly load a .pth state dict or a .ckpt training checkpoint ('model_state_dict') into \p net.
  *  \throws IOError, FormatError (file), ModelError (keys/shapes). */

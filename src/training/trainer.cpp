@@ -64,13 +64,6 @@ void makeDirectory(const std::string& dir) {
   if (!std::filesystem::is_directory(dir, ec)) throw IOError("cannot create output directory '" + dir + "'");
 }
 
-model::StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix = "") {
-  model::StateDict sd;
-  for (const auto& p : m.named_parameters(true)) sd.push_back({prefix + p.key(), p.value().detach().cpu()});
-  for (const auto& b : m.named_buffers(true)) sd.push_back({prefix + b.key(), b.value().detach().cpu()});
-  return sd;
-}
-
 void toCylindrical(PointMatrix& p) {
   for (Eigen::Index i = 0; i < p.rows(); ++i) {
     const float in[3] = {p(i, 0), p(i, 1), p(i, 2)};
@@ -243,7 +236,7 @@ struct Trainer::Impl {
     std::vector<std::pair<std::string, PickleValue>> extra;
     extra.push_back({"optim_state_dict", adam->stateDict(opt.schedule.base_lr)});
     extra.push_back({"sched_state_dict", schedulerStateDict(opt.schedule, epoch)});
-    if (ema) extra.push_back({"model_ema_state_dict", model::stateDictToPickle(stateDictOf(*ema, "module."))});
+    if (ema) extra.push_back({"model_ema_state_dict", model::stateDictToPickle(model::stateDictOf(*ema, "module."))});
     extra.push_back({"best_avg_AR_1", best_ar1});
     extra.push_back({"pcl_hfl_crop_radius", opt.model.crop_radius});
     auto rng = PickleValue::dict();
@@ -253,7 +246,7 @@ struct Trainer::Impl {
     std::vector<PickleValue> hist;
     for (const auto& r : history) hist.push_back(recordToPickle(r));
     extra.push_back({"pcl_hfl_history", PickleValue::list(hist)});
-    model::saveTrainingCheckpoint(path, epoch, stateDictOf(*net), extra);
+    model::saveTrainingCheckpoint(path, epoch, model::stateDictOf(*net), extra);
   }
 
   void resume(const std::string& path) {

@@ -12,13 +12,14 @@ struct ModelIdentity {
   std::string config_hash;    ///< digest of the model configuration
   std::string weights_hash;   ///< digest of the weights file
   std::string preprocessing;  ///< the preprocessing used, e.g. "normalise=bbox;coords=cartesian;depth=7"
+  std::string precision = "fp32";  ///< arithmetic of the network ("fp32", "bf16"); files without it are fp32
 
   bool operator==(const ModelIdentity& o) const {
     return preset == o.preset && config_hash == o.config_hash && weights_hash == o.weights_hash &&
-           preprocessing == o.preprocessing;
+           preprocessing == o.preprocessing && precision == o.precision;
   }
   bool operator!=(const ModelIdentity& o) const { return !(*this == o); }
-  /** One line for error messages: "preset=cswp config=ab12.. weights=cd34.. preprocessing=..". */
+  /** One line for error messages: "preset=cswp config=ab12.. weights=cd34.. preprocessing=.. precision=fp32". */
   std::string toString() const;
 };
 

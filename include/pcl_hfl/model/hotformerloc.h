@@ -16,6 +16,20 @@
 
 namespace pcl_hfl {
 
+/** Arithmetic of the network's matrix products. Part of a descriptor's model identity. */
+enum class Precision {
+  kFloat32,   ///< float32 throughout: the official arithmetic (default)
+  kBFloat16,  ///< linear layers and octree convolutions multiply bf16 inputs and weights (oneDNN), the rest float32
+};
+
+/** "fp32" or "bf16". */
+std::string toString(Precision precision);
+/** Inverse of toString. \throws InvalidInputError naming the accepted values. */
+Precision parsePrecision(const std::string& name);
+/** Whether this CPU has bf16 dot-product instructions (AVX512_BF16). Without them oneDNN emulates bf16, which is
+ *  slower than float32 (measured 2.2x on an AVX-512 Skylake). */
+bool cpuHasBf16();
+
 class HotFormerLoc {
  public:
   using Ptr = std::shared_ptr<HotFormerLoc>;
@@ -31,6 +45,9 @@ class HotFormerLoc {
   /** Build the network of \p config with deterministic random weights drawn from \p seed.
    *  \throws ModelError if the config is invalid. */
   explicit HotFormerLoc(const ModelConfig& config, std::uint64_t seed = 0);
+  /** The network of \p config with the weights of \p path (see loadWeights), without drawing random weights first.
+   *  \throws ModelError, IOError, FormatError as the constructor and loadWeights. */
+  static HotFormerLoc fromWeights(const ModelConfig& config, const std::string& path);
   ~HotFormerLoc();
   HotFormerLoc(HotFormerLoc&&) noexcept;
   HotFormerLoc& operator=(HotFormerLoc&&) noexcept;
@@ -38,6 +55,17 @@ class HotFormerLoc {
   /** Load official weights strictly: a .pth state dict or a .ckpt training checkpoint ('model_state_dict').
    *  \throws IOError / FormatError for unreadable files, ModelError for a missing, unexpected or mis-shaped key. */
   void loadWeights(const std::string& path);
+  /** Writes the weights in the official .pth layout (what Python's torch.save of the state_dict writes). Atomic.
+   *  \throws IOError. */
+  void saveWeights(const std::string& path) const;
+
+  /** Switches the arithmetic of the matrix products (bf16 keeps bf16 copies of the weights: +50% weight memory).
+   *  \throws ModelError for bf16 on a CPU without bf16 instructions (see requirePrecision). */
+  void setPrecision(Precision precision);
+  Precision getPrecision() const;
+  /** \throws ModelError if \p precision cannot run fast here: bf16 without AVX512_BF16, unless the environment sets
+   *  PCL_HFL_BF16_EMULATION=1 (emulated bf16: slower than fp32, for checking agreement on such machines). */
+  static void requirePrecision(Precision precision);
 
   const ModelConfig& getConfig() const;
   int getDescriptorSize() const;
@@ -51,6 +79,7 @@ class HotFormerLoc {
 
  private:
   struct Impl;
+  explicit HotFormerLoc(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
 };
 

@@ -21,6 +21,7 @@ struct ModelSource {
   std::optional<bool> normalize_points;
   std::optional<std::string> coordinates;
   std::optional<double> crop_radius;
+  Precision precision = Precision::kFloat32;  ///< see HotFormerLoc::setPrecision; recorded in the identity
 };
 
 struct LoadedModel {
@@ -32,7 +33,8 @@ struct LoadedModel {
 /** The preset or config file with the source's overrides applied, validated. \throws ModelError / IOError. */
 ModelConfig resolveModelConfig(const ModelSource& source);
 
-/** \throws ModelError / IOError / FormatError naming the file or key. */
+/** Loads the weights without drawing random ones first. \throws ModelError / IOError / FormatError naming the file
+ *  or key; ModelError for a precision this CPU cannot run (before anything is loaded). */
 LoadedModel loadModel(const ModelSource& source);
 
 /** The identity loadModel would give, without building the network (reads the weights file only to digest it):

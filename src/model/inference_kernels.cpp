@@ -1,0 +1,171 @@
+#include "model/inference_kernels.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/threading.h>
+
+// One clone per instruction set, chosen by the loader (ifunc) on first call.
+#define PCL_HFL_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+
+namespace pcl_hfl {
+namespace model {
+namespace {
+
+/** expf to ~2 ulp (Cephes' polynomial after a Cody-Waite reduction), in plain arithmetic so loops vectorize; 0
+ *  below -87 (masked logits: exp(-1000) is 0 in the official float32 softmax too). */
+inline float expApprox(float x) {
+  const float c = std::min(std::max(x, -87.0f), 88.0f);
+  const float n = __builtin_floorf(c * 1.44269504088896341f + 0.5f);
+  const float r = c - n * 0.693359375f + n * 2.12194440e-4f;
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  const float e = p * r * r + r + 1.0f;
+  const std::int32_t bits = (static_cast<std::int32_t>(n) + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof(scale));
+  return x < -87.0f ? 0.0f : e * scale;
+}
+
+PCL_HFL_CLONES
+void depthwiseRows(const float* __restrict x, const std::int32_t* __restrict idx, const float* __restrict w,
+                   std::int64_t N, std::int64_t C, std::int64_t first, std::int64_t last, float* __restrict out) {
+  for (std::int64_t n = first; n < last; ++n) {
+    float* __restrict o = out + n * C;
+    std::fill(o, o + C, 0.0f);
+    for (int k = 0; k < 27; ++k) {
+      const std::int64_t j = idx[n * 27 + k];
+      if (j >= N) continue;  // missing neighbour: the zero row
+      const float* __restrict xr = x + j * C;
+      const float* __restrict wk = w + k * C;
+      for (std::int64_t c = 0; c < C; ++c) o[c] += wk[c] * xr[c];
+    }
+  }
+}
+
+/** Row i of every head of one window: s = (scale * q_i) K^T + bias + mask, softmax, o_i = s V.
+ *  \param q row i of the window's qkv (heads side by side), \param kt (H, d, T) keys transposed, \param v (H, T, d),
+ *  \param idx (3, T) RPE rows of the token pairs (i, j) per axis, \param s scratch of T floats, \param o (H * d). */
+PCL_HFL_CLONES
+void attendRow(const float* __restrict q, const float* __restrict kt, const float* __restrict v, std::int64_t H,
+               std::int64_t T, std::int64_t d, float scale, const float* __restrict table, std::int64_t table_cols,
+               const std::int32_t* __restrict idx, const float* __restrict mask, float* __restrict s,
+               float* __restrict o) {
+  for (std::int64_t h = 0; h < H; ++h) {
+    std::fill(s, s + T, 0.0f);
+    for (std::int64_t c = 0; c < d; ++c) {
+      const float qc = q[h * d + c] * scale;
+      const float* __restrict k = kt + (h * d + c) * T;
+      for (std::int64_t j = 0; j < T; ++j) s[j] += qc * k[j];
+    }
+    const float* __restrict t = table ? table + h * table_cols : nullptr;
+    float m = -3.4e38f;
+#pragma omp simd reduction(max : m)
+    for (std::int64_t j = 0; j < T; ++j) {
+      float y = s[j];
+      if (t) y += t[idx[j]] + t[idx[T + j]] + t[idx[2 * T + j]];
+      if (mask) y += mask[j];
+      s[j] = y;
+      m = std::max(m, y);
+    }
+    float sum = 0.0f;
+#pragma omp simd reduction(+ : sum)
+    for (std::int64_t j = 0; j < T; ++j) {
+      const float e = expApprox(s[j] - m);
+      s[j] = e;
+      sum += e;
+    }
+    const float inv = 1.0f / sum;
+    float* __restrict out = o + h * d;
+    std::fill(out, out + d, 0.0f);
+    for (std::int64_t j = 0; j < T; ++j) {
+      const float p = s[j] * inv;
+      const float* __restrict vj = v + (h * T + j) * d;
+      for (std::int64_t c = 0; c < d; ++c) out[c] += p * vj[c];
+    }
+  }
+}
+
+void requireFloatRows(const at::Tensor& t, const char* what) {
+  if (t.scalar_type() != at::kFloat || !t.is_contiguous() || !t.device().is_cpu())
+    throw InvalidInputError(std::string(what) + ": contiguous float32 CPU tensor expected");
+}
+
+}  // namespace
+
+at::Tensor depthwiseConv(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& w) {
+  requireFloatRows(x, "depthwiseConv input");
+  const auto wc = w.contiguous();
+  const std::int64_t N = x.size(0), C = x.size(1);
+  if (neighbours.scalar_type() != at::kInt || neighbours.size(0) != N || neighbours.size(1) != 27 ||
+      wc.numel() != 27 * C)
+    throw InvalidInputError("depthwiseConv: (N, 27) int32 neighbours and (27, C) weights expected");
+  auto out = at::empty({N, C}, x.options());
+  const auto nb = neighbours.contiguous();
+  const float* xs = x.data_ptr<float>();
+  const std::int32_t* idx = nb.data_ptr<std::int32_t>();
+  const float* ws = wc.data_ptr<float>();
+  float* os = out.data_ptr<float>();
+  const std::int64_t block = 256;  // rows per task
+  const int threads = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(getNumThreads(), N / block)));
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (std::int64_t first = 0; first < N; first += block)
+    depthwiseRows(xs, idx, ws, N, C, first, std::min(N, first + block), os);
+  return out;
+}
+
+at::Tensor windowAttention(const at::Tensor& qkv_in, int heads, float scale, const RpeBias* rpe, const float* masks,
+                           const std::vector<std::int64_t>& mask_of) {
+  const auto qkv = qkv_in.contiguous();
+  requireFloatRows(qkv, "windowAttention qkv");
+  const std::int64_t W = qkv.size(0), T = qkv.size(1), C = qkv.size(2) / 3, H = heads, d = C / H;
+  auto out = at::empty({W, T, C}, qkv.options());
+  const float* base = qkv.data_ptr<float>();
+  float* out_base = out.data_ptr<float>();
+  const float* table = rpe ? rpe->table.data_ptr<float>() : nullptr;
+  const std::int64_t cols = rpe ? rpe->table.size(1) : 0;
+  // Windows are independent: split over the threads (no LibTorch calls inside), each with its own scratch.
+  const int threads = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(getNumThreads(), W)));
+#pragma omp parallel num_threads(threads)
+  {
+    std::vector<float> kt(static_cast<std::size_t>(H * d * T)), v(static_cast<std::size_t>(H * T * d)),
+        s(static_cast<std::size_t>(T));
+    std::vector<std::int32_t> idx(static_cast<std::size_t>(3 * T));
+#pragma omp for schedule(static)
+    for (std::int64_t w = 0; w < W; ++w) {
+      const float* win = base + w * T * 3 * C;
+      // Keys transposed and values per head: the score loop runs along j, the output loop along channels.
+      for (std::int64_t j = 0; j < T; ++j)
+        for (std::int64_t h = 0; h < H; ++h)
+          for (std::int64_t c = 0; c < d; ++c) {
+            kt[static_cast<std::size_t>((h * d + c) * T + j)] = win[j * 3 * C + C + h * d + c];
+            v[static_cast<std::size_t>((h * T + j) * d + c)] = win[j * 3 * C + 2 * C + h * d + c];
+          }
+      const std::int64_t mrow = mask_of.empty() ? -1 : mask_of[static_cast<std::size_t>(w)];
+      const std::int64_t* xyz = rpe ? rpe->xyz + w * T * 3 : nullptr;
+      for (std::int64_t i = 0; i < T; ++i) {
+        if (rpe) {
+          // Row a*R + clamp(xyz_i - xyz_j, -bound, bound) + bound of axis a; the relay token's entries hit the zero.
+          const std::int64_t R = rpe->rows / 3, b = rpe->bound;
+          for (int a = 0; a < 3; ++a)
+            for (std::int64_t j = 0; j < T; ++j) {
+              const bool relay = rpe->relay && (i == 0 || j == 0);
+              const std::int64_t dl = std::min(std::max(xyz[i * 3 + a] - xyz[j * 3 + a], -b), b);
+              idx[static_cast<std::size_t>(a * T + j)] = static_cast<std::int32_t>(relay ? rpe->rows : a * R + dl + b);
+            }
+        }
+        attendRow(win + i * 3 * C, kt.data(), v.data(), H, T, d, scale, table, cols, idx.data(),
+                  mrow < 0 ? nullptr : masks + (mrow * T + i) * T, s.data(), out_base + (w * T + i) * C);
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace model
+}  // namespace pcl_hfl

@@ -1,0 +1,41 @@
+#pragma once
+/** \file inference_kernels.h Fused CPU kernels for the inference forward pass (no autograd): each replaces a chain
+ *  of LibTorch element-wise ops that made ~half of the forward's time (one pass over memory instead of 5-54).
+ *
+ * Plain loops over raw float rows, compiled for AVX-512, AVX2 and baseline x86-64 and picked at run time
+ * (target_clones), so no -march flag is needed. The training path keeps the differentiable LibTorch ops; the parity
+ * tests hold both to the official fixtures.
+ */
+#include <cstdint>
+#include <vector>
+
+#include <ATen/ATen.h>
+
+namespace pcl_hfl {
+namespace model {
+
+/** Depth-wise 3x3x3 octree convolution: out[n] = sum_k w[k] * x[idx[n, k]] (rows, channel-wise product).
+ *  \param x (N, C) float, \param neighbours (N, 27) int32 where the value N means "missing", \param w (27, C). */
+at::Tensor depthwiseConv(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& w);
+
+/** Relative position bias of a window layout, as the kernel reads it: per head, the three per-axis tables side by
+ *  side plus one zero entry (index 3R) for the relay token's row and column. */
+struct RpeBias {
+  at::Tensor table;         ///< (H, 3R + 1) float: table[h, a*R + clamp(d_a) + bound] = rpe_table[a*R + ..., h]
+  const std::int64_t* xyz = nullptr;  ///< (windows, T, 3) coordinates of the window tokens (row-major)
+  std::int64_t rows = 0;    ///< 3R
+  std::int64_t bound = 0;
+  bool relay = false;       ///< token 0 of each window is a relay token (bias 0 in its row and column)
+};
+
+/** Windowed multi-head attention of W windows without autograd: per window and head,
+ *  softmax((scale * q) k^T + rpe + mask) v, the official order of OctreeAttention, in one pass that reads q, k, v
+ *  from \p qkv (W, T, 3C) in the official (T, 3, H, C/H) layout and writes (W, T, C) with heads side by side (no
+ *  head permutes, no batched small GEMMs: LibTorch runs those as one BLAS call per window and head).
+ *  \param rpe nullptr for no bias. \param masks (count, T, T) 0 / -1000 id masks; \param mask_of window w's row in
+ *  \p masks or -1 (empty vector: none). */
+at::Tensor windowAttention(const at::Tensor& qkv, int heads, float scale, const RpeBias* rpe, const float* masks,
+                           const std::vector<std::int64_t>& mask_of);
+
+}  // namespace model
+}  // namespace pcl_hfl
