@@ -61,6 +61,7 @@ struct ModelOptions {
   std::optional<int> octree_depth;
   std::optional<double> crop_radius;
   std::string coordinates;
+  std::string precision = "fp32";
   int threads = 0;
 };
 boost::program_options::options_description modelOptionsDescription(ModelOptions& options);
