@@ -39,12 +39,16 @@ find_library(PCL_HFL_LZ4_LIBRARY NAMES lz4 REQUIRED)
 # Weights digests (src/io/digest.cpp): XXH3 hashes a 140 MB weights file in tens of milliseconds.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+# The lidar simulator's ray tracer (src/simulation): a real BVH with packet traversal instead of our own.
+find_package(embree 3.13 REQUIRED)
 
-# Two libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
-#  core  - point types, PCD/descriptor/index files, filters, octree, retrieval, evaluation, datasets; no LibTorch,
-#          so retrieval-only programs and the tools that never run the network start in milliseconds;
-#  model - the network and its checkpoints, training, the PCL feature estimators and the place-recognition facade.
-set(PCL_HFL_CORE_FOLDERS io filters octree retrieval evaluation datasets simulation verification)
+# Three libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
+#  core       - point types, PCD/descriptor/index files, filters, octree, retrieval, evaluation, datasets,
+#               verification; no LibTorch, so retrieval-only programs and the tools that never run the network start
+#               in milliseconds;
+#  model      - the network and its checkpoints, training, the PCL feature estimators and the place-recognition facade;
+#  simulation - procedural worlds and lidar scanners over Embree (only the simulator pays for Embree and TBB).
+set(PCL_HFL_CORE_FOLDERS io filters octree retrieval evaluation datasets verification)
 set(PCL_HFL_MODEL_FOLDERS model training features)
 set(PCL_HFL_CORE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/point_types.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/threading.cpp
                          ${CMAKE_CURRENT_SOURCE_DIR}/src/data_files.cpp)
@@ -73,6 +77,13 @@ target_link_libraries(pcl_hfl_core
          ${PCL_HFL_LZ4_LIBRARY}
   PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH ${CMAKE_DL_LIBS})
 
+file(GLOB PCL_HFL_SIMULATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/simulation/*.cpp)
+add_library(pcl_hfl_simulation SHARED ${PCL_HFL_SIMULATION_SOURCES})
+add_library(pcl_hfl::simulation ALIAS pcl_hfl_simulation)
+set_target_properties(pcl_hfl_simulation PROPERTIES EXPORT_NAME simulation)
+target_include_directories(pcl_hfl_simulation PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(pcl_hfl_simulation PUBLIC pcl_hfl_core PRIVATE embree nlohmann_json::nlohmann_json)
+
 add_library(pcl_hfl_model SHARED ${PCL_HFL_MODEL_SOURCES})
 add_library(pcl_hfl::model ALIAS pcl_hfl_model)
 set_target_properties(pcl_hfl_model PROPERTIES EXPORT_NAME model)
@@ -85,7 +96,7 @@ add_library(pcl_hfl INTERFACE)
 add_library(pcl_hfl::pcl_hfl ALIAS pcl_hfl)
 target_link_libraries(pcl_hfl INTERFACE pcl_hfl_core pcl_hfl_model)
 
-foreach(lib pcl_hfl_core pcl_hfl_model)
+foreach(lib pcl_hfl_core pcl_hfl_model pcl_hfl_simulation)
   target_compile_options(${lib} PRIVATE -Wall -Wextra -Wno-unused-parameter)
   set_target_properties(${lib} PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 endforeach()
@@ -108,7 +119,7 @@ if(PCL_HFL_BUILD_FUZZERS)
 endif()
 
 # ---- install + package ----
-install(TARGETS pcl_hfl_core pcl_hfl_model pcl_hfl EXPORT pcl_hflTargets
+install(TARGETS pcl_hfl_core pcl_hfl_model pcl_hfl_simulation pcl_hfl EXPORT pcl_hflTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/pcl_hfl DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -5,6 +5,8 @@ PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev 
           libeigen3-dev libgtest-dev nlohmann-json3-dev zlib1g-dev
           # XXH3 digests of weights files (the model identity)
           libxxhash-dev
+          # the lidar simulator's ray tracer (pcl_hfl::simulation)
+          libembree-dev
           # the tests check our .pth/.ckpt files the way Python's torch.load reads them (test/torch_archive_check.py)
           python3
           # cblas.h and libblas.so for the exact descriptor search (the run-time BLAS is OpenBLAS, below)
