@@ -1,8 +1,11 @@
 // Cloth Simulation Filter on the reference fixtures: median wall and CPU time of ClothSimulationFilter::filter next
 // to the reference's recorded CPU time, label agreement with the reference, and ISPRS scores against the ground truth.
 //
-// usage: bench_csf SHARED_DIR [--runs N] [--threads N] [--case NAME] [--setting NAME]
-//   e.g. build/bench/bench_csf ../shared --runs 5 --threads 2
+// usage: bench_csf SHARED_DIR [--runs N] [--threads N] [--case NAME] [--setting NAME] [--batch-threads N]
+//   e.g. build/bench/bench_csf ../shared --runs 5 --threads 2 --batch-threads 2
+// --batch-threads N then filters every selected (case, setting) once more, N clouds at a time with one thread each
+// (how pcl_hfl_dataset runs many clouds: each cloth serial, so the reference labels), and compares the total wall
+// time with the sum of the reference's single-threaded times.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -51,8 +54,8 @@ Isprs isprs(const std::vector<std::uint8_t>& pred, const std::vector<std::uint8_
 
 int usage() {
   std::fprintf(stderr,
-               "usage: bench_csf SHARED_DIR [--runs N] [--threads N] [--case NAME] [--setting NAME]\n"
-               "  e.g. build/bench/bench_csf ../shared --runs 5 --threads 2\n");
+               "usage: bench_csf SHARED_DIR [--runs N] [--threads N] [--case NAME] [--setting NAME] [--batch-threads N]\n"
+               "  e.g. build/bench/bench_csf ../shared --runs 5 --threads 2 --batch-threads 2\n");
   return 2;
 }
 
@@ -63,6 +66,7 @@ int main(int argc, char** argv) {
   const std::string shared = argv[1];
   int runs = 3;
   unsigned threads = 0;
+  int batch_threads = 0;
   std::string only_case, only_setting;
   for (int a = 2; a < argc; ++a) {
     const std::string opt = argv[a];
@@ -71,6 +75,7 @@ int main(int argc, char** argv) {
     else if (opt == "--threads") threads = static_cast<unsigned>(std::atoi(argv[++a]));
     else if (opt == "--case") only_case = argv[++a];
     else if (opt == "--setting") only_setting = argv[++a];
+    else if (opt == "--batch-threads") batch_threads = std::max(0, std::atoi(argv[++a]));
     else return usage();
   }
   const std::string dir = shared + "/fixtures/csf";
@@ -84,6 +89,13 @@ int main(int argc, char** argv) {
   // The reference times are process CPU seconds on a loaded machine: compare with our CPU time as well as wall time.
   std::printf("%-10s %-15s %8s %9s %9s %8s %7s %7s %8s  %s\n", "case", "setting", "points", "wall s", "cpu s",
               "ref cpu", "x wall", "x cpu", "agree", "ISPRS ours (reference): type I / type II / total % / kappa");
+  struct Job {
+    Cloud::Ptr cloud;
+    pcl_hfl::ClothSimulationParams params;
+    std::vector<std::uint8_t> reference;
+    double reference_cpu;
+  };
+  std::vector<Job> jobs;
   for (const auto& [name, c] : fx.at("cases").items()) {
     if (!only_case.empty() && name != only_case) continue;
     Cloud::Ptr cloud(new Cloud);
@@ -122,6 +134,7 @@ int main(int argc, char** argv) {
       std::size_t same = 0;
       for (std::size_t k = 0; k < ref.size() && k < labels.size(); ++k) same += ref[k] == labels[k];
       const double ref_cpu = run.at("cpu_seconds").get<double>();
+      jobs.push_back({cloud, p, ref, ref_cpu});
       std::printf("%-10s %-15s %8zu %9.4f %9.4f %8.3f %6.1fx %6.1fx %8.6f", name.c_str(), setting.c_str(),
                   cloud->size(), median, median_cpu, ref_cpu, ref_cpu / median, ref_cpu / median_cpu,
                   ref.empty() ? 0.0 : double(same) / ref.size());
@@ -135,6 +148,32 @@ int main(int argc, char** argv) {
       std::printf("\n");
       std::fflush(stdout);
     }
+  }
+  if (batch_threads > 0 && !jobs.empty()) {
+    // Largest clouds first, so the last ones to finish are short.
+    std::sort(jobs.begin(), jobs.end(), [](const Job& a, const Job& b) { return a.reference_cpu > b.reference_cpu; });
+    std::vector<int> agree(jobs.size(), 0);
+    double reference_sum = 0.0;
+    for (const auto& j : jobs) reference_sum += j.reference_cpu;
+    const auto t0 = std::chrono::steady_clock::now();
+#pragma omp parallel for schedule(dynamic, 1) num_threads(batch_threads)
+    for (long k = 0; k < static_cast<long>(jobs.size()); ++k) {
+      const Job& j = jobs[static_cast<std::size_t>(k)];
+      pcl_hfl::ClothSimulationFilter<pcl::PointXYZ> csf;
+      csf.setParams(j.params);
+      csf.setNumberOfThreads(1);
+      csf.setInputCloud(j.cloud);
+      pcl::Indices off_ground;
+      csf.filter(off_ground);
+      std::vector<std::uint8_t> labels(j.cloud->size(), 1);
+      for (const auto i : off_ground) labels[i] = 0;
+      agree[static_cast<std::size_t>(k)] = labels == j.reference;
+    }
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("batch: %zu clouds on %d threads (one cloth per thread): wall %.3f s; reference single-threaded sum "
+                "%.3f s: %.1fx; %d of %zu label sets equal to the reference\n",
+                jobs.size(), batch_threads, wall, reference_sum, reference_sum / wall,
+                static_cast<int>(std::count(agree.begin(), agree.end(), 1)), jobs.size());
   }
   return 0;
 }

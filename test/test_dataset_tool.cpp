@@ -230,6 +230,28 @@ TEST(DatasetTool, GroundAndVoxelCommandsReportPartialFailures) {
   EXPECT_EQ(loadCloud(tmp / "g/a.pcd", CloudEncoding::kPcd).points.rows(), 16);  // the 16 raised points
 }
 
+TEST(DatasetTool, GroundRemovalGivesTheSameCloudsAtAnyThreadCount) {
+  TempDir tmp;
+  std::vector<std::string> names;
+  std::string inputs;
+  for (unsigned i = 0; i < 6; ++i) {  // clouds run in parallel, each cloth serially: outputs must not depend on it
+    names.push_back("scene" + std::to_string(i) + ".pcd");
+    pcl_hfl_test::writeScenePcd(tmp / names.back(), i, 3000);
+    inputs += " " + tmp / names.back();
+  }
+  io::writeFileAtomically(tmp / "broken.pcd", "not a pcd");
+  std::string out;
+  EXPECT_EQ(run(kDataset + " ground" + inputs + " --threads 1 --output-dir " + tmp / "one", &out), 0) << out;
+  EXPECT_EQ(run(kDataset + " ground" + inputs + " " + tmp / "broken.pcd --threads 2 --output-dir " + tmp / "two", &out), 3)
+      << out;
+  EXPECT_NE(out.find("broken.pcd"), std::string::npos) << out;
+  for (const auto& n : names) {
+    const auto a = io::readFile(tmp / ("one/" + n)), b = io::readFile(tmp / ("two/" + n));
+    EXPECT_GT(a.size(), 200u) << n;
+    EXPECT_EQ(a, b) << n;
+  }
+}
+
 TEST(DatasetTool, TrainerTakesAnOfficialTrainingPickle) {
   const std::string trainer = std::string(PCL_HFL_BINARY_DIR) + "/pcl_hfl_train";
   if (!fs::exists(trainer)) GTEST_SKIP() << "pcl_hfl_train (model library) is not built";
@@ -249,7 +271,7 @@ TEST(DatasetTool, TrainerTakesAnOfficialTrainingPickle) {
   t.positive_distance = 3.0;
   t.negative_distance = 6.0;
   writeTrainingPickle(tmp / "train.pickle", trainingPickleFromManifest(entries, buildTuples(entries, t), tmp.path()));
-  io::writeFileAtomically(tmp / "tiny.cfg", pcl_hfl_test::tinyModelConfig());
+  io::writeFileAtomically(tmp / "tiny.cfg", std::string(pcl_hfl_test::tinyModelConfig()) + "[INFERENCE]\nnormalize_points=True\n");
   std::string out;
   ASSERT_EQ(run(trainer + " --official-train " + tmp / "train.pickle --dataset-root " + tmp.path() + " --model-config " +
                 tmp / "tiny.cfg --random-weights --epochs 1 --batch-size 4 --batch-split-size 4 --val-every 0 --output-dir " +

@@ -387,8 +387,11 @@ TEST(DescribeTool, UsageErrorsExitTwoAndLeaveNoOutput) {
   int status = 0;
   runCommand(tool + " --bogus-flag x.pcd " + out + " 2>&1", &status);
   EXPECT_EQ(status, 2);
-  runCommand(tool + " x.pcd " + out + " 2>&1", &status);  // no weights
-  EXPECT_EQ(status, 2);
+  // No model flags: the default model; where it is not installed, one line says what to give instead.
+  const std::string missing =
+      runCommand("PCL_HFL_DEFAULT_MODEL=/nonexistent/default.cfg " + tool + " x.pcd " + out + " 2>&1", &status);
+  EXPECT_EQ(status, 1);
+  EXPECT_NE(missing.find("/nonexistent/default.cfg"), std::string::npos) << missing;
   const std::string help = runCommand(tool + " --help", &status);
   EXPECT_EQ(status, 0);
   EXPECT_NE(help.find("Example"), std::string::npos);
@@ -403,7 +406,8 @@ TEST(DescribeTool, UsageErrorsExitTwoAndLeaveNoOutput) {
 // the pipeline refuses them where they are made (pcl_hfl_describe reports the cloud and goes on).
 TEST(DescriptorPipeline, RefusesNonFiniteAndZeroDescriptors) {
   const TempDir tmp;
-  const pcl_hfl::ModelConfig config = pcl_hfl::ModelConfig::fromString(tinyModelConfig());
+  const pcl_hfl::ModelConfig config =
+      pcl_hfl::ModelConfig::fromString(std::string(tinyModelConfig()) + "[INFERENCE]\nnormalize_points=True\n");
   pcl_hfl::model::HotFormerLocNet net(config);
   for (const float fill : {std::numeric_limits<float>::quiet_NaN(), 0.0f}) {
     pcl_hfl::model::StateDict weights;

@@ -264,6 +264,7 @@ TEST(Precision, Bf16IsRefusedWithoutBf16Instructions) {
 
 TEST(Precision, IsPartOfTheModelIdentity) {
   pcl_hfl::ModelSource source;
+  source.preset = "cs-wild-places";
   source.random_weights = true;
   const auto fp32 = pcl_hfl::modelIdentity(source);
   source.precision = pcl_hfl::Precision::kBFloat16;

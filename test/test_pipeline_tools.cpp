@@ -313,13 +313,15 @@ TEST_F(PipelineTools, QueryStraightFromPcdMatchesTheDescriptorQuery) {
   ASSERT_EQ(json.status, 0);
   EXPECT_NE(json.out.find("\"position\""), std::string::npos) << json.out;
 
-  // Another model than the index's: one line, exit 1. No model at all for a cloud: usage error.
+  // Another model than the index's: one line, exit 1. No model flags: the default model, here not installed.
   const Result mismatch = run(query + "--threads 1 --normalize --random-weights --seed 77 --model-config " +
                               quote(model_.config_path) + " " + quote(clouds[2]));
   EXPECT_EQ(mismatch.status, 1);
   ASSERT_EQ(mismatch.errLines().size(), 1u) << mismatch.err;
   EXPECT_NE(mismatch.err.find("model mismatch"), std::string::npos) << mismatch.err;
-  EXPECT_EQ(run(query + quote(clouds[2])).status, 2);
+  const Result no_default = run("PCL_HFL_DEFAULT_MODEL=" + quote(tmp_ / "none.cfg") + " " + query + quote(clouds[2]));
+  EXPECT_EQ(no_default.status, 1);
+  EXPECT_NE(no_default.err.find("none.cfg"), std::string::npos) << no_default.err;
   const Result missing = run(query + model_args_ + " " + quote(tmp_ / "nothere.pcd"));
   EXPECT_EQ(missing.status, 1);
   EXPECT_NE(missing.err.find("nothere.pcd"), std::string::npos) << missing.err;

@@ -75,6 +75,11 @@ pcl_hfl::ClothSimulationParams csfParams(const CsfOptions& o) {
   return p;
 }
 
+void setThreads(int threads) {
+  if (threads < 0) throw po::error("--threads must be >= 0");
+  pcl_hfl::setNumThreads(threads);
+}
+
 struct ProcessingOptions {
   ds::SubmapProcessing p;
   bool keep_ground = false;
@@ -228,8 +233,7 @@ int submaps(int argc, char** argv) {
   const auto pos = positionals(args, {"KIND", "SEQUENCE_DIR"}, 1);
   const std::string &kind = pos[0], &input = pos[1];
   if (output.empty()) throw po::error("--output DIR is required");
-  if (threads < 0) throw po::error("--threads must be >= 0");
-  pcl_hfl::setNumThreads(threads);
+  setThreads(threads);
   proc.p.remove_ground = !proc.keep_ground;
   proc.p.csf = csfParams(proc.csf);
   ds::SubmapGenerator::Config config;
@@ -269,23 +273,33 @@ int submaps(int argc, char** argv) {
 
 // ---- ground / voxel ------------------------------------------------------------------------------------------
 
-/** Runs \p filter on every input PCD and writes the result to OUTPUT_DIR/<name>; exit 3 when some failed. */
+/** Runs \p filter on every input PCD and writes the result to OUTPUT_DIR/<name>; exit 3 when some failed. Clouds
+ *  run in parallel, one per thread (the filter itself stays serial, so results do not depend on the thread count:
+ *  CSF's spring sweep must stay serial to give the reference labels). Errors are reported in input order. */
 int perCloud(const std::vector<std::string>& inputs, const std::string& out_dir,
              const std::function<pcl_hfl::PointMatrix(const pcl_hfl::PointMatrix&)>& filter) {
   if (inputs.empty()) throw po::error("no input cloud");
   if (out_dir.empty()) throw po::error("--output-dir DIR is required");
   makeDirectory(out_dir);
-  std::size_t failed = 0;
-  for (const auto& in : inputs) {
+  std::vector<std::string> errors(inputs.size());
+  const long n = static_cast<long>(inputs.size());
+#pragma omp parallel for schedule(dynamic, 1) num_threads(pcl_hfl::getNumThreads())
+  for (long i = 0; i < n; ++i) {
+    const std::string& in = inputs[static_cast<std::size_t>(i)];
     try {
       const pcl_hfl::io::LoadedCloud c = pcl_hfl::io::loadPointsPCD(in);
       if (!c.origin.isZero()) throw pcl_hfl::InvalidInputError("'" + in + "' has UTM-sized coordinates: re-centre it first");
       pcl_hfl::io::writePointsPCD((fs::path(out_dir) / fs::path(in).filename()).string(), filter(c.points));
-    } catch (const pcl_hfl::Exception& e) {
-      std::cerr << kTool << ": error: " << e.what() << "\n";
-      ++failed;
+    } catch (const std::exception& e) {  // nothing may leave an OpenMP region
+      errors[static_cast<std::size_t>(i)] = e.what();
     }
   }
+  std::size_t failed = 0;
+  for (const auto& e : errors)
+    if (!e.empty()) {
+      std::cerr << kTool << ": error: " << e << "\n";
+      ++failed;
+    }
   logInfo(std::string(kTool) + ": " + std::to_string(inputs.size() - failed) + " of " + std::to_string(inputs.size()) +
           " clouds written to " + out_dir);
   return failed == 0 ? kExitOk : failed == inputs.size() ? kExitFailed : kExitPartial;
@@ -311,6 +325,7 @@ int runPipeline(const std::vector<std::string>& inputs, const std::string& out_d
 int ground(int argc, char** argv) {
   std::vector<std::string> inputs;
   std::string list, out_dir;
+  int threads = 0;
   CsfOptions csf;
   po::options_description opts(
       "Usage: pcl_hfl_dataset ground PCD... --output-dir DIR [options]\n"
@@ -321,10 +336,12 @@ int ground(int argc, char** argv) {
   opts.add_options()("help,h", "this help")
       ("input", po::value(&inputs)->multitoken(), "clouds")
       ("list", po::value(&list), "file of cloud paths, one per line ('-' = stdin)")
-      ("output-dir,o", po::value(&out_dir), "output folder");
+      ("output-dir,o", po::value(&out_dir), "output folder")
+      ("threads", po::value(&threads)->default_value(0), "clouds filtered at once (0: $OMP_NUM_THREADS or all cores)");
   opts.add(csfDescription(csf));
   po::variables_map vm;
   if (!parseCommandLine(argc, argv, opts, vm, "input")) return kExitOk;
+  setThreads(threads);
   ds::SubmapProcessing p = wholeCloud();
   p.remove_ground = true;
   p.csf = csfParams(csf);
@@ -336,6 +353,7 @@ int voxel(int argc, char** argv) {
   std::string list, out_dir;
   double leaf = 0.8;
   bool normalise = false;
+  int threads = 0;
   po::options_description opts(
       "Usage: pcl_hfl_dataset voxel PCD... --output-dir DIR [--leaf 0.8] [--pnv-normalise]\n"
       "Open3D voxel_down_sample (grid from the minimum minus half a leaf, voxel means) of each cloud, then\n"
@@ -347,9 +365,11 @@ int voxel(int argc, char** argv) {
       ("list", po::value(&list), "file of cloud paths, one per line ('-' = stdin)")
       ("output-dir,o", po::value(&out_dir), "output folder")
       ("leaf", po::value(&leaf)->default_value(leaf), "voxel size (m); 0 = none")
-      ("pnv-normalise", po::bool_switch(&normalise), "PointNetVLAD normalisation after the voxels");
+      ("pnv-normalise", po::bool_switch(&normalise), "PointNetVLAD normalisation after the voxels")
+      ("threads", po::value(&threads)->default_value(0), "clouds processed at once (0: $OMP_NUM_THREADS or all cores)");
   po::variables_map vm;
   if (!parseCommandLine(argc, argv, opts, vm, "input")) return kExitOk;
+  setThreads(threads);
   if (leaf < 0) throw po::error("--leaf must be >= 0");
   ds::SubmapProcessing p = wholeCloud();
   p.voxel_size = leaf;
