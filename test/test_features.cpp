@@ -395,8 +395,10 @@ TEST(DescribeTool, UsageErrorsExitTwoAndLeaveNoOutput) {
   const std::string help = runCommand(tool + " --help", &status);
   EXPECT_EQ(status, 0);
   EXPECT_NE(help.find("Example"), std::string::npos);
-  runCommand(tool + " --random-weights /nonexistent.pcd " + out + " 2>&1", &status);
+  const std::string unreadable =
+      runCommand(tool + " --preset cs-wild-places --random-weights /nonexistent.pcd " + out + " 2>&1", &status);
   EXPECT_EQ(status, 1);
+  EXPECT_NE(unreadable.find("/nonexistent.pcd"), std::string::npos) << unreadable;
   EXPECT_FALSE(pathExists(out));
 }
 

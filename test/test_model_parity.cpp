@@ -248,9 +248,15 @@ TEST_P(ModelParity, OctreeOfAnotherDepthIsRejected) {
 TEST(Precision, Bf16IsRefusedWithoutBf16Instructions) {
   if (pcl_hfl::cpuHasBf16()) GTEST_SKIP() << "this CPU has AVX512_BF16: nothing to refuse";
   pcl_hfl::ModelSource source;
+  source.preset = "cs-wild-places";
   source.random_weights = true;
   source.precision = pcl_hfl::Precision::kBFloat16;
-  EXPECT_THROW(pcl_hfl::loadModel(source), pcl_hfl::ModelError);  // refused before the network is built
+  try {  // refused before the network is built, for its precision
+    pcl_hfl::loadModel(source);
+    ADD_FAILURE() << "bf16 accepted on a CPU without AVX512_BF16";
+  } catch (const pcl_hfl::ModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("AVX512_BF16"), std::string::npos) << e.what();
+  }
   PCL_HFL_REQUIRE_SHARED(kFixtures + "/tiny-cswp/weights.pth");
   pcl_hfl::HotFormerLoc model(loadFixture("tiny-cswp").cfg);
   try {
