@@ -103,15 +103,21 @@ std::string renderPlot(const PlotSpec& spec) {
         }
   }
   // Legend, lower right inside the plot.
-  int labelled = 0;
-  for (const auto& series : s.series) labelled += !series.label.empty();
+  // As wide as its longest label, which is cut only where it would leave the plot.
+  const std::size_t max_chars = static_cast<std::size_t>(std::max(1, (static_cast<int>(pw) - 60) / Canvas::textWidth("x")));
+  int labelled = 0, widest = 0;
+  for (const auto& series : s.series)
+    if (!series.label.empty()) {
+      ++labelled;
+      widest = std::max(widest, Canvas::textWidth(series.label.substr(0, max_chars)));
+    }
   int row = 0;
   for (const auto& series : s.series) {
     if (series.label.empty()) continue;
     const int ly = top + static_cast<int>(ph) - 24 * (labelled - row++) - 10;
-    const int lx = left + static_cast<int>(pw) - 300;
+    const int lx = left + static_cast<int>(pw) - 50 - widest;
     cv.fillRect(lx, ly + 4, lx + 30, ly + 9, series.colour);
-    cv.text(lx + 40, ly, series.label.substr(0, 21), black);
+    cv.text(lx + 40, ly, series.label.substr(0, max_chars), black);
   }
   return cv.encodePng();
 }
