@@ -1,5 +1,5 @@
-# libFuzzer targets, one per reader (docs/reliability.md), built with clang in a build of their own: the core library
-# of that build is instrumented for coverage and compiled with the sanitizers, and accepts every checksum
+# libFuzzer targets, one per reader (docs/reliability.md), built with clang in a build of their own: the core sources
+# they need are instrumented for coverage and compiled with the sanitizers, and accept every checksum
 # (FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION) so that mutations reach the parsers behind them. scripts/fuzz.sh
 # configures it, builds the targets (pcl_hfl_fuzzers), writes the seed corpora and runs each target.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
@@ -9,18 +9,35 @@ endif()
 set(PCL_HFL_FUZZ_SANITIZERS "address,undefined" CACHE STRING "sanitizers of the fuzz build")
 set(PCL_HFL_FUZZ_FLAGS -fsanitize=${PCL_HFL_FUZZ_SANITIZERS} -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
 
-target_compile_options(pcl_hfl_core PRIVATE -fsanitize=fuzzer-no-link ${PCL_HFL_FUZZ_FLAGS})
-target_compile_definitions(pcl_hfl_core PRIVATE FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION)
-target_link_options(pcl_hfl_core PUBLIC -fsanitize=${PCL_HFL_FUZZ_SANITIZERS})
+# The readers and what they call, instrumented: a static library of the core sources they need (io, retrieval, the
+# manifest, the official pickles, the model config parser), not the whole core, so that a CI run builds in minutes.
+# A fuzz target that needs another core source fails to link: add its file here.
+file(GLOB PCL_HFL_FUZZ_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/io/*.cpp ${PROJECT_SOURCE_DIR}/src/retrieval/*.cpp)
+list(APPEND PCL_HFL_FUZZ_SOURCES
+  ${PROJECT_SOURCE_DIR}/src/point_types.cpp ${PROJECT_SOURCE_DIR}/src/threading.cpp ${PROJECT_SOURCE_DIR}/src/data_files.cpp
+  ${PROJECT_SOURCE_DIR}/src/datasets/dataset_manifest.cpp ${PROJECT_SOURCE_DIR}/src/datasets/sequence.cpp
+  ${PROJECT_SOURCE_DIR}/src/datasets/official_pickles.cpp ${PROJECT_SOURCE_DIR}/src/model/model_config.cpp
+  ${PROJECT_SOURCE_DIR}/src/filters/preprocessing.cpp)
+add_library(pcl_hfl_fuzz_core STATIC ${PCL_HFL_FUZZ_SOURCES})
+target_include_directories(pcl_hfl_fuzz_core PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)
+target_include_directories(pcl_hfl_fuzz_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
+target_compile_definitions(pcl_hfl_fuzz_core PUBLIC ${PCL_DEFINITIONS}
+  PRIVATE FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION PCL_HFL_DATA_DIR_BUILD="${PROJECT_SOURCE_DIR}"
+          PCL_HFL_DATA_DIR_INSTALL="${CMAKE_INSTALL_FULL_DATADIR}/pcl_hfl")
+target_compile_options(pcl_hfl_fuzz_core PRIVATE -fsanitize=fuzzer-no-link ${PCL_HFL_FUZZ_FLAGS})
+target_link_libraries(pcl_hfl_fuzz_core
+  PUBLIC pcl_common pcl_io pcl_kdtree pcl_search Eigen3::Eigen OpenMP::OpenMP_CXX ${PCL_HFL_LZ4_LIBRARY} ZLIB::ZLIB
+         nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH ${CMAKE_DL_LIBS})
+target_link_options(pcl_hfl_fuzz_core INTERFACE -fsanitize=${PCL_HFL_FUZZ_SANITIZERS})
 
 add_custom_target(pcl_hfl_fuzzers)
 # fuzz_<target> SOURCE [DEFINITION] [EXTRA SOURCES...]: one executable per reader.
 function(pcl_hfl_add_fuzzer target source)
   add_executable(fuzz_${target} ${source} ${ARGN})
-  target_include_directories(fuzz_${target} PRIVATE ${PROJECT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
+  target_include_directories(fuzz_${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_options(fuzz_${target} PRIVATE -fsanitize=fuzzer-no-link ${PCL_HFL_FUZZ_FLAGS})
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,${PCL_HFL_FUZZ_SANITIZERS})
-  target_link_libraries(fuzz_${target} PRIVATE pcl_hfl::core)
+  target_link_libraries(fuzz_${target} PRIVATE pcl_hfl_fuzz_core)
   add_dependencies(pcl_hfl_fuzzers fuzz_${target})
 endfunction()
 
@@ -35,11 +52,10 @@ pcl_hfl_add_fuzzer(positions fuzz_csv.cpp)
 target_compile_definitions(fuzz_positions PRIVATE PCL_HFL_FUZZ_POSITIONS)
 pcl_hfl_add_fuzzer(manifest fuzz_csv.cpp)
 target_compile_definitions(fuzz_manifest PRIVATE PCL_HFL_FUZZ_MANIFEST)
-# The config parser lives in the model library but needs no LibTorch: its one source is compiled in.
-pcl_hfl_add_fuzzer(model_config fuzz_model_config.cpp ${PROJECT_SOURCE_DIR}/src/model/model_config.cpp)
+pcl_hfl_add_fuzzer(official_pickles fuzz_official_pickles.cpp)
+pcl_hfl_add_fuzzer(model_config fuzz_model_config.cpp)
 
 add_executable(fuzz_seeds fuzz_seeds.cpp)
-target_include_directories(fuzz_seeds PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_compile_options(fuzz_seeds PRIVATE ${PCL_HFL_FUZZ_FLAGS})
-target_link_libraries(fuzz_seeds PRIVATE pcl_hfl::core)
+target_link_libraries(fuzz_seeds PRIVATE pcl_hfl_fuzz_core)
 add_dependencies(pcl_hfl_fuzzers fuzz_seeds)

@@ -4,10 +4,14 @@
 #include "fuzz_support.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  pcl_hfl::ModelConfig config;
+  bool read = false;
   pcl_hfl_fuzz::expectOnlyTypedErrors([&] {
-    const auto config = pcl_hfl::ModelConfig::fromString(std::string(reinterpret_cast<const char*>(data), size), "fuzz.cfg");
+    config = pcl_hfl::ModelConfig::fromString(std::string(reinterpret_cast<const char*>(data), size), "fuzz.cfg");
     config.validate();
-    config.preprocessing();
+    read = true;
   });
+  // Not a reader's message: a config without inference settings is told which options to give (one line, longer).
+  if (read) pcl_hfl_fuzz::expectOnlyTypedErrors([&] { config.preprocessing(); }, 400);
   return 0;
 }

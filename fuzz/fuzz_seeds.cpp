@@ -10,6 +10,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
 
+#include <pcl_hfl/datasets/official_pickles.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
@@ -72,7 +73,7 @@ int main(int argc, char** argv) {
   }
   const fs::path dir = argv[1];
   for (const char* t : {"pcd", "descriptor_file", "index", "torch_archive", "unpickle", "positions", "manifest",
-                        "model_config"})
+                        "official_pickles", "model_config"})
     fs::create_directories(dir / t);
   const auto at = [&](const char* target, const std::string& name) { return (dir / target / name).string(); };
 
@@ -122,6 +123,29 @@ int main(int argc, char** argv) {
                           "name,x,y,z,run,time,location\nq1,8,7,1,r2,10.5,Venman\nq2,9,6,,r2,11,Venman\n");
   io::writeFileAtomically(at("manifest", "plain.csv"), "scans/000001.pcd,1,2\n/abs/000002.pcd,3,4,5\n");
   io::writeFileAtomically(at("manifest", "header.csv"), "file,x,y,z,run,split\na.pcd,1,2,3,r1,train\nb.pcd,4,5,,r2,val\n");
+  std::vector<datasets::EvaluationSet> sets(2);
+  for (int m = 0; m < 2; ++m)
+    for (int i = 0; i < 3; ++i) {
+      datasets::EvaluationElement e;
+      e.query = "run" + std::to_string(m) + "/" + std::to_string(i) + ".pcd";
+      e.northing = 10.0 * i + m;
+      e.easting = -2.5 * i;
+      if (m == 1) e.true_neighbours[0] = {i, (i + 1) % 3};
+      sets[static_cast<std::size_t>(m)].push_back(e);
+    }
+  datasets::writeEvaluationPickle(at("official_pickles", "evaluation_query.pickle"), sets);
+  std::vector<datasets::OfficialTrainingTuple> tuples(4);
+  for (int i = 0; i < 4; ++i) {
+    auto& t = tuples[static_cast<std::size_t>(i)];
+    t.id = i;
+    t.timestamp = 1000000 * i;
+    t.rel_scan_filepath = "run0/" + std::to_string(i) + ".pcd";
+    t.positives = {i ^ 1};
+    t.non_negatives = {std::min(i, i ^ 1), std::max(i, i ^ 1)};
+    t.northing = i / 2 * 20.0;
+    t.easting = 1.0;
+  }
+  datasets::writeTrainingPickle(at("official_pickles", "training_queries.pickle"), tuples);
   io::writeFileAtomically(at("model_config", "minimal.cfg"), "[MODEL]\nchannels=16,32\nfeature_size=32\n"
                                                              "[INFERENCE]\noctree_depth=7\nnormalize_points=True\n");
   return 0;

@@ -19,11 +19,15 @@ inline std::string& inputPath() {
   return path;
 }
 
-/** The input as a file, for the readers that take a path (one file per process, rewritten for every input). */
+/** The input as a file, for the readers that take a path (one file per process, rewritten for every input). In
+ *  memory (/dev/shm) where there is one: on ext4 a file truncated and rewritten is flushed to the disk when it is
+ *  closed, which made the file readers' targets 20 times slower than their parsing. */
 inline const std::string& inputFile(const std::uint8_t* data, std::size_t size, const char* suffix) {
   std::string& path = inputPath();
   if (path.empty()) {
-    path = "/tmp/pcl_hfl_fuzz." + std::to_string(::getpid()) + suffix;
+    const char* dir = std::getenv("PCL_HFL_FUZZ_TMPDIR");
+    if (dir == nullptr || *dir == '\0') dir = ::access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp";
+    path = std::string(dir) + "/pcl_hfl_fuzz." + std::to_string(::getpid()) + suffix;
     std::atexit([] { std::remove(inputPath().c_str()); });
   }
   std::ofstream(path, std::ios::binary | std::ios::trunc)
@@ -31,13 +35,14 @@ inline const std::string& inputFile(const std::uint8_t* data, std::size_t size, 
   return path;
 }
 
+/** Runs \p read: a pcl_hfl error of one line under \p max_message characters is fine, anything else aborts. */
 template <typename Read>
-void expectOnlyTypedErrors(Read&& read) {
+void expectOnlyTypedErrors(Read&& read, std::size_t max_message = 200) {
   try {
     read();
   } catch (const pcl_hfl::Exception& e) {
     const std::string what = e.what();
-    if (what.size() >= 200 || what.find('\n') != std::string::npos) {
+    if (what.size() >= max_message || what.find('\n') != std::string::npos) {
       std::fprintf(stderr, "message of %zu characters: %.400s\n", what.size(), what.c_str());
       std::abort();
     }

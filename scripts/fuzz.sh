@@ -14,7 +14,7 @@ CORPUS=${PCL_HFL_FUZZ_CORPUS:-$BUILD/corpus}
 SECONDS_EACH=${1:-60}
 shift || true
 TARGETS=("$@")
-[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(pcd descriptor_file index torch_archive unpickle positions manifest model_config)
+[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(pcd descriptor_file index torch_archive unpickle official_pickles positions manifest model_config)
 
 cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
   -DPCL_HFL_BUILD_FUZZERS=ON -DPCL_HFL_BUILD_TESTS=OFF -DPCL_HFL_BUILD_TOOLS=OFF -DPCL_HFL_BUILD_BENCHMARKS=OFF >/dev/null
@@ -25,14 +25,17 @@ SHARED=../shared
 small() { find "$@" -type f -size -64k 2>/dev/null || true; }
 if [ -d "$SHARED" ]; then
   for f in $(small "$SHARED/data/pcd_samples" "$SHARED/fixtures/hotformerloc" -name '*.pcd'); do
-    cp "$f" "$CORPUS/seeds/pcd/shared_$(echo "$f" | tr '/' '_')"
+    install -m 0644 "$f" "$CORPUS/seeds/pcd/shared_$(echo "$f" | tr '/' '_')"
   done
-  for f in $(small "$SHARED/fixtures/official_pickles" -name '*.pickle'); do cp "$f" "$CORPUS/seeds/unpickle/"; done
+  for f in $(small "$SHARED/fixtures/official_pickles" -name '*.pickle'); do
+    install -m 0644 "$f" "$CORPUS/seeds/unpickle/"
+    install -m 0644 "$f" "$CORPUS/seeds/official_pickles/"
+  done
   for f in $(small "$SHARED/fixtures/hotformerloc" -name 'model.cfg'); do
-    cp "$f" "$CORPUS/seeds/model_config/shared_$(echo "$f" | tr '/' '_')"
+    install -m 0644 "$f" "$CORPUS/seeds/model_config/shared_$(echo "$f" | tr '/' '_')"
   done
 fi
-for f in models/*.cfg share/training/*.cfg; do cp "$f" "$CORPUS/seeds/model_config/"; done
+for f in models/*.cfg share/training/*.cfg; do install -m 0644 "$f" "$CORPUS/seeds/model_config/"; done
 
 for t in "${TARGETS[@]}"; do
   mkdir -p "$CORPUS/$t"
