@@ -592,3 +592,38 @@ TEST(Reliability, KilledTrainingLeavesCompleteCheckpoints) {
   std::cerr << "note: " << inside_writes << " of 6 kills left a checkpoint temporary (killed inside a write)\n";
   EXPECT_GT(inside_writes, 0) << "no kill landed inside a checkpoint write";
 }
+
+// ---- Found by the fuzz targets (docs/reliability.md, "Fuzzing").
+// streamPointsPCD sized its binary read buffer by the chunk size times the point size: a 123-byte header claiming
+// a point of 8 MB made the tiled map's 2^20-point chunks ask for 8.8 TB (std::bad_alloc left the reader).
+TEST(Reliability, StreamedPcdBuffersAreBoundedByTheFileNotTheChunkSize) {
+  const TempDir tmp;
+  const std::size_t rss_before = peakRssBytes();
+  for (const std::size_t points : {0, 1}) {
+    SCOPED_TRACE(points);
+    const std::size_t wide = 65536;  // values of the field w: a point of 12 + 8 * 65536 bytes
+    std::string file = "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z w\nSIZE 4 4 4 8\nTYPE F F F F\nCOUNT 1 1 1 " +
+                       std::to_string(wide) + "\nWIDTH " + std::to_string(points) + "\nHEIGHT 1\nPOINTS " +
+                       std::to_string(points) + "\nDATA binary\n";
+    const float xyz[3] = {1.5f, -2.0f, 3.25f};
+    for (std::size_t i = 0; i < points; ++i) {
+      file.append(reinterpret_cast<const char*>(xyz), sizeof(xyz));
+      file.append(8 * wide, '\0');
+    }
+    const std::string path = tmp / "wide.pcd";
+    io::writeFileAtomically(path, file);
+    std::vector<Eigen::Vector3d> seen;
+    std::size_t n = 0;
+    ASSERT_NO_THROW(n = io::streamPointsPCD(path, std::size_t(1) << 20, [&](const std::vector<Eigen::Vector3d>& chunk) {
+      seen.insert(seen.end(), chunk.begin(), chunk.end());
+    }));
+    EXPECT_EQ(n, points);
+    ASSERT_EQ(seen.size(), points);
+    if (points == 1) {
+      EXPECT_EQ(seen[0], Eigen::Vector3d(1.5, -2.0, 3.25));
+      EXPECT_EQ(io::loadPointsPCD(path).points.rows(), 1);  // the loader reads the same file
+    }
+  }
+  EXPECT_LT(peakRssBytes() - rss_before, std::size_t(256) << 20);
+}
+

@@ -306,7 +306,9 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
   const PcdLayout layout = checkedLayout(path);
   chunk_points = std::max<std::size_t>(chunk_points, 1);
   std::vector<Eigen::Vector3d> buffer;
-  buffer.reserve(std::min<std::size_t>(chunk_points, 1 << 20));
+  const auto n = static_cast<std::size_t>(layout.points);
+  // Buffers hold at most the file's points: POINTS and the point size are bounded by the file, a chunk size is not.
+  buffer.reserve(std::min<std::size_t>({chunk_points, n, 1 << 20}));
   const auto add = [&](const double v[3]) {
     if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]))) return;
     buffer.emplace_back(v[0], v[1], v[2]);
@@ -315,7 +317,6 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
       buffer.clear();
     }
   };
-  const auto n = static_cast<std::size_t>(layout.points);
   if (layout.data_kind == "binary_compressed") {  // decompressed whole, then handed out in chunks
     const LoadedCloud cloud = loadPointsPCD(path, PcdReadOptions());
     for (Eigen::Index i = 0; i < cloud.points.rows(); ++i) {
@@ -330,7 +331,7 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
     std::ifstream in(path, std::ios::binary);
     in.seekg(static_cast<std::streamoff>(layout.data_offset));
     if (layout.data_kind == "binary") {
-      std::vector<std::uint8_t> rows(chunk_points * layout.point_step);
+      std::vector<std::uint8_t> rows(std::min(chunk_points, n) * layout.point_step);
       for (std::size_t done = 0; done < n;) {
         const std::size_t take = std::min(chunk_points, n - done);
         if (!in.read(reinterpret_cast<char*>(rows.data()), static_cast<std::streamsize>(take * layout.point_step)))
