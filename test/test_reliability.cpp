@@ -30,6 +30,7 @@
 #include <pcl_hfl/retrieval/descriptor_index.h>
 #include <pcl_hfl/retrieval/positions.h>
 
+#include "io/pickle.h"
 #include "io/torch_archive.h"
 #include "synthetic_scenes.h"
 
@@ -627,3 +628,20 @@ TEST(Reliability, StreamedPcdBuffersAreBoundedByTheFileNotTheChunkSize) {
   EXPECT_LT(peakRssBytes() - rss_before, std::size_t(256) << 20);
 }
 
+// The pickle reader echoed a forbidden global's name whole: a 150-byte module name made a 206-character message.
+// Every name, key and class a pickle or zip file supplies is clipped in messages, as the other readers' text is.
+TEST(Reliability, PickleMessagesClipTheNamesTheFileSupplies) {
+  const std::string module = "torch" + std::string(150, '\xff') + "x";
+  for (const std::string& global : {module + "\n_rebuild_tensor_v2\n", std::string("os\n") + std::string(300, 's') + "\n"}) {
+    const std::string pickle = std::string("\x80\x02") + "c" + global + ".";
+    std::string what;
+    try {
+      io::unpickle(pickle.data(), pickle.size(), "state.pkl");
+    } catch (const FormatError& e) {
+      what = e.what();
+    }
+    EXPECT_NE(what.find("'state.pkl'"), std::string::npos) << what;
+    EXPECT_NE(what.find("forbidden global"), std::string::npos) << what;
+    EXPECT_LT(what.size(), 200u) << what;
+  }
+}

@@ -9,6 +9,8 @@
 
 #include <pcl_hfl/exceptions.h>
 
+#include "io/reader_guard.h"
+
 namespace pcl_hfl {
 namespace io {
 
@@ -290,7 +292,7 @@ class Unpickler {
   }
 
   void pushGlobal(const std::string& name) {
-    if (!isWhitelistedGlobal(name, profile_)) fail("uses forbidden global '" + name + "'");
+    if (!isWhitelistedGlobal(name, profile_)) fail("uses forbidden global '" + clipped(name) + "'");
     push(PickleValue::global(name));
   }
 
@@ -304,15 +306,15 @@ class Unpickler {
         f[1].kind() != PickleValue::Kind::Global || !f[2].isString() || !f[4].isInt())
       fail("persistent id is not a tensor storage");
     const auto type = storageTypes().find(f[1].toGlobal());
-    if (type == storageTypes().end()) fail("persistent id names '" + f[1].toGlobal() + "', not a storage type");
+    if (type == storageTypes().end()) fail("persistent id names '" + clipped(f[1].toGlobal()) + "', not a storage type");
     const std::string& key = f[2].toString();
     const int64_t numel = f[4].toInt();
-    if (numel < 0) fail("storage '" + key + "' has a negative size");
+    if (numel < 0) fail("storage '" + clipped(key) + "' has a negative size");
     auto it = storages_.find(key);
     if (it == storages_.end()) {
       it = storages_.emplace(key, loader_(key, type->second, numel)).first;
     } else if (it->second->dtype != type->second || it->second->numel() != numel) {
-      fail("storage '" + key + "' is used with two different types or sizes");
+      fail("storage '" + clipped(key) + "' is used with two different types or sizes");
     }
     push(PickleValue::storage(it->second));
   }
@@ -327,7 +329,7 @@ class Unpickler {
     if (name == kNumpyDtype) {
       // numpy.dtype(code, align=False, copy=True); the byte order comes with the BUILD that follows.
       if (a.size() != 3 || !a[0].isString() || !numpyTypes().count(a[0].toString()))
-        fail("numpy.dtype of an unsupported type" + (a.empty() || !a[0].isString() ? "" : " '" + a[0].toString() + "'"));
+        fail("numpy.dtype of an unsupported type" + (a.empty() || !a[0].isString() ? "" : " '" + clipped(a[0].toString()) + "'"));
       PickleValue dtype = PickleValue::object(kNumpyDtype);
       dtype.toObject().set("code", a[0]);
       push(dtype);
@@ -345,7 +347,7 @@ class Unpickler {
       if (a.size() != 3 || !a[0].isArray()) fail("_rebuild_parameter with unexpected arguments");
       push(a[0]);
     } else {
-      fail("cannot call '" + name + "'");
+      fail("cannot call '" + clipped(name) + "'");
     }
   }
 
@@ -392,7 +394,7 @@ class Unpickler {
     const PickleValue args = pop();
     const PickleValue cls = pop();
     if (cls.kind() != PickleValue::Kind::Global || cls.toGlobal() != kTrainingTuple)
-      fail("NEWOBJ of '" + (cls.kind() == PickleValue::Kind::Global ? cls.toGlobal() : std::string("?")) + "'");
+      fail("NEWOBJ of '" + (cls.kind() == PickleValue::Kind::Global ? clipped(cls.toGlobal()) : std::string("?")) + "'");
     if (args.kind() != PickleValue::Kind::Tuple || !args.toList().empty()) fail("NEWOBJ with constructor arguments");
     push(PickleValue::object(cls.toGlobal()));
   }
@@ -462,7 +464,7 @@ class Unpickler {
     if (f.size() < 5 || !f[1].isString() || !f[2].isNone() || !f[3].isNone() || !f[4].isNone())
       fail("numpy.dtype state of a structured or sub-array type");
     const std::string& order = f[1].toString();
-    if (order != "<" && order != "|" && order != "=" && order != ">") fail("numpy.dtype byte order '" + order + "'");
+    if (order != "<" && order != "|" && order != "=" && order != ">") fail("numpy.dtype byte order '" + clipped(order) + "'");
     dtype.set("byteorder", f[1]);
   }
 
@@ -472,7 +474,7 @@ class Unpickler {
     if (inst.isObject()) {
       PickleDict& object = inst.toObject();
       if (object.class_name == kNumpyDtype) return buildDtype(object, state);
-      if (!state.isDict()) fail("BUILD of a " + object.class_name + " without a state dict");
+      if (!state.isDict()) fail("BUILD of a " + clipped(object.class_name) + " without a state dict");
       for (const auto& item : state.toDict().items()) {
         if (!item.first.isString()) fail("BUILD with a non-string attribute name");
         object.set(item.first, item.second);
@@ -499,7 +501,7 @@ class Unpickler {
     std::vector<Frame> path;
     auto enter = [&](const PickleValue& v) {
       const auto k = v.kind();
-      if (k == PickleValue::Kind::Global) fail("result holds the bare global '" + v.toGlobal() + "'");
+      if (k == PickleValue::Kind::Global) fail("result holds the bare global '" + clipped(v.toGlobal()) + "'");
       if (k == PickleValue::Kind::Storage) fail("result holds a bare storage");
       const void* id = v.containerId();
       if (!id) return;

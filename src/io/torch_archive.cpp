@@ -3,6 +3,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
+#include "io/reader_guard.h"
 #include "io/zip_archive.h"
 
 namespace pcl_hfl {
@@ -33,7 +34,7 @@ PickleValue loadTorchArchive(const std::string& path) {
     const std::uint64_t size = zip.size(name);  // FormatError naming the record when absent
     // Compare before touching the data, so a corrupt size cannot request absurd memory.
     if (static_cast<std::uint64_t>(numel) > size / element || size != static_cast<std::uint64_t>(numel) * element)
-      throw FormatError("'" + path + "': storage '" + key + "' has " + std::to_string(size) + " bytes, expected " +
+      throw FormatError("'" + path + "': storage '" + clipped(key) + "' has " + std::to_string(size) + " bytes, expected " +
                         std::to_string(numel) + " elements");
     if (zip.isStored(name)) {
       const ZipArchiveReader::Span span = zip.stored(name);  // CRC-checked

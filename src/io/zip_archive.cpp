@@ -8,6 +8,7 @@
 #include <pcl_hfl/exceptions.h>
 
 #include "io/descriptor_file_codec.h"
+#include "io/reader_guard.h"
 
 namespace pcl_hfl {
 namespace io {
@@ -100,7 +101,7 @@ ZipArchiveReader::ZipArchiveReader(const std::string& path)
 
 const ZipArchiveReader::Entry& ZipArchiveReader::entry(const std::string& name) const {
   const auto it = entries_.find(prefix_ + name);
-  if (it == entries_.end()) throw FormatError("'" + path_ + "' has no record '" + name + "'");
+  if (it == entries_.end()) throw FormatError("'" + path_ + "' has no record '" + clipped(name) + "'");
   return it->second;
 }
 
@@ -112,19 +113,19 @@ std::uint64_t ZipArchiveReader::dataOffset(const std::string& name, const Entry&
   const std::uint64_t size = mapping_->size();
   const char* d = mapping_->data();
   if (e.local_header > size || size - e.local_header < 30 || le(d + e.local_header, 4) != kLocalHeader)
-    bad("record '" + name + "' has no local header");
+    bad("record '" + clipped(name) + "' has no local header");
   const std::uint64_t begin = e.local_header + 30 + le(d + e.local_header + 26, 2) + le(d + e.local_header + 28, 2);
-  if (begin > size || size - begin < e.compressed_size) bad("record '" + name + "' extends past the end of the file");
+  if (begin > size || size - begin < e.compressed_size) bad("record '" + clipped(name) + "' extends past the end of the file");
   return begin;
 }
 
 ZipArchiveReader::Span ZipArchiveReader::stored(const std::string& name) const {
   const Entry& e = entry(name);
-  if (e.method != 0) bad("record '" + name + "' is compressed");
-  if (e.compressed_size != e.size) bad("record '" + name + "' has two sizes");
+  if (e.method != 0) bad("record '" + clipped(name) + "' is compressed");
+  if (e.compressed_size != e.size) bad("record '" + clipped(name) + "' has two sizes");
   const std::uint64_t begin = dataOffset(name, e);
   Span s{mapping_->writableData() + begin, static_cast<std::size_t>(e.size), static_cast<std::size_t>(begin)};
-  if (!codec::checksumMatches(codec::crc32(s.data, s.size), e.crc)) bad("record '" + name + "' fails its CRC check");
+  if (!codec::checksumMatches(codec::crc32(s.data, s.size), e.crc)) bad("record '" + clipped(name) + "' fails its CRC check");
   return s;
 }
 
@@ -134,13 +135,13 @@ std::string ZipArchiveReader::read(const std::string& name) const {
     const Span s = stored(name);
     return std::string(s.data, s.size);
   }
-  if (e.method != 8) bad("record '" + name + "' uses compression method " + std::to_string(e.method));
+  if (e.method != 8) bad("record '" + clipped(name) + "' uses compression method " + std::to_string(e.method));
   const std::uint64_t begin = dataOffset(name, e);
   // The declared size bounds the allocation; inflate must produce exactly that many bytes.
-  if (e.size > (std::uint64_t(1) << 40)) bad("record '" + name + "' claims " + std::to_string(e.size) + " bytes");
+  if (e.size > (std::uint64_t(1) << 40)) bad("record '" + clipped(name) + "' claims " + std::to_string(e.size) + " bytes");
   std::string out(static_cast<std::size_t>(e.size), '\0');
   z_stream z{};
-  if (inflateInit2(&z, -MAX_WBITS) != Z_OK) bad("cannot start inflating '" + name + "'");
+  if (inflateInit2(&z, -MAX_WBITS) != Z_OK) bad("cannot start inflating '" + clipped(name) + "'");
   z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(mapping_->data() + begin));
   std::uint64_t in_left = e.compressed_size, out_done = 0;
   int rc = Z_OK;
@@ -156,8 +157,8 @@ std::string ZipArchiveReader::read(const std::string& name) const {
     if (rc == Z_OK && in_chunk == z.avail_in && out_chunk == z.avail_out) rc = Z_BUF_ERROR;  // no progress
   }
   inflateEnd(&z);
-  if (rc != Z_STREAM_END || out_done != e.size) bad("record '" + name + "' does not inflate to its size");
-  if (!codec::checksumMatches(codec::crc32(out.data(), out.size()), e.crc)) bad("record '" + name + "' fails its CRC check");
+  if (rc != Z_STREAM_END || out_done != e.size) bad("record '" + clipped(name) + "' does not inflate to its size");
+  if (!codec::checksumMatches(codec::crc32(out.data(), out.size()), e.crc)) bad("record '" + clipped(name) + "' fails its CRC check");
   return out;
 }
 

@@ -207,14 +207,14 @@ ModelConfig ModelConfig::preset(const std::string& name) {
                      "--model-config with --weights FILE), or --random-weights for pipeline tests");
   std::string known;
   for (const auto& n : pcl_hfl::presetNames()) known += (known.empty() ? "" : ", ") + n;
-  throw ModelError("unknown model preset '" + name + "' (known: " + (known.empty() ? "none found" : known) + ")");
+  throw ModelError("unknown model preset '" + io::clipped(name) + "' (known: " + (known.empty() ? "none found" : known) + ")");
 }
 
 std::vector<std::string> ModelConfig::presetNames() { return pcl_hfl::presetNames(); }
 
 PreprocessingOptions ModelConfig::preprocessing() const {
   if (!inference_known)
-    throw ModelError("model '" + model + "' comes without inference settings ([INFERENCE] normalize_points, "
+    throw ModelError("model '" + io::clipped(model) + "' comes without inference settings ([INFERENCE] normalize_points, "
                      "octree_depth) and its name names no known dataset: give --normalize or --no-normalize, and "
                      "--octree-depth N unless 7 (official: CS-Wild-Places and Wild-Places normalise at depth 7, "
                      "Oxford does not at depth 9, CS-Campus3D not at depth 7)");
@@ -232,7 +232,7 @@ void ModelConfig::validate() const {
   // The official model factory takes any name containing "hotformerloc" (the released configs say
   // HOTFormerLoc-CSWildPlaces, -WildPlaces, -Oxford, -CSCampus3D).
   if (lower(model).find("hotformerloc") == std::string::npos)
-    bad("model", "'" + model + "' is not supported (only HOTFormerLoc models)");
+    bad("model", "'" + io::clipped(model) + "' is not supported (only HOTFormerLoc models)");
   if (num_octf_levels != 1) bad("num_octf_levels", "only 1 is supported");
   if (channels.size() != 2)
     bad("channels", "expected 2 entries (OctFormer width, pyramid width); per-level widths are not supported");
@@ -247,7 +247,7 @@ void ModelConfig::validate() const {
   if (num_pyramid_levels < 1) bad("num_pyramid_levels", "must be >= 1");
   if (ct_size != 1) bad("ct_size", "only 1 relay token per window is supported");
   if (ct_propagation) bad("ct_propagation", "True is not supported");
-  if (!adape_mode.empty() && adape_mode != "cov") bad("ADaPE_mode", "'" + adape_mode + "' (supported: cov, None)");
+  if (!adape_mode.empty() && adape_mode != "cov") bad("ADaPE_mode", "'" + io::clipped(adape_mode) + "' (supported: cov, None)");
   if (patch_size < 1) bad("patch_size", "must be >= 1");
   if (dilation < 1) bad("dilation", "must be >= 1");
   if (input_features != "P") bad("input_features", "'" + input_features + "' (only P is supported)");
