@@ -7,6 +7,7 @@
 #include <fstream>
 #include <random>
 #include <thread>
+#include <tuple>
 
 #include <sys/file.h>
 #include <fcntl.h>
@@ -202,4 +203,56 @@ TEST(FileUpdateLock, WaitsForTheHolderAndFollowsARename) {
     waiter.join();
   }
   EXPECT_EQ(seen, "new");
+}
+
+// JSON integers of .desc and .hfli metadata (found by fuzz_descriptor_file): nlohmann's get<int>() casts any number,
+// so a crc32 of 7.1e40 was undefined behaviour, a dimension of 16.5 read as 16 and a seed of -1 as 4294967295.
+TEST(JsonMetadata, IntegerFieldsHoldIntegersOfTheirType) {
+  const TempDir tmp;
+  const auto expectRefused = [](const std::string& path, const std::string& field, const auto& read) {
+    std::string what;
+    try {
+      read();
+    } catch (const FormatError& e) {
+      what = e.what();
+    }
+    EXPECT_NE(what.find(path), std::string::npos) << field << ": " << what;
+    EXPECT_NE(what.find("'" + field + "' is not an integer"), std::string::npos) << field << ": " << what;
+  };
+  const std::string index_path = tmp / "map.hfli";
+  randomIndex(20, retrieval::SearchMode::kExact).save(index_path);
+  const std::string index_bytes = io::readFile(index_path);
+  // Replacements of the same length: the metadata's length field stays right, the trailing CRC is fixed up.
+  for (const auto& [from, to, field] : {std::make_tuple("\"checks\":256", "\"checks\":9e9", "checks"),
+                                         std::make_tuple("\"seed\":42", "\"seed\":-1", "seed")}) {
+    std::string bytes = index_bytes;
+    const auto at = bytes.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    bytes.replace(at, std::strlen(from), to);
+    fixTrailingCrc(bytes);
+    io::writeFileAtomically(index_path, bytes);
+    expectRefused(index_path, field, [&] { retrieval::DescriptorIndex::load(index_path); });
+  }
+  io::DescriptorSet set;
+  set.descriptor_size = 16;
+  set.model = {"cswp", "c", "w", "p"};
+  const std::vector<float> v(16, 0.25f);
+  set.append("a", v.data());
+  const std::string desc_path = tmp / "set.desc";
+  io::writeDescriptorFile(desc_path, set, io::DescriptorFileFormat::kPcd);
+  const std::string desc_bytes = io::readFile(desc_path);
+  for (const auto& [from, to, field] : {std::make_tuple("\"dim\":16", "\"dim\":16.5", "dim"),
+                                         std::make_tuple("\"version\":1", "\"version\":-1", "version")}) {
+    std::string bytes = desc_bytes;
+    const auto at = bytes.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    io::writeFileAtomically(desc_path, bytes.replace(at, std::strlen(from), to));
+    expectRefused(desc_path, field, [&] { io::readDescriptorFile(desc_path); });
+  }
+  std::string bytes = desc_bytes;
+  const auto crc_at = bytes.find("\"crc32\":");
+  ASSERT_NE(crc_at, std::string::npos);
+  const auto crc_end = bytes.find_first_of(",}", crc_at);
+  io::writeFileAtomically(desc_path, bytes.replace(crc_at, crc_end - crc_at, "\"crc32\":7.1e40"));
+  expectRefused(desc_path, "crc32", [&] { io::readDescriptorFile(desc_path); });
 }

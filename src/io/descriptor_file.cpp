@@ -14,6 +14,7 @@
 #include <pcl_hfl/limits.h>
 
 #include "io/descriptor_file_codec.h"
+#include "io/json_integer.h"
 #include "io/model_identity_json.h"
 #include "io/reader_guard.h"
 
@@ -180,11 +181,12 @@ DescriptorSet decodePcd(const std::string& bytes, const std::string& path, const
   DescriptorSet set;
   std::uint32_t crc = 0;
   try {
-    if (meta.at("version").get<std::uint32_t>() > kVersion)
+    const std::string where = path + ": pcl_hfl.desc metadata";
+    if (jsonInteger<std::uint32_t>(meta, "version", where) > kVersion)
       throw FormatError(path + ": unsupported pcl_hfl.desc version " + meta["version"].dump());
-    set.descriptor_size = meta.at("dim").get<int>();
+    set.descriptor_size = jsonInteger<int>(meta, "dim", where);
     set.names = meta.at("names").get<std::vector<std::string>>();
-    crc = meta.at("crc32").get<std::uint32_t>();
+    crc = jsonInteger<std::uint32_t>(meta, "crc32", where);
   } catch (const nlohmann::json::exception& e) {
     throw FormatError(path + ": bad pcl_hfl.desc metadata (" + clipped(e.what(), 100) + ")");
   }

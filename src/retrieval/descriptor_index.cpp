@@ -373,7 +373,7 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     try {
       const auto meta = nlohmann::json::parse(r.string("metadata"));
       model = io::modelIdentityFromJson(meta.at("model"), path);
-      params = indexParamsFromJson(meta.at("params"));
+      params = indexParamsFromJson(meta.at("params"), path + ": index parameters");
       validate(params);
     } catch (const nlohmann::json::exception& e) {
       throw FormatError(path + ": corrupt index metadata (" + io::clipped(e.what(), 100) + ")");

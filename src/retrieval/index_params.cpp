@@ -2,6 +2,7 @@
 
 #include <pcl_hfl/exceptions.h>
 
+#include "io/json_integer.h"
 #include "retrieval/index_params_json.h"
 
 namespace pcl_hfl {
@@ -41,15 +42,15 @@ nlohmann::json toJson(const IndexParams& p) {
           {"seed", p.seed}};
 }
 
-IndexParams indexParamsFromJson(const nlohmann::json& j) {
+IndexParams indexParamsFromJson(const nlohmann::json& j, const std::string& where) {
   IndexParams p;
   p.mode = parseSearchMode(j.at("mode").get<std::string>());
-  p.kdtree_trees = j.at("kdtree_trees").get<int>();
-  p.kmeans_branching = j.at("kmeans_branching").get<int>();
-  p.kmeans_iterations = j.at("kmeans_iterations").get<int>();
-  p.checks = j.at("checks").get<int>();
-  p.rerank = j.at("rerank").get<int>();
-  p.seed = j.at("seed").get<unsigned>();
+  p.kdtree_trees = io::jsonInteger<int>(j, "kdtree_trees", where);
+  p.kmeans_branching = io::jsonInteger<int>(j, "kmeans_branching", where);
+  p.kmeans_iterations = io::jsonInteger<int>(j, "kmeans_iterations", where);
+  p.checks = io::jsonInteger<int>(j, "checks", where);
+  p.rerank = io::jsonInteger<int>(j, "rerank", where);
+  p.seed = io::jsonInteger<unsigned>(j, "seed", where);
   return p;
 }
 

@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "io/json_integer.h"
+
 namespace pcl_hfl {
 
 namespace {
@@ -37,17 +39,17 @@ MatchVerifier::Params matchVerifierParamsFromJson(const nlohmann::json& j) {
                                                                         : MatchVerifier::InitialGuess::kBevCorrelation;
   p.voxel_size = j.at("voxel_size").get<double>();
   p.coarse_voxel_size = j.at("coarse_voxel_size").get<double>();
-  p.max_points = j.at("max_points").get<int>();
-  p.max_coarse_points = j.at("max_coarse_points").get<int>();
-  p.covariance_neighbours = j.at("covariance_neighbours").get<int>();
+  p.max_points = io::jsonInteger<int>(j, "max_points", "match verifier parameters");
+  p.max_coarse_points = io::jsonInteger<int>(j, "max_coarse_points", "match verifier parameters");
+  p.covariance_neighbours = io::jsonInteger<int>(j, "covariance_neighbours", "match verifier parameters");
   p.yaw_step_deg = j.at("yaw_step_deg").get<double>();
   p.bev_cell = j.at("bev_cell").get<double>();
   p.bev_range = j.at("bev_range").get<double>();
   p.max_translation = j.at("max_translation").get<double>();
-  p.num_hypotheses = j.at("num_hypotheses").get<int>();
-  p.coarse_iterations = j.at("coarse_iterations").get<int>();
+  p.num_hypotheses = io::jsonInteger<int>(j, "num_hypotheses", "match verifier parameters");
+  p.coarse_iterations = io::jsonInteger<int>(j, "coarse_iterations", "match verifier parameters");
   p.coarse_correspondence_distance = j.at("coarse_correspondence_distance").get<double>();
-  p.gicp_iterations = j.at("gicp_iterations").get<int>();
+  p.gicp_iterations = io::jsonInteger<int>(j, "gicp_iterations", "match verifier parameters");
   p.max_correspondence_distance = j.at("max_correspondence_distance").get<double>();
   p.inlier_distance = j.at("inlier_distance").get<double>();
   p.min_fitness = j.at("min_fitness").get<double>();
