@@ -645,3 +645,39 @@ TEST(Reliability, PickleMessagesClipTheNamesTheFileSupplies) {
     EXPECT_LT(what.size(), 200u) << what;
   }
 }
+
+// A header repeating FIELDS after SIZE and TYPE (found by fuzz_pcd, comparing the loader with the streaming reader):
+// PCL resets the field types at the second FIELDS and read the doubles as floats, the streaming reader as doubles.
+// Keys given twice, and FIELDS, SIZE, TYPE, COUNT out of that order (which PCL refuses), are refused by both.
+TEST(Reliability, PcdHeadersWithRepeatedOrMisorderedKeysAreRefusedByBothReaders) {
+  const TempDir tmp;
+  const double xyz[3] = {1.5, -2.0, 3.25};
+  const std::string data(reinterpret_cast<const char*>(xyz), sizeof(xyz));
+  const std::string tail = "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA binary\n";
+  const std::vector<std::pair<std::string, std::string>> headers = {
+      {"FIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nFIELDS x y z\nCOUNT 1 1 1\n", "repeats FIELDS"},
+      {"FIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\n", "repeats WIDTH"},
+      {"SIZE 8 8 8\nFIELDS x y z\nTYPE F F F\nCOUNT 1 1 1\n", "SIZE (line 2) comes before FIELDS"},
+      {"FIELDS x y z\nTYPE F F F\nSIZE 8 8 8\nCOUNT 1 1 1\n", "TYPE (line 3) comes before SIZE"},
+      {"FIELDS x y z\nSIZE 8 8 8\nCOUNT 1 1 1\nTYPE F F F\n", "COUNT (line 4) comes before TYPE"}};
+  for (const auto& [fields, reason] : headers) {
+    SCOPED_TRACE(reason);
+    const std::string path = tmp / "header.pcd";
+    io::writeFileAtomically(path, "VERSION 0.7\n" + fields + tail + data);
+    const std::string loaded = formatErrorOf([&] { io::loadPointsPCD(path); });
+    const std::string streamed = formatErrorOf([&] { io::streamPointsPCD(path, 16, [](const auto&) {}); });
+    EXPECT_NE(loaded.find(reason), std::string::npos) << loaded;
+    EXPECT_EQ(streamed, loaded);
+  }
+  // The canonical order still reads, the same through both readers.
+  const std::string path = tmp / "good.pcd";
+  io::writeFileAtomically(path, "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\n" + tail + data);
+  std::vector<Eigen::Vector3d> seen;
+  io::streamPointsPCD(path, 16, [&](const std::vector<Eigen::Vector3d>& c) { seen.insert(seen.end(), c.begin(), c.end()); });
+  ASSERT_EQ(seen.size(), 1u);
+  EXPECT_EQ(seen[0], Eigen::Vector3d(1.5, -2.0, 3.25));
+  const auto cloud = io::loadPointsPCD(path);
+  ASSERT_EQ(cloud.points.rows(), 1);
+  EXPECT_EQ(cloud.points(0, 0), 1.5f);
+  EXPECT_EQ(cloud.points(0, 2), 3.25f);
+}

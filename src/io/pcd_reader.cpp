@@ -124,10 +124,24 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
                                   "VIEWPOINT", "POINTS", "DATA"};
     if (std::find(std::begin(known), std::end(known), key) == std::end(known))
       fail("unknown header line " + std::to_string(line_no) + " '" + clipped(key) + "'");
+    const std::string name = key == "COLUMNS" ? "FIELDS" : key;
+    // PCL reads the header line by line: a repeated FIELDS resets the field types it read before, so a key given
+    // twice would be read one way here and another way by PCL.
+    if (header_line.count(name))
+      fail("header line " + std::to_string(line_no) + " repeats " + name + " (line " + std::to_string(header_line[name]) + ")");
     if (key == "DATA") layout.data_kind = values.empty() ? "?" : values[0];
-    header[key == "COLUMNS" ? "FIELDS" : key] = values;
-    header_line[key == "COLUMNS" ? "FIELDS" : key] = line_no;
+    header[name] = values;
+    header_line[name] = line_no;
   }
+  // The order PCL needs to lay the fields out (it refuses or misreads the others): FIELDS, SIZE, TYPE, COUNT; POINTS
+  // after FIELDS.
+  const char* order[] = {"FIELDS", "SIZE", "TYPE", "COUNT"};
+  for (std::size_t i = 1; i < 4; ++i)
+    if (header_line.count(order[i]) && header_line.count(order[i - 1]) && header_line[order[i]] < header_line[order[i - 1]])
+      fail(std::string(order[i]) + " (line " + std::to_string(header_line[order[i]]) + ") comes before " + order[i - 1] +
+           " (line " + std::to_string(header_line[order[i - 1]]) + ")");
+  if (header_line.count("POINTS") && header_line.count("FIELDS") && header_line["POINTS"] < header_line["FIELDS"])
+    fail("POINTS (line " + std::to_string(header_line["POINTS"]) + ") comes before FIELDS");
   const std::uint64_t data_offset = in.eof() ? file_size : static_cast<std::uint64_t>(in.tellg());
   in.clear();
   for (const char* k : {"FIELDS", "SIZE", "TYPE", "WIDTH", "POINTS"})
