@@ -256,3 +256,30 @@ TEST(JsonMetadata, IntegerFieldsHoldIntegersOfTheirType) {
   io::writeFileAtomically(desc_path, bytes.replace(crc_at, crc_end - crc_at, "\"crc32\":7.1e40"));
   expectRefused(desc_path, "crc32", [&] { io::readDescriptorFile(desc_path); });
 }
+
+// FLANN's header holds its data and index types as enums: a value outside them, compared as the enum, was undefined
+// behaviour (found by fuzz_index under UBSan; without UBSan the comparison happened to refuse it). Such a header is
+// refused by its integer value.
+TEST(FlannStructures, HeaderTypesOutsideTheirEnumsAreRefused) {
+  const TempDir tmp;
+  randomIndex(50, retrieval::SearchMode::kKdTree).save(tmp / "map.hfli");
+  const std::string good = io::readFile(tmp / "map.hfli");
+  const std::size_t signature = good.find("FLANN_INDEX_v1.1");
+  ASSERT_NE(signature, std::string::npos);
+  // IndexHeaderStruct: signature[24], version[16], then data_type and index_type, 32 bits each.
+  for (const std::size_t field : {std::size_t(40), std::size_t(44)}) {
+    std::string bad = good;
+    const std::int32_t value = 1763730805;
+    std::memcpy(&bad[signature + field], &value, sizeof(value));
+    fixTrailingCrc(bad);
+    io::writeFileAtomically(tmp / "bad.hfli", bad);
+    try {
+      retrieval::DescriptorIndex::load(tmp / "bad.hfli");
+      ADD_FAILURE() << "field at " << field << " accepted";
+    } catch (const FormatError& e) {
+      const std::string what = e.what();
+      EXPECT_TRUE(what.find("not over float32 rows") != std::string::npos || what.find("not a kdtree structure") != std::string::npos)
+          << what;
+    }
+  }
+}

@@ -178,6 +178,16 @@ void checkKMeansTree(FlannStream& s, const IndexParams& params, std::size_t rows
   }
 }
 
+/** The value of an enum field copied from a file, as its integer: loading an enum that holds none of its values is
+ *  undefined behaviour (found by fuzz_index, UBSan). */
+template <typename E>
+std::int32_t rawEnum(const E& field) {
+  static_assert(sizeof(E) == sizeof(std::int32_t), "FLANN's header enums are 32-bit");
+  std::int32_t v;
+  std::memcpy(&v, &field, sizeof(v));
+  return v;
+}
+
 }  // namespace
 
 void checkFlannStructure(const char* data, std::size_t size, const IndexParams& params, std::size_t rows,
@@ -185,8 +195,8 @@ void checkFlannStructure(const char* data, std::size_t size, const IndexParams& 
   FlannStream s(data, size, path);
   const bool kdtree = params.mode == SearchMode::kKdTree;
   const auto& h = s.header();
-  if (h.data_type != flann::FLANN_FLOAT32) s.fail("not over float32 rows");
-  if (h.index_type != (kdtree ? flann::FLANN_INDEX_KDTREE : flann::FLANN_INDEX_KMEANS))
+  if (rawEnum(h.data_type) != flann::FLANN_FLOAT32) s.fail("not over float32 rows");
+  if (rawEnum(h.index_type) != (kdtree ? flann::FLANN_INDEX_KDTREE : flann::FLANN_INDEX_KMEANS))
     s.fail(std::string("not a ") + toString(params.mode) + " structure");
   if (h.rows != rows || h.cols != dim) s.fail("its shape differs from the index's");
   checkBase(s, rows, dim);
