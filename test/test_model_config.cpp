@@ -218,3 +218,24 @@ TEST(ModelConfig, ModelsDirEnvironmentVariableComesFirst) {
 }
 
 }  // namespace
+
+// Values a config supplies are clipped in messages (found by fuzz_model_config: a 170-byte pooling value made a
+// 213-character message).
+TEST(ModelConfig, MessagesClipTheValuesTheFileSupplies) {
+  const std::string value(300, 'x');
+  for (const std::string key : {"model", "pooling", "conv_norm", "input_features", "coordinates", "ADaPE_mode"}) {
+    std::string text = kTiny;
+    const auto at = text.find("\n" + key + "=");
+    ASSERT_NE(at, std::string::npos) << key;
+    const auto end = text.find('\n', at + 1);
+    text.replace(at + 2 + key.size(), end - (at + 2 + key.size()), value);
+    try {
+      ModelConfig::fromString(text, "t.cfg").validate();
+      ADD_FAILURE() << key << " accepted";
+    } catch (const pcl_hfl::ModelError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(key), std::string::npos) << what;
+      EXPECT_LT(what.size(), 200u) << what;
+    }
+  }
+}

@@ -250,12 +250,12 @@ void ModelConfig::validate() const {
   if (!adape_mode.empty() && adape_mode != "cov") bad("ADaPE_mode", "'" + io::clipped(adape_mode) + "' (supported: cov, None)");
   if (patch_size < 1) bad("patch_size", "must be >= 1");
   if (dilation < 1) bad("dilation", "must be >= 1");
-  if (input_features != "P") bad("input_features", "'" + input_features + "' (only P is supported)");
+  if (input_features != "P") bad("input_features", "'" + io::clipped(input_features) + "' (only P is supported)");
   if (!downsample_input_embeddings || num_input_downsamples != 2)
     bad("downsample_input_embeddings", "only True with num_input_downsamples=2 is supported");
   if (disable_rpe) bad("disable_RPE", "True is not supported");
-  if (conv_norm != "layernorm") bad("conv_norm", "'" + conv_norm + "' (only layernorm is supported)");
-  if (pooling != "PyramidAttnPoolMixer") bad("pooling", "'" + pooling + "' (only PyramidAttnPoolMixer)");
+  if (conv_norm != "layernorm") bad("conv_norm", "'" + io::clipped(conv_norm) + "' (only layernorm is supported)");
+  if (pooling != "PyramidAttnPoolMixer") bad("pooling", "'" + io::clipped(pooling) + "' (only PyramidAttnPoolMixer)");
   if (feature_size != channels[1]) bad("feature_size", "must equal the pyramid width channels[1]");
   if (static_cast<int>(k_pooled_tokens.size()) != num_pyramid_levels)
     bad("k_pooled_tokens", "needs one entry per pyramid level");
@@ -270,7 +270,7 @@ void ModelConfig::validate() const {
   if (output_dim % (k_sum / 4) != 0)
     bad("output_dim", "must be a multiple of sum(k_pooled_tokens)/4 = " + std::to_string(k_sum / 4));
   if (coordinates != "cartesian" && coordinates != "cylindrical")
-    bad("coordinates", "'" + coordinates + "' (cartesian or cylindrical)");
+    bad("coordinates", "'" + io::clipped(coordinates) + "' (cartesian or cylindrical)");
   if (octree_depth < 1 || octree_depth > 16) bad("octree_depth", "must be in 1..16");
   if (getPyramidDepth(num_pyramid_levels - 1) < 2)
     bad("octree_depth", "too shallow: the coarsest pyramid level would be above depth 2");
