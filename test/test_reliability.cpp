@@ -30,6 +30,7 @@
 #include <pcl_hfl/retrieval/descriptor_index.h>
 #include <pcl_hfl/retrieval/positions.h>
 
+#include "io/pickle.h"
 #include "io/torch_archive.h"
 #include "synthetic_scenes.h"
 
@@ -591,4 +592,92 @@ TEST(Reliability, KilledTrainingLeavesCompleteCheckpoints) {
   EXPECT_GT(checkpoints_seen, 0);
   std::cerr << "note: " << inside_writes << " of 6 kills left a checkpoint temporary (killed inside a write)\n";
   EXPECT_GT(inside_writes, 0) << "no kill landed inside a checkpoint write";
+}
+
+// ---- Found by the fuzz targets (docs/reliability.md, "Fuzzing").
+// streamPointsPCD sized its binary read buffer by the chunk size times the point size: a 123-byte header claiming
+// a point of 8 MB made the tiled map's 2^20-point chunks ask for 8.8 TB (std::bad_alloc left the reader).
+TEST(Reliability, StreamedPcdBuffersAreBoundedByTheFileNotTheChunkSize) {
+  const TempDir tmp;
+  const std::size_t rss_before = peakRssBytes();
+  for (const std::size_t points : {0, 1}) {
+    SCOPED_TRACE(points);
+    const std::size_t wide = 65536;  // values of the field w: a point of 12 + 8 * 65536 bytes
+    std::string file = "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z w\nSIZE 4 4 4 8\nTYPE F F F F\nCOUNT 1 1 1 " +
+                       std::to_string(wide) + "\nWIDTH " + std::to_string(points) + "\nHEIGHT 1\nPOINTS " +
+                       std::to_string(points) + "\nDATA binary\n";
+    const float xyz[3] = {1.5f, -2.0f, 3.25f};
+    for (std::size_t i = 0; i < points; ++i) {
+      file.append(reinterpret_cast<const char*>(xyz), sizeof(xyz));
+      file.append(8 * wide, '\0');
+    }
+    const std::string path = tmp / "wide.pcd";
+    io::writeFileAtomically(path, file);
+    std::vector<Eigen::Vector3d> seen;
+    std::size_t n = 0;
+    ASSERT_NO_THROW(n = io::streamPointsPCD(path, std::size_t(1) << 20, [&](const std::vector<Eigen::Vector3d>& chunk) {
+      seen.insert(seen.end(), chunk.begin(), chunk.end());
+    }));
+    EXPECT_EQ(n, points);
+    ASSERT_EQ(seen.size(), points);
+    if (points == 1) {
+      EXPECT_EQ(seen[0], Eigen::Vector3d(1.5, -2.0, 3.25));
+      EXPECT_EQ(io::loadPointsPCD(path).points.rows(), 1);  // the loader reads the same file
+    }
+  }
+  EXPECT_LT(peakRssBytes() - rss_before, std::size_t(256) << 20);
+}
+
+// The pickle reader echoed a forbidden global's name whole: a 150-byte module name made a 206-character message.
+// Every name, key and class a pickle or zip file supplies is clipped in messages, as the other readers' text is.
+TEST(Reliability, PickleMessagesClipTheNamesTheFileSupplies) {
+  const std::string module = "torch" + std::string(150, '\xff') + "x";
+  for (const std::string& global : {module + "\n_rebuild_tensor_v2\n", std::string("os\n") + std::string(300, 's') + "\n"}) {
+    const std::string pickle = std::string("\x80\x02") + "c" + global + ".";
+    std::string what;
+    try {
+      io::unpickle(pickle.data(), pickle.size(), "state.pkl");
+    } catch (const FormatError& e) {
+      what = e.what();
+    }
+    EXPECT_NE(what.find("'state.pkl'"), std::string::npos) << what;
+    EXPECT_NE(what.find("forbidden global"), std::string::npos) << what;
+    EXPECT_LT(what.size(), 200u) << what;
+  }
+}
+
+// A header repeating FIELDS after SIZE and TYPE (found by fuzz_pcd, comparing the loader with the streaming reader):
+// PCL resets the field types at the second FIELDS and read the doubles as floats, the streaming reader as doubles.
+// Keys given twice, and FIELDS, SIZE, TYPE, COUNT out of that order (which PCL refuses), are refused by both.
+TEST(Reliability, PcdHeadersWithRepeatedOrMisorderedKeysAreRefusedByBothReaders) {
+  const TempDir tmp;
+  const double xyz[3] = {1.5, -2.0, 3.25};
+  const std::string data(reinterpret_cast<const char*>(xyz), sizeof(xyz));
+  const std::string tail = "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA binary\n";
+  const std::vector<std::pair<std::string, std::string>> headers = {
+      {"FIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nFIELDS x y z\nCOUNT 1 1 1\n", "repeats FIELDS"},
+      {"FIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\n", "repeats WIDTH"},
+      {"SIZE 8 8 8\nFIELDS x y z\nTYPE F F F\nCOUNT 1 1 1\n", "SIZE (line 2) comes before FIELDS"},
+      {"FIELDS x y z\nTYPE F F F\nSIZE 8 8 8\nCOUNT 1 1 1\n", "TYPE (line 3) comes before SIZE"},
+      {"FIELDS x y z\nSIZE 8 8 8\nCOUNT 1 1 1\nTYPE F F F\n", "COUNT (line 4) comes before TYPE"}};
+  for (const auto& [fields, reason] : headers) {
+    SCOPED_TRACE(reason);
+    const std::string path = tmp / "header.pcd";
+    io::writeFileAtomically(path, "VERSION 0.7\n" + fields + tail + data);
+    const std::string loaded = formatErrorOf([&] { io::loadPointsPCD(path); });
+    const std::string streamed = formatErrorOf([&] { io::streamPointsPCD(path, 16, [](const auto&) {}); });
+    EXPECT_NE(loaded.find(reason), std::string::npos) << loaded;
+    EXPECT_EQ(streamed, loaded);
+  }
+  // The canonical order still reads, the same through both readers.
+  const std::string path = tmp / "good.pcd";
+  io::writeFileAtomically(path, "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\n" + tail + data);
+  std::vector<Eigen::Vector3d> seen;
+  io::streamPointsPCD(path, 16, [&](const std::vector<Eigen::Vector3d>& c) { seen.insert(seen.end(), c.begin(), c.end()); });
+  ASSERT_EQ(seen.size(), 1u);
+  EXPECT_EQ(seen[0], Eigen::Vector3d(1.5, -2.0, 3.25));
+  const auto cloud = io::loadPointsPCD(path);
+  ASSERT_EQ(cloud.points.rows(), 1);
+  EXPECT_EQ(cloud.points(0, 0), 1.5f);
+  EXPECT_EQ(cloud.points(0, 2), 3.25f);
 }

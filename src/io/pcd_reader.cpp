@@ -124,10 +124,24 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
                                   "VIEWPOINT", "POINTS", "DATA"};
     if (std::find(std::begin(known), std::end(known), key) == std::end(known))
       fail("unknown header line " + std::to_string(line_no) + " '" + clipped(key) + "'");
+    const std::string name = key == "COLUMNS" ? "FIELDS" : key;
+    // PCL reads the header line by line: a repeated FIELDS resets the field types it read before, so a key given
+    // twice would be read one way here and another way by PCL.
+    if (header_line.count(name))
+      fail("header line " + std::to_string(line_no) + " repeats " + name + " (line " + std::to_string(header_line[name]) + ")");
     if (key == "DATA") layout.data_kind = values.empty() ? "?" : values[0];
-    header[key == "COLUMNS" ? "FIELDS" : key] = values;
-    header_line[key == "COLUMNS" ? "FIELDS" : key] = line_no;
+    header[name] = values;
+    header_line[name] = line_no;
   }
+  // The order PCL needs to lay the fields out (it refuses or misreads the others): FIELDS, SIZE, TYPE, COUNT; POINTS
+  // after FIELDS.
+  const char* order[] = {"FIELDS", "SIZE", "TYPE", "COUNT"};
+  for (std::size_t i = 1; i < 4; ++i)
+    if (header_line.count(order[i]) && header_line.count(order[i - 1]) && header_line[order[i]] < header_line[order[i - 1]])
+      fail(std::string(order[i]) + " (line " + std::to_string(header_line[order[i]]) + ") comes before " + order[i - 1] +
+           " (line " + std::to_string(header_line[order[i - 1]]) + ")");
+  if (header_line.count("POINTS") && header_line.count("FIELDS") && header_line["POINTS"] < header_line["FIELDS"])
+    fail("POINTS (line " + std::to_string(header_line["POINTS"]) + ") comes before FIELDS");
   const std::uint64_t data_offset = in.eof() ? file_size : static_cast<std::uint64_t>(in.tellg());
   in.clear();
   for (const char* k : {"FIELDS", "SIZE", "TYPE", "WIDTH", "POINTS"})
@@ -306,7 +320,9 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
   const PcdLayout layout = checkedLayout(path);
   chunk_points = std::max<std::size_t>(chunk_points, 1);
   std::vector<Eigen::Vector3d> buffer;
-  buffer.reserve(std::min<std::size_t>(chunk_points, 1 << 20));
+  const auto n = static_cast<std::size_t>(layout.points);
+  // Buffers hold at most the file's points: POINTS and the point size are bounded by the file, a chunk size is not.
+  buffer.reserve(std::min<std::size_t>({chunk_points, n, 1 << 20}));
   const auto add = [&](const double v[3]) {
     if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]))) return;
     buffer.emplace_back(v[0], v[1], v[2]);
@@ -315,7 +331,6 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
       buffer.clear();
     }
   };
-  const auto n = static_cast<std::size_t>(layout.points);
   if (layout.data_kind == "binary_compressed") {  // decompressed whole, then handed out in chunks
     const LoadedCloud cloud = loadPointsPCD(path, PcdReadOptions());
     for (Eigen::Index i = 0; i < cloud.points.rows(); ++i) {
@@ -330,7 +345,7 @@ std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
     std::ifstream in(path, std::ios::binary);
     in.seekg(static_cast<std::streamoff>(layout.data_offset));
     if (layout.data_kind == "binary") {
-      std::vector<std::uint8_t> rows(chunk_points * layout.point_step);
+      std::vector<std::uint8_t> rows(std::min(chunk_points, n) * layout.point_step);
       for (std::size_t done = 0; done < n;) {
         const std::size_t take = std::min(chunk_points, n - done);
         if (!in.read(reinterpret_cast<char*>(rows.data()), static_cast<std::streamsize>(take * layout.point_step)))
