@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # make_sim_benchmark.sh: one command from nothing to a CS-Wild-Places-like benchmark of simulated forests and towns.
-# Simulates each world with pcl_hfl_simulate, then cuts and post-processes it with pcl_hfl_dataset.
+# Simulates each world with pcl_hfl_simulate, then cuts, splits and indexes it with pcl_hfl_dataset.
 set -u -o pipefail
 
 usage() {
@@ -8,44 +8,67 @@ usage() {
 Usage: make_sim_benchmark.sh [options] OUT
 
 Simulates the worlds (default: forest seeds 1-3, urban seeds 1-2) into OUT/worlds/<kind>_<seed>/, then turns them into
-a CS-Wild-Places-like benchmark in OUT/benchmark/ with pcl_hfl_dataset: ground submaps (30 m, 2 s of scans every 2 s)
-and aerial submaps (30 m, every 10 m), CSF ground removal, 0.8 m voxels, submaps with fewer than 4096 points dropped,
-the worlds' test regions kept apart, official-layout pickles and our manifests.
+a CS-Wild-Places-like benchmark in OUT/benchmark/ with pcl_hfl_dataset (spec section 7):
+  submaps/<world>/<run>/   ground submaps of every ground run (forests: a 2 s window every 2 s; towns, driven at
+                           8 m/s: a 1 s window every 5 m), 30 m radius, CSF ground
+                           removal (1 m cloth, rigidness 2, 0.5 m, slope smoothing), fewer than 4096 points dropped,
+                           0.8 m Open3D voxels, PointNetVLAD normalisation, fewer than 4096 points dropped again
+  submaps/<world>/aerial/  aerial submaps on a 10 m grid over the world's aerial tiles, the same pipeline
+                           (towns: a floor of --urban-min-points instead of 4096)
+  regions/<world>_{test,val}.txt   the world's test regions (truth/test_regions.csv) and one validation disc
+                           (--val-radius, on a stretch of the first ground run away from the test regions)
+  splits/<world>/          ground-to-aerial split: train.csv (train + val), database.csv (all aerial submaps),
+                           queries.csv (ground submaps inside the test regions)
+  splits/<world>_g2g/      ground-to-ground split: database and queries = ground submaps inside the test regions
+                           (every ground run against every other)
+  pickles/                 official-layout pickles, paths relative to OUT/benchmark:
+                           <world>_{training,validation}_queries.pickle (15 m positives, 60 m non-negatives),
+                           <world>_evaluation_{database,query}.pickle (30 m) and <world>_g2g_evaluation_*.pickle
+  train.csv                every world's train/val entries in one manifest for pcl_hfl_train --manifest; world k
+                           (0-based, in --worlds order) is shifted by k * 10 km in x so that worlds never neighbour;
+                           its aerial training clouds thinned to a --train-aerial-spacing grid
+  meta/<world>.csv         name,x,y,z,run,time of the test clouds (aerial database, ground queries) for
+                           pcl_hfl_eval --metadata / --map-plot: names are absolute cloud paths
+Run names are <world>_<run> (e.g. forest_1_run_a_vlp16_spinning, forest_1_aerial).
+
+Re-running the same command continues: finished worlds and steps are kept (OUT/benchmark/.done/), submaps resume.
+Per-step wall times go to OUT/logs/times.tsv, each step's output to OUT/logs/<step>.log.
 
 Options:
   --scale S           tiny | standard (default standard)
   --worlds LIST       comma-separated kind:seed (default forest:1,forest:2,forest:3,urban:1,urban:2)
-  --threads N         threads per pcl_hfl_simulate (default 0: all cores)
+  --simulate-args A   extra pcl_hfl_simulate options for every world, one string (e.g. "--size 500 --runs 3")
+  --threads N         threads per tool (default 0: all cores)
+  --val-radius M      radius of each world's validation disc in m (default 60; 0: no validation split)
+  --urban-min-points N  the point floor of the towns' submaps (default 1500): a 30 m street submap keeps only
+                      2,000-4,000 non-ground 0.8 m voxels (facades, cars, trees), so the forests' 4096 would drop
+                      every ground submap of a town
+  --train-aerial-spacing M  aerial training clouds of train.csv on this grid only (a multiple of 10; default 10:
+                      all; the per-world pickles and the validation clouds always keep all)
   --simulate-only     stop after the worlds (the dataset tool is not needed then)
-  --dry-run           print the commands instead of running them
+  --dry-run           print the commands instead of running them (regions are then placeholders)
   --bin DIR           where the pcl_hfl_* tools are (default: $PCL_HFL_BIN, else PATH)
   -h, --help          this help
 
-Exit status: 0 done; 1 a step failed (the step and its log are named; finished worlds are kept and reused on a
+Exit status: 0 done; 1 a step failed (the step and its log are named; finished steps are kept and reused on a
 re-run); 2 bad usage or a missing tool.
 Example:
   share/scripts/make_sim_benchmark.sh --scale tiny --worlds forest:1,urban:1 /tmp/simbench
-  pcl_hfl_eval --database /tmp/simbench/benchmark/pickles/... (see docs/simulator.md)
-
-Assumed pcl_hfl_dataset interface (the tool is being written; the lead reconciles the flags once it lands):
-  pcl_hfl_dataset submaps --layout pcl-hfl-sim --source ground --window 2 --every 2 --radius 30 WORLD OUT
-      one PCD per submap (map frame, centred on the submap pose), OUT/<run>/NNNNNN.pcd + OUT/<run>/positions.csv
-  pcl_hfl_dataset submaps --layout pcl-hfl-sim --source aerial --grid 10 --radius 30 WORLD OUT
-      aerial submaps on a 10 m grid over the tiles of WORLD/aerial/tiles.csv, OUT/aerial/NNNNNN.pcd + positions.csv
-  pcl_hfl_dataset ground --method csf --cloth-resolution 1.0 --rigidness 2 --class-threshold 0.5 --slope-smooth IN OUT
-      keeps the non-ground points of every PCD below IN (same relative paths below OUT)
-  pcl_hfl_dataset voxel --size 0.8 --min-points 4096 --normalise IN OUT
-      Open3D-style 0.8 m voxels, the PointNetVLAD normalisation, submaps below 4096 points dropped
-  pcl_hfl_dataset split --test-regions WORLD/truth/test_regions.csv --location NAME IN OUT
-      marks each submap train or test by its position (ground queries inside the regions are test queries)
-  pcl_hfl_dataset pickles --format cs-wild-places --eval-threshold 30 --positive 15 --non-negative 60 IN OUT
-      CSWildPlaces_<location>_evaluation_{database,query}.pickle, training tuples, and our JSON manifests
+  pcl_hfl_train --model-config share/training/compact.cfg --manifest /tmp/simbench/benchmark/train.csv \
+      --output-dir run --eval-dist 30 --val-skip-same-run
+  pcl_hfl_eval --database all.desc --official-database /tmp/simbench/benchmark/pickles/forest_1_evaluation_database.pickle \
+      --official-queries /tmp/simbench/benchmark/pickles/forest_1_evaluation_query.pickle \
+      --dataset-root /tmp/simbench/benchmark
 EOF_USAGE
 }
 
 SCALE=standard
 WORLDS=forest:1,forest:2,forest:3,urban:1,urban:2
+SIM_ARGS=
 THREADS=0
+VAL_RADIUS=60
+URBAN_MIN_POINTS=1500
+TRAIN_AERIAL_SPACING=10
 SIMULATE_ONLY=0
 DRY=0
 BIN=${PCL_HFL_BIN:-}
@@ -54,7 +77,11 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --scale) SCALE=${2:?--scale needs a value}; shift 2 ;;
     --worlds) WORLDS=${2:?--worlds needs a value}; shift 2 ;;
+    --simulate-args) SIM_ARGS=${2?--simulate-args needs a value}; shift 2 ;;
     --threads) THREADS=${2:?--threads needs a value}; shift 2 ;;
+    --val-radius) VAL_RADIUS=${2:?--val-radius needs a value}; shift 2 ;;
+    --urban-min-points) URBAN_MIN_POINTS=${2:?--urban-min-points needs a value}; shift 2 ;;
+    --train-aerial-spacing) TRAIN_AERIAL_SPACING=${2:?--train-aerial-spacing needs a value}; shift 2 ;;
     --simulate-only) SIMULATE_ONLY=1; shift ;;
     --dry-run) DRY=1; shift ;;
     --bin) BIN=${2:?--bin needs a value}; shift 2 ;;
@@ -65,6 +92,9 @@ while [ $# -gt 0 ]; do
 done
 [ -n "$OUT" ] || { usage >&2; exit 2; }
 case "$SCALE" in tiny|standard) ;; *) echo "make_sim_benchmark.sh: --scale is tiny or standard" >&2; exit 2 ;; esac
+case "$TRAIN_AERIAL_SPACING" in ''|*[!0-9]*|*[1-9]) echo "make_sim_benchmark.sh: --train-aerial-spacing is a multiple of 10" >&2; exit 2 ;; esac
+case "$VAL_RADIUS" in ''|*[!0-9.]*) echo "make_sim_benchmark.sh: --val-radius is a number of metres" >&2; exit 2 ;; esac
+OUT=$(realpath -m "$OUT")
 
 tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1"; fi; }
 SIMULATE=$(tool pcl_hfl_simulate)
@@ -78,16 +108,22 @@ need() {
 need "$SIMULATE"
 [ "$SIMULATE_ONLY" = 1 ] || need "$DATASET"
 
-# Runs one step, logging to OUT/logs/<name>.log; stops the script with exit 1 when it fails.
+B="$OUT/benchmark"
+# Runs one step, logging to OUT/logs/<name>.log and its wall time to OUT/logs/times.tsv; a step that finished before
+# (OUT/benchmark/.done/<name>) is skipped; stops the script with exit 1 when it fails.
 step() {
   local name=$1; shift
   if [ "$DRY" = 1 ]; then printf '%q ' "$@"; echo; return 0; fi
-  mkdir -p "$OUT/logs"
+  if [ -f "$B/.done/$name" ]; then echo "make_sim_benchmark.sh: $name (done before)" >&2; return 0; fi
+  mkdir -p "$OUT/logs" "$B/.done"
   echo "make_sim_benchmark.sh: $name" >&2
+  local start=$SECONDS
   if ! "$@" >"$OUT/logs/$name.log" 2>&1; then
     echo "make_sim_benchmark.sh: step '$name' failed, see $OUT/logs/$name.log" >&2
     exit 1
   fi
+  printf '%s\t%d\n' "$name" $((SECONDS - start)) >>"$OUT/logs/times.tsv"
+  touch "$B/.done/$name"
 }
 
 IFS=, read -r -a world_list <<<"$WORLDS"
@@ -98,26 +134,131 @@ for w in "${world_list[@]}"; do
   fi
   dir="$OUT/worlds/${kind}_$seed"
   if [ -f "$dir/world.json" ]; then echo "make_sim_benchmark.sh: keeping $dir" >&2; continue; fi
-  step "simulate_${kind}_$seed" "$SIMULATE" -o "$dir" --scale "$SCALE" --kind "$kind" --seed "$seed" --threads "$THREADS" -q
+  # shellcheck disable=SC2086  # --simulate-args is split into words on purpose
+  step "simulate_${kind}_$seed" "$SIMULATE" -o "$dir" --scale "$SCALE" --kind "$kind" --seed "$seed" \
+    --threads "$THREADS" -q $SIM_ARGS
 done
 [ "$SIMULATE_ONLY" = 1 ] && exit 0
 
-B="$OUT/benchmark"
+# The test regions of truth/test_regions.csv (region,xmin,ymin,xmax,ymax) as pcl_hfl_dataset regions.
+test_regions() {
+  awk -F, 'NR > 1 && NF >= 5 { printf "box,%s,%s,%s,%s\n", $2, $3, $4, $5 }' "$1"
+}
+# One validation disc of radius R on the first ground run: among its submaps whose disc of R + 30 m (the split's
+# buffer) stays clear of every test box, the middle one (in time) is the centre. Prints nothing when none qualifies.
+val_region() {
+  local tests=$1 submaps=$2 radius=$3
+  awk -F, -v r="$radius" '
+    FNR == 1 && FILENAME == ARGV[1] { next }
+    FILENAME == ARGV[1] { n++; x0[n] = $2; y0[n] = $3; x1[n] = $4; y1[n] = $5; next }
+    FNR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
+    {
+      x = $col["x"]; y = $col["y"]; ok = 1
+      for (k = 1; k <= n; k++) {
+        dx = (x < x0[k]) ? x0[k] - x : (x > x1[k] ? x - x1[k] : 0)
+        dy = (y < y0[k]) ? y0[k] - y : (y > y1[k] ? y - y1[k] : 0)
+        if (dx * dx + dy * dy <= (r + 30) * (r + 30)) ok = 0
+      }
+      if (ok) { m++; cx[m] = x; cy[m] = y }
+    }
+    END { if (m > 0) { i = int((m + 1) / 2); printf "circle,%.3f,%.3f,%s\n", cx[i], cy[i], r } }' "$tests" "$submaps"
+}
+# The number of submaps of the manifests given that lie inside a box of the regions file (box,xmin,ymin,xmax,ymax).
+inside_count() {
+  local regions=$1; shift
+  awk -F, 'FILENAME == ARGV[1] { n++; x0[n] = $2; y0[n] = $3; x1[n] = $4; y1[n] = $5; next }
+    FNR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
+    { for (k = 1; k <= n; k++) if ($col["x"] >= x0[k] && $col["x"] <= x1[k] && $col["y"] >= y0[k] && $col["y"] <= y1[k]) { c++; break } }
+    END { print c + 0 }' "$regions" "$@"
+}
+# name,x,y,z,run,time of the clouds of the manifests given, each once (pcl_hfl_eval --metadata: the names are the
+# absolute cloud paths the splits write, so describe the clouds by those paths).
+metadata() {
+  awk -F, 'BEGIN { print "name,x,y,z,run,time" }
+    FNR == 1 { delete col; for (i = 1; i <= NF; i++) col[$i] = i; next }
+    !seen[$col["file"]]++ {
+      print $col["file"] "," $col["x"] "," $col["y"] "," $col["z"] "," $col["run"] "," (("time" in col) ? $col["time"] : "") }' "$@"
+}
+
+SUB=(--radius 30 --voxel 0.8 --pnv-normalise --cloth-resolution 1.0 --rigidness 2 --class-threshold 0.5 \
+     --threads "$THREADS" --resume)
+[ "$DRY" = 1 ] || mkdir -p "$B/regions" "$B/meta" "$B/pickles"
+train_parts=()
 for w in "${world_list[@]}"; do
   kind=${w%%:*}; seed=${w#*:}
   name="${kind}_$seed"
   dir="$OUT/worlds/$name"
-  step "submaps_ground_$name" "$DATASET" submaps --layout pcl-hfl-sim --source ground --window 2 --every 2 --radius 30 \
-    "$dir" "$B/raw/$name"
-  step "submaps_aerial_$name" "$DATASET" submaps --layout pcl-hfl-sim --source aerial --grid 10 --radius 30 \
-    "$dir" "$B/raw/$name"
-  step "ground_$name" "$DATASET" ground --method csf --cloth-resolution 1.0 --rigidness 2 --class-threshold 0.5 \
-    --slope-smooth "$B/raw/$name" "$B/rmground/$name"
-  step "voxel_$name" "$DATASET" voxel --size 0.8 --min-points 4096 --normalise "$B/rmground/$name" \
-    "$B/postproc_voxel_0.80m_rmground_normalised/$name"
-  step "split_$name" "$DATASET" split --test-regions "$dir/truth/test_regions.csv" --location "$name" \
-    "$B/postproc_voxel_0.80m_rmground_normalised/$name" "$B/splits/$name"
+  # Forests: CS-Wild-Places' 2 s of scans every 2 s (a walker's 2.6 m). Towns are driven at 8 m/s: a submap every
+  # 5 m from 1 s of scans, and a lower point floor (--urban-min-points).
+  floor=4096 sampling=(--rate 0.5 --window 2)
+  [ "$kind" = urban ] && floor=$URBAN_MIN_POINTS sampling=(--every-metres 5 --window 1)
+  ground_manifests=(); ground_runs=()
+  if [ "$DRY" = 1 ]; then runs=(run_a run_b); else
+    runs=(); for r in "$dir"/runs/*/; do runs+=("$(basename "$r")"); done
+  fi
+  for run in "${runs[@]}"; do
+    step "submaps_ground_${name}_$run" "$DATASET" submaps ground "$dir/runs/$run" "${sampling[@]}" \
+      --run "${name}_$run" "${SUB[@]}" --min-points "$floor" --output "$B/submaps/$name/$run"
+    ground_manifests+=("$B/submaps/$name/$run/submaps.csv"); ground_runs+=("${name}_$run")
+  done
+  step "submaps_aerial_$name" "$DATASET" submaps aerial --tiles "$dir/aerial/tiles.csv" --spacing 10 \
+    --run "${name}_aerial" "${SUB[@]}" --min-points "$floor" --output "$B/submaps/$name/aerial"
+  all_manifests=("${ground_manifests[@]}" "$B/submaps/$name/aerial/submaps.csv")
+
+  tests="$B/regions/${name}_test.txt"; vals="$B/regions/${name}_val.txt"
+  val_opt=()
+  if [ "$DRY" = 0 ]; then
+    test_regions "$dir/truth/test_regions.csv" >"$tests"
+    : >"$vals"
+    if [ "$VAL_RADIUS" != 0 ]; then
+      val_region "$dir/truth/test_regions.csv" "${ground_manifests[0]}" "$VAL_RADIUS" >"$vals"
+      if [ -s "$vals" ]; then val_opt=(--val-regions "$vals"); else
+        echo "make_sim_benchmark.sh: $name: no place for a ${VAL_RADIUS} m validation disc, no validation split" >&2
+      fi
+    fi
+  fi
+  g_runs=$(IFS=,; echo "${ground_runs[*]}")
+  queries=1
+  [ "$DRY" = 1 ] || queries=$(inside_count "$tests" "${ground_manifests[@]}")
+  if [ "$queries" = 0 ]; then
+    # No ground run enters a test region (tiny towns): the world only trains. The split still needs queries, so the
+    # aerial run stands in for them; only its train.csv is used.
+    echo "make_sim_benchmark.sh: $name: no ground submap inside a test region: training clouds only" >&2
+    step "split_$name" "$DATASET" split "${all_manifests[@]}" --database-runs "${name}_aerial" \
+      --query-runs "${name}_aerial" --test-regions "$tests" "${val_opt[@]}" --output-dir "$B/splits/$name"
+    step "pickles_$name" "$DATASET" pickles --train "$B/splits/$name/train.csv" --dataset-root "$B" --prefix "$name" \
+      --pos-dist 15 --neg-dist 60 --output-dir "$B/pickles"
+    train_parts+=("$B/splits/$name/train.csv")
+    continue
+  fi
+  step "split_$name" "$DATASET" split "${all_manifests[@]}" --database-runs "${name}_aerial" --database-whole-runs \
+    --test-regions "$tests" "${val_opt[@]}" --output-dir "$B/splits/$name"
+  step "split_${name}_g2g" "$DATASET" split "${ground_manifests[@]}" --database-runs "$g_runs" --query-runs "$g_runs" \
+    --test-regions "$tests" --output-dir "$B/splits/${name}_g2g"
+  step "pickles_$name" "$DATASET" pickles --train "$B/splits/$name/train.csv" --database "$B/splits/$name/database.csv" \
+    --queries "$B/splits/$name/queries.csv" --dataset-root "$B" --prefix "$name" --pos-dist 15 --neg-dist 60 \
+    --eval-threshold 30 --output-dir "$B/pickles"
+  step "pickles_${name}_g2g" "$DATASET" pickles --database "$B/splits/${name}_g2g/database.csv" \
+    --queries "$B/splits/${name}_g2g/queries.csv" --dataset-root "$B" --prefix "${name}_g2g" --eval-threshold 30 \
+    --output-dir "$B/pickles"
+  [ "$DRY" = 1 ] || metadata "$B/splits/$name/database.csv" "$B/splits/$name/queries.csv" \
+    "$B/splits/${name}_g2g/database.csv" >"$B/meta/$name.csv"
+  train_parts+=("$B/splits/$name/train.csv")
 done
-step pickles "$DATASET" pickles --format cs-wild-places --eval-threshold 30 --positive 15 --non-negative 60 \
-  "$B/splits" "$B/pickles"
-[ "$DRY" = 1 ] || echo "make_sim_benchmark.sh: benchmark in $B" >&2
+
+# One training manifest: world k shifted by k * 10 km in x (positions only; the clouds are in their submap frames);
+# aerial training clouds (clouds/aerial_<i>_<j>.pcd, centre (i, j) * 10 m) kept where i and j are multiples of
+# --train-aerial-spacing / 10.
+if [ "$DRY" = 1 ]; then echo "# merge ${train_parts[*]} -> $B/train.csv (world k: x + k * 10000)"; exit 0; fi
+awk -F, -v OFS=, -v step=$((TRAIN_AERIAL_SPACING / 10)) '
+  function mod(a, b) { return ((a % b) + b) % b }
+  FNR == 1 { k = files++; delete col; for (i = 1; i <= NF; i++) col[$i] = i; if (k == 0) print; next }
+  step > 1 && $col["split"] == "train" && match($col["file"], /\/aerial_-?[0-9]+_-?[0-9]+\.pcd$/) {
+    n = split(substr($col["file"], RSTART + 8, RLENGTH - 12), ij, "_")
+    if (mod(ij[1], step) != 0 || mod(ij[2], step) != 0) next
+  }
+  { $col["x"] = sprintf("%.3f", $col["x"] + 10000 * k); print }' "${train_parts[@]}" >"$B/train.csv.tmp" &&
+  mv "$B/train.csv.tmp" "$B/train.csv"
+awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "split") c = i; next } { n[$c]++ } END { for (s in n) printf "make_sim_benchmark.sh: train.csv: %d %s\n", n[s], s }' \
+  "$B/train.csv" >&2
+echo "make_sim_benchmark.sh: benchmark in $B" >&2
