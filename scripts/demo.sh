@@ -1,43 +1,72 @@
 #!/usr/bin/env bash
-# The main job, end to end: install what is missing, build, then describe sample submaps, index them and query the
-# index. Uses the official weights in $WEIGHTS (e.g. hotformerloc_cs-wild-places.pth) when given; otherwise seeded
-# random weights (the pipeline runs, but the descriptors carry no place information: no trained model ships yet).
+# The whole job on data you did not have to find: install what is missing, build, simulate a small forest, cut its
+# ground and aerial submaps the CS-Wild-Places way, describe them with the default model, index the map (the aerial
+# survey and the first ground run), query it with the held-out second ground run (walked backwards on another day),
+# and score it: the AR@1 / AR@1 % / MRR table, the recall curves and a bird's-eye picture of each query's top match.
+# Outputs in $DEMO_OUT (default /tmp/pcl_hfl_demo). Set PCL_HFL_DEMO_SKIP_BUILD=1 to use the tools in $PCL_HFL_BIN.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/install_deps.sh
-scripts/build.sh
-BIN=${PCL_HFL_BUILD_DIR:-build}
-PRESET=${PRESET:-cs-wild-places}
-WORK=$(mktemp -d)
-trap 'rm -rf "$WORK"' EXIT
+ROOT=$PWD
+if [ "${PCL_HFL_DEMO_SKIP_BUILD:-0}" != 1 ]; then
+  scripts/install_deps.sh
+  scripts/build.sh
+fi
+BIN=${PCL_HFL_BIN:-$ROOT/${PCL_HFL_BUILD_DIR:-build}}
+OUT=${DEMO_OUT:-/tmp/pcl_hfl_demo}
+THREADS=${THREADS:-$(nproc)}
+# Seed 7: not one of the worlds the default model was trained on (forest 1, 2 and urban 1, 2).
+SEED=${SEED:-7}
+mkdir -p "$OUT"
+T0=$SECONDS
+say() { printf '== [%3d s] %s\n' $((SECONDS - T0)) "$*" >&2; }
 
-samples=()
-if [ -d ../shared/data/hku_livox_loop1/scans ]; then
-  # real keyframes of a courtyard loop: the last ones revisit the first ones
-  for i in 000000 000010 000020 000300 000310; do samples+=("../shared/data/hku_livox_loop1/scans/$i.pcd"); done
+# The model: the shipped default when its weights exist, else the same architecture with seeded random weights.
+if [ -f "$ROOT/models/default.pth" ] && [ -f "$ROOT/models/default.cfg" ]; then
+  MODEL=(--model-config "$ROOT/models/default.cfg")
+  say "model: the default model (models/default.cfg)"
 else
-  # no shared data: synthetic submaps (a ground plane with trees), written as ascii PCD
-  for s in 1 2 3; do
-    f="$WORK/synthetic_$s.pcd"
-    awk -v seed="$s" 'BEGIN { srand(seed); n = 6000;
-      printf "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH %d\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS %d\nDATA ascii\n", n, n;
-      for (t = 0; t < 12; t++) { tx[t] = rand() * 40 - 20; ty[t] = rand() * 40 - 20 }
-      for (i = 0; i < n; i++) {
-        if (i % 3 == 0) { printf "%.3f %.3f %.3f\n", rand() * 60 - 30, rand() * 60 - 30, rand() * 0.2 }
-        else { t = int(rand() * 12); a = rand() * 6.2832; printf "%.3f %.3f %.3f\n", tx[t] + 0.4 * cos(a), ty[t] + 0.4 * sin(a), rand() * 8 }
-      } }' > "$f"
-    samples+=("$f")
-  done
+  MODEL=(--model-config "$ROOT/share/training/default.cfg" --random-weights --seed 1)
+  cat >&2 <<'EOF'
+######################################################################################################
+##  NO TRAINED DEFAULT MODEL YET (models/default.pth is missing): this demo uses the default model's  ##
+##  architecture with RANDOM WEIGHTS (--random-weights --seed 1). The pipeline runs end to end, but   ##
+##  the scores below are those of an untrained network, NOT of the default model.                     ##
+######################################################################################################
+EOF
 fi
 
-if [ -n "${WEIGHTS:-}" ]; then MODEL=(--preset "$PRESET" --weights "$WEIGHTS"); else
-  echo "demo: no \$WEIGHTS given: using random weights (the pipeline runs; the matches mean nothing)" >&2
-  MODEL=(--preset "$PRESET" --random-weights)
+W="$OUT/world"
+if [ ! -f "$W/world.json" ]; then
+  say "simulate a 250 m forest (seed $SEED): two ground runs on two days, a drone survey"
+  "$BIN/pcl_hfl_simulate" -o "$W" --scale tiny --kind forest --seed "$SEED" --threads "$THREADS" -q --no-realism --overwrite
 fi
-echo "== octree of ${samples[0]} (preprocessing + octree + windows, median of 20)" >&2
-"$BIN/bench/bench_octree" "${samples[0]}" --runs 20
-echo "== describe ${#samples[@]} submaps with the $PRESET model" >&2
-"$BIN/pcl_hfl_describe" "${MODEL[@]}" --combine --time "${samples[@]}" "$WORK/map.desc"
-"$BIN/pcl_hfl_index" -o "$WORK/map.hfli" "$WORK/map.desc"
-echo "== top-3 matches of every submap against the map (TSV: query rank name distance x y z)" >&2
-"$BIN/pcl_hfl_query" -i "$WORK/map.hfli" -k 3 "$WORK/map.desc"
+SUB=(--radius 30 --voxel 0.8 --pnv-normalise --min-points 4096 --threads "$THREADS" --resume -q)
+runs=(); for r in "$W"/runs/*/; do runs+=("$(basename "$r")"); done
+[ ${#runs[@]} -ge 2 ] || { echo "demo: the world has fewer than two ground runs" >&2; exit 1; }
+say "ground submaps (2 s of scans every 2 s, 30 m, CSF, 0.8 m voxels) of ${runs[0]} and ${runs[1]}"
+for r in "${runs[0]}" "${runs[1]}"; do
+  "$BIN/pcl_hfl_dataset" submaps ground "$W/runs/$r" --rate 0.5 --window 2 --run "$r" "${SUB[@]}" --output "$OUT/submaps/$r"
+done
+say "aerial submaps on a 10 m grid"
+"$BIN/pcl_hfl_dataset" submaps aerial --tiles "$W/aerial/tiles.csv" --spacing 10 --run aerial "${SUB[@]}" \
+  --output "$OUT/submaps/aerial"
+
+# Cloud lists and positions (name = absolute cloud path, as pcl_hfl_describe names descriptors).
+awk -F, 'BEGIN { print "name,x,y,z,run" }
+  FNR == 1 { dir = FILENAME; sub(/[^\/]*$/, "", dir); delete col; for (i = 1; i <= NF; i++) col[$i] = i; next }
+  { f = $col["file"]; if (f !~ /^\//) f = dir f; print f "," $col["x"] "," $col["y"] "," $col["z"] "," $col["run"] }' \
+  "$OUT/submaps/aerial/submaps.csv" "$OUT/submaps/${runs[0]}/submaps.csv" "$OUT/submaps/${runs[1]}/submaps.csv" \
+  >"$OUT/meta.csv"
+awk -F, -v q="${runs[1]}" 'NR > 1 && $5 != q { print $1 }' "$OUT/meta.csv" >"$OUT/map.list"
+awk -F, -v q="${runs[1]}" 'NR > 1 && $5 == q { print $1 }' "$OUT/meta.csv" >"$OUT/queries.list"
+say "describe $(wc -l <"$OUT/map.list") map submaps and $(wc -l <"$OUT/queries.list") query submaps"
+"$BIN/pcl_hfl_describe" "${MODEL[@]}" --threads "$THREADS" -q --combine --list "$OUT/map.list" "$OUT/map.desc"
+"$BIN/pcl_hfl_describe" "${MODEL[@]}" --threads "$THREADS" -q --combine --list "$OUT/queries.list" "$OUT/queries.desc"
+say "index the map"
+"$BIN/pcl_hfl_index" -o "$OUT/map.hfli" --positions "$OUT/meta.csv" "$OUT/map.desc"
+say "query: the top match of the first five queries (query rank name distance x y z)"
+"$BIN/pcl_hfl_query" -i "$OUT/map.hfli" -k 1 "$OUT/queries.desc" | head -5
+say "score ${runs[1]} against the aerial map and against ${runs[0]} (true positive within 30 m, CS-Wild-Places)"
+"$BIN/pcl_hfl_eval" --database "$OUT/map.desc" --queries "$OUT/queries.desc" --metadata "$OUT/meta.csv" \
+  --threshold 30 --csv "$OUT/recall.csv" --plot "$OUT/recall.png" --map-plot "$OUT/map.png"
+say "done: $OUT/recall.png (recall@N), $OUT/map.png (bird's-eye: each query's top match, green right, red wrong)"
