@@ -22,6 +22,7 @@
 #include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/io/pcd_writer.h>
 
+#include "io/json_integer.h"
 #include "io/model_identity_json.h"
 #include "io/reader_guard.h"
 #include "model/model_source_json.h"
@@ -69,13 +70,13 @@ PlaceRecognizer::Config configFromJson(const json& j) {
   c.model = modelSourceFromJson(j.at("model"));
   if (j.contains("verify")) {  // maps saved before verification existed do not verify
     c.verify = j.at("verify").get<bool>();
-    c.verify_k = j.at("verify_k").get<int>();
+    c.verify_k = io::jsonInteger<int>(j, "verify_k", "recognizer.json");
     c.verification = matchVerifierParamsFromJson(j.at("verification"));
   }
   c.index = retrieval::indexParamsFromJson(j.at("index"));
-  c.batch_size = j.at("batch_size").get<int>();
-  c.exclude_recent = j.at("exclude_recent").get<int>();
-  c.top_k = j.at("top_k").get<int>();
+  c.batch_size = io::jsonInteger<int>(j, "batch_size", "recognizer.json");
+  c.exclude_recent = io::jsonInteger<int>(j, "exclude_recent", "recognizer.json");
+  c.top_k = io::jsonInteger<int>(j, "top_k", "recognizer.json");
   const json& d = j.at("max_distance");
   c.max_distance = d.is_null() ? std::numeric_limits<float>::infinity() : d.get<float>();
   return c;
@@ -401,7 +402,7 @@ void PlaceRecognizer::load(const std::string& dir) {
                      "]; this recognizer uses [" + m.loaded.identity.toString() + "]");
   std::size_t scans = 0;
   try {
-    scans = manifest.at("scans").get<std::size_t>();
+    scans = io::jsonInteger<std::size_t>(manifest, "scans", where + "/recognizer.json");
   } catch (const json::exception& e) {
     throw FormatError(where + "/recognizer.json: " + io::clipped(e.what(), 100));
   }

@@ -271,7 +271,8 @@ TEST(OfficialPickles, HostileGlobalsAreRefusedByNameAndNothingRuns) {
   // Through STACK_GLOBAL (protocol 4), and a lookalike of a whitelisted name.
   expectRefused(RAW("\x80\x04\x8c\x02os\x8c\x06system\x93."), "os.system");
   expectRefused(call("numpy.core.numeric", "_frombuffer_", "x"), "numpy.core.numeric._frombuffer_");
-  expectRefused(call("datasets.base_datasets", "TrainingTuple.__init__", "x"), "TrainingTuple.__init__");
+  // (messages clip echoed names at 40 characters: "datasets.base_datasets.TrainingTuple.__i...")
+  expectRefused(call("datasets.base_datasets", "TrainingTuple.__init__", "x"), "TrainingTuple.__i...");
   // Each profile refuses the other's globals.
   expectRefused(call("torch._utils", "_rebuild_tensor_v2", "x"), "torch._utils._rebuild_tensor_v2");
   expectRefused(call("collections", "OrderedDict", "x"), "collections.OrderedDict");

@@ -7,6 +7,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/digest.h>
 
+#include "io/json_integer.h"
 #include "model/model_source_json.h"
 
 namespace pcl_hfl {
@@ -119,8 +120,8 @@ ModelSource modelSourceFromJson(const nlohmann::json& j) {
   s.config_path = j.at("config_path").get<std::string>();
   s.weights_path = j.at("weights_path").get<std::string>();
   s.random_weights = j.at("random_weights").get<bool>();
-  s.seed = j.at("seed").get<std::uint64_t>();
-  if (j.contains("octree_depth")) s.octree_depth = j.at("octree_depth").get<int>();
+  s.seed = io::jsonInteger<std::uint64_t>(j, "seed", "model source");
+  if (j.contains("octree_depth")) s.octree_depth = io::jsonInteger<int>(j, "octree_depth", "model source");
   if (j.contains("normalize_points")) s.normalize_points = j.at("normalize_points").get<bool>();
   if (j.contains("coordinates")) s.coordinates = j.at("coordinates").get<std::string>();
   if (j.contains("crop_radius")) s.crop_radius = j.at("crop_radius").get<double>();
