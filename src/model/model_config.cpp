@@ -204,7 +204,7 @@ ModelConfig ModelConfig::preset(const std::string& name) {
   if (!path.empty()) return fromFile(path);
   if (name == kDefaultPreset)
     throw ModelError("the default model is not installed (no models/default.cfg): give a model (--preset or "
-                     "--model-config with --weights FILE), or --random-weights for pipeline tests");
+                     "--model-config with --weights FILE), or --preset NAME --random-weights for pipeline tests");
   std::string known;
   for (const auto& n : pcl_hfl::presetNames()) known += (known.empty() ? "" : ", ") + n;
   throw ModelError("unknown model preset '" + io::clipped(name) + "' (known: " + (known.empty() ? "none found" : known) + ")");

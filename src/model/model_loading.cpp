@@ -36,7 +36,7 @@ std::string weightsOf(const ModelSource& source, const ModelConfig& config) {
   if (!config.weights_path.empty()) return config.weights_path;
   throw ModelError(source.config_path.empty() && source.preset == kDefaultPreset
                        ? "the default model is not installed (no models/default.cfg with its weights): give a model "
-                         "(--preset/--model-config with --weights FILE), or --random-weights for pipeline tests"
+                         "(--preset/--model-config with --weights FILE), or --preset NAME --random-weights for pipeline tests"
                        : "no weights given (a .pth or .ckpt file)");
 }
 
