@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets of every reader (fuzz/, clang-14, AddressSanitizer + UndefinedBehaviorSanitizer) in
-# $PCL_HFL_FUZZ_BUILD_DIR (default /tmp/fuzz-build), writes their seed corpora (fuzz_seeds, plus the small files of
+# $PCL_HFL_FUZZ_BUILD_DIR (default build-fuzz in the checkout), writes their seed corpora (fuzz_seeds, plus the small files of
 # ../shared when it is there) and runs each target on its corpus. Any crash, leak, sanitizer report, foreign
 # exception or over-long message stops the script with the target's exit status; the reproducer is left in the
 # build directory (crash-*, leak-*, timeout-*).
@@ -9,7 +9,8 @@
 # docs/reliability.md records the figures of the long runs and the command that made them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BUILD=${PCL_HFL_FUZZ_BUILD_DIR:-/tmp/fuzz-build}
+# Absolute: the targets run from inside it. The default lies in this checkout, so checkouts never share one.
+BUILD=$(realpath -m "${PCL_HFL_FUZZ_BUILD_DIR:-build-fuzz}")
 CORPUS=${PCL_HFL_FUZZ_CORPUS:-$BUILD/corpus}
 SECONDS_EACH=${1:-60}
 shift || true
