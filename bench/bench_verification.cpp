@@ -31,6 +31,7 @@
 
 #include <pcl/console/print.h>
 
+#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/verification/match_verifier.h>
 
@@ -63,18 +64,10 @@ double quantile(std::vector<double> v, double q) {
   return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))];
 }
 
+// The library's reader (rotations made orthonormal), as the 4x4 matrices the verifier speaks.
 Poses readKittiPoses(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot read " + path);
   Poses poses;
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream s(line);
-    Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c) s >> t(r, c);
-    if (s) poses.push_back(t);
-  }
+  for (const auto& p : pcl_hfl::datasets::readKittiPoses(path)) poses.push_back(p.matrix());
   return poses;
 }
 

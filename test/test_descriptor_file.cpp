@@ -27,7 +27,7 @@ using pcl_hfl_test::TempDir;
 io::DescriptorSet makeSet(std::size_t n, int dim, unsigned seed, const std::string& preset = "cswp") {
   io::DescriptorSet s;
   s.descriptor_size = dim;
-  s.model = {preset, "cfg0123", "w4567", "normalise=bbox;depth=7"};
+  s.model = {preset, "cfg-" + preset, "w4567", "normalise=bbox;depth=7"};  // another preset, another config
   std::mt19937 rng(seed);
   std::normal_distribution<float> g;
   std::vector<float> v(dim);
@@ -178,6 +178,19 @@ TEST(DescriptorFile, ReadingSeveralFilesRefusesMixedModelsOrDims) {
       EXPECT_NE(std::string(e.what()).find("mismatch"), std::string::npos) << e.what();
     }
   }
+}
+
+TEST(DescriptorFile, IdentitiesCompareByTheirDigestsNotThePresetLabel) {
+  // The default preset and the same config given as a file (preset "") are one model; the digests decide.
+  const io::ModelIdentity implicit{"default", "cfgA", "wA", "normalise=bbox;depth=7;crop=30"};
+  io::ModelIdentity by_file = implicit;
+  by_file.preset.clear();
+  EXPECT_EQ(implicit, by_file);
+  by_file.weights_hash = "wB";
+  EXPECT_NE(implicit, by_file);
+  // Without a config digest only the label is left to tell models apart.
+  const io::ModelIdentity bare_a{"cswp", "", "w", "p"}, bare_b{"oxford", "", "w", "p"};
+  EXPECT_NE(bare_a, bare_b);
 }
 
 TEST(DescriptorFile, PrecisionIsPartOfTheIdentity) {

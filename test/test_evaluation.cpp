@@ -234,6 +234,32 @@ TEST(Evaluation, PooledTemporalExclusion) {
   EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).average.num_evaluated, 0u);
 }
 
+TEST(Evaluation, PastOnlyLoopClosure) {
+  // Times are distances along one path: q (at 100) revisits b (at 0); "f", 500 m away and 50 m *later*, has the
+  // query's own descriptor: the symmetric window keeps it (a wrong top match), past-only removes it.
+  io::DescriptorSet db = set(3), q = set(3);
+  add(db, "f", {1, 0, 0});
+  add(db, "b", {1, 1, 1});
+  add(db, "n", {1, 0.1f, 0});  // near the query in descriptor space, 20 m before it: inside the 30 m window
+  add(q, "q", {1, 0, 0});
+  add(q, "early", {1, 1, 1});  // at 5: nothing lies 30 m before it, so it is not evaluated
+  const std::vector<PositionRecord> meta = {rec("f", 500, "r", 150), rec("b", 2, "r", 0), rec("n", 3, "r", 80),
+                                            rec("q", 0, "r", 100), rec("early", 0, "r", 5)};
+  EvaluationOptions opt;
+  opt.pooled = true;
+  opt.skip_same_run = false;
+  opt.exclude_time_window = 30;
+  auto r = evaluatePlaceRecognition(db, q, meta, opt);  // symmetric: q -> f (wrong), early -> n (right)
+  EXPECT_EQ(r.average.num_evaluated, 2u);
+  EXPECT_NEAR(r.average.recall_at_n[0], 50.0, 1e-9);
+  opt.past_only = true;
+  r = evaluatePlaceRecognition(db, q, meta, opt);
+  EXPECT_EQ(r.average.num_evaluated, 1u);
+  EXPECT_NEAR(r.average.recall_at_n[0], 100.0, 1e-9);  // only b is > 30 m earlier
+  opt.exclude_time_window = 0;
+  EXPECT_THROW(evaluatePlaceRecognition(db, q, meta, opt), InvalidInputError);
+}
+
 TEST(Evaluation, PrecisionRecallOverTheMatchDistance) {
   // The scenario's top matches: q1 -> db2 and q2 -> db3, both at distance 0 (q1 correct, q2 has no true
   // neighbour), q0 -> db1 farther (wrong, its true place db0 ranks second). Accepting below a threshold: at 0, q1

@@ -16,6 +16,7 @@
 
 #include <Eigen/Geometry>
 
+#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/verification/match_verifier.h>
@@ -232,17 +233,10 @@ TEST(MatchVerifier, BadInputThrowsTypedErrors) {
 
 using Poses = std::vector<Eigen::Matrix4d, Eigen::aligned_allocator<Eigen::Matrix4d>>;
 
+// The library's reader (rotations made orthonormal), as the 4x4 matrices the verifier speaks.
 Poses readPoses(const std::string& path) {
-  std::ifstream in(path);
   Poses poses;
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream s(line);
-    Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c) s >> t(r, c);
-    if (s) poses.push_back(t);
-  }
+  for (const auto& p : pcl_hfl::datasets::readKittiPoses(path)) poses.push_back(p.matrix());
   return poses;
 }
 

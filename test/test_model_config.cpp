@@ -200,6 +200,7 @@ TEST(ModelConfig, UnknownInferenceSettingsAreRefusedNotGuessed) {
   } catch (const pcl_hfl::ModelError& e) {
     EXPECT_NE(std::string(e.what()).find("--normalize"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("--octree-depth"), std::string::npos) << e.what();
+    EXPECT_LT(std::string(e.what()).size(), 200u) << e.what();  // one line, as every message
   }
   EXPECT_TRUE(ModelConfig::fromString(kTiny + "[INFERENCE]\noctree_depth=7\nnormalize_points=True\n").inference_known);
 }

@@ -149,6 +149,27 @@ TEST_F(PipelineTools, ResumeSkipsValidOutputsAndRedoesBrokenOnes) {
   EXPECT_EQ(pcl_hfl::io::readFile(tmp_ / "out/c01.desc"), first);
 }
 
+TEST_F(PipelineTools, YawSeedTurnsEachInputByItsOwnDraw) {
+  const auto clouds = writeClouds(3);
+  fs::create_directories(tmp_ / "plain");
+  fs::create_directories(tmp_ / "a");
+  fs::create_directories(tmp_ / "b");
+  ASSERT_EQ(describe(joined(clouds) + " " + quote(tmp_ / "plain")).status, 0);
+  ASSERT_EQ(describe("--yaw-seed 7" + joined(clouds) + " " + quote(tmp_ / "a")).status, 0);
+  ASSERT_EQ(describe("--yaw-seed 7" + joined(clouds) + " " + quote(tmp_ / "b")).status, 0);
+  for (const char* name : {"c00.desc", "c01.desc", "c02.desc"}) {
+    const std::string turned = pcl_hfl::io::readFile(tmp_ / ("a/" + std::string(name)));
+    EXPECT_EQ(turned, pcl_hfl::io::readFile(tmp_ / ("b/" + std::string(name)))) << name;  // seeded: the same yaws again
+    EXPECT_NE(turned, pcl_hfl::io::readFile(tmp_ / ("plain/" + std::string(name)))) << name;
+  }
+  // The yaw belongs to the input's place in the list: a resumed run redoes c01 to the same bytes.
+  const std::string c01 = pcl_hfl::io::readFile(tmp_ / "a/c01.desc");
+  fs::remove(tmp_ / "a/c01.desc");
+  const Result r = describe("--resume --yaw-seed 7" + joined(clouds) + " " + quote(tmp_ / "a"));
+  EXPECT_NE(r.err.find("1 done, 2 skipped"), std::string::npos) << r.err;
+  EXPECT_EQ(pcl_hfl::io::readFile(tmp_ / "a/c01.desc"), c01);
+}
+
 TEST_F(PipelineTools, CombinedRunKilledAndResumedEqualsACleanRun) {
   const auto clouds = writeClouds(40);
   std::ofstream(tmp_ / "list.txt") << [&] {

@@ -41,7 +41,7 @@ std::vector<std::string> listDir(const std::string& dir) {
   return out;
 }
 
-io::ModelIdentity model(const std::string& preset = "cswp") { return {preset, "c1", "w1", "p1"}; }
+io::ModelIdentity model(const std::string& preset = "cswp") { return {preset, "c-" + preset, "w1", "p1"}; }
 
 // L2-normalised Gaussian vectors, named "<prefix><i>".
 io::DescriptorSet randomSet(std::size_t n, int dim, unsigned seed, const std::string& prefix = "db",

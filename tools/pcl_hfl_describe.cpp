@@ -3,6 +3,7 @@
 #include <iostream>
 #include <map>
 #include <optional>
+#include <random>
 #include <set>
 #include <string>
 #include <vector>
@@ -13,6 +14,7 @@
 #include <pcl_hfl/features/attention_windows.h>
 #include <pcl_hfl/features/descriptor_pipeline.h>
 #include <pcl_hfl/model/model_loading.h>
+#include <pcl_hfl/training/augmentation.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/io/pcd_reader.h>
@@ -60,6 +62,7 @@ int run(int argc, char** argv) {
   ModelOptions model_opts;
   std::string list_file, format_name = "desc", dump_windows;
   int batch_size = 1;
+  std::optional<std::uint64_t> yaw_seed;
   bool combine = false, resume = false, quiet = false, timing = false;
   std::vector<std::string> positional;
   po::options_description opts(kUsage);
@@ -73,6 +76,9 @@ int run(int argc, char** argv) {
       ("resume", po::bool_switch(&resume), "skip inputs whose valid output already exists")
       ("quiet,q", po::bool_switch(&quiet), "no progress bar")
       ("time", po::bool_switch(&timing), "print timing on stderr")
+      ("yaw-seed", optionalValue(&yaw_seed),
+       "turn each input about z by a yaw drawn uniformly from [-180, 180) deg (input i gets the i-th draw of seed "
+       "N): tests how a model copes with rotated queries")
       ("dump-windows", po::value(&dump_windows),
        "also write, into the existing directory DIR, each input's attention windows at every attention depth: "
        "<name>.windows_d<depth>.pcd (x y z rgb) and a bird's-eye <name>.windows.png")
@@ -178,6 +184,12 @@ int run(int argc, char** argv) {
     if (timing) logInfo("pcl_hfl_describe: model ready in " + std::to_string(clock.seconds()) + " s");
   }
 
+  std::vector<double> yaws(inputs.size());  // drawn in input order, so --resume and a subset keep each input's yaw
+  if (yaw_seed) {
+    std::mt19937_64 rng(*yaw_seed);
+    std::uniform_real_distribution<double> yaw(-M_PI, M_PI);
+    for (auto& y : yaws) y = yaw(rng);
+  }
   ProgressBar progress(todo.size(), !quiet, "pcl_hfl_describe");
   const std::size_t dim = static_cast<std::size_t>(combined.descriptor_size);
   double last_flush = clock.seconds();
@@ -188,7 +200,8 @@ int run(int argc, char** argv) {
     for (std::size_t j = first; j < last; ++j) {
       const std::string& in = inputs[todo[j]];
       try {
-        const auto cloud = pcl_hfl::io::loadPointsPCD(in);
+        auto cloud = pcl_hfl::io::loadPointsPCD(in);
+        if (yaw_seed) pcl_hfl::training::rotateAboutZ(cloud.points, yaws[todo[j]]);
         pcl_hfl::PreprocessingStats stats;
         prepared.push_back(pipeline_storage->prepare(cloud.points, &stats));
         members.push_back(todo[j]);

@@ -51,6 +51,9 @@ int main(int argc, char** argv) {
         ("pooled", po::bool_switch(&opt.pooled), "one database of all runs per location instead of per-run pairs")
         ("exclude-time", po::value(&opt.exclude_time_window)->default_value(0.0),
          "drop same-run database entries within this many seconds of the query")
+        ("past-only", po::bool_switch(&opt.past_only),
+         "with --exclude-time: same-run entries count only that long before the query (loop closure; with the "
+         "metadata's time = distance along the path, 'more than N m earlier')")
         ("database-runs", po::value(&database_runs), "comma-separated runs used as database (default all)")
         ("csv", po::value(&csv), "write the full table (AR@1..25) as CSV")
         ("plot", po::value(&plot), "write the recall@N curves as PNG")
@@ -77,6 +80,7 @@ int main(int argc, char** argv) {
       if (metadata_path.empty()) throw po::error("--metadata is required");
       if (!(opt.threshold > 0)) throw po::error("--threshold must be positive");
       if (opt.exclude_time_window < 0) throw po::error("--exclude-time must be >= 0");
+      if (opt.past_only && !(opt.exclude_time_window > 0)) throw po::error("--past-only needs --exclude-time > 0");
     }
     std::vector<std::string> read = database_paths;
     read.insert(read.end(), query_paths.begin(), query_paths.end());

@@ -27,6 +27,9 @@ Options:
                       400 m ground runs, what this 2-core machine can simulate and train on)
   --train-aerial-spacing M  aerial training clouds on an M m grid (default 20; evaluation keeps the 10 m grid)
   --epochs N          training epochs (default 40)
+  --batch-size N      clouds per batch (default 128; sub-batches of 16)
+  --warmup-epochs N   learning-rate warm-up epochs (default 5)
+  --milestones LIST   epochs after which the learning rate falls x0.1 (default 30)
   --checkpoint FILE   checkpoint to export (default RUN/best.ckpt)
   --threads N         threads (default 2)
   --bin DIR           the pcl_hfl_* tools (default: $PCL_HFL_BIN, else PATH)
@@ -48,6 +51,9 @@ SCALE=standard
 SIM_ARGS="--size 500 --route-length 400"
 AERIAL_SPACING=20
 EPOCHS=40
+WARMUP=5
+BATCH=128
+MILESTONES=30
 CHECKPOINT=
 THREADS=2
 BIN=${PCL_HFL_BIN:-}
@@ -63,6 +69,9 @@ while [ $# -gt 0 ]; do
     --simulate-args) SIM_ARGS=${2?}; shift 2 ;;
     --train-aerial-spacing) AERIAL_SPACING=${2:?}; shift 2 ;;
     --epochs) EPOCHS=${2:?}; shift 2 ;;
+    --batch-size) BATCH=${2:?}; shift 2 ;;
+    --warmup-epochs) WARMUP=${2:?}; shift 2 ;;
+    --milestones) MILESTONES=${2:?}; shift 2 ;;
     --checkpoint) CHECKPOINT=${2:?}; shift 2 ;;
     --threads) THREADS=${2:?}; shift 2 ;;
     --bin) BIN=${2:?}; shift 2 ;;
@@ -77,11 +86,11 @@ tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1
 B="$DATA/benchmark"
 IFS=, read -r -a world_list <<<"$WORLDS"
 
-# The recipe (docs/training.md; models/README.md says why): batches of 128 in sub-batches of 16, lr 1e-3 after a
-# 5-epoch warm-up, x0.1 after epoch 30 of the schedule; validation every 2 epochs on each world's validation disc,
+# The recipe (docs/training.md; models/README.md says why): batches (default 128) in sub-batches of 16, lr 1e-3 after a
+# warm-up (default 5 epochs), x0.1 after the milestones (default epoch 30); validation every 2 epochs on each world's validation disc,
 # ground and aerial clouds alike, other runs only, true positive within 30 m (the CS-Wild-Places threshold), each
 # query rotated by a fixed random yaw.
-TRAIN_OPTS=(--batch-size 128 --batch-split-size 16 --lr 1e-3 --warmup-epochs 5 --milestones 30
+TRAIN_OPTS=(--batch-size "$BATCH" --batch-split-size 16 --lr 1e-3 --warmup-epochs "$WARMUP" --milestones "$MILESTONES"
             --pos-dist 15 --neg-dist 60 --eval-dist 30 --val-skip-same-run --val-rotate-queries --val-every 2
             --save-every 10 --seed 42)
 

@@ -65,31 +65,6 @@ double number(const std::string& s, const std::string& where) {
   return v;
 }
 
-std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw IOError("cannot read pose file '" + path + "'");
-  std::vector<Eigen::Isometry3d> poses;
-  std::string line;
-  for (int lineno = 1; std::getline(in, line); ++lineno) {
-    if (trim(line).empty()) continue;
-    std::istringstream ss(line);
-    Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c)
-        if (!(ss >> pose.matrix()(r, c)) || !std::isfinite(pose.matrix()(r, c)))
-          throw FormatError(path + ":" + std::to_string(lineno) + ": expected 12 numbers (3x4 KITTI pose)");
-    // Text poses carry ~6 digits, so their rotations are not quite orthonormal: take the nearest rotation (SVD),
-    // so that the pose is an isometry and its quaternion reproduces it.
-    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(pose.linear(), Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d r = svd.matrixU() * svd.matrixV().transpose();
-    if (r.determinant() < 0.0) throw FormatError(path + ":" + std::to_string(lineno) + ": the rotation is a reflection");
-    pose.linear() = r;
-    poses.push_back(pose);
-  }
-  if (poses.empty()) throw FormatError("pose file '" + path + "' holds no pose");
-  return poses;
-}
-
 std::vector<double> readTimes(const std::string& path, std::size_t expected) {
   std::vector<double> times(expected, std::numeric_limits<double>::quiet_NaN());
   std::ifstream in(path);
@@ -245,6 +220,31 @@ Sequence readTimeNamed(const std::string& dir, const LayoutDefaults& d, const La
 }
 
 }  // namespace
+
+std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw IOError("cannot read pose file '" + path + "'");
+  std::vector<Eigen::Isometry3d> poses;
+  std::string line;
+  for (int lineno = 1; std::getline(in, line); ++lineno) {
+    if (trim(line).empty()) continue;
+    std::istringstream ss(line);
+    Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c)
+        if (!(ss >> pose.matrix()(r, c)) || !std::isfinite(pose.matrix()(r, c)))
+          throw FormatError(path + ":" + std::to_string(lineno) + ": expected 12 numbers (3x4 KITTI pose)");
+    // Text poses carry ~6 digits, so their rotations are not quite orthonormal: take the nearest rotation (SVD),
+    // so that the pose is an isometry and its quaternion reproduces it.
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(pose.linear(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d r = svd.matrixU() * svd.matrixV().transpose();
+    if (r.determinant() < 0.0) throw FormatError(path + ":" + std::to_string(lineno) + ": the rotation is a reflection");
+    pose.linear() = r;
+    poses.push_back(pose);
+  }
+  if (poses.empty()) throw FormatError("pose file '" + path + "' holds no pose");
+  return poses;
+}
 
 SequenceLayout parseSequenceLayout(const std::string& name) {
   if (name == "sequence" || name == "mulran") return SequenceLayout::kSequence;

@@ -108,9 +108,10 @@ RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<
     for (std::size_t j = 0; j < db.rows.size(); ++j) {
       const PositionRecord& d = *db_meta[db.rows[j]];
       const bool same_run = d.run == q.run;
-      const bool exclude = same_run && ((opt.pooled && opt.skip_same_run) ||
-                                        (opt.exclude_time_window > 0 && std::isfinite(q.time) &&
-                                         std::isfinite(d.time) && std::fabs(q.time - d.time) < opt.exclude_time_window));
+      const bool in_window = opt.exclude_time_window > 0 && std::isfinite(q.time) && std::isfinite(d.time) &&
+                             (opt.past_only ? d.time > q.time - opt.exclude_time_window
+                                            : std::fabs(q.time - d.time) < opt.exclude_time_window);
+      const bool exclude = same_run && ((opt.pooled && opt.skip_same_run) || in_window);
       if (exclude) {
         excluded[qi].push_back(j);
         continue;
@@ -168,6 +169,8 @@ EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, con
   std::string reason;
   if (!isCompatible(database, queries, &reason)) throw InvalidInputError("database vs queries: " + reason);
   if (!(opt.threshold > 0)) throw InvalidInputError("true-positive threshold must be positive");
+  if (opt.past_only && !(opt.exclude_time_window > 0))
+    throw InvalidInputError("past-only evaluation needs a positive time window (how far in the past a match must be)");
   std::unordered_map<std::string, const PositionRecord*> by_name;
   for (const auto& r : metadata) by_name.emplace(r.name, &r);
   const auto db_meta = lookup(database, by_name, "database");

@@ -214,10 +214,9 @@ std::vector<std::string> ModelConfig::presetNames() { return pcl_hfl::presetName
 
 PreprocessingOptions ModelConfig::preprocessing() const {
   if (!inference_known)
-    throw ModelError("model '" + io::clipped(model) + "' comes without inference settings ([INFERENCE] normalize_points, "
-                     "octree_depth) and its name names no known dataset: give --normalize or --no-normalize, and "
-                     "--octree-depth N unless 7 (official: CS-Wild-Places and Wild-Places normalise at depth 7, "
-                     "Oxford does not at depth 9, CS-Campus3D not at depth 7)");
+    throw ModelError("model '" + io::clipped(model) + "' has no [INFERENCE] settings and names no known dataset: give "
+                     "--normalize or --no-normalize (and --octree-depth N unless 7); docs/pipeline.md lists the "
+                     "official ones");
   PreprocessingOptions p;
   p.normalize = normalize_points;
   p.coordinates = parseCoordinateSystem(coordinates);

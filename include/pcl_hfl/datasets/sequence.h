@@ -81,6 +81,10 @@ struct LayoutOptions {
 /** Reads the sequence in \p dir (named after the folder unless \p name is given). wild-places clouds are matched to
  *  the pose rows by the time in their file name (within 1 ms); clouds without a pose are skipped.
  *  \throws IOError, FormatError naming the file and line, InvalidInputError for missing clouds. */
+/** Reads a KITTI pose file: one row-major 3x4 map_T_sensor per line, blank lines skipped. Text poses carry ~6 digits,
+ *  so each rotation is replaced by the nearest rotation (SVD). \throws IOError, FormatError naming file:line. */
+std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path);
+
 Sequence readSequence(const std::string& dir, SequenceLayout layout, const LayoutOptions& options = LayoutOptions(),
                       const std::string& name = "");
 

@@ -24,6 +24,10 @@ struct EvaluationOptions {
   bool pooled = false;
   /** > 0: database entries of the query's own run within this many seconds of it are removed (needs `time`). */
   double exclude_time_window = 0.0;
+  /** With exclude_time_window: a same-run database entry counts only when it is at least the window *before* the
+   *  query (a loop-closure query sees only its past; with time = distance along the path, "more than 30 m
+   *  earlier"). Queries without a true neighbour in their past are not evaluated. */
+  bool past_only = false;
   /** Only database entries of these runs (empty: all), e.g. CS-Campus3D's aerial-only database. */
   std::vector<std::string> database_runs;
 };

@@ -14,8 +14,12 @@ struct ModelIdentity {
   std::string preprocessing;  ///< the preprocessing used, e.g. "normalise=bbox;coords=cartesian;depth=7"
   std::string precision = "fp32";  ///< arithmetic of the network ("fp32", "bf16"); files without it are fp32
 
+  /** The same network, weights, preprocessing and arithmetic. The digests decide: the preset is a label, so
+   *  `--preset default` and `--model-config models/default.cfg` describe alike. Identities without a config digest
+   *  (hand-made files) compare their presets too. */
   bool operator==(const ModelIdentity& o) const {
-    return preset == o.preset && config_hash == o.config_hash && weights_hash == o.weights_hash &&
+    const bool by_digest = !config_hash.empty() && !o.config_hash.empty();
+    return (by_digest || preset == o.preset) && config_hash == o.config_hash && weights_hash == o.weights_hash &&
            preprocessing == o.preprocessing && precision == o.precision;
   }
   bool operator!=(const ModelIdentity& o) const { return !(*this == o); }
