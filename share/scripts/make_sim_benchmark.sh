@@ -199,6 +199,11 @@ for w in "${world_list[@]}"; do
   for run in "${runs[@]}"; do
     step "submaps_ground_${name}_$run" "$DATASET" submaps ground "$dir/runs/$run" "${sampling[@]}" \
       --run "${name}_$run" "${SUB[@]}" --min-points "$floor" --output "$B/submaps/$name/$run"
+    # A sensor that never gathers the point floor (a forward-looking Livox at 1 Hz) gives no submap: left out.
+    if [ "$DRY" = 0 ] && [ "$(tail -n +2 "$B/submaps/$name/$run/submaps.csv" | grep -c .)" = 0 ]; then
+      echo "make_sim_benchmark.sh: $name: $run gave no submap of $floor points or more: left out" >&2
+      continue
+    fi
     ground_manifests+=("$B/submaps/$name/$run/submaps.csv"); ground_runs+=("${name}_$run")
   done
   step "submaps_aerial_$name" "$DATASET" submaps aerial --tiles "$dir/aerial/tiles.csv" --spacing 10 \
