@@ -9,9 +9,10 @@ trap 'rm -rf "$PREFIX"' EXIT
 cmake --install "$BUILD_DIR" --prefix "$PREFIX/usr" >/dev/null
 cmake -S share/consumer -B "$PREFIX/consumer-build" -DCMAKE_PREFIX_PATH="$PREFIX/usr" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$PREFIX/consumer-build" -j"$(nproc)" >/dev/null
-failed=0
+failed=0 passed=0
 check() {  # name, command...
-  if "${@:2}"; then echo "install tree: $1 passed"; else echo "install tree: $1 FAILED"; failed=$((failed + 1)); fi
+  if "${@:2}"; then echo "install tree: $1 passed"; passed=$((passed + 1))
+  else echo "install tree: $1 FAILED"; failed=$((failed + 1)); fi
 }
 bin="$PREFIX/consumer-build"
 check "core consumer" "$bin/pcl_hfl_core_consumer"
@@ -21,5 +22,14 @@ check "model consumer" "$bin/pcl_hfl_model_consumer"
 check "installed tools start (RPATH)" bash -c "'$PREFIX/usr/bin/pcl_hfl_describe' -h >/dev/null && '$PREFIX/usr/bin/pcl_hfl_index' -h >/dev/null"
 check "pcl_hfl_index does not load LibTorch" bash -c "! ldd '$PREFIX/usr/bin/pcl_hfl_index' | grep -q libtorch"
 check "batch_index.sh installed executable" test -x "$PREFIX/usr/share/pcl_hfl/scripts/batch_index.sh"
-echo "install tree: $((7 - failed)) passed, $failed failed"
+if [ -f models/default.cfg ]; then
+  # The shipped default model, found relative to the installed prefix, run from elsewhere with no model flags.
+  awk 'BEGIN { srand(1); n = 6000; printf "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH %d\n", n
+               printf "HEIGHT 1\nPOINTS %d\nDATA ascii\n", n
+               for (i = 0; i < n; ++i) printf "%.3f %.3f %.3f\n", 50 * rand() - 25, 50 * rand() - 25, 10 * rand() }' \
+    >"$PREFIX/cloud.pcd"
+  check "installed default model describes a cloud with no model flags" bash -c \
+    "cd / && '$PREFIX/usr/bin/pcl_hfl_describe' -q '$PREFIX/cloud.pcd' '$PREFIX/cloud.desc' && test -s '$PREFIX/cloud.desc'"
+fi
+echo "install tree: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

@@ -27,9 +27,10 @@ std::string installedBesideTheLibrary() {
 std::vector<std::string> modelDirectories() {
   std::vector<std::string> dirs;
   if (const char* env = std::getenv("PCL_HFL_MODELS_DIR"); env && *env) dirs.emplace_back(env);
-  dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_BUILD) + "/models");
+  // An installed library finds its own prefix's models first, even while the source tree it was built from exists.
   const std::string relocated = installedBesideTheLibrary();
   if (!relocated.empty()) dirs.push_back(relocated);
+  dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_BUILD) + "/models");
   dirs.emplace_back(std::string(PCL_HFL_DATA_DIR_INSTALL) + "/models");
   return dirs;
 }

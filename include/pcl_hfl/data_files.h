@@ -6,9 +6,9 @@
 
 namespace pcl_hfl {
 
-/** The folders searched for models, in order: $PCL_HFL_MODELS_DIR (if set), the source tree's models/ (a build
- *  tree), `<prefix>/share/pcl_hfl/models` of the prefix the core library was installed to (found from the library's
- *  own path, so an installed tree may be moved), the configured installation's data directory. */
+/** The folders searched for models, in order: $PCL_HFL_MODELS_DIR (if set), `<prefix>/share/pcl_hfl/models` of the
+ *  prefix the core library was installed to (found from the library's own path, so an installed tree may be moved;
+ *  absent in a build tree), the source tree's models/ (a build tree), the configured installation's data directory. */
 std::vector<std::string> modelDirectories();
 
 /** The first `<dir>/<file>` that exists, or an empty string. */

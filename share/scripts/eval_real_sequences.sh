@@ -43,8 +43,10 @@ while [ $# -gt 0 ]; do
 done
 MODEL=("$@")
 tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1"; fi; }
-[ -d "$DATA/hku_livox_loop1" ] && [ -d "$DATA/mulran_riverside02_part1" ] ||
-  { echo "eval_real_sequences.sh: $DATA has no hku_livox_loop1 / mulran_riverside02_part1 (see --data)" >&2; exit 2; }
+for s in hku_livox_loop1 mulran_riverside02_part1; do
+  [ -n "$ONLY" ] && [ "${s%%_*}" != "$ONLY" ] && continue
+  [ -d "$DATA/$s" ] || { echo "eval_real_sequences.sh: $DATA has no $s (see --data)" >&2; exit 2; }
+done
 if [ -z "$OUT" ]; then
   OUT=$(mktemp -d) || exit 1
   trap 'rm -rf "$OUT"' EXIT

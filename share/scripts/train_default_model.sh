@@ -13,7 +13,8 @@ Commands (in order; `all` runs them all):
   train     pcl_hfl_train on DATA/benchmark/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists)
   export    RUN/best.ckpt (or --checkpoint) -> OUT_MODELS/default.pth (official .pth layout) + default.cfg
   evaluate  describe every test cloud with the exported model; AR@1 / AR@1% / MRR per world, ground-to-aerial and
-            ground-to-ground, into RUN/eval/
+            ground-to-ground, into RUN/eval/; then the real sequences of ../shared/data when they are there
+            (share/scripts/eval_real_sequences.sh: HKU loop and MulRan held-out stretch) into RUN/eval/real.txt
   all       data train export evaluate
 
 Options:
@@ -21,15 +22,21 @@ Options:
   --run DIR           training folder: checkpoints, training_log.csv, train.log (default /work/train-default)
   --models DIR        where export writes default.pth and default.cfg (default: models/ of this checkout)
   --config FILE       model config to train (default share/training/default.cfg)
-  --worlds LIST       worlds of the benchmark (default forest:1,forest:2,urban:1,urban:2)
+  --manifest FILE     training manifest (default DATA/benchmark/train.csv)
+  --val-every N       validate every N epochs (default 4)
+  --val-aerial-every N  validate on every N-th aerial validation cloud only (default 3; 1: all. Each validation
+                      describes every validation cloud, and the aerial ones lie on a 10 m grid)
+  --worlds LIST       worlds of the benchmark (default forest:1,forest:2,forest:3,urban:1,urban:2)
   --scale S           tiny | standard (default standard)
-  --simulate-args A   extra pcl_hfl_simulate options (default "--size 500 --route-length 400": 500 m worlds,
-                      400 m ground runs, what this 2-core machine can simulate and train on)
+  --simulate-args A   extra pcl_hfl_simulate options (default "--size 500 --route-length 800 --runs 4 --scanners
+                      vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle": 500 m
+                      worlds, four 800 m ground runs; the Livox run gives submaps only where it gathers 4096 points)
   --train-aerial-spacing M  aerial training clouds on an M m grid (default 20; evaluation keeps the 10 m grid)
-  --epochs N          training epochs (default 40)
-  --batch-size N      clouds per batch (default 128; sub-batches of 16)
-  --warmup-epochs N   learning-rate warm-up epochs (default 5)
-  --milestones LIST   epochs after which the learning rate falls x0.1 (default 30)
+  --epochs N          training epochs (default 12)
+  --batch-size N      clouds per batch (default 32; sub-batches of 16)
+  --warmup-epochs N   learning-rate warm-up epochs (default 0)
+  --milestones LIST   epochs (after the warm-up) after which the learning rate falls x0.1 (default 9)
+  --eval-worlds LIST  worlds the evaluate step describes (default: --worlds; each is ~2,800 clouds)
   --checkpoint FILE   checkpoint to export (default RUN/best.ckpt)
   --threads N         threads (default 2)
   --bin DIR           the pcl_hfl_* tools (default: $PCL_HFL_BIN, else PATH)
@@ -46,15 +53,19 @@ DATA=/work/simbench
 RUN=/work/train-default
 MODELS="$HERE/models"
 CONFIG="$HERE/share/training/default.cfg"
-WORLDS=forest:1,forest:2,urban:1,urban:2
+WORLDS=forest:1,forest:2,forest:3,urban:1,urban:2
 SCALE=standard
-SIM_ARGS="--size 500 --route-length 400"
+SIM_ARGS="--size 500 --route-length 800 --runs 4 --scanners vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle"
 AERIAL_SPACING=20
-EPOCHS=40
-WARMUP=5
-BATCH=128
-MILESTONES=30
+EPOCHS=12
+MANIFEST=
+VAL_EVERY=4
+VAL_AERIAL_EVERY=3
+WARMUP=0
+BATCH=32
+MILESTONES=9
 CHECKPOINT=
+EVAL_WORLDS=
 THREADS=2
 BIN=${PCL_HFL_BIN:-}
 COMMANDS=()
@@ -69,9 +80,13 @@ while [ $# -gt 0 ]; do
     --simulate-args) SIM_ARGS=${2?}; shift 2 ;;
     --train-aerial-spacing) AERIAL_SPACING=${2:?}; shift 2 ;;
     --epochs) EPOCHS=${2:?}; shift 2 ;;
+    --manifest) MANIFEST=${2:?}; shift 2 ;;
+    --val-every) VAL_EVERY=${2:?}; shift 2 ;;
+    --val-aerial-every) VAL_AERIAL_EVERY=${2:?}; shift 2 ;;
     --batch-size) BATCH=${2:?}; shift 2 ;;
     --warmup-epochs) WARMUP=${2:?}; shift 2 ;;
     --milestones) MILESTONES=${2:?}; shift 2 ;;
+    --eval-worlds) EVAL_WORLDS=${2:?}; shift 2 ;;
     --checkpoint) CHECKPOINT=${2:?}; shift 2 ;;
     --threads) THREADS=${2:?}; shift 2 ;;
     --bin) BIN=${2:?}; shift 2 ;;
@@ -86,12 +101,12 @@ tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1
 B="$DATA/benchmark"
 IFS=, read -r -a world_list <<<"$WORLDS"
 
-# The recipe (docs/training.md; models/README.md says why): batches (default 128) in sub-batches of 16, lr 1e-3 after a
-# warm-up (default 5 epochs), x0.1 after the milestones (default epoch 30); validation every 2 epochs on each world's validation disc,
-# ground and aerial clouds alike, other runs only, true positive within 30 m (the CS-Wild-Places threshold), each
-# query rotated by a fixed random yaw.
+# The recipe (models/README.md says why): batches (default 32) in sub-batches of 16, lr 1e-3 after a warm-up
+# (default none), x0.1 after the milestones (default epoch 9); validation (default every 4 epochs) on each world's
+# validation disc, ground and aerial clouds alike, other runs only, true positive within 30 m (the CS-Wild-Places
+# threshold), each query rotated by a fixed random yaw.
 TRAIN_OPTS=(--batch-size "$BATCH" --batch-split-size 16 --lr 1e-3 --warmup-epochs "$WARMUP" --milestones "$MILESTONES"
-            --pos-dist 15 --neg-dist 60 --eval-dist 30 --val-skip-same-run --val-rotate-queries --val-every 2
+            --pos-dist 15 --neg-dist 60 --eval-dist 30 --val-skip-same-run --val-rotate-queries --val-every "$VAL_EVERY"
             --save-every 10 --seed 42)
 
 do_data() {
@@ -105,8 +120,14 @@ do_train() {
   mkdir -p "$RUN"
   local resume=()
   [ -f "$RUN/latest.ckpt" ] && resume=(--resume "$RUN/latest.ckpt")
+  local manifest=${MANIFEST:-$B/train.csv}
+  if [ "$VAL_AERIAL_EVERY" -gt 1 ]; then
+    awk -F, -v k="$VAL_AERIAL_EVERY" 'NR == 1 || !($6 == "val" && $5 ~ /_aerial$/) || (n++ % k == 0)' "$manifest" \
+      >"$RUN/train_manifest.csv" || return 1
+    manifest=$RUN/train_manifest.csv
+  fi
   echo "train_default_model.sh: training into $RUN ${resume[*]} (log $RUN/train.log)" >&2
-  "$(tool pcl_hfl_train)" --model-config "$CONFIG" --manifest "$B/train.csv" --output-dir "$RUN" \
+  "$(tool pcl_hfl_train)" --model-config "$CONFIG" --manifest "$manifest" --output-dir "$RUN" \
     --epochs "$EPOCHS" "${TRAIN_OPTS[@]}" --threads "$THREADS" --quiet "${resume[@]}" >>"$RUN/train.log" 2>&1
 }
 
@@ -132,11 +153,13 @@ do_export() {
 do_evaluate() {
   local E="$RUN/eval" model=(--model-config "$MODELS/default.cfg") w
   mkdir -p "$E"
-  for w in "${world_list[@]}"; do
+  local eval_list=("${world_list[@]}")
+  [ -n "$EVAL_WORLDS" ] && IFS=, read -r -a eval_list <<<"$EVAL_WORLDS"
+  for w in "${eval_list[@]}"; do
     local name="${w%%:*}_${w#*:}"
     [ -f "$B/meta/$name.csv" ] || { echo "train_default_model.sh: $name has no test queries" >&2; continue; }
     tail -n +2 "$B/meta/$name.csv" | cut -d, -f1 >"$E/$name.list"
-    "$(tool pcl_hfl_describe)" "${model[@]}" --threads "$THREADS" --list "$E/$name.list" --combine -q "$E/$name.desc" ||
+    "$(tool pcl_hfl_describe)" "${model[@]}" --threads "$THREADS" --list "$E/$name.list" --combine --resume -q "$E/$name.desc" ||
       return 1
     for split in "$name" "${name}_g2g"; do
       "$(tool pcl_hfl_eval)" --database "$E/$name.desc" \
@@ -145,6 +168,12 @@ do_evaluate() {
         --csv "$E/$split.csv" | tee "$E/$split.txt" || return 1
     done
   done
+  if [ -d "$HERE/../shared/data/hku_livox_loop1" ]; then
+    local bin_opt=()
+    [ -n "$BIN" ] && bin_opt=(--bin "$BIN")
+    "$HERE/share/scripts/eval_real_sequences.sh" "${bin_opt[@]}" --out "$E/real" -- "${model[@]}" --threads "$THREADS" |
+      tee "$E/real.txt" || return 1
+  fi
 }
 
 for c in "${COMMANDS[@]}"; do
