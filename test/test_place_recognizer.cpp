@@ -371,7 +371,9 @@ TEST_F(PlaceRecognizerTest, KilledSavesAlwaysLeaveACompleteMap) {
     inside_saves += newSaveStarted(before);
     PlaceRecognizer loaded(tinyConfig(model_));
     ASSERT_NO_THROW(loaded.load(map)) << "after kill " << i;
-    EXPECT_GE(loaded.size(), last);
+    // A complete map: the parent's or one of a child's saves. Each child starts again from the kScenes scans, so a
+    // child killed sooner than the one before leaves a smaller map: sizes need not grow from kill to kill.
+    EXPECT_GE(loaded.size(), static_cast<std::size_t>(kScenes)) << "after kill " << i;
     last = loaded.size();
   }
   std::cerr << "note: " << inside_saves << " of 8 kills interrupted a save; the last map held " << last << " scans\n";
