@@ -184,7 +184,7 @@ int run(int argc, char** argv) {
     if (timing) logInfo("pcl_hfl_describe: model ready in " + std::to_string(clock.seconds()) + " s");
   }
 
-  std::vector<double> yaws(inputs.size());  // drawn in input order, so --resume and a subset keep each input's yaw
+  std::vector<double> yaws(inputs.size());  // drawn in input order, so a resumed run gives each input its yaw again
   if (yaw_seed) {
     std::mt19937_64 rng(*yaw_seed);
     std::uniform_real_distribution<double> yaw(-M_PI, M_PI);
