@@ -383,6 +383,16 @@ TEST(Reliability, AsciiPcdWithTheWrongValueCountIsRefused) {
   io::writeFileAtomically(tmp / "few.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 5\n"
                                            "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 5\nDATA ascii\n1 2 3\n4 5 6\n");
   EXPECT_NE(formatErrorOf([&] { io::loadPointsPCD(tmp / "few.pcd"); }).find("few.pcd"), std::string::npos);
+  // A vertical tab splits values for a stream but not for PCL, so the two readers counted different points (the
+  // CI fuzz pass of 2026-12-17): refused by both, naming the line.
+  io::writeFileAtomically(tmp / "vt.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\n"
+                                          "HEIGHT 1\nPOINTS 2\nDATA ascii\n1 2 3\nnan 0\v1\n");
+  what = formatErrorOf([&] { io::loadPointsPCD(tmp / "vt.pcd"); });
+  EXPECT_NE(what.find("line 11"), std::string::npos) << what;
+  EXPECT_NE(what.find("vertical tab"), std::string::npos) << what;
+  const auto ignore = [](const std::vector<Eigen::Vector3d>&) {};
+  what = formatErrorOf([&] { io::streamPointsPCD(tmp / "vt.pcd", 1024, ignore); });
+  EXPECT_NE(what.find("line 11"), std::string::npos) << what;
   if (!pcl_hfl_test::sharedDir().empty()) {  // the bunny of the report
     const std::string bunny = pcl_hfl_test::sharedDir() + "/data/pcd_samples/pcl_test/bunny.pcd";
     if (pcl_hfl_test::pathExists(bunny)) {

@@ -208,6 +208,10 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
     std::uint64_t rows = 0;
     while (std::getline(in, line)) {
       ++line_no;
+      // PCL splits values at spaces, tabs and CRs only; a stream would also split at \v and \f, so the readers
+      // would disagree on such a line (a fuzz finding): refused.
+      if (line.find_first_of("\v\f") != std::string::npos)
+        fail("line " + std::to_string(line_no) + " holds a vertical tab or form feed (values are separated by spaces or tabs)");
       std::istringstream ss(line);
       std::uint64_t n = 0;
       for (std::string tok; ss >> tok; ++n) {

@@ -214,9 +214,8 @@ std::vector<std::string> ModelConfig::presetNames() { return pcl_hfl::presetName
 
 PreprocessingOptions ModelConfig::preprocessing() const {
   if (!inference_known)
-    throw ModelError("model '" + io::clipped(model) + "' has no [INFERENCE] settings and names no known dataset: give "
-                     "--normalize or --no-normalize (and --octree-depth N unless 7); docs/pipeline.md lists the "
-                     "official ones");
+    throw ModelError("model '" + io::clipped(model) + "' has no [INFERENCE] settings and names no dataset: give "
+                     "--normalize or --no-normalize (and --octree-depth N unless 7; docs/pipeline.md)");
   PreprocessingOptions p;
   p.normalize = normalize_points;
   p.coordinates = parseCoordinateSystem(coordinates);
