@@ -659,6 +659,38 @@ TEST(Reliability, PickleMessagesClipTheNamesTheFileSupplies) {
 // A header repeating FIELDS after SIZE and TYPE (found by fuzz_pcd, comparing the loader with the streaming reader):
 // PCL resets the field types at the second FIELDS and read the doubles as floats, the streaming reader as doubles.
 // Keys given twice, and FIELDS, SIZE, TYPE, COUNT out of that order (which PCL refuses), are refused by both.
+// PCL reads header lines on after DATA while they are empty, comments or keys: a second header at the start of binary
+// data (the CI fuzz pass of 2026-12-17) made PCL read 3 points and the streaming reader 40.
+TEST(Reliability, AHeaderContinuedAfterDataIsRefusedByBothReaders) {
+  const TempDir tmp;
+  const std::string header =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 4\nHEIGHT 1\nPOINTS 4\nDATA binary\n";
+  const auto pad = [](std::string data) {  // 4 points of 3 floats
+    const float one = 1.0f;
+    while (data.size() < 48) data.append(reinterpret_cast<const char*>(&one), sizeof(one));
+    return data.substr(0, 48);
+  };
+  const std::string path = tmp / "continued.pcd";
+  io::writeFileAtomically(path, header + pad("\n# a comment\nFIELDS x y z rgb\n"));
+  const std::string loaded = formatErrorOf([&] { io::loadPointsPCD(path); });
+  const std::string streamed = formatErrorOf([&] { io::streamPointsPCD(path, 16, [](const auto&) {}); });
+  EXPECT_NE(loaded.find("line 11, after DATA, starts with FIELDS"), std::string::npos) << loaded;
+  EXPECT_EQ(streamed, loaded);
+  // Binary data that only looks like empty lines and a comment is data: both readers read the same points.
+  io::writeFileAtomically(path, header + pad("\n\n#abcd\n"));  // two floats, then 1.0s
+  std::vector<Eigen::Vector3d> seen;
+  io::streamPointsPCD(path, 16,
+                      [&](const std::vector<Eigen::Vector3d>& c) { seen.insert(seen.end(), c.begin(), c.end()); });
+  io::PcdReadOptions bit_exact;
+  bit_exact.recentre_threshold = std::numeric_limits<double>::infinity();
+  const auto cloud = io::loadPointsPCD(path, bit_exact);
+  ASSERT_EQ(cloud.points.rows(), 4);
+  ASSERT_EQ(seen.size(), 4u);
+  for (int i = 0; i < 4; ++i)
+    for (int d = 0; d < 3; ++d) EXPECT_EQ(static_cast<float>(seen[i][d]), cloud.points(i, d)) << i << " " << d;
+  EXPECT_EQ(cloud.points(3, 2), 1.0f);
+}
+
 TEST(Reliability, PcdHeadersWithRepeatedOrMisorderedKeysAreRefusedByBothReaders) {
   const TempDir tmp;
   const double xyz[3] = {1.5, -2.0, 3.25};

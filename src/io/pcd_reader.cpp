@@ -128,7 +128,8 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
     // PCL reads the header line by line: a repeated FIELDS resets the field types it read before, so a key given
     // twice would be read one way here and another way by PCL.
     if (header_line.count(name))
-      fail("header line " + std::to_string(line_no) + " repeats " + name + " (line " + std::to_string(header_line[name]) + ")");
+      fail("header line " + std::to_string(line_no) + " repeats " + name + " (line " +
+           std::to_string(header_line[name]) + ")");
     if (key == "DATA") layout.data_kind = values.empty() ? "?" : values[0];
     header[name] = values;
     header_line[name] = line_no;
@@ -144,6 +145,25 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
     fail("POINTS (line " + std::to_string(header_line["POINTS"]) + ") comes before FIELDS");
   const std::uint64_t data_offset = in.eof() ? file_size : static_cast<std::uint64_t>(in.tellg());
   in.clear();
+  // PCL's readHeader does not stop at DATA: it reads on while lines are empty, comments or header keys (matched by
+  // prefix), so a key there (a second header at the start of binary data, a fuzz finding) changes what PCL reads and
+  // not what the streaming reader reads. Refused.
+  for (std::size_t n = line_no + 1; in; ++n) {
+    line.clear();
+    for (int c; (c = in.get()) != '\n' && c != EOF;)
+      if (line.size() < 64) line.push_back(static_cast<char>(c));  // a key is in the first few bytes
+    if (line.empty()) continue;
+    std::istringstream ss(line);
+    std::string key;
+    ss >> key;
+    if (!key.empty() && (key[0] == '#' || key.rfind("VERSION", 0) == 0)) continue;
+    for (const char* k : {"FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA"})
+      if (key.rfind(k, 0) == 0)
+        fail("line " + std::to_string(n) + ", after DATA, starts with " + k + ": PCL would read it as header");
+    break;
+  }
+  in.clear();
+  in.seekg(static_cast<std::streamoff>(data_offset));
   for (const char* k : {"FIELDS", "SIZE", "TYPE", "WIDTH", "POINTS"})
     if (!header.count(k) || header[k].empty()) fail(std::string("missing ") + k);
   // A count of the header: decimal digits, at most `max`.
@@ -211,7 +231,8 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
       // PCL splits values at spaces, tabs and CRs only; a stream would also split at \v and \f, so the readers
       // would disagree on such a line (a fuzz finding): refused.
       if (line.find_first_of("\v\f") != std::string::npos)
-        fail("line " + std::to_string(line_no) + " holds a vertical tab or form feed (values are separated by spaces or tabs)");
+        fail("line " + std::to_string(line_no) +
+             " holds a vertical tab or form feed (values are separated by spaces or tabs)");
       std::istringstream ss(line);
       std::uint64_t n = 0;
       for (std::string tok; ss >> tok; ++n) {
