@@ -162,12 +162,10 @@ TEST_F(PipelineTools, YawSeedTurnsEachInputByItsOwnDraw) {
     EXPECT_EQ(turned, pcl_hfl::io::readFile(tmp_ / ("b/" + std::string(name)))) << name;  // seeded: the same yaws again
     EXPECT_NE(turned, pcl_hfl::io::readFile(tmp_ / ("plain/" + std::string(name)))) << name;
   }
-  // The yaw belongs to the input's place in the list: a resumed run redoes c01 to the same bytes.
-  const std::string c01 = pcl_hfl::io::readFile(tmp_ / "a/c01.desc");
-  fs::remove(tmp_ / "a/c01.desc");
-  const Result r = describe("--resume --yaw-seed 7" + joined(clouds) + " " + quote(tmp_ / "a"));
-  EXPECT_NE(r.err.find("1 done, 2 skipped"), std::string::npos) << r.err;
-  EXPECT_EQ(pcl_hfl::io::readFile(tmp_ / "a/c01.desc"), c01);
+  // The seed is not recorded in the outputs: resuming would keep descriptors of another seed silently, so it is refused.
+  const Result resumed = describe("--resume --yaw-seed 7" + joined(clouds) + " " + quote(tmp_ / "a"));
+  EXPECT_EQ(resumed.status, 2);
+  EXPECT_NE(resumed.err.find("--yaw-seed cannot be resumed"), std::string::npos) << resumed.err;
 }
 
 TEST_F(PipelineTools, CombinedRunKilledAndResumedEqualsACleanRun) {

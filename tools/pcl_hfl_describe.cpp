@@ -3,7 +3,6 @@
 #include <iostream>
 #include <map>
 #include <optional>
-#include <random>
 #include <set>
 #include <string>
 #include <vector>
@@ -78,7 +77,7 @@ int run(int argc, char** argv) {
       ("time", po::bool_switch(&timing), "print timing on stderr")
       ("yaw-seed", optionalValue(&yaw_seed),
        "turn each input about z by a yaw drawn uniformly from [-180, 180) deg (input i gets the i-th draw of seed "
-       "N): tests how a model copes with rotated queries")
+       "N; not with --resume): tests how a model copes with rotated queries")
       ("dump-windows", po::value(&dump_windows),
        "also write, into the existing directory DIR, each input's attention windows at every attention depth: "
        "<name>.windows_d<depth>.pcd (x y z rgb) and a bird's-eye <name>.windows.png")
@@ -93,6 +92,9 @@ int run(int argc, char** argv) {
   if (inputs.empty()) throw po::error("no input clouds");
   refuseRepeatedInputs(inputs);
   if (batch_size < 1) throw po::error("--batch-size must be >= 1");
+  // A turned input is the same model's descriptor of another view, so it may meet as-recorded ones in an evaluation;
+  // but its seed is not recorded, and a resumed run would keep outputs of another seed (or none) silently.
+  if (yaw_seed && resume) throw po::error("--yaw-seed cannot be resumed (the seed is not recorded in the outputs)");
   if (!dump_windows.empty() && !isDirectory(dump_windows))
     throw po::error("--dump-windows '" + dump_windows + "' is not an existing directory");
   auto format = pcl_hfl::io::parseDescriptorFileFormat(format_name);
@@ -184,12 +186,9 @@ int run(int argc, char** argv) {
     if (timing) logInfo("pcl_hfl_describe: model ready in " + std::to_string(clock.seconds()) + " s");
   }
 
-  std::vector<double> yaws(inputs.size());  // drawn in input order, so a resumed run gives each input its yaw again
-  if (yaw_seed) {
-    std::mt19937_64 rng(*yaw_seed);
-    std::uniform_real_distribution<double> yaw(-M_PI, M_PI);
-    for (auto& y : yaws) y = yaw(rng);
-  }
+  // Drawn in input order: input i gets the i-th draw, whatever else fails.
+  const std::vector<double> yaws =
+      yaw_seed ? pcl_hfl::training::seededYaws(inputs.size(), *yaw_seed) : std::vector<double>();
   ProgressBar progress(todo.size(), !quiet, "pcl_hfl_describe");
   const std::size_t dim = static_cast<std::size_t>(combined.descriptor_size);
   double last_flush = clock.seconds();

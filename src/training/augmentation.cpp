@@ -20,6 +20,14 @@ void rotateAboutZ(PointMatrix& p, double theta) {
   }
 }
 
+std::vector<double> seededYaws(std::size_t n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> yaw(-M_PI, M_PI);
+  std::vector<double> yaws(n);
+  for (auto& y : yaws) y = yaw(rng);
+  return yaws;
+}
+
 PointMatrix Augmenter::sample(const PointMatrix& raw, bool cylindrical_mask) {
   if (raw.rows() == 0) throw InvalidInputError("cannot augment an empty cloud");
   const auto& o = options_;

@@ -6,7 +6,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <limits>
-#include <random>
 #include <sstream>
 #include <sys/resource.h>
 
@@ -133,10 +132,7 @@ struct Trainer::Impl {
     std::vector<float> q = db;
     if (opt.val_rotate_queries) {
       // The same yaws at every validation, so epochs are comparable.
-      std::mt19937_64 rng(opt.seed ^ 0x9e3779b97f4a7c15ULL);
-      std::uniform_real_distribution<double> yaw(-M_PI, M_PI);
-      std::vector<double> yaws(n);
-      for (auto& y : yaws) y = yaw(rng);
+      const std::vector<double> yaws = seededYaws(n, opt.seed ^ 0x9e3779b97f4a7c15ULL);
       PointMatrix rotated;
       q = describe(n, [&](std::size_t i) -> const PointMatrix& {
         rotated = val_clouds->get(i, scratch);

@@ -28,6 +28,10 @@ struct AugmentationOptions {
 /** Rotation by \p theta radians about z, applied as the official `p @ R` (R = expm(theta * skew(z))). */
 void rotateAboutZ(PointMatrix& points, double theta);
 
+/** \p n yaws drawn uniformly from [-pi, pi) by a generator seeded with \p seed, in order: item i always gets the i-th
+ *  draw, so a resumed run or a later validation turns each item by the same yaw again. */
+std::vector<double> seededYaws(std::size_t n, std::uint64_t seed);
+
 class Augmenter {
  public:
   Augmenter(const AugmentationOptions& options, std::uint64_t seed) : options_(options), rng_(seed) {}
