@@ -28,6 +28,39 @@ constexpr double kStopThreshold = 0.005;
 constexpr double kSmoothThreshold = 0.3;
 constexpr double kHeightThreshold = 9999;
 constexpr int kMinComponent = 50;  // a component is post-processed if it has more particles than this
+constexpr long long kMinParallelPoints = 20000;  // below this, threads cost more than the per-point work
+
+// x / r, as the reference divides. When r is a power of two, x * (1 / r) is the same double (both are the exact
+// quotient, rounded once), and a multiplication is several times cheaper than a division: the paper's 1.0 m cloth.
+struct DivideBy {
+  double r;
+  double operator()(double x) const { return x / r; }
+};
+struct MultiplyBy {
+  double inverse;
+  double operator()(double x) const { return x * inverse; }
+};
+bool isPowerOfTwo(double r) {
+  int exponent = 0;
+  return std::frexp(r, &exponent) == 0.5;
+}
+/** Calls f(divide) with the cheapest functor that gives exactly x / r. */
+template <typename F>
+void withDivision(double r, F&& f) {
+  if (isPowerOfTwo(r))
+    f(MultiplyBy{1.0 / r});
+  else
+    f(DivideBy{r});
+}
+
+int threadCount(unsigned int requested) {
+#ifdef _OPENMP
+  return requested > 0 ? static_cast<int>(requested) : omp_get_max_threads();
+#else
+  (void)requested;
+  return 1;
+#endif
+}
 constexpr double kNoHeight = -9999999999.0;
 constexpr double kFarDistance = 9999999999.0;
 
@@ -101,6 +134,8 @@ struct ClothSimulation::Workspace {
   // Terrain (section 5).
   std::vector<double> terrain;        // T: own nearest-point height, else the filled height
   std::vector<double> best_dist;      // squared distance of the nearest point so far
+  std::vector<double> part_dist;      // per thread and node: the nearest point of the thread's block of points
+  std::vector<long long> part_point;
   std::vector<std::uint8_t> has_point;
   std::vector<std::uint8_t> fill;     // 0 own, 1 scanline, 2 BFS
   std::vector<std::uint8_t> visited;  // shared by the BFS fill and the slope post-processing (section 5.3)
@@ -131,7 +166,7 @@ struct ClothSimulation::Workspace {
   int padded(int k) const { return padded(k % W, k / W); }
 
   void setupGrid(const double* points, std::size_t n, double resolution);
-  void rasterise(std::size_t n);
+  void rasterise(std::size_t n, int threads);
   void fillTerrain(ClothSimulationStats& stats);
   double neighbourSearch(int p);
   void simulate(const ClothSimulationParams& params, ClothSimulationStats& stats, ClothSimulationTrace* trace);
@@ -209,26 +244,58 @@ void ClothSimulation::Workspace::setupGrid(const double* points, std::size_t n, 
 
 // Section 5.1: each node takes the height of the horizontally nearest point among those rounding to it (the first
 // on a tie). Serial: the result depends on the point order only through ties, and this loop is not the cost.
-void ClothSimulation::Workspace::rasterise(std::size_t n) {
+// Each thread keeps the nearest point of every node over its own contiguous block of points; the blocks are merged in
+// point order with the same strict '<', so the first of the nearest points wins, as in the serial loop.
+void ClothSimulation::Workspace::rasterise(std::size_t n, int threads) {
   const std::size_t nodes = static_cast<std::size_t>(W) * H;
   terrain.assign(nodes, kNoHeight);
   best_dist.assign(nodes, kFarDistance);
   has_point.assign(nodes, 0);
-  for (std::size_t k = 0; k < n; ++k) {
-    const double x = xyz[3 * k], z = xyz[3 * k + 1];
-    const double dx = x - ox, dz = z - oz;
-    // Round to the nearest node; by construction 0 <= col < W, the clamp only guards memory.
-    const int col = std::min(static_cast<int>(dx / r + 0.5), W - 1);
-    const int row = std::min(static_cast<int>(dz / r + 0.5), H - 1);
-    const int node = row * W + col;
-    const double ex = x - node_x[col], ez = z - node_z[row];
-    const double d = ex * ex + ez * ez;
-    if (d < best_dist[node]) {
-      best_dist[node] = d;
-      terrain[node] = -xyz[3 * k + 2];
-      has_point[node] = 1;
+  const long long count = static_cast<long long>(n);
+  if (count < kMinParallelPoints) threads = 1;
+  part_dist.assign(static_cast<std::size_t>(threads) * nodes, kFarDistance);
+  part_point.assign(static_cast<std::size_t>(threads) * nodes, -1);
+  withDivision(r, [&](auto divide) {
+#ifdef _OPENMP
+#pragma omp parallel num_threads(threads)
+#endif
+    {
+#ifdef _OPENMP
+      const int t = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+      const int t = 0, team = 1;
+#endif
+      double* dist = part_dist.data() + static_cast<std::size_t>(t) * nodes;
+      long long* point = part_point.data() + static_cast<std::size_t>(t) * nodes;
+      for (long long k = count * t / team, end = count * (t + 1) / team; k < end; ++k) {
+        const double x = xyz[3 * k], z = xyz[3 * k + 1];
+        const double dx = x - ox, dz = z - oz;
+        // Round to the nearest node; by construction 0 <= col < W, the clamp only guards memory.
+        const int col = std::min(static_cast<int>(divide(dx) + 0.5), W - 1);
+        const int row = std::min(static_cast<int>(divide(dz) + 0.5), H - 1);
+        const int node = row * W + col;
+        const double ex = x - node_x[col], ez = z - node_z[row];
+        const double d = ex * ex + ez * ez;
+        if (d < dist[node]) {
+          dist[node] = d;
+          point[node] = k;
+        }
+      }
+#ifdef _OPENMP
+#pragma omp barrier
+#pragma omp for schedule(static)
+#endif
+      for (long long node = 0; node < static_cast<long long>(nodes); ++node)
+        for (int b = 0; b < team; ++b) {
+          const std::size_t at = static_cast<std::size_t>(b) * nodes + node;
+          if (part_dist[at] < best_dist[node]) {
+            best_dist[node] = part_dist[at];
+            terrain[node] = -xyz[3 * part_point[at] + 2];
+            has_point[node] = 1;
+          }
+        }
     }
-  }
+  });
 }
 
 // Sections 5.2 and 5.3. A row that owns any point gives each empty node the nearest owned node to its right, else
@@ -633,7 +700,8 @@ void ClothSimulation::classify(const double* xyz, std::size_t n, std::uint8_t* l
   st.origin[0] = w.ox;
   st.origin[1] = w.oy;
   st.origin[2] = w.oz;
-  w.rasterise(n);
+  const int threads = threadCount(num_threads_);
+  w.rasterise(n, threads);
   w.fillTerrain(st);
   w.simulate(params_, st, trace);
   st.movable_before_slope = w.num_movable;
@@ -653,22 +721,23 @@ void ClothSimulation::classify(const double* xyz, std::size_t n, std::uint8_t* l
   const double* cy = w.y.data();
   const long long count = static_cast<long long>(n);
   std::size_t ground = 0;
+  withDivision(r, [&](auto divide) {
 #ifdef _OPENMP
-  const int threads = num_threads_ > 0 ? static_cast<int>(num_threads_) : omp_get_max_threads();
-#pragma omp parallel for num_threads(threads) reduction(+ : ground) schedule(static) if (count > 20000)
+#pragma omp parallel for num_threads(threads) reduction(+ : ground) schedule(static) if (count >= kMinParallelPoints)
 #endif
-  for (long long k = 0; k < count; ++k) {
-    const double dx = xyz[3 * k] - ox, dz = xyz[3 * k + 1] - oz;
-    // Truncate to the cell; by construction c0 + 1 < W and r0 + 1 < H, the clamp only guards memory.
-    const int c0 = std::min(static_cast<int>(dx / r), W - 2), r0 = std::min(static_cast<int>(dz / r), H - 2);
-    const double fx = (dx - c0 * r) / r, fz = (dz - r0 * r) / r;
-    const int k00 = (r0 + 2) * Wp + c0 + 2;
-    const double cloth = cy[k00] * (1 - fx) * (1 - fz) + cy[k00 + Wp] * (1 - fx) * fz + cy[k00 + Wp + 1] * fx * fz +
-                         cy[k00 + 1] * fx * (1 - fz);
-    const bool is_ground = std::fabs(cloth - -xyz[3 * k + 2]) < threshold;
-    labels[k] = is_ground ? 1 : 0;
-    ground += is_ground;
-  }
+    for (long long k = 0; k < count; ++k) {
+      const double dx = xyz[3 * k] - ox, dz = xyz[3 * k + 1] - oz;
+      // Truncate to the cell; by construction c0 + 1 < W and r0 + 1 < H, the clamp only guards memory.
+      const int c0 = std::min(static_cast<int>(divide(dx)), W - 2), r0 = std::min(static_cast<int>(divide(dz)), H - 2);
+      const double fx = divide(dx - c0 * r), fz = divide(dz - r0 * r);
+      const int k00 = (r0 + 2) * Wp + c0 + 2;
+      const double cloth = cy[k00] * (1 - fx) * (1 - fz) + cy[k00 + Wp] * (1 - fx) * fz + cy[k00 + Wp + 1] * fx * fz +
+                           cy[k00 + 1] * fx * (1 - fz);
+      const bool is_ground = std::fabs(cloth - -xyz[3 * k + 2]) < threshold;
+      labels[k] = is_ground ? 1 : 0;
+      ground += is_ground;
+    }
+  });
   st.num_ground = ground;
 }
 
