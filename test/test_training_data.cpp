@@ -151,7 +151,14 @@ TEST(TrainingManifest, FromKittiPosesMarksAContiguousValidationStretch) {
 }
 
 TEST(TrainingTuples, MatchBruteForceDistances) {
-  const auto e = randomEntries(400, 7, 500.0, 3);
+  auto e = randomEntries(400, 7, 500.0, 3);
+  // Negative cells (their packing was undefined behaviour, found by UBSan) and coordinates beyond any cell index.
+  for (std::size_t i = 0; i < 100; ++i) e[i].x -= 600.0, e[i].y -= 600.0;
+  for (double far : {1e300, -1e300, 1e300}) {
+    ManifestEntry m;
+    m.x = m.y = far;
+    e.push_back(m);
+  }
   for (bool skip : {false, true}) {
     TupleOptions o;
     o.skip_same_run = skip;

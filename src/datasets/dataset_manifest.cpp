@@ -130,12 +130,18 @@ TrainingTuples buildTuples(const std::vector<ManifestEntry>& entries, const Tupl
                             ") <= negative (" + std::to_string(o.negative_distance) + ")");
   // A grid of negative_distance cells: every non-negative of an element lies in its 3x3 cell block.
   const double cell = o.negative_distance;
-  auto key = [&](long long cx, long long cy) { return (cx << 32) ^ (cy & 0xffffffffLL); };
-  std::unordered_map<long long, std::vector<int>> grid;
+  // Packed as unsigned: shifting a negative cell index is undefined (UBSan found it in the tests). A key may stand
+  // for several cells far apart; the distance test below is exact, so that only adds candidates.
+  auto key = [&](long long cx, long long cy) {
+    return (static_cast<unsigned long long>(cx) << 32) ^ (static_cast<unsigned long long>(cy) & 0xffffffffULL);
+  };
+  // Clamped before the conversion (a double beyond long long's range is undefined to convert); monotone, so
+  // neighbouring cells stay neighbours or become one.
+  auto cellOf = [&](double v) { return static_cast<long long>(std::clamp(std::floor(v / cell), -1e15, 1e15)); };
+  std::unordered_map<unsigned long long, std::vector<int>> grid;
   std::vector<std::pair<long long, long long>> cells(entries.size());
   for (std::size_t i = 0; i < entries.size(); ++i) {
-    cells[i] = {static_cast<long long>(std::floor(entries[i].x / cell)),
-                static_cast<long long>(std::floor(entries[i].y / cell))};
+    cells[i] = {cellOf(entries[i].x), cellOf(entries[i].y)};
     grid[key(cells[i].first, cells[i].second)].push_back(static_cast<int>(i));
   }
   TrainingTuples t;
