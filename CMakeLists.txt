@@ -18,6 +18,13 @@ set(PCL_HFL_SANITIZE "" CACHE STRING "Build everything with these sanitizers, e.
 if(PCL_HFL_SANITIZE)
   add_compile_options(-fsanitize=${PCL_HFL_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=${PCL_HFL_SANITIZE})
+  # Eigen stops trusting malloc's alignment under AddressSanitizer and stores an offset before each block, while the
+  # uninstrumented PCL allocates with plain malloc: a cloud allocated in libpcl_io and freed here reads 8 bytes before
+  # its block (ASan: heap-buffer-overflow in handmade_aligned_free). glibc's malloc is 16-byte aligned on x86-64,
+  # which is all Eigen needs without AVX, so keep PCL's choice.
+  if(PCL_HFL_SANITIZE MATCHES "address")
+    add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+  endif()
 endif()
 
 include(GNUInstallDirs)

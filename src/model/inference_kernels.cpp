@@ -16,7 +16,9 @@ namespace {
 /** expf to ~2 ulp (Cephes' polynomial after a Cody-Waite reduction), in plain arithmetic so loops vectorize; 0
  *  below -87 (masked logits: exp(-1000) is 0 in the official float32 softmax too). */
 inline float expApprox(float x) {
-  const float c = std::min(std::max(x, -87.0f), 88.0f);
+  // Clamped with the constant first, so that a NaN becomes -87 here (a NaN converted to int is undefined; UBSan found
+  // the shift below fed by one) and comes back as NaN at the end.
+  const float c = std::min(88.0f, std::max(-87.0f, x));
   const float n = __builtin_floorf(c * 1.44269504088896341f + 0.5f);
   const float r = c - n * 0.693359375f + n * 2.12194440e-4f;
   float p = 1.9875691500e-4f;
@@ -26,10 +28,10 @@ inline float expApprox(float x) {
   p = p * r + 1.6666665459e-1f;
   p = p * r + 5.0000001201e-1f;
   const float e = p * r * r + r + 1.0f;
-  const std::int32_t bits = (static_cast<std::int32_t>(n) + 127) << 23;
+  const std::uint32_t bits = static_cast<std::uint32_t>(static_cast<std::int32_t>(n) + 127) << 23;
   float scale;
   std::memcpy(&scale, &bits, sizeof(scale));
-  return x < -87.0f ? 0.0f : e * scale;
+  return x < -87.0f ? 0.0f : (x == x ? e * scale : x);
 }
 
 PCL_HFL_CLONES
