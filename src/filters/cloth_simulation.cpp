@@ -243,9 +243,9 @@ void ClothSimulation::Workspace::setupGrid(const double* points, std::size_t n, 
 }
 
 // Section 5.1: each node takes the height of the horizontally nearest point among those rounding to it (the first
-// on a tie). Serial: the result depends on the point order only through ties, and this loop is not the cost.
-// Each thread keeps the nearest point of every node over its own contiguous block of points; the blocks are merged in
-// point order with the same strict '<', so the first of the nearest points wins, as in the serial loop.
+// on a tie). Each thread keeps the nearest point of every node over its own contiguous block of points; the blocks are
+// merged in point order with the same strict '<', so the first of the nearest points wins, as in the serial loop. (For
+// a submap of 300k points on a 3,600-node cloth, this loop and the classification are half of the time.)
 void ClothSimulation::Workspace::rasterise(std::size_t n, int threads) {
   const std::size_t nodes = static_cast<std::size_t>(W) * H;
   terrain.assign(nodes, kNoHeight);
