@@ -501,8 +501,12 @@ TEST(SimulationOutput, PcdFilesReadByPclAndTilesIndependentOfBuffering) {
   EXPECT_EQ(cloud[1].x, 5.0f);
   EXPECT_EQ(cloud[1].intensity, 8.0f);
   writeBinaryPcd(tmp / "none.pcd", {{"x"}, {"y"}, {"z"}, {"intensity"}}, xyzi, 0);
-  ASSERT_EQ(pcl::io::loadPCDFile(tmp / "none.pcd", cloud), 0);
-  EXPECT_EQ(cloud.size(), 0u);
+  // Read as a PCLPointCloud2: PCL 1.13's fromPCLPointCloud2<PointT> binds a reference to data[0] of an empty
+  // vector, undefined behaviour that UBSan reports in the sanitizer build.
+  pcl::PCLPointCloud2 blob;
+  ASSERT_EQ(pcl::io::loadPCDFile(tmp / "none.pcd", blob), 0);
+  EXPECT_EQ(blob.width * blob.height, 0u);
+  EXPECT_EQ(blob.fields.size(), 4u);
   EXPECT_THROW(writeBinaryPcd(tmp / "no/such/dir.pcd", {{"x"}}, xyzi, 1), IOError);
   EXPECT_THROW(writeBinaryPcd(tmp / "bad.pcd", {{"x", 'D'}}, xyzi, 1), InvalidInputError);
 

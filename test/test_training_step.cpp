@@ -141,7 +141,8 @@ TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
     p.mutable_grad() = at::Tensor();
   }
   const auto single = singlePassBackward(*net, chunks, loss, cpu);
-  EXPECT_NEAR(multi.loss, single.loss, 1e-7);
+  // Float32 sums in another order: a loss near 0.6 has an ulp of 6e-8 (the sanitizer build, -O2, differed by 2).
+  EXPECT_NEAR(multi.loss, single.loss, 1e-6);
   EXPECT_LT((multi.embeddings - single.embeddings).abs().max().item<double>(), 1e-6);
   double largest = 0.0, worst = 0.0;
   const auto params = net->parameters();
