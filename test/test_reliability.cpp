@@ -656,9 +656,6 @@ TEST(Reliability, PickleMessagesClipTheNamesTheFileSupplies) {
   }
 }
 
-// A header repeating FIELDS after SIZE and TYPE (found by fuzz_pcd, comparing the loader with the streaming reader):
-// PCL resets the field types at the second FIELDS and read the doubles as floats, the streaming reader as doubles.
-// Keys given twice, and FIELDS, SIZE, TYPE, COUNT out of that order (which PCL refuses), are refused by both.
 // PCL reads header lines on after DATA while they are empty, comments or keys: a second header at the start of binary
 // data (the CI fuzz pass of 2026-12-17) made PCL read 3 points and the streaming reader 40.
 TEST(Reliability, AHeaderContinuedAfterDataIsRefusedByBothReaders) {
@@ -691,6 +688,9 @@ TEST(Reliability, AHeaderContinuedAfterDataIsRefusedByBothReaders) {
   EXPECT_EQ(cloud.points(3, 2), 1.0f);
 }
 
+// A header repeating FIELDS after SIZE and TYPE (found by fuzz_pcd, comparing the loader with the streaming reader):
+// PCL resets the field types at the second FIELDS and read the doubles as floats, the streaming reader as doubles.
+// Keys given twice, and FIELDS, SIZE, TYPE, COUNT out of that order (which PCL refuses), are refused by both.
 TEST(Reliability, PcdHeadersWithRepeatedOrMisorderedKeysAreRefusedByBothReaders) {
   const TempDir tmp;
   const double xyz[3] = {1.5, -2.0, 3.25};

@@ -28,6 +28,8 @@ constexpr double kStopThreshold = 0.005;
 constexpr double kSmoothThreshold = 0.3;
 constexpr double kHeightThreshold = 9999;
 constexpr int kMinComponent = 50;  // a component is post-processed if it has more particles than this
+constexpr double kNoHeight = -9999999999.0;
+constexpr double kFarDistance = 9999999999.0;
 constexpr long long kMinParallelPoints = 20000;  // below this, threads cost more than the per-point work
 
 // x / r, as the reference divides. When r is a power of two, x * (1 / r) is the same double (both are the exact
@@ -61,8 +63,6 @@ int threadCount(unsigned int requested) {
   return 1;
 #endif
 }
-constexpr double kNoHeight = -9999999999.0;
-constexpr double kFarDistance = 9999999999.0;
 
 // Spring factors indexed by rigidness (section 7), the reference's literal decimals.
 constexpr double kSingleMove[15] = {0,       0.3,     0.51,    0.657,   0.7599,  0.83193, 0.88235, 0.91765,

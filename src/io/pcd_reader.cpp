@@ -88,6 +88,10 @@ std::uint8_t datatypeOf(const std::string& size, const std::string& type) {
   }
 }
 
+/** The keys of a PCD header, in the order the format lists them. */
+constexpr const char* kHeaderKeys[] = {"VERSION", "FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT",
+                                       "VIEWPOINT", "POINTS", "DATA"};
+
 /** PCL 1.13's reader can crash on garbage or truncated files and allocates what a header claims, so the header is
  *  checked first, every claim against the file's size, and ascii data line by line (PCL skips a line whose value
  *  count disagrees with the header and keeps zeros in its place). Messages name the file and the line or offset. */
@@ -120,9 +124,7 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
     ss >> key;
     std::vector<std::string> values;
     while (ss >> tok) values.push_back(tok);
-    static const char* known[] = {"VERSION", "FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT",
-                                  "VIEWPOINT", "POINTS", "DATA"};
-    if (std::find(std::begin(known), std::end(known), key) == std::end(known))
+    if (std::find(std::begin(kHeaderKeys), std::end(kHeaderKeys), key) == std::end(kHeaderKeys))
       fail("unknown header line " + std::to_string(line_no) + " '" + clipped(key) + "'");
     const std::string name = key == "COLUMNS" ? "FIELDS" : key;
     // PCL reads the header line by line: a repeated FIELDS resets the field types it read before, so a key given
@@ -156,11 +158,12 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
     std::istringstream ss(line);
     std::string key;
     ss >> key;
-    if (!key.empty() && (key[0] == '#' || key.rfind("VERSION", 0) == 0)) continue;
-    for (const char* k : {"FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA"})
-      if (key.rfind(k, 0) == 0)
-        fail("line " + std::to_string(n) + ", after DATA, starts with " + k + ": PCL would read it as header");
-    break;
+    if (!key.empty() && key[0] == '#') continue;
+    const auto known = std::find_if(std::begin(kHeaderKeys), std::end(kHeaderKeys),
+                                    [&](const char* k) { return key.rfind(k, 0) == 0; });
+    if (known == std::end(kHeaderKeys)) break;
+    if (std::string(*known) == "VERSION") continue;  // PCL skips it, as a comment
+    fail("line " + std::to_string(n) + ", after DATA, starts with " + *known + ": PCL would read it as header");
   }
   in.clear();
   in.seekg(static_cast<std::streamoff>(data_offset));

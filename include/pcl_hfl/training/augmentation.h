@@ -29,7 +29,7 @@ struct AugmentationOptions {
 void rotateAboutZ(PointMatrix& points, double theta);
 
 /** \p n yaws drawn uniformly from [-pi, pi) by a generator seeded with \p seed, in order: item i always gets the i-th
- *  draw, so a resumed run or a later validation turns each item by the same yaw again. */
+ *  draw, so every validation (or a run on the same list) turns each item by the same yaw again. */
 std::vector<double> seededYaws(std::size_t n, std::uint64_t seed);
 
 class Augmenter {
