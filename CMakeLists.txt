@@ -58,6 +58,7 @@ find_package(embree 3.13 REQUIRED)
 set(PCL_HFL_CORE_FOLDERS io filters octree retrieval evaluation datasets verification)
 set(PCL_HFL_MODEL_FOLDERS model training features)
 set(PCL_HFL_CORE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/point_types.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/threading.cpp
+                         ${CMAKE_CURRENT_SOURCE_DIR}/src/memory.cpp
                          ${CMAKE_CURRENT_SOURCE_DIR}/src/data_files.cpp)
 foreach(folder ${PCL_HFL_CORE_FOLDERS})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/${folder}/*.cpp)

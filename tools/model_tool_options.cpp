@@ -1,5 +1,6 @@
 #include "model_tool_options.h"
 
+#include <pcl_hfl/memory.h>
 #include <pcl_hfl/threading.h>
 
 namespace pcl_hfl_tools {
@@ -18,6 +19,7 @@ pcl_hfl::ModelSource toModelSource(const ModelOptions& o) {
   s.crop_radius = o.crop_radius;
   s.precision = pcl_hfl::parsePrecision(o.precision);
   pcl_hfl::setNumThreads(o.threads);
+  pcl_hfl::reserveHugePageHeap();
   return s;
 }
 

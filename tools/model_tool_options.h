@@ -6,7 +6,8 @@
 
 namespace pcl_hfl_tools {
 
-/** Validates \p options, applies the thread count and returns the source to load.
+/** Validates \p options, applies the thread count and the heap settings (pcl_hfl/memory.h) and returns the source
+ *  to load.
  *  \throws boost::program_options::error on bad values or contradictions. */
 pcl_hfl::ModelSource toModelSource(const ModelOptions& options);
 

@@ -4,7 +4,8 @@
 #include <cstring>
 
 #include <pcl_hfl/exceptions.h>
-#include <pcl_hfl/threading.h>
+
+#include "model/torch_threads.h"
 
 // One clone per instruction set, chosen by the loader (ifunc) on first call.
 #define PCL_HFL_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
@@ -114,7 +115,7 @@ at::Tensor depthwiseConv(const at::Tensor& x, const at::Tensor& neighbours, cons
   const float* ws = wc.data_ptr<float>();
   float* os = out.data_ptr<float>();
   const std::int64_t block = 256;  // rows per task
-  const int threads = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(getNumThreads(), N / block)));
+  const int threads = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(kernelThreads(), N / block)));
 #pragma omp parallel for schedule(static) num_threads(threads)
   for (std::int64_t first = 0; first < N; first += block)
     depthwiseRows(xs, idx, ws, N, C, first, std::min(N, first + block), os);
@@ -132,7 +133,7 @@ at::Tensor windowAttention(const at::Tensor& qkv_in, int heads, float scale, con
   const float* table = rpe ? rpe->table.data_ptr<float>() : nullptr;
   const std::int64_t cols = rpe ? rpe->table.size(1) : 0;
   // Windows are independent: split over the threads (no LibTorch calls inside), each with its own scratch.
-  const int threads = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(getNumThreads(), W)));
+  const int threads = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(kernelThreads(), W)));
 #pragma omp parallel num_threads(threads)
   {
     std::vector<float> kt(static_cast<std::size_t>(H * d * T)), v(static_cast<std::size_t>(H * T * d)),
