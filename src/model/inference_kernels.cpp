@@ -30,10 +30,69 @@ inline float expApprox(float x) {
   p = p * r + 5.0000001201e-1f;
   const float e = p * r * r + r + 1.0f;
   const std::uint32_t bits = static_cast<std::uint32_t>(static_cast<std::int32_t>(n) + 127) << 23;
-  float scale;
-  std::memcpy(&scale, &bits, sizeof(scale));
-  return x < -87.0f ? 0.0f : (x == x ? e * scale : x);
+  const float y = e * __builtin_bit_cast(float, bits);
+  return x < -87.0f ? 0.0f : (x == x ? y : x);
 }
+
+// GCC/Clang vector types: one AVX-512 register in the avx512f clone, two or four narrower ones in the others. Only
+// internal, always inlined functions pass them, so the warning that their calling convention differs between
+// instruction sets (-Wpsabi) does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
+typedef float Vec __attribute__((vector_size(64)));     // 16 floats
+typedef float HalfVec __attribute__((vector_size(32)));  // 8 floats, for heads of 8 channels
+typedef std::int32_t IVec __attribute__((vector_size(64)));
+constexpr int kLanes = 16;
+template <typename V>
+inline V load(const float* p) {
+  V v;
+  std::memcpy(&v, p, sizeof(v));
+  return v;
+}
+template <typename V>
+inline void store(float* p, V v) {
+  std::memcpy(p, &v, sizeof(v));
+}
+
+/** expApprox on 16 lanes, the same polynomial; n is rounded to nearest by the 1.5 * 2^23 trick instead of
+ *  floor(y + 0.5) (they differ only at ties, where r then lies at the other end of its range: the same accuracy). */
+inline Vec expApprox(Vec x) {
+  const Vec lo = Vec{} - 87.0f, hi = Vec{} + 88.0f, zero = {};
+  Vec c = x < lo ? lo : x;
+  c = c > hi ? hi : c;
+  c = x == x ? c : lo;
+  const Vec magic = Vec{} + 12582912.0f;  // 1.5 * 2^23: adding and subtracting rounds to an integer
+  const Vec n = (c * 1.44269504088896341f + magic) - magic;
+  const Vec r = c - n * 0.693359375f + n * 2.12194440e-4f;
+  Vec p = Vec{} + 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  const Vec e = p * r * r + r + 1.0f;
+  const IVec bits = (__builtin_convertvector(n, IVec) + 127) << 23;
+  Vec y = e * __builtin_bit_cast(Vec, bits);
+  y = x < lo ? zero : y;
+  return x == x ? y : x;
+}
+
+/** out[c0 .. c0 + lanes) = sum_j p[j] v[j][c0 ..]: four partial sums over j (one chain of T dependent FMAs was
+ *  the kernel's critical path). */
+template <typename V>
+inline void weightedRows(const float* __restrict p, const float* __restrict v, std::int64_t T, std::int64_t d,
+                         float* __restrict out) {
+  V a0 = {}, a1 = {}, a2 = {}, a3 = {};
+  std::int64_t j = 0;
+  for (; j + 4 <= T; j += 4) {
+    a0 += p[j] * load<V>(v + j * d);
+    a1 += p[j + 1] * load<V>(v + (j + 1) * d);
+    a2 += p[j + 2] * load<V>(v + (j + 2) * d);
+    a3 += p[j + 3] * load<V>(v + (j + 3) * d);
+  }
+  for (; j < T; ++j) a0 += p[j] * load<V>(v + j * d);
+  store(out, (a0 + a1) + (a2 + a3));
+}
+
 
 PCL_HFL_CLONES
 void depthwiseRows(const float* __restrict x, const std::int32_t* __restrict idx, const float* __restrict w,
@@ -53,46 +112,81 @@ void depthwiseRows(const float* __restrict x, const std::int32_t* __restrict idx
 
 /** Row i of every head of one window: s = (scale * q_i) K^T + bias + mask, softmax, o_i = s V.
  *  \param q row i of the window's qkv (heads side by side), \param kt (H, d, T) keys transposed, \param v (H, T, d),
- *  \param idx (3, T) RPE rows of the token pairs (i, j) per axis, \param s scratch of T floats, \param o (H * d). */
+ *  \param idx (3, T) RPE rows of the token pairs (i, j) per axis, \param s scratch of T floats, \param o (H * d).
+ *  Written on vector types: GCC left the softmax scalar and ran the products as chains of dependent FMAs through
+ *  memory (2.9x slower on the full model's windows). */
 PCL_HFL_CLONES
 void attendRow(const float* __restrict q, const float* __restrict kt, const float* __restrict v, std::int64_t H,
                std::int64_t T, std::int64_t d, float scale, const float* __restrict table, std::int64_t table_cols,
                const std::int32_t* __restrict idx, const float* __restrict mask, float* __restrict s,
                float* __restrict o) {
   for (std::int64_t h = 0; h < H; ++h) {
-    std::fill(s, s + T, 0.0f);
-    for (std::int64_t c = 0; c < d; ++c) {
-      const float qc = q[h * d + c] * scale;
-      const float* __restrict k = kt + (h * d + c) * T;
-      for (std::int64_t j = 0; j < T; ++j) s[j] += qc * k[j];
+    const float* __restrict qh = q + h * d;
+    const float* __restrict kh = kt + h * d * T;
+    // Scores, 64 keys at a time in four registers along the channels (per key the same order of sums).
+    std::int64_t j0 = 0;
+    for (; j0 + 4 * kLanes <= T; j0 += 4 * kLanes) {
+      Vec a0 = {}, a1 = {}, a2 = {}, a3 = {};
+      for (std::int64_t c = 0; c < d; ++c) {
+        const float qc = qh[c] * scale;
+        const float* __restrict k = kh + c * T + j0;
+        a0 += qc * load<Vec>(k);
+        a1 += qc * load<Vec>(k + kLanes);
+        a2 += qc * load<Vec>(k + 2 * kLanes);
+        a3 += qc * load<Vec>(k + 3 * kLanes);
+      }
+      store(s + j0, a0);
+      store(s + j0 + kLanes, a1);
+      store(s + j0 + 2 * kLanes, a2);
+      store(s + j0 + 3 * kLanes, a3);
+    }
+    for (; j0 + kLanes <= T; j0 += kLanes) {
+      Vec a = {};
+      for (std::int64_t c = 0; c < d; ++c) a += (qh[c] * scale) * load<Vec>(kh + c * T + j0);
+      store(s + j0, a);
+    }
+    for (std::int64_t j = j0; j < T; ++j) {
+      float a = 0.0f;
+      for (std::int64_t c = 0; c < d; ++c) a += (qh[c] * scale) * kh[c * T + j];
+      s[j] = a;
     }
     const float* __restrict t = table ? table + h * table_cols : nullptr;
+    if (t) {
+#pragma omp simd
+      for (std::int64_t j = 0; j < T; ++j) s[j] += t[idx[j]] + t[idx[T + j]] + t[idx[2 * T + j]];
+    }
+    if (mask) {
+#pragma omp simd
+      for (std::int64_t j = 0; j < T; ++j) s[j] += mask[j];
+    }
+    // Softmax: max, exp and sum 16 lanes at a time.
+    const std::int64_t full = T / kLanes * kLanes;
+    Vec mv = Vec{} - 3.4e38f;
+    for (std::int64_t j = 0; j < full; j += kLanes) { const Vec x = load<Vec>(s + j); mv = mv > x ? mv : x; }
     float m = -3.4e38f;
-#pragma omp simd reduction(max : m)
-    for (std::int64_t j = 0; j < T; ++j) {
-      float y = s[j];
-      if (t) y += t[idx[j]] + t[idx[T + j]] + t[idx[2 * T + j]];
-      if (mask) y += mask[j];
-      s[j] = y;
-      m = std::max(m, y);
-    }
+    for (int l = 0; l < kLanes; ++l) m = std::max(m, mv[l]);
+    for (std::int64_t j = full; j < T; ++j) m = std::max(m, s[j]);
+    Vec sv = {};
+    for (std::int64_t j = 0; j < full; j += kLanes) { const Vec e = expApprox(load<Vec>(s + j) - m); store(s + j, e); sv += e; }
     float sum = 0.0f;
-#pragma omp simd reduction(+ : sum)
-    for (std::int64_t j = 0; j < T; ++j) {
-      const float e = expApprox(s[j] - m);
-      s[j] = e;
-      sum += e;
-    }
+    for (int l = 0; l < kLanes; ++l) sum += sv[l];
+    for (std::int64_t j = full; j < T; ++j) { s[j] = expApprox(s[j] - m); sum += s[j]; }
     const float inv = 1.0f / sum;
+    for (std::int64_t j = 0; j < T; ++j) s[j] *= inv;
+    // Output: the probabilities times the values, a register of channels at a time.
     float* __restrict out = o + h * d;
-    std::fill(out, out + d, 0.0f);
-    for (std::int64_t j = 0; j < T; ++j) {
-      const float p = s[j] * inv;
-      const float* __restrict vj = v + (h * T + j) * d;
-      for (std::int64_t c = 0; c < d; ++c) out[c] += p * vj[c];
+    const float* __restrict vh = v + h * T * d;
+    std::int64_t c0 = 0;
+    for (; c0 + kLanes <= d; c0 += kLanes) weightedRows<Vec>(s, vh + c0, T, d, out + c0);
+    for (; c0 + kLanes / 2 <= d; c0 += kLanes / 2) weightedRows<HalfVec>(s, vh + c0, T, d, out + c0);
+    for (std::int64_t c = c0; c < d; ++c) {
+      float a = 0.0f;
+      for (std::int64_t j = 0; j < T; ++j) a += s[j] * vh[j * d + c];
+      out[c] = a;
     }
   }
 }
+
 
 void requireFloatRows(const at::Tensor& t, const char* what) {
   if (t.scalar_type() != at::kFloat || !t.is_contiguous() || !t.device().is_cpu())
