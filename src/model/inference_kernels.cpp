@@ -14,26 +14,6 @@ namespace pcl_hfl {
 namespace model {
 namespace {
 
-/** expf to ~2 ulp (Cephes' polynomial after a Cody-Waite reduction), in plain arithmetic so loops vectorize; 0
- *  below -87 (masked logits: exp(-1000) is 0 in the official float32 softmax too). */
-inline float expApprox(float x) {
-  // Clamped with the constant first, so that a NaN becomes -87 here (a NaN converted to int is undefined; UBSan found
-  // the shift below fed by one) and comes back as NaN at the end.
-  const float c = std::min(88.0f, std::max(-87.0f, x));
-  const float n = __builtin_floorf(c * 1.44269504088896341f + 0.5f);
-  const float r = c - n * 0.693359375f + n * 2.12194440e-4f;
-  float p = 1.9875691500e-4f;
-  p = p * r + 1.3981999507e-3f;
-  p = p * r + 8.3334519073e-3f;
-  p = p * r + 4.1665795894e-2f;
-  p = p * r + 1.6666665459e-1f;
-  p = p * r + 5.0000001201e-1f;
-  const float e = p * r * r + r + 1.0f;
-  const std::uint32_t bits = static_cast<std::uint32_t>(static_cast<std::int32_t>(n) + 127) << 23;
-  const float y = e * __builtin_bit_cast(float, bits);
-  return x < -87.0f ? 0.0f : (x == x ? y : x);
-}
-
 // GCC/Clang vector types: one AVX-512 register in the avx512f clone, two or four narrower ones in the others. Only
 // internal, always inlined functions pass them, so the warning that their calling convention differs between
 // instruction sets (-Wpsabi) does not apply.
@@ -53,8 +33,33 @@ inline void store(float* p, V v) {
   std::memcpy(p, &v, sizeof(v));
 }
 
-/** expApprox on 16 lanes, the same polynomial; n is rounded to nearest by the 1.5 * 2^23 trick instead of
- *  floor(y + 0.5) (they differ only at ties, where r then lies at the other end of its range: the same accuracy). */
+/** e^c = 2^n e^r for c clamped to [-87, 88] and n an integer nearest c / ln 2: Cephes' polynomial after a Cody-Waite
+ *  reduction, on a float or on 16 lanes (\p F float or Vec). Returns e^r. */
+template <typename F>
+inline F expReduced(F c, F n) {
+  const F r = c - n * 0.693359375f + n * 2.12194440e-4f;
+  F p = F{} + 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  return p * r * r + r + 1.0f;
+}
+
+/** expf to ~2 ulp; 0 below -87 (masked logits: exp(-1000) is 0 in the official float32 softmax too); NaN stays NaN. */
+inline float expApprox(float x) {
+  // Clamped with the constant first, so that a NaN becomes -87 here (a NaN converted to int is undefined; UBSan found
+  // the shift below fed by one) and comes back as NaN at the end.
+  const float c = std::min(88.0f, std::max(-87.0f, x));
+  const float n = __builtin_floorf(c * 1.44269504088896341f + 0.5f);
+  const std::uint32_t bits = static_cast<std::uint32_t>(static_cast<std::int32_t>(n) + 127) << 23;
+  const float y = expReduced(c, n) * __builtin_bit_cast(float, bits);
+  return x < -87.0f ? 0.0f : (x == x ? y : x);
+}
+
+/** expApprox on 16 lanes; n is rounded to nearest by the 1.5 * 2^23 trick instead of floor(y + 0.5) (they differ
+ *  only at ties, where r then lies at the other end of its range: the same accuracy). */
 inline Vec expApprox(Vec x) {
   const Vec lo = Vec{} - 87.0f, hi = Vec{} + 88.0f, zero = {};
   Vec c = x < lo ? lo : x;
@@ -62,18 +67,9 @@ inline Vec expApprox(Vec x) {
   c = x == x ? c : lo;
   const Vec magic = Vec{} + 12582912.0f;  // 1.5 * 2^23: adding and subtracting rounds to an integer
   const Vec n = (c * 1.44269504088896341f + magic) - magic;
-  const Vec r = c - n * 0.693359375f + n * 2.12194440e-4f;
-  Vec p = Vec{} + 1.9875691500e-4f;
-  p = p * r + 1.3981999507e-3f;
-  p = p * r + 8.3334519073e-3f;
-  p = p * r + 4.1665795894e-2f;
-  p = p * r + 1.6666665459e-1f;
-  p = p * r + 5.0000001201e-1f;
-  const Vec e = p * r * r + r + 1.0f;
   const IVec bits = (__builtin_convertvector(n, IVec) + 127) << 23;
-  Vec y = e * __builtin_bit_cast(Vec, bits);
-  y = x < lo ? zero : y;
-  return x == x ? y : x;
+  const Vec y = expReduced(c, n) * __builtin_bit_cast(Vec, bits);
+  return x < lo ? zero : (x == x ? y : x);
 }
 
 /** out[c0 .. c0 + lanes) = sum_j p[j] v[j][c0 ..]: four partial sums over j (one chain of T dependent FMAs was
