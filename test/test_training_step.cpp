@@ -190,7 +190,10 @@ TEST(TrainingStep, GradientCheckpointingGivesTheSameGradientsWithStochasticDepth
     worst = std::max(worst, (grads[0][i] - grads[1][i]).abs().max().item<double>());
   }
   EXPECT_GT(largest, 1e-4);
-  EXPECT_LT(worst, 1e-6);
+  // Float rounding, not bitwise: the checkpointed forward runs without autograd, i.e. through the fused inference
+  // kernels, whose sums run in another order than LibTorch's ops (seen: 1.1e-6 on gradients up to 0.69). A redrawn
+  // stochastic-depth mask would differ by orders of magnitude more.
+  EXPECT_LT(worst, 1e-5 * largest);
 }
 
 TEST(TrainingStep, StochasticDepthOnlyInTrainModeWhenEnabled) {
