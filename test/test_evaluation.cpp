@@ -213,6 +213,29 @@ TEST(Evaluation, RunPairsSkipSameRunAndLocationsAverage) {
   EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).pairs.size(), 2u);  // (r2,r1), (r2,r2); B has no database
 }
 
+TEST(Evaluation, PairsWithoutTrueNeighboursAreCountedNotAveraged) {
+  // r3 never comes near r1 or r2: its four pairs evaluate no query. The official mean over every pair would be nan
+  // (0/0); the location keeps the mean of the two pairs that evaluated something and the report counts the rest.
+  io::DescriptorSet db = set(2), q = set(2);
+  const std::vector<std::pair<const char*, double>> runs = {{"r1", 0}, {"r2", 0}, {"r3", 1000}};
+  std::vector<PositionRecord> meta;
+  for (const auto& [run, x] : runs) {
+    add(db, std::string("d") + run, {1, 0});
+    add(q, std::string("q") + run, {1, 0});
+    meta.push_back(rec(std::string("d") + run, x, run, NAN, "A"));
+    meta.push_back(rec(std::string("q") + run, x, run, NAN, "A"));
+  }
+  const auto r = evaluatePlaceRecognition(db, q, meta, EvaluationOptions());
+  EXPECT_EQ(r.pairs.size(), 6u);
+  EXPECT_EQ(r.pairs_without_evaluated_queries, 4u);
+  ASSERT_EQ(r.locations.size(), 1u);
+  EXPECT_NEAR(r.locations[0].metrics.recall_at_n[0], 100.0, 1e-9);
+  EXPECT_EQ(r.locations[0].metrics.num_queries, 6u);
+  EXPECT_EQ(r.locations[0].metrics.num_evaluated, 2u);
+  EXPECT_NEAR(r.average.recall_at_n[0], 100.0, 1e-9);
+  EXPECT_NEAR(r.average.mrr, 100.0, 1e-9);
+}
+
 TEST(Evaluation, PooledTemporalExclusion) {
   io::DescriptorSet db = set(3), q = set(3);
   add(db, "a", {1, 0, 0});     // same descriptor, 1 s before the query: excluded by the window

@@ -115,6 +115,9 @@ int main(int argc, char** argv) {
     if (!plot.empty()) evaluation::writeRecallPlot(plot, report, "RECALL@N, " + sets);
     if (!pr_plot.empty()) evaluation::writePrecisionRecallPlot(pr_plot, report, "PRECISION-RECALL, " + sets);
     if (!map_plot.empty()) evaluation::writeMatchMap(map_plot, report, database, queries, metadata, "TOP MATCHES, " + sets);
+    if (report.pairs_without_evaluated_queries)
+      pcl_hfl_tools::logInfo("pcl_hfl_eval: note: " + std::to_string(report.pairs_without_evaluated_queries) +
+                             " pairs have no query with a true neighbour (0 evaluated): left out of the means");
     pcl_hfl_tools::logInfo("pcl_hfl_eval: " + std::to_string(report.pairs.size()) + " pairs over " +
                            std::to_string(report.locations.size()) + " locations" +
                            (official ? " (official pickles)" : ""));

@@ -55,8 +55,11 @@ struct QueryOutcome {
 struct EvaluationReport {
   std::vector<PairResult> pairs;
   std::vector<QueryOutcome> outcomes;  ///< every query of every pair
-  std::vector<LocationResult> locations;
-  RecallMetrics average;  ///< unweighted mean over locations
+  std::vector<LocationResult> locations;  ///< mean over the location's pairs that evaluated a query
+  RecallMetrics average;  ///< unweighted mean over the locations that evaluated a query
+  /** Pairs none of whose queries has a true neighbour: listed, left out of the means (the official code's mean
+   *  would be nan). */
+  std::size_t pairs_without_evaluated_queries = 0;
 };
 
 /** Evaluates `queries` against `database`. `metadata` gives every name's position (and run/time/location). Exact
