@@ -3,6 +3,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -53,5 +54,15 @@ int setNumThreads(int n) {
 }
 
 int getNumThreads() { return g_threads; }
+
+std::string blasDescription() {
+  using CoreName = char* (*)();
+  const auto core_name = reinterpret_cast<CoreName>(dlsym(RTLD_DEFAULT, "gotoblas_corename"));
+  const char* name = core_name ? core_name() : nullptr;
+  if (!name) return "not OpenBLAS";
+  const char* forced = std::getenv("OPENBLAS_CORETYPE");
+  return std::string("OpenBLAS, ") + name + " kernels" +
+         (forced && *forced ? std::string(" (OPENBLAS_CORETYPE=") + forced + ")" : std::string());
+}
 
 }  // namespace pcl_hfl

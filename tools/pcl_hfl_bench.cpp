@@ -102,10 +102,11 @@ int main(int argc, char** argv) {
       t_total.push_back(all);
     }
     const char* wait_policy = std::getenv("OMP_WAIT_POLICY");
-    std::printf("cloud %s: %zu points, %zu leaves at depth %d, batch %d, %d threads (OpenMP wait %s), %s, %d runs\n",
+    std::printf("cloud %s: %zu points, %zu leaves at depth %d, batch %d, %d threads (OpenMP wait %s; %s), %s, %d "
+                "runs\n",
                 cloud_path.c_str(), static_cast<std::size_t>(raw.rows()), leaves, cfg.octree_depth, batch,
-                used_threads, wait_policy ? wait_policy : "default", pcl_hfl::toString(model.getPrecision()).c_str(),
-                runs);
+                used_threads, wait_policy ? wait_policy : "default", pcl_hfl::blasDescription().c_str(),
+                pcl_hfl::toString(model.getPrecision()).c_str(), runs);
     std::printf("median seconds: total %.4f  preprocessing %.4f  octree %.4f  network %.4f\n", median(t_total),
                 median(t_prep), median(t_octree), median(t_net));
     std::printf("min total %.4f  max total %.4f  peak RSS %.1f MiB (%.1f MiB once the model was ready)\n",

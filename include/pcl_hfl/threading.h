@@ -1,5 +1,6 @@
 #pragma once
 /** \file threading.h One place that decides how many threads pcl_hfl (OpenBLAS, OpenMP, LibTorch) uses. */
+#include <string>
 
 namespace pcl_hfl {
 
@@ -12,5 +13,10 @@ int setNumThreads(int n);
 
 /** The count in effect. */
 int getNumThreads();
+
+/** The BLAS doing the matrix products, for benchmark reports: "OpenBLAS, <kernels> kernels" (plus a note when
+ *  OPENBLAS_CORETYPE chose them: an AVX2 choice on an AVX-512 CPU halves the float32 GEMM rate, docs/benchmarks.md),
+ *  or "not OpenBLAS". */
+std::string blasDescription();
 
 }  // namespace pcl_hfl

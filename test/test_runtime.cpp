@@ -1,5 +1,6 @@
-// The heap settings of pcl_hfl/memory.h: what the tools that run the network rely on.
+// Process-wide runtime settings the tools rely on: the heap (pcl_hfl/memory.h) and the BLAS (pcl_hfl/threading.h).
 #include <pcl_hfl/memory.h>
+#include <pcl_hfl/threading.h>
 
 #include <cstdlib>
 #include <cstring>
@@ -55,6 +56,15 @@ TEST(Memory, ReservedHeapKeepsLargeBlocksAndFreedMemory) {
   // Once per process: a second call reports the same and grows nothing.
   EXPECT_TRUE(pcl_hfl::reserveHugePageHeap(512 * kMiB));
   EXPECT_EQ(mallinfo2().arena, reserved.arena);
+}
+
+TEST(Runtime, BlasDescriptionNamesOpenBlasKernelsAndTheirOverride) {
+  // scripts/install_deps.sh installs OpenBLAS (libopenblas0-pthread) as the system BLAS.
+  const char* forced = std::getenv("OPENBLAS_CORETYPE");
+  const std::string d = pcl_hfl::blasDescription();
+  ASSERT_EQ(d.rfind("OpenBLAS, ", 0), 0u) << d;
+  EXPECT_NE(d.find(" kernels"), std::string::npos) << d;
+  EXPECT_EQ(d.find("OPENBLAS_CORETYPE") != std::string::npos, forced != nullptr && *forced != 0) << d;
 }
 
 }  // namespace
