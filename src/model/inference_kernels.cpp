@@ -89,7 +89,6 @@ inline void weightedRows(const float* __restrict p, const float* __restrict v, s
   store(out, (a0 + a1) + (a2 + a3));
 }
 
-
 PCL_HFL_CLONES
 void depthwiseRows(const float* __restrict x, const std::int32_t* __restrict idx, const float* __restrict w,
                    std::int64_t N, std::int64_t C, std::int64_t first, std::int64_t last, float* __restrict out) {
