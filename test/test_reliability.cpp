@@ -723,3 +723,15 @@ TEST(Reliability, PcdHeadersWithRepeatedOrMisorderedKeysAreRefusedByBothReaders)
   EXPECT_EQ(cloud.points(0, 0), 1.5f);
   EXPECT_EQ(cloud.points(0, 2), 3.25f);
 }
+
+// ---- fuzz_index (CI, 2026-12-18): a k-means leaf whose cluster size exceeds its point list made FLANN's search read
+// past the list (ASan heap-buffer-overflow). The fuzzer's input, its trailing CRC fixed up as a crafted file would be.
+TEST(Reliability, KMeansLeafClaimingMorePointsThanItListsIsRefused) {
+  const TempDir tmp;
+  std::string bytes = io::readFile(std::string(PCL_HFL_SOURCE_DIR) + "/test/data/fuzz_index_kmeans_leaf_size.hfli");
+  fixTrailingCrc(bytes);
+  io::writeFileAtomically(tmp / "leaf.hfli", bytes);
+  const std::string err = formatErrorOf([&] { retrieval::DescriptorIndex::load(tmp / "leaf.hfli"); });
+  EXPECT_NE(err.find("search structure"), std::string::npos) << err;
+  EXPECT_NE(err.find("claims"), std::string::npos) << err;
+}

@@ -164,10 +164,15 @@ void checkKMeansTree(FlannStream& s, const IndexParams& params, std::size_t rows
     s.skipBinary(dim * sizeof(float), "cluster centre");
     s.get<float>("cluster radius");
     s.get<float>("cluster variance");
-    s.get<int>("cluster size");
+    const auto cluster_size = s.get<int>("cluster size");
+    if (cluster_size < 0) s.fail("negative cluster size");
     const auto children = s.get<std::size_t>("child count");
     if (children == 0) {
       const auto points = s.get<std::size_t>("point count");
+      // A leaf's search loops over `cluster size` entries of its point list (found by fuzz_index: a larger size
+      // read past the list).
+      if (static_cast<std::size_t>(cluster_size) != points)
+        s.fail("a leaf of " + std::to_string(points) + " points claims " + std::to_string(cluster_size));
       for (std::size_t i = 0; i < points; ++i)
         if (s.get<std::size_t>("point") >= rows) s.fail("cluster point out of range");
     } else if (children == static_cast<std::size_t>(branching)) {  // FLANN's search visits `branching` children
