@@ -123,34 +123,22 @@ RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<
   return rankAndScore(database, db.rows, queries, qs.rows, truth, excluded, outcomes);
 }
 
-// Pair results become a location row (pairs averaged), locations the average row. Only pairs (locations) that
-// evaluated a query enter the means: the official code averages every pair, and one whose queries have no true
-// neighbour (two runs that never meet) turns its 0/0 into a nan that spreads to the whole table; the report counts
-// what was left out instead.
+// Pair results become a location row (pairs averaged), locations the average row; meanMetrics leaves out the pairs
+// (locations) that evaluated no query, and the report counts such pairs.
 void addLocation(EvaluationReport& report, const std::string& location, std::vector<PairResult> pairs) {
-  if (pairs.empty()) return;
   std::vector<RecallMetrics> pair_metrics;
-  std::size_t queries = 0;
   for (auto& p : pairs) {
-    queries += p.metrics.num_queries;
-    if (p.metrics.num_evaluated > 0) pair_metrics.push_back(p.metrics);
-    else ++report.pairs_without_evaluated_queries;
+    pair_metrics.push_back(p.metrics);
+    if (p.metrics.num_evaluated == 0) ++report.pairs_without_evaluated_queries;
     report.pairs.push_back(std::move(p));
   }
-  RecallMetrics mean = meanMetrics(pair_metrics);
-  mean.num_queries = queries;
-  report.locations.push_back({location, mean});
+  if (!pair_metrics.empty()) report.locations.push_back({location, meanMetrics(pair_metrics)});
 }
 
 void averageLocations(EvaluationReport& report) {
   std::vector<RecallMetrics> loc_metrics;
-  std::size_t queries = 0;
-  for (const auto& l : report.locations) {
-    queries += l.metrics.num_queries;
-    if (l.metrics.num_evaluated > 0) loc_metrics.push_back(l.metrics);
-  }
+  for (const auto& l : report.locations) loc_metrics.push_back(l.metrics);
   report.average = meanMetrics(loc_metrics);
-  report.average.num_queries = queries;
 }
 
 // Rows of the named descriptors, in order. \throws InvalidInputError naming the first unknown name.

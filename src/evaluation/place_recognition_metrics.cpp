@@ -65,20 +65,23 @@ RecallMetrics computeRecall(const std::vector<std::vector<std::size_t>>& retriev
 RecallMetrics meanMetrics(const std::vector<RecallMetrics>& parts) {
   RecallMetrics m;
   m.recall_at_n.assign(kNumNeighbours, 0.0);
-  if (parts.empty()) {
+  std::size_t averaged = 0;
+  for (const auto& p : parts) {
+    m.num_queries += p.num_queries;
+    m.num_evaluated += p.num_evaluated;
+    if (p.num_evaluated == 0) continue;  // its figures are 0/0 (nan): left out, not spread
+    ++averaged;
+    for (int j = 0; j < kNumNeighbours; ++j) m.recall_at_n[j] += p.recall_at_n.at(j);
+    m.recall_at_one_percent += p.recall_at_one_percent;
+    m.mrr += p.mrr;
+  }
+  if (averaged == 0) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
     std::fill(m.recall_at_n.begin(), m.recall_at_n.end(), nan);
     m.recall_at_one_percent = m.mrr = nan;
     return m;
   }
-  for (const auto& p : parts) {
-    for (int j = 0; j < kNumNeighbours; ++j) m.recall_at_n[j] += p.recall_at_n.at(j);
-    m.recall_at_one_percent += p.recall_at_one_percent;
-    m.mrr += p.mrr;
-    m.num_queries += p.num_queries;
-    m.num_evaluated += p.num_evaluated;
-  }
-  const double n = static_cast<double>(parts.size());
+  const double n = static_cast<double>(averaged);
   for (auto& v : m.recall_at_n) v /= n;
   m.recall_at_one_percent /= n;
   m.mrr /= n;
