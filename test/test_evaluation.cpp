@@ -236,6 +236,18 @@ TEST(Evaluation, PairsWithoutTrueNeighboursAreCountedNotAveraged) {
   EXPECT_NEAR(r.average.mrr, 100.0, 1e-9);
 }
 
+TEST(Evaluation, MeanMrrLeavesOutPartsWhoseQueriesAllMissed) {
+  // A pair whose evaluated queries found nothing in the top 25 has no MRR (numpy: the mean of nothing); it counts
+  // for AR@N (as 0) but must not turn the location's MRR into nan.
+  std::vector<std::vector<std::size_t>> hit = {{0}}, miss = {{1}}, truth = {{0}};
+  const auto a = computeRecall(hit, truth, 2), b = computeRecall(miss, truth, 2);
+  ASSERT_TRUE(std::isnan(b.mrr));
+  const auto m = meanMetrics({a, b});
+  EXPECT_NEAR(m.recall_at_n[0], 50.0, 1e-9);
+  EXPECT_NEAR(m.mrr, 100.0, 1e-9);
+  EXPECT_TRUE(std::isnan(meanMetrics({b, b}).mrr));
+}
+
 TEST(Evaluation, PooledTemporalExclusion) {
   io::DescriptorSet db = set(3), q = set(3);
   add(db, "a", {1, 0, 0});     // same descriptor, 1 s before the query: excluded by the window

@@ -87,6 +87,11 @@ TEST(ModelConfig, InferenceSection) {
   EXPECT_EQ(c.crop_radius, 40.5);
   EXPECT_EQ(ModelConfig::fromString(kTiny).crop_radius, 0.0);  // the official pipeline: no crop
   expectError(kTiny + "[INFERENCE]\ncrop_radius=-1\n", "crop_radius");
+  EXPECT_EQ(c.preprocessing().yaw_alignment, pcl_hfl::YawAlignment::None);
+  EXPECT_EQ(ModelConfig::fromString(kTiny + "[INFERENCE]\nnormalize_points=True\nyaw_alignment=Centroid\n")
+                .preprocessing().yaw_alignment,
+            pcl_hfl::YawAlignment::Centroid);
+  expectError(kTiny + "[INFERENCE]\nyaw_alignment=north\n", "yaw_alignment");
   expectError(kTiny + "[INFERENCE]\ndilation=2\n", "unknown key 'dilation' in [inference]");
 }
 

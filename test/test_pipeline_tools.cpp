@@ -306,6 +306,32 @@ TEST_F(PipelineTools, CropRadiusChangesTheDescriptorAndTheRecordedIdentity) {
   EXPECT_FALSE(pcl_hfl_test::pathExists(tmp_ / "none.desc"));
 }
 
+TEST_F(PipelineTools, YawAlignmentMakesTurnedQueriesDescribeAlikeAndIsRecorded) {
+  // --yaw-seed turns each input cloud by a random yaw before describing it: a config's yaw_alignment undoes it.
+  const auto clouds = writeClouds(2);
+  std::ofstream(tmp_ / "aligned.cfg") << pcl_hfl_test::tinyModelConfig() << "yaw_alignment=centroid\n";
+  const auto cosine = [](const pcl_hfl::io::DescriptorSet& a, const pcl_hfl::io::DescriptorSet& b, std::size_t i) {
+    double dot = 0;
+    for (std::size_t k = 0; k < a.descriptor_size; ++k) dot += double(a.row(i)[k]) * b.row(i)[k];
+    return dot;  // descriptors are L2-normalised
+  };
+  for (const std::string cfg : {std::string(tmp_ / "aligned.cfg"), model_.config_path}) {
+    const std::string model = "--threads 1 --normalize --random-weights --seed 3 --model-config " + quote(cfg);
+    const std::string as_recorded = tmp_ / "recorded.desc", turned = tmp_ / "turned.desc";
+    ASSERT_EQ(run(kBin + "/pcl_hfl_describe -q --combine " + model + joined(clouds) + " " + quote(as_recorded)).status, 0);
+    const Result r = run(kBin + "/pcl_hfl_describe -q --combine --yaw-seed 5 " + model + joined(clouds) + " " + quote(turned));
+    ASSERT_EQ(r.status, 0) << r.err;
+    const auto a = pcl_hfl::io::readDescriptorFile(as_recorded), b = pcl_hfl::io::readDescriptorFile(turned);
+    ASSERT_EQ(a.size(), 2u);
+    const bool aligned = cfg != model_.config_path;
+    EXPECT_EQ(a.model.preprocessing.find(";yaw=centroid") != std::string::npos, aligned) << a.model.preprocessing;
+    for (std::size_t i = 0; i < 2; ++i) {
+      if (aligned) EXPECT_GT(cosine(a, b, i), 0.9999) << i;
+      else EXPECT_LT(cosine(a, b, i), 0.9999) << i;  // the network alone is not yaw-invariant
+    }
+  }
+}
+
 TEST_F(PipelineTools, QueryStraightFromPcdMatchesTheDescriptorQuery) {
   const auto clouds = writeClouds(4);
   fs::create_directories(tmp_ / "desc");

@@ -71,6 +71,80 @@ TEST(Preprocessing, CropRadiusKeepsPointsNearTheSensorBeforeNormalising) {
   EXPECT_THROW(pcl_hfl::preparePoints(p, opts), pcl_hfl::InvalidInputError);
 }
 
+// An asymmetric cloud: an L of walls beside the sensor with more points on one arm, so that both alignments define
+// a heading.
+PointMatrix lShapedScene() {
+  PointMatrix p(900, 3);
+  for (int i = 0; i < 900; ++i) {
+    const float t = 0.031f * float(i % 300), h = 0.01f * float(i % 17);
+    if (i < 600) p.row(i) << 2.0f + t, -1.0f + 0.05f * float(i % 7), h;  // the long arm along +x
+    else p.row(i) << 2.0f + 0.05f * float(i % 5), -1.0f - 0.6f * t, h;  // the short arm along -y
+  }
+  return p;
+}
+
+// The cloud a sensor turned by -theta about z would see.
+void turn(PointMatrix& p, double theta) {
+  const double c = std::cos(theta), s = std::sin(theta);
+  for (Eigen::Index i = 0; i < p.rows(); ++i) {
+    const double x = p(i, 0), y = p(i, 1);
+    p(i, 0) = float(c * x - s * y), p(i, 1) = float(s * x + c * y);
+  }
+}
+
+TEST(Preprocessing, YawAlignmentMakesPreparedCloudsIndependentOfTheSensorsHeading) {
+  const PointMatrix scene = lShapedScene();
+  for (auto mode : {pcl_hfl::YawAlignment::PrincipalAxis, pcl_hfl::YawAlignment::Centroid}) {
+    SCOPED_TRACE(pcl_hfl::toString(mode));
+    EXPECT_EQ(pcl_hfl::parseYawAlignment(pcl_hfl::toString(mode)), mode);
+    pcl_hfl::PreprocessingOptions opts;
+    opts.yaw_alignment = mode;
+    pcl_hfl::PreprocessingStats ref_stats;
+    const PointMatrix ref = pcl_hfl::preparePoints(scene, opts, &ref_stats);
+    for (double yaw : {0.4, 1.9, -2.7, 3.1}) {
+      PointMatrix turned = scene;
+      turn(turned, yaw);
+      pcl_hfl::PreprocessingStats stats;
+      const PointMatrix got = pcl_hfl::preparePoints(turned, opts, &stats);
+      ASSERT_EQ(got.rows(), ref.rows());
+      EXPECT_LT((got - ref).cwiseAbs().maxCoeff(), 1e-5f) << yaw;
+      // The recorded heading differs by the turn (modulo 2 pi), and the inverse returns the input points.
+      const double d = std::remainder(double(stats.transform.yaw) - double(ref_stats.transform.yaw) - yaw, 2 * M_PI);
+      EXPECT_NEAR(d, 0.0, 1e-5) << yaw;
+      for (Eigen::Index i = 0; i < got.rows(); i += 97) {
+        const Eigen::Vector3f back = stats.transform.inverse(got.row(i).transpose());
+        EXPECT_LT((back - turned.row(i).transpose()).norm(), 1e-4f) << i;
+      }
+    }
+  }
+  // Without alignment a turn changes the prepared cloud; with none asked for, alignYaw leaves it as it is.
+  PointMatrix turned = scene, same = scene;
+  turn(turned, 1.0);
+  const pcl_hfl::PreprocessingOptions plain;
+  EXPECT_GT((pcl_hfl::preparePoints(turned, plain) - pcl_hfl::preparePoints(scene, plain)).cwiseAbs().maxCoeff(), 0.1f);
+  EXPECT_EQ(pcl_hfl::alignYaw(same, pcl_hfl::YawAlignment::None), 0.0f);
+  EXPECT_EQ(same, scene);
+  // Centroid: the mean direction becomes +x; principal axis: the long arm's direction, signed towards its tail.
+  PointMatrix c = scene, a = scene;
+  pcl_hfl::alignYaw(c, pcl_hfl::YawAlignment::Centroid);
+  EXPECT_NEAR(c.col(1).mean(), 0.0, 1e-4);
+  EXPECT_GT(c.col(0).mean(), 0.0f);
+  pcl_hfl::alignYaw(a, pcl_hfl::YawAlignment::PrincipalAxis);
+  const Eigen::RowVector3f mean = a.colwise().mean();
+  double sxy = 0, m3 = 0;
+  for (Eigen::Index i = 0; i < a.rows(); ++i) {
+    sxy += double(a(i, 0) - mean[0]) * double(a(i, 1) - mean[1]);
+    m3 += std::pow(double(a(i, 0) - mean[0]), 3);
+  }
+  EXPECT_NEAR(sxy / double(a.rows()), 0.0, 1e-4);
+  EXPECT_GT(m3, 0.0);
+  EXPECT_THROW(pcl_hfl::parseYawAlignment("north"), pcl_hfl::InvalidInputError);
+  // Degenerate clouds keep their frame.
+  PointMatrix one = PointMatrix::Constant(3, 3, 0.f);
+  EXPECT_EQ(pcl_hfl::alignYaw(one, pcl_hfl::YawAlignment::Centroid), 0.0f);
+  EXPECT_EQ(pcl_hfl::alignYaw(one, pcl_hfl::YawAlignment::PrincipalAxis), 0.0f);
+}
+
 TEST(Preprocessing, SinglePointAndIdenticalPointsAreDefined) {
   pcl_hfl::PreprocessingOptions opts;  // normalise: extent 0 -> scale 2/1e-6, all points at the centre
   const PointMatrix one = pcl_hfl::preparePoints(PointMatrix::Constant(1, 3, 7.f), opts);

@@ -20,8 +20,10 @@
 #include <pcl_hfl/datasets/dataset_manifest.h>
 #include <pcl_hfl/training/lr_schedule.h>
 
+#include "synthetic_scenes.h"
 #include "test_support.h"
 #include "io/torch_archive.h"
+#include "training/cloud_store.h"
 #include "training/scheduler_state.h"
 #include "training/validation_ranking.h"
 
@@ -238,6 +240,31 @@ TEST(TrainingBatchSampler, MasksFollowTheTuples) {
       EXPECT_EQ(m.positives[i * 6 + j], i != j && d < 15.0);
       EXPECT_EQ(m.negatives[i * 6 + j], d >= 60.0);
     }
+}
+
+TEST(TrainingCloudStore, CropsAndAlignsAtLoadAsInferenceDoes) {
+  // The trainer's clouds get the model's sensor-frame preprocessing (crop, then yaw alignment) once, at load: what
+  // preparePoints does to the same file at inference.
+  TempDir tmp;
+  PointMatrix pts(200, 3);
+  for (int i = 0; i < 200; ++i) pts.row(i) << 3.0f + 0.1f * float(i % 50), 1.0f + 0.02f * float(i), 0.01f * float(i % 9);
+  pts.row(199) << 80.0f, 0.0f, 0.0f;  // outside the crop
+  const std::string file = tmp / "c.pcd";
+  pcl::io::savePCDFileBinary(file, pcl_hfl_test::toPclCloud(pts));
+  PreprocessingOptions sensor_frame;
+  sensor_frame.crop_radius = 30.0;
+  sensor_frame.yaw_alignment = YawAlignment::Centroid;
+  ManifestEntry e;
+  e.file = file;
+  std::size_t budget = 1 << 20;
+  const CloudStore store({e}, sensor_frame, budget);
+  PointMatrix scratch;
+  const PointMatrix& loaded = store.get(0, scratch);
+  ASSERT_EQ(loaded.rows(), 199);
+  EXPECT_NEAR(loaded.col(1).mean(), 0.0, 1e-4);  // the centroid now lies on +x
+  EXPECT_GT(loaded.col(0).mean(), 0.0f);
+  // Inference's preparePoints on the file and on the loaded cloud (whose crop and alignment are then no-ops) agree.
+  EXPECT_LT((preparePoints(loaded, sensor_frame) - preparePoints(pts, sensor_frame)).cwiseAbs().maxCoeff(), 1e-5f);
 }
 
 TEST(TrainingAugmentation, RotationFollowsTheOfficialConvention) {

@@ -9,36 +9,37 @@ usage() {
 Usage: train_default_model.sh [options] COMMAND...
 
 Commands (in order; `all` runs them all):
-  data      share/scripts/make_sim_benchmark.sh: the simulated worlds and the benchmark in DATA/benchmark
-  train     pcl_hfl_train on DATA/benchmark/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists)
-  export    RUN/best.ckpt (or --checkpoint) -> OUT_MODELS/default.pth (official .pth layout) + default.cfg
+  data      share/scripts/make_sim_benchmark.sh: the simulated worlds and the benchmark in DATA/benchmark (its
+            test and validation regions, and the test sets the evaluate step scores)
+  scans     the training clouds: single scans of every ground run, one every 3 m, with their ground (no CSF),
+            0.4 m voxels, 30 m, >= 1000 points, split by the benchmark's regions; DATA/scans/train.csv
+  train     pcl_hfl_train on DATA/scans/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists)
+  export    RUN/latest.ckpt (or --checkpoint) -> OUT_MODELS/default.pth (official .pth layout) + default.cfg
   evaluate  describe every test cloud with the exported model; AR@1 / AR@1% / MRR per world, ground-to-aerial and
             ground-to-ground, into RUN/eval/; then the real sequences of ../shared/data when they are there
             (share/scripts/eval_real_sequences.sh: HKU loop and MulRan held-out stretch) into RUN/eval/real.txt
-  all       data train export evaluate
+  all       data scans train export evaluate
 
 Options:
   --data DIR          benchmark folder (default /work/simbench)
   --run DIR           training folder: checkpoints, training_log.csv, train.log (default /work/train-default)
   --models DIR        where export writes default.pth and default.cfg (default: models/ of this checkout)
-  --config FILE       model config to train (default share/training/default.cfg)
-  --manifest FILE     training manifest (default DATA/benchmark/train.csv)
-  --val-every N       validate every N epochs (default 4)
-  --val-aerial-every N  validate on every N-th aerial validation cloud only (default 3; 1: all. Each validation
-                      describes every validation cloud, and the aerial ones lie on a 10 m grid)
+  --train-config FILE the structure to train (default share/training/compact.cfg; trained with a 30 m crop)
+  --config FILE       the shipped model's config, export copies it (default share/training/default.cfg: the same
+                      structure, its inference settings: 30 m crop, yaw alignment)
+  --manifest FILE     training manifest (default DATA/scans/train.csv)
   --worlds LIST       worlds of the benchmark (default forest:1,forest:2,forest:3,urban:1,urban:2)
   --scale S           tiny | standard (default standard)
   --simulate-args A   extra pcl_hfl_simulate options (default "--size 500 --route-length 800 --runs 4 --scanners
                       vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle": 500 m
-                      worlds, four 800 m ground runs; the Livox run gives submaps only where it gathers 4096 points)
-  --train-aerial-spacing M  aerial training clouds on an M m grid (default 20; evaluation keeps the 10 m grid)
-  --epochs N          training epochs (default 12)
-  --batch-size N      clouds per batch (default 32; sub-batches of 16)
-  --warmup-epochs N   learning-rate warm-up epochs (default 0)
-  --milestones LIST   epochs (after the warm-up) after which the learning rate falls x0.1 (default 9)
+                      worlds, four 800 m ground runs)
+  --epochs N          training epochs (default 40: the shipped model is epoch 40)
+  --milestones LIST   epochs (after the warm-up) after which the learning rate falls x0.1 (default 60: none
+                      within the 40 epochs)
+  --val-every N       validate every N epochs (default 5)
   --eval-worlds LIST  worlds the evaluate step describes (default: --worlds; each is ~2,800 clouds)
-  --checkpoint FILE   checkpoint to export (default RUN/best.ckpt)
-  --threads N         threads (default 2)
+  --checkpoint FILE   checkpoint to export (default RUN/latest.ckpt)
+  --threads N         threads (default 1: on 2 cores, one training thread ran faster than two)
   --bin DIR           the pcl_hfl_* tools (default: $PCL_HFL_BIN, else PATH)
   -h, --help          this help
 
@@ -53,20 +54,17 @@ DATA=/work/simbench
 RUN=/work/train-default
 MODELS="$HERE/models"
 CONFIG="$HERE/share/training/default.cfg"
+TRAIN_CONFIG="$HERE/share/training/compact.cfg"
 WORLDS=forest:1,forest:2,forest:3,urban:1,urban:2
 SCALE=standard
 SIM_ARGS="--size 500 --route-length 800 --runs 4 --scanners vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle"
-AERIAL_SPACING=20
-EPOCHS=12
+EPOCHS=40
 MANIFEST=
-VAL_EVERY=4
-VAL_AERIAL_EVERY=3
-WARMUP=0
-BATCH=32
-MILESTONES=9
+VAL_EVERY=5
+MILESTONES=60
 CHECKPOINT=
 EVAL_WORLDS=
-THREADS=2
+THREADS=1
 BIN=${PCL_HFL_BIN:-}
 COMMANDS=()
 while [ $# -gt 0 ]; do
@@ -75,24 +73,21 @@ while [ $# -gt 0 ]; do
     --run) RUN=${2:?}; shift 2 ;;
     --models) MODELS=${2:?}; shift 2 ;;
     --config) CONFIG=${2:?}; shift 2 ;;
+    --train-config) TRAIN_CONFIG=${2:?}; shift 2 ;;
     --worlds) WORLDS=${2:?}; shift 2 ;;
     --scale) SCALE=${2:?}; shift 2 ;;
     --simulate-args) SIM_ARGS=${2?}; shift 2 ;;
-    --train-aerial-spacing) AERIAL_SPACING=${2:?}; shift 2 ;;
     --epochs) EPOCHS=${2:?}; shift 2 ;;
     --manifest) MANIFEST=${2:?}; shift 2 ;;
     --val-every) VAL_EVERY=${2:?}; shift 2 ;;
-    --val-aerial-every) VAL_AERIAL_EVERY=${2:?}; shift 2 ;;
-    --batch-size) BATCH=${2:?}; shift 2 ;;
-    --warmup-epochs) WARMUP=${2:?}; shift 2 ;;
     --milestones) MILESTONES=${2:?}; shift 2 ;;
     --eval-worlds) EVAL_WORLDS=${2:?}; shift 2 ;;
     --checkpoint) CHECKPOINT=${2:?}; shift 2 ;;
     --threads) THREADS=${2:?}; shift 2 ;;
     --bin) BIN=${2:?}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
-    data|train|export|evaluate) COMMANDS+=("$1"); shift ;;
-    all) COMMANDS+=(data train export evaluate); shift ;;
+    data|scans|train|export|evaluate) COMMANDS+=("$1"); shift ;;
+    all) COMMANDS+=(data scans train export evaluate); shift ;;
     *) echo "train_default_model.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -101,43 +96,69 @@ tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1
 B="$DATA/benchmark"
 IFS=, read -r -a world_list <<<"$WORLDS"
 
-# The recipe (models/README.md says why): batches (default 32) in sub-batches of 16, lr 1e-3 after a warm-up
-# (default none), x0.1 after the milestones (default epoch 9); validation (default every 4 epochs) on each world's
-# validation disc, ground and aerial clouds alike, other runs only, true positive within 30 m (the CS-Wild-Places
-# threshold), each query rotated by a fixed random yaw.
-TRAIN_OPTS=(--batch-size "$BATCH" --batch-split-size 16 --lr 1e-3 --warmup-epochs "$WARMUP" --milestones "$MILESTONES"
-            --pos-dist 15 --neg-dist 60 --eval-dist 30 --val-skip-same-run --val-rotate-queries --val-every "$VAL_EVERY"
-            --save-every 10 --seed 42)
+S="$DATA/scans"
+
+# The recipe (models/README.md, attempt 3): the clouds the tools see (single scans with their ground, cut to 30 m),
+# batches of 32 in sub-batches of 16, Adam lr 1e-3 after 2 warm-up epochs, positives < 10 m, non-negatives < 40 m;
+# validation on each world's validation disc, other runs only, true positive within 10 m, each query turned by a
+# fixed random yaw.
+TRAIN_OPTS=(--crop-radius 30 --batch-size 32 --batch-split-size 16 --lr 1e-3 --warmup-epochs 2 --milestones "$MILESTONES"
+            --pos-dist 10 --neg-dist 40 --eval-dist 10 --val-skip-same-run --val-rotate-queries --val-every "$VAL_EVERY"
+            --save-every 5 --seed 42)
 
 do_data() {
-  local args=(--scale "$SCALE" --worlds "$WORLDS" --threads "$THREADS" --train-aerial-spacing "$AERIAL_SPACING")
+  local args=(--scale "$SCALE" --worlds "$WORLDS" --threads "$THREADS")
   [ -n "$BIN" ] && args+=(--bin "$BIN")
   [ -n "$SIM_ARGS" ] && args+=(--simulate-args "$SIM_ARGS")
   "$HERE/share/scripts/make_sim_benchmark.sh" "${args[@]}" "$DATA"
+}
+
+do_scans() {
+  local parts=() w name run_dir run
+  mkdir -p "$S/logs" || return 1
+  for w in "${world_list[@]}"; do
+    name="${w%%:*}_${w#*:}"
+    [ -f "$B/regions/${name}_test.txt" ] || { echo "train_default_model.sh: $name has no regions (run data first)" >&2; return 1; }
+    local manifests=()
+    for run_dir in "$DATA/worlds/$name/runs"/*/; do
+      run=$(basename "$run_dir")
+      "$(tool pcl_hfl_dataset)" submaps ground "$run_dir" --every-metres 3 --window-frames 0 --keep-ground --voxel 0.4 \
+        --radius 30 --min-points 1000 --run "${name}_$run" --threads "$THREADS" --resume \
+        --output "$S/submaps/$name/$run" >"$S/logs/submaps_${name}_$run.log" 2>&1 ||
+        { echo "train_default_model.sh: cutting $run_dir failed, see $S/logs/submaps_${name}_$run.log" >&2; return 1; }
+      manifests+=("$S/submaps/$name/$run/submaps.csv")
+    done
+    local val=()
+    [ -s "$B/regions/${name}_val.txt" ] && val=(--val-regions "$B/regions/${name}_val.txt")
+    "$(tool pcl_hfl_dataset)" split "${manifests[@]}" --test-regions "$B/regions/${name}_test.txt" "${val[@]}" \
+      --output-dir "$S/splits/$name" >"$S/logs/split_$name.log" 2>&1 ||
+      { echo "train_default_model.sh: splitting $name failed, see $S/logs/split_$name.log" >&2; return 1; }
+    parts+=("$S/splits/$name/train.csv")
+  done
+  # One manifest; world k (in --worlds order) shifted by k * 10 km in x so that worlds never neighbour.
+  awk -F, -v OFS=, 'FNR == 1 { k = files++; for (i = 1; i <= NF; i++) col[$i] = i; if (k == 0) print; next }
+    { $col["x"] = sprintf("%.3f", $col["x"] + 10000 * k); print }' "${parts[@]}" >"$S/train.csv.tmp" &&
+    mv "$S/train.csv.tmp" "$S/train.csv" || return 1
+  echo "train_default_model.sh: $S/train.csv: $(grep -c ',train,' "$S/train.csv") train, $(grep -c ',val,' "$S/train.csv") val" >&2
 }
 
 do_train() {
   mkdir -p "$RUN"
   local resume=()
   [ -f "$RUN/latest.ckpt" ] && resume=(--resume "$RUN/latest.ckpt")
-  local manifest=${MANIFEST:-$B/train.csv}
-  if [ "$VAL_AERIAL_EVERY" -gt 1 ]; then
-    awk -F, -v k="$VAL_AERIAL_EVERY" 'NR == 1 || !($6 == "val" && $5 ~ /_aerial$/) || (n++ % k == 0)' "$manifest" \
-      >"$RUN/train_manifest.csv" || return 1
-    manifest=$RUN/train_manifest.csv
-  fi
   echo "train_default_model.sh: training into $RUN ${resume[*]} (log $RUN/train.log)" >&2
-  "$(tool pcl_hfl_train)" --model-config "$CONFIG" --manifest "$manifest" --output-dir "$RUN" \
+  "$(tool pcl_hfl_train)" --model-config "$TRAIN_CONFIG" --manifest "${MANIFEST:-$S/train.csv}" --output-dir "$RUN" \
     --epochs "$EPOCHS" "${TRAIN_OPTS[@]}" --threads "$THREADS" --quiet "${resume[@]}" >>"$RUN/train.log" 2>&1
 }
 
 do_export() {
-  local ckpt=${CHECKPOINT:-$RUN/best.ckpt}
+  local ckpt=${CHECKPOINT:-$RUN/latest.ckpt}
   mkdir -p "$MODELS"
   # The trained network's weights alone, in the official .pth layout (a state dict), read back by every tool.
   "$(tool pcl_hfl_bench)" --model-config "$CONFIG" --weights "$ckpt" --save-weights "$MODELS/default.pth.tmp" &&
     mv "$MODELS/default.pth.tmp" "$MODELS/default.pth" || return 1
-  # The config it was trained with, naming its weights ([INFERENCE] weights=, relative to the config).
+  # The shipped config (the trained structure, its inference settings), naming its weights ([INFERENCE] weights=,
+  # relative to the config). Loading the weights with it above checked that the structures agree.
   {
     echo "# The pcl_hfl default model: HOTFormerLoc trained on the simulated benchmark (models/README.md)."
     echo "# Made by share/scripts/train_default_model.sh export from $(basename "$ckpt")."

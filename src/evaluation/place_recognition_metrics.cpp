@@ -65,7 +65,7 @@ RecallMetrics computeRecall(const std::vector<std::vector<std::size_t>>& retriev
 RecallMetrics meanMetrics(const std::vector<RecallMetrics>& parts) {
   RecallMetrics m;
   m.recall_at_n.assign(kNumNeighbours, 0.0);
-  std::size_t averaged = 0;
+  std::size_t averaged = 0, with_mrr = 0;
   for (const auto& p : parts) {
     m.num_queries += p.num_queries;
     m.num_evaluated += p.num_evaluated;
@@ -73,7 +73,7 @@ RecallMetrics meanMetrics(const std::vector<RecallMetrics>& parts) {
     ++averaged;
     for (int j = 0; j < kNumNeighbours; ++j) m.recall_at_n[j] += p.recall_at_n.at(j);
     m.recall_at_one_percent += p.recall_at_one_percent;
-    m.mrr += p.mrr;
+    if (!std::isnan(p.mrr)) m.mrr += p.mrr, ++with_mrr;
   }
   if (averaged == 0) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -84,7 +84,7 @@ RecallMetrics meanMetrics(const std::vector<RecallMetrics>& parts) {
   const double n = static_cast<double>(averaged);
   for (auto& v : m.recall_at_n) v /= n;
   m.recall_at_one_percent /= n;
-  m.mrr /= n;
+  m.mrr = with_mrr ? m.mrr / static_cast<double>(with_mrr) : std::numeric_limits<double>::quiet_NaN();
   return m;
 }
 

@@ -15,6 +15,58 @@ CoordinateSystem parseCoordinateSystem(const std::string& name) {
 
 std::string toString(CoordinateSystem c) { return c == CoordinateSystem::Cartesian ? "cartesian" : "cylindrical"; }
 
+YawAlignment parseYawAlignment(const std::string& name) {
+  if (name == "none") return YawAlignment::None;
+  if (name == "principal_axis") return YawAlignment::PrincipalAxis;
+  if (name == "centroid") return YawAlignment::Centroid;
+  throw InvalidInputError("unknown yaw alignment '" + name + "' (expected none, principal_axis or centroid)");
+}
+
+std::string toString(YawAlignment a) {
+  switch (a) {
+    case YawAlignment::PrincipalAxis: return "principal_axis";
+    case YawAlignment::Centroid: return "centroid";
+    case YawAlignment::None: break;
+  }
+  return "none";
+}
+
+float alignYaw(PointMatrix& points, YawAlignment mode) {
+  if (mode == YawAlignment::None || points.rows() == 0) return 0.0f;
+  // Moments in double: a 100k-point cloud's sums lose the axis in float.
+  const double n = double(points.rows());
+  double mx = 0, my = 0;
+  for (Eigen::Index i = 0; i < points.rows(); ++i) mx += points(i, 0), my += points(i, 1);
+  mx /= n, my /= n;
+  double heading = 0.0;
+  if (mode == YawAlignment::Centroid) {
+    if (mx == 0.0 && my == 0.0) return 0.0f;
+    heading = std::atan2(my, mx);
+  } else {
+    double sxx = 0, sxy = 0, syy = 0;
+    for (Eigen::Index i = 0; i < points.rows(); ++i) {
+      const double dx = points(i, 0) - mx, dy = points(i, 1) - my;
+      sxx += dx * dx, sxy += dx * dy, syy += dy * dy;
+    }
+    if (sxx == 0.0 && syy == 0.0) return 0.0f;
+    heading = 0.5 * std::atan2(2.0 * sxy, sxx - syy);  // the major axis of the 2x2 covariance
+    const double ux = std::cos(heading), uy = std::sin(heading);
+    double m3 = 0;
+    for (Eigen::Index i = 0; i < points.rows(); ++i) {
+      const double t = (points(i, 0) - mx) * ux + (points(i, 1) - my) * uy;
+      m3 += t * t * t;
+    }
+    if (m3 < 0.0) heading += heading > 0.0 ? -M_PI : M_PI;
+  }
+  const double c = std::cos(heading), s = std::sin(heading);
+  for (Eigen::Index i = 0; i < points.rows(); ++i) {
+    const double x = points(i, 0), y = points(i, 1);
+    points(i, 0) = static_cast<float>(c * x + s * y);
+    points(i, 1) = static_cast<float>(-s * x + c * y);
+  }
+  return static_cast<float>(heading);
+}
+
 NormalizationTransform unitBoxTransform(const PointMatrix& points) {
   if (points.rows() == 0) throw InvalidInputError("cannot normalise an empty cloud");
   // float32 throughout, in the order of the official Normalize(): centre, then one scalar scale.
@@ -92,8 +144,10 @@ PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& op
   if (points.rows() == 0)
     throw InvalidInputError("no point lies within the crop radius of " + std::to_string(options.crop_radius) + " m");
   const Eigen::Index num_cropped = raw.rows() - points.rows();
+  const float yaw = alignYaw(points, options.yaw_alignment);
   NormalizationTransform transform;
   if (options.normalize) transform = normalizeToUnitBox(points);
+  transform.yaw = yaw;
   const bool cylindrical = options.coordinates == CoordinateSystem::Cylindrical;
   PointMatrix kept = maskUnitBox(points, cylindrical);
   if (stats) {

@@ -114,6 +114,7 @@ const std::map<std::string, Setter>& inferenceKeys() {
       {"normalize_points", [](ModelConfig& c, const Field& f) { c.normalize_points = f.toBool(); }},
       {"val_batch_size", [](ModelConfig& c, const Field& f) { c.val_batch_size = f.toInt(); }},
       {"crop_radius", [](ModelConfig& c, const Field& f) { c.crop_radius = f.toDouble(); }},
+      {"yaw_alignment", [](ModelConfig& c, const Field& f) { c.yaw_alignment = lower(f.value); }},
       // The weights a shipped model comes with, relative to the config's folder (the default model).
       {"weights", [](ModelConfig& c, const Field& f) { c.weights_path = f.value; }},
   };
@@ -170,6 +171,7 @@ ModelConfig ModelConfig::fromString(const std::string& text, const std::string& 
       ~Guard() { searching = was; }
     } guard;
     for (const auto& name : guard.was ? std::vector<std::string>() : pcl_hfl::presetNames()) {
+      if (name == kDefaultPreset) continue;  // ours, trained on simulated data: it names no official dataset
       const std::string path = findModelFile(name + ".cfg");
       if (path == origin) continue;
       const ModelConfig preset = fromFile(path);
@@ -220,6 +222,7 @@ PreprocessingOptions ModelConfig::preprocessing() const {
   p.normalize = normalize_points;
   p.coordinates = parseCoordinateSystem(coordinates);
   p.crop_radius = crop_radius;
+  p.yaw_alignment = parseYawAlignment(yaw_alignment);
   return p;
 }
 
@@ -274,6 +277,8 @@ void ModelConfig::validate() const {
     bad("octree_depth", "too shallow: the coarsest pyramid level would be above depth 2");
   if (val_batch_size < 1) bad("val_batch_size", "must be >= 1");
   if (!(crop_radius >= 0.0) || !std::isfinite(crop_radius)) bad("crop_radius", "must be a finite number >= 0");
+  if (yaw_alignment != "none" && yaw_alignment != "principal_axis" && yaw_alignment != "centroid")
+    bad("yaw_alignment", "'" + io::clipped(yaw_alignment) + "' (none, principal_axis or centroid)");
 }
 
 }  // namespace pcl_hfl

@@ -61,6 +61,7 @@ io::ModelIdentity identityOf(const ModelSource& source, const ModelConfig& confi
     radius << config.crop_radius;
     id.preprocessing += ";crop=" + radius.str();
   }
+  if (config.yaw_alignment != "none") id.preprocessing += ";yaw=" + config.yaw_alignment;
   id.precision = toString(source.precision);
   return id;
 }

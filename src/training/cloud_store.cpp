@@ -7,8 +7,9 @@
 namespace pcl_hfl {
 namespace training {
 
-CloudStore::CloudStore(std::vector<datasets::ManifestEntry> entries, double crop_radius, std::size_t& budget)
-    : entries_(std::move(entries)), crop_radius_(crop_radius), cached_(entries_.size()) {
+CloudStore::CloudStore(std::vector<datasets::ManifestEntry> entries, const PreprocessingOptions& sensor_frame,
+                       std::size_t& budget)
+    : entries_(std::move(entries)), sensor_frame_(sensor_frame), cached_(entries_.size()) {
   for (std::size_t i = 0; i < entries_.size(); ++i) {
     auto c = load(i);
     const std::size_t bytes = static_cast<std::size_t>(c.size()) * sizeof(float);
@@ -27,9 +28,11 @@ const PointMatrix& CloudStore::get(std::size_t i, PointMatrix& scratch) const {
 
 PointMatrix CloudStore::load(std::size_t i) const {
   auto c = io::loadPointsPCD(entries_[i].file).points;
-  cropHorizontal(c, crop_radius_);  // in the sensor frame, before augmentation (as inference's crop_radius)
+  // In the sensor frame, before augmentation, as inference does them.
+  cropHorizontal(c, sensor_frame_.crop_radius);
   if (c.rows() == 0)
     throw InvalidInputError("cloud '" + entries_[i].file + "' has no finite point (within the crop radius)");
+  alignYaw(c, sensor_frame_.yaw_alignment);
   return c;
 }
 

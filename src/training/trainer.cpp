@@ -116,7 +116,7 @@ struct Trainer::Impl {
     for (std::size_t first = 0; first < n; first += batch) {
       std::vector<PointMatrix> chunk;
       for (std::size_t i = first; i < std::min(n, first + batch); ++i)
-        chunk.push_back(preparePoints(cloud(i), opt.model.preprocessing()));  // its crop was done at load: a no-op
+        chunk.push_back(preparePoints(cloud(i), opt.model.preprocessing()));  // crop and yaw done at load: no-ops
       parts.push_back(embedChunks(*net, {chunk}, device));
     }
     net->train();
@@ -305,8 +305,9 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
                             " clouds with a positive: nothing to train on (check --pos-dist and the positions)");
   if (val_entries.size() == 1) throw InvalidInputError("the 'val' split needs at least 2 clouds");
   std::size_t budget = o.cloud_cache_bytes;
-  s.train_clouds = std::make_unique<CloudStore>(train_entries, o.model.crop_radius, budget);
-  s.val_clouds = std::make_unique<CloudStore>(val_entries, o.model.crop_radius, budget);
+  const PreprocessingOptions sensor_frame = o.model.preprocessing();
+  s.train_clouds = std::make_unique<CloudStore>(train_entries, sensor_frame, budget);
+  s.val_clouds = std::make_unique<CloudStore>(val_entries, sensor_frame, budget);
   s.sampler = std::make_unique<BatchSampler>(s.tuples, o.batch_size, o.seed);
   o.augmentation.normalize = o.model.normalize_points;
   s.augmenter = std::make_unique<Augmenter>(o.augmentation, o.seed + 1);

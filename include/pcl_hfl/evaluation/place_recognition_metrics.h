@@ -34,7 +34,8 @@ RecallMetrics computeRecall(const std::vector<std::vector<std::size_t>>& retriev
 
 /** Element-wise mean: how `evaluate_dataset` combines pairs (AR@N summed / pair count, AR@1% and MRR averaged) and
  *  how the "average" row combines locations, over the parts that evaluated a query: a part without one (two runs
- *  that never meet) is all nan, which the official mean would spread to the whole table. Counts are summed over all
+ *  that never meet) is all nan, which the official mean would spread to the whole table. Likewise MRR is the mean
+ *  over the parts that have one (a part whose queries all missed the top 25 has none). Counts are summed over all
  *  parts; with no part evaluated the figures are nan. */
 RecallMetrics meanMetrics(const std::vector<RecallMetrics>& parts);
 

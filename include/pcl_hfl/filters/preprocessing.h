@@ -1,6 +1,7 @@
 #pragma once
 /** \file preprocessing.h The official evaluation preprocessing (spec §2.2–2.3), float32 operation for operation so
  *  that octree keys match the official code bit for bit. */
+#include <cmath>
 #include <cstddef>
 #include <string>
 
@@ -10,6 +11,22 @@
 namespace pcl_hfl {
 
 enum class CoordinateSystem { Cartesian, Cylindrical };
+
+/** How a cloud is turned about the vertical axis before normalisation (pcl_hfl extension, not in the official
+ *  pipeline). A learnt descriptor is not yaw-invariant; turning every cloud into a frame fixed by its own shape makes
+ *  a query seen from another heading look like the database cloud. */
+enum class YawAlignment {
+  None,
+  /** The horizontal principal axis of the points (largest eigenvector of the x-y covariance about their mean),
+   *  signed so that the third moment along it is positive, becomes +x. */
+  PrincipalAxis,
+  /** The direction from the sensor (origin) to the points' horizontal mean becomes +x. */
+  Centroid,
+};
+
+/** Parse "none" / "principal_axis" / "centroid". \throws InvalidInputError otherwise. */
+YawAlignment parseYawAlignment(const std::string& name);
+std::string toString(YawAlignment a);
 
 /** Parse "cartesian" / "cylindrical". \throws InvalidInputError otherwise. */
 CoordinateSystem parseCoordinateSystem(const std::string& name);
@@ -22,16 +39,24 @@ struct PreprocessingOptions {
    *  Not in the official pipeline: for models trained with pcl_hfl_train --crop-radius (360-degree scans whose
    *  far points would otherwise dominate the normalisation). */
   double crop_radius = 0.0;
+  /** Applied after the crop, before normalisation. */
+  YawAlignment yaw_alignment = YawAlignment::None;
 };
 
-/** The similarity applied by normalizeToUnitBox: p' = (p - centre) * scale. Identity when not normalising. */
+/** The transform preparePoints applies: a turn by -yaw about z (alignYaw), then normalizeToUnitBox's
+ *  p' = (p - centre) * scale. Identity when neither is asked for. */
 struct NormalizationTransform {
   Eigen::Vector3f centre = Eigen::Vector3f::Zero();
   float scale = 1.0f;
+  float yaw = 0.0f;  ///< radians: the cloud's own heading that alignYaw turned to +x
   /** One coordinate into the normalised frame, float32 as the official Normalize() computes it. */
   float forward(float v, int axis) const { return (v - centre[axis]) * scale; }
   /** Back to the input frame. */
-  Eigen::Vector3f inverse(const Eigen::Vector3f& normalised) const { return normalised / scale + centre; }
+  Eigen::Vector3f inverse(const Eigen::Vector3f& normalised) const {
+    const Eigen::Vector3f p = normalised / scale + centre;
+    const float c = std::cos(yaw), s = std::sin(yaw);
+    return {c * p.x() - s * p.y(), s * p.x() + c * p.y(), p.z()};
+  }
 };
 
 /** The official normalisation of \p points: centre = bbox centre, scale = 2 / (longest bbox extent + 1e-6).
@@ -40,6 +65,10 @@ NormalizationTransform unitBoxTransform(const PointMatrix& points);
 
 /** In place: p = (p - bbox_centre) * 2 / (longest bbox extent + 1e-6). \throws InvalidInputError if empty. */
 NormalizationTransform normalizeToUnitBox(PointMatrix& points);
+
+/** In place: turn \p points about z so that the heading \p mode defines becomes +x; returns that heading (radians;
+ *  0 for None or when the points define none, e.g. a single point). */
+float alignYaw(PointMatrix& points, YawAlignment mode);
 
 /** In place: keep the rows with x^2 + y^2 <= radius^2, in order (radius <= 0 keeps all). */
 void cropHorizontal(PointMatrix& points, double radius);
@@ -68,7 +97,7 @@ struct PreprocessingStats {
 /** Below this kept fraction the tools and the PCL classes warn that the preprocessing looks wrong. */
 constexpr double kLowKeptFraction = 0.05;
 
-/** The whole evaluation path: [crop], [normalise], mask, [cylindrical]. The result is what the octree is built from.
+/** The whole evaluation path: [crop], [align yaw], [normalise], mask, [cylindrical]. The result is what the octree is built from.
  *  \throws InvalidInputError if the cloud is empty or nothing survives the crop or the mask. */
 PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& options,
                           PreprocessingStats* stats = nullptr);

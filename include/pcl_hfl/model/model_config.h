@@ -56,6 +56,7 @@ struct ModelConfig {
   bool normalize_points = false;
   int val_batch_size = 128;
   double crop_radius = 0.0;  ///< pcl_hfl extension: PreprocessingOptions::crop_radius (0 = the official pipeline)
+  std::string yaw_alignment = "none";  ///< pcl_hfl extension: PreprocessingOptions::yaw_alignment
   /** False for a [MODEL]-only file whose model name matches no preset (an official *_cfg.txt of another name):
    *  its octree depth and normalisation are unknown until set, and preprocessing() refuses. */
   bool inference_known = true;
@@ -83,7 +84,8 @@ struct ModelConfig {
   /** Depth of pyramid level j (j = 0 is the finest): stage depth - 1 - j. */
   int getPyramidDepth(int j) const { return getStageDepth() - 1 - j; }
   bool useAdape() const { return !adape_mode.empty(); }
-  /** The inference preprocessing this config asks for (normalize_points, coordinates, crop_radius): the one
+  /** The inference preprocessing this config asks for (normalize_points, coordinates, crop_radius,
+   *  yaw_alignment): the one
    *  derivation DescriptorPipeline, loadModel and the trainer use. */
   PreprocessingOptions preprocessing() const;
   bool cylindrical() const { return coordinates == "cylindrical"; }
