@@ -122,6 +122,15 @@ TEST(DatasetTool, SubmapsSplitPicklesAndOfficialEvaluation) {
   EXPECT_EQ(database.entries.size(), DatasetManifest::fromCsv(tmp / "sub_aerial/submaps.csv").entries.size());
   for (const auto& q : queries.entries) EXPECT_TRUE(q.x >= 60 && q.x <= 100 && q.run != "aerial");
   for (const auto& t : train.entries) EXPECT_TRUE(t.x < 30 || t.x > 130) << t.x;
+  // A test region no run meets: the full split refuses its empty test sets; --train-only writes train.csv alone.
+  const std::string far = " --test-region box,5000,5000,5100,5100 --output-dir ";
+  EXPECT_EQ(run(kDataset + " split " + tmp / "sub_g1/submaps.csv" + far + tmp / "far_full", &out), 1) << out;
+  EXPECT_NE(out.find("empty"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(tmp / "far_full/train.csv"));  // nothing written before the refusal
+  ASSERT_EQ(run(kDataset + " split --train-only " + tmp / "sub_g1/submaps.csv" + far + tmp / "far", &out), 0) << out;
+  EXPECT_EQ(DatasetManifest::fromCsv(tmp / "far/train.csv").entries.size(),
+            DatasetManifest::fromCsv(tmp / "sub_g1/submaps.csv").entries.size());
+  EXPECT_FALSE(fs::exists(tmp / "far/queries.csv"));
 
   // pickles, and Python's pickle reads them.
   ASSERT_EQ(run(kDataset + " pickles --train " + tmp / "split/train.csv --database " + tmp / "split/database.csv" +

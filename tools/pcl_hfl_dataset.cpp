@@ -438,7 +438,7 @@ int split(int argc, char** argv) {
   std::vector<std::string> manifests, tests, vals;
   std::string regions_file, val_file, out_dir, database_runs, query_runs;
   ds::SplitOptions o;
-  bool whole_runs = false;
+  bool whole_runs = false, train_only = false;
   po::options_description opts(
       "Usage: pcl_hfl_dataset split MANIFEST... --test-region R... [--val-region R...] --output-dir DIR\n"
       "Splits submaps by regions (map coordinates) as the Wild-Places/CS-Wild-Places generators do: queries are\n"
@@ -460,6 +460,9 @@ int split(int argc, char** argv) {
       ("database-runs", po::value(&database_runs), "comma-separated runs forming the database (default: all)")
       ("query-runs", po::value(&query_runs), "comma-separated runs giving queries (default: the others)")
       ("database-whole-runs", po::bool_switch(&whole_runs), "every cloud of the database runs, not only in test regions")
+      ("train-only", po::bool_switch(&train_only),
+       "write train.csv only (training clouds of data whose test sets are made elsewhere: the runs need not meet "
+       "the test regions)")
       ("output-dir,o", po::value(&out_dir), "output folder");
   po::variables_map vm;
   if (!parseCommandLine(argc, argv, opts, vm, "manifest")) return kExitOk;
@@ -475,14 +478,11 @@ int split(int argc, char** argv) {
   makeDirectory(out_dir);
   ds::DatasetManifest train{s.train};
   train.entries.insert(train.entries.end(), s.val.begin(), s.val.end());
-  const auto write = [&](const char* name, std::vector<ds::ManifestEntry> entries) {
-    ds::DatasetManifest m{std::move(entries)};
-    if (m.entries.empty()) throw pcl_hfl::InvalidInputError(std::string("the split leaves ") + name + " empty");
-    m.writeCsv((fs::path(out_dir) / name).string());
-  };
-  write("train.csv", train.entries);
-  write("database.csv", s.database);
-  write("queries.csv", s.queries);
+  std::vector<std::pair<const char*, const std::vector<ds::ManifestEntry>*>> outputs = {{"train.csv", &train.entries}};
+  if (!train_only) outputs.insert(outputs.end(), {{"database.csv", &s.database}, {"queries.csv", &s.queries}});
+  for (const auto& [name, entries] : outputs)  // all checked before any is written
+    if (entries->empty()) throw pcl_hfl::InvalidInputError(std::string("the split leaves ") + name + " empty");
+  for (const auto& [name, entries] : outputs) ds::DatasetManifest{*entries}.writeCsv((fs::path(out_dir) / name).string());
   logInfo(std::string(kTool) + ": " + std::to_string(s.train.size()) + " train, " + std::to_string(s.val.size()) +
           " val, " + std::to_string(s.excluded) + " left out near the regions; " + std::to_string(s.database.size()) +
           " database, " + std::to_string(s.queries.size()) + " queries -> " + out_dir);

@@ -130,8 +130,9 @@ do_scans() {
     done
     local val=()
     [ -s "$B/regions/${name}_val.txt" ] && val=(--val-regions "$B/regions/${name}_val.txt")
+    # The test sets are the benchmark's: only train.csv is written.
     "$(tool pcl_hfl_dataset)" split "${manifests[@]}" --test-regions "$B/regions/${name}_test.txt" "${val[@]}" \
-      --output-dir "$S/splits/$name" >"$S/logs/split_$name.log" 2>&1 ||
+      --train-only --output-dir "$S/splits/$name" >"$S/logs/split_$name.log" 2>&1 ||
       { echo "train_default_model.sh: splitting $name failed, see $S/logs/split_$name.log" >&2; return 1; }
     parts+=("$S/splits/$name/train.csv")
   done
