@@ -14,7 +14,7 @@ fi
 BIN=${PCL_HFL_BIN:-$ROOT/${PCL_HFL_BUILD_DIR:-build}}
 OUT=${DEMO_OUT:-/tmp/pcl_hfl_demo}
 THREADS=${THREADS:-$(nproc)}
-# Seed 7: not one of the worlds the default model was trained on (forest 1, 2 and urban 1, 2).
+# Seed 7: not one of the worlds the default model was trained on (forests 1-3, towns 1-2).
 SEED=${SEED:-7}
 mkdir -p "$OUT"
 T0=$SECONDS

@@ -183,7 +183,14 @@ do_evaluate() {
     tail -n +2 "$B/meta/$name.csv" | cut -d, -f1 >"$E/$name.list"
     "$(tool pcl_hfl_describe)" "${model[@]}" --threads "$THREADS" --list "$E/$name.list" --combine --resume -q "$E/$name.desc" ||
       return 1
-    for split in "$name" "${name}_g2g"; do
+    local splits=("$name")
+    # Ground to ground needs two runs inside the test regions (a world whose other runs give no submap there has none).
+    if [ "$(awk -F, 'NR > 1 { print $5 }' "$B/splits/${name}_g2g/database.csv" 2>/dev/null | sort -u | grep -c .)" -ge 2 ]; then
+      splits+=("${name}_g2g")
+    else
+      echo "train_default_model.sh: $name: fewer than two ground runs in its test regions: no ground-to-ground" >&2
+    fi
+    for split in "${splits[@]}"; do
       "$(tool pcl_hfl_eval)" --database "$E/$name.desc" \
         --official-database "$B/pickles/${split}_evaluation_database.pickle" \
         --official-queries "$B/pickles/${split}_evaluation_query.pickle" --dataset-root "$B" \
