@@ -22,7 +22,7 @@ say() { printf '== [%3d s] %s\n' $((SECONDS - T0)) "$*" >&2; }
 
 # The model: the shipped default when its weights exist, else the same architecture with seeded random weights.
 if [ -f "$ROOT/models/default.pth" ] && [ -f "$ROOT/models/default.cfg" ]; then
-  MODEL=(--model-config "$ROOT/models/default.cfg")
+  MODEL=()   # no model flags: the tools' default
   say "model: the default model (models/default.cfg)"
 else
   MODEL=(--model-config "$ROOT/share/training/default.cfg" --random-weights --seed 1)
@@ -68,5 +68,10 @@ say "query: the top match of the first five queries (query rank name distance x 
 "$BIN/pcl_hfl_query" -i "$OUT/map.hfli" -k 1 "$OUT/queries.desc" | head -5
 say "score ${runs[1]} against the aerial map and against ${runs[0]} (true positive within 30 m, CS-Wild-Places)"
 "$BIN/pcl_hfl_eval" --database "$OUT/map.desc" --queries "$OUT/queries.desc" --metadata "$OUT/meta.csv" \
-  --threshold 30 --csv "$OUT/recall.csv" --plot "$OUT/recall.png" --map-plot "$OUT/map.png"
-say "done: $OUT/recall.png (recall@N), $OUT/map.png (bird's-eye: each query's top match, green right, red wrong)"
+  --threshold 30 --csv "$OUT/recall.csv" --plot "$OUT/recall.png"
+# One bird's-eye picture per database: drawn together, each query's two top matches would hide each other.
+for db in "${runs[0]}" aerial; do
+  "$BIN/pcl_hfl_eval" --database "$OUT/map.desc" --queries "$OUT/queries.desc" --metadata "$OUT/meta.csv" \
+    --threshold 30 --database-runs "$db" --map-plot "$OUT/map_$db.png" >/dev/null
+done
+say "done: $OUT/recall.png (recall@N), $OUT/map_${runs[0]}.png and $OUT/map_aerial.png (bird's-eye: each query's top match, green right, red wrong)"

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/io/atomic_file.h>
 
 #include "synthetic_scenes.h"
 #include "test_support.h"
@@ -75,6 +76,32 @@ TEST(DefaultModel, BeatsScanContextOnTheRealHkuLoop) {
   ASSERT_GE(recorded_ar1, 0) << out;
   ASSERT_GE(turned_ar1, 0) << out;
   EXPECT_NEAR(turned_ar1, recorded_ar1, 4.0);  // yaw alignment: a turned query scores as recorded (one query: 1.9)
+}
+
+TEST(DefaultModel, DemoRunsTheWholeJob) {
+  // The README's first command, on the tools already built: world, submaps, descriptors, index, query, scores and
+  // pictures, with the default model (no random-weights banner).
+  if (!pcl_hfl_test::pathExists(kBin + "/pcl_hfl_simulate")) GTEST_SKIP() << "the tools are not built";
+  pcl_hfl_test::TempDir tmp;
+  int rc = -1;
+  const std::string out = pcl_hfl_test::runCommand(
+      defaultModelRun("PCL_HFL_DEMO_SKIP_BUILD=1 PCL_HFL_BIN=" + quote(kBin) + " DEMO_OUT=" + quote(tmp.path()) +
+                      " THREADS=2 " + quote(kSource + "/scripts/demo.sh") + " 2>&1"),
+      &rc);
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_EQ(out.find("RANDOM WEIGHTS"), std::string::npos) << out;
+  EXPECT_NE(out.find("the default model"), std::string::npos) << out;
+  for (const char* f : {"recall.csv", "recall.png", "map_aerial.png", "map.hfli"})
+    EXPECT_TRUE(pcl_hfl_test::pathExists(tmp / f)) << f;
+  // Two pairs scored (the aerial map and the first ground run), each with all 22 queries of the second run evaluated.
+  std::istringstream csv(pcl_hfl::io::readFile(tmp / "recall.csv"));
+  int pairs = 0;
+  for (std::string line; std::getline(csv, line);)
+    if (line.rfind("pair,", 0) == 0) {
+      ++pairs;
+      EXPECT_NE(line.find(",22,22,"), std::string::npos) << line;
+    }
+  EXPECT_EQ(pairs, 2);
 }
 
 }  // namespace

@@ -330,6 +330,11 @@ TEST(Evaluation, MatchMapDrawsRightAndWrongTopMatches) {
   EXPECT_GT(pcl_hfl_test::countColour(pixels, 44, 160, 44), 10u);   // q1 -> db2, right
   EXPECT_GT(pcl_hfl_test::countColour(pixels, 214, 39, 40), 10u);   // q0 -> db1, wrong
   EXPECT_GT(pcl_hfl_test::countColour(pixels, 170, 170, 170), 4u);  // the database
+  // Only the database runs the evaluation used are drawn (pcl_hfl_eval --database-runs).
+  writeMatchMap(scratch / "other.png", report, s.db, s.q, s.meta, "MAP", {"a run nobody has"});
+  const auto other = pcl_hfl_test::decodePng(io::readFile(scratch / "other.png"));
+  EXPECT_LT(pcl_hfl_test::countColour(other, 170, 170, 170) + 4, pcl_hfl_test::countColour(pixels, 170, 170, 170));
+  EXPECT_GT(pcl_hfl_test::countColour(other, 44, 160, 44), 10u);
   EXPECT_THROW(writeMatchMap(scratch / "none.png", report, s.db, s.q, {}, "MAP"), InvalidInputError);
   EXPECT_FALSE(std::ifstream(scratch / "none.png").good());
 }

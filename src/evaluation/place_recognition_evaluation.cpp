@@ -361,7 +361,8 @@ void writePrecisionRecallPlot(const std::string& path, const EvaluationReport& r
 
 void writeMatchMap(const std::string& path, const EvaluationReport& report, const io::DescriptorSet& database,
                    const io::DescriptorSet& queries, const std::vector<PositionRecord>& metadata,
-                   const std::string& title) {
+                   const std::string& title, const std::vector<std::string>& database_runs) {
+  const std::unordered_set<std::string> drawn_runs(database_runs.begin(), database_runs.end());
   std::unordered_map<std::string, const PositionRecord*> by_name;
   for (const auto& r : metadata) by_name.emplace(r.name, &r);
   auto position = [&](const io::DescriptorSet& set, std::size_t row) -> const PositionRecord* {
@@ -381,7 +382,7 @@ void writeMatchMap(const std::string& path, const EvaluationReport& report, cons
     y1 = std::max(y1, r->position.y);
   };
   for (std::size_t i = 0; i < database.size(); ++i)
-    if (const auto* r = position(database, i)) {
+    if (const auto* r = position(database, i); r && (drawn_runs.empty() || drawn_runs.count(r->run))) {
       db.points.push_back({r->position.x, r->position.y});
       extend(r);
     }

@@ -103,11 +103,12 @@ std::vector<PrecisionRecallPoint> precisionRecall(const EvaluationReport& report
 void writePrecisionRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title = "");
 
 /** Bird's-eye PNG of the evaluation (equal axes, metres): the database positions, and every evaluated query's
- *  position joined to its top match, green when right, red when wrong. Atomic. \throws InvalidInputError when no
- *  position is known. */
+ *  position joined to its top match, green when right, red when wrong; with \p database_runs (the evaluation's
+ *  EvaluationOptions::database_runs) only those runs' database positions. Atomic. \throws InvalidInputError when
+ *  no position is known. */
 void writeMatchMap(const std::string& path, const EvaluationReport& report, const io::DescriptorSet& database,
                    const io::DescriptorSet& queries, const std::vector<retrieval::PositionRecord>& metadata,
-                   const std::string& title = "");
+                   const std::string& title = "", const std::vector<std::string>& database_runs = {});
 
 /** PNG of AR@N (0-100 %) over N = 1..25: one curve per location (and the average when there are several), under
  *  \p title (e.g. the model and the sets). Atomic write. */
