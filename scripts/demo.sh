@@ -65,7 +65,9 @@ say "describe $(wc -l <"$OUT/map.list") map submaps and $(wc -l <"$OUT/queries.l
 say "index the map"
 "$BIN/pcl_hfl_index" -o "$OUT/map.hfli" --positions "$OUT/meta.csv" "$OUT/map.desc"
 say "query: the top match of the first five queries (query rank name distance x y z)"
-"$BIN/pcl_hfl_query" -i "$OUT/map.hfli" -k 1 "$OUT/queries.desc" | head -5
+# (into a file first: piped into head, the query could die of SIGPIPE and, with pipefail, stop the demo)
+"$BIN/pcl_hfl_query" -i "$OUT/map.hfli" -k 1 "$OUT/queries.desc" >"$OUT/top_matches.tsv"
+head -6 "$OUT/top_matches.tsv"
 say "score ${runs[1]} against the aerial map and against ${runs[0]} (true positive within 30 m, CS-Wild-Places)"
 "$BIN/pcl_hfl_eval" --database "$OUT/map.desc" --queries "$OUT/queries.desc" --metadata "$OUT/meta.csv" \
   --threshold 30 --csv "$OUT/recall.csv" --plot "$OUT/recall.png"
