@@ -106,6 +106,7 @@ TEST(TrainingTool, TrainsWithACropAndRejectsBadOptions) {
   ASSERT_EQ(rc, 0) << out;
   const auto top = io::loadTorchArchive(scratch / "run/final.ckpt");
   EXPECT_DOUBLE_EQ(top.toDict().find("pcl_hfl_crop_radius")->toDouble(), 22.0);
+  EXPECT_EQ(top.toDict().find("pcl_hfl_yaw_alignment")->toString(), "none");
   pcl_hfl_test::runCommand(common + " --crop-radius -1 --output-dir " + (scratch / "bad") + " 2>&1", &rc);
   EXPECT_EQ(rc, 2);
   pcl_hfl_test::runCommand(common + " --output-dir " + (scratch / "none") + " --manifest-typo x 2>&1", &rc);

@@ -235,6 +235,7 @@ struct Trainer::Impl {
     if (ema) extra.push_back({"model_ema_state_dict", model::stateDictToPickle(model::stateDictOf(*ema, "module."))});
     extra.push_back({"best_avg_AR_1", best_ar1});
     extra.push_back({"pcl_hfl_crop_radius", opt.model.crop_radius});
+    extra.push_back({"pcl_hfl_yaw_alignment", opt.model.yaw_alignment});
     auto rng = PickleValue::dict();
     rng.toDict().set("sampler", sampler->getState());
     rng.toDict().set("augmentation", augmenter->getState());
