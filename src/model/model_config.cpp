@@ -277,8 +277,11 @@ void ModelConfig::validate() const {
     bad("octree_depth", "too shallow: the coarsest pyramid level would be above depth 2");
   if (val_batch_size < 1) bad("val_batch_size", "must be >= 1");
   if (!(crop_radius >= 0.0) || !std::isfinite(crop_radius)) bad("crop_radius", "must be a finite number >= 0");
-  if (yaw_alignment != "none" && yaw_alignment != "principal_axis" && yaw_alignment != "centroid")
+  try {
+    (void)parseYawAlignment(yaw_alignment);  // the one list of names
+  } catch (const InvalidInputError&) {
     bad("yaw_alignment", "'" + io::clipped(yaw_alignment) + "' (none, principal_axis or centroid)");
+  }
 }
 
 }  // namespace pcl_hfl

@@ -113,10 +113,12 @@ struct Trainer::Impl {
     net->eval();
     std::vector<at::Tensor> parts;
     const std::size_t batch = static_cast<std::size_t>(std::max(1, opt.val_batch_size));
+    // The whole inference preprocessing: the store's clouds are cropped and aligned already, but rotated validation
+    // queries and Trainer::describe's raw clouds need the alignment (as inference would give them).
+    const PreprocessingOptions preprocessing = opt.model.preprocessing();
     for (std::size_t first = 0; first < n; first += batch) {
       std::vector<PointMatrix> chunk;
-      for (std::size_t i = first; i < std::min(n, first + batch); ++i)
-        chunk.push_back(preparePoints(cloud(i), opt.model.preprocessing()));  // crop and yaw done at load: no-ops
+      for (std::size_t i = first; i < std::min(n, first + batch); ++i) chunk.push_back(preparePoints(cloud(i), preprocessing));
       parts.push_back(embedChunks(*net, {chunk}, device));
     }
     net->train();
