@@ -46,6 +46,10 @@ find_library(PCL_HFL_LZ4_LIBRARY NAMES lz4 REQUIRED)
 # Weights digests (src/io/digest.cpp): XXH3 hashes a 140 MB weights file in tens of milliseconds.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+# The inference forward's float32 products (src/model/inference_kernels.cpp): oneDNN's sgemm, the library LibTorch
+# itself ships (libdnnl2). Found directly: its CMake package asks for OpenCL, which the CPU build never uses.
+find_path(PCL_HFL_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h REQUIRED)
+find_library(PCL_HFL_DNNL_LIBRARY NAMES dnnl REQUIRED)
 # The lidar simulator's ray tracer (src/simulation): a real BVH with packet traversal instead of our own.
 find_package(embree 3.13 REQUIRED)
 
@@ -97,7 +101,9 @@ add_library(pcl_hfl::model ALIAS pcl_hfl_model)
 set_target_properties(pcl_hfl_model PROPERTIES EXPORT_NAME model)
 target_include_directories(pcl_hfl_model PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 # LibTorch stays private: public headers never include it, so consumers need no LibTorch CMake.
-target_link_libraries(pcl_hfl_model PUBLIC pcl_hfl_core PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
+target_include_directories(pcl_hfl_model SYSTEM PRIVATE ${PCL_HFL_DNNL_INCLUDE_DIR})
+target_link_libraries(pcl_hfl_model PUBLIC pcl_hfl_core
+                      PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json ${PCL_HFL_DNNL_LIBRARY})
 
 # The umbrella: both libraries.
 add_library(pcl_hfl INTERFACE)

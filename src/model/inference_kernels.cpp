@@ -3,9 +3,19 @@
 #include <algorithm>
 #include <cstring>
 
+#include <omp.h>
+#include <oneapi/dnnl/dnnl.h>
+
 #include <pcl_hfl/exceptions.h>
 
 #include "model/torch_threads.h"
+
+// oneDNN exports its bf16 x bf16 -> float32 GEMM (DNNL_API, src/cpu/gemm/gemm.hpp) without declaring it in the
+// public header of the 2.x series; the signature mirrors dnnl_sgemm with uint16_t bf16 operands.
+extern "C" dnnl_status_t dnnl_gemm_bf16bf16f32(char transa, char transb, dnnl_dim_t M, dnnl_dim_t N, dnnl_dim_t K,
+                                               float alpha, const std::uint16_t* A, dnnl_dim_t lda,
+                                               const std::uint16_t* B, dnnl_dim_t ldb, float beta, float* C,
+                                               dnnl_dim_t ldc);
 
 // One clone per instruction set, chosen by the loader (ifunc) on first call.
 #define PCL_HFL_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
@@ -188,7 +198,161 @@ void requireFloatRows(const at::Tensor& t, const char* what) {
     throw InvalidInputError(std::string(what) + ": contiguous float32 CPU tensor expected");
 }
 
+void requireRows(const at::Tensor& t, const char* what) {
+  if (t.scalar_type() != at::kFloat || t.dim() != 2 || t.stride(1) != 1 || !t.device().is_cpu())
+    throw InvalidInputError(std::string(what) + ": float32 CPU rows with unit column stride expected");
+}
+
+/** The right-hand side of a product: (K, N) or, transposed, (N, K) row-major, float32 or bf16. */
+struct ProductWeights {
+  const void* data = nullptr;
+  bool bf16 = false;
+  bool transposed = false;
+  std::int64_t K = 0, N = 0;
+};
+
+ProductWeights productWeights(const at::Tensor& w, bool transposed) {
+  if ((w.scalar_type() != at::kFloat && w.scalar_type() != at::kBFloat16) || w.dim() != 2 || !w.is_contiguous())
+    throw InvalidInputError("matrix product: contiguous 2-d float32 or bf16 weights expected");
+  ProductWeights p;
+  p.data = w.data_ptr();
+  p.bf16 = w.scalar_type() == at::kBFloat16;
+  p.transposed = transposed;
+  p.K = w.size(transposed ? 1 : 0);
+  p.N = w.size(transposed ? 0 : 1);
+  return p;
+}
+
+/** float32 -> bf16, rounding to nearest even (LibTorch's conversion; NaN stays NaN). */
+PCL_HFL_CLONES void toBf16Rows(const float* src, std::int64_t lds, std::int64_t M, std::int64_t K, std::uint16_t* dst) {
+  for (std::int64_t r = 0; r < M; ++r) {
+    const float* row = src + r * lds;
+    std::uint16_t* out = dst + r * K;
+#pragma omp simd
+    for (std::int64_t j = 0; j < K; ++j) {
+      std::uint32_t u;
+      std::memcpy(&u, row + j, sizeof(u));
+      const bool nan = (u & 0x7fffffffu) > 0x7f800000u;
+      out[j] = static_cast<std::uint16_t>(nan ? (u >> 16) | 0x40u : (u + 0x7fffu + ((u >> 16) & 1u)) >> 16);
+    }
+  }
+}
+
+/** C (M, N) = A (M, K) B [+ bias] [+ C] on the calling thread, row-major with the leading dimensions given; bf16
+ *  weights multiply A rounded to bf16 (\p scratch: M*K values) with float32 accumulation. Inside a parallel region
+ *  oneDNN runs the product on the calling thread. */
+void productRows(const float* a, std::int64_t lda, std::int64_t M, const ProductWeights& b, const float* bias,
+                 float* c, std::int64_t ldc, bool accumulate, std::vector<std::uint16_t>& scratch) {
+  const std::int64_t K = b.K, N = b.N;
+  if (M <= 0 || N <= 0) return;
+  float beta = accumulate ? 1.0f : 0.0f;
+  if (bias) {
+    for (std::int64_t r = 0; r < M; ++r) {
+      float* row = c + r * ldc;
+      if (accumulate)
+        for (std::int64_t j = 0; j < N; ++j) row[j] += bias[j];
+      else
+        std::memcpy(row, bias, static_cast<std::size_t>(N) * sizeof(float));
+    }
+    beta = 1.0f;
+  }
+  if (K == 0) {
+    if (beta == 0.0f)
+      for (std::int64_t r = 0; r < M; ++r) std::memset(c + r * ldc, 0, static_cast<std::size_t>(N) * sizeof(float));
+    return;
+  }
+  const char tb = b.transposed ? 'T' : 'N';
+  const std::int64_t ldb = b.transposed ? K : N;
+  if (!b.bf16) {
+    dnnl_sgemm('N', tb, M, N, K, 1.0f, a, lda, static_cast<const float*>(b.data), ldb, beta, c, ldc);
+    return;
+  }
+  scratch.resize(static_cast<std::size_t>(M * K));
+  toBf16Rows(a, lda, M, K, scratch.data());
+  dnnl_gemm_bf16bf16f32('N', tb, M, N, K, 1.0f, scratch.data(), K, static_cast<const std::uint16_t*>(b.data), ldb,
+                        beta, c, ldc);
+}
+
+/** Threads for \p units independent pieces of work: kernelThreads(), one inside a parallel region. */
+int threadsFor(std::int64_t units) {
+  return static_cast<int>(
+      std::max<std::int64_t>(1, std::min<std::int64_t>(omp_in_parallel() ? 1 : kernelThreads(), units)));
+}
+
 }  // namespace
+
+void linearInto(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias, const at::Tensor& out,
+                bool accumulate) {
+  requireRows(x, "linear input");
+  requireRows(out, "linear output");
+  const auto wc = w.contiguous();
+  const auto bc = bias.defined() ? bias.contiguous() : bias;
+  const ProductWeights pw = productWeights(wc, true);
+  if (pw.K != x.size(1) || out.size(0) != x.size(0) || out.size(1) != pw.N || (bc.defined() && bc.numel() != pw.N))
+    throw InvalidInputError("linear: shapes of input, weight, bias and output do not fit");
+  const std::int64_t M = x.size(0), lda = x.stride(0), ldc = out.stride(0);
+  const float* a = x.data_ptr<float>();
+  const float* bs = bc.defined() ? bc.data_ptr<float>() : nullptr;
+  float* c = out.data_ptr<float>();
+  // The rows split over the threads, at least 64 each (smaller parts cost more in packing than they gain).
+#pragma omp parallel num_threads(threadsFor(M / 64))
+  {
+    const int t = omp_get_thread_num(), n = omp_get_num_threads();
+    const std::int64_t first = M * t / n, last = M * (t + 1) / n;
+    std::vector<std::uint16_t> scratch;
+    productRows(a + first * lda, lda, last - first, pw, bs, c + first * ldc, ldc, accumulate, scratch);
+  }
+}
+
+at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias) {
+  const auto rows = x.reshape({-1, x.size(-1)});
+  auto out = at::empty({rows.size(0), w.size(0)}, x.options());
+  linearInto(rows.stride(1) == 1 ? rows : rows.contiguous(), w, bias, out);
+  auto shape = x.sizes().vec();
+  shape.back() = w.size(0);
+  return out.view(shape);
+}
+
+at::Tensor octreeConv(const at::Tensor& x_in, const at::Tensor& idx_in, const at::Tensor& w_in, const at::Tensor& bias) {
+  const auto x = x_in.contiguous();
+  requireFloatRows(x, "octreeConv input");
+  const auto idx = idx_in.contiguous();
+  const auto w = w_in.contiguous();
+  const std::int64_t N = x.size(0), C = x.size(1), rows = idx.size(0), kdim = idx.dim() == 2 ? idx.size(1) : 0;
+  const ProductWeights pw = productWeights(w, false);
+  if (idx.scalar_type() != at::kInt || kdim == 0 || pw.K != kdim * C || (bias.defined() && bias.numel() != pw.N))
+    throw InvalidInputError("octreeConv: (rows, k) int32 indices, (k*Cin, Cout) weights and (Cout) bias expected");
+  const std::int64_t K = pw.K, cout = pw.N;
+  auto out = at::empty({rows, cout}, x.options());
+  const auto bc = bias.defined() ? bias.contiguous() : bias;
+  const float* xs = x.data_ptr<float>();
+  const std::int32_t* is = idx.data_ptr<std::int32_t>();
+  const float* bs = bc.defined() ? bc.data_ptr<float>() : nullptr;
+  float* os = out.data_ptr<float>();
+  // Blocks of rows gathered into a per-thread buffer of about 1 MiB (at least 64 rows), one product per block.
+  const std::int64_t block = std::max<std::int64_t>(64, (std::int64_t(1) << 18) / std::max<std::int64_t>(K, 1));
+  const std::int64_t blocks = (rows + block - 1) / block;
+#pragma omp parallel num_threads(threadsFor(blocks))
+  {
+    std::vector<float> g(static_cast<std::size_t>(std::min(block, rows) * K));
+    std::vector<std::uint16_t> scratch;
+#pragma omp for schedule(static)
+    for (std::int64_t bi = 0; bi < blocks; ++bi) {
+      const std::int64_t first = bi * block, n = std::min(block, rows - first);
+      for (std::int64_t r = 0; r < n; ++r)
+        for (std::int64_t k = 0; k < kdim; ++k) {
+          const std::int64_t src = is[(first + r) * kdim + k];
+          float* dst = g.data() + r * K + k * C;
+          if (src >= 0 && src < N)
+            std::memcpy(dst, xs + src * C, static_cast<std::size_t>(C) * sizeof(float));
+          else
+            std::memset(dst, 0, static_cast<std::size_t>(C) * sizeof(float));
+        }
+      productRows(g.data(), K, n, pw, bs, os + first * cout, cout, false, scratch);
+    }
+  }
+  return out;
+}
 
 at::Tensor depthwiseConv(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& w) {
   requireFloatRows(x, "depthwiseConv input");
@@ -204,8 +368,7 @@ at::Tensor depthwiseConv(const at::Tensor& x, const at::Tensor& neighbours, cons
   const float* ws = wc.data_ptr<float>();
   float* os = out.data_ptr<float>();
   const std::int64_t block = 256;  // rows per task
-  const int threads = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(kernelThreads(), N / block)));
-#pragma omp parallel for schedule(static) num_threads(threads)
+#pragma omp parallel for schedule(static) num_threads(threadsFor(N / block))
   for (std::int64_t first = 0; first < N; first += block)
     depthwiseRows(xs, idx, ws, N, C, first, std::min(N, first + block), os);
   return out;
@@ -222,8 +385,7 @@ at::Tensor windowAttention(const at::Tensor& qkv_in, int heads, float scale, con
   const float* table = rpe ? rpe->table.data_ptr<float>() : nullptr;
   const std::int64_t cols = rpe ? rpe->table.size(1) : 0;
   // Windows are independent: split over the threads (no LibTorch calls inside), each with its own scratch.
-  const int threads = static_cast<int>(std::max<std::int64_t>(1, std::min<std::int64_t>(kernelThreads(), W)));
-#pragma omp parallel num_threads(threads)
+#pragma omp parallel num_threads(threadsFor(W))
   {
     std::vector<float> kt(static_cast<std::size_t>(H * d * T)), v(static_cast<std::size_t>(H * T * d)),
         s(static_cast<std::size_t>(T));

@@ -14,6 +14,23 @@
 namespace pcl_hfl {
 namespace model {
 
+/** out = x @ w^T + bias for float32 rows without autograd (Linear's layout: \p w (N, K), \p bias (N) or undefined).
+ *  oneDNN's sgemm, the rows split over kernelThreads() with one single-threaded product per thread: independent of
+ *  OpenBLAS's kernel choice (OPENBLAS_CORETYPE), in the same libgomp team as the other kernels, and 1.6-2x
+ *  OpenBLAS's own two threads for the network's shapes (docs/benchmarks.md). A bf16 \p w (bf16 mode) multiplies
+ *  the rows rounded to bf16, accumulating in float32 (oneDNN's gemm_bf16bf16f32).
+ *  \param x (M, K) rows with unit column stride. \param out (M, N) rows (may be a narrow of a larger tensor); with
+ *  \p accumulate the product and bias are added to what \p out holds. */
+void linearInto(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias, const at::Tensor& out,
+                bool accumulate = false);
+at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias);
+
+/** ocnn's octree convolution without autograd: out[n] = sum_k x[idx[n, k]] @ w[k] (+ bias), rows gathered block by
+ *  block into per-thread buffers (no padded copy of \p x, no whole-layer gather) and multiplied as linearInto does.
+ *  \param x (N, Cin) float, \param idx (rows, k) int32 where N (or any value outside [0, N)) means "missing" (zeros),
+ *  \param w (k*Cin, Cout), \param bias (Cout) or undefined. */
+at::Tensor octreeConv(const at::Tensor& x, const at::Tensor& idx, const at::Tensor& w, const at::Tensor& bias);
+
 /** Depth-wise 3x3x3 octree convolution: out[n] = sum_k w[k] * x[idx[n, k]] (rows, channel-wise product).
  *  \param x (N, C) float, \param neighbours (N, 27) int32 where the value N means "missing", \param w (27, C). */
 at::Tensor depthwiseConv(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& w);

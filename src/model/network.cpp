@@ -96,8 +96,9 @@ LinearImpl::LinearImpl(int in, int out) {
 }
 
 at::Tensor LinearImpl::forward(const at::Tensor& x) {
-  if (!weight_bf16.defined()) return at::linear(x, weight, bias);
-  return at::linear(x.to(at::kBFloat16), weight_bf16).to(at::kFloat).add_(bias);
+  // Without autograd (inference, the only place bf16 copies exist) the product is ours: inference_kernels.h.
+  if (at::GradMode::is_enabled()) return at::linear(x, weight, bias);
+  return model::linear(x, weight_bf16.defined() ? weight_bf16 : weight, bias);
 }
 
 OctreeConvImpl::OctreeConvImpl(int kdim, int in, int out, bool with_bias) {
@@ -106,20 +107,16 @@ OctreeConvImpl::OctreeConvImpl(int kdim, int in, int out, bool with_bias) {
 }
 
 at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
+  if (!at::GradMode::is_enabled())
+    return octreeConv(x, idx, weights_bf16.defined() ? weights_bf16 : weights.view({-1, weights.size(2)}), bias);
   // Gather (rows, k*Cin) and multiply once by W viewed as (k*Cin, Cout), as ocnn does; in row chunks so the gather
-  // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults). In bf16
-  // mode the rows are gathered as bf16 (half the bytes).
-  const bool bf16 = weights_bf16.defined();
-  const auto xz = withZeroRow(bf16 ? x.to(at::kBFloat16) : x);
-  const auto w = bf16 ? weights_bf16 : weights.view({-1, weights.size(2)});
+  // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults).
+  const auto xz = withZeroRow(x);
+  const auto w = weights.view({-1, weights.size(2)});
   const std::int64_t rows = idx.size(0), kdim = idx.size(1);
   const std::int64_t chunk = std::max<std::int64_t>(256, chunk_bytes.load() / (kdim * x.size(1) * 4));
   auto conv = [&](std::int64_t first, std::int64_t n) {
     const auto g = xz.index_select(0, idx.narrow(0, first, n).reshape({-1})).view({n, -1});
-    if (bf16) {
-      auto y = at::mm(g, w).to(at::kFloat);
-      return bias.defined() ? y.add_(bias) : y;
-    }
     return bias.defined() ? at::addmm(bias, g, w) : at::mm(g, w);
   };
   if (rows <= chunk) return conv(0, rows);
@@ -178,16 +175,9 @@ at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
     const std::int64_t n = std::min(chunk, rows - s);
     auto h = fc1->forward(x.narrow(0, s, n));
     at::gelu_(h);
-    auto o = out.narrow(0, s, n);  // rows of a contiguous tensor: the products land in place
-    if (fc2->weight_bf16.defined()) {
-      o.copy_(fc2->forward(h));
-      if (skip.defined()) o.add_(skip.narrow(0, s, n));
-    } else if (skip.defined()) {
-      at::add_out(o, skip.narrow(0, s, n), fc2->bias);
-      o.addmm_(h, fc2->weight.t());
-    } else {
-      at::addmm_out(o, fc2->bias, h, fc2->weight.t());
-    }
+    auto o = out.narrow(0, s, n);  // rows of a contiguous tensor: the product lands in place, onto the skip rows
+    if (skip.defined()) o.copy_(skip.narrow(0, s, n));
+    linearInto(h, fc2->weight_bf16.defined() ? fc2->weight_bf16 : fc2->weight, fc2->bias, o, skip.defined());
   }
   return out;
 }

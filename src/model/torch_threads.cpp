@@ -1,8 +1,9 @@
-// LibTorch's intra-op pool and the inference kernels' OpenMP loops follow pcl_hfl::setNumThreads (see
-// src/threading.cpp): one thread each while OpenBLAS holds the cores for the network's matrix products, all of them
-// otherwise. Between two products an OpenMP team's workers spin-wait (libgomp's default policy) on the cores that
-// OpenBLAS's threads need next: with the kernels on both of 2 cores the full model took 0.73-0.80 s per cloud and
-// the default-size model 0.151 s, with them on one 0.51-0.58 s and 0.049 s (docs/benchmarks.md).
+// The model library's threads, following pcl_hfl::setNumThreads (see src/threading.cpp). The inference forward's
+// matrix products and kernels (inference_kernels.cpp: oneDNN's sgemm split by rows, attention, depth-wise conv) run
+// in libgomp teams of all the threads. LibTorch's own element-wise ops stay on one thread while OpenBLAS holds the
+// cores (training's products and a few small ones): two spin-waiting pools on one pair of cores fought (the full
+// model 0.73-0.80 s per cloud instead of 0.51-0.58 s; with LibTorch's ops on two threads beside the products of
+// inference_kernels.cpp, 0.58 s instead of 0.23 s: docs/benchmarks.md).
 #include "model/torch_threads.h"
 
 #include <atomic>
@@ -19,9 +20,8 @@ std::atomic<int> g_kernel_threads{1};
 
 [[maybe_unused]] const bool registered = [] {
   pcl_hfl::detail::addThreadCountListener([](int threads, bool blas_has_threads) {
-    const int own = blas_has_threads ? 1 : threads;
-    at::set_num_threads(own);
-    g_kernel_threads = own;
+    at::set_num_threads(blas_has_threads ? 1 : threads);
+    g_kernel_threads = threads;
   });
   return true;
 }();

@@ -3,7 +3,7 @@
 namespace pcl_hfl {
 namespace model {
 
-/** Threads for the inference kernels' loops (inference_kernels.cpp): one while OpenBLAS holds the cores. */
+/** Threads for the inference kernels and products (inference_kernels.cpp): pcl_hfl::getNumThreads(). */
 int kernelThreads();
 
 }  // namespace model
