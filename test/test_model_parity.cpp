@@ -17,6 +17,7 @@
 #include <pcl_hfl/model/model_loading.h>
 #include <pcl_hfl/threading.h>
 
+#include "model/inference_kernels.h"
 #include "model/network.h"
 #include "fixture_support.h"
 #include "test_support.h"
@@ -301,3 +302,39 @@ INSTANTIATE_TEST_SUITE_P(Fixtures, ModelParity, ::testing::Values("tiny-cswp", "
                          });
 
 }  // namespace
+
+// The inference products and the fused MLP against LibTorch's ops, on shapes that exercise the row splits, the
+// blocks and their remainders, missing convolution neighbours and the GELU's whole range.
+TEST(InferenceKernels, ProductsMlpAndConvolutionMatchLibTorch) {
+  pcl_hfl::setNumThreads(2);
+  torch::NoGradGuard no_grad;
+  at::manual_seed(5);
+  const auto x = at::randn({301, 48}) * 3.0;  // GELU sees -15 .. 15
+  const auto w1 = at::randn({96, 48}) * 0.2, b1 = at::randn({96}), w2 = at::randn({40, 96}) * 0.2, b2 = at::randn({40});
+  const auto skip = at::randn({301, 40});
+  auto maxAbs = [](const at::Tensor& a, const at::Tensor& b) { return (a - b).abs().max().item<double>(); };
+  EXPECT_LT(maxAbs(pcl_hfl::model::linear(x, w1, b1), at::linear(x, w1, b1)), 1e-5);
+  EXPECT_LT(maxAbs(pcl_hfl::model::linear(x, w1, at::Tensor()), at::linear(x, w1)), 1e-5);
+  const auto reference = skip + at::linear(at::gelu(at::linear(x, w1, b1)), w2, b2);
+  EXPECT_LT(maxAbs(pcl_hfl::model::mlp(x, w1, b1, w2, b2, skip), reference), 1e-5);
+  EXPECT_LT(maxAbs(pcl_hfl::model::mlp(x, w1, b1, w2, b2, at::Tensor()), reference - skip), 1e-5);
+  const auto g = at::linspace(-12.0, 12.0, 4801).view({-1, 1});
+  const auto eye = at::ones({1, 1});
+  const auto gelu = pcl_hfl::model::mlp(g, eye, at::zeros({1}), eye, at::zeros({1}), at::Tensor());
+  EXPECT_LT(((gelu - at::gelu(g)).abs() / g.abs().clamp_min(1.0)).max().item<double>(), 2e-7);  // ~ float rounding
+
+  // ocnn's convolution: 27 neighbours per row, every 7th missing (the value N).
+  const std::int64_t N = 200, C = 8, rows = 150, K = 27;
+  const auto feats = at::randn({N, C});
+  auto idx = at::randint(0, N, {rows, K}, at::kInt);
+  idx.view({-1}).index_put_({at::arange(0, rows * K, 7)}, static_cast<int>(N));
+  const auto w = at::randn({K * C, 24}), bias = at::randn({24});
+  const auto gathered = at::constant_pad_nd(feats, {0, 0, 0, 1}).index_select(0, idx.view({-1}).to(at::kLong));
+  const auto expected = at::addmm(bias, gathered.view({rows, K * C}), w);
+  EXPECT_LT(maxAbs(pcl_hfl::model::octreeConv(feats, idx, w, bias), expected), 1e-4);
+  // bf16 weights: the products of rows rounded to bf16 stay near the float32 ones.
+  const auto bf = pcl_hfl::model::octreeConv(feats, idx, w.to(at::kBFloat16), bias);
+  EXPECT_LT(maxAbs(bf, expected) / expected.abs().max().item<double>(), 2e-2);
+  EXPECT_THROW(pcl_hfl::model::octreeConv(feats, idx, w.narrow(0, 0, 10).contiguous(), bias), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(pcl_hfl::model::linear(x, w2, b2), pcl_hfl::InvalidInputError);
+}

@@ -99,6 +99,28 @@ inline void weightedRows(const float* __restrict p, const float* __restrict v, s
   store(out, (a0 + a1) + (a2 + a3));
 }
 
+/** GELU(x) = x/2 (1 + erf(x / sqrt 2)) in place (nn.GELU's exact form), with erf from Abramowitz & Stegun 7.1.26
+ *  (|error| <= 1.5e-7, about float32's rounding of the result): 16 lanes at a time. */
+PCL_HFL_CLONES
+void geluRows(float* __restrict x, std::int64_t n) {
+  auto gelu = [](Vec v) {
+    const Vec z = v * 0.70710678118654752f;
+    const Vec a = z < 0.0f ? -z : z;
+    const Vec t = 1.0f / (1.0f + 0.3275911f * a);
+    const Vec p = t * (0.254829592f + t * (-0.284496736f + t * (1.421413741f + t * (-1.453152027f + t * 1.061405429f))));
+    const Vec e = 1.0f - p * expApprox(-(a * a));  // erf(|z|)
+    return 0.5f * v * (1.0f + (z < 0.0f ? -e : e));
+  };
+  std::int64_t i = 0;
+  for (; i + kLanes <= n; i += kLanes) store(x + i, gelu(load<Vec>(x + i)));
+  if (i < n) {
+    Vec tail = {};
+    std::memcpy(&tail, x + i, static_cast<std::size_t>(n - i) * sizeof(float));
+    tail = gelu(tail);
+    std::memcpy(x + i, &tail, static_cast<std::size_t>(n - i) * sizeof(float));
+  }
+}
+
 PCL_HFL_CLONES
 void depthwiseRows(const float* __restrict x, const std::int32_t* __restrict idx, const float* __restrict w,
                    std::int64_t N, std::int64_t C, std::int64_t first, std::int64_t last, float* __restrict out) {
@@ -311,6 +333,43 @@ at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bi
   auto shape = x.sizes().vec();
   shape.back() = w.size(0);
   return out.view(shape);
+}
+
+at::Tensor mlp(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
+               const at::Tensor& b2, const at::Tensor& skip_in) {
+  const auto x = x_in.contiguous();
+  requireFloatRows(x, "mlp input");
+  const auto w1c = w1.contiguous(), w2c = w2.contiguous(), b1c = b1.contiguous(), b2c = b2.contiguous();
+  const ProductWeights p1 = productWeights(w1c, true), p2 = productWeights(w2c, true);
+  const std::int64_t M = x.size(0), hidden = p1.N, cout = p2.N;
+  const auto skip = skip_in.defined() ? skip_in.contiguous() : skip_in;
+  if (p1.K != x.size(1) || p2.K != hidden || b1c.numel() != hidden || b2c.numel() != cout ||
+      (skip.defined() && (skip.scalar_type() != at::kFloat || skip.size(0) != M || skip.numel() != M * cout)))
+    throw InvalidInputError("mlp: shapes of input, weights, biases and skip do not fit");
+  auto out = skip.defined() ? skip.clone() : at::empty({M, cout}, x.options());
+  const float* xs = x.data_ptr<float>();
+  const float* bs1 = b1c.data_ptr<float>();
+  const float* bs2 = b2c.data_ptr<float>();
+  float* os = out.data_ptr<float>();
+  // Blocks of rows whose hidden activations (at most 1 MiB per thread) stay in cache between the two products, and
+  // at least one block per thread (the pyramid's coarse levels hold a few hundred rows).
+  const std::int64_t most = std::max<std::int64_t>(16, (std::int64_t(1) << 18) / std::max<std::int64_t>(hidden, 1));
+  const std::int64_t per_thread = (M + kernelThreads() - 1) / kernelThreads();
+  const std::int64_t block = std::max<std::int64_t>(1, std::min(most, per_thread));
+  const std::int64_t blocks = (M + block - 1) / block;
+#pragma omp parallel num_threads(threadsFor(blocks))
+  {
+    std::vector<float> h(static_cast<std::size_t>(std::min(block, M) * hidden));
+    std::vector<std::uint16_t> scratch;
+#pragma omp for schedule(static)
+    for (std::int64_t bi = 0; bi < blocks; ++bi) {
+      const std::int64_t first = bi * block, n = std::min(block, M - first);
+      productRows(xs + first * p1.K, p1.K, n, p1, bs1, h.data(), hidden, false, scratch);
+      geluRows(h.data(), n * hidden);
+      productRows(h.data(), hidden, n, p2, bs2, os + first * cout, cout, skip.defined(), scratch);
+    }
+  }
+  return out;
 }
 
 at::Tensor octreeConv(const at::Tensor& x_in, const at::Tensor& idx_in, const at::Tensor& w_in, const at::Tensor& bias) {

@@ -25,6 +25,12 @@ void linearInto(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias
                 bool accumulate = false);
 at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias);
 
+/** skip + fc2(GELU(fc1(x))) without autograd: blocks of rows over the threads, each block's hidden activations kept
+ *  in a per-thread buffer between the two products (as linearInto; float32 or bf16 weights). \param x (M, C),
+ *  \param w1 (hidden, C), \param w2 (Cout, hidden), \param skip (M, Cout) or undefined. */
+at::Tensor mlp(const at::Tensor& x, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
+               const at::Tensor& b2, const at::Tensor& skip);
+
 /** ocnn's octree convolution without autograd: out[n] = sum_k x[idx[n, k]] @ w[k] (+ bias), rows gathered block by
  *  block into per-thread buffers (no padded copy of \p x, no whole-layer gather) and multiplied as linearInto does.
  *  \param x (N, Cin) float, \param idx (rows, k) int32 where N (or any value outside [0, N)) means "missing" (zeros),

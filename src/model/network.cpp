@@ -167,19 +167,8 @@ at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
     const auto y = fc2->forward(at::gelu(fc1->forward(x)));
     return skip.defined() ? skip + y : y;
   }
-  // Row chunks keep the 4x-wide hidden rows small; fc2 accumulates into the output rows (with the skip rows and
-  // the bias already there), so no separate copy or residual pass.
-  const std::int64_t chunk = std::max<std::int64_t>(256, chunk_bytes.load() / (fc1->weight.size(0) * 4));
-  auto out = at::empty({rows, fc2->weight.size(0)}, x.options());
-  for (std::int64_t s = 0; s < rows; s += chunk) {
-    const std::int64_t n = std::min(chunk, rows - s);
-    auto h = fc1->forward(x.narrow(0, s, n));
-    at::gelu_(h);
-    auto o = out.narrow(0, s, n);  // rows of a contiguous tensor: the product lands in place, onto the skip rows
-    if (skip.defined()) o.copy_(skip.narrow(0, s, n));
-    linearInto(h, fc2->weight_bf16.defined() ? fc2->weight_bf16 : fc2->weight, fc2->bias, o, skip.defined());
-  }
-  return out;
+  auto weights = [](const Linear& l) { return l->weight_bf16.defined() ? l->weight_bf16 : l->weight; };
+  return model::mlp(x, weights(fc1), fc1->bias, weights(fc2), fc2->bias, skip);
 }
 
 RpeImpl::RpeImpl(int patch_size, int dilation, int heads) {

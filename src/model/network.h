@@ -29,9 +29,10 @@ namespace model {
 
 struct RpeBias;  // model/inference_kernels.h
 
-/** Size target of the large temporaries: convolution gathers, attention (qkv, logits) and MLP hidden rows run in
- *  chunks of about this many bytes (default 1 MiB: a lower memory peak and less heap fragmentation than 4 MiB, and
- *  measured as fast). Results do not depend on it; tests use it to exercise the chunked paths on small inputs. */
+/** Size target of the large temporaries: the attention's qkv and logits and the differentiable convolution's
+ *  gathers run in chunks of about this many bytes (default 1 MiB: a lower memory peak and less heap fragmentation
+ *  than 4 MiB, and measured as fast); the inference convolution and MLP block their rows themselves
+ *  (inference_kernels.h). Results do not depend on it; tests use it to exercise the chunked paths on small inputs. */
 void setChunkBytes(std::int64_t bytes);
 
 /** Optional sink for intermediate tensors, named like the official golden fixtures (e.g. "stem_out"). */
