@@ -301,6 +301,27 @@ int threadsFor(std::int64_t units) {
       std::max<std::int64_t>(1, std::min<std::int64_t>(omp_in_parallel() ? 1 : kernelThreads(), units)));
 }
 
+/** Rows [0, rows) in blocks over the threads: at most about 1 MiB of \p width floats per block (at least 16 rows) and
+ *  at least one block per thread (the pyramid's coarse levels hold a few hundred rows). \p fn(first, n, buffer,
+ *  scratch) gets a per-thread buffer of n x width floats and the bf16 scratch of productRows. */
+template <typename Fn>
+void forRowBlocks(std::int64_t rows, std::int64_t width, const Fn& fn) {
+  const std::int64_t most = std::max<std::int64_t>(16, (std::int64_t(1) << 18) / std::max<std::int64_t>(width, 1));
+  const std::int64_t per_thread = (rows + kernelThreads() - 1) / kernelThreads();
+  const std::int64_t block = std::max<std::int64_t>(1, std::min(most, per_thread));
+  const std::int64_t blocks = (rows + block - 1) / block;
+#pragma omp parallel num_threads(threadsFor(blocks))
+  {
+    std::vector<float> buffer(static_cast<std::size_t>(std::min(block, rows) * width));
+    std::vector<std::uint16_t> scratch;
+#pragma omp for schedule(static)
+    for (std::int64_t bi = 0; bi < blocks; ++bi) {
+      const std::int64_t first = bi * block;
+      fn(first, std::min(block, rows - first), buffer.data(), scratch);
+    }
+  }
+}
+
 }  // namespace
 
 void linearInto(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias, const at::Tensor& out,
@@ -351,24 +372,12 @@ at::Tensor mlp(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b
   const float* bs1 = b1c.data_ptr<float>();
   const float* bs2 = b2c.data_ptr<float>();
   float* os = out.data_ptr<float>();
-  // Blocks of rows whose hidden activations (at most 1 MiB per thread) stay in cache between the two products, and
-  // at least one block per thread (the pyramid's coarse levels hold a few hundred rows).
-  const std::int64_t most = std::max<std::int64_t>(16, (std::int64_t(1) << 18) / std::max<std::int64_t>(hidden, 1));
-  const std::int64_t per_thread = (M + kernelThreads() - 1) / kernelThreads();
-  const std::int64_t block = std::max<std::int64_t>(1, std::min(most, per_thread));
-  const std::int64_t blocks = (M + block - 1) / block;
-#pragma omp parallel num_threads(threadsFor(blocks))
-  {
-    std::vector<float> h(static_cast<std::size_t>(std::min(block, M) * hidden));
-    std::vector<std::uint16_t> scratch;
-#pragma omp for schedule(static)
-    for (std::int64_t bi = 0; bi < blocks; ++bi) {
-      const std::int64_t first = bi * block, n = std::min(block, M - first);
-      productRows(xs + first * p1.K, p1.K, n, p1, bs1, h.data(), hidden, false, scratch);
-      geluRows(h.data(), n * hidden);
-      productRows(h.data(), hidden, n, p2, bs2, os + first * cout, cout, skip.defined(), scratch);
-    }
-  }
+  // Each block's hidden activations stay in cache between the two products.
+  forRowBlocks(M, hidden, [&](std::int64_t first, std::int64_t n, float* h, std::vector<std::uint16_t>& scratch) {
+    productRows(xs + first * p1.K, p1.K, n, p1, bs1, h, hidden, false, scratch);
+    geluRows(h, n * hidden);
+    productRows(h, hidden, n, p2, bs2, os + first * cout, cout, skip.defined(), scratch);
+  });
   return out;
 }
 
@@ -388,28 +397,19 @@ at::Tensor octreeConv(const at::Tensor& x_in, const at::Tensor& idx_in, const at
   const std::int32_t* is = idx.data_ptr<std::int32_t>();
   const float* bs = bc.defined() ? bc.data_ptr<float>() : nullptr;
   float* os = out.data_ptr<float>();
-  // Blocks of rows gathered into a per-thread buffer of about 1 MiB (at least 64 rows), one product per block.
-  const std::int64_t block = std::max<std::int64_t>(64, (std::int64_t(1) << 18) / std::max<std::int64_t>(K, 1));
-  const std::int64_t blocks = (rows + block - 1) / block;
-#pragma omp parallel num_threads(threadsFor(blocks))
-  {
-    std::vector<float> g(static_cast<std::size_t>(std::min(block, rows) * K));
-    std::vector<std::uint16_t> scratch;
-#pragma omp for schedule(static)
-    for (std::int64_t bi = 0; bi < blocks; ++bi) {
-      const std::int64_t first = bi * block, n = std::min(block, rows - first);
-      for (std::int64_t r = 0; r < n; ++r)
-        for (std::int64_t k = 0; k < kdim; ++k) {
-          const std::int64_t src = is[(first + r) * kdim + k];
-          float* dst = g.data() + r * K + k * C;
-          if (src >= 0 && src < N)
-            std::memcpy(dst, xs + src * C, static_cast<std::size_t>(C) * sizeof(float));
-          else
-            std::memset(dst, 0, static_cast<std::size_t>(C) * sizeof(float));
-        }
-      productRows(g.data(), K, n, pw, bs, os + first * cout, cout, false, scratch);
-    }
-  }
+  // Each block's rows are gathered into the per-thread buffer, then multiplied at once.
+  forRowBlocks(rows, K, [&](std::int64_t first, std::int64_t n, float* g, std::vector<std::uint16_t>& scratch) {
+    for (std::int64_t r = 0; r < n; ++r)
+      for (std::int64_t k = 0; k < kdim; ++k) {
+        const std::int64_t src = is[(first + r) * kdim + k];
+        float* dst = g + r * K + k * C;
+        if (src >= 0 && src < N)
+          std::memcpy(dst, xs + src * C, static_cast<std::size_t>(C) * sizeof(float));
+        else
+          std::memset(dst, 0, static_cast<std::size_t>(C) * sizeof(float));
+      }
+    productRows(g, K, n, pw, bs, os + first * cout, cout, false, scratch);
+  });
   return out;
 }
 
