@@ -137,15 +137,41 @@ void depthwiseRows(const float* __restrict x, const std::int32_t* __restrict idx
   }
 }
 
+/** RPE bias of row i of a window for all heads at once, (T, H): for token j the sum of the three per-axis table rows
+ *  a*R + clamp(xyz_i - xyz_j, -bound, bound) + bound (each row holds every head's entry side by side, so one pair
+ *  costs three row loads instead of three gathers per head); 0 in the relay token's row and column. */
+PCL_HFL_CLONES
+void rpeBiasRow(const float* __restrict table, std::int64_t R, std::int64_t bound, bool relay,
+                const std::int64_t* __restrict xyz, std::int64_t i, std::int64_t T, std::int64_t H,
+                float* __restrict bias) {
+  const std::int64_t* xi = xyz + i * 3;
+  for (std::int64_t j = 0; j < T; ++j) {
+    float* __restrict o = bias + j * H;
+    if (relay && (i == 0 || j == 0)) {
+      std::fill(o, o + H, 0.0f);
+      continue;
+    }
+    const std::int64_t* xj = xyz + j * 3;
+    auto row = [&](int a) {
+      return table + (a * R + std::min(std::max(xi[a] - xj[a], -bound), bound) + bound) * H;
+    };
+    const float* __restrict t0 = row(0);
+    const float* __restrict t1 = row(1);
+    const float* __restrict t2 = row(2);
+#pragma omp simd
+    for (std::int64_t h = 0; h < H; ++h) o[h] = t0[h] + t1[h] + t2[h];
+  }
+}
+
 /** Row i of every head of one window: s = (scale * q_i) K^T + bias + mask, softmax, o_i = s V.
  *  \param q row i of the window's qkv (heads side by side), \param kt (H, d, T) keys transposed, \param v (H, T, d),
- *  \param idx (3, T) RPE rows of the token pairs (i, j) per axis, \param s scratch of T floats, \param o (H * d).
+ *  \param bias (T, H) RPE bias of the token pairs (i, j) or nullptr, \param s scratch of T floats, \param o (H * d).
  *  Written on vector types: GCC left the softmax scalar and ran the products as chains of dependent FMAs through
  *  memory (2.9x slower on the full model's windows). */
 PCL_HFL_CLONES
 void attendRow(const float* __restrict q, const float* __restrict kt, const float* __restrict v, std::int64_t H,
-               std::int64_t T, std::int64_t d, float scale, const float* __restrict table, std::int64_t table_cols,
-               const std::int32_t* __restrict idx, const float* __restrict mask, float* __restrict s,
+               std::int64_t T, std::int64_t d, float scale, const float* __restrict bias, const float* __restrict mask,
+               float* __restrict s,
                float* __restrict o) {
   for (std::int64_t h = 0; h < H; ++h) {
     const float* __restrict qh = q + h * d;
@@ -177,10 +203,9 @@ void attendRow(const float* __restrict q, const float* __restrict kt, const floa
       for (std::int64_t c = 0; c < d; ++c) a += (qh[c] * scale) * kh[c * T + j];
       s[j] = a;
     }
-    const float* __restrict t = table ? table + h * table_cols : nullptr;
-    if (t) {
+    if (bias) {
 #pragma omp simd
-      for (std::int64_t j = 0; j < T; ++j) s[j] += t[idx[j]] + t[idx[T + j]] + t[idx[2 * T + j]];
+      for (std::int64_t j = 0; j < T; ++j) s[j] += bias[j * H + h];
     }
     if (mask) {
 #pragma omp simd
@@ -442,13 +467,14 @@ at::Tensor windowAttention(const at::Tensor& qkv_in, int heads, float scale, con
   const float* base = qkv.data_ptr<float>();
   float* out_base = out.data_ptr<float>();
   const float* table = rpe ? rpe->table.data_ptr<float>() : nullptr;
-  const std::int64_t cols = rpe ? rpe->table.size(1) : 0;
+  if (rpe && (rpe->table.size(1) != H || rpe->table.size(0) != rpe->rows))
+    throw InvalidInputError("windowAttention: the RPE table does not fit the heads or the layout");
   // Windows are independent: split over the threads (no LibTorch calls inside), each with its own scratch.
 #pragma omp parallel num_threads(threadsFor(W))
   {
     std::vector<float> kt(static_cast<std::size_t>(H * d * T)), v(static_cast<std::size_t>(H * T * d)),
         s(static_cast<std::size_t>(T));
-    std::vector<std::int32_t> idx(static_cast<std::size_t>(3 * T));
+    std::vector<float> bias(rpe ? static_cast<std::size_t>(T * H) : 0);
 #pragma omp for schedule(static)
     for (std::int64_t w = 0; w < W; ++w) {
       const float* win = base + w * T * 3 * C;
@@ -462,17 +488,8 @@ at::Tensor windowAttention(const at::Tensor& qkv_in, int heads, float scale, con
       const std::int64_t mrow = mask_of.empty() ? -1 : mask_of[static_cast<std::size_t>(w)];
       const std::int64_t* xyz = rpe ? rpe->xyz + w * T * 3 : nullptr;
       for (std::int64_t i = 0; i < T; ++i) {
-        if (rpe) {
-          // Row a*R + clamp(xyz_i - xyz_j, -bound, bound) + bound of axis a; the relay token's entries hit the zero.
-          const std::int64_t R = rpe->rows / 3, b = rpe->bound;
-          for (int a = 0; a < 3; ++a)
-            for (std::int64_t j = 0; j < T; ++j) {
-              const bool relay = rpe->relay && (i == 0 || j == 0);
-              const std::int64_t dl = std::min(std::max(xyz[i * 3 + a] - xyz[j * 3 + a], -b), b);
-              idx[static_cast<std::size_t>(a * T + j)] = static_cast<std::int32_t>(relay ? rpe->rows : a * R + dl + b);
-            }
-        }
-        attendRow(win + i * 3 * C, kt.data(), v.data(), H, T, d, scale, table, cols, idx.data(),
+        if (rpe) rpeBiasRow(table, rpe->rows / 3, rpe->bound, rpe->relay, xyz, i, T, H, bias.data());
+        attendRow(win + i * 3 * C, kt.data(), v.data(), H, T, d, scale, rpe ? bias.data() : nullptr,
                   mrow < 0 ? nullptr : masks + (mrow * T + i) * T, s.data(), out_base + (w * T + i) * C);
       }
     }

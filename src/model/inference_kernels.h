@@ -41,10 +41,10 @@ at::Tensor octreeConv(const at::Tensor& x, const at::Tensor& idx, const at::Tens
  *  \param x (N, C) float, \param neighbours (N, 27) int32 where the value N means "missing", \param w (27, C). */
 at::Tensor depthwiseConv(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& w);
 
-/** Relative position bias of a window layout, as the kernel reads it: per head, the three per-axis tables side by
- *  side plus one zero entry (index 3R) for the relay token's row and column. */
+/** Relative position bias of a window layout, as the kernel reads it: the three per-axis tables stacked, every
+ *  row holding all heads' entries side by side. */
 struct RpeBias {
-  at::Tensor table;         ///< (H, 3R + 1) float: table[h, a*R + clamp(d_a) + bound] = rpe_table[a*R + ..., h]
+  at::Tensor table;         ///< (3R, H) float: the official rpe_table, table[a*R + clamp(d_a) + bound, h]
   const std::int64_t* xyz = nullptr;  ///< (windows, T, 3) coordinates of the window tokens (row-major)
   std::int64_t rows = 0;    ///< 3R
   std::int64_t bound = 0;

@@ -184,7 +184,7 @@ void RpeImpl::check(const WindowLayout& wl) const {
 
 void RpeImpl::kernelBias(const WindowLayout& wl, RpeBias& b) const {
   check(wl);
-  b.table = at::cat({rpe_table, at::zeros({1, rpe_table.size(1)}, rpe_table.options())}).t().contiguous();
+  b.table = rpe_table.contiguous();
   b.xyz = wl.rpe_xyz.data_ptr<std::int64_t>();
   b.rows = wl.rpe_rows;
   b.bound = wl.rpe_bound;
