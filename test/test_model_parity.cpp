@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include <dlfcn.h>
+
 #include <gtest/gtest.h>
 #include <torch/csrc/autograd/grad_mode.h>
 
@@ -19,6 +21,7 @@
 
 #include "model/inference_kernels.h"
 #include "model/network.h"
+#include "model/torch_threads.h"
 #include "fixture_support.h"
 #include "test_support.h"
 
@@ -337,4 +340,26 @@ TEST(InferenceKernels, ProductsMlpAndConvolutionMatchLibTorch) {
   EXPECT_LT(maxAbs(bf, expected) / expected.abs().max().item<double>(), 2e-2);
   EXPECT_THROW(pcl_hfl::model::octreeConv(feats, idx, w.narrow(0, 0, 10).contiguous(), bias), pcl_hfl::InvalidInputError);
   EXPECT_THROW(pcl_hfl::model::linear(x, w2, b2), pcl_hfl::InvalidInputError);
+}
+
+// Inference gives OpenBLAS one thread while it runs (its spinning workers took the cores of ours) and gives the
+// caller's count back afterwards, also for nested scopes.
+TEST(InferenceKernels, OpenBlasHasOneThreadDuringInferenceAndItsCountBackAfter) {
+  using GetThreads = int (*)();
+  const auto get = reinterpret_cast<GetThreads>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+  if (!get) GTEST_SKIP() << "not OpenBLAS";
+  pcl_hfl::setNumThreads(2);
+  ASSERT_EQ(get(), 2);
+  {
+    const pcl_hfl::model::InferenceThreadScope outer;
+    EXPECT_EQ(get(), 1);
+    { const pcl_hfl::model::InferenceThreadScope inner; }
+    EXPECT_EQ(get(), 1);
+  }
+  EXPECT_EQ(get(), 2);
+  pcl_hfl::HotFormerLoc model(ModelConfig::fromFile(std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg"));
+  Octree octree(model.getConfig().octree_depth);
+  octree.build({PointMatrix(PointMatrix::Random(500, 3))});
+  EXPECT_EQ(model.computeDescriptors(octree).size(), static_cast<std::size_t>(model.getDescriptorSize()));
+  EXPECT_EQ(get(), 2);
 }

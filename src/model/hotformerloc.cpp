@@ -10,6 +10,7 @@
 #include <torch/csrc/autograd/grad_mode.h>
 
 #include "model/network.h"
+#include "model/torch_threads.h"
 
 namespace pcl_hfl {
 
@@ -98,6 +99,7 @@ int HotFormerLoc::getDescriptorSize() const { return impl_->net->config.output_d
 
 std::vector<float> HotFormerLoc::computeDescriptors(const Octree& octree) const {
   c10::InferenceMode guard;
+  const model::InferenceThreadScope threads;
   const auto ctx = model::buildOctreeContext(octree, impl_->net->config);
   const auto d = impl_->net->forward(ctx).contiguous();
   return {d.data_ptr<float>(), d.data_ptr<float>() + d.numel()};
@@ -105,6 +107,7 @@ std::vector<float> HotFormerLoc::computeDescriptors(const Octree& octree) const 
 
 std::vector<HotFormerLoc::LevelFeatures> HotFormerLoc::computeLocalFeatures(const Octree& octree) const {
   c10::InferenceMode guard;
+  const model::InferenceThreadScope threads;
   const auto ctx = model::buildOctreeContext(octree, impl_->net->config);
   const auto feats = impl_->net->localFeatures(ctx);
   std::vector<LevelFeatures> out;

@@ -1,6 +1,7 @@
 #include "model/inference_kernels.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 
 #include <omp.h>
@@ -118,6 +119,38 @@ void geluRows(float* __restrict x, std::int64_t n) {
     std::memcpy(&tail, x + i, static_cast<std::size_t>(n - i) * sizeof(float));
     tail = gelu(tail);
     std::memcpy(x + i, &tail, static_cast<std::size_t>(n - i) * sizeof(float));
+  }
+}
+
+/** LayerNorm of rows [first, last) of width C: mean and variance in two passes with 16 partial sums each. */
+PCL_HFL_CLONES
+void layerNormRows(const float* __restrict x, const float* __restrict w, const float* __restrict b, std::int64_t C,
+                   float eps, std::int64_t first, std::int64_t last, float* __restrict out) {
+  const std::int64_t full = C / kLanes * kLanes;
+  auto sumLanes = [](Vec v) {
+    float t = 0.0f;
+    for (int l = 0; l < kLanes; ++l) t += v[l];
+    return t;
+  };
+  for (std::int64_t r = first; r < last; ++r) {
+    const float* __restrict xr = x + r * C;
+    float* __restrict o = out + r * C;
+    Vec acc = {};
+    for (std::int64_t c = 0; c < full; c += kLanes) acc += load<Vec>(xr + c);
+    float sum = sumLanes(acc);
+    for (std::int64_t c = full; c < C; ++c) sum += xr[c];
+    const float mean = sum / static_cast<float>(C);
+    Vec sq = {};
+    for (std::int64_t c = 0; c < full; c += kLanes) {
+      const Vec dv = load<Vec>(xr + c) - mean;
+      sq += dv * dv;
+    }
+    float var = sumLanes(sq);
+    for (std::int64_t c = full; c < C; ++c) var += (xr[c] - mean) * (xr[c] - mean);
+    const float rstd = 1.0f / std::sqrt(var / static_cast<float>(C) + eps);
+    for (std::int64_t c = 0; c < full; c += kLanes)
+      store(o + c, (load<Vec>(xr + c) - mean) * rstd * load<Vec>(w + c) + load<Vec>(b + c));
+    for (std::int64_t c = full; c < C; ++c) o[c] = (xr[c] - mean) * rstd * w[c] + b[c];
   }
 }
 
@@ -379,6 +412,27 @@ at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bi
   auto shape = x.sizes().vec();
   shape.back() = w.size(0);
   return out.view(shape);
+}
+
+at::Tensor layerNorm(const at::Tensor& x_in, const at::Tensor& weight, const at::Tensor& bias, double eps) {
+  const auto x = x_in.contiguous();
+  const std::int64_t C = x.dim() > 0 ? x.size(-1) : 0;
+  const auto w = weight.contiguous(), b = bias.contiguous();
+  if (x.scalar_type() != at::kFloat || !x.device().is_cpu() || w.numel() != C || b.numel() != C ||
+      w.scalar_type() != at::kFloat || b.scalar_type() != at::kFloat)
+    throw InvalidInputError("layerNorm: float32 CPU rows and (C) weight and bias expected");
+  auto out = at::empty_like(x);
+  const std::int64_t rows = C > 0 ? x.numel() / C : 0;
+  const float* xs = x.data_ptr<float>();
+  const float* ws = w.data_ptr<float>();
+  const float* bs = b.data_ptr<float>();
+  float* os = out.data_ptr<float>();
+  const std::int64_t block = 64;  // rows per task
+  const std::int64_t blocks = (rows + block - 1) / block;
+#pragma omp parallel for schedule(static) num_threads(threadsFor(blocks))
+  for (std::int64_t bi = 0; bi < blocks; ++bi)
+    layerNormRows(xs, ws, bs, C, static_cast<float>(eps), bi * block, std::min(rows, (bi + 1) * block), os);
+  return out;
 }
 
 at::Tensor mlp(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,

@@ -25,6 +25,10 @@ void linearInto(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias
                 bool accumulate = false);
 at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias);
 
+/** LayerNorm over the last dimension without autograd: (x - mean) / sqrt(var + eps) * weight + bias per row (the
+ *  biased variance, as nn.LayerNorm), rows over the threads. */
+at::Tensor layerNorm(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, double eps);
+
 /** skip + fc2(GELU(fc1(x))) without autograd: blocks of rows over the threads, each block's hidden activations kept
  *  in a per-thread buffer between the two products (as linearInto; float32 or bf16 weights). \param x (M, C),
  *  \param w1 (hidden, C), \param w2 (Cout, hidden), \param skip (M, Cout) or undefined. */

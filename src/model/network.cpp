@@ -20,9 +20,7 @@ namespace pcl_hfl {
 namespace model {
 namespace {
 
-torch::nn::LayerNorm layerNorm(int dim) {
-  return torch::nn::LayerNorm(torch::nn::LayerNormOptions({dim}).eps(1e-5));
-}
+LayerNorm layerNorm(int dim) { return LayerNorm(dim); }
 
 /** Target size of the big per-chunk temporaries (gathers, attention logits). */
 std::atomic<std::int64_t> chunk_bytes{std::int64_t(1) << 20};
@@ -89,6 +87,16 @@ std::string shapeString(at::IntArrayRef s) {
 void setChunkBytes(std::int64_t bytes) { chunk_bytes = std::max<std::int64_t>(1, bytes); }
 
 // ---------------------------------------------------------------------------------------------------- primitives
+
+LayerNormImpl::LayerNormImpl(int dim) {
+  weight = register_parameter("weight", at::empty({dim}));
+  bias = register_parameter("bias", at::empty({dim}));
+}
+
+at::Tensor LayerNormImpl::forward(const at::Tensor& x) {
+  if (at::GradMode::is_enabled()) return at::layer_norm(x, {weight.size(0)}, weight, bias, eps);
+  return model::layerNorm(x, weight, bias, eps);
+}
 
 LinearImpl::LinearImpl(int in, int out) {
   weight = register_parameter("weight", at::empty({out, in}));
@@ -658,7 +666,7 @@ void HotFormerLocNetImpl::initialise(std::uint64_t seed) {
       const double fan_in = dw->weights.size(0), fan_out = dw->weights.size(0) * dw->weights.size(2);
       const double a = std::sqrt(3.0) * std::sqrt(2.0 / (fan_in + fan_out));
       dw->weights.uniform_(-a, a, gen);
-    } else if (auto* norm = dynamic_cast<torch::nn::LayerNormImpl*>(m)) {
+    } else if (auto* norm = dynamic_cast<LayerNormImpl*>(m)) {
       norm->weight.fill_(1.0);
       norm->bias.zero_();
     } else if (auto* rpe = dynamic_cast<RpeImpl*>(m)) {

@@ -16,7 +16,6 @@
 #include <torch/nn/modules/activation.h>
 #include <torch/nn/modules/container/modulelist.h>
 #include <torch/nn/modules/container/sequential.h>
-#include <torch/nn/modules/normalization.h>
 #include <torch/nn/pimpl.h>
 
 #include <pcl_hfl/model/model_config.h>
@@ -48,6 +47,16 @@ struct LinearImpl : torch::nn::Module {
 };
 TORCH_MODULE(Linear);
 
+/** nn.LayerNorm over the last dimension (the official eps 1e-5) with its parameter names; without autograd the
+ *  kernel of inference_kernels.h (rows over the threads; LibTorch's runs on one thread beside OpenBLAS). */
+struct LayerNormImpl : torch::nn::Module {
+  explicit LayerNormImpl(int dim);
+  at::Tensor forward(const at::Tensor& x);
+  at::Tensor weight, bias;
+  double eps = 1e-5;
+};
+TORCH_MODULE(LayerNorm);
+
 /** ocnn OctreeConv: out[n] = sum_k x[idx[n,k]] @ W[k], weights (k, Cin, Cout), optional bias. */
 struct OctreeConvImpl : torch::nn::Module {
   OctreeConvImpl(int kdim, int in, int out, bool bias);
@@ -71,7 +80,7 @@ struct ConvNormImpl : torch::nn::Module {
   ConvNormImpl(int kdim, int in, int out, bool bias, bool relu);
   at::Tensor forward(const at::Tensor& x, const at::Tensor& idx);
   OctreeConv conv{nullptr};
-  torch::nn::LayerNorm norm{nullptr};
+  LayerNorm norm{nullptr};
   bool relu;
 };
 TORCH_MODULE(ConvNorm);
@@ -81,7 +90,7 @@ struct CpeImpl : torch::nn::Module {
   explicit CpeImpl(int channels);
   at::Tensor forward(const at::Tensor& x, const DepthTables& dt);
   OctreeDWConv conv{nullptr};
-  torch::nn::LayerNorm norm{nullptr};
+  LayerNorm norm{nullptr};
 };
 TORCH_MODULE(Cpe);
 
@@ -129,9 +138,9 @@ struct OctFormerBlockImpl : torch::nn::Module {
   at::Tensor forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt);
   /** proj(attention(norm1(x))) over the (dilated) windows. */
   at::Tensor attentionBranch(const at::Tensor& x, const WindowLayout& wl);
-  torch::nn::LayerNorm norm1{nullptr};
+  LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
-  torch::nn::LayerNorm norm2{nullptr};
+  LayerNorm norm2{nullptr};
   Mlp mlp{nullptr};
   Cpe cpe{nullptr};
   int dilation;
@@ -147,9 +156,9 @@ struct HosaBlockImpl : torch::nn::Module {
                                             const DepthTables& dt);
   /** (proj of the local tokens' attention output, proj of the relay tokens'). */
   std::pair<at::Tensor, at::Tensor> attentionBranch(const at::Tensor& x, const at::Tensor& rt, const WindowLayout& wl);
-  torch::nn::LayerNorm norm1{nullptr};
+  LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
-  torch::nn::LayerNorm norm2{nullptr};
+  LayerNorm norm2{nullptr};
   Mlp mlp{nullptr};
   Cpe cpe{nullptr};
   double drop_path = 0.0;
@@ -169,9 +178,9 @@ TORCH_MODULE(RtAttention);
 struct RtsaBlockImpl : torch::nn::Module {
   RtsaBlockImpl(int dim, int heads);
   at::Tensor forward(const at::Tensor& rts, const RtsaLayout& rl);
-  torch::nn::LayerNorm norm1{nullptr};
+  LayerNorm norm1{nullptr};
   RtAttention rt_attention{nullptr};
-  torch::nn::LayerNorm norm2{nullptr};
+  LayerNorm norm2{nullptr};
   Mlp mlp{nullptr};
   double drop_path = 0.0;
 };
