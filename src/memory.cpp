@@ -30,6 +30,9 @@ bool reserveHugePageHeap(std::size_t bytes) {
     // allocates it. 32 MiB is the largest threshold glibc accepts; the trim threshold is kept above the reservation.
     mallopt(M_MMAP_THRESHOLD, 32 << 20);
     mallopt(M_TRIM_THRESHOLD, INT_MAX);
+    // One arena: the inference kernels' worker threads allocate their block buffers (and oneDNN its packing space)
+    // from this heap too, instead of each holding an arena of its own outside it (+9 MB resident on 2 threads).
+    mallopt(M_ARENA_MAX, 1);
     // One block taken from the heap (mmap off for this call) and freed again leaves the heap's top that large.
     mallopt(M_MMAP_MAX, 0);
     void* block = std::malloc(bytes);

@@ -8,7 +8,7 @@ namespace pcl_hfl {
  *  transparent huge pages and keeps freed memory in the heap, for blocks of up to 32 MiB, instead of handing it back
  *  to the system. The network's parameters and tensors then fault in 2 MiB pages instead of 4 KiB ones, and are not
  *  faulted in again for the next cloud: loading the full-size weights and the first forward are 0.3-0.5 s faster
- *  (docs/benchmarks.md). Process-wide, so the library never calls it itself: the tools that run the network do, and
+ *  (docs/benchmarks.md). Threads share this one heap (glibc's per-thread arenas are turned off). Process-wide, so the library never calls it itself: the tools that run the network do, and
  *  a program may, once, before it loads a model. Later calls do nothing.
  *  \return whether the heap was set up; false where it cannot be (not glibc, a sanitizer's allocator, no address
  *          space for the heap to grow), and then nothing changed. */
