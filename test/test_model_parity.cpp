@@ -94,6 +94,7 @@ TEST_P(ModelParity, IntermediatesAndDescriptorsMatchOfficial) {
     const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + batch + ".pt");
     const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
     c10::InferenceMode guard;
+    const pcl_hfl::model::InferenceThreadScope threads;  // the inference kernels, as HotFormerLoc runs them
     pcl_hfl::model::Taps taps;
     const auto desc = net->forward(pcl_hfl::model::buildOctreeContext(octree, fx.cfg), &taps);
 
@@ -136,6 +137,7 @@ TEST_P(ModelParity, ChunkedAttentionAndConvolutionGiveTheSameDescriptors) {
   const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
   const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
   c10::InferenceMode guard;
+  const pcl_hfl::model::InferenceThreadScope threads;  // the inference kernels, as HotFormerLoc runs them
   const auto ctx = pcl_hfl::model::buildOctreeContext(octree, fx.cfg);
   pcl_hfl::model::setChunkBytes(std::int64_t(1) << 40);
   const auto whole = net->forward(ctx);
@@ -189,6 +191,7 @@ TEST_P(ModelParity, InferenceKernelsMatchTheDifferentiablePath) {
   const auto ctx = pcl_hfl::model::buildOctreeContext(buildOctree(golden, fx.cfg.octree_depth), fx.cfg);
   const auto reference = net->forward(ctx).detach();
   c10::InferenceMode guard;
+  const pcl_hfl::model::InferenceThreadScope threads;  // the inference kernels, as HotFormerLoc runs them
   EXPECT_LT((net->forward(ctx) - reference).abs().max().item<double>(), 1e-6);
 }
 
@@ -311,6 +314,8 @@ INSTANTIATE_TEST_SUITE_P(Fixtures, ModelParity, ::testing::Values("tiny-cswp", "
 TEST(InferenceKernels, ProductsMlpAndConvolutionMatchLibTorch) {
   pcl_hfl::setNumThreads(2);
   torch::NoGradGuard no_grad;
+  const pcl_hfl::model::InferenceThreadScope threads;  // the kernels' row splits over both threads
+  ASSERT_EQ(pcl_hfl::model::kernelThreads(), 2);
   at::manual_seed(5);
   const auto x = at::randn({301, 48}) * 3.0;  // GELU sees -15 .. 15
   const auto w1 = at::randn({96, 48}) * 0.2, b1 = at::randn({96}), w2 = at::randn({40, 96}) * 0.2, b2 = at::randn({40});
@@ -343,16 +348,18 @@ TEST(InferenceKernels, ProductsMlpAndConvolutionMatchLibTorch) {
 }
 
 // Inference gives OpenBLAS one thread while it runs (its spinning workers took the cores of ours) and gives the
-// caller's count back afterwards, also for nested scopes.
+// caller's count back afterwards, also for nested scopes; the kernels take every thread only meanwhile.
 TEST(InferenceKernels, OpenBlasHasOneThreadDuringInferenceAndItsCountBackAfter) {
   using GetThreads = int (*)();
   const auto get = reinterpret_cast<GetThreads>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
   if (!get) GTEST_SKIP() << "not OpenBLAS";
   pcl_hfl::setNumThreads(2);
   ASSERT_EQ(get(), 2);
+  EXPECT_EQ(pcl_hfl::model::kernelThreads(), 1);  // beside OpenBLAS's threads (training's no-grad passes)
   {
     const pcl_hfl::model::InferenceThreadScope outer;
     EXPECT_EQ(get(), 1);
+    EXPECT_EQ(pcl_hfl::model::kernelThreads(), 2);
     { const pcl_hfl::model::InferenceThreadScope inner; }
     EXPECT_EQ(get(), 1);
   }

@@ -184,9 +184,7 @@ TEST(TrainingStep, GradientCheckpointingGivesTheSameGradientsWithStochasticDepth
       grads.back().push_back(p.grad().clone());
     }
   }
-  // A checkpointed block's forward runs without autograd, i.e. the inference kernels (held within 1e-6 of the
-  // differentiable ops by ModelParity.InferenceKernelsMatchTheDifferentiablePath): the losses agree to rounding.
-  EXPECT_NEAR(losses[0], losses[1], 1e-6);
+  EXPECT_NEAR(losses[0], losses[1], 1e-7);
   double largest = 0.0, worst = 0.0;
   for (std::size_t i = 0; i < grads[0].size(); ++i) {
     largest = std::max(largest, grads[0][i].abs().max().item<double>());

@@ -2,6 +2,7 @@
 
 #include "model/gradient_checkpoint.h"
 #include "model/inference_kernels.h"
+#include "model/torch_threads.h"
 
 #include <algorithm>
 #include <atomic>
@@ -24,6 +25,10 @@ LayerNorm layerNorm(int dim) { return LayerNorm(dim); }
 
 /** Target size of the big per-chunk temporaries (gathers, attention logits). */
 std::atomic<std::int64_t> chunk_bytes{std::int64_t(1) << 20};
+
+/** The inference forward's own products, MLP and LayerNorm (inference_kernels.h): without autograd and inside an
+ *  InferenceThreadScope (not in training's no-grad passes, whose products stay with OpenBLAS's threads). */
+bool ownKernels() { return !at::GradMode::is_enabled() && inferenceScopeActive(); }
 
 /** Append one zero row: the target of every "missing" gather index. */
 at::Tensor withZeroRow(const at::Tensor& x) { return at::constant_pad_nd(x, {0, 0, 0, 1}); }
@@ -94,7 +99,7 @@ LayerNormImpl::LayerNormImpl(int dim) {
 }
 
 at::Tensor LayerNormImpl::forward(const at::Tensor& x) {
-  if (at::GradMode::is_enabled()) return at::layer_norm(x, {weight.size(0)}, weight, bias, eps);
+  if (!ownKernels()) return at::layer_norm(x, {weight.size(0)}, weight, bias, eps);
   return model::layerNorm(x, weight, bias, eps);
 }
 
@@ -104,8 +109,8 @@ LinearImpl::LinearImpl(int in, int out) {
 }
 
 at::Tensor LinearImpl::forward(const at::Tensor& x) {
-  // Without autograd (inference, the only place bf16 copies exist) the product is ours: inference_kernels.h.
-  if (at::GradMode::is_enabled()) return at::linear(x, weight, bias);
+  // The bf16 copies exist only for inference (HotFormerLoc::setPrecision), which runs ownKernels().
+  if (!ownKernels()) return at::linear(x, weight, bias);
   return model::linear(x, weight_bf16.defined() ? weight_bf16 : weight, bias);
 }
 
@@ -115,7 +120,7 @@ OctreeConvImpl::OctreeConvImpl(int kdim, int in, int out, bool with_bias) {
 }
 
 at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
-  if (!at::GradMode::is_enabled())
+  if (ownKernels())
     return octreeConv(x, idx, weights_bf16.defined() ? weights_bf16 : weights.view({-1, weights.size(2)}), bias);
   // Gather (rows, k*Cin) and multiply once by W viewed as (k*Cin, Cout), as ocnn does; in row chunks so the gather
   // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults).
@@ -171,7 +176,7 @@ MlpImpl::MlpImpl(int in, int hidden, int out) {
 
 at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
   const std::int64_t rows = x.dim() == 2 ? x.size(0) : 0;
-  if (at::GradMode::is_enabled() || rows == 0) {
+  if (!ownKernels() || rows == 0) {
     const auto y = fc2->forward(at::gelu(fc1->forward(x)));
     return skip.defined() ? skip + y : y;
   }

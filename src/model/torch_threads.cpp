@@ -1,10 +1,10 @@
 // The model library's threads, following pcl_hfl::setNumThreads (see src/threading.cpp). The inference forward's
 // matrix products and kernels (inference_kernels.cpp: oneDNN's sgemm split by rows, attention, depth-wise conv) run
-// in libgomp teams of all the threads, and OpenBLAS gets one thread while they do (InferenceThreadScope). LibTorch's
-// own element-wise ops stay on one thread while OpenBLAS holds the cores (training's products): two spin-waiting
-// pools on one pair of cores fought (the full model 0.73-0.80 s per cloud instead of 0.51-0.58 s). LibTorch's ops on
-// two threads beside our kernels were slower still, also with OpenBLAS on one thread (0.30-0.41 s instead of
-// 0.13-0.17 s, 2026-12-18): they stay on one.
+// in libgomp teams of all the threads while OpenBLAS has one (InferenceThreadScope). The no-grad passes inside
+// training keep OpenBLAS's products and run the kernels on one thread: beside OpenBLAS's spinning workers, the
+// compact model trained 15-20% slower on 2 threads with our products and kernels on both. LibTorch's own element-wise ops
+// stay on one thread while OpenBLAS holds the cores; on two threads beside our kernels they were slower still, also
+// with OpenBLAS on one thread (0.30-0.41 s instead of 0.13-0.17 s per cloud, 2026-12-18).
 #include "model/torch_threads.h"
 
 #include <atomic>
@@ -20,33 +20,35 @@ namespace pcl_hfl {
 namespace model {
 
 namespace {
-std::atomic<int> g_kernel_threads{1};
+std::atomic<int> g_threads{1};
+std::atomic<bool> g_blas_has_threads{false};
+// Scopes alive (InferenceThreadScope); read by kernelThreads without the mutex.
+std::atomic<int> g_scope_depth{0};
+std::mutex g_scope_mutex;
+int g_saved_blas_threads = 0;
+
+using SetBlasThreads = void (*)(int);
+using GetBlasThreads = int (*)();
 
 [[maybe_unused]] const bool registered = [] {
   pcl_hfl::detail::addThreadCountListener([](int threads, bool blas_has_threads) {
     at::set_num_threads(blas_has_threads ? 1 : threads);
-    g_kernel_threads = threads;
+    g_threads = threads;
+    g_blas_has_threads = blas_has_threads;
   });
   return true;
 }();
 }  // namespace
 
-int kernelThreads() { return g_kernel_threads; }
+int kernelThreads() { return g_scope_depth > 0 || !g_blas_has_threads ? g_threads.load() : 1; }
 
-namespace {
-std::mutex g_scope_mutex;
-int g_scope_depth = 0;
-int g_saved_blas_threads = 0;
-
-using SetBlasThreads = void (*)(int);
-using GetBlasThreads = int (*)();
-}  // namespace
+bool inferenceScopeActive() { return g_scope_depth > 0; }
 
 InferenceThreadScope::InferenceThreadScope() {
   static const auto set = reinterpret_cast<SetBlasThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
   static const auto get = reinterpret_cast<GetBlasThreads>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
   std::lock_guard<std::mutex> lock(g_scope_mutex);
-  if (g_scope_depth++ > 0 || !set || !get) return;
+  if (g_scope_depth.fetch_add(1) > 0 || !set || !get) return;
   g_saved_blas_threads = get();
   if (g_saved_blas_threads > 1) set(1);
 }
@@ -54,7 +56,7 @@ InferenceThreadScope::InferenceThreadScope() {
 InferenceThreadScope::~InferenceThreadScope() {
   static const auto set = reinterpret_cast<SetBlasThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
   std::lock_guard<std::mutex> lock(g_scope_mutex);
-  if (--g_scope_depth > 0 || !set) return;
+  if (g_scope_depth.fetch_sub(1) > 1 || !set) return;
   if (g_saved_blas_threads > 1) set(g_saved_blas_threads);
 }
 

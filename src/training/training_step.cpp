@@ -2,8 +2,6 @@
 
 #include <torch/utils.h>
 
-#include "model/torch_threads.h"
-
 namespace pcl_hfl {
 namespace training {
 namespace {
@@ -55,7 +53,6 @@ model::OctreeContext buildChunkContext(const std::vector<PointMatrix>& clouds, c
 at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
                        const at::Device& device) {
   torch::NoGradGuard no_grad;
-  const model::InferenceThreadScope threads;
   std::vector<at::Tensor> parts;
   for (const auto& c : chunks) parts.push_back(net.forward(buildChunkContext(c, net.config, device)));
   return at::cat(parts, 0);
