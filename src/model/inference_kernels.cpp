@@ -1,6 +1,7 @@
 #include "model/inference_kernels.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 
@@ -318,6 +319,32 @@ PCL_HFL_CLONES void toBf16Rows(const float* src, std::int64_t lds, std::int64_t 
   }
 }
 
+/** Set inside parallel regions (where nothing may throw) when a oneDNN product fails; the entry points throw. */
+std::atomic<bool> g_product_failed{false};
+
+void throwIfProductFailed() {
+  if (g_product_failed.exchange(false)) throw ModelError("a oneDNN matrix product failed (invalid shapes or memory)");
+}
+
+std::vector<float> fromBf16(const std::uint16_t* v, std::int64_t n) {
+  std::vector<float> out(static_cast<std::size_t>(n));
+  for (std::int64_t i = 0; i < n; ++i) {
+    const std::uint32_t u = static_cast<std::uint32_t>(v[i]) << 16;
+    std::memcpy(&out[static_cast<std::size_t>(i)], &u, sizeof(u));
+  }
+  return out;
+}
+
+/** Whether oneDNN multiplies bf16 on this CPU (it needs AVX-512; a 1x1x1 product tells). */
+bool bf16ProductsNative() {
+  static const bool native = [] {
+    const std::uint16_t one = 0x3f80;  // 1.0 in bf16
+    float c = 0.0f;
+    return dnnl_gemm_bf16bf16f32('N', 'N', 1, 1, 1, 1.0f, &one, 1, &one, 1, 0.0f, &c, 1) == dnnl_success && c == 1.0f;
+  }();
+  return native;
+}
+
 /** C (M, N) = A (M, K) B [+ bias] [+ C] on the calling thread, row-major with the leading dimensions given; bf16
  *  weights multiply A rounded to bf16 (\p scratch: M*K values) with float32 accumulation. Inside a parallel region
  *  oneDNN runs the product on the calling thread. */
@@ -343,14 +370,23 @@ void productRows(const float* a, std::int64_t lda, std::int64_t M, const Product
   }
   const char tb = b.transposed ? 'T' : 'N';
   const std::int64_t ldb = b.transposed ? K : N;
+  dnnl_status_t status = dnnl_success;
   if (!b.bf16) {
-    dnnl_sgemm('N', tb, M, N, K, 1.0f, a, lda, static_cast<const float*>(b.data), ldb, beta, c, ldc);
-    return;
+    status = dnnl_sgemm('N', tb, M, N, K, 1.0f, a, lda, static_cast<const float*>(b.data), ldb, beta, c, ldc);
+  } else {
+    scratch.resize(static_cast<std::size_t>(M * K));
+    toBf16Rows(a, lda, M, K, scratch.data());
+    const auto* bb = static_cast<const std::uint16_t*>(b.data);
+    if (bf16ProductsNative()) {
+      status = dnnl_gemm_bf16bf16f32('N', tb, M, N, K, 1.0f, scratch.data(), K, bb, ldb, beta, c, ldc);
+    } else {
+      // Emulated (PCL_HFL_BF16_EMULATION on a CPU oneDNN has no bf16 product for): the same bf16-rounded operands
+      // multiplied in float32.
+      const std::vector<float> af = fromBf16(scratch.data(), M * K), bf = fromBf16(bb, K * N);
+      status = dnnl_sgemm('N', tb, M, N, K, 1.0f, af.data(), K, bf.data(), ldb, beta, c, ldc);
+    }
   }
-  scratch.resize(static_cast<std::size_t>(M * K));
-  toBf16Rows(a, lda, M, K, scratch.data());
-  dnnl_gemm_bf16bf16f32('N', tb, M, N, K, 1.0f, scratch.data(), K, static_cast<const std::uint16_t*>(b.data), ldb,
-                        beta, c, ldc);
+  if (status != dnnl_success) g_product_failed = true;
 }
 
 /** Threads for \p units independent pieces of work: kernelThreads(), one inside a parallel region. */
@@ -403,6 +439,7 @@ void linearInto(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias
     std::vector<std::uint16_t> scratch;
     productRows(a + first * lda, lda, last - first, pw, bs, c + first * ldc, ldc, accumulate, scratch);
   }
+  throwIfProductFailed();
 }
 
 at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias) {
@@ -457,6 +494,7 @@ at::Tensor mlp(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b
     geluRows(h, n * hidden);
     productRows(h, hidden, n, p2, bs2, os + first * cout, cout, skip.defined(), scratch);
   });
+  throwIfProductFailed();
   return out;
 }
 
@@ -489,6 +527,7 @@ at::Tensor octreeConv(const at::Tensor& x_in, const at::Tensor& idx_in, const at
       }
     productRows(g, K, n, pw, bs, os + first * cout, cout, false, scratch);
   });
+  throwIfProductFailed();
   return out;
 }
 
