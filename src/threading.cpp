@@ -24,9 +24,25 @@ std::vector<detail::ThreadCountListener>& listeners() {
   static std::vector<detail::ThreadCountListener> l;
   return l;
 }
+
+// OpenBLAS's thread controls, found at run time (once): without libopenblas0-pthread the symbols are absent.
+struct BlasThreadControls {
+  void (*set)(int) = reinterpret_cast<void (*)(int)>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  int (*get)() = reinterpret_cast<int (*)()>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+};
+const BlasThreadControls& blasControls() {
+  static const BlasThreadControls controls;
+  return controls;
+}
 }  // namespace
 
 namespace detail {
+int blasThreads() { return blasControls().set && blasControls().get ? blasControls().get() : 0; }
+
+void setBlasThreads(int threads) {
+  if (blasControls().set) blasControls().set(threads);
+}
+
 void addThreadCountListener(ThreadCountListener listener) {
   std::lock_guard<std::mutex> lock(listenerMutex());
   listeners().push_back(listener);
@@ -42,14 +58,13 @@ int setNumThreads(int n) {
   }
   g_threads = n;
   // LibTorch's intra-op pool (libgomp) and OpenBLAS's own pthread pool both spin-wait, and on small machines they
-  // fight for the cores (the full model on 2 cores: 8-14 s instead of ~0.65 s). The network is GEMM-bound, so when
-  // OpenBLAS is the BLAS the cores go to it and the model library keeps torch's element-wise ops on one thread.
-  // Found at run time: without libopenblas0-pthread the symbol is absent and torch gets the threads.
-  using SetBlasThreads = void (*)(int);
-  auto set_blas = reinterpret_cast<SetBlasThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
-  if (set_blas) set_blas(n);
+  // fight for the cores (the full model on 2 cores: 8-14 s instead of ~0.65 s). OpenBLAS (training's and the exact
+  // search's products) gets the cores and the model library keeps torch's element-wise ops on one thread; its
+  // inference products run on its own threads with OpenBLAS held to one meanwhile (src/model/torch_threads.cpp).
+  // Without OpenBLAS torch gets the threads.
+  detail::setBlasThreads(n);
   std::lock_guard<std::mutex> lock(listenerMutex());
-  for (const auto& listener : listeners()) listener(n, set_blas != nullptr);
+  for (const auto& listener : listeners()) listener(n, blasControls().set != nullptr);
   return n;
 }
 

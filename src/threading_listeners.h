@@ -8,5 +8,9 @@ namespace detail {
 using ThreadCountListener = void (*)(int threads, bool blas_has_threads);
 void addThreadCountListener(ThreadCountListener listener);
 
+/** OpenBLAS's thread count, found at run time: 0 where OpenBLAS is not the BLAS (then setBlasThreads does nothing). */
+int blasThreads();
+void setBlasThreads(int threads);
+
 }  // namespace detail
 }  // namespace pcl_hfl

@@ -111,7 +111,7 @@ LinearImpl::LinearImpl(int in, int out) {
 at::Tensor LinearImpl::forward(const at::Tensor& x) {
   // The bf16 copies exist only for inference (HotFormerLoc::setPrecision), which runs ownKernels().
   if (!ownKernels()) return at::linear(x, weight, bias);
-  return model::linear(x, weight_bf16.defined() ? weight_bf16 : weight, bias);
+  return model::linear(x, productWeight(), bias);
 }
 
 OctreeConvImpl::OctreeConvImpl(int kdim, int in, int out, bool with_bias) {
@@ -180,8 +180,7 @@ at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
     const auto y = fc2->forward(at::gelu(fc1->forward(x)));
     return skip.defined() ? skip + y : y;
   }
-  auto weights = [](const Linear& l) { return l->weight_bf16.defined() ? l->weight_bf16 : l->weight; };
-  return model::mlp(x, weights(fc1), fc1->bias, weights(fc2), fc2->bias, skip);
+  return model::mlp(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, skip);
 }
 
 RpeImpl::RpeImpl(int patch_size, int dilation, int heads) {

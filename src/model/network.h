@@ -42,6 +42,8 @@ using Taps = std::map<std::string, at::Tensor>;
 struct LinearImpl : torch::nn::Module {
   LinearImpl(int in, int out);
   at::Tensor forward(const at::Tensor& x);
+  /** The weights the inference products use: the bf16 copy in bf16 mode, else weight. */
+  const at::Tensor& productWeight() const { return weight_bf16.defined() ? weight_bf16 : weight; }
   at::Tensor weight, bias;
   at::Tensor weight_bf16;  ///< bf16 copy of weight when the network runs its products in bf16, else undefined
 };

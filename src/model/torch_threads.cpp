@@ -10,8 +10,6 @@
 #include <atomic>
 #include <mutex>
 
-#include <dlfcn.h>
-
 #include <ATen/Parallel.h>
 
 #include "threading_listeners.h"
@@ -26,9 +24,6 @@ std::atomic<bool> g_blas_has_threads{false};
 std::atomic<int> g_scope_depth{0};
 std::mutex g_scope_mutex;
 int g_saved_blas_threads = 0;
-
-using SetBlasThreads = void (*)(int);
-using GetBlasThreads = int (*)();
 
 [[maybe_unused]] const bool registered = [] {
   pcl_hfl::detail::addThreadCountListener([](int threads, bool blas_has_threads) {
@@ -45,19 +40,16 @@ int kernelThreads() { return g_scope_depth > 0 || !g_blas_has_threads ? g_thread
 bool inferenceScopeActive() { return g_scope_depth > 0; }
 
 InferenceThreadScope::InferenceThreadScope() {
-  static const auto set = reinterpret_cast<SetBlasThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
-  static const auto get = reinterpret_cast<GetBlasThreads>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
   std::lock_guard<std::mutex> lock(g_scope_mutex);
-  if (g_scope_depth.fetch_add(1) > 0 || !set || !get) return;
-  g_saved_blas_threads = get();
-  if (g_saved_blas_threads > 1) set(1);
+  if (g_scope_depth.fetch_add(1) > 0) return;
+  g_saved_blas_threads = pcl_hfl::detail::blasThreads();
+  if (g_saved_blas_threads > 1) pcl_hfl::detail::setBlasThreads(1);
 }
 
 InferenceThreadScope::~InferenceThreadScope() {
-  static const auto set = reinterpret_cast<SetBlasThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
   std::lock_guard<std::mutex> lock(g_scope_mutex);
-  if (g_scope_depth.fetch_sub(1) > 1 || !set) return;
-  if (g_saved_blas_threads > 1) set(g_saved_blas_threads);
+  if (g_scope_depth.fetch_sub(1) > 1) return;
+  if (g_saved_blas_threads > 1) pcl_hfl::detail::setBlasThreads(g_saved_blas_threads);
 }
 
 }  // namespace model
