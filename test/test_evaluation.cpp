@@ -209,8 +209,16 @@ TEST(Evaluation, RunPairsSkipSameRunAndLocationsAverage) {
   EXPECT_NEAR(r.average.mrr, 75.0, 1e-9);
   opt.skip_same_run = false;
   EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).pairs.size(), 5u);
+  EXPECT_EQ(r.database_entries, db.size());
   opt.database_runs = {"r2"};
-  EXPECT_EQ(evaluatePlaceRecognition(db, q, meta, opt).pairs.size(), 2u);  // (r2,r1), (r2,r2); B has no database
+  const auto only_r2 = evaluatePlaceRecognition(db, q, meta, opt);
+  EXPECT_EQ(only_r2.pairs.size(), 2u);  // (r2,r1), (r2,r2); B has no database
+  std::size_t r2_entries = 0;
+  for (const auto& m : meta)
+    for (const auto& name : db.names) r2_entries += m.name == name && m.run == "r2";
+  EXPECT_EQ(only_r2.database_entries, r2_entries);
+  EXPECT_GT(r2_entries, 0u);
+  EXPECT_LT(r2_entries, db.size());
 }
 
 TEST(Evaluation, PairsWithoutTrueNeighboursAreCountedNotAveraged) {

@@ -1,7 +1,5 @@
 // pcl_hfl_eval: the official place-recognition protocol (AR@N, AR@1%, MRR) over database and query descriptors.
 #include <iostream>
-#include <map>
-#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -111,16 +109,8 @@ int main(int argc, char** argv) {
     }
     evaluation::printReport(std::cout, report);
     if (!csv.empty()) evaluation::writeReportCsv(csv, report);
-    std::size_t database_used = database.size();  // with --database-runs: the entries of those runs
-    if (!opt.database_runs.empty()) {
-      const std::set<std::string> used(opt.database_runs.begin(), opt.database_runs.end());
-      std::map<std::string, std::string> run_of;
-      for (const auto& r : metadata) run_of.emplace(r.name, r.run);
-      database_used = 0;
-      for (const auto& name : database.names) database_used += used.count(run_of[name]);
-    }
     const std::string sets = (database.model.preset.empty() ? std::string("CUSTOM MODEL") : database.model.preset) +
-                             ": " + std::to_string(database_used) + " DATABASE, " + std::to_string(queries.size()) +
+                             ": " + std::to_string(report.database_entries) + " DATABASE, " + std::to_string(queries.size()) +
                              " QUERIES";
     if (!plot.empty()) evaluation::writeRecallPlot(plot, report, "RECALL@N, " + sets);
     if (!pr_plot.empty()) evaluation::writePrecisionRecallPlot(pr_plot, report, "PRECISION-RECALL, " + sets);

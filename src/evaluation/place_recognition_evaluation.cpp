@@ -192,11 +192,14 @@ EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, con
     if (!rows.count(loc)) locations.push_back(loc);
     return &rows[loc];
   };
+  EvaluationReport report;
   for (std::size_t i = 0; i < database.size(); ++i)
-    if (db_runs.empty() || db_runs.count(db_meta[i]->run)) note(db_meta[i]->location)->first.push_back(i);
+    if (db_runs.empty() || db_runs.count(db_meta[i]->run)) {
+      note(db_meta[i]->location)->first.push_back(i);
+      ++report.database_entries;
+    }
   for (std::size_t i = 0; i < queries.size(); ++i) note(q_meta[i]->location)->second.push_back(i);
 
-  EvaluationReport report;
   for (const auto& loc : locations) {
     const auto db_groups = groupBy(rows[loc].first, db_meta, !opt.pooled);
     const auto q_groups = groupBy(rows[loc].second, q_meta, !opt.pooled);
@@ -234,6 +237,7 @@ EvaluationReport evaluateWithNeighbours(const io::DescriptorSet& database, const
   for (std::size_t i = 0; i < database.size(); ++i) db_row.emplace(database.names[i], i);
   for (std::size_t i = 0; i < queries.size(); ++i) q_row.emplace(queries.names[i], i);
   EvaluationReport report;
+  report.database_entries = database.size();
   for (const auto& loc : locations) {
     if (loc.true_neighbours.size() != loc.queries.size())
       throw InvalidInputError(loc.location + ": neighbour lists for " + std::to_string(loc.true_neighbours.size()) +

@@ -60,6 +60,8 @@ struct EvaluationReport {
   /** Pairs none of whose queries has a true neighbour: listed, left out of the means (the official code's mean
    *  would be nan). */
   std::size_t pairs_without_evaluated_queries = 0;
+  /** Database entries searched: all of them, or those of EvaluationOptions::database_runs. */
+  std::size_t database_entries = 0;
 };
 
 /** Evaluates `queries` against `database`. `metadata` gives every name's position (and run/time/location). Exact
