@@ -735,3 +735,12 @@ TEST(Reliability, KMeansLeafClaimingMorePointsThanItListsIsRefused) {
   EXPECT_NE(err.find("search structure"), std::string::npos) << err;
   EXPECT_NE(err.find("claims"), std::string::npos) << err;
 }
+
+// ---- fuzz_torch_archive (CI, 2026-12-18): a deflated record declaring 4 GB from a few hundred compressed bytes made
+// the reader allocate the 4 GB before inflating (libFuzzer out-of-memory). The fuzzer's input, unchanged.
+TEST(Reliability, DeflatedRecordClaimingMoreThanDeflateCanGiveIsRefused) {
+  const std::string path = std::string(PCL_HFL_SOURCE_DIR) + "/test/data/fuzz_torch_archive_inflate_size.pt";
+  const std::string err = formatErrorOf([&] { io::loadTorchArchive(path); });
+  EXPECT_NE(err.find("claims"), std::string::npos) << err;
+  EXPECT_NE(err.find("compressed"), std::string::npos) << err;
+}

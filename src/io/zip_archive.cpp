@@ -137,8 +137,11 @@ std::string ZipArchiveReader::read(const std::string& name) const {
   }
   if (e.method != 8) bad("record '" + clipped(name) + "' uses compression method " + std::to_string(e.method));
   const std::uint64_t begin = dataOffset(name, e);
-  // The declared size bounds the allocation; inflate must produce exactly that many bytes.
-  if (e.size > (std::uint64_t(1) << 40)) bad("record '" + clipped(name) + "' claims " + std::to_string(e.size) + " bytes");
+  // The declared size bounds the allocation; inflate must produce exactly that many bytes. Deflate expands by at most
+  // 1032:1 (a 258-byte match per 2 bits), so a larger claim is refused before it is allocated.
+  if (e.size > (std::uint64_t(1) << 40) || e.size > e.compressed_size * 1032 + 1024)
+    bad("record '" + clipped(name) + "' claims " + std::to_string(e.size) + " bytes from " +
+        std::to_string(e.compressed_size) + " compressed");
   std::string out(static_cast<std::size_t>(e.size), '\0');
   z_stream z{};
   if (inflateInit2(&z, -MAX_WBITS) != Z_OK) bad("cannot start inflating '" + clipped(name) + "'");
