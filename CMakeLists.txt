@@ -46,6 +46,9 @@ find_library(PCL_HFL_LZ4_LIBRARY NAMES lz4 REQUIRED)
 # Weights digests (src/io/digest.cpp): XXH3 hashes a 140 MB weights file in tens of milliseconds.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+# CRC-32 of zip records, .desc files and indexes (src/io/descriptor_file_codec.h): libdeflate's carry-less-multiply
+# CRC is ~3x zlib 1.2's here. Already in every process (libtiff, under PCL's VTK, depends on it).
+pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 # The inference forward's float32 products (src/model/inference_kernels.cpp): oneDNN's sgemm, the library LibTorch
 # itself ships (libdnnl2). Found directly: its CMake package asks for OpenCL, which the CPU build never uses.
 find_path(PCL_HFL_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h REQUIRED)
@@ -87,7 +90,7 @@ target_compile_definitions(pcl_hfl_core PUBLIC ${PCL_DEFINITIONS}
 target_link_libraries(pcl_hfl_core
   PUBLIC pcl_common pcl_io pcl_kdtree pcl_search pcl_filters pcl_registration Eigen3::Eigen OpenMP::OpenMP_CXX
          ${PCL_HFL_LZ4_LIBRARY}
-  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH ${CMAKE_DL_LIBS})
+  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${CMAKE_DL_LIBS})
 
 file(GLOB PCL_HFL_SIMULATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/simulation/*.cpp)
 add_library(pcl_hfl_simulation SHARED ${PCL_HFL_SIMULATION_SOURCES})

@@ -27,7 +27,7 @@ target_compile_definitions(pcl_hfl_fuzz_core PUBLIC ${PCL_DEFINITIONS}
 target_compile_options(pcl_hfl_fuzz_core PRIVATE -fsanitize=fuzzer-no-link ${PCL_HFL_FUZZ_FLAGS})
 target_link_libraries(pcl_hfl_fuzz_core
   PUBLIC pcl_common pcl_io pcl_kdtree pcl_search Eigen3::Eigen OpenMP::OpenMP_CXX ${PCL_HFL_LZ4_LIBRARY} ZLIB::ZLIB
-         nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH ${CMAKE_DL_LIBS})
+         nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${CMAKE_DL_LIBS})
 target_link_options(pcl_hfl_fuzz_core INTERFACE -fsanitize=${PCL_HFL_FUZZ_SANITIZERS})
 
 add_custom_target(pcl_hfl_fuzzers)

@@ -8,6 +8,8 @@ PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev 
           libdnnl-dev
           # XXH3 digests of weights files (the model identity)
           libxxhash-dev
+          # CRC-32 of weights files, .desc files and indexes (3x zlib's)
+          libdeflate-dev
           # the lidar simulator's ray tracer (pcl_hfl::simulation)
           libembree-dev
           # the tests check our .pth/.ckpt files the way Python's torch.load reads them (test/torch_archive_check.py)

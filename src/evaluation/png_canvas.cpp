@@ -9,6 +9,8 @@
 
 #include <pcl_hfl/exceptions.h>
 
+#include "io/descriptor_file_codec.h"
+
 namespace pcl_hfl {
 namespace evaluation {
 namespace detail {
@@ -67,8 +69,7 @@ void chunk(std::string& out, const char* type, const std::string& data) {
   std::string body(type, 4);
   body += data;
   out += body;
-  putU32(out, static_cast<std::uint32_t>(::crc32(0, reinterpret_cast<const Bytef*>(body.data()),
-                                                 static_cast<uInt>(body.size()))));
+  putU32(out, io::codec::crc32(body.data(), body.size()));
 }
 
 }  // namespace

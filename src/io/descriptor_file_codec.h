@@ -4,7 +4,7 @@
 #include <cstring>
 #include <string>
 
-#include <zlib.h>
+#include <libdeflate.h>
 
 #include <pcl_hfl/exceptions.h>
 
@@ -14,11 +14,11 @@ namespace codec {
 
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "the file formats are little-endian; add byte swapping");
 
-/** CRC-32 of \p size bytes, continuing \p crc. Nothing to add leaves \p crc as it is (zlib returns 0 for a null
- *  buffer instead, which is what an empty vector's data() is). */
+/** CRC-32 (zip's, zlib's and PNG's) of \p size bytes, continuing \p crc. libdeflate's carry-less-multiply version:
+ *  ~3x zlib 1.2's table-driven one here, which was 0.04-0.15 s of loading a 141 MB weights file. */
 inline std::uint32_t crc32(const char* data, std::size_t size, std::uint32_t crc = 0) {
   if (size == 0) return crc;
-  return static_cast<std::uint32_t>(::crc32_z(crc, reinterpret_cast<const Bytef*>(data), size));
+  return libdeflate_crc32(crc, data, size);
 }
 
 /** The one comparison of a stored checksum. Fuzzing builds (FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION, fuzz/) accept
