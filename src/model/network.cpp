@@ -114,6 +114,10 @@ at::Tensor LinearImpl::forward(const at::Tensor& x) {
   return model::linear(x, productWeight(), bias);
 }
 
+void LinearImpl::addInto(const at::Tensor& x, const at::Tensor& out) const {
+  model::linearInto(x, productWeight(), bias, out, /*accumulate=*/true);
+}
+
 OctreeConvImpl::OctreeConvImpl(int kdim, int in, int out, bool with_bias) {
   weights = register_parameter("weights", at::empty({kdim, in, out}));
   if (with_bias) bias = register_parameter("bias", at::empty({out}));
@@ -285,7 +289,7 @@ OctFormerBlockImpl::OctFormerBlockImpl(int dim, int heads, int patch_size, int d
   cpe = register_module("cpe", Cpe(dim));
 }
 
-at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const WindowLayout& wl) {
+at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const WindowLayout& wl, bool into_x) {
   const std::int64_t N = x.size(0), C = x.size(1), K = wl.patch, dil = wl.dilation;
   const auto h = norm1->forward(x);
   std::vector<at::Tensor> parts;
@@ -300,16 +304,25 @@ at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const Window
                         : qkv.view({n / dil, K, dil, 3 * C}).transpose(1, 2).reshape({n, K, 3 * C});
       },
       [&](std::int64_t s, std::int64_t n, const at::Tensor& o) {
-        const auto tokens = dil == 1 ? o.reshape({n * K, C})
-                                     : o.view({n / dil, dil, K, C}).transpose(1, 2).reshape({n * K, C});
-        parts.push_back(attention->proj->forward(tokens.narrow(0, 0, rows(s, n))));
+        const auto tokens = (dil == 1 ? o.reshape({n * K, C})
+                                      : o.view({n / dil, dil, K, C}).transpose(1, 2).reshape({n * K, C}))
+                                .narrow(0, 0, rows(s, n));
+        if (into_x)  // h was taken from x before: its rows may change now
+          attention->proj->addInto(tokens, x.narrow(0, s * K, tokens.size(0)));
+        else
+          parts.push_back(attention->proj->forward(tokens));
       });
+  if (into_x) return {};
   return parts.size() == 1 ? parts[0] : at::cat(parts, 0);
 }
 
 at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt) {
-  x = x + cpe->forward(x, dt);
-  auto a = attentionBranch(x, wl);
+  x = x + cpe->forward(x, dt);  // a tensor of this block's own from here on
+  if (ownKernels() && !(is_training() && drop_path > 0.0)) {  // inference: residual additions folded into products
+    attentionBranch(x, wl, /*into_x=*/true);
+    return mlp->forward(norm2->forward(x), x);
+  }
+  auto a = attentionBranch(x, wl, /*into_x=*/false);
   if (is_training() && drop_path > 0.0) {
     const auto rows = rowClouds(dt.batch_count, x.device());
     const auto b = static_cast<std::int64_t>(dt.batch_count.size());
@@ -330,7 +343,7 @@ HosaBlockImpl::HosaBlockImpl(int dim, int heads, int patch_size) {
 }
 
 std::pair<at::Tensor, at::Tensor> HosaBlockImpl::attentionBranch(const at::Tensor& x, const at::Tensor& rt,
-                                                                 const WindowLayout& wl) {
+                                                                 const WindowLayout& wl, bool into_x) {
   const std::int64_t N = x.size(0), C = x.size(1), K = wl.patch;
   const auto h = norm1->forward(x);
   const auto qkv_rt = attention->qkv->forward(norm1->forward(rt)).unsqueeze(1);
@@ -343,18 +356,28 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::attentionBranch(const at::Tenso
         return at::cat({qkv_rt.narrow(0, s, n), qkv_x.view({n, K, 3 * C})}, 1);  // relay token in front
       },
       [&](std::int64_t s, std::int64_t n, const at::Tensor& o) {
-        x_parts.push_back(attention->proj->forward(o.narrow(1, 1, K).reshape({n * K, C}).narrow(0, 0, rows(s, n))));
+        const auto tokens = o.narrow(1, 1, K).reshape({n * K, C}).narrow(0, 0, rows(s, n));
+        if (into_x)
+          attention->proj->addInto(tokens, x.narrow(0, s * K, tokens.size(0)));
+        else
+          x_parts.push_back(attention->proj->forward(tokens));
         rt_parts.push_back(attention->proj->forward(o.select(1, 0)));
       });
-  auto join = [](std::vector<at::Tensor>& p) { return p.size() == 1 ? p[0] : at::cat(p, 0); };
+  auto join = [](std::vector<at::Tensor>& p) { return p.empty() ? at::Tensor() : p.size() == 1 ? p[0] : at::cat(p, 0); };
   return {join(x_parts), join(rt_parts)};
 }
 
 std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
                                                          const DepthTables& dt) {
   const WindowLayout& wl = ll.windows;
-  x = x + cpe->forward(x, dt);
-  auto [ax, art] = attentionBranch(x, rt, wl);
+  x = x + cpe->forward(x, dt);  // a tensor of this block's own from here on
+  if (ownKernels() && !(is_training() && drop_path > 0.0)) {  // inference: as OctFormerBlockImpl::forward
+    rt = rt + attentionBranch(x, rt, wl, /*into_x=*/true).second;
+    x = mlp->forward(norm2->forward(x), x);
+    rt = mlp->forward(norm2->forward(rt), rt);
+    return {x, rt};
+  }
+  auto [ax, art] = attentionBranch(x, rt, wl, /*into_x=*/false);
   if (is_training() && drop_path > 0.0) {
     // Local tokens and relay tokens of one cloud share its draw per branch, as the official batch ids do.
     const auto b = static_cast<std::int64_t>(dt.batch_count.size());

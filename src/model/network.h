@@ -44,6 +44,9 @@ struct LinearImpl : torch::nn::Module {
   at::Tensor forward(const at::Tensor& x);
   /** The weights the inference products use: the bf16 copy in bf16 mode, else weight. */
   const at::Tensor& productWeight() const { return weight_bf16.defined() ? weight_bf16 : weight; }
+  /** out += x @ weight^T + bias into \p out's rows (a narrow of a larger tensor may be given): inference only
+   *  (ownKernels()), where it folds a residual addition into the product. */
+  void addInto(const at::Tensor& x, const at::Tensor& out) const;
   at::Tensor weight, bias;
   at::Tensor weight_bf16;  ///< bf16 copy of weight when the network runs its products in bf16, else undefined
 };
@@ -139,7 +142,8 @@ struct OctFormerBlockImpl : torch::nn::Module {
   OctFormerBlockImpl(int dim, int heads, int patch_size, int dilation);
   at::Tensor forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt);
   /** proj(attention(norm1(x))) over the (dilated) windows. */
-  at::Tensor attentionBranch(const at::Tensor& x, const WindowLayout& wl);
+  /** The attention branch's output (training), or, with \p into_x (inference), that output added into x's rows. */
+  at::Tensor attentionBranch(const at::Tensor& x, const WindowLayout& wl, bool into_x);
   LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
   LayerNorm norm2{nullptr};
@@ -157,7 +161,10 @@ struct HosaBlockImpl : torch::nn::Module {
   std::pair<at::Tensor, at::Tensor> forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
                                             const DepthTables& dt);
   /** (proj of the local tokens' attention output, proj of the relay tokens'). */
-  std::pair<at::Tensor, at::Tensor> attentionBranch(const at::Tensor& x, const at::Tensor& rt, const WindowLayout& wl);
+  /** As OctFormerBlockImpl::attentionBranch; with \p into_x the local tokens' output is added into x's rows and the
+   *  first of the pair is undefined. */
+  std::pair<at::Tensor, at::Tensor> attentionBranch(const at::Tensor& x, const at::Tensor& rt, const WindowLayout& wl,
+                                                    bool into_x);
   LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
   LayerNorm norm2{nullptr};
