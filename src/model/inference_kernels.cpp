@@ -126,7 +126,8 @@ void geluRows(float* __restrict x, std::int64_t n) {
 /** LayerNorm of rows [first, last) of width C: mean and variance in two passes with 16 partial sums each. */
 PCL_HFL_CLONES
 void layerNormRows(const float* __restrict x, const float* __restrict w, const float* __restrict b, std::int64_t C,
-                   float eps, std::int64_t first, std::int64_t last, float* __restrict out) {
+                   float eps, std::int64_t first, std::int64_t last, const float* __restrict skip,
+                   float* __restrict out) {
   const std::int64_t full = C / kLanes * kLanes;
   auto sumLanes = [](Vec v) {
     float t = 0.0f;
@@ -149,6 +150,13 @@ void layerNormRows(const float* __restrict x, const float* __restrict w, const f
     float var = sumLanes(sq);
     for (std::int64_t c = full; c < C; ++c) var += (xr[c] - mean) * (xr[c] - mean);
     const float rstd = 1.0f / std::sqrt(var / static_cast<float>(C) + eps);
+    if (skip) {
+      const float* __restrict sr = skip + r * C;
+      for (std::int64_t c = 0; c < full; c += kLanes)
+        store(o + c, load<Vec>(sr + c) + ((load<Vec>(xr + c) - mean) * rstd * load<Vec>(w + c) + load<Vec>(b + c)));
+      for (std::int64_t c = full; c < C; ++c) o[c] = sr[c] + ((xr[c] - mean) * rstd * w[c] + b[c]);
+      continue;
+    }
     for (std::int64_t c = 0; c < full; c += kLanes)
       store(o + c, (load<Vec>(xr + c) - mean) * rstd * load<Vec>(w + c) + load<Vec>(b + c));
     for (std::int64_t c = full; c < C; ++c) o[c] = (xr[c] - mean) * rstd * w[c] + b[c];
@@ -451,13 +459,17 @@ at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bi
   return out.view(shape);
 }
 
-at::Tensor layerNorm(const at::Tensor& x_in, const at::Tensor& weight, const at::Tensor& bias, double eps) {
+at::Tensor layerNorm(const at::Tensor& x_in, const at::Tensor& weight, const at::Tensor& bias, double eps,
+                     const at::Tensor& skip_in) {
   const auto x = x_in.contiguous();
   const std::int64_t C = x.dim() > 0 ? x.size(-1) : 0;
   const auto w = weight.contiguous(), b = bias.contiguous();
+  const auto skip = skip_in.defined() ? skip_in.contiguous() : skip_in;
   if (x.scalar_type() != at::kFloat || !x.device().is_cpu() || w.numel() != C || b.numel() != C ||
-      w.scalar_type() != at::kFloat || b.scalar_type() != at::kFloat)
-    throw InvalidInputError("layerNorm: float32 CPU rows and (C) weight and bias expected");
+      w.scalar_type() != at::kFloat || b.scalar_type() != at::kFloat ||
+      (skip.defined() && (skip.scalar_type() != at::kFloat || skip.sizes() != x.sizes())))
+    throw InvalidInputError("layerNorm: float32 CPU rows, (C) weight and bias and a skip of the rows' shape expected");
+  const float* ss = skip.defined() ? skip.data_ptr<float>() : nullptr;
   auto out = at::empty_like(x);
   const std::int64_t rows = C > 0 ? x.numel() / C : 0;
   const float* xs = x.data_ptr<float>();
@@ -468,22 +480,33 @@ at::Tensor layerNorm(const at::Tensor& x_in, const at::Tensor& weight, const at:
   const std::int64_t blocks = (rows + block - 1) / block;
 #pragma omp parallel for schedule(static) num_threads(threadsFor(blocks))
   for (std::int64_t bi = 0; bi < blocks; ++bi)
-    layerNormRows(xs, ws, bs, C, static_cast<float>(eps), bi * block, std::min(rows, (bi + 1) * block), os);
+    layerNormRows(xs, ws, bs, C, static_cast<float>(eps), bi * block, std::min(rows, (bi + 1) * block), ss, os);
   return out;
 }
 
-at::Tensor mlp(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
-               const at::Tensor& b2, const at::Tensor& skip_in) {
+at::Tensor mlp(const at::Tensor& x, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
+               const at::Tensor& b2, const at::Tensor& skip) {
+  if (skip.defined()) {
+    auto out = skip.contiguous().clone();
+    mlpInto(x, w1, b1, w2, b2, out, /*accumulate=*/true);
+    return out;
+  }
+  auto out = at::empty({x.dim() == 2 ? x.size(0) : 0, w2.size(0)}, x.options());
+  mlpInto(x, w1, b1, w2, b2, out, /*accumulate=*/false);
+  return out;
+}
+
+void mlpInto(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
+             const at::Tensor& b2, const at::Tensor& out, bool accumulate) {
   const auto x = x_in.contiguous();
   requireFloatRows(x, "mlp input");
+  requireFloatRows(out, "mlp output");
   const auto w1c = w1.contiguous(), w2c = w2.contiguous(), b1c = b1.contiguous(), b2c = b2.contiguous();
   const ProductWeights p1 = productWeights(w1c, true), p2 = productWeights(w2c, true);
   const std::int64_t M = x.size(0), hidden = p1.N, cout = p2.N;
-  const auto skip = skip_in.defined() ? skip_in.contiguous() : skip_in;
-  if (p1.K != x.size(1) || p2.K != hidden || b1c.numel() != hidden || b2c.numel() != cout ||
-      (skip.defined() && (skip.scalar_type() != at::kFloat || skip.size(0) != M || skip.numel() != M * cout)))
-    throw InvalidInputError("mlp: shapes of input, weights, biases and skip do not fit");
-  auto out = skip.defined() ? skip.clone() : at::empty({M, cout}, x.options());
+  if (p1.K != x.size(1) || p2.K != hidden || b1c.numel() != hidden || b2c.numel() != cout || out.size(0) != M ||
+      out.size(1) != cout || !out.is_contiguous())
+    throw InvalidInputError("mlp: shapes of input, weights, biases and output do not fit");
   const float* xs = x.data_ptr<float>();
   const float* bs1 = b1c.data_ptr<float>();
   const float* bs2 = b2c.data_ptr<float>();
@@ -492,10 +515,9 @@ at::Tensor mlp(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b
   forRowBlocks(M, hidden, [&](std::int64_t first, std::int64_t n, float* h, std::vector<std::uint16_t>& scratch) {
     productRows(xs + first * p1.K, p1.K, n, p1, bs1, h, hidden, false, scratch);
     geluRows(h, n * hidden);
-    productRows(h, hidden, n, p2, bs2, os + first * cout, cout, skip.defined(), scratch);
+    productRows(h, hidden, n, p2, bs2, os + first * cout, cout, accumulate, scratch);
   });
   throwIfProductFailed();
-  return out;
 }
 
 at::Tensor octreeConv(const at::Tensor& x_in, const at::Tensor& idx_in, const at::Tensor& w_in, const at::Tensor& bias) {

@@ -26,14 +26,19 @@ void linearInto(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias
 at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias);
 
 /** LayerNorm over the last dimension without autograd: (x - mean) / sqrt(var + eps) * weight + bias per row (the
- *  biased variance, as nn.LayerNorm), rows over the threads. */
-at::Tensor layerNorm(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, double eps);
+ *  biased variance, as nn.LayerNorm), rows over the threads; with \p skip (x's shape) skip + that, in the same pass. */
+at::Tensor layerNorm(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, double eps,
+                     const at::Tensor& skip = {});
 
 /** skip + fc2(GELU(fc1(x))) without autograd: blocks of rows over the threads, each block's hidden activations kept
  *  in a per-thread buffer between the two products (as linearInto; float32 or bf16 weights). \param x (M, C),
  *  \param w1 (hidden, C), \param w2 (Cout, hidden), \param skip (M, Cout) or undefined. */
 at::Tensor mlp(const at::Tensor& x, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
                const at::Tensor& b2, const at::Tensor& skip);
+/** out = fc2(GELU(fc1(x))), or with \p accumulate out += that, into contiguous (M, Cout) rows \p out: mlp without
+ *  a copy of the skip where the caller's rows may take the sum. */
+void mlpInto(const at::Tensor& x, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
+             const at::Tensor& b2, const at::Tensor& out, bool accumulate);
 
 /** ocnn's octree convolution without autograd: out[n] = sum_k x[idx[n, k]] @ w[k] (+ bias), rows gathered block by
  *  block into per-thread buffers (no padded copy of \p x, no whole-layer gather) and multiplied as linearInto does.

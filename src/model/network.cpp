@@ -98,9 +98,10 @@ LayerNormImpl::LayerNormImpl(int dim) {
   bias = register_parameter("bias", at::empty({dim}));
 }
 
-at::Tensor LayerNormImpl::forward(const at::Tensor& x) {
-  if (!ownKernels()) return at::layer_norm(x, {weight.size(0)}, weight, bias, eps);
-  return model::layerNorm(x, weight, bias, eps);
+at::Tensor LayerNormImpl::forwardAdd(const at::Tensor& x, const at::Tensor& skip) {
+  if (ownKernels()) return model::layerNorm(x, weight, bias, eps, skip);
+  const auto y = at::layer_norm(x, {weight.size(0)}, weight, bias, eps);
+  return skip.defined() ? skip + y : y;
 }
 
 LinearImpl::LinearImpl(int in, int out) {
@@ -171,7 +172,9 @@ CpeImpl::CpeImpl(int channels) {
   norm = register_module("norm", layerNorm(channels));
 }
 
-at::Tensor CpeImpl::forward(const at::Tensor& x, const DepthTables& dt) { return norm->forward(conv->forward(x, dt)); }
+at::Tensor CpeImpl::forward(const at::Tensor& x, const DepthTables& dt, const at::Tensor& skip) {
+  return norm->forwardAdd(conv->forward(x, dt), skip);
+}
 
 MlpImpl::MlpImpl(int in, int hidden, int out) {
   fc1 = register_module("fc1", Linear(in, hidden));
@@ -185,6 +188,9 @@ at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
     return skip.defined() ? skip + y : y;
   }
   return model::mlp(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, skip);
+}
+void MlpImpl::addInto(const at::Tensor& x, const at::Tensor& out) const {
+  model::mlpInto(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, out, /*accumulate=*/true);
 }
 
 RpeImpl::RpeImpl(int patch_size, int dilation, int heads) {
@@ -317,10 +323,11 @@ at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const Window
 }
 
 at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt) {
-  x = x + cpe->forward(x, dt);  // a tensor of this block's own from here on
+  x = cpe->forward(x, dt, x);  // x + CPE(x): a tensor of this block's own from here on
   if (ownKernels() && !(is_training() && drop_path > 0.0)) {  // inference: residual additions folded into products
     attentionBranch(x, wl, /*into_x=*/true);
-    return mlp->forward(norm2->forward(x), x);
+    mlp->addInto(norm2->forward(x), x);
+    return x;
   }
   auto a = attentionBranch(x, wl, /*into_x=*/false);
   if (is_training() && drop_path > 0.0) {
@@ -370,11 +377,11 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::attentionBranch(const at::Tenso
 std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
                                                          const DepthTables& dt) {
   const WindowLayout& wl = ll.windows;
-  x = x + cpe->forward(x, dt);  // a tensor of this block's own from here on
+  x = cpe->forward(x, dt, x);  // x + CPE(x): a tensor of this block's own from here on
   if (ownKernels() && !(is_training() && drop_path > 0.0)) {  // inference: as OctFormerBlockImpl::forward
     rt = rt + attentionBranch(x, rt, wl, /*into_x=*/true).second;
-    x = mlp->forward(norm2->forward(x), x);
-    rt = mlp->forward(norm2->forward(rt), rt);
+    mlp->addInto(norm2->forward(x), x);
+    mlp->addInto(norm2->forward(rt), rt);
     return {x, rt};
   }
   auto [ax, art] = attentionBranch(x, rt, wl, /*into_x=*/false);

@@ -56,7 +56,9 @@ TORCH_MODULE(Linear);
  *  kernel of inference_kernels.h (rows over the threads; LibTorch's runs on one thread beside OpenBLAS). */
 struct LayerNormImpl : torch::nn::Module {
   explicit LayerNormImpl(int dim);
-  at::Tensor forward(const at::Tensor& x);
+  at::Tensor forward(const at::Tensor& x) { return forwardAdd(x, at::Tensor()); }
+  /** skip + LayerNorm(x) (one pass without autograd); LayerNorm(x) when \p skip is undefined. */
+  at::Tensor forwardAdd(const at::Tensor& x, const at::Tensor& skip);
   at::Tensor weight, bias;
   double eps = 1e-5;
 };
@@ -90,10 +92,10 @@ struct ConvNormImpl : torch::nn::Module {
 };
 TORCH_MODULE(ConvNorm);
 
-/** Conditional positional encoding: LayerNorm(DWConv(x)). */
+/** Conditional positional encoding: LayerNorm(DWConv(x)), or skip + that. */
 struct CpeImpl : torch::nn::Module {
   explicit CpeImpl(int channels);
-  at::Tensor forward(const at::Tensor& x, const DepthTables& dt);
+  at::Tensor forward(const at::Tensor& x, const DepthTables& dt, const at::Tensor& skip = at::Tensor());
   OctreeDWConv conv{nullptr};
   LayerNorm norm{nullptr};
 };
@@ -104,6 +106,8 @@ struct MlpImpl : torch::nn::Module {
   /** skip + fc2(gelu(fc1(x))) (no skip when undefined); without autograd, rows run in chunks so the 4x-wide hidden
    *  activation stays small. */
   at::Tensor forward(const at::Tensor& x, const at::Tensor& skip = at::Tensor());
+  /** out += fc2(gelu(fc1(x))) in \p out's rows: inference only (ownKernels()), where the residual's rows take it. */
+  void addInto(const at::Tensor& x, const at::Tensor& out) const;
   Linear fc1{nullptr}, fc2{nullptr};
 };
 TORCH_MODULE(Mlp);
