@@ -10,6 +10,8 @@ PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev 
           libxxhash-dev
           # CRC-32 of weights files, .desc files and indexes (3x zlib's)
           libdeflate-dev
+          # the allocator of the tools that run the network (faster start-up and forward than glibc's malloc)
+          libjemalloc-dev
           # the lidar simulator's ray tracer (pcl_hfl::simulation)
           libembree-dev
           # the tests check our .pth/.ckpt files the way Python's torch.load reads them (test/torch_archive_check.py)

@@ -6,6 +6,7 @@
 #include <mutex>
 
 #if defined(__GLIBC__)
+#include <dlfcn.h>
 #include <malloc.h>
 #include <sys/mman.h>
 #endif
@@ -25,6 +26,9 @@ bool reserveHugePageHeap(std::size_t bytes) {
   static std::once_flag once;
   static bool reserved = false;
   std::call_once(once, [bytes] {
+    // jemalloc (the tools that run the network link it) replaced glibc's malloc: mallopt would tune a heap nobody
+    // uses, and the reservation would be a 1 GiB block of jemalloc's.
+    if (dlsym(RTLD_DEFAULT, "mallctl")) return;
     // glibc serves blocks above its (adaptive) mmap threshold with mmap and trims the heap's top beyond 128 KiB:
     // either way the memory goes back to the system and faults in again, 4 KiB at a time, the next time the network
     // allocates it. 32 MiB is the largest threshold glibc accepts; the trim threshold is kept above the reservation.

@@ -9,6 +9,16 @@ target_link_libraries(pcl_hfl_tool_support PUBLIC pcl_hfl::core Boost::program_o
 add_library(pcl_hfl_model_tool_support STATIC model_tool_options.cpp)
 target_link_libraries(pcl_hfl_model_tool_support PUBLIC pcl_hfl_tool_support pcl_hfl::model)
 
+# The tools that describe clouds allocate through jemalloc (its options: model_tool_options.cpp): LibTorch's static
+# initialisation (half a million small blocks) and the forward ran 0.1-0.2 s faster per one-shot describe than with
+# glibc's malloc at a lower peak, the warm forward 4-7 % faster (docs/benchmarks.md). Not pcl_hfl_train: with these
+# options its peak grew from 543 to 918 MB. Not under the sanitizers, which bring their own allocator; the libraries
+# never choose the allocator of a program that links them.
+set(PCL_HFL_JEMALLOC_TOOLS pcl_hfl_describe pcl_hfl_bench)
+if(NOT PCL_HFL_SANITIZE)
+  find_library(PCL_HFL_JEMALLOC_LIBRARY NAMES jemalloc REQUIRED)
+endif()
+
 file(GLOB PCL_HFL_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/pcl_hfl_*.cpp)
 foreach(src ${PCL_HFL_TOOL_SOURCES})
   get_filename_component(name ${src} NAME_WE)
@@ -16,6 +26,10 @@ foreach(src ${PCL_HFL_TOOL_SOURCES})
   # Beside the libraries in the build tree, as documented (build/pcl_hfl_describe ...).
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
   if(name IN_LIST PCL_HFL_MODEL_TOOLS)
+    if(PCL_HFL_JEMALLOC_LIBRARY AND name IN_LIST PCL_HFL_JEMALLOC_TOOLS)  # first, and kept although nothing calls
+      # it by name: it replaces malloc
+      target_link_libraries(${name} PRIVATE -Wl,--no-as-needed ${PCL_HFL_JEMALLOC_LIBRARY} -Wl,--as-needed)
+    endif()
     target_link_libraries(${name} PRIVATE pcl_hfl_model_tool_support)
   elseif(name STREQUAL pcl_hfl_simulate)
     target_link_libraries(${name} PRIVATE pcl_hfl_tool_support pcl_hfl::simulation)

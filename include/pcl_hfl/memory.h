@@ -10,8 +10,8 @@ namespace pcl_hfl {
  *  faulted in again for the next cloud: loading the full-size weights and the first forward are 0.3-0.5 s faster
  *  (docs/benchmarks.md). Threads share this one heap (glibc's per-thread arenas are turned off). Process-wide, so the library never calls it itself: the tools that run the network do, and
  *  a program may, once, before it loads a model. Later calls do nothing.
- *  \return whether the heap was set up; false where it cannot be (not glibc, a sanitizer's allocator, no address
- *          space for the heap to grow), and then nothing changed. */
+ *  \return whether the heap was set up; false where it cannot be (not glibc, a sanitizer's allocator, another allocator
+ *          such as jemalloc in place of glibc's, no address space for the heap to grow), and then nothing changed. */
 bool reserveHugePageHeap(std::size_t bytes = std::size_t(1) << 30);
 
 }  // namespace pcl_hfl
