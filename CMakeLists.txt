@@ -45,6 +45,10 @@ find_package(BLAS REQUIRED)
 find_library(PCL_HFL_LZ4_LIBRARY NAMES lz4 REQUIRED)
 # Weights digests (src/io/digest.cpp): XXH3 hashes a 140 MB weights file in tens of milliseconds.
 find_package(PkgConfig REQUIRED)
+# The allocator of the tools that describe clouds (tools/CMakeLists.txt); the sanitizers bring their own.
+if(NOT PCL_HFL_SANITIZE)
+  find_library(PCL_HFL_JEMALLOC_LIBRARY NAMES jemalloc REQUIRED)
+endif()
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 # CRC-32 of zip records, .desc files and indexes (src/io/descriptor_file_codec.h): libdeflate's carry-less-multiply
 # CRC is ~3x zlib 1.2's here. Already in every process (libtiff, under PCL's VTK, depends on it).

@@ -23,3 +23,7 @@ foreach(src ${PCL_HFL_TEST_SOURCES})
   add_test(NAME ${name} COMMAND ${name})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 900)
 endforeach()
+# The pipeline tests check that pcl_hfl_describe runs on jemalloc with its options where the tools link it.
+if(PCL_HFL_JEMALLOC_LIBRARY)
+  target_compile_definitions(test_pipeline_tools PRIVATE PCL_HFL_TOOLS_USE_JEMALLOC)
+endif()

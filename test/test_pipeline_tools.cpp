@@ -502,6 +502,20 @@ TEST_F(PipelineTools, QueryVerifyAddsPosesAndDumpWindowsWritesPictures) {
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1 + 3 * 2) << r.out;
 }
 
+TEST_F(PipelineTools, DescribeRunsOnJemallocWithTheToolsOptions) {
+#ifndef PCL_HFL_TOOLS_USE_JEMALLOC
+  GTEST_SKIP() << "the tools were built without jemalloc (a sanitizer build)";
+#endif
+  const auto clouds = writeClouds(1);
+  // jemalloc's statistics at exit list the options in force: stats_print from the environment, the rest from the
+  // tool's malloc_conf. Under glibc's malloc nothing is printed.
+  const Result r = run("MALLOC_CONF=stats_print:true " + kBin + "/pcl_hfl_describe -q " + model_args_ + " " +
+                       joined(clouds) + " " + quote(tmp_ / "j.desc"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  for (const char* option : {"opt.narenas: 1", "opt.thp: \"always\"", "opt.dirty_decay_ms: -1", "opt.oversize_threshold: 0"})
+    EXPECT_NE(r.err.find(option), std::string::npos) << option << " not in jemalloc's statistics";
+}
+
 TEST_F(PipelineTools, ProgressLinesWhenStderrIsNotATerminal) {
   const auto clouds = writeClouds(4);
   fs::create_directories(tmp_ / "p");

@@ -15,9 +15,6 @@ target_link_libraries(pcl_hfl_model_tool_support PUBLIC pcl_hfl_tool_support pcl
 # options its peak grew from 543 to 918 MB. Not under the sanitizers, which bring their own allocator; the libraries
 # never choose the allocator of a program that links them.
 set(PCL_HFL_JEMALLOC_TOOLS pcl_hfl_describe pcl_hfl_bench)
-if(NOT PCL_HFL_SANITIZE)
-  find_library(PCL_HFL_JEMALLOC_LIBRARY NAMES jemalloc REQUIRED)
-endif()
 
 file(GLOB PCL_HFL_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/pcl_hfl_*.cpp)
 foreach(src ${PCL_HFL_TOOL_SOURCES})
