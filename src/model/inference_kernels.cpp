@@ -497,7 +497,7 @@ at::Tensor mlp(const at::Tensor& x, const at::Tensor& w1, const at::Tensor& b1, 
 }
 
 void mlpInto(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
-             const at::Tensor& b2, const at::Tensor& out, bool accumulate) {
+             const at::Tensor& b2, const at::Tensor& out, bool accumulate, const RowNorm& norm) {
   const auto x = x_in.contiguous();
   requireFloatRows(x, "mlp input");
   requireFloatRows(out, "mlp output");
@@ -507,13 +507,28 @@ void mlpInto(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b1,
   if (p1.K != x.size(1) || p2.K != hidden || b1c.numel() != hidden || b2c.numel() != cout || out.size(0) != M ||
       out.size(1) != cout || !out.is_contiguous())
     throw InvalidInputError("mlp: shapes of input, weights, biases and output do not fit");
+  const std::int64_t C = p1.K;
+  const at::Tensor nw = norm.weight.defined() ? norm.weight.contiguous() : norm.weight;
+  const at::Tensor nb = norm.weight.defined() ? norm.bias.contiguous() : norm.bias;
+  if (nw.defined() && (nw.numel() != C || !nb.defined() || nb.numel() != C || nw.scalar_type() != at::kFloat ||
+                       nb.scalar_type() != at::kFloat))
+    throw InvalidInputError("mlp: the input LayerNorm's weight and bias must be (C) float32");
   const float* xs = x.data_ptr<float>();
   const float* bs1 = b1c.data_ptr<float>();
   const float* bs2 = b2c.data_ptr<float>();
   float* os = out.data_ptr<float>();
-  // Each block's hidden activations stay in cache between the two products.
+  // Each block's hidden activations (and its normalised input rows) stay in cache between the two products; a block
+  // reads its rows before it writes them, so out may be x itself.
   forRowBlocks(M, hidden, [&](std::int64_t first, std::int64_t n, float* h, std::vector<std::uint16_t>& scratch) {
-    productRows(xs + first * p1.K, p1.K, n, p1, bs1, h, hidden, false, scratch);
+    const float* in = xs + first * C;
+    if (nw.defined()) {
+      thread_local std::vector<float> rows;
+      rows.resize(static_cast<std::size_t>(n * C));
+      layerNormRows(in, nw.data_ptr<float>(), nb.data_ptr<float>(), C, static_cast<float>(norm.eps), 0, n, nullptr,
+                    rows.data());
+      in = rows.data();
+    }
+    productRows(in, C, n, p1, bs1, h, hidden, false, scratch);
     geluRows(h, n * hidden);
     productRows(h, hidden, n, p2, bs2, os + first * cout, cout, accumulate, scratch);
   });

@@ -35,10 +35,17 @@ at::Tensor layerNorm(const at::Tensor& x, const at::Tensor& weight, const at::Te
  *  \param w1 (hidden, C), \param w2 (Cout, hidden), \param skip (M, Cout) or undefined. */
 at::Tensor mlp(const at::Tensor& x, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
                const at::Tensor& b2, const at::Tensor& skip);
-/** out = fc2(GELU(fc1(x))), or with \p accumulate out += that, into contiguous (M, Cout) rows \p out: mlp without
- *  a copy of the skip where the caller's rows may take the sum. */
+/** A LayerNorm applied to each input row where it is used (undefined weight: none). */
+struct RowNorm {
+  at::Tensor weight, bias;
+  double eps = 1e-5;
+};
+
+/** out = fc2(GELU(fc1(x))), or with \p accumulate out += that, into contiguous (M, Cout) rows \p out (which may be
+ *  \p x itself): mlp without a copy of the skip where the caller's rows may take the sum. With \p norm the rows of x
+ *  are layer-normalised block by block on the way in (no normalised copy of x). */
 void mlpInto(const at::Tensor& x, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
-             const at::Tensor& b2, const at::Tensor& out, bool accumulate);
+             const at::Tensor& b2, const at::Tensor& out, bool accumulate, const RowNorm& norm = {});
 
 /** ocnn's octree convolution without autograd: out[n] = sum_k x[idx[n, k]] @ w[k] (+ bias), rows gathered block by
  *  block into per-thread buffers (no padded copy of \p x, no whole-layer gather) and multiplied as linearInto does.

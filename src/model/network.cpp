@@ -189,8 +189,9 @@ at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
   }
   return model::mlp(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, skip);
 }
-void MlpImpl::addInto(const at::Tensor& x, const at::Tensor& out) const {
-  model::mlpInto(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, out, /*accumulate=*/true);
+void MlpImpl::addNormedInto(const at::Tensor& x, const LayerNormImpl& norm, const at::Tensor& out) const {
+  model::mlpInto(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, out, /*accumulate=*/true,
+                 {norm.weight, norm.bias, norm.eps});
 }
 
 RpeImpl::RpeImpl(int patch_size, int dilation, int heads) {
@@ -297,7 +298,6 @@ OctFormerBlockImpl::OctFormerBlockImpl(int dim, int heads, int patch_size, int d
 
 at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const WindowLayout& wl, bool into_x) {
   const std::int64_t N = x.size(0), C = x.size(1), K = wl.patch, dil = wl.dilation;
-  const auto h = norm1->forward(x);
   std::vector<at::Tensor> parts;
   // Windows [s, s+n) hold tokens [s*K, (s+n)*K), zero-padded past N (every chunk holds a real token); dilated
   // windows take every dil-th token of a block of K*dil tokens.
@@ -305,7 +305,8 @@ at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const Window
   attention->attend(
       wl,
       [&](std::int64_t s, std::int64_t n) {
-        const auto qkv = padRows(attention->qkv->forward(h.narrow(0, s * K, rows(s, n))), n * K);
+        // norm1 chunk by chunk (no normalised copy of x): a chunk's rows are read here before emit writes them.
+        const auto qkv = padRows(attention->qkv->forward(norm1->forward(x.narrow(0, s * K, rows(s, n)))), n * K);
         return dil == 1 ? qkv.view({n, K, 3 * C})
                         : qkv.view({n / dil, K, dil, 3 * C}).transpose(1, 2).reshape({n, K, 3 * C});
       },
@@ -313,7 +314,7 @@ at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const Window
         const auto tokens = (dil == 1 ? o.reshape({n * K, C})
                                       : o.view({n / dil, dil, K, C}).transpose(1, 2).reshape({n * K, C}))
                                 .narrow(0, 0, rows(s, n));
-        if (into_x)  // h was taken from x before: its rows may change now
+        if (into_x)  // the chunk's rows were normalised in qkv_of: they may change now
           attention->proj->addInto(tokens, x.narrow(0, s * K, tokens.size(0)));
         else
           parts.push_back(attention->proj->forward(tokens));
@@ -326,7 +327,7 @@ at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, con
   x = cpe->forward(x, dt, x);  // x + CPE(x): a tensor of this block's own from here on
   if (ownKernels() && !(is_training() && drop_path > 0.0)) {  // inference: residual additions folded into products
     attentionBranch(x, wl, /*into_x=*/true);
-    mlp->addInto(norm2->forward(x), x);
+    mlp->addNormedInto(x, *norm2, x);
     return x;
   }
   auto a = attentionBranch(x, wl, /*into_x=*/false);
@@ -352,14 +353,13 @@ HosaBlockImpl::HosaBlockImpl(int dim, int heads, int patch_size) {
 std::pair<at::Tensor, at::Tensor> HosaBlockImpl::attentionBranch(const at::Tensor& x, const at::Tensor& rt,
                                                                  const WindowLayout& wl, bool into_x) {
   const std::int64_t N = x.size(0), C = x.size(1), K = wl.patch;
-  const auto h = norm1->forward(x);
   const auto qkv_rt = attention->qkv->forward(norm1->forward(rt)).unsqueeze(1);
   std::vector<at::Tensor> x_parts, rt_parts;
   auto rows = [&](std::int64_t s, std::int64_t n) { return std::min(n * K, N - s * K); };
   attention->attend(
       wl,
       [&](std::int64_t s, std::int64_t n) {
-        const auto qkv_x = padRows(attention->qkv->forward(h.narrow(0, s * K, rows(s, n))), n * K);
+        const auto qkv_x = padRows(attention->qkv->forward(norm1->forward(x.narrow(0, s * K, rows(s, n)))), n * K);
         return at::cat({qkv_rt.narrow(0, s, n), qkv_x.view({n, K, 3 * C})}, 1);  // relay token in front
       },
       [&](std::int64_t s, std::int64_t n, const at::Tensor& o) {
@@ -380,8 +380,8 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tenso
   x = cpe->forward(x, dt, x);  // x + CPE(x): a tensor of this block's own from here on
   if (ownKernels() && !(is_training() && drop_path > 0.0)) {  // inference: as OctFormerBlockImpl::forward
     rt = rt + attentionBranch(x, rt, wl, /*into_x=*/true).second;
-    mlp->addInto(norm2->forward(x), x);
-    mlp->addInto(norm2->forward(rt), rt);
+    mlp->addNormedInto(x, *norm2, x);
+    mlp->addNormedInto(rt, *norm2, rt);
     return {x, rt};
   }
   auto [ax, art] = attentionBranch(x, rt, wl, /*into_x=*/false);

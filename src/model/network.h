@@ -106,8 +106,9 @@ struct MlpImpl : torch::nn::Module {
   /** skip + fc2(gelu(fc1(x))) (no skip when undefined); without autograd, rows run in chunks so the 4x-wide hidden
    *  activation stays small. */
   at::Tensor forward(const at::Tensor& x, const at::Tensor& skip = at::Tensor());
-  /** out += fc2(gelu(fc1(x))) in \p out's rows: inference only (ownKernels()), where the residual's rows take it. */
-  void addInto(const at::Tensor& x, const at::Tensor& out) const;
+  /** out += fc2(gelu(fc1(norm(x)))) in \p out's rows (out may be x): inference only (ownKernels()), where the
+   *  residual's rows take it and the LayerNorm \p norm runs block by block. */
+  void addNormedInto(const at::Tensor& x, const LayerNormImpl& norm, const at::Tensor& out) const;
   Linear fc1{nullptr}, fc2{nullptr};
 };
 TORCH_MODULE(Mlp);
