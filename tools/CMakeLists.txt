@@ -23,8 +23,8 @@ foreach(src ${PCL_HFL_TOOL_SOURCES})
   # Beside the libraries in the build tree, as documented (build/pcl_hfl_describe ...).
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
   if(name IN_LIST PCL_HFL_MODEL_TOOLS)
-    if(PCL_HFL_JEMALLOC_LIBRARY AND name IN_LIST PCL_HFL_JEMALLOC_TOOLS)  # first, and kept although nothing calls
-      # it by name: it replaces malloc
+    # jemalloc first, and kept although nothing calls it by name: it replaces malloc for the whole process.
+    if(PCL_HFL_JEMALLOC_LIBRARY AND name IN_LIST PCL_HFL_JEMALLOC_TOOLS)
       target_link_libraries(${name} PRIVATE -Wl,--no-as-needed ${PCL_HFL_JEMALLOC_LIBRARY} -Wl,--as-needed)
     endif()
     target_link_libraries(${name} PRIVATE pcl_hfl_model_tool_support)

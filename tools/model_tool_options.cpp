@@ -4,10 +4,10 @@
 #include <pcl_hfl/threading.h>
 
 // jemalloc's options, read from this symbol when the tool links it (pcl_hfl_describe, pcl_hfl_bench:
-// tools/CMakeLists.txt): transparent huge pages
-// (a first touch costs ~1 ms per MB in 4 KiB pages here) except for its own metadata, one arena for all threads,
-// freed memory kept for the next cloud instead of handed back and faulted in again, and large blocks in that same
-// arena. Unused where the tool runs on glibc's malloc (pcl_hfl_train, sanitizer builds).
+// tools/CMakeLists.txt): transparent huge pages (a first touch costs ~1 ms per MB in 4 KiB pages here) except for
+// its own metadata, one arena for all threads, freed memory kept for the next cloud instead of handed back and
+// faulted in again, and large blocks in that same arena. Unused where the tool runs on glibc's malloc
+// (pcl_hfl_train, sanitizer builds).
 extern "C" {
 extern const char* malloc_conf;
 const char* malloc_conf =

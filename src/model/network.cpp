@@ -30,6 +30,12 @@ std::atomic<std::int64_t> chunk_bytes{std::int64_t(1) << 20};
  *  InferenceThreadScope (not in training's no-grad passes, whose products stay with OpenBLAS's threads). */
 bool ownKernels() { return !at::GradMode::is_enabled() && inferenceScopeActive(); }
 
+/** Whether a block adds its branches straight into its own rows (the inference kernels' products and LayerNorms
+ *  with a skip) instead of returning them to be added: inference only, never with stochastic depth. */
+bool foldsResiduals(const torch::nn::Module& block, double drop_path) {
+  return ownKernels() && !(block.is_training() && drop_path > 0.0);
+}
+
 /** Append one zero row: the target of every "missing" gather index. */
 at::Tensor withZeroRow(const at::Tensor& x) { return at::constant_pad_nd(x, {0, 0, 0, 1}); }
 
@@ -189,6 +195,7 @@ at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
   }
   return model::mlp(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, skip);
 }
+
 void MlpImpl::addNormedInto(const at::Tensor& x, const LayerNormImpl& norm, const at::Tensor& out) const {
   model::mlpInto(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, out, /*accumulate=*/true,
                  {norm.weight, norm.bias, norm.eps});
@@ -325,7 +332,7 @@ at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const Window
 
 at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt) {
   x = cpe->forward(x, dt, x);  // x + CPE(x): a tensor of this block's own from here on
-  if (ownKernels() && !(is_training() && drop_path > 0.0)) {  // inference: residual additions folded into products
+  if (foldsResiduals(*this, drop_path)) {
     attentionBranch(x, wl, /*into_x=*/true);
     mlp->addNormedInto(x, *norm2, x);
     return x;
@@ -378,7 +385,7 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tenso
                                                          const DepthTables& dt) {
   const WindowLayout& wl = ll.windows;
   x = cpe->forward(x, dt, x);  // x + CPE(x): a tensor of this block's own from here on
-  if (ownKernels() && !(is_training() && drop_path > 0.0)) {  // inference: as OctFormerBlockImpl::forward
+  if (foldsResiduals(*this, drop_path)) {
     rt = rt + attentionBranch(x, rt, wl, /*into_x=*/true).second;
     mlp->addNormedInto(x, *norm2, x);
     mlp->addNormedInto(rt, *norm2, rt);

@@ -146,8 +146,8 @@ TORCH_MODULE(OctreeAttention);
 struct OctFormerBlockImpl : torch::nn::Module {
   OctFormerBlockImpl(int dim, int heads, int patch_size, int dilation);
   at::Tensor forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt);
-  /** proj(attention(norm1(x))) over the (dilated) windows. */
-  /** The attention branch's output (training), or, with \p into_x (inference), that output added into x's rows. */
+  /** proj(attention(norm1(x))) over the (dilated) windows; with \p into_x (inference) added into x's rows instead,
+   *  and undefined returned. */
   at::Tensor attentionBranch(const at::Tensor& x, const WindowLayout& wl, bool into_x);
   LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
@@ -165,9 +165,8 @@ struct HosaBlockImpl : torch::nn::Module {
   /** \return (local features (N, C), relay tokens (num_windows, C)). */
   std::pair<at::Tensor, at::Tensor> forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
                                             const DepthTables& dt);
-  /** (proj of the local tokens' attention output, proj of the relay tokens'). */
-  /** As OctFormerBlockImpl::attentionBranch; with \p into_x the local tokens' output is added into x's rows and the
-   *  first of the pair is undefined. */
+  /** (proj of the local tokens' attention output, proj of the relay tokens'); with \p into_x (inference) the local
+   *  tokens' is added into x's rows instead and the first of the pair is undefined. */
   std::pair<at::Tensor, at::Tensor> attentionBranch(const at::Tensor& x, const at::Tensor& rt, const WindowLayout& wl,
                                                     bool into_x);
   LayerNorm norm1{nullptr};
