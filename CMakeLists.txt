@@ -62,8 +62,9 @@ find_package(embree 3.13 REQUIRED)
 
 # Three libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
 #  core       - point types, PCD/descriptor/index files, filters, octree, retrieval, evaluation, datasets,
-#               verification; no LibTorch, so retrieval-only programs and the tools that never run the network start
-#               in milliseconds;
+#               verification; no LibTorch, and no libpcl_io (PCD files have a decoder of their own: libpcl_io loads
+#               ~40 VTK libraries), so retrieval-only programs and the tools that never run the network start in
+#               milliseconds;
 #  model      - the network and its checkpoints, training, the PCL feature estimators and the place-recognition facade;
 #  simulation - procedural worlds and lidar scanners over Embree (only the simulator pays for Embree and TBB).
 set(PCL_HFL_CORE_FOLDERS io filters octree retrieval evaluation datasets verification)
@@ -92,7 +93,7 @@ target_compile_definitions(pcl_hfl_core PUBLIC ${PCL_DEFINITIONS}
   PRIVATE PCL_HFL_DATA_DIR_BUILD="${CMAKE_CURRENT_SOURCE_DIR}"
           PCL_HFL_DATA_DIR_INSTALL="${CMAKE_INSTALL_FULL_DATADIR}/pcl_hfl")
 target_link_libraries(pcl_hfl_core
-  PUBLIC pcl_common pcl_io pcl_kdtree pcl_search pcl_filters pcl_registration Eigen3::Eigen OpenMP::OpenMP_CXX
+  PUBLIC pcl_common pcl_kdtree pcl_search pcl_filters pcl_registration Eigen3::Eigen OpenMP::OpenMP_CXX
          ${PCL_HFL_LZ4_LIBRARY}
   PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${CMAKE_DL_LIBS})
 
@@ -101,7 +102,7 @@ add_library(pcl_hfl_simulation SHARED ${PCL_HFL_SIMULATION_SOURCES})
 add_library(pcl_hfl::simulation ALIAS pcl_hfl_simulation)
 set_target_properties(pcl_hfl_simulation PROPERTIES EXPORT_NAME simulation)
 target_include_directories(pcl_hfl_simulation PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(pcl_hfl_simulation PUBLIC pcl_hfl_core PRIVATE embree nlohmann_json::nlohmann_json)
+target_link_libraries(pcl_hfl_simulation PUBLIC pcl_hfl_core PRIVATE embree pcl_io nlohmann_json::nlohmann_json)
 
 add_library(pcl_hfl_model SHARED ${PCL_HFL_MODEL_SOURCES})
 add_library(pcl_hfl::model ALIAS pcl_hfl_model)

@@ -12,7 +12,9 @@ foreach(src ${PCL_HFL_TEST_SOURCES})
   target_compile_definitions(${name} PRIVATE
     PCL_HFL_SHARED_DIR="${PCL_HFL_SHARED_DIR}" PCL_HFL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     PCL_HFL_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json ZLIB::ZLIB PkgConfig::LIBDEFLATE)
+  # pcl_io: tests write and read clouds with PCL's own I/O to check ours (the libraries do not link it).
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json ZLIB::ZLIB PkgConfig::LIBDEFLATE
+                        pcl_io)
   if(name IN_LIST PCL_HFL_MODEL_TESTS)
     target_link_libraries(${name} PRIVATE pcl_hfl::model ${TORCH_LIBRARIES})
   elseif(name STREQUAL test_simulation)

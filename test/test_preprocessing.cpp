@@ -1,5 +1,7 @@
 // Official evaluation preprocessing, the cylindrical filter and the PCD reader on every shared sample layout.
 #include <algorithm>
+#include <array>
+#include <cstring>
 #include <cmath>
 #include <dirent.h>
 #include <fstream>
@@ -273,6 +275,64 @@ TEST(UnitBoxNormalizationFilter, EqualsThePipelinesNormalisationAndInverts) {
   EXPECT_NEAR(back.y(), (*cloud)[17].y, 1e-3);
 }
 
+// x, y, z of every point of a PCL-read cloud, in each field's own type, as doubles.
+std::vector<std::array<double, 3>> pclXyz(const pcl::PCLPointCloud2& cloud) {
+  std::vector<std::array<double, 3>> out(static_cast<std::size_t>(cloud.width) * cloud.height);
+  for (int a = 0; a < 3; ++a) {
+    const char* name = a == 0 ? "x" : a == 1 ? "y" : "z";
+    const auto f = std::find_if(cloud.fields.begin(), cloud.fields.end(), [&](const auto& f) { return f.name == name; });
+    EXPECT_NE(f, cloud.fields.end()) << name;
+    if (f == cloud.fields.end()) return {};
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      const std::uint8_t* v = cloud.data.data() + i * cloud.point_step + f->offset;
+      double d = 0;
+      switch (f->datatype) {
+        case pcl::PCLPointField::INT8: d = *reinterpret_cast<const std::int8_t*>(v); break;
+        case pcl::PCLPointField::UINT8: d = *v; break;
+        case pcl::PCLPointField::INT16: { std::int16_t t; std::memcpy(&t, v, 2); d = t; break; }
+        case pcl::PCLPointField::UINT16: { std::uint16_t t; std::memcpy(&t, v, 2); d = t; break; }
+        case pcl::PCLPointField::INT32: { std::int32_t t; std::memcpy(&t, v, 4); d = t; break; }
+        case pcl::PCLPointField::UINT32: { std::uint32_t t; std::memcpy(&t, v, 4); d = t; break; }
+        case pcl::PCLPointField::FLOAT32: { float t; std::memcpy(&t, v, 4); d = t; break; }
+        case pcl::PCLPointField::FLOAT64: std::memcpy(&d, v, 8); break;
+      }
+      out[i][a] = d;
+    }
+  }
+  return out;
+}
+
+// Our decoder against PCL 1.13's reader, value for value: the loader (float, re-centred when large) and the streamed
+// doubles.
+void expectReadAsPclReads(const std::string& path) {
+  SCOPED_TRACE(path);
+  pcl::PCLPointCloud2 ref;
+  ASSERT_EQ(pcl::io::loadPCDFile(path, ref), 0);
+  const auto xyz = pclXyz(ref);
+  const auto loaded = pcl_hfl::io::loadPointsPCD(path);
+  std::vector<Eigen::Vector3d> streamed;
+  const std::size_t n = pcl_hfl::io::streamPointsPCD(path, 7, [&](const std::vector<Eigen::Vector3d>& chunk) {
+    streamed.insert(streamed.end(), chunk.begin(), chunk.end());
+  });
+  ASSERT_EQ(loaded.num_in_file, xyz.size());
+  ASSERT_EQ(n, xyz.size());
+  std::size_t kept = 0, finite = 0;
+  for (const auto& p : xyz) {
+    if (!(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]))) continue;
+    ASSERT_LT(finite, streamed.size());
+    for (int a = 0; a < 3; ++a) ASSERT_EQ(streamed[finite][a], p[a]) << "streamed point " << finite << " axis " << a;
+    ++finite;
+    ASSERT_LT(kept, static_cast<std::size_t>(loaded.points.rows()));
+    for (int a = 0; a < 3; ++a)
+      ASSERT_EQ(loaded.points(static_cast<Eigen::Index>(kept), a), static_cast<float>(p[a] - loaded.origin[a]))
+          << "point " << kept << " axis " << a;
+    ++kept;
+  }
+  EXPECT_EQ(streamed.size(), finite);
+  EXPECT_EQ(static_cast<std::size_t>(loaded.points.rows()), kept);
+  EXPECT_EQ(loaded.num_non_finite, xyz.size() - kept);
+}
+
 TEST(PcdReader, ReadsEverySharedSampleLayout) {
   PCL_HFL_REQUIRE_SHARED("data/pcd_samples");
   const std::string root = pcl_hfl_test::sharedDir() + "/data/pcd_samples";
@@ -285,6 +345,7 @@ TEST(PcdReader, ReadsEverySharedSampleLayout) {
       if (name.size() < 5 || name.substr(name.size() - 4) != ".pcd") continue;
       const std::string path = root + "/" + sub + "/" + name;
       SCOPED_TRACE(path);
+      expectReadAsPclReads(path);
       const auto loaded = pcl_hfl::io::loadPointsPCD(path);
       ++files;
       // an independent count with PCL's own typed reader
@@ -312,6 +373,106 @@ TEST(PcdReader, ReadsEverySharedSampleLayout) {
     closedir(dir);
   }
   EXPECT_GE(files, 15);
+}
+
+TEST(PcdReader, DecodesEveryLayoutAndFieldTypeAsPclDoes) {
+  const std::string dir = ::testing::TempDir();
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> coord(-80.0f, 80.0f);
+  // Typed clouds PCL writes in its three layouts: extra fields, an organised cloud with NaN holes, UTM-sized values.
+  pcl::PointCloud<pcl::PointXYZI> plain;
+  for (int i = 0; i < 1000; ++i) {
+    pcl::PointXYZI p;
+    p.x = coord(rng), p.y = coord(rng), p.z = coord(rng) / 8, p.intensity = static_cast<float>(i);
+    plain.push_back(p);
+  }
+  pcl::PointCloud<pcl::PointXYZRGB> organised(40, 25);
+  for (std::size_t i = 0; i < organised.size(); ++i) {
+    auto& p = organised[i];
+    p.x = coord(rng), p.y = coord(rng), p.z = i % 7 == 0 ? std::numeric_limits<float>::quiet_NaN() : coord(rng);
+    p.rgb = coord(rng);
+  }
+  pcl::PointCloud<pcl::PointXYZ> utm;
+  for (int i = 0; i < 300; ++i) utm.push_back(pcl::PointXYZ(500000.0f + coord(rng), 6900000.0f + coord(rng), coord(rng)));
+  pcl::PCDWriter writer;
+  int files = 0;
+  for (int layout = 0; layout < 3; ++layout) {
+    const auto write = [&](const std::string& name, const auto& cloud) {
+      const std::string path = dir + "/" + name + std::to_string(layout) + ".pcd";
+      const int rc = layout == 0   ? writer.writeASCII(path, cloud, Eigen::Vector4f::Zero(), Eigen::Quaternionf::Identity(), 9)
+                     : layout == 1 ? writer.writeBinary(path, cloud)
+                                   : writer.writeBinaryCompressed(path, cloud);
+      ASSERT_EQ(rc, 0);
+      expectReadAsPclReads(path);
+      ++files;
+    };
+    pcl::PCLPointCloud2 blob;
+    pcl::toPCLPointCloud2(plain, blob);
+    write("xyzi", blob);
+    pcl::toPCLPointCloud2(organised, blob);
+    write("organised", blob);
+    pcl::toPCLPointCloud2(utm, blob);
+    write("utm", blob);
+    // Other field types, z first, x with two values: int16 x, uint8 y, double z.
+    pcl::PCLPointCloud2 mixed;
+    mixed.width = 200, mixed.height = 1;
+    mixed.fields = {pcl::PCLPointField{"z", 0, pcl::PCLPointField::FLOAT64, 1},
+                    pcl::PCLPointField{"x", 8, pcl::PCLPointField::INT16, 2},
+                    pcl::PCLPointField{"y", 12, pcl::PCLPointField::UINT8, 1}};
+    mixed.point_step = 13, mixed.row_step = 13 * 200;
+    mixed.data.resize(mixed.row_step);
+    for (std::size_t i = 0; i < 200; ++i) {
+      std::uint8_t* row = mixed.data.data() + i * 13;
+      const double z = coord(rng) * 1.000000001;
+      const std::int16_t x[2] = {static_cast<std::int16_t>(i * 37 - 3000), 5};
+      std::memcpy(row, &z, 8);
+      std::memcpy(row + 8, x, 4);
+      row[12] = static_cast<std::uint8_t>(i);
+    }
+    write("mixed", mixed);
+  }
+  EXPECT_EQ(files, 12);
+  // Hand-written ascii tokens: signs, exponents, NaN in any case, integers in 8/16-bit fields.
+  const std::string ascii = dir + "/tokens.pcd";
+  std::ofstream(ascii) << "VERSION 0.7\nFIELDS x y z\nSIZE 4 2 1\nTYPE F I U\nCOUNT 1 1 1\nWIDTH 5\nHEIGHT 1\n"
+                          "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 5\nDATA ascii\n+1.5 -7 200\nNaN 3 4\n1e3 0 255\n"
+                          "0.1\t12 9\n-2.5E-3 -32768 0\n";
+  expectReadAsPclReads(ascii);
+}
+
+TEST(PcdReader, CorruptLzfDataIsAFormatError) {
+  const std::string dir = ::testing::TempDir();
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  for (int i = 0; i < 500; ++i) cloud.push_back(pcl::PointXYZ(static_cast<float>(i % 10), 1.0f, static_cast<float>(i)));
+  const std::string good = dir + "/lzf.pcd";
+  ASSERT_EQ(pcl::io::savePCDFileBinaryCompressed(good, cloud), 0);
+  ASSERT_EQ(pcl_hfl::io::loadPointsPCD(good).points.rows(), 500);
+  std::ifstream src(good, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(src)), std::istreambuf_iterator<char>());
+  const std::size_t data = bytes.find("DATA binary_compressed\n") + 23 + 8;
+  // A first control byte that refers back before the start of the output; an LZF stream cut short (its size field
+  // lowered by 5: the rest of the file is then ignored, as PCL ignores it).
+  for (int corruption = 0; corruption < 2; ++corruption) {
+    std::string bad = bytes;
+    if (corruption == 0) {
+      bad[data] = '\xff';
+    } else {
+      std::uint32_t compressed;
+      std::memcpy(&compressed, &bad[data - 8], 4);
+      compressed -= 5;
+      std::memcpy(&bad[data - 8], &compressed, 4);
+    }
+    const std::string path = dir + "/lzf_bad.pcd";
+    std::ofstream(path, std::ios::binary) << bad;
+    try {
+      pcl_hfl::io::loadPointsPCD(path);
+      ADD_FAILURE() << "corrupt LZF data was read (" << corruption << ")";
+    } catch (const pcl_hfl::FormatError& e) {
+      EXPECT_NE(std::string(e.what()).find("does not decompress"), std::string::npos) << e.what();
+    }
+    EXPECT_THROW(pcl_hfl::io::streamPointsPCD(path, 64, [](const std::vector<Eigen::Vector3d>&) {}),
+                 pcl_hfl::FormatError);
+  }
 }
 
 TEST(PcdReader, ReportsMissingAndCorruptFiles) {

@@ -12,14 +12,13 @@
 #include <mutex>
 #include <unordered_map>
 
-#include <pcl/console/print.h>
-#include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/filters/cloth_simulation_filter.h>
 #include <pcl_hfl/filters/pointnetvlad_normalization.h>
 #include <pcl_hfl/filters/voxel_downsample.h>
+#include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/io/pcd_writer.h>
 #include <pcl_hfl/threading.h>
 
@@ -115,17 +114,13 @@ bool validExisting(const std::string& path, std::size_t min_points) {
   std::error_code ec;
   const auto size = fs::file_size(path, ec);
   if (ec) return false;
-  pcl::PCLPointCloud2 header;
-  Eigen::Vector4f origin;
-  Eigen::Quaternionf orientation;
-  int version = 0, data_type = 0;
-  unsigned int data_idx = 0;
-  const auto level = pcl::console::getVerbosityLevel();
-  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
-  const int rc = pcl::PCDReader().readHeader(path, header, origin, orientation, version, data_type, data_idx);
-  pcl::console::setVerbosityLevel(level);
-  const std::size_t n = static_cast<std::size_t>(header.width) * header.height;
-  return rc == 0 && data_type == 1 && n >= min_points && size == data_idx + n * header.point_step;
+  try {
+    const io::PcdInfo info = io::readPcdInfo(path);
+    return info.data_kind == "binary" && info.points >= min_points &&
+           size == info.data_offset + static_cast<std::uint64_t>(info.points) * info.point_step;
+  } catch (const Exception&) {
+    return false;
+  }
 }
 
 // Runs `jobs` in batches: loads the inputs a batch needs (each input once while it is still needed), processes

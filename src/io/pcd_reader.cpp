@@ -9,14 +9,12 @@
 #include <sstream>
 #include <cstring>
 #include <limits>
+#include <type_traits>
 #include <vector>
 
 #include <sys/stat.h>
 
-#include <pcl/PCLPointCloud2.h>
-#include <pcl/console/print.h>
-#include <pcl/io/lzf.h>
-#include <pcl/io/pcd_io.h>
+#include <pcl/PCLPointField.h>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/limits.h>
@@ -42,24 +40,14 @@ double readScalar(const std::uint8_t* p, std::uint8_t datatype) {
   }
 }
 
-const pcl::PCLPointField& findField(const pcl::PCLPointCloud2& cloud, const char* name, const std::string& path) {
-  for (const auto& f : cloud.fields)
-    if (f.name == name) {
-      if (f.datatype < pcl::PCLPointField::INT8 || f.datatype > pcl::PCLPointField::FLOAT64)
-        throw FormatError("'" + path + "': field '" + name + "' has an unsupported type");
-      return f;
-    }
-  throw FormatError("'" + path + "' has no field '" + std::string(name) + "'");
-}
-
-/** What validatePcd learnt from the header: to explain a failure of PCL's reader, and to stream a file without
- *  PCL (whose readHeader allocates the whole data). */
+/** What validatePcd learnt from the header: how to find every point's values in the data. */
 struct PcdLayout {
   struct Field {
     std::string name;
-    std::uint8_t datatype;
-    std::size_t offset;  // bytes into a binary record
-    std::size_t token;   // index of its first value on an ascii line
+    std::uint8_t datatype;  // a pcl::PCLPointField type; 0 for one PCL has not (64-bit integers)
+    std::size_t offset;     // bytes into a binary record
+    std::size_t token;      // index of its first value on an ascii line
+    std::size_t bytes;      // SIZE x COUNT: one point's values of this field
   };
   std::vector<Field> fields;
   std::string data_kind;
@@ -69,9 +57,13 @@ struct PcdLayout {
   std::uint64_t data_bytes = 0;  ///< points x point_step: what binary data holds, what LZF must decompress to
   std::uint64_t lzf_offset = 0, lzf_bytes = 0;  ///< binary_compressed: where the LZF data lies
 
+  /** The field x, y or z; \throws FormatError if absent or of a type PCL cannot hold. */
   const Field& field(const char* name, const std::string& path) const {
     for (const auto& f : fields)
-      if (f.name == name) return f;
+      if (f.name == name) {
+        if (f.datatype == 0) throw FormatError("'" + path + "': field '" + f.name + "' has an unsupported type");
+        return f;
+      }
     throw FormatError("'" + path + "' has no field '" + std::string(name) + "'");
   }
 };
@@ -190,7 +182,7 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
     const std::uint64_t count = header.count("COUNT") ? parseCount("COUNT", header["COUNT"][i], 1u << 20) : 1;
     if (count < 1) fail("COUNT 0 for field '" + clipped(header["FIELDS"][i]) + "'");
     layout.fields.push_back({header["FIELDS"][i], datatypeOf(sz, ty), static_cast<std::size_t>(point_step),
-                             static_cast<std::size_t>(values_per_point)});
+                             static_cast<std::size_t>(values_per_point), static_cast<std::size_t>((sz[0] - '0') * count)});
     point_step += static_cast<std::uint64_t>(sz[0] - '0') * count;
     values_per_point += count;
   }
@@ -257,20 +249,6 @@ PcdLayout validatePcd(const std::string& path, std::uint64_t file_size) {
   return layout;
 }
 
-/** Why PCL's reader refused a file that validatePcd accepted: for LZF data, whether it decompresses. */
-std::string readFailure(const std::string& path, const PcdLayout& layout) {
-  if (layout.data_kind == "binary_compressed" && layout.data_bytes > 0) {
-    std::vector<char> lzf(layout.lzf_bytes), out(layout.data_bytes);
-    std::ifstream in(path, std::ios::binary);
-    in.seekg(static_cast<std::streamoff>(layout.lzf_offset));
-    if (!in.read(lzf.data(), static_cast<std::streamsize>(lzf.size())) ||
-        pcl::lzfDecompress(lzf.data(), static_cast<unsigned>(lzf.size()), out.data(), static_cast<unsigned>(out.size())) != out.size())
-      return "its LZF data (" + std::to_string(layout.lzf_bytes) + " bytes at offset " +
-             std::to_string(layout.lzf_offset) + ") does not decompress to " + std::to_string(layout.data_bytes) + " bytes";
-  }
-  return "PCL's reader refused its " + layout.data_kind + " data";
-}
-
 PcdLayout checkedLayout(const std::string& path) {
   struct stat st;
   if (::stat(path.c_str(), &st) != 0) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
@@ -278,57 +256,161 @@ PcdLayout checkedLayout(const std::string& path) {
   return validatePcd(path, static_cast<std::uint64_t>(st.st_size));
 }
 
+/** LZF, the codec of binary_compressed data: a control byte below 32 is followed by that many + 1 literal bytes; any
+ *  other is a back reference, of length (ctrl >> 5) + 2 (a length field of 7 adds the next byte) at distance
+ *  ((ctrl & 31) << 8) + the next byte + 1 behind the output's end. \return false unless the input decodes, within
+ *  bounds, to exactly \p out_size bytes. */
+bool lzfDecompress(const std::uint8_t* in, std::size_t in_size, std::uint8_t* out, std::size_t out_size) {
+  const std::uint8_t* const in_end = in + in_size;
+  std::size_t o = 0;
+  while (in < in_end) {
+    std::size_t ctrl = *in++;
+    if (ctrl < 32) {
+      const std::size_t len = ctrl + 1;
+      if (static_cast<std::size_t>(in_end - in) < len || out_size - o < len) return false;
+      std::memcpy(out + o, in, len);
+      in += len;
+      o += len;
+    } else {
+      std::size_t len = ctrl >> 5;
+      if (len == 7) {
+        if (in == in_end) return false;
+        len += *in++;
+      }
+      if (in == in_end) return false;
+      const std::size_t distance = ((ctrl & 31) << 8) + *in++ + 1;
+      len += 2;
+      if (distance > o || out_size - o < len) return false;
+      for (std::size_t i = 0; i < len; ++i, ++o) out[o] = out[o - distance];  // may overlap its own output
+    }
+  }
+  return o == out_size;
+}
+
+bool isNan(const std::string& token) {
+  return token.size() == 3 && std::tolower(token[0]) == 'n' && std::tolower(token[1]) == 'a' &&
+         std::tolower(token[2]) == 'n';
+}
+
+/** An ascii value as PCL 1.13 stores it in a field of type T: "nan" in any case is T's quiet NaN (0 for integers),
+ *  anything else is streamed into T (8-bit types through int) in the classic locale, falling back to atof. */
+template <typename T>
+double asciiValueAs(const std::string& token, std::istringstream& is) {
+  using Read = std::conditional_t<sizeof(T) == 1, int, T>;
+  if (isNan(token)) return static_cast<double>(std::numeric_limits<T>::quiet_NaN());
+  is.clear();
+  is.str(token);
+  Read v{};
+  if (is >> v) return static_cast<double>(static_cast<T>(v));
+  const double d = std::atof(token.c_str());
+  if constexpr (std::is_floating_point_v<T>) {
+    return static_cast<double>(static_cast<T>(d));
+  } else {  // PCL's cast is undefined beyond the type's range; here it is 0
+    const bool fits = std::isfinite(d) && d >= static_cast<double>(std::numeric_limits<Read>::min()) &&
+                      d <= static_cast<double>(std::numeric_limits<Read>::max());
+    return fits ? static_cast<double>(static_cast<T>(static_cast<Read>(d))) : 0.0;
+  }
+}
+
+double asciiValue(const std::string& token, std::uint8_t datatype, std::istringstream& is) {
+  switch (datatype) {
+    case pcl::PCLPointField::INT8: return asciiValueAs<std::int8_t>(token, is);
+    case pcl::PCLPointField::UINT8: return asciiValueAs<std::uint8_t>(token, is);
+    case pcl::PCLPointField::INT16: return asciiValueAs<std::int16_t>(token, is);
+    case pcl::PCLPointField::UINT16: return asciiValueAs<std::uint16_t>(token, is);
+    case pcl::PCLPointField::INT32: return asciiValueAs<std::int32_t>(token, is);
+    case pcl::PCLPointField::UINT32: return asciiValueAs<std::uint32_t>(token, is);
+    case pcl::PCLPointField::FLOAT32: return asciiValueAs<float>(token, is);
+    case pcl::PCLPointField::FLOAT64: return asciiValueAs<double>(token, is);
+    default: return std::numeric_limits<double>::quiet_NaN();
+  }
+}
+
+/** Hands \p add the x, y, z of every point, in file order, each value as PCL 1.13's reader stores it in its field's
+ *  type: the one decoder of loadPointsPCD and streamPointsPCD. binary data is read \p chunk_points records at a
+ *  time; binary_compressed data (field after field, LZF) is decompressed whole. */
+template <typename Add>
+void decodePoints(const std::string& path, const PcdLayout& layout, std::size_t chunk_points, Add&& add) {
+  const PcdLayout::Field* f[3] = {&layout.field("x", path), &layout.field("y", path), &layout.field("z", path)};
+  const auto n = static_cast<std::size_t>(layout.points);
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
+  if (layout.data_kind == "binary_compressed") {
+    if (n == 0) return;
+    std::vector<std::uint8_t> lzf(static_cast<std::size_t>(layout.lzf_bytes)), data(static_cast<std::size_t>(layout.data_bytes));
+    in.seekg(static_cast<std::streamoff>(layout.lzf_offset));
+    if (!in.read(reinterpret_cast<char*>(lzf.data()), static_cast<std::streamsize>(lzf.size())) ||
+        !lzfDecompress(lzf.data(), lzf.size(), data.data(), data.size()))
+      throw FormatError("'" + path + "' is not a readable PCD file: its LZF data (" + std::to_string(layout.lzf_bytes) +
+                        " bytes at offset " + std::to_string(layout.lzf_offset) + ") does not decompress to " +
+                        std::to_string(layout.data_bytes) + " bytes");
+    // Field i's values of all points lie together, behind those of the fields before it: at n x its record offset.
+    for (std::size_t i = 0; i < n; ++i) {
+      double v[3];
+      for (int a = 0; a < 3; ++a) v[a] = readScalar(data.data() + n * f[a]->offset + i * f[a]->bytes, f[a]->datatype);
+      add(v);
+    }
+    return;
+  }
+  in.seekg(static_cast<std::streamoff>(layout.data_offset));
+  if (layout.data_kind == "binary") {
+    chunk_points = std::max<std::size_t>(1, std::min(chunk_points, n));
+    std::vector<std::uint8_t> rows(chunk_points * layout.point_step);
+    for (std::size_t done = 0; done < n;) {
+      const std::size_t take = std::min(chunk_points, n - done);
+      if (!in.read(reinterpret_cast<char*>(rows.data()), static_cast<std::streamsize>(take * layout.point_step)))
+        throw FormatError("'" + path + "' is truncated");
+      for (std::size_t i = 0; i < take; ++i) {
+        double v[3];
+        for (int a = 0; a < 3; ++a) v[a] = readScalar(rows.data() + i * layout.point_step + f[a]->offset, f[a]->datatype);
+        add(v);
+      }
+      done += take;
+    }
+    return;
+  }
+  // ascii: one point per line, one token per field element (validatePcd checked every line's count)
+  std::string line;
+  std::vector<std::string> tokens;
+  std::istringstream number;
+  number.imbue(std::locale::classic());
+  for (std::size_t done = 0; done < n && std::getline(in, line);) {
+    std::istringstream ss(line);
+    tokens.clear();
+    for (std::string t; ss >> t;) tokens.push_back(t);
+    if (tokens.empty()) continue;
+    double v[3];
+    for (int a = 0; a < 3; ++a) {
+      if (f[a]->token >= tokens.size()) throw FormatError("'" + path + "': short ascii line " + std::to_string(done + 1));
+      v[a] = asciiValue(tokens[f[a]->token], f[a]->datatype, number);
+    }
+    add(v);
+    ++done;
+  }
+}
+
 LoadedCloud readPoints(const std::string& path, const PcdReadOptions& options) {
   const PcdLayout layout = checkedLayout(path);
-
-  pcl::PCLPointCloud2 cloud;
-  pcl::PCDReader reader;
-  // PCL prints its own diagnostics to stderr; we report one line through the exception instead.
-  const auto level = pcl::console::getVerbosityLevel();
-  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
-  int rc = -1;
-  try {
-    rc = reader.read(path, cloud);
-  } catch (const std::exception& e) {
-    pcl::console::setVerbosityLevel(level);
-    throw FormatError("'" + path + "' is not a readable PCD file: " + clipped(e.what(), 120));
-  }
-  pcl::console::setVerbosityLevel(level);
-  if (rc < 0)
-    throw FormatError("'" + path + "' is not a readable PCD file: " + readFailure(path, layout));
-
-  const pcl::PCLPointField* fields[3] = {&findField(cloud, "x", path), &findField(cloud, "y", path),
-                                         &findField(cloud, "z", path)};
-  const std::size_t n = static_cast<std::size_t>(cloud.width) * cloud.height;
-  if (cloud.data.size() < n * cloud.point_step)
-    throw FormatError("'" + path + "' is truncated");
-
   LoadedCloud out;
-  out.num_in_file = n;
+  out.num_in_file = static_cast<std::size_t>(layout.points);
   std::vector<double> xyz;
-  xyz.reserve(3 * n);
+  xyz.reserve(3 * out.num_in_file);
   double max_abs = 0.0;
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
   Eigen::Vector3d hi = -lo;
-  for (std::size_t i = 0; i < n; ++i) {
-    const std::uint8_t* row = cloud.data.data() + i * cloud.point_step;
-    double v[3];
-    bool finite = true;
-    for (int a = 0; a < 3; ++a) {
-      v[a] = readScalar(row + fields[a]->offset, fields[a]->datatype);
-      finite = finite && std::isfinite(v[a]) && std::isfinite(static_cast<float>(v[a]));
-    }
-    if (!finite) {
-      ++out.num_non_finite;
-      continue;
-    }
+  decodePoints(path, layout, std::size_t(1) << 16, [&](const double v[3]) {
+    for (int a = 0; a < 3; ++a)
+      if (!std::isfinite(v[a]) || !std::isfinite(static_cast<float>(v[a]))) {
+        ++out.num_non_finite;
+        return;
+      }
     for (int a = 0; a < 3; ++a) {
       xyz.push_back(v[a]);
       max_abs = std::max(max_abs, std::abs(v[a]));
       lo[a] = std::min(lo[a], v[a]);
       hi[a] = std::max(hi[a], v[a]);
     }
-  }
+  });
   const std::size_t m = xyz.size() / 3;
   if (m > 0 && max_abs > options.recentre_threshold) out.origin = (0.5 * (lo + hi)).array().round().matrix();
   out.points.resize(static_cast<Eigen::Index>(m), 3);
@@ -345,66 +427,29 @@ LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options
 
 std::size_t streamPointsPCD(const std::string& path, std::size_t chunk_points,
                             const std::function<void(const std::vector<Eigen::Vector3d>&)>& chunk) {
+  // Not guarded: the caller's exceptions from `chunk` pass as they are.
   const PcdLayout layout = checkedLayout(path);
   chunk_points = std::max<std::size_t>(chunk_points, 1);
   std::vector<Eigen::Vector3d> buffer;
-  const auto n = static_cast<std::size_t>(layout.points);
   // Buffers hold at most the file's points: POINTS and the point size are bounded by the file, a chunk size is not.
-  buffer.reserve(std::min<std::size_t>({chunk_points, n, 1 << 20}));
-  const auto add = [&](const double v[3]) {
+  buffer.reserve(std::min<std::size_t>({chunk_points, static_cast<std::size_t>(layout.points), 1 << 20}));
+  decodePoints(path, layout, chunk_points, [&](const double v[3]) {
     if (!(std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]))) return;
     buffer.emplace_back(v[0], v[1], v[2]);
     if (buffer.size() == chunk_points) {
       chunk(buffer);
       buffer.clear();
     }
-  };
-  if (layout.data_kind == "binary_compressed") {  // decompressed whole, then handed out in chunks
-    const LoadedCloud cloud = loadPointsPCD(path, PcdReadOptions());
-    for (Eigen::Index i = 0; i < cloud.points.rows(); ++i) {
-      const double v[3] = {cloud.points(i, 0) + cloud.origin.x(), cloud.points(i, 1) + cloud.origin.y(),
-                           cloud.points(i, 2) + cloud.origin.z()};
-      add(v);
-    }
-  } else {
-    const PcdLayout::Field* f[3] = {&layout.field("x", path), &layout.field("y", path), &layout.field("z", path)};
-    for (const auto* field : f)
-      if (field->datatype == 0) throw FormatError("'" + path + "': field '" + field->name + "' has an unsupported type");
-    std::ifstream in(path, std::ios::binary);
-    in.seekg(static_cast<std::streamoff>(layout.data_offset));
-    if (layout.data_kind == "binary") {
-      std::vector<std::uint8_t> rows(std::min(chunk_points, n) * layout.point_step);
-      for (std::size_t done = 0; done < n;) {
-        const std::size_t take = std::min(chunk_points, n - done);
-        if (!in.read(reinterpret_cast<char*>(rows.data()), static_cast<std::streamsize>(take * layout.point_step)))
-          throw FormatError("'" + path + "' is truncated");
-        for (std::size_t i = 0; i < take; ++i) {
-          double v[3];
-          for (int a = 0; a < 3; ++a) v[a] = readScalar(rows.data() + i * layout.point_step + f[a]->offset, f[a]->datatype);
-          add(v);
-        }
-        done += take;
-      }
-    } else {  // ascii: one point per line, one token per field element
-      std::string line;
-      std::vector<std::string> tokens;
-      for (std::size_t done = 0; done < n && std::getline(in, line);) {
-        std::istringstream ss(line);
-        tokens.clear();
-        for (std::string t; ss >> t;) tokens.push_back(t);
-        if (tokens.empty()) continue;
-        double v[3];
-        for (int a = 0; a < 3; ++a) {
-          if (f[a]->token >= tokens.size()) throw FormatError("'" + path + "': short ascii line " + std::to_string(done + 1));
-          v[a] = std::strtod(tokens[f[a]->token].c_str(), nullptr);
-        }
-        add(v);
-        ++done;
-      }
-    }
-  }
+  });
   if (!buffer.empty()) chunk(buffer);
-  return n;
+  return static_cast<std::size_t>(layout.points);
+}
+
+PcdInfo readPcdInfo(const std::string& path) {
+  return guardReader("'" + path + "'", [&] {
+    const PcdLayout layout = checkedLayout(path);
+    return PcdInfo{layout.data_kind, static_cast<std::size_t>(layout.points), layout.data_offset, layout.point_step};
+  });
 }
 
 }  // namespace io

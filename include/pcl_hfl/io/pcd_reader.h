@@ -1,7 +1,10 @@
 #pragma once
 /** \file pcd_reader.h Read the XYZ of any PCD layout PCL reads (ascii incl. v0.5, binary, binary_compressed, extra
- *  fields, xyz anywhere, organised clouds with NaNs, any numeric field type) into a float32 point matrix. */
+ *  fields, xyz anywhere, organised clouds with NaNs, any numeric field type) into a float32 point matrix. The values
+ *  are those PCL 1.13's reader gives (test_pcd_reader compares them), decoded here so that reading a cloud does not
+ *  load libpcl_io and the ~40 VTK libraries behind it (docs/benchmarks.md, "Start-up"). */
 #include <cstddef>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -26,6 +29,18 @@ struct LoadedCloud {
   std::size_t num_non_finite = 0;                   ///< dropped points with a NaN/Inf coordinate
   Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< subtracted offset (non-zero only when re-centred)
 };
+
+/** What a PCD's header says, once the file is checked against it. */
+struct PcdInfo {
+  std::string data_kind;          ///< ascii, binary or binary_compressed
+  std::size_t points = 0;         ///< WIDTH x HEIGHT
+  std::uint64_t data_offset = 0;  ///< where the data starts
+  std::size_t point_step = 0;     ///< bytes per point record
+};
+
+/** Checks a PCD's header, and its data against it (sizes; every ascii line), without decoding points.
+ *  \throws as loadPointsPCD. */
+PcdInfo readPcdInfo(const std::string& path);
 
 /** \throws IOError if the file cannot be read, FormatError if it is not a PCD or lacks x, y or z. */
 LoadedCloud loadPointsPCD(const std::string& path, const PcdReadOptions& options = PcdReadOptions());
