@@ -504,13 +504,16 @@ TEST_F(PipelineTools, QueryVerifyAddsPosesAndDumpWindowsWritesPictures) {
 
 TEST_F(PipelineTools, ToolsLoadOnlyTheLibrariesTheyNeed) {
   // What the dynamic loader opens (LD_DEBUG=libs): the retrieval tools neither LibTorch nor libpcl_io (whose VTK
-  // libraries cost start-up time and memory); describe LibTorch but not libpcl_io.
+  // libraries cost start-up time and memory) nor libpcl_filters (and the libpcl_sample_consensus behind it);
+  // describe LibTorch but none of the others.
   for (const char* tool : {"pcl_hfl_index", "pcl_hfl_query", "pcl_hfl_eval", "pcl_hfl_describe"}) {
     const Result r = run("LD_DEBUG=libs " + kBin + "/" + tool + " --help");
     ASSERT_EQ(r.status, 0) << tool << ": " << r.err;
     ASSERT_NE(r.err.find("libpcl_common"), std::string::npos) << tool << ": no loader trace\n" << r.err.substr(0, 500);
     EXPECT_EQ(r.err.find("libpcl_io"), std::string::npos) << tool << " loads libpcl_io";
     EXPECT_EQ(r.err.find("libvtk"), std::string::npos) << tool << " loads VTK";
+    EXPECT_EQ(r.err.find("libpcl_filters"), std::string::npos) << tool << " loads libpcl_filters";
+    EXPECT_EQ(r.err.find("libpcl_sample_consensus"), std::string::npos) << tool << " loads libpcl_sample_consensus";
     EXPECT_EQ(r.err.find("libtorch") != std::string::npos, std::string(tool) == "pcl_hfl_describe") << tool;
   }
 }
