@@ -26,7 +26,7 @@ target_compile_definitions(pcl_hfl_fuzz_core PUBLIC ${PCL_DEFINITIONS}
           PCL_HFL_DATA_DIR_INSTALL="${CMAKE_INSTALL_FULL_DATADIR}/pcl_hfl")
 target_compile_options(pcl_hfl_fuzz_core PRIVATE -fsanitize=fuzzer-no-link ${PCL_HFL_FUZZ_FLAGS})
 target_link_libraries(pcl_hfl_fuzz_core
-  PUBLIC pcl_common pcl_io pcl_kdtree pcl_search Eigen3::Eigen OpenMP::OpenMP_CXX ${PCL_HFL_LZ4_LIBRARY} ZLIB::ZLIB
+  PUBLIC pcl_common pcl_kdtree pcl_search Eigen3::Eigen OpenMP::OpenMP_CXX ${PCL_HFL_LZ4_LIBRARY} ZLIB::ZLIB
          nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${CMAKE_DL_LIBS})
 target_link_options(pcl_hfl_fuzz_core INTERFACE -fsanitize=${PCL_HFL_FUZZ_SANITIZERS})
 
@@ -57,5 +57,6 @@ pcl_hfl_add_fuzzer(model_config fuzz_model_config.cpp)
 
 add_executable(fuzz_seeds fuzz_seeds.cpp)
 target_compile_options(fuzz_seeds PRIVATE ${PCL_HFL_FUZZ_FLAGS})
-target_link_libraries(fuzz_seeds PRIVATE pcl_hfl_fuzz_core)
+# The seeds are written with PCL's own writer (its three PCD layouts), so this program alone links pcl_io.
+target_link_libraries(fuzz_seeds PRIVATE pcl_hfl_fuzz_core pcl_io)
 add_dependencies(pcl_hfl_fuzzers fuzz_seeds)
