@@ -1,6 +1,7 @@
 #include <pcl_hfl/io/pcd_reader.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -288,8 +289,8 @@ bool lzfDecompress(const std::uint8_t* in, std::size_t in_size, std::uint8_t* ou
 }
 
 bool isNan(const std::string& token) {
-  return token.size() == 3 && std::tolower(token[0]) == 'n' && std::tolower(token[1]) == 'a' &&
-         std::tolower(token[2]) == 'n';
+  const auto lower = [&](std::size_t i) { return std::tolower(static_cast<unsigned char>(token[i])); };
+  return token.size() == 3 && lower(0) == 'n' && lower(1) == 'a' && lower(2) == 'n';
 }
 
 /** An ascii value as PCL 1.13 stores it in a field of type T: "nan" in any case is T's quiet NaN (0 for integers),
