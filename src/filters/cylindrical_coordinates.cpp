@@ -1,6 +1,5 @@
 #include <pcl/point_types.h>
-// PCL's implementation instantiated here, not taken from libpcl_filters: that library and the libpcl_sample_consensus
-// it loads cost every process ~9 MB of resident pages and start-up time for these few functions.
+// Instantiated from PCL's impl header instead of linked from libpcl_filters (docs/architecture.md, "Start-up cost").
 #include <pcl/filters/impl/filter_indices.hpp>
 
 #include <pcl_hfl/filters/cylindrical_coordinates.h>

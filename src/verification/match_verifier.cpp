@@ -12,8 +12,7 @@
 
 #include <flann/flann.hpp>
 #include <pcl/filters/voxel_grid.h>
-// PCL's implementation instantiated here, not taken from libpcl_filters: that library and the libpcl_sample_consensus
-// it loads cost every process ~9 MB of resident pages and start-up time for these few functions.
+// Instantiated from PCL's impl header instead of linked from libpcl_filters (docs/architecture.md, "Start-up cost").
 #include <pcl/filters/impl/voxel_grid.hpp>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>

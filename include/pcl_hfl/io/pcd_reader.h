@@ -1,8 +1,9 @@
 #pragma once
 /** \file pcd_reader.h Read the XYZ of any PCD layout PCL reads (ascii incl. v0.5, binary, binary_compressed, extra
  *  fields, xyz anywhere, organised clouds with NaNs, any numeric field type) into a float32 point matrix. The values
- *  are those PCL 1.13's reader gives (test_pcd_reader compares them), decoded here so that reading a cloud does not
- *  load libpcl_io and the ~40 VTK libraries behind it (docs/benchmarks.md, "Start-up"). */
+ *  are those PCL 1.13's reader gives (the PcdReader tests of test_preprocessing compare them), decoded here so that
+ *  reading a cloud does not load libpcl_io and the ~40 VTK libraries behind it (docs/architecture.md, "Start-up
+ *  cost"). */
 #include <cstddef>
 #include <cstdint>
 #include <functional>
