@@ -217,6 +217,33 @@ TEST(Checkpoint, RoundTripKeepsOrderValuesDtypesAndSharing) {
   EXPECT_EQ(back[3].tensor.item<int64_t>(), 7);
 }
 
+TEST(Checkpoint, AveragedStateDictIsTheMeanOfItsFiles) {
+  TempDir tmp;
+  const StateDict a = {{"w", at::tensor({1.0f, 2.0f, 3.0f})}, {"b", at::tensor({0.5}, at::kDouble)}};
+  const StateDict b = {{"w", at::tensor({3.0f, 4.0f, 9.0f})}, {"b", at::tensor({1.5}, at::kDouble)}};
+  const StateDict c = {{"b", at::tensor({4.0}, at::kDouble)}, {"w", at::tensor({2.0f, 0.0f, 0.0f})}};  // other order
+  saveStateDict(tmp.file("a.pth"), a);
+  saveTrainingCheckpoint(tmp.file("b.ckpt"), 5, b);  // a training checkpoint's model_state_dict counts the same
+  saveStateDict(tmp.file("c.pth"), c);
+  const StateDict mean = loadAveragedStateDict({tmp.file("a.pth"), tmp.file("b.ckpt"), tmp.file("c.pth")});
+  ASSERT_EQ(mean.size(), 2u);
+  EXPECT_EQ(mean[0].name, "w");  // the first file's order and dtypes
+  EXPECT_EQ(mean[0].tensor.scalar_type(), at::kFloat);
+  EXPECT_TRUE(mean[0].tensor.allclose(at::tensor({2.0f, 2.0f, 4.0f})));
+  EXPECT_EQ(mean[1].tensor.scalar_type(), at::kDouble);
+  EXPECT_DOUBLE_EQ(mean[1].tensor.item<double>(), 2.0);
+  expectSameStateDict(loadAveragedStateDict({tmp.file("a.pth")}), a);
+
+  EXPECT_THROW(loadAveragedStateDict({}), InvalidInputError);
+  saveStateDict(tmp.file("shape.pth"), {{"w", at::zeros({4})}, {"b", at::zeros({1}, at::kDouble)}});
+  saveStateDict(tmp.file("key.pth"), {{"w", at::zeros({3})}, {"bias", at::zeros({1}, at::kDouble)}});
+  saveStateDict(tmp.file("fewer.pth"), {{"w", at::zeros({3})}});
+  saveStateDict(tmp.file("int.pth"), {{"w", at::zeros({3})}, {"b", at::zeros({1}, at::kLong)}});
+  for (const char* bad : {"shape.pth", "key.pth", "fewer.pth", "int.pth"})
+    EXPECT_THROW(loadAveragedStateDict({tmp.file("a.pth"), tmp.file(bad)}), ModelError) << bad;
+  EXPECT_THROW(loadAveragedStateDict({tmp.file("a.pth"), tmp.file("missing.pth")}), IOError);
+}
+
 TEST(Checkpoint, WritesTheOfficialPthLayout) {
   TempDir tmp;
   const std::string path = tmp.file("model.pth");

@@ -87,7 +87,7 @@ class ModelParity : public ::testing::TestWithParam<std::string> {
 TEST_P(ModelParity, IntermediatesAndDescriptorsMatchOfficial) {
   const Fixture fx = loadFixture(GetParam());
   pcl_hfl::model::HotFormerLocNet net(fx.cfg);
-  pcl_hfl::model::loadWeightsFile(*net, fx.dir + "/weights.pth");
+  pcl_hfl::model::loadWeightsFiles(*net, {fx.dir + "/weights.pth"});
   net->eval();
   for (const auto& batch : fx.batches) {
     SCOPED_TRACE(GetParam() + " " + batch);
@@ -132,7 +132,7 @@ TEST_P(ModelParity, ChunkedAttentionAndConvolutionGiveTheSameDescriptors) {
   // Whole tensors against one window (dilation block), 256 conv/MLP rows per chunk.
   const Fixture fx = loadFixture(GetParam());
   pcl_hfl::model::HotFormerLocNet net(fx.cfg);
-  pcl_hfl::model::loadWeightsFile(*net, fx.dir + "/weights.pth");
+  pcl_hfl::model::loadWeightsFiles(*net, {fx.dir + "/weights.pth"});
   net->eval();
   const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
   const Octree octree = buildOctree(golden, fx.cfg.octree_depth);
@@ -185,7 +185,7 @@ TEST_P(ModelParity, InferenceKernelsMatchTheDifferentiablePath) {
   // Inference runs fused kernels (depth-wise conv, biased softmax); with autograd on, the LibTorch ops of training.
   const Fixture fx = loadFixture(GetParam());
   pcl_hfl::model::HotFormerLocNet net(fx.cfg);
-  pcl_hfl::model::loadWeightsFile(*net, fx.dir + "/weights.pth");
+  pcl_hfl::model::loadWeightsFiles(*net, {fx.dir + "/weights.pth"});
   net->eval();
   const auto golden = pcl_hfl_test::loadGolden(fx.dir + "/golden_" + fx.batches.back() + ".pt");
   const auto ctx = pcl_hfl::model::buildOctreeContext(buildOctree(golden, fx.cfg.octree_depth), fx.cfg);

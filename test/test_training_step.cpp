@@ -114,6 +114,38 @@ TEST(TrainingTool, TrainsWithACropAndRejectsBadOptions) {
   EXPECT_FALSE(pcl_hfl_test::pathExists(scratch / "bad/final.ckpt"));
 }
 
+TEST(TrainingTool, AveragesTheWeightsOfCheckpoints) {
+  const std::string tool = std::string(PCL_HFL_BINARY_DIR) + "/pcl_hfl_train";
+  if (!pcl_hfl_test::pathExists(tool)) GTEST_SKIP() << tool << " is not built";
+  const TempDir scratch;
+  HotFormerLoc(compactConfig(), 1).saveWeights(scratch / "a.pth");
+  HotFormerLoc(compactConfig(), 2).saveWeights(scratch / "b.pth");
+  const std::string avg = tool + " --model-config " + std::string(PCL_HFL_SOURCE_DIR) + "/share/training/compact.cfg";
+  int rc = -1;
+  std::string out = pcl_hfl_test::runCommand(
+      avg + " --average " + (scratch / "a.pth") + " " + (scratch / "b.pth") + " --output-weights " +
+          (scratch / "mean.pth") + " 2>&1", &rc);
+  ASSERT_EQ(rc, 0) << out;
+  const auto a = model::loadStateDict(scratch / "a.pth"), b = model::loadStateDict(scratch / "b.pth");
+  const auto mean = model::loadStateDict(scratch / "mean.pth");
+  ASSERT_EQ(mean.size(), a.size());
+  int differing = 0;
+  for (std::size_t i = 0; i < mean.size(); ++i) {
+    ASSERT_EQ(mean[i].name, a[i].name);
+    EXPECT_TRUE(mean[i].tensor.allclose((a[i].tensor + b[i].tensor) / 2, 1e-6, 1e-7)) << mean[i].name;
+    differing += !a[i].tensor.equal(b[i].tensor);
+  }
+  EXPECT_GT(differing, 10);  // the two seeds gave different weights: the mean is not one of them
+  // The averaged file is a model the tools load; a file of another network is refused and nothing is written.
+  EXPECT_NO_THROW(HotFormerLoc::fromWeights(compactConfig(), scratch / "mean.pth"));
+  out = pcl_hfl_test::runCommand(tool + " --preset cs-wild-places --average " + (scratch / "a.pth") +
+                                     " --output-weights " + (scratch / "bad.pth") + " 2>&1", &rc);
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_FALSE(pcl_hfl_test::pathExists(scratch / "bad.pth"));
+  pcl_hfl_test::runCommand(avg + " --average " + (scratch / "a.pth") + " 2>&1", &rc);
+  EXPECT_EQ(rc, 2);  // no --output-weights
+}
+
 TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
   setNumThreads(2);
   model::HotFormerLocNet net(compactConfig());

@@ -7,6 +7,7 @@
 
 #include <pcl_hfl/datasets/official_pickles.h>
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/model/hotformerloc.h>
 #include <pcl_hfl/training/trainer.h>
 
 #include "model_tool_options.h"
@@ -21,6 +22,7 @@ const char* kUsage =
     "       pcl_hfl_train [options] --official-train T.pickle [--official-val V.pickle] --dataset-root ROOT\n"
     "           --output-dir DIR\n"
     "       pcl_hfl_train --make-manifest DATASET_DIR [--val-stretch 0.4:0.6] --output-manifest FILE\n"
+    "       pcl_hfl_train --model-config CFG --average A.ckpt B.ckpt ... --output-weights OUT.pth\n"
     "Trains HOTFormerLoc with the official recipe: pair batches, augmentations, multistaged backpropagation of\n"
     "TruncatedSmoothAP (+ optional MESA), Adam with warm-up and milestones. Writes latest/best/final .ckpt files\n"
     "(official layout, loadable by the other pcl_hfl tools with --weights), training_log.csv and\n"
@@ -34,6 +36,8 @@ const char* kUsage =
     "  pcl_hfl_train --model-config share/training/compact.cfg --manifest riverside.csv --output-dir run1 \\\n"
     "      --epochs 120 --batch-size 32 --batch-split-size 8 --lr 1e-3 --warmup-epochs 5 --milestones 90 \\\n"
     "      --eval-dist 12 --val-every 5 --val-rotate-queries --seed 42\n"
+    "  pcl_hfl_train --model-config share/training/compact.cfg --average run1/e100.ckpt run1/e110.ckpt \\\n"
+    "      run1/e120.ckpt --output-weights run1/averaged.pth   (the mean of one run's last checkpoints)\n"
     "Training";
 
 std::vector<int> parseIntList(const std::string& s, const char* what) {
@@ -71,11 +75,23 @@ int makeManifest(const std::string& dir, const std::string& poses, const std::st
   return kExitOk;
 }
 
+// Averaging the weights of one run's late checkpoints lands in a flatter optimum than any single one of them
+// (models/README.md measures it); the structure of --model-config checks that every file holds that network.
+int averageWeights(const pcl_hfl::ModelSource& src, const std::vector<std::string>& inputs, const std::string& out) {
+  if (out.empty()) throw po::error("--average needs --output-weights FILE");
+  pcl_hfl::HotFormerLoc net(pcl_hfl::resolveModelConfig(src));
+  net.loadAveragedWeights(inputs);
+  net.saveWeights(out);
+  logInfo("pcl_hfl_train: wrote the mean of " + std::to_string(inputs.size()) + " weights files to " + out);
+  return kExitOk;
+}
+
 int run(int argc, char** argv) {
   ModelOptions model_opts;
   pcl_hfl::training::TrainerOptions t;
   std::string manifest_path, milestones = "50", make_manifest, poses = "optimized_poses.txt", run_name, stretch,
-              out_manifest, official_train, official_val, dataset_root;
+              out_manifest, official_train, official_val, dataset_root, output_weights;
+  std::vector<std::string> average;
   bool quiet = false;
   long long cache_mib = static_cast<long long>(pcl_hfl::training::TrainerOptions().cloud_cache_bytes >> 20);
   po::options_description opts(kUsage);
@@ -128,11 +144,20 @@ int run(int argc, char** argv) {
       ("poses", po::value(&poses)->default_value(poses), "pose file inside the dataset dir (--make-manifest)")
       ("run", po::value(&run_name), "run name written to the manifest (--make-manifest)")
       ("val-stretch", po::value(&stretch), "BEGIN:END fractions of the drive marked 'val' (--make-manifest)")
-      ("output-manifest", po::value(&out_manifest), "manifest file to write (--make-manifest)");
+      ("output-manifest", po::value(&out_manifest), "manifest file to write (--make-manifest)")
+      ("average", po::value(&average)->multitoken(),
+       "write the mean of these weights files (.ckpt/.pth of one network) to --output-weights and exit")
+      ("output-weights", po::value(&output_weights), "the averaged weights, official .pth layout (--average)");
   opts.add(modelOptionsDescription(model_opts));
   po::variables_map vm;
   if (!parseCommandLine(argc, argv, opts, vm)) return kExitOk;
   if (!make_manifest.empty()) return makeManifest(make_manifest, poses, run_name, stretch, out_manifest);
+  if (!average.empty()) {
+    if (!model_opts.weights_path.empty()) throw po::error("--average takes the weights files; drop --weights");
+    model_opts.random_weights = true;  // the network is built from the config alone, then overwritten
+    return averageWeights(toModelSource(model_opts), average, output_weights);
+  }
+  if (!output_weights.empty()) throw po::error("--output-weights goes with --average");
   if (manifest_path.empty() == official_train.empty())
     throw po::error("give one of --manifest FILE and --official-train PICKLE");
   if (!official_val.empty() && official_train.empty()) throw po::error("--official-val goes with --official-train");

@@ -2,6 +2,7 @@
 
 #include <map>
 #include <mutex>
+#include <unordered_map>
 #include <unordered_set>
 
 #include <pcl_hfl/exceptions.h>
@@ -132,6 +133,37 @@ StateDict loadStateDict(const std::string& path, CheckpointEntry entry) {
     }
   }
   throw InvalidInputError("unknown checkpoint entry");
+}
+
+StateDict loadAveragedStateDict(const std::vector<std::string>& paths, CheckpointEntry entry) {
+  if (paths.empty()) throw InvalidInputError("no weights file to average");
+  StateDict mean = loadStateDict(paths.front(), entry);
+  if (paths.size() == 1) return mean;
+  std::unordered_map<std::string, at::Tensor> sum;  // float64 sums: the mean does not depend on the file order
+  for (const auto& nt : mean) {
+    if (!nt.tensor.is_floating_point())
+      throw ModelError("'" + paths.front() + "' key '" + nt.name + "' is not a floating-point tensor");
+    sum.emplace(nt.name, nt.tensor.to(at::kDouble));
+  }
+  for (std::size_t i = 1; i < paths.size(); ++i) {
+    const StateDict sd = loadStateDict(paths[i], entry);
+    if (sd.size() != mean.size())
+      throw ModelError("'" + paths[i] + "' holds " + std::to_string(sd.size()) + " tensors, '" + paths.front() +
+                       "' " + std::to_string(mean.size()) + ": not the same network");
+    for (const auto& nt : sd) {
+      const auto it = sum.find(nt.name);
+      if (it == sum.end())
+        throw ModelError("'" + paths[i] + "' has key '" + nt.name + "', which '" + paths.front() + "' lacks");
+      if (nt.tensor.sizes() != it->second.sizes())
+        throw ModelError("'" + paths[i] + "' key '" + nt.name + "' differs in shape from '" + paths.front() + "'");
+      if (!nt.tensor.is_floating_point())
+        throw ModelError("'" + paths[i] + "' key '" + nt.name + "' is not a floating-point tensor");
+      it->second.add_(nt.tensor.to(at::kDouble));
+    }
+  }
+  const double n = static_cast<double>(paths.size());
+  for (auto& nt : mean) nt.tensor = sum.at(nt.name).div_(n).to(nt.tensor.scalar_type());
+  return mean;
 }
 
 PickleValue stateDictToPickle(const StateDict& sd) {

@@ -40,6 +40,12 @@ io::PickleValue toPickle(const at::Tensor& t);
  *  requested entry, or the entry is not a mapping of names to tensors. */
 StateDict loadStateDict(const std::string& path, CheckpointEntry entry = CheckpointEntry::Auto);
 
+/** The element-wise mean of the weights of several files (checkpoint averaging along one training run: a flatter
+ *  optimum than any single epoch's, models/README.md). Every file must hold the same keys with the same shapes;
+ *  the result has the first file's order and dtypes. One path gives loadStateDict's dict.
+ *  \throws InvalidInputError for no path, ModelError for files that disagree, as loadStateDict for unreadable ones. */
+StateDict loadAveragedStateDict(const std::vector<std::string>& paths, CheckpointEntry entry = CheckpointEntry::Auto);
+
 /** Writes the official .pth layout: torch.save (zip) of an OrderedDict with a `_metadata` attribute mapping each
  *  module prefix ('' included) to {'version': 1}, so Python's torch.load + load_state_dict accept it. Atomic.
  *  \throws InvalidInputError for duplicate names or unsupported tensors, IOError on write failure. */

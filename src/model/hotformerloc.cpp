@@ -58,7 +58,7 @@ HotFormerLoc::HotFormerLoc(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) 
 
 HotFormerLoc HotFormerLoc::fromWeights(const ModelConfig& config, const std::string& path) {
   auto impl = std::make_unique<Impl>(config);
-  model::loadWeightsFile(*impl->net, path);  // strict: every parameter is assigned, so none needs a random draw
+  model::loadWeightsFiles(*impl->net, {path});  // strict: every parameter is assigned, so none needs a random draw
   impl->net->eval();
   return HotFormerLoc(std::move(impl));
 }
@@ -67,8 +67,10 @@ HotFormerLoc::~HotFormerLoc() = default;
 HotFormerLoc::HotFormerLoc(HotFormerLoc&&) noexcept = default;
 HotFormerLoc& HotFormerLoc::operator=(HotFormerLoc&&) noexcept = default;
 
-void HotFormerLoc::loadWeights(const std::string& path) {
-  model::loadWeightsFile(*impl_->net, path);
+void HotFormerLoc::loadWeights(const std::string& path) { loadAveragedWeights({path}); }
+
+void HotFormerLoc::loadAveragedWeights(const std::vector<std::string>& paths) {
+  model::loadWeightsFiles(*impl_->net, paths);
   impl_->net->setLowPrecision(impl_->precision == Precision::kBFloat16);  // the bf16 copies follow the weights
 }
 

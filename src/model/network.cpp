@@ -766,8 +766,8 @@ StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix) {
   return sd;
 }
 
-void loadWeightsFile(HotFormerLocNetImpl& net, const std::string& path) {
-  net.loadStateDict(loadStateDict(path, CheckpointEntry::Auto));
+void loadWeightsFiles(HotFormerLocNetImpl& net, const std::vector<std::string>& paths) {
+  net.loadStateDict(loadAveragedStateDict(paths, CheckpointEntry::Auto));
 }
 
 }  // namespace model

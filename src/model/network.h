@@ -324,9 +324,9 @@ TORCH_MODULE(HotFormerLocNet);
 /** Parameters then buffers of \p m in walk order (the official state_dict order), on the CPU, keys prefixed. */
 StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix = "");
 
-/** Strictly load a .pth state dict or a .ckpt training checkpoint ('model_state_dict') into \p net.
- *  \throws IOError, FormatError (file), ModelError (keys/shapes). */
-void loadWeightsFile(HotFormerLocNetImpl& net, const std::string& path);
+/** Strictly load a .pth state dict or a .ckpt training checkpoint ('model_state_dict') into \p net; several files:
+ *  their mean (loadAveragedStateDict). \throws IOError, FormatError (file), ModelError (keys/shapes). */
+void loadWeightsFiles(HotFormerLocNetImpl& net, const std::vector<std::string>& paths);
 
 }  // namespace model
 }  // namespace pcl_hfl

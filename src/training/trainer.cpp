@@ -318,7 +318,7 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
   s.net = model::HotFormerLocNet(o.model);
   s.net->initialise(o.seed);
   s.net->enableStochasticDepth(true);
-  if (!o.initial_weights.empty()) model::loadWeightsFile(*s.net, o.initial_weights);
+  if (!o.initial_weights.empty()) model::loadWeightsFiles(*s.net, {o.initial_weights});
   s.net->to(s.device);
   s.net->train();
   if (o.mesa > 0.0) {

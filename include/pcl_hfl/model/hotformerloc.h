@@ -55,6 +55,9 @@ class HotFormerLoc {
   /** Load official weights strictly: a .pth state dict or a .ckpt training checkpoint ('model_state_dict').
    *  \throws IOError / FormatError for unreadable files, ModelError for a missing, unexpected or mis-shaped key. */
   void loadWeights(const std::string& path);
+  /** The element-wise mean of the weights of several files of one network (checkpoints of one training run, each
+   *  read as loadWeights does). \throws as loadWeights, and ModelError for files that hold different networks. */
+  void loadAveragedWeights(const std::vector<std::string>& paths);
   /** Writes the current weights in the official .pth layout (torch.save of an OrderedDict state dict), which
    *  loadWeights and Python's torch.load + load_state_dict read. Atomic. \throws IOError. */
   void saveWeights(const std::string& path) const;
