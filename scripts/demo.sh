@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# The whole job on data you did not have to find: install what is missing, build, simulate a small forest, cut its
-# ground and aerial submaps the CS-Wild-Places way, describe them with the default model, index the map (the aerial
-# survey and the first ground run), query it with the held-out second ground run (walked backwards on another day),
-# and score it: the AR@1 / AR@1 % / MRR table, the recall curves and a bird's-eye picture of each query's top match.
+# The whole job on data you did not have to find: install what is missing, build, simulate a small forest (two
+# ground runs on two days, the second walked the other way), cut one lidar scan per metre of each run (what a robot
+# hands the tools: 30 m around the sensor, ground kept), describe them with the default model, index the first run,
+# query it with the held-out second run, and score it: the AR@1 / AR@1 % / MRR table, the recall curve and a
+# bird's-eye picture of each query's top match.
 # Outputs in $DEMO_OUT (default /tmp/pcl_hfl_demo). Set PCL_HFL_DEMO_SKIP_BUILD=1 to use the tools in $PCL_HFL_BIN.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,29 +38,26 @@ fi
 
 W="$OUT/world"
 if [ ! -f "$W/world.json" ]; then
-  say "simulate a 250 m forest (seed $SEED): two ground runs on two days, a drone survey"
-  "$BIN/pcl_hfl_simulate" -o "$W" --scale tiny --kind forest --seed "$SEED" --threads "$THREADS" -q --no-realism --overwrite
+  say "simulate a 250 m forest (seed $SEED): two 150 m ground runs on two days"
+  "$BIN/pcl_hfl_simulate" -o "$W" --scale tiny --kind forest --seed "$SEED" --route-length 150 --threads "$THREADS" \
+    -q --no-realism --overwrite
 fi
-SUB=(--radius 30 --voxel 0.8 --pnv-normalise --min-points 4096 --threads "$THREADS" --resume -q)
 runs=(); for r in "$W"/runs/*/; do runs+=("$(basename "$r")"); done
 [ ${#runs[@]} -ge 2 ] || { echo "demo: the world has fewer than two ground runs" >&2; exit 1; }
-say "ground submaps (2 s of scans every 2 s, 30 m, CSF, 0.8 m voxels) of ${runs[0]} and ${runs[1]}"
+say "one scan per metre of ${runs[0]} and ${runs[1]} (30 m around the sensor, ground kept, 0.4 m voxels)"
 for r in "${runs[0]}" "${runs[1]}"; do
-  "$BIN/pcl_hfl_dataset" submaps ground "$W/runs/$r" --rate 0.5 --window 2 --run "$r" "${SUB[@]}" --output "$OUT/submaps/$r"
+  "$BIN/pcl_hfl_dataset" submaps ground "$W/runs/$r" --every-metres 1 --window-frames 0 --keep-ground --voxel 0.4 \
+    --radius 30 --min-points 1000 --run "$r" --threads "$THREADS" --resume -q --output "$OUT/scans/$r"
 done
-say "aerial submaps on a 10 m grid"
-"$BIN/pcl_hfl_dataset" submaps aerial --tiles "$W/aerial/tiles.csv" --spacing 10 --run aerial "${SUB[@]}" \
-  --output "$OUT/submaps/aerial"
 
 # Cloud lists and positions (name = absolute cloud path, as pcl_hfl_describe names descriptors).
 awk -F, 'BEGIN { print "name,x,y,z,run" }
   FNR == 1 { dir = FILENAME; sub(/[^\/]*$/, "", dir); delete col; for (i = 1; i <= NF; i++) col[$i] = i; next }
   { f = $col["file"]; if (f !~ /^\//) f = dir f; print f "," $col["x"] "," $col["y"] "," $col["z"] "," $col["run"] }' \
-  "$OUT/submaps/aerial/submaps.csv" "$OUT/submaps/${runs[0]}/submaps.csv" "$OUT/submaps/${runs[1]}/submaps.csv" \
-  >"$OUT/meta.csv"
+  "$OUT/scans/${runs[0]}/submaps.csv" "$OUT/scans/${runs[1]}/submaps.csv" >"$OUT/meta.csv"
 awk -F, -v q="${runs[1]}" 'NR > 1 && $5 != q { print $1 }' "$OUT/meta.csv" >"$OUT/map.list"
 awk -F, -v q="${runs[1]}" 'NR > 1 && $5 == q { print $1 }' "$OUT/meta.csv" >"$OUT/queries.list"
-say "describe $(wc -l <"$OUT/map.list") map submaps and $(wc -l <"$OUT/queries.list") query submaps"
+say "describe $(wc -l <"$OUT/map.list") map scans and $(wc -l <"$OUT/queries.list") query scans"
 "$BIN/pcl_hfl_describe" "${MODEL[@]}" --threads "$THREADS" -q --combine --list "$OUT/map.list" "$OUT/map.desc"
 "$BIN/pcl_hfl_describe" "${MODEL[@]}" --threads "$THREADS" -q --combine --list "$OUT/queries.list" "$OUT/queries.desc"
 say "index the map"
@@ -68,12 +66,17 @@ say "query: the top match of the first five queries (query rank name distance x 
 # (into a file first: piped into head, the query could die of SIGPIPE and, with pipefail, stop the demo)
 "$BIN/pcl_hfl_query" -i "$OUT/map.hfli" -k 1 "$OUT/queries.desc" >"$OUT/top_matches.tsv"
 head -6 "$OUT/top_matches.tsv"
-say "score ${runs[1]} against the aerial map and against ${runs[0]} (true positive within 30 m, CS-Wild-Places)"
+say "score ${runs[1]} against ${runs[0]} (true positive within 10 m)"
 "$BIN/pcl_hfl_eval" --database "$OUT/map.desc" --queries "$OUT/queries.desc" --metadata "$OUT/meta.csv" \
-  --threshold 30 --csv "$OUT/recall.csv" --plot "$OUT/recall.png"
-# One bird's-eye picture per database: drawn together, each query's two top matches would hide each other.
-for db in "${runs[0]}" aerial; do
-  "$BIN/pcl_hfl_eval" --database "$OUT/map.desc" --queries "$OUT/queries.desc" --metadata "$OUT/meta.csv" \
-    --threshold 30 --database-runs "$db" --map-plot "$OUT/map_$db.png" >/dev/null
-done
-say "done: $OUT/recall.png (recall@N), $OUT/map_${runs[0]}.png and $OUT/map_aerial.png (bird's-eye: each query's top match, green right, red wrong)"
+  --threshold 10 --csv "$OUT/recall.csv" --plot "$OUT/recall.png" --map-plot "$OUT/map.png"
+if [ ${#MODEL[@]} -eq 0 ]; then
+  say "for comparison: the same network with random weights (what the training added)"
+  RANDOM_MODEL=(--model-config "$ROOT/share/training/default.cfg" --random-weights --seed 1)
+  for l in map queries; do
+    "$BIN/pcl_hfl_describe" "${RANDOM_MODEL[@]}" --threads "$THREADS" -q --combine --list "$OUT/$l.list" \
+      "$OUT/random_$l.desc"
+  done
+  "$BIN/pcl_hfl_eval" --database "$OUT/random_map.desc" --queries "$OUT/random_queries.desc" \
+    --metadata "$OUT/meta.csv" --threshold 10 --csv "$OUT/recall_random_weights.csv"
+fi
+say "done: $OUT/recall.png (recall@N), $OUT/map.png (bird's-eye: each query's top match, green right, red wrong)"

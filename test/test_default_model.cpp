@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -91,17 +92,30 @@ TEST(DefaultModel, DemoRunsTheWholeJob) {
   ASSERT_EQ(rc, 0) << out;
   EXPECT_EQ(out.find("RANDOM WEIGHTS"), std::string::npos) << out;
   EXPECT_NE(out.find("the default model"), std::string::npos) << out;
-  for (const char* f : {"recall.csv", "recall.png", "map_aerial.png", "map.hfli"})
+  for (const char* f : {"recall.csv", "recall.png", "map.png", "map.hfli", "recall_random_weights.csv"})
     EXPECT_TRUE(pcl_hfl_test::pathExists(tmp / f)) << f;
-  // Two pairs scored (the aerial map and the first ground run), each with all 22 queries of the second run evaluated.
-  std::istringstream csv(pcl_hfl::io::readFile(tmp / "recall.csv"));
-  int pairs = 0;
-  for (std::string line; std::getline(csv, line);)
-    if (line.rfind("pair,", 0) == 0) {
-      ++pairs;
-      EXPECT_NE(line.find(",22,22,"), std::string::npos) << line;
-    }
-  EXPECT_EQ(pairs, 2);
+  // One pair scored (the second run's scans against the first run's), every query evaluated; the trained model
+  // well above the same network with random weights (models/README.md, the demo: 65.8 against 13.2).
+  auto scoredPair = [&](const std::string& csv_name) {
+    std::istringstream csv(pcl_hfl::io::readFile(tmp / csv_name));
+    int pairs = 0, queries = -1, evaluated = -2;
+    double ar1 = -1;
+    for (std::string line; std::getline(csv, line);)
+      if (line.rfind("pair,", 0) == 0) {
+        ++pairs;
+        std::vector<std::string> f;
+        std::istringstream row(line);
+        for (std::string cell; std::getline(row, cell, ',');) f.push_back(cell);
+        EXPECT_GE(f.size(), 7u) << line;
+        if (f.size() < 7) continue;
+        queries = std::stoi(f[4]), evaluated = std::stoi(f[5]), ar1 = std::stod(f[6]);
+      }
+    EXPECT_EQ(pairs, 1) << csv_name;
+    EXPECT_GT(queries, 50) << csv_name;
+    EXPECT_EQ(evaluated, queries) << csv_name;
+    return ar1;
+  };
+  EXPECT_GT(scoredPair("recall.csv"), scoredPair("recall_random_weights.csv") + 20.0) << out;
 }
 
 }  // namespace
