@@ -12,11 +12,14 @@ Commands (in order; `all` runs them all):
   data      share/scripts/make_sim_benchmark.sh: the simulated worlds and the benchmark in DATA/benchmark (its
             test and validation regions, and the test sets the evaluate step scores)
   scans     the training clouds: single scans of every ground run, one every 3 m, with their ground (no CSF),
-            0.4 m voxels, 30 m, >= 1000 points, split by the benchmark's regions; DATA/scans/train.csv
+            0.4 m voxels, 30 m, >= 1000 points, split by the benchmark's regions; DATA/scans/train.csv; and the
+            same format's test sets: the scans inside the test regions, aerial discs on a 15 m grid
   train     pcl_hfl_train on DATA/scans/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists)
   export    RUN/latest.ckpt (or --checkpoint) -> OUT_MODELS/default.pth (official .pth layout) + default.cfg
   evaluate  describe every test cloud with the exported model; AR@1 / AR@1% / MRR per world, ground-to-aerial and
-            ground-to-ground, into RUN/eval/; then the real sequences of ../shared/data when they are there
+            ground-to-ground, into RUN/eval/: the benchmark's aggregated submaps, then the single-scan test sets
+            (every ground run against every other, 10 m; the test-region scans against the world's aerial discs,
+            15 m) into RUN/eval/scans/; then the real sequences of ../shared/data when they are there
             (share/scripts/eval_real_sequences.sh: HKU loop and MulRan held-out stretch) into RUN/eval/real.txt
   all       data scans train export evaluate
 
@@ -130,11 +133,19 @@ do_scans() {
     done
     local val=()
     [ -s "$B/regions/${name}_val.txt" ] && val=(--val-regions "$B/regions/${name}_val.txt")
-    # The test sets are the benchmark's: only train.csv is written.
     "$(tool pcl_hfl_dataset)" split "${manifests[@]}" --test-regions "$B/regions/${name}_test.txt" "${val[@]}" \
-      --train-only --output-dir "$S/splits/$name" >"$S/logs/split_$name.log" 2>&1 ||
+      --output-dir "$S/splits/$name" >"$S/logs/split_$name.log" 2>&1 ||
       { echo "train_default_model.sh: splitting $name failed, see $S/logs/split_$name.log" >&2; return 1; }
     parts+=("$S/splits/$name/train.csv")
+    # Ground to aerial in the same format: aerial discs of the whole world (the CS-Wild-Places database) against the
+    # test-region scans. Not trained on.
+    "$(tool pcl_hfl_dataset)" submaps aerial --tiles "$DATA/worlds/$name/aerial/tiles.csv" --spacing 15 \
+      --run "${name}_aerial" --keep-ground --voxel 0.4 --radius 30 --min-points 1000 --threads "$THREADS" --resume \
+      --output "$S/aerial/$name" >"$S/logs/aerial_$name.log" 2>&1 &&
+      "$(tool pcl_hfl_dataset)" split "${manifests[@]}" "$S/aerial/$name/submaps.csv" --database-runs "${name}_aerial" \
+        --database-whole-runs --test-regions "$B/regions/${name}_test.txt" --output-dir "$S/splits/${name}_g2a" \
+        >>"$S/logs/aerial_$name.log" 2>&1 ||
+      { echo "train_default_model.sh: the aerial discs of $name failed, see $S/logs/aerial_$name.log" >&2; return 1; }
   done
   # One manifest; world k (in --worlds order) shifted by k * 10 km in x so that worlds never neighbour.
   awk -F, -v OFS=, 'FNR == 1 { k = files++; for (i = 1; i <= NF; i++) col[$i] = i; if (k == 0) print; next }
@@ -195,6 +206,31 @@ do_evaluate() {
         --official-database "$B/pickles/${split}_evaluation_database.pickle" \
         --official-queries "$B/pickles/${split}_evaluation_query.pickle" --dataset-root "$B" \
         --csv "$E/$split.csv" | tee "$E/$split.txt" || return 1
+    done
+  done
+  # The single-scan test sets (scans step). pcl_hfl_eval scores every database run against every query run.
+  mkdir -p "$E/scans"
+  for w in "${eval_list[@]}"; do
+    local name="${w%%:*}_${w#*:}" set db q threshold
+    for set in g2g g2a; do
+      if [ $set = g2g ]; then db="$S/splits/$name/database.csv" q=$db threshold=10
+      else db="$S/splits/${name}_g2a/database.csv" q="$S/splits/${name}_g2a/queries.csv" threshold=15; fi
+      [ -f "$db" ] || { echo "train_default_model.sh: $name has no single-scan $set test set (run scans)" >&2; continue; }
+      local o="$E/scans/${name}_$set"
+      cat "$db" <(tail -n +2 "$q") | awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) c[$i] = i; print "name,x,y,z,run"; next }
+        { print $c["file"] "," $c["x"] "," $c["y"] "," $c["z"] "," $c["run"] }' | awk '!seen[$0]++' >"$o.meta.csv"
+      tail -n +2 "$db" | cut -d, -f1 >"$o.db.list"
+      [ $set = g2a ] && tail -n +2 "$q" | awk -F, '$5 !~ /_aerial$/' | cut -d, -f1 >"$o.q.list"
+      local qdesc="$o.db.desc"  # ground to ground: the test scans query themselves (other runs only)
+      "$(tool pcl_hfl_describe)" "${model[@]}" --threads "$THREADS" --list "$o.db.list" --combine --resume -q "$o.db.desc" ||
+        return 1
+      if [ $set = g2a ]; then
+        qdesc="$o.q.desc"
+        "$(tool pcl_hfl_describe)" "${model[@]}" --threads "$THREADS" --list "$o.q.list" --combine --resume -q "$qdesc" ||
+          return 1
+      fi
+      "$(tool pcl_hfl_eval)" --database "$o.db.desc" --queries "$qdesc" --metadata "$o.meta.csv" \
+          --threshold "$threshold" --csv "$o.csv" | tee "$o.txt" || return 1
     done
   done
   if [ -d "$HERE/../shared/data/hku_livox_loop1" ]; then
