@@ -15,7 +15,8 @@ Commands (in order; `all` runs them all):
             0.4 m voxels, 30 m, >= 1000 points, split by the benchmark's regions; DATA/scans/train.csv; and the
             same format's test sets: the scans inside the test regions, aerial discs on a 15 m grid
   train     pcl_hfl_train on DATA/scans/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists)
-  export    RUN/latest.ckpt (or --checkpoint) -> OUT_MODELS/default.pth (official .pth layout) + default.cfg
+  export    the mean of the run's last four e<N>.ckpt (or --checkpoint: one, or the mean of several) ->
+            OUT_MODELS/default.pth (official .pth layout) + default.cfg
   evaluate  describe every test cloud with the exported model; AR@1 / AR@1% / MRR per world, ground-to-aerial and
             ground-to-ground, into RUN/eval/: the benchmark's aggregated submaps, then the single-scan test sets
             (every ground run against every other, 10 m; the test-region scans against the world's aerial discs,
@@ -36,12 +37,14 @@ Options:
   --simulate-args A   extra pcl_hfl_simulate options (default "--size 500 --route-length 800 --runs 4 --scanners
                       vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle": 500 m
                       worlds, four 800 m ground runs)
-  --epochs N          training epochs (default 40: the shipped model is epoch 40)
+  --epochs N          training epochs (default 45)
   --milestones LIST   epochs (after the warm-up) after which the learning rate falls x0.1 (default 60: none
-                      within the 40 epochs)
+                      within the 45 epochs)
   --val-every N       validate every N epochs (default 5)
   --eval-worlds LIST  worlds the evaluate step describes (default: --worlds; each is ~2,800 clouds)
-  --checkpoint FILE   checkpoint to export (default RUN/latest.ckpt)
+  --checkpoint LIST   checkpoint to export, or comma-separated checkpoints of one run whose mean is exported
+                      (pcl_hfl_train --average; default: the run's last four e<N>.ckpt, saved every 5 epochs:
+                      e30-e45 of the default 45 epochs, the shipped model)
   --threads N         threads (default 1: on 2 cores, one training thread ran faster than two)
   --bin DIR           the pcl_hfl_* tools (default: $PCL_HFL_BIN, else PATH)
   -h, --help          this help
@@ -61,7 +64,7 @@ TRAIN_CONFIG="$HERE/share/training/compact.cfg"
 WORLDS=forest:1,forest:2,forest:3,urban:1,urban:2
 SCALE=standard
 SIM_ARGS="--size 500 --route-length 800 --runs 4 --scanners vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle"
-EPOCHS=40
+EPOCHS=45
 MANIFEST=
 VAL_EVERY=5
 MILESTONES=60
@@ -164,16 +167,27 @@ do_train() {
 }
 
 do_export() {
-  local ckpt=${CHECKPOINT:-$RUN/latest.ckpt}
+  local ckpts ckpt
+  if [ -n "$CHECKPOINT" ]; then
+    IFS=, read -r -a ckpts <<<"$CHECKPOINT"
+  else
+    mapfile -t ckpts < <(ls "$RUN"/e*.ckpt 2>/dev/null | sort -V | tail -n 4)
+    [ ${#ckpts[@]} -gt 0 ] || { echo "train_default_model.sh: $RUN has no e<N>.ckpt to export" >&2; return 1; }
+  fi
   mkdir -p "$MODELS"
-  # The trained network's weights alone, in the official .pth layout (a state dict), read back by every tool.
-  "$(tool pcl_hfl_bench)" --model-config "$CONFIG" --weights "$ckpt" --save-weights "$MODELS/default.pth.tmp" &&
-    mv "$MODELS/default.pth.tmp" "$MODELS/default.pth" || return 1
+  # The trained network's weights alone (the mean of several checkpoints if given), in the official .pth layout (a
+  # state dict), read back by every tool.
+  if [ ${#ckpts[@]} -gt 1 ]; then
+    "$(tool pcl_hfl_train)" --model-config "$CONFIG" --average "${ckpts[@]}" --output-weights "$MODELS/default.pth.tmp"
+  else
+    "$(tool pcl_hfl_bench)" --model-config "$CONFIG" --weights "${ckpts[0]}" --save-weights "$MODELS/default.pth.tmp"
+  fi && mv "$MODELS/default.pth.tmp" "$MODELS/default.pth" || return 1
+  ckpt=$(for c in "${ckpts[@]}"; do basename "$c"; done | paste -sd' ')
   # The shipped config (the trained structure, its inference settings), naming its weights ([INFERENCE] weights=,
   # relative to the config). Loading the weights with it above checked that the structures agree.
   {
     echo "# The pcl_hfl default model: HOTFormerLoc trained on the simulated benchmark (models/README.md)."
-    echo "# Made by share/scripts/train_default_model.sh export from $(basename "$ckpt")."
+    echo "# Made by share/scripts/train_default_model.sh export from $ckpt${ckpts[1]:+ (their mean)}."
     grep -v '^#' "$CONFIG"
     echo "weights=default.pth"   # the config's last section is [INFERENCE] (checked below)
   } >"$MODELS/default.cfg.tmp" || return 1
