@@ -75,8 +75,8 @@ int makeManifest(const std::string& dir, const std::string& poses, const std::st
   return kExitOk;
 }
 
-// Averaging the weights of one run's late checkpoints lands in a flatter optimum than any single one of them
-// (models/README.md measures it); the structure of --model-config checks that every file holds that network.
+// Averaging the weights of one run's late checkpoints evens out their epoch-to-epoch noise (models/README.md
+// measures it); the structure of --model-config checks that every file holds that network.
 int averageWeights(const pcl_hfl::ModelSource& src, const std::vector<std::string>& inputs, const std::string& out) {
   if (out.empty()) throw po::error("--average needs --output-weights FILE");
   pcl_hfl::HotFormerLoc net(pcl_hfl::resolveModelConfig(src));

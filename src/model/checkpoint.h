@@ -40,8 +40,8 @@ io::PickleValue toPickle(const at::Tensor& t);
  *  requested entry, or the entry is not a mapping of names to tensors. */
 StateDict loadStateDict(const std::string& path, CheckpointEntry entry = CheckpointEntry::Auto);
 
-/** The element-wise mean of the weights of several files (checkpoint averaging along one training run: a flatter
- *  optimum than any single epoch's, models/README.md). Every file must hold the same keys with the same shapes;
+/** The element-wise mean of the weights of several files (checkpoint averaging along one training run: it evens out
+ *  the epoch-to-epoch noise of single checkpoints, models/README.md). Every file must hold the same keys and shapes;
  *  the result has the first file's order and dtypes. One path gives loadStateDict's dict.
  *  \throws InvalidInputError for no path, ModelError for files that disagree, as loadStateDict for unreadable ones. */
 StateDict loadAveragedStateDict(const std::vector<std::string>& paths, CheckpointEntry entry = CheckpointEntry::Auto);
