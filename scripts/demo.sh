@@ -57,9 +57,16 @@ awk -F, 'BEGIN { print "name,x,y,z,run" }
   "$OUT/scans/${runs[0]}/submaps.csv" "$OUT/scans/${runs[1]}/submaps.csv" >"$OUT/meta.csv"
 awk -F, -v q="${runs[1]}" 'NR > 1 && $5 != q { print $1 }' "$OUT/meta.csv" >"$OUT/map.list"
 awk -F, -v q="${runs[1]}" 'NR > 1 && $5 == q { print $1 }' "$OUT/meta.csv" >"$OUT/queries.list"
+# describe PREFIX MODEL-OPTIONS...: the map and query lists into $OUT/PREFIXmap.desc and $OUT/PREFIXqueries.desc.
+describe() {
+  local prefix=$1 l
+  shift
+  for l in map queries; do
+    "$BIN/pcl_hfl_describe" "$@" --threads "$THREADS" -q --combine --list "$OUT/$l.list" "$OUT/$prefix$l.desc"
+  done
+}
 say "describe $(wc -l <"$OUT/map.list") map scans and $(wc -l <"$OUT/queries.list") query scans"
-"$BIN/pcl_hfl_describe" "${MODEL[@]}" --threads "$THREADS" -q --combine --list "$OUT/map.list" "$OUT/map.desc"
-"$BIN/pcl_hfl_describe" "${MODEL[@]}" --threads "$THREADS" -q --combine --list "$OUT/queries.list" "$OUT/queries.desc"
+describe "" "${MODEL[@]}"
 say "index the map"
 "$BIN/pcl_hfl_index" -o "$OUT/map.hfli" --positions "$OUT/meta.csv" "$OUT/map.desc"
 say "query: the top match of the first five queries (query rank name distance x y z)"
@@ -71,11 +78,7 @@ say "score ${runs[1]} against ${runs[0]} (true positive within 10 m)"
   --threshold 10 --csv "$OUT/recall.csv" --plot "$OUT/recall.png" --map-plot "$OUT/map.png"
 if [ ${#MODEL[@]} -eq 0 ]; then
   say "for comparison: the same network with random weights (what the training added)"
-  RANDOM_MODEL=(--model-config "$ROOT/share/training/default.cfg" --random-weights --seed 1)
-  for l in map queries; do
-    "$BIN/pcl_hfl_describe" "${RANDOM_MODEL[@]}" --threads "$THREADS" -q --combine --list "$OUT/$l.list" \
-      "$OUT/random_$l.desc"
-  done
+  describe random_ --model-config "$ROOT/share/training/default.cfg" --random-weights --seed 1
   "$BIN/pcl_hfl_eval" --database "$OUT/random_map.desc" --queries "$OUT/random_queries.desc" \
     --metadata "$OUT/meta.csv" --threshold 10 --csv "$OUT/recall_random_weights.csv"
 fi

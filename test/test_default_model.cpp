@@ -9,8 +9,8 @@
 #include <gtest/gtest.h>
 
 #include <pcl_hfl/io/descriptor_file.h>
-#include <pcl_hfl/io/atomic_file.h>
 
+#include "io/csv.h"
 #include "synthetic_scenes.h"
 #include "test_support.h"
 
@@ -97,19 +97,14 @@ TEST(DefaultModel, DemoRunsTheWholeJob) {
   // One pair scored (the second run's scans against the first run's), every query evaluated; the trained model
   // well above the same network with random weights (models/README.md, the demo: 71.1 against 13.2).
   auto scoredPair = [&](const std::string& csv_name) {
-    std::istringstream csv(pcl_hfl::io::readFile(tmp / csv_name));
     int pairs = 0, queries = -1, evaluated = -2;
     double ar1 = -1;
-    for (std::string line; std::getline(csv, line);)
-      if (line.rfind("pair,", 0) == 0) {
-        ++pairs;
-        std::vector<std::string> f;
-        std::istringstream row(line);
-        for (std::string cell; std::getline(row, cell, ',');) f.push_back(cell);
-        EXPECT_GE(f.size(), 7u) << line;
-        if (f.size() < 7) continue;
-        queries = std::stoi(f[4]), evaluated = std::stoi(f[5]), ar1 = std::stod(f[6]);
-      }
+    pcl_hfl::io::forEachCsvRow(tmp / csv_name, [&](const std::vector<std::string>& f, const std::string& where) {
+      if (f.front() != "pair") return;
+      ++pairs;
+      ASSERT_GE(f.size(), 7u) << where;
+      queries = std::stoi(f[4]), evaluated = std::stoi(f[5]), ar1 = std::stod(f[6]);
+    });
     EXPECT_EQ(pairs, 1) << csv_name;
     EXPECT_GT(queries, 50) << csv_name;
     EXPECT_EQ(evaluated, queries) << csv_name;
