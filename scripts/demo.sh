@@ -4,7 +4,7 @@
 # hands the tools: 30 m around the sensor, ground kept), describe them with the default model, index the first run,
 # query it with the held-out second run, and score it: the AR@1 / AR@1 % / MRR table, the recall curve and a
 # bird's-eye picture of each query's top match.
-# Outputs in $DEMO_OUT (default /tmp/pcl_hfl_demo). Set PCL_HFL_DEMO_SKIP_BUILD=1 to use the tools in $PCL_HFL_BIN.
+# Outputs in $DEMO_OUT (default $TMPDIR/pcl_hfl_demo, /tmp/pcl_hfl_demo without TMPDIR). Set PCL_HFL_DEMO_SKIP_BUILD=1 to use the tools in $PCL_HFL_BIN.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -13,7 +13,7 @@ if [ "${PCL_HFL_DEMO_SKIP_BUILD:-0}" != 1 ]; then
   scripts/build.sh
 fi
 BIN=${PCL_HFL_BIN:-$ROOT/${PCL_HFL_BUILD_DIR:-build}}
-OUT=${DEMO_OUT:-/tmp/pcl_hfl_demo}
+OUT=${DEMO_OUT:-${TMPDIR:-/tmp}/pcl_hfl_demo}
 THREADS=${THREADS:-$(nproc)}
 # Seed 7: not one of the worlds the default model was trained on (forests 1-3, towns 1-2).
 SEED=${SEED:-7}

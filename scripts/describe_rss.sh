@@ -10,7 +10,7 @@ N=${1:-10000}
 P=${2:-2000}
 COMBINE=${3:-}
 BIN=${PCL_HFL_BUILD_DIR:-build}
-WORK=$(mktemp -d /tmp/pcl_hfl_rss_XXXXXX)
+WORK=$(mktemp -d "${TMPDIR:-/tmp}/pcl_hfl_rss_XXXXXX")
 trap 'rm -rf "$WORK"' EXIT
 python3 - "$WORK" "$P" <<'PY'
 import random, sys

@@ -4,7 +4,7 @@ set -euo pipefail
 PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev libboost-program-options-dev
           libeigen3-dev libgtest-dev nlohmann-json3-dev zlib1g-dev
           # the inference forward's matrix products (oneDNN's sgemm: LibTorch's own libdnnl2, 2x OpenBLAS's
-          # AVX2 kernels here and independent of OPENBLAS_CORETYPE); the headers only, the library is LibTorch's
+          # AVX2 kernels on an AVX-512 CPU, independent of OPENBLAS_CORETYPE); the headers only, the library is LibTorch's
           libdnnl-dev
           # XXH3 digests of weights files (the model identity)
           libxxhash-dev

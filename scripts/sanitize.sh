@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The test suite under AddressSanitizer + UndefinedBehaviorSanitizer (leak checking included): configures
-# $PCL_HFL_ASAN_BUILD_DIR (default /tmp/asan-build) with -DPCL_HFL_SANITIZE=address,undefined, builds it and runs
+# $PCL_HFL_ASAN_BUILD_DIR (default $TMPDIR/asan-build, /tmp/asan-build without TMPDIR) with -DPCL_HFL_SANITIZE=address,undefined, builds it and runs
 # ctest there; extra arguments go to ctest (e.g. -R test_retrieval). Any report fails the test that caused it.
 #   scripts/sanitize.sh [CTEST ARGS]         everything, LibTorch included (hours on 2 cores)
 #   scripts/sanitize.sh --core [CTEST ARGS]  the core library, the tools that link only the core and the suites that
@@ -9,7 +9,7 @@
 # On a shared machine: JOBS=1 nice -n 19 scripts/sanitize.sh --core (docs/reliability.md has the figures).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BUILD=${PCL_HFL_ASAN_BUILD_DIR:-/tmp/asan-build}
+BUILD=${PCL_HFL_ASAN_BUILD_DIR:-${TMPDIR:-/tmp}/asan-build}
 CORE=0
 if [ "${1:-}" = --core ]; then
   CORE=1

@@ -24,9 +24,9 @@ Outputs: OUT/desc/... (descriptors), OUT/map.hfli (the index), OUT/describe.log 
 Exit status: 0 all described and indexed; 1 failure (nothing described, index not built, tools missing);
 2 bad usage (also bad MODEL_OPTIONS); 3 some clouds failed (listed in OUT/describe.log), the rest are indexed.
 Example:
-  share/scripts/batch_index.sh -P 8 --positions poses.csv /data/submaps /data/map -- \
+  share/scripts/batch_index.sh -P 8 --positions poses.csv submaps map -- \
       --preset cs-wild-places --weights hotformerloc_cs-wild-places.pth
-  build/pcl_hfl_query -i /data/map/map.hfli --weights hotformerloc_cs-wild-places.pth scan.pcd
+  build/pcl_hfl_query -i map/map.hfli --weights hotformerloc_cs-wild-places.pth scan.pcd
 EOF
 }
 

@@ -53,12 +53,12 @@ Options:
 Exit status: 0 done; 1 a step failed (the step and its log are named; finished steps are kept and reused on a
 re-run); 2 bad usage or a missing tool.
 Example:
-  share/scripts/make_sim_benchmark.sh --scale tiny --worlds forest:1,urban:1 /tmp/simbench
-  pcl_hfl_train --model-config share/training/compact.cfg --manifest /tmp/simbench/benchmark/train.csv \
+  share/scripts/make_sim_benchmark.sh --scale tiny --worlds forest:1,urban:1 simbench
+  pcl_hfl_train --model-config share/training/compact.cfg --manifest simbench/benchmark/train.csv \
       --output-dir run --eval-dist 30 --val-skip-same-run
-  pcl_hfl_eval --database all.desc --official-database /tmp/simbench/benchmark/pickles/forest_1_evaluation_database.pickle \
-      --official-queries /tmp/simbench/benchmark/pickles/forest_1_evaluation_query.pickle \
-      --dataset-root /tmp/simbench/benchmark
+  pcl_hfl_eval --database all.desc --official-database simbench/benchmark/pickles/forest_1_evaluation_database.pickle \
+      --official-queries simbench/benchmark/pickles/forest_1_evaluation_query.pickle \
+      --dataset-root simbench/benchmark
 EOF_USAGE
 }
 

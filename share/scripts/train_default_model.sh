@@ -6,7 +6,7 @@ set -u -o pipefail
 
 usage() {
   cat <<'EOF_USAGE'
-Usage: train_default_model.sh [options] COMMAND...
+Usage: train_default_model.sh --data DIR --run DIR [options] COMMAND...
 
 Commands (in order; `all` runs them all):
   data      share/scripts/make_sim_benchmark.sh: the simulated worlds and the benchmark in DATA/benchmark (its
@@ -25,8 +25,10 @@ Commands (in order; `all` runs them all):
   all       data scans train export evaluate
 
 Options:
-  --data DIR          benchmark folder (default /work/simbench)
-  --run DIR           training folder: checkpoints, training_log.csv, train.log (default /work/train-default)
+  --data DIR          the working folder of the simulated data: worlds, DATA/benchmark, DATA/scans (required by
+                      data, scans, evaluate, and by train without --manifest)
+  --run DIR           training folder: checkpoints, training_log.csv, train.log, eval/ (required by train, export,
+                      evaluate)
   --models DIR        where export writes default.pth and default.cfg (default: models/ of this checkout)
   --train-config FILE the structure to train (default share/training/compact.cfg; trained with a 30 m crop)
   --config FILE       the shipped model's config, export copies it (default share/training/default.cfg: the same
@@ -49,15 +51,18 @@ Options:
   --bin DIR           the pcl_hfl_* tools (default: $PCL_HFL_BIN, else PATH)
   -h, --help          this help
 
+Example (the shipped default model, from nothing; DATA and RUN are any folders of yours):
+  share/scripts/train_default_model.sh --data sim --run train-default all
+
 Training runs in the foreground; to keep it alive after logging out:
-  nohup nice -n 19 share/scripts/train_default_model.sh train >/dev/null 2>&1 &
+  nohup nice -n 19 share/scripts/train_default_model.sh --data sim --run train-default train >/dev/null 2>&1 &
   (its log is RUN/train.log; kill it at any time and run the same command again to continue)
 EOF_USAGE
 }
 
 HERE=$(cd "$(dirname "$0")/../.." && pwd)
-DATA=/work/simbench
-RUN=/work/train-default
+DATA=
+RUN=
 MODELS="$HERE/models"
 CONFIG="$HERE/share/training/default.cfg"
 TRAIN_CONFIG="$HERE/share/training/compact.cfg"
@@ -98,13 +103,23 @@ while [ $# -gt 0 ]; do
   esac
 done
 [ ${#COMMANDS[@]} -gt 0 ] || { usage >&2; exit 2; }
+for c in "${COMMANDS[@]}"; do
+  case "$c" in
+    data|scans|evaluate) [ -n "$DATA" ] || { echo "train_default_model.sh: $c needs --data DIR (see --help)" >&2; exit 2; } ;;
+  esac
+  case "$c" in
+    train|export|evaluate) [ -n "$RUN" ] || { echo "train_default_model.sh: $c needs --run DIR (see --help)" >&2; exit 2; } ;;
+  esac
+  [ "$c" = train ] && [ -z "$DATA" ] && [ -z "$MANIFEST" ] &&
+    { echo "train_default_model.sh: train needs --data DIR or --manifest FILE (see --help)" >&2; exit 2; }
+done
 tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1"; fi; }
 B="$DATA/benchmark"
 IFS=, read -r -a world_list <<<"$WORLDS"
 
 S="$DATA/scans"
 
-# The recipe (models/README.md, attempt 3): the clouds the tools see (single scans with their ground, cut to 30 m),
+# The recipe (models/README.md, "Training data and recipe"): the clouds the tools see (single scans with their ground, cut to 30 m),
 # batches of 32 in sub-batches of 16, Adam lr 1e-3 after 2 warm-up epochs, positives < 10 m, non-negatives < 40 m;
 # validation on each world's validation disc, other runs only, true positive within 10 m, each query turned by a
 # fixed random yaw.
