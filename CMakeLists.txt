@@ -14,6 +14,9 @@ option(PCL_HFL_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(PCL_HFL_BUILD_TOOLS "Build the pcl_hfl_* command line tools" ON)
 option(PCL_HFL_BUILD_BENCHMARKS "Build the benchmark programs" ON)
 option(PCL_HFL_BUILD_FUZZERS "Build the libFuzzer targets of every reader (clang; a build of its own: fuzz/)" OFF)
+# Off: everything but training (pcl_hfl_train, the trainer, the LibTorch reference of the forward), on a machine
+# without libtorch-dev.
+option(PCL_HFL_BUILD_TRAINING "Build the training library and pcl_hfl_train (needs LibTorch)" ON)
 set(PCL_HFL_SANITIZE "" CACHE STRING "Build everything with these sanitizers, e.g. address,undefined (scripts/sanitize.sh)")
 if(PCL_HFL_SANITIZE)
   add_compile_options(-fsanitize=${PCL_HFL_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
@@ -35,11 +38,14 @@ set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters registration)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
-find_package(Torch REQUIRED)
+if(PCL_HFL_BUILD_TRAINING)
+  find_package(Torch REQUIRED)
+endif()
 find_package(Boost REQUIRED COMPONENTS program_options)
 find_package(ZLIB REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
-# Exact descriptor search multiplies float32 matrices through BLAS (OpenBLAS on Debian) GEMM.
+# Exact descriptor search multiplies float32 matrices through the system BLAS (OpenBLAS on Debian), loaded on its
+# first use (src/threading.cpp): describing processes never start OpenBLAS's spinning thread pool.
 find_package(BLAS REQUIRED)
 # FLANN's headers (through PCL's kd-tree templates) call LZ4; PCL's own targets do not carry it.
 find_library(PCL_HFL_LZ4_LIBRARY NAMES lz4 REQUIRED)
@@ -53,22 +59,23 @@ pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 # CRC-32 of zip records, .desc files and indexes (src/io/descriptor_file_codec.h): libdeflate's carry-less-multiply
 # CRC is ~3x zlib 1.2's here. Already in every process (libtiff, under PCL's VTK, depends on it).
 pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
-# The inference forward's float32 products (src/model/inference_kernels.cpp): oneDNN's sgemm, the library LibTorch
-# itself ships (libdnnl2). Found directly: its CMake package asks for OpenCL, which the CPU build never uses.
+# The inference forward's products (src/model/inference_kernels.cpp): oneDNN's sgemm and bf16 GEMM (libdnnl2, also
+# what LibTorch ships). Found directly: its CMake package asks for OpenCL, which the CPU build never uses.
 find_path(PCL_HFL_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h REQUIRED)
 find_library(PCL_HFL_DNNL_LIBRARY NAMES dnnl REQUIRED)
 # The lidar simulator's ray tracer (src/simulation): a real BVH with packet traversal instead of our own.
 find_package(embree 3.13 REQUIRED)
 
-# Three libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
+# Four libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
 #  core       - point types, PCD/descriptor/index files, filters, octree, retrieval, evaluation, datasets,
-#               verification; no LibTorch, and no libpcl_io (PCD files have a decoder of their own: libpcl_io loads
-#               ~40 VTK libraries), so retrieval-only programs and the tools that never run the network start in
-#               milliseconds;
-#  model      - the network and its checkpoints, training, the PCL feature estimators and the place-recognition facade;
+#               verification; no libpcl_io (PCD files have a decoder of their own: libpcl_io loads ~40 VTK
+#               libraries), so retrieval-only programs and the tools that never run the network start in milliseconds;
+#  inference  - the network's structure and weights as arrays, its forward on our kernels over oneDNN, the PCL
+#               feature estimators and the place-recognition facade: no LibTorch, so describing starts in milliseconds;
+#  training   - the same network as LibTorch autograd modules (built from the inference library's structure), the
+#               trainer and its checkpoints: only pcl_hfl_train and the tests that hold both forwards equal load it;
 #  simulation - procedural worlds and lidar scanners over Embree (only the simulator pays for Embree and TBB).
 set(PCL_HFL_CORE_FOLDERS io filters octree retrieval evaluation datasets verification)
-set(PCL_HFL_MODEL_FOLDERS model training features)
 set(PCL_HFL_CORE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/point_types.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/threading.cpp
                          ${CMAKE_CURRENT_SOURCE_DIR}/src/memory.cpp
                          ${CMAKE_CURRENT_SOURCE_DIR}/src/data_files.cpp)
@@ -76,11 +83,10 @@ foreach(folder ${PCL_HFL_CORE_FOLDERS})
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/${folder}/*.cpp)
   list(APPEND PCL_HFL_CORE_SOURCES ${sources})
 endforeach()
-set(PCL_HFL_MODEL_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/place_recognizer.cpp)
-foreach(folder ${PCL_HFL_MODEL_FOLDERS})
-  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/${folder}/*.cpp)
-  list(APPEND PCL_HFL_MODEL_SOURCES ${sources})
-endforeach()
+file(GLOB PCL_HFL_INFERENCE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/model/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/features/*.cpp)
+list(APPEND PCL_HFL_INFERENCE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/place_recognizer.cpp)
+file(GLOB PCL_HFL_TRAINING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/training/*.cpp)
 
 add_library(pcl_hfl_core SHARED ${PCL_HFL_CORE_SOURCES})
 add_library(pcl_hfl::core ALIAS pcl_hfl_core)
@@ -95,7 +101,7 @@ target_compile_definitions(pcl_hfl_core PUBLIC ${PCL_DEFINITIONS}
 target_link_libraries(pcl_hfl_core
   PUBLIC pcl_common pcl_kdtree pcl_search pcl_filters pcl_registration Eigen3::Eigen OpenMP::OpenMP_CXX
          ${PCL_HFL_LZ4_LIBRARY}
-  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json BLAS::BLAS PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${CMAKE_DL_LIBS})
+  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${CMAKE_DL_LIBS})
 
 file(GLOB PCL_HFL_SIMULATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/simulation/*.cpp)
 add_library(pcl_hfl_simulation SHARED ${PCL_HFL_SIMULATION_SOURCES})
@@ -104,21 +110,32 @@ set_target_properties(pcl_hfl_simulation PROPERTIES EXPORT_NAME simulation)
 target_include_directories(pcl_hfl_simulation PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(pcl_hfl_simulation PUBLIC pcl_hfl_core PRIVATE embree pcl_io nlohmann_json::nlohmann_json)
 
-add_library(pcl_hfl_model SHARED ${PCL_HFL_MODEL_SOURCES})
-add_library(pcl_hfl::model ALIAS pcl_hfl_model)
-set_target_properties(pcl_hfl_model PROPERTIES EXPORT_NAME model)
-target_include_directories(pcl_hfl_model PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-# LibTorch stays private: public headers never include it, so consumers need no LibTorch CMake.
-target_include_directories(pcl_hfl_model SYSTEM PRIVATE ${PCL_HFL_DNNL_INCLUDE_DIR})
-target_link_libraries(pcl_hfl_model PUBLIC pcl_hfl_core
-                      PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json ${PCL_HFL_DNNL_LIBRARY})
+add_library(pcl_hfl_inference SHARED ${PCL_HFL_INFERENCE_SOURCES})
+add_library(pcl_hfl::inference ALIAS pcl_hfl_inference)
+set_target_properties(pcl_hfl_inference PROPERTIES EXPORT_NAME inference)
+target_include_directories(pcl_hfl_inference PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_include_directories(pcl_hfl_inference SYSTEM PRIVATE ${PCL_HFL_DNNL_INCLUDE_DIR})
+target_link_libraries(pcl_hfl_inference PUBLIC pcl_hfl_core
+                      PRIVATE nlohmann_json::nlohmann_json ${PCL_HFL_DNNL_LIBRARY})
+set(PCL_HFL_LIBRARIES pcl_hfl_core pcl_hfl_inference pcl_hfl_simulation)
 
-# The umbrella: both libraries.
+if(PCL_HFL_BUILD_TRAINING)
+  add_library(pcl_hfl_training SHARED ${PCL_HFL_TRAINING_SOURCES})
+  add_library(pcl_hfl::training ALIAS pcl_hfl_training)
+  set_target_properties(pcl_hfl_training PROPERTIES EXPORT_NAME training)
+  target_include_directories(pcl_hfl_training PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  # LibTorch stays private: public headers never include it, so consumers need no LibTorch CMake.
+  target_link_libraries(pcl_hfl_training PUBLIC pcl_hfl_inference
+                        PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
+  list(APPEND PCL_HFL_LIBRARIES pcl_hfl_training)
+endif()
+
+# The umbrella: what a PCL application needs to describe, index and query.
 add_library(pcl_hfl INTERFACE)
 add_library(pcl_hfl::pcl_hfl ALIAS pcl_hfl)
-target_link_libraries(pcl_hfl INTERFACE pcl_hfl_core pcl_hfl_model)
+target_link_libraries(pcl_hfl INTERFACE pcl_hfl_core pcl_hfl_inference)
 
-foreach(lib pcl_hfl_core pcl_hfl_model pcl_hfl_simulation)
+foreach(lib ${PCL_HFL_LIBRARIES})
   target_compile_options(${lib} PRIVATE -Wall -Wextra -Wno-unused-parameter)
   set_target_properties(${lib} PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 endforeach()
@@ -141,7 +158,7 @@ if(PCL_HFL_BUILD_FUZZERS)
 endif()
 
 # ---- install + package ----
-install(TARGETS pcl_hfl_core pcl_hfl_model pcl_hfl_simulation pcl_hfl EXPORT pcl_hflTargets
+install(TARGETS ${PCL_HFL_LIBRARIES} pcl_hfl EXPORT pcl_hflTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/pcl_hfl DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -16,6 +16,9 @@
 #include <pcl_hfl/retrieval/descriptor_index.h>
 
 #include "io/torch_archive.h"
+#include "model/network_weights.h"
+#include "model/state_dict.h"
+#include "fuzz_weights.h"
 #include "io/zip_archive.h"
 
 namespace fs = std::filesystem;
@@ -73,7 +76,7 @@ int main(int argc, char** argv) {
   }
   const fs::path dir = argv[1];
   for (const char* t : {"pcd", "descriptor_file", "index", "torch_archive", "unpickle", "positions", "manifest",
-                        "official_pickles", "model_config"})
+                        "official_pickles", "model_config", "weights"})
     fs::create_directories(dir / t);
   const auto at = [&](const char* target, const std::string& name) { return (dir / target / name).string(); };
 
@@ -117,6 +120,14 @@ int main(int argc, char** argv) {
     const std::string pickled = io::ZipArchiveReader(at("torch_archive", archive)).read("data.pkl");
     io::writeFileAtomically(at("unpickle", std::string(archive) + ".pkl"), pickled);
   }
+
+  // The fuzz network's random weights, as a .pth and inside a training checkpoint.
+  const auto weights = model::NetworkWeights::random(pcl_hfl_fuzz::fuzzNetwork(), 1).toStateDict();
+  model::writeStateDict(at("weights", "random.pth"), weights);
+  io::PickleValue checkpoint = io::PickleValue::dict();
+  checkpoint.toDict().set("epoch", 1);
+  checkpoint.toDict().set("model_state_dict", model::stateDictToPickle(weights));
+  io::saveTorchArchive(at("weights", "random.ckpt"), checkpoint);
 
   io::writeFileAtomically(at("positions", "plain.csv"), "run1/a.pcd,1.5,2\nrun1/b.pcd,-3,4e2,5\n# comment\n\n");
   io::writeFileAtomically(at("positions", "header.csv"),

@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Start-up figures of docs/benchmarks.md: wall time and peak RSS of whole processes, as a shell loop of one-shot
 # calls sees them. Each command runs RUNS times; the median wall time and the largest peak RSS are printed.
-#   scripts/bench_startup.sh BUILD_DIR WEIGHTS.pth CLOUD.pcd [RUNS]
+#   scripts/bench_startup.sh BUILD_DIR WEIGHTS.pth CLOUD.pcd [RUNS] [SCAN.pcd]
 # WEIGHTS: full-size weights in the official layout, e.g. from `BUILD_DIR/pcl_hfl_bench --save-weights W.pth`.
+# SCAN: what the default model is described on (default: CLOUD). BUILD_DIR may be any folder holding the tools.
 set -euo pipefail
 if [ $# -lt 3 ]; then
   sed -n '2,6p' "$0" >&2
   exit 2
 fi
-build=$1 weights=$2 cloud=$3 runs=${4:-5}
+build=$1 weights=$2 cloud=$3 runs=${4:-5} scan=${5:-$3}
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 
@@ -28,6 +29,8 @@ measure() {  # label, command...
     "$(printf '%s ' "${walls[@]}")"
 }
 
+measure "pcl_hfl_describe -h" "$build/pcl_hfl_describe" -h
+measure "pcl_hfl_describe SCAN (the default model)" "$build/pcl_hfl_describe" -q "$scan" "$out/scan.desc"
 measure "pcl_hfl_describe --weights W (one cloud)" \
   "$build/pcl_hfl_describe" -q --preset cs-wild-places --weights "$weights" "$cloud" "$out/one.desc"
 measure "pcl_hfl_describe --random-weights (one cloud)" \

@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Install what pcl_hfl needs from Debian bookworm, only what is missing. Idempotent; needs root (or sudo).
+# PCL_HFL_WITHOUT_TORCH=1: everything but LibTorch (for a build with -DPCL_HFL_BUILD_TRAINING=OFF).
 set -euo pipefail
-PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev libboost-program-options-dev
+PACKAGES=(build-essential cmake pkg-config libpcl-dev libflann-dev libboost-program-options-dev
           libeigen3-dev libgtest-dev nlohmann-json3-dev zlib1g-dev
-          # the inference forward's matrix products (oneDNN's sgemm: LibTorch's own libdnnl2, 2x OpenBLAS's
-          # AVX2 kernels on an AVX-512 CPU, independent of OPENBLAS_CORETYPE); the headers only, the library is LibTorch's
+          # the inference forward's matrix products (oneDNN's sgemm and bf16 GEMM, 2x OpenBLAS's AVX2 kernels on an
+          # AVX-512 CPU, independent of OPENBLAS_CORETYPE)
           libdnnl-dev
           # XXH3 digests of weights files (the model identity)
           libxxhash-dev
@@ -22,6 +23,8 @@ PACKAGES=(build-essential cmake pkg-config libpcl-dev libtorch-dev libflann-dev 
           libopenblas0-pthread
           # the fuzz targets of the readers (scripts/fuzz.sh: libFuzzer, the sanitizers, OpenMP for clang)
           clang-14 libclang-rt-14-dev libomp-14-dev)
+# the training library (pcl_hfl_train, the trainer, the autograd network the inference forward is tested against)
+[ "${PCL_HFL_WITHOUT_TORCH:-0}" = 1 ] || PACKAGES+=(libtorch-dev)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

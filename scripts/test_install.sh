@@ -19,8 +19,11 @@ check "core consumer" "$bin/pcl_hfl_core_consumer"
 check "core consumer (PCL_NO_PRECOMPILE)" "$bin/pcl_hfl_core_consumer_no_precompile"
 check "core consumer does not load LibTorch" bash -c "! ldd '$bin/pcl_hfl_core_consumer' | grep -q libtorch"
 check "model consumer" "$bin/pcl_hfl_model_consumer"
+check "model consumer does not load LibTorch" bash -c "! ldd '$bin/pcl_hfl_model_consumer' | grep -q libtorch"
 check "installed tools start (RPATH)" bash -c "'$PREFIX/usr/bin/pcl_hfl_describe' -h >/dev/null && '$PREFIX/usr/bin/pcl_hfl_index' -h >/dev/null"
-check "pcl_hfl_index does not load LibTorch" bash -c "! ldd '$PREFIX/usr/bin/pcl_hfl_index' | grep -q libtorch"
+for tool in pcl_hfl_index pcl_hfl_describe pcl_hfl_query pcl_hfl_bench; do
+  check "$tool does not load LibTorch" bash -c "! ldd '$PREFIX/usr/bin/$tool' | grep -q libtorch"
+done
 check "batch_index.sh installed executable" test -x "$PREFIX/usr/share/pcl_hfl/scripts/batch_index.sh"
 if [ -f models/default.cfg ]; then
   # The shipped default model, found relative to the installed prefix, run from elsewhere with no model flags.

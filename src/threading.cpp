@@ -3,6 +3,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <mutex>
+#include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
@@ -25,22 +26,67 @@ std::vector<detail::ThreadCountListener>& listeners() {
   return l;
 }
 
-// OpenBLAS's thread controls, found at run time (once): without libopenblas0-pthread the symbols are absent.
-struct BlasThreadControls {
-  void (*set)(int) = reinterpret_cast<void (*)(int)>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
-  int (*get)() = reinterpret_cast<int (*)()>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
-};
-const BlasThreadControls& blasControls() {
-  static const BlasThreadControls controls;
-  return controls;
+std::mutex& blasMutex() {
+  static std::mutex m;
+  return m;
+}
+// The BLAS once loaded (by us or by a library such as LibTorch that links it); null until then.
+std::atomic<const detail::BlasLibrary*> g_blas{nullptr};
+
+/** The BLAS functions in the process, found by name; null members where absent (no OpenBLAS: no thread controls). */
+detail::BlasLibrary findBlas(void* handle) {
+  detail::BlasLibrary b;
+  b.sgemm = reinterpret_cast<detail::BlasLibrary::Sgemm>(dlsym(handle, "cblas_sgemm"));
+  b.sgemv = reinterpret_cast<detail::BlasLibrary::Sgemv>(dlsym(handle, "cblas_sgemv"));
+  b.set_threads = reinterpret_cast<void (*)(int)>(dlsym(handle, "openblas_set_num_threads"));
+  b.get_threads = reinterpret_cast<int (*)()>(dlsym(handle, "openblas_get_num_threads"));
+  b.core_name = reinterpret_cast<char* (*)()>(dlsym(handle, "gotoblas_corename"));
+  return b;
+}
+
+/** The BLAS if some library already brought it in: nothing is loaded. */
+const detail::BlasLibrary* loadedBlas() {
+  if (const auto* b = g_blas.load()) return b;
+  std::lock_guard<std::mutex> lock(blasMutex());
+  if (const auto* b = g_blas.load()) return b;
+  const detail::BlasLibrary found = findBlas(RTLD_DEFAULT);
+  if (!found.sgemm) return nullptr;
+  g_blas = new detail::BlasLibrary(found);  // lives as long as the process
+  return g_blas.load();
 }
 }  // namespace
 
 namespace detail {
-int blasThreads() { return blasControls().set && blasControls().get ? blasControls().get() : 0; }
+
+const BlasLibrary& blas() {
+  if (const auto* b = loadedBlas()) return *b;
+  {
+    std::lock_guard<std::mutex> lock(blasMutex());
+    if (!g_blas.load()) {
+      // libblas.so.3 is the system's BLAS (Debian's alternatives: OpenBLAS with libopenblas0-pthread).
+      void* handle = dlopen("libblas.so.3", RTLD_NOW | RTLD_GLOBAL);
+      BlasLibrary b = handle ? findBlas(handle) : BlasLibrary();
+      if (!b.sgemm || !b.sgemv)
+        throw std::runtime_error(std::string("no BLAS library (libblas.so.3 with cblas_sgemm): ") +
+                                 (handle ? "it lacks the CBLAS functions" : dlerror()));
+      if (b.set_threads) b.set_threads(g_threads);
+      g_blas = new BlasLibrary(b);
+    }
+  }
+  // Loaded now: the libraries that follow the thread count learn that OpenBLAS has the threads.
+  std::lock_guard<std::mutex> lock(listenerMutex());
+  for (const auto& listener : listeners()) listener(g_threads, g_blas.load()->set_threads != nullptr);
+  return *g_blas.load();
+}
+
+int blasThreads() {
+  const auto* b = loadedBlas();
+  return b && b->set_threads && b->get_threads ? b->get_threads() : 0;
+}
 
 void setBlasThreads(int threads) {
-  if (blasControls().set) blasControls().set(threads);
+  const auto* b = loadedBlas();
+  if (b && b->set_threads) b->set_threads(threads);
 }
 
 void addThreadCountListener(ThreadCountListener listener) {
@@ -59,21 +105,21 @@ int setNumThreads(int n) {
   g_threads = n;
   // LibTorch's intra-op pool (libgomp) and OpenBLAS's own pthread pool both spin-wait, and on small machines they
   // fight for the cores (the full model on 2 cores: 8-14 s instead of ~0.65 s). OpenBLAS (training's and the exact
-  // search's products) gets the cores and the model library keeps torch's element-wise ops on one thread; its
-  // inference products run on its own threads with OpenBLAS held to one meanwhile (src/model/torch_threads.cpp).
-  // Without OpenBLAS torch gets the threads.
+  // search's products) gets the cores and the training library keeps torch's element-wise ops on one thread; the
+  // inference products run on their own threads with OpenBLAS held to one meanwhile (src/model/inference_threads.cpp).
+  // A BLAS loaded later (the exact search loads it on first use) gets the count then.
   detail::setBlasThreads(n);
+  const auto* b = loadedBlas();
   std::lock_guard<std::mutex> lock(listenerMutex());
-  for (const auto& listener : listeners()) listener(n, blasControls().set != nullptr);
+  for (const auto& listener : listeners()) listener(n, b && b->set_threads);
   return n;
 }
 
 int getNumThreads() { return g_threads; }
 
 std::string blasDescription() {
-  using CoreName = char* (*)();
-  const auto core_name = reinterpret_cast<CoreName>(dlsym(RTLD_DEFAULT, "gotoblas_corename"));
-  const char* name = core_name ? core_name() : nullptr;
+  const auto& b = detail::blas();
+  const char* name = b.core_name ? b.core_name() : nullptr;
   if (!name) return "not OpenBLAS";
   const char* forced = std::getenv("OPENBLAS_CORETYPE");
   return std::string("OpenBLAS, ") + name + " kernels" +

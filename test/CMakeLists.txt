@@ -1,12 +1,17 @@
 find_package(GTest REQUIRED)
 # ../shared (fixtures, real data) sits beside the checkout; tests skip with a message when it is absent.
 get_filename_component(PCL_HFL_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
-# Suites of the model library (LibTorch); every other suite links only the core, which proves the core needs none.
-set(PCL_HFL_MODEL_TESTS test_checkpoint test_features test_model_config test_model_parity test_model_state_dict
-    test_octree_parity test_place_recognizer test_training_data test_training_loss test_training_step)
+# Suites of the training library (LibTorch): built only with PCL_HFL_BUILD_TRAINING. Those of the inference library
+# link no LibTorch, and every other suite links only the core, which proves neither needs it.
+set(PCL_HFL_TRAINING_TESTS test_checkpoint test_model_parity test_model_state_dict test_training_data
+    test_training_loss test_training_step)
+set(PCL_HFL_INFERENCE_TESTS test_features test_inference_parity test_model_config test_place_recognizer)
 file(GLOB PCL_HFL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(src ${PCL_HFL_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
+  if(name IN_LIST PCL_HFL_TRAINING_TESTS AND NOT PCL_HFL_BUILD_TRAINING)
+    continue()
+  endif()
   add_executable(${name} ${src})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
   target_compile_definitions(${name} PRIVATE
@@ -15,8 +20,10 @@ foreach(src ${PCL_HFL_TEST_SOURCES})
   # pcl_io: tests write and read clouds with PCL's own I/O to check ours (the libraries do not link it).
   target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json ZLIB::ZLIB PkgConfig::LIBDEFLATE
                         pcl_io)
-  if(name IN_LIST PCL_HFL_MODEL_TESTS)
-    target_link_libraries(${name} PRIVATE pcl_hfl::model ${TORCH_LIBRARIES})
+  if(name IN_LIST PCL_HFL_TRAINING_TESTS)
+    target_link_libraries(${name} PRIVATE pcl_hfl::training ${TORCH_LIBRARIES})
+  elseif(name IN_LIST PCL_HFL_INFERENCE_TESTS)
+    target_link_libraries(${name} PRIVATE pcl_hfl::inference)
   elseif(name STREQUAL test_simulation)
     target_link_libraries(${name} PRIVATE pcl_hfl::simulation)
   else()

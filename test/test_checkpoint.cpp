@@ -16,7 +16,7 @@
 #include <pcl_hfl/io/atomic_file.h>
 
 #include "io/torch_archive.h"
-#include "model/checkpoint.h"
+#include "training/checkpoint.h"
 #include "test_support.h"
 
 using namespace pcl_hfl;

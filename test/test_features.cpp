@@ -21,8 +21,8 @@
 #include <pcl_hfl/threading.h>
 
 #include "fixture_support.h"
-#include "model/checkpoint.h"
-#include "model/network.h"
+#include "model/network_structure.h"
+#include "model/state_dict.h"
 #include "png_probe.h"
 #include "synthetic_scenes.h"
 
@@ -49,11 +49,8 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr loadCloud(const std::string& path) {
   return cloud;
 }
 
-double maxAbsRowDiff(const float* ours, const at::Tensor& ref_row) {
-  double m = 0;
-  const at::Tensor r = ref_row.contiguous();
-  for (int i = 0; i < r.numel(); ++i) m = std::max(m, std::abs(double(ours[i]) - double(r.data_ptr<float>()[i])));
-  return m;
+double maxAbsRowDiff(const float* ours, const std::vector<double>& ref_row) {
+  return maxAbsDiff(ours, ref_row.data(), ref_row.size());
 }
 
 class FeatureParity : public ::testing::TestWithParam<std::string> {};
@@ -68,7 +65,7 @@ TEST_P(FeatureParity, GlobalDescriptorFromRawCloudMatchesOfficial) {
   for (const auto& [batch_name, members] : fx.batches) {
     SCOPED_TRACE(batch_name);
     const auto golden = loadGolden(fx.dir + "/golden_" + batch_name + ".pt");
-    const at::Tensor ref = golden.at("descriptor");
+    const Golden& ref = golden.at("descriptor");
     std::vector<pcl::PointCloud<pcl::PointXYZ>::ConstPtr> clouds;
     for (int m : members) clouds.push_back(loadCloud(fx.dir + "/" + fx.clouds[static_cast<std::size_t>(m)]));
     // the whole batch as the official evaluation ran it
@@ -76,13 +73,13 @@ TEST_P(FeatureParity, GlobalDescriptorFromRawCloudMatchesOfficial) {
     est.computeBatch(clouds, batch_out, static_cast<int>(clouds.size()));
     ASSERT_EQ(batch_out.size(), clouds.size());
     for (std::size_t j = 0; j < clouds.size(); ++j)
-      EXPECT_LE(maxAbsRowDiff(batch_out[j].descriptor, ref[static_cast<long>(j)]), 1e-5) << "cloud " << j;
+      EXPECT_LE(maxAbsRowDiff(batch_out[j].descriptor, ref.row(static_cast<long>(j))), 1e-5) << "cloud " << j;
     // the first cloud of a batch equals its single-cloud descriptor (spec §3.11)
     est.setInputCloud(clouds[0]);
     pcl::PointCloud<pcl_hfl::GlobalDescriptorSignature256> single;
     est.compute(single);
     ASSERT_EQ(single.size(), 1u);
-    EXPECT_LE(maxAbsRowDiff(single[0].descriptor, ref[0]), 1e-5);
+    EXPECT_LE(maxAbsRowDiff(single[0].descriptor, ref.row(0)), 1e-5);
   }
 }
 
@@ -100,12 +97,14 @@ TEST_P(FeatureParity, LocalFeaturesMatchOfficialAndCentresSitOnThePoints) {
   ASSERT_EQ(levels.size(), 3u);
   const int last_block = loaded.model->getConfig().num_blocks.back() - 1;
   for (std::size_t j = 0; j < levels.size(); ++j) {
-    const at::Tensor ref =
+    const Golden& ref =
         golden.at("hosa_level" + std::to_string(j) + "_block" + std::to_string(last_block) + "_out#0");
     ASSERT_EQ(static_cast<long>(levels[j].centres.size()), ref.size(0));
     ASSERT_EQ(levels[j].channels, ref.size(1));
-    const at::Tensor ours = torch::from_blob(levels[j].features.data(), {ref.size(0), ref.size(1)}, at::kFloat);
-    EXPECT_LE(maxAbsDiff(ours, ref), 1e-4 * (1.0 + ref.abs().max().item<double>())) << "level " << j;
+    double scale = 0;
+    for (double v : ref.values) scale = std::max(scale, std::abs(v));
+    EXPECT_LE(maxAbsDiff(levels[j].features.data(), ref.values.data(), ref.values.size()), 1e-4 * (1.0 + scale))
+        << "level " << j;
   }
   if (fx.coordinates != "cartesian") return;  // cylindrical octants are not boxes in the input frame
   // Every octant holds input points, so its centre lies within half an octant diagonal of some point, except the
@@ -374,7 +373,7 @@ TEST(DescribeTool, TextOutputMatchesOfficialDescriptorsWithBatching) {
     float v;
     while (ss >> v) values.push_back(v);
     ASSERT_EQ(values.size(), 256u);
-    EXPECT_LE(maxAbsRowDiff(values.data(), golden.at("descriptor")[row]), 1e-5) << "row " << row;
+    EXPECT_LE(maxAbsRowDiff(values.data(), golden.at("descriptor").row(row)), 1e-5) << "row " << row;
     ++row;
   }
   EXPECT_EQ(row, 3);
@@ -410,12 +409,15 @@ TEST(DescriptorPipeline, RefusesNonFiniteAndZeroDescriptors) {
   const TempDir tmp;
   const pcl_hfl::ModelConfig config =
       pcl_hfl::ModelConfig::fromString(std::string(tinyModelConfig()) + "[INFERENCE]\nnormalize_points=True\n");
-  pcl_hfl::model::HotFormerLocNet net(config);
+  const auto structure = pcl_hfl::model::describeNetwork(config);
   for (const float fill : {std::numeric_limits<float>::quiet_NaN(), 0.0f}) {
-    pcl_hfl::model::StateDict weights;
-    for (const auto& p : net->named_parameters(true)) weights.push_back({p.key(), at::full_like(p.value(), fill)});
-    for (const auto& b : net->named_buffers(true)) weights.push_back({b.key(), b.value().clone()});
-    pcl_hfl::model::saveStateDict(tmp / "w.pth", weights);
+    pcl_hfl::model::ArrayStateDict weights;
+    for (const auto& p : structure.parameters()) {
+      const std::vector<float> values(static_cast<std::size_t>(p.numel()), fill);
+      weights.push_back({p.name, pcl_hfl::io::NdArray::fromBytes(pcl_hfl::io::ScalarType::kFloat32, p.shape,
+                                                                  values.data(), values.size() * sizeof(float))});
+    }
+    pcl_hfl::model::writeStateDict(tmp / "w.pth", weights);
     auto model = std::make_shared<pcl_hfl::HotFormerLoc>(config);
     model->loadWeights(tmp / "w.pth");
     pcl_hfl::DescriptorPipeline pipeline(model);

@@ -12,7 +12,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/model/hotformerloc.h>
 
-#include "model/network.h"
+#include "training/network.h"
 #include "test_support.h"
 
 namespace {

@@ -26,12 +26,6 @@ int patchSizeOf(const Fixture& f) {
   return 0;
 }
 
-template <typename T>
-std::vector<T> toVector(const at::Tensor& t) {
-  const at::Tensor c = t.contiguous();
-  return std::vector<T>(c.data_ptr<T>(), c.data_ptr<T>() + c.numel());
-}
-
 class OctreeParity : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(OctreeParity, MatchesOfficialStructuresFromRawPcd) {
@@ -50,10 +44,9 @@ TEST_P(OctreeParity, MatchesOfficialStructuresFromRawPcd) {
     for (std::size_t j = 0; j < members.size(); ++j) {
       const auto loaded = pcl_hfl::io::loadPointsPCD(fx.dir + "/" + fx.clouds[static_cast<std::size_t>(members[j])]);
       prepared.push_back(pcl_hfl::preparePoints(loaded.points, opts));
-      const at::Tensor ref = golden.at("prepared_cloud" + std::to_string(j));
+      const Golden& ref = golden.at("prepared_cloud" + std::to_string(j));
       ASSERT_EQ(ref.size(0), prepared.back().rows()) << "cloud " << j;
-      const at::Tensor ours = torch::from_blob(prepared.back().data(), {prepared.back().rows(), 3}, at::kFloat);
-      EXPECT_LE(maxAbsDiff(ours, ref), 1e-6) << "prepared cloud " << j;
+      EXPECT_LE(maxAbsDiff(prepared.back().data(), ref.values.data(), ref.values.size()), 1e-6) << "prepared cloud " << j;
     }
 
     pcl_hfl::Octree octree(fx.octree_depth);
@@ -62,19 +55,18 @@ TEST_P(OctreeParity, MatchesOfficialStructuresFromRawPcd) {
       const std::string key_name = "keys_nonempty_depth" + std::to_string(d);
       if (!golden.count(key_name)) continue;
       const auto& lv = octree.getLevel(d);
-      const auto ref_keys = toVector<std::int64_t>(golden.at(key_name));
+      const auto ref_keys = golden.at(key_name).as<std::int64_t>();
       ASSERT_EQ(ref_keys.size(), lv.keys.size()) << key_name;
       for (std::size_t i = 0; i < ref_keys.size(); ++i)
         ASSERT_EQ(static_cast<std::uint64_t>(ref_keys[i]), lv.keys[i]) << key_name << " row " << i;
-      EXPECT_EQ(toVector<std::int32_t>(golden.at("batch_nnum_nempty_depth" + std::to_string(d))), lv.batch_count)
+      EXPECT_EQ(golden.at("batch_nnum_nempty_depth" + std::to_string(d)).as<std::int32_t>(), lv.batch_count)
           << d;
     }
 
     const auto& feat = octree.getInputFeatureP();
-    const at::Tensor ref_p = golden.at("input_feature_P");
+    const Golden& ref_p = golden.at("input_feature_P");
     ASSERT_EQ(static_cast<std::size_t>(ref_p.numel()), feat.size());
-    EXPECT_LE(maxAbsDiff(torch::from_blob(const_cast<float*>(feat.data()), {ref_p.size(0), 3}, at::kFloat), ref_p),
-              1e-6);
+    EXPECT_LE(maxAbsDiff(feat.data(), ref_p.values.data(), feat.size()), 1e-6);
 
     int checked_depths = 0;
     for (int d = 0; d <= fx.octree_depth; ++d) {
@@ -83,16 +75,13 @@ TEST_P(OctreeParity, MatchesOfficialStructuresFromRawPcd) {
       const auto wp = pcl_hfl::computeWindowPartition(octree, d, K, 4);
       const std::string stats_name = "window_stats_depth" + std::to_string(d);
       if (golden.count(stats_name)) {  // absent where ADaPE is off (Wild-Places)
-        const at::Tensor ref_stats = golden.at(stats_name);
+        const Golden& ref_stats = golden.at(stats_name);
         ASSERT_EQ(ref_stats.size(0), wp.num_windows) << stats_name;
-        EXPECT_LE(maxAbsDiff(torch::from_blob(const_cast<float*>(wp.window_stats.data()), {wp.num_windows, 9},
-                                              at::kFloat),
-                             ref_stats),
-                  1e-6)
+        EXPECT_LE(maxAbsDiff(wp.window_stats.data(), ref_stats.values.data(), ref_stats.values.size()), 1e-6)
             << stats_name;
       }
-      EXPECT_EQ(toVector<std::int64_t>(golden.at("rt_batch_idx_depth" + std::to_string(d))), wp.rt_batch_idx) << d;
-      EXPECT_EQ(toVector<std::int32_t>(golden.at("batch_num_windows_depth" + std::to_string(d))),
+      EXPECT_EQ(golden.at("rt_batch_idx_depth" + std::to_string(d)).as<std::int64_t>(), wp.rt_batch_idx) << d;
+      EXPECT_EQ(golden.at("batch_num_windows_depth" + std::to_string(d)).as<std::int32_t>(),
                 wp.batch_num_windows)
           << d;
     }

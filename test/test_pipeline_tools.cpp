@@ -503,19 +503,38 @@ TEST_F(PipelineTools, QueryVerifyAddsPosesAndDumpWindowsWritesPictures) {
 }
 
 TEST_F(PipelineTools, ToolsLoadOnlyTheLibrariesTheyNeed) {
-  // What the dynamic loader opens (LD_DEBUG=libs): the retrieval tools neither LibTorch nor libpcl_io (whose VTK
-  // libraries cost start-up time and memory) nor libpcl_filters (and the libpcl_sample_consensus behind it);
-  // describe LibTorch but none of the others.
-  for (const char* tool : {"pcl_hfl_index", "pcl_hfl_query", "pcl_hfl_eval", "pcl_hfl_describe"}) {
+  // What the dynamic loader opens (LD_DEBUG=libs): no tool but pcl_hfl_train loads LibTorch; none loads libpcl_io
+  // (whose VTK libraries cost start-up time and memory) nor libpcl_filters (and the libpcl_sample_consensus behind
+  // it); describing loads no BLAS (OpenBLAS's thread pool spins for its first ~0.1 s), searching does.
+  auto expectLean = [](const std::string& what, const std::string& trace) {
+    ASSERT_NE(trace.find("libpcl_common"), std::string::npos) << what << ": no loader trace\n" << trace.substr(0, 500);
+    EXPECT_EQ(trace.find("libtorch"), std::string::npos) << what << " loads LibTorch";
+    EXPECT_EQ(trace.find("libc10"), std::string::npos) << what << " loads LibTorch's c10";
+    EXPECT_EQ(trace.find("libpcl_io"), std::string::npos) << what << " loads libpcl_io";
+    EXPECT_EQ(trace.find("libvtk"), std::string::npos) << what << " loads VTK";
+    EXPECT_EQ(trace.find("libpcl_filters"), std::string::npos) << what << " loads libpcl_filters";
+    EXPECT_EQ(trace.find("libpcl_sample_consensus"), std::string::npos) << what << " loads libpcl_sample_consensus";
+  };
+  for (const char* tool : {"pcl_hfl_index", "pcl_hfl_query", "pcl_hfl_eval", "pcl_hfl_describe", "pcl_hfl_bench",
+                           "pcl_hfl_dataset"}) {
     const Result r = run("LD_DEBUG=libs " + kBin + "/" + tool + " --help");
     ASSERT_EQ(r.status, 0) << tool << ": " << r.err;
-    ASSERT_NE(r.err.find("libpcl_common"), std::string::npos) << tool << ": no loader trace\n" << r.err.substr(0, 500);
-    EXPECT_EQ(r.err.find("libpcl_io"), std::string::npos) << tool << " loads libpcl_io";
-    EXPECT_EQ(r.err.find("libvtk"), std::string::npos) << tool << " loads VTK";
-    EXPECT_EQ(r.err.find("libpcl_filters"), std::string::npos) << tool << " loads libpcl_filters";
-    EXPECT_EQ(r.err.find("libpcl_sample_consensus"), std::string::npos) << tool << " loads libpcl_sample_consensus";
-    EXPECT_EQ(r.err.find("libtorch") != std::string::npos, std::string(tool) == "pcl_hfl_describe") << tool;
+    expectLean(std::string(tool) + " --help", r.err);
   }
+  const auto clouds = writeClouds(2);
+  const Result d = run("LD_DEBUG=libs " + kBin + "/pcl_hfl_describe -q " + model_args_ + " " + joined(clouds) + " " +
+                       quote(tmp_.path()));
+  ASSERT_EQ(d.status, 0) << d.err.substr(d.err.size() > 2000 ? d.err.size() - 2000 : 0);
+  expectLean("pcl_hfl_describe", d.err);
+  EXPECT_NE(d.err.find("libdnnl"), std::string::npos) << "the forward's products are oneDNN's";
+  EXPECT_EQ(d.err.find("libopenblas"), std::string::npos) << "describing loads OpenBLAS";
+  ASSERT_EQ(run(kBin + "/pcl_hfl_index -o " + quote(tmp_ / "lean.hfli") + " " + quote(tmp_ / "c00.desc") + " " +
+                quote(tmp_ / "c01.desc")).status, 0);
+  // A .pcd query: described (by pcl_hfl_describe, whose trace is in this one too), then searched.
+  const Result q = run("LD_DEBUG=libs " + kBin + "/pcl_hfl_query -i " + quote(tmp_ / "lean.hfli") + " -k 1 " +
+                       model_args_ + " " + quote(clouds[0]));
+  ASSERT_EQ(q.status, 0) << q.err.substr(q.err.size() > 2000 ? q.err.size() - 2000 : 0);
+  expectLean("pcl_hfl_query on a .pcd", q.err);
 }
 
 TEST_F(PipelineTools, DescribeRunsOnJemallocWithTheToolsOptions) {

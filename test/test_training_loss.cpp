@@ -10,7 +10,7 @@
 
 #include <pcl_hfl/exceptions.h>
 
-#include "model/checkpoint.h"
+#include "training/checkpoint.h"
 #include "training/adam.h"
 #include "training/losses.h"
 

@@ -20,7 +20,7 @@
 #include <pcl_hfl/threading.h>
 #include <pcl_hfl/training/trainer.h>
 
-#include "model/checkpoint.h"
+#include "training/checkpoint.h"
 #include "io/torch_archive.h"
 #include "training/losses.h"
 #include "training/training_step.h"

@@ -1,5 +1,5 @@
 #pragma once
-// The model options of tool_common.h as the model library's ModelSource (for the tools that run the network).
+// The model options of tool_common.h as the inference library's ModelSource (for the tools that run the network).
 #include <pcl_hfl/model/model_loading.h>
 
 #include "tool_common.h"

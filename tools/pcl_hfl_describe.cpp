@@ -13,7 +13,7 @@
 #include <pcl_hfl/features/attention_windows.h>
 #include <pcl_hfl/features/descriptor_pipeline.h>
 #include <pcl_hfl/model/model_loading.h>
-#include <pcl_hfl/training/augmentation.h>
+#include <pcl_hfl/filters/rotation.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/io/pcd_reader.h>
@@ -188,7 +188,7 @@ int run(int argc, char** argv) {
 
   // Drawn in input order: input i gets the i-th draw, whatever else fails.
   const std::vector<double> yaws =
-      yaw_seed ? pcl_hfl::training::seededYaws(inputs.size(), *yaw_seed) : std::vector<double>();
+      yaw_seed ? pcl_hfl::seededYaws(inputs.size(), *yaw_seed) : std::vector<double>();
   ProgressBar progress(todo.size(), !quiet, "pcl_hfl_describe");
   const std::size_t dim = static_cast<std::size_t>(combined.descriptor_size);
   double last_flush = clock.seconds();
@@ -200,7 +200,7 @@ int run(int argc, char** argv) {
       const std::string& in = inputs[todo[j]];
       try {
         auto cloud = pcl_hfl::io::loadPointsPCD(in);
-        if (yaw_seed) pcl_hfl::training::rotateAboutZ(cloud.points, yaws[todo[j]]);
+        if (yaw_seed) pcl_hfl::rotateAboutZ(cloud.points, yaws[todo[j]]);
         pcl_hfl::PreprocessingStats stats;
         prepared.push_back(pipeline_storage->prepare(cloud.points, &stats));
         members.push_back(todo[j]);

@@ -1,12 +1,13 @@
 #pragma once
-/** \file threading.h One place that decides how many threads pcl_hfl (OpenBLAS, OpenMP, LibTorch) uses. */
+/** \file threading.h One place that decides how many threads pcl_hfl (its kernels, OpenBLAS, LibTorch) uses. */
 #include <string>
 
 namespace pcl_hfl {
 
-/** Set the thread count of the BLAS (OpenBLAS, which does the network's matrix products and exact search), and,
- *  when the model library is loaded, of LibTorch (one thread when OpenBLAS has the cores). The core's own OpenMP
- *  loops ask getNumThreads() in their num_threads clause: LibTorch resets OpenMP's default to its own count.
+/** Set the thread count of the inference forward's kernels, of the BLAS (OpenBLAS: the exact search and training's
+ *  products; a BLAS loaded later gets it then) and, when the training library is loaded, of LibTorch (one thread
+ *  when OpenBLAS has the cores). The core's own OpenMP loops ask getNumThreads() in their num_threads clause:
+ *  LibTorch resets OpenMP's default to its own count.
  *  \param n threads; n <= 0 means: OMP_NUM_THREADS if set, else the number of cores.
  *  \return the count in effect. (LibTorch starts with 1 thread on some machines, so tools always call this.) */
 int setNumThreads(int n);

@@ -1,4 +1,4 @@
-// The model library from an installed package: the PCL estimator and the place-recognition facade, errors caught
+// The inference library from an installed package: the PCL estimator and the place-recognition facade, errors caught
 // through the library's exception base after including only the facade's header.
 #include <cstdio>
 

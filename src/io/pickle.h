@@ -5,7 +5,7 @@
  *  Only the opcodes those files use are understood, and only the globals of one profile are resolved: a torch
  *  checkpoint never resolves numpy or dataset classes, a dataset pickle never resolves torch ones. Nothing is ever
  *  executed: anything else is a FormatError naming the opcode or global. Tensors and numpy arrays are held as
- *  NdArray (a dtype, a shape, strides and a shared storage); the model library converts them to and from at::Tensor. */
+ *  NdArray (a dtype, a shape, strides and a shared storage); the training library converts them to and from at::Tensor. */
 #include <cstdint>
 #include <functional>
 #include <memory>

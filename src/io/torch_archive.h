@@ -1,6 +1,7 @@
 #pragma once
 /** \file torch_archive.h torch.save's file layout (.pth/.ckpt): a zip archive holding data.pkl and one record per
- *  tensor storage. Read and written without LibTorch; the model library turns the arrays into tensors. */
+ *  tensor storage. Read and written without LibTorch; the inference library copies the arrays into its weights, the training
+ *  library views them as tensors. */
 #include <string>
 
 #include "io/pickle.h"

@@ -7,10 +7,11 @@
 #include <cstring>
 #include <mutex>
 
-#include <torch/csrc/autograd/grad_mode.h>
-
-#include "model/network.h"
-#include "model/torch_threads.h"
+#include "model/inference_network.h"
+#include "model/inference_threads.h"
+#include "model/network_structure.h"
+#include "model/octree_context.h"
+#include "model/state_dict.h"
 
 namespace pcl_hfl {
 
@@ -44,23 +45,36 @@ bool cpuHasBf16() {
 }
 
 struct HotFormerLoc::Impl {
-  explicit Impl(const ModelConfig& cfg) : net(cfg) { keepLargeBlocksInHeap(); }
-  model::HotFormerLocNet net;
+  Impl(const ModelConfig& cfg, model::NetworkStructure structure, model::NetworkWeights weights)
+      : config(cfg), net(std::move(structure), std::move(weights)) {
+    keepLargeBlocksInHeap();
+  }
+  ModelConfig config;
+  model::InferenceNetwork net;
   Precision precision = Precision::kFloat32;
 };
 
-HotFormerLoc::HotFormerLoc(const ModelConfig& config, std::uint64_t seed) : impl_(std::make_unique<Impl>(config)) {
-  impl_->net->initialise(seed);
-  impl_->net->eval();
+namespace {
+ModelConfig validated(ModelConfig config) {
+  config.validate();
+  return config;
+}
+}  // namespace
+
+HotFormerLoc::HotFormerLoc(const ModelConfig& config, std::uint64_t seed) {
+  const ModelConfig cfg = validated(config);
+  auto structure = model::describeNetwork(cfg);
+  auto weights = model::NetworkWeights::random(structure, seed);
+  impl_ = std::make_unique<Impl>(cfg, std::move(structure), std::move(weights));
 }
 
 HotFormerLoc::HotFormerLoc(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
 HotFormerLoc HotFormerLoc::fromWeights(const ModelConfig& config, const std::string& path) {
-  auto impl = std::make_unique<Impl>(config);
-  model::loadWeightsFiles(*impl->net, {path});  // strict: every parameter is assigned, so none needs a random draw
-  impl->net->eval();
-  return HotFormerLoc(std::move(impl));
+  const ModelConfig cfg = validated(config);
+  auto structure = model::describeNetwork(cfg);
+  auto weights = model::NetworkWeights::fromStateDict(structure, model::readStateDict(path));
+  return HotFormerLoc(std::make_unique<Impl>(cfg, std::move(structure), std::move(weights)));
 }
 
 HotFormerLoc::~HotFormerLoc() = default;
@@ -70,12 +84,15 @@ HotFormerLoc& HotFormerLoc::operator=(HotFormerLoc&&) noexcept = default;
 void HotFormerLoc::loadWeights(const std::string& path) { loadAveragedWeights({path}); }
 
 void HotFormerLoc::loadAveragedWeights(const std::vector<std::string>& paths) {
-  model::loadWeightsFiles(*impl_->net, paths);
-  impl_->net->setLowPrecision(impl_->precision == Precision::kBFloat16);  // the bf16 copies follow the weights
+  model::NetworkStructure structure = impl_->net.structure();
+  auto weights = model::NetworkWeights::fromStateDict(structure, model::readAveragedStateDict(paths));
+  model::InferenceNetwork net(std::move(structure), std::move(weights));
+  net.setLowPrecision(impl_->precision == Precision::kBFloat16);  // the bf16 copies follow the weights
+  impl_->net = std::move(net);
 }
 
 void HotFormerLoc::saveWeights(const std::string& path) const {
-  model::saveStateDict(path, model::stateDictOf(*impl_->net));
+  model::writeStateDict(path, impl_->net.weights().toStateDict());
 }
 
 void HotFormerLoc::requirePrecision(Precision precision) {
@@ -89,35 +106,29 @@ void HotFormerLoc::requirePrecision(Precision precision) {
 
 void HotFormerLoc::setPrecision(Precision precision) {
   requirePrecision(precision);
-  impl_->net->setLowPrecision(precision == Precision::kBFloat16);
+  impl_->net.setLowPrecision(precision == Precision::kBFloat16);
   impl_->precision = precision;
 }
 
 Precision HotFormerLoc::getPrecision() const { return impl_->precision; }
 
-const ModelConfig& HotFormerLoc::getConfig() const { return impl_->net->config; }
+const ModelConfig& HotFormerLoc::getConfig() const { return impl_->config; }
 
-int HotFormerLoc::getDescriptorSize() const { return impl_->net->config.output_dim; }
+int HotFormerLoc::getDescriptorSize() const { return impl_->config.output_dim; }
 
 std::vector<float> HotFormerLoc::computeDescriptors(const Octree& octree) const {
-  c10::InferenceMode guard;
   const model::InferenceThreadScope threads;
-  const auto ctx = model::buildOctreeContext(octree, impl_->net->config);
-  const auto d = impl_->net->forward(ctx).contiguous();
-  return {d.data_ptr<float>(), d.data_ptr<float>() + d.numel()};
+  return impl_->net.descriptors(model::buildOctreeContext(octree, impl_->config));
 }
 
 std::vector<HotFormerLoc::LevelFeatures> HotFormerLoc::computeLocalFeatures(const Octree& octree) const {
-  c10::InferenceMode guard;
   const model::InferenceThreadScope threads;
-  const auto ctx = model::buildOctreeContext(octree, impl_->net->config);
-  const auto feats = impl_->net->localFeatures(ctx);
+  const auto ctx = model::buildOctreeContext(octree, impl_->config);
+  const auto feats = impl_->net.localFeatures(ctx);
   std::vector<LevelFeatures> out;
-  for (std::size_t j = 0; j < feats.size(); ++j) {
-    const auto f = feats[j].contiguous();
-    out.push_back({ctx.levels[j].depth, static_cast<int>(f.size(1)),
-                   std::vector<float>(f.data_ptr<float>(), f.data_ptr<float>() + f.numel())});
-  }
+  for (std::size_t j = 0; j < feats.size(); ++j)
+    out.push_back({ctx.levels[j].depth, static_cast<int>(feats[j].cols()),
+                   std::vector<float>(feats[j].data(), feats[j].data() + feats[j].size())});
   return out;
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 
 #include <omp.h>
@@ -10,7 +11,8 @@
 
 #include <pcl_hfl/exceptions.h>
 
-#include "model/torch_threads.h"
+#include "model/bfloat16.h"
+#include "model/inference_threads.h"
 
 // oneDNN exports its bf16 x bf16 -> float32 GEMM (DNNL_API, src/cpu/gemm/gemm.hpp) without declaring it in the
 // public header of the 2.x series; the signature mirrors dnnl_sgemm with uint16_t bf16 operands.
@@ -282,50 +284,22 @@ void attendRow(const float* __restrict q, const float* __restrict kt, const floa
 }
 
 
-void requireFloatRows(const at::Tensor& t, const char* what) {
-  if (t.scalar_type() != at::kFloat || !t.is_contiguous() || !t.device().is_cpu())
-    throw InvalidInputError(std::string(what) + ": contiguous float32 CPU tensor expected");
-}
-
-void requireRows(const at::Tensor& t, const char* what) {
-  if (t.scalar_type() != at::kFloat || t.dim() != 2 || t.stride(1) != 1 || !t.device().is_cpu())
-    throw InvalidInputError(std::string(what) + ": float32 CPU rows with unit column stride expected");
-}
-
-/** The right-hand side of a product: (K, N) or, transposed, (N, K) row-major, float32 or bf16. */
-struct ProductWeights {
-  const void* data = nullptr;
-  bool bf16 = false;
-  bool transposed = false;
-  std::int64_t K = 0, N = 0;
-};
-
-ProductWeights productWeights(const at::Tensor& w, bool transposed) {
-  if ((w.scalar_type() != at::kFloat && w.scalar_type() != at::kBFloat16) || w.dim() != 2 || !w.is_contiguous())
-    throw InvalidInputError("matrix product: contiguous 2-d float32 or bf16 weights expected");
-  ProductWeights p;
-  p.data = w.data_ptr();
-  p.bf16 = w.scalar_type() == at::kBFloat16;
-  p.transposed = transposed;
-  p.K = w.size(transposed ? 1 : 0);
-  p.N = w.size(transposed ? 0 : 1);
-  return p;
-}
-
-/** float32 -> bf16, rounding to nearest even (LibTorch's conversion; NaN stays NaN). */
+/** float32 rows -> bf16 (model/bfloat16.h), vectorised. */
 PCL_HFL_CLONES void toBf16Rows(const float* src, std::int64_t lds, std::int64_t M, std::int64_t K, std::uint16_t* dst) {
   for (std::int64_t r = 0; r < M; ++r) {
     const float* row = src + r * lds;
     std::uint16_t* out = dst + r * K;
 #pragma omp simd
-    for (std::int64_t j = 0; j < K; ++j) {
-      std::uint32_t u;
-      std::memcpy(&u, row + j, sizeof(u));
-      const bool nan = (u & 0x7fffffffu) > 0x7f800000u;
-      out[j] = static_cast<std::uint16_t>(nan ? (u >> 16) | 0x40u : (u + 0x7fffu + ((u >> 16) & 1u)) >> 16);
-    }
+    for (std::int64_t j = 0; j < K; ++j) out[j] = model::toBf16(row[j]);
   }
 }
+
+/** oneDNN registers every JIT kernel it generates with VTune's ITT API by default: 12 % of a one-shot describe's
+ *  time went there. Off unless the user asks for it (DNNL_JIT_PROFILE). */
+[[maybe_unused]] const bool g_no_jit_profiling = [] {
+  if (!std::getenv("DNNL_JIT_PROFILE")) dnnl_set_jit_profiling_flags(0);
+  return true;
+}();
 
 /** Set inside parallel regions (where nothing may throw) when a oneDNN product fails; the entry points throw. */
 std::atomic<bool> g_product_failed{false};
@@ -426,180 +400,109 @@ void forRowBlocks(std::int64_t rows, std::int64_t width, const Fn& fn) {
 
 }  // namespace
 
-void linearInto(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias, const at::Tensor& out,
-                bool accumulate) {
-  requireRows(x, "linear input");
-  requireRows(out, "linear output");
-  const auto wc = w.contiguous();
-  const auto bc = bias.defined() ? bias.contiguous() : bias;
-  const ProductWeights pw = productWeights(wc, true);
-  if (pw.K != x.size(1) || out.size(0) != x.size(0) || out.size(1) != pw.N || (bc.defined() && bc.numel() != pw.N))
-    throw InvalidInputError("linear: shapes of input, weight, bias and output do not fit");
-  const std::int64_t M = x.size(0), lda = x.stride(0), ldc = out.stride(0);
-  const float* a = x.data_ptr<float>();
-  const float* bs = bc.defined() ? bc.data_ptr<float>() : nullptr;
-  float* c = out.data_ptr<float>();
+void toBf16(const float* src, std::int64_t n, std::uint16_t* dst) { toBf16Rows(src, n, 1, n, dst); }
+
+void linearInto(const float* x, std::int64_t ldx, std::int64_t M, const ProductWeights& w, const float* bias,
+                float* out, std::int64_t ldo, bool accumulate) {
   // The rows split over the threads, at least 64 each (smaller parts cost more in packing than they gain).
 #pragma omp parallel num_threads(threadsFor(M / 64))
   {
     const int t = omp_get_thread_num(), n = omp_get_num_threads();
     const std::int64_t first = M * t / n, last = M * (t + 1) / n;
     std::vector<std::uint16_t> scratch;
-    productRows(a + first * lda, lda, last - first, pw, bs, c + first * ldc, ldc, accumulate, scratch);
+    productRows(x + first * ldx, ldx, last - first, w, bias, out + first * ldo, ldo, accumulate, scratch);
   }
   throwIfProductFailed();
 }
 
-at::Tensor linear(const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias) {
-  const auto rows = x.reshape({-1, x.size(-1)});
-  auto out = at::empty({rows.size(0), w.size(0)}, x.options());
-  linearInto(rows.stride(1) == 1 ? rows : rows.contiguous(), w, bias, out);
-  auto shape = x.sizes().vec();
-  shape.back() = w.size(0);
-  return out.view(shape);
+void productTransposed(const float* a, std::int64_t M, std::int64_t K, const float* b, std::int64_t N, float alpha,
+                       float* out) {
+  if (M <= 0 || N <= 0) return;
+#pragma omp parallel num_threads(threadsFor(M / 16))
+  {
+    const int t = omp_get_thread_num(), n = omp_get_num_threads();
+    const std::int64_t first = M * t / n, last = M * (t + 1) / n;
+    if (last > first &&
+        dnnl_sgemm('N', 'T', last - first, N, K, alpha, a + first * K, K, b, K, 0.0f, out + first * N, N) != dnnl_success)
+      g_product_failed = true;
+  }
+  throwIfProductFailed();
 }
 
-at::Tensor layerNorm(const at::Tensor& x_in, const at::Tensor& weight, const at::Tensor& bias, double eps,
-                     const at::Tensor& skip_in) {
-  const auto x = x_in.contiguous();
-  const std::int64_t C = x.dim() > 0 ? x.size(-1) : 0;
-  const auto w = weight.contiguous(), b = bias.contiguous();
-  const auto skip = skip_in.defined() ? skip_in.contiguous() : skip_in;
-  if (x.scalar_type() != at::kFloat || !x.device().is_cpu() || w.numel() != C || b.numel() != C ||
-      w.scalar_type() != at::kFloat || b.scalar_type() != at::kFloat ||
-      (skip.defined() && (skip.scalar_type() != at::kFloat || skip.sizes() != x.sizes())))
-    throw InvalidInputError("layerNorm: float32 CPU rows, (C) weight and bias and a skip of the rows' shape expected");
-  const float* ss = skip.defined() ? skip.data_ptr<float>() : nullptr;
-  auto out = at::empty_like(x);
-  const std::int64_t rows = C > 0 ? x.numel() / C : 0;
-  const float* xs = x.data_ptr<float>();
-  const float* ws = w.data_ptr<float>();
-  const float* bs = b.data_ptr<float>();
-  float* os = out.data_ptr<float>();
+void product(const float* a, std::int64_t M, std::int64_t K, const float* b, std::int64_t N, float* out) {
+  ProductWeights w;
+  w.data = b;
+  w.K = K;
+  w.N = N;
+  linearInto(a, K, M, w, nullptr, out, N);
+}
+
+void layerNorm(const float* x, std::int64_t rows, std::int64_t C, const float* weight, const float* bias, float eps,
+               const float* skip, float* out) {
   const std::int64_t block = 64;  // rows per task
   const std::int64_t blocks = (rows + block - 1) / block;
 #pragma omp parallel for schedule(static) num_threads(threadsFor(blocks))
   for (std::int64_t bi = 0; bi < blocks; ++bi)
-    layerNormRows(xs, ws, bs, C, static_cast<float>(eps), bi * block, std::min(rows, (bi + 1) * block), ss, os);
-  return out;
+    layerNormRows(x, weight, bias, C, eps, bi * block, std::min(rows, (bi + 1) * block), skip, out);
 }
 
-at::Tensor mlp(const at::Tensor& x, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
-               const at::Tensor& b2, const at::Tensor& skip) {
-  if (skip.defined()) {
-    auto out = skip.contiguous().clone();
-    mlpInto(x, w1, b1, w2, b2, out, /*accumulate=*/true);
-    return out;
-  }
-  auto out = at::empty({x.dim() == 2 ? x.size(0) : 0, w2.size(0)}, x.options());
-  mlpInto(x, w1, b1, w2, b2, out, /*accumulate=*/false);
-  return out;
-}
+void gelu(float* x, std::int64_t n) { geluRows(x, n); }
 
-void mlpInto(const at::Tensor& x_in, const at::Tensor& w1, const at::Tensor& b1, const at::Tensor& w2,
-             const at::Tensor& b2, const at::Tensor& out, bool accumulate, const RowNorm& norm) {
-  const auto x = x_in.contiguous();
-  requireFloatRows(x, "mlp input");
-  requireFloatRows(out, "mlp output");
-  const auto w1c = w1.contiguous(), w2c = w2.contiguous(), b1c = b1.contiguous(), b2c = b2.contiguous();
-  const ProductWeights p1 = productWeights(w1c, true), p2 = productWeights(w2c, true);
-  const std::int64_t M = x.size(0), hidden = p1.N, cout = p2.N;
-  if (p1.K != x.size(1) || p2.K != hidden || b1c.numel() != hidden || b2c.numel() != cout || out.size(0) != M ||
-      out.size(1) != cout || !out.is_contiguous())
-    throw InvalidInputError("mlp: shapes of input, weights, biases and output do not fit");
-  const std::int64_t C = p1.K;
-  const at::Tensor nw = norm.weight.defined() ? norm.weight.contiguous() : norm.weight;
-  const at::Tensor nb = norm.weight.defined() ? norm.bias.contiguous() : norm.bias;
-  if (nw.defined() && (nw.numel() != C || !nb.defined() || nb.numel() != C || nw.scalar_type() != at::kFloat ||
-                       nb.scalar_type() != at::kFloat))
-    throw InvalidInputError("mlp: the input LayerNorm's weight and bias must be (C) float32");
-  const float* xs = x.data_ptr<float>();
-  const float* bs1 = b1c.data_ptr<float>();
-  const float* bs2 = b2c.data_ptr<float>();
-  float* os = out.data_ptr<float>();
+void mlpInto(const float* x, std::int64_t M, const ProductWeights& p1, const float* b1, const ProductWeights& p2,
+             const float* b2, float* out, bool accumulate, const RowNorm& norm) {
+  const std::int64_t C = p1.K, hidden = p1.N, cout = p2.N;
+  if (p2.K != hidden) throw InvalidInputError("mlp: the second product's inputs differ from the first's outputs");
   // Each block's hidden activations (and its normalised input rows) stay in cache between the two products; a block
   // reads its rows before it writes them, so out may be x itself.
   forRowBlocks(M, hidden, [&](std::int64_t first, std::int64_t n, float* h, std::vector<std::uint16_t>& scratch) {
-    const float* in = xs + first * C;
-    if (nw.defined()) {
+    const float* in = x + first * C;
+    if (norm.weight) {
       thread_local std::vector<float> rows;
       rows.resize(static_cast<std::size_t>(n * C));
-      layerNormRows(in, nw.data_ptr<float>(), nb.data_ptr<float>(), C, static_cast<float>(norm.eps), 0, n, nullptr,
-                    rows.data());
+      layerNormRows(in, norm.weight, norm.bias, C, norm.eps, 0, n, nullptr, rows.data());
       in = rows.data();
     }
-    productRows(in, C, n, p1, bs1, h, hidden, false, scratch);
+    productRows(in, C, n, p1, b1, h, hidden, false, scratch);
     geluRows(h, n * hidden);
-    productRows(h, hidden, n, p2, bs2, os + first * cout, cout, accumulate, scratch);
+    productRows(h, hidden, n, p2, b2, out + first * cout, cout, accumulate, scratch);
   });
   throwIfProductFailed();
 }
 
-at::Tensor octreeConv(const at::Tensor& x_in, const at::Tensor& idx_in, const at::Tensor& w_in, const at::Tensor& bias) {
-  const auto x = x_in.contiguous();
-  requireFloatRows(x, "octreeConv input");
-  const auto idx = idx_in.contiguous();
-  const auto w = w_in.contiguous();
-  const std::int64_t N = x.size(0), C = x.size(1), rows = idx.size(0), kdim = idx.dim() == 2 ? idx.size(1) : 0;
-  const ProductWeights pw = productWeights(w, false);
-  if (idx.scalar_type() != at::kInt || kdim == 0 || pw.K != kdim * C || (bias.defined() && bias.numel() != pw.N))
-    throw InvalidInputError("octreeConv: (rows, k) int32 indices, (k*Cin, Cout) weights and (Cout) bias expected");
-  const std::int64_t K = pw.K, cout = pw.N;
-  auto out = at::empty({rows, cout}, x.options());
-  const auto bc = bias.defined() ? bias.contiguous() : bias;
-  const float* xs = x.data_ptr<float>();
-  const std::int32_t* is = idx.data_ptr<std::int32_t>();
-  const float* bs = bc.defined() ? bc.data_ptr<float>() : nullptr;
-  float* os = out.data_ptr<float>();
+void octreeConv(const float* x, std::int64_t N, std::int64_t C, const std::int32_t* idx, std::int64_t rows,
+                std::int64_t kdim, const ProductWeights& w, const float* bias, float* out) {
+  if (w.transposed || w.K != kdim * C) throw InvalidInputError("octreeConv: (k*Cin, Cout) weights expected");
+  const std::int64_t K = w.K, cout = w.N;
   // Each block's rows are gathered into the per-thread buffer, then multiplied at once.
   forRowBlocks(rows, K, [&](std::int64_t first, std::int64_t n, float* g, std::vector<std::uint16_t>& scratch) {
     for (std::int64_t r = 0; r < n; ++r)
       for (std::int64_t k = 0; k < kdim; ++k) {
-        const std::int64_t src = is[(first + r) * kdim + k];
+        const std::int64_t src = idx[(first + r) * kdim + k];
         float* dst = g + r * K + k * C;
         if (src >= 0 && src < N)
-          std::memcpy(dst, xs + src * C, static_cast<std::size_t>(C) * sizeof(float));
+          std::memcpy(dst, x + src * C, static_cast<std::size_t>(C) * sizeof(float));
         else
           std::memset(dst, 0, static_cast<std::size_t>(C) * sizeof(float));
       }
-    productRows(g, K, n, pw, bs, os + first * cout, cout, false, scratch);
+    productRows(g, K, n, w, bias, out + first * cout, cout, false, scratch);
   });
   throwIfProductFailed();
-  return out;
 }
 
-at::Tensor depthwiseConv(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& w) {
-  requireFloatRows(x, "depthwiseConv input");
-  const auto wc = w.contiguous();
-  const std::int64_t N = x.size(0), C = x.size(1);
-  if (neighbours.scalar_type() != at::kInt || neighbours.size(0) != N || neighbours.size(1) != 27 ||
-      wc.numel() != 27 * C)
-    throw InvalidInputError("depthwiseConv: (N, 27) int32 neighbours and (27, C) weights expected");
-  auto out = at::empty({N, C}, x.options());
-  const auto nb = neighbours.contiguous();
-  const float* xs = x.data_ptr<float>();
-  const std::int32_t* idx = nb.data_ptr<std::int32_t>();
-  const float* ws = wc.data_ptr<float>();
-  float* os = out.data_ptr<float>();
+void depthwiseConv(const float* x, std::int64_t N, std::int64_t C, const std::int32_t* neighbours, const float* w,
+                   float* out) {
   const std::int64_t block = 256;  // rows per task
 #pragma omp parallel for schedule(static) num_threads(threadsFor(N / block))
   for (std::int64_t first = 0; first < N; first += block)
-    depthwiseRows(xs, idx, ws, N, C, first, std::min(N, first + block), os);
-  return out;
+    depthwiseRows(x, neighbours, w, N, C, first, std::min(N, first + block), out);
 }
 
-at::Tensor windowAttention(const at::Tensor& qkv_in, int heads, float scale, const RpeBias* rpe, const float* masks,
-                           const std::vector<std::int64_t>& mask_of) {
-  const auto qkv = qkv_in.contiguous();
-  requireFloatRows(qkv, "windowAttention qkv");
-  const std::int64_t W = qkv.size(0), T = qkv.size(1), C = qkv.size(2) / 3, H = heads, d = C / H;
-  auto out = at::empty({W, T, C}, qkv.options());
-  const float* base = qkv.data_ptr<float>();
-  float* out_base = out.data_ptr<float>();
-  const float* table = rpe ? rpe->table.data_ptr<float>() : nullptr;
-  if (rpe && (rpe->table.size(1) != H || rpe->table.size(0) != rpe->rows))
+void windowAttention(const float* qkv, std::int64_t W, std::int64_t T, std::int64_t C, int heads, float scale,
+                     const RpeBias* rpe, const float* masks, const std::vector<std::int64_t>& mask_of, float* out) {
+  const std::int64_t H = heads, d = C / H;
+  if (rpe && (rpe->heads != H || rpe->rows % 3 != 0))
     throw InvalidInputError("windowAttention: the RPE table does not fit the heads or the layout");
-  // Windows are independent: split over the threads (no LibTorch calls inside), each with its own scratch.
+  // Windows are independent: split over the threads, each with its own scratch.
 #pragma omp parallel num_threads(threadsFor(W))
   {
     std::vector<float> kt(static_cast<std::size_t>(H * d * T)), v(static_cast<std::size_t>(H * T * d)),
@@ -607,7 +510,7 @@ at::Tensor windowAttention(const at::Tensor& qkv_in, int heads, float scale, con
     std::vector<float> bias(rpe ? static_cast<std::size_t>(T * H) : 0);
 #pragma omp for schedule(static)
     for (std::int64_t w = 0; w < W; ++w) {
-      const float* win = base + w * T * 3 * C;
+      const float* win = qkv + w * T * 3 * C;
       // Keys transposed and values per head: the score loop runs along j, the output loop along channels.
       for (std::int64_t j = 0; j < T; ++j)
         for (std::int64_t h = 0; h < H; ++h)
@@ -618,13 +521,12 @@ at::Tensor windowAttention(const at::Tensor& qkv_in, int heads, float scale, con
       const std::int64_t mrow = mask_of.empty() ? -1 : mask_of[static_cast<std::size_t>(w)];
       const std::int64_t* xyz = rpe ? rpe->xyz + w * T * 3 : nullptr;
       for (std::int64_t i = 0; i < T; ++i) {
-        if (rpe) rpeBiasRow(table, rpe->rows / 3, rpe->bound, rpe->relay, xyz, i, T, H, bias.data());
+        if (rpe) rpeBiasRow(rpe->table, rpe->rows / 3, rpe->bound, rpe->relay, xyz, i, T, H, bias.data());
         attendRow(win + i * 3 * C, kt.data(), v.data(), H, T, d, scale, rpe ? bias.data() : nullptr,
-                  mrow < 0 ? nullptr : masks + (mrow * T + i) * T, s.data(), out_base + (w * T + i) * C);
+                  mrow < 0 ? nullptr : masks + (mrow * T + i) * T, s.data(), out + (w * T + i) * C);
       }
     }
   }
-  return out;
 }
 
 }  // namespace model

@@ -1,5 +1,5 @@
 #pragma once
-// The model library's own thread counts, following pcl_hfl::setNumThreads (src/model/torch_threads.cpp).
+// The inference library's thread counts, following pcl_hfl::setNumThreads (src/model/inference_threads.cpp).
 namespace pcl_hfl {
 namespace model {
 
@@ -7,14 +7,10 @@ namespace model {
  *  InferenceThreadScope lives or OpenBLAS is absent, one otherwise (beside OpenBLAS's own threads). */
 int kernelThreads();
 
-/** While one lives (on any thread), OpenBLAS runs on one thread. The inference forward's products are oneDNN's, in
- *  the libgomp team of kernelThreads(); a few small LibTorch products still reach OpenBLAS, whose woken workers then
- *  spin (sched_yield) on the cores that team needs: 0.18 instead of 0.13 s per cloud for the full model in bf16
- *  (docs/benchmarks.md). Nested and concurrent scopes count: the first saves OpenBLAS's thread count, the last
- *  restores it. No-op without OpenBLAS. */
-/** Whether an InferenceThreadScope lives: the forward then multiplies with its own products (inference_kernels.h);
- *  other passes without autograd (inside training) keep LibTorch's, i.e. OpenBLAS's threads. */
-bool inferenceScopeActive();
+/** While one lives (on any thread), OpenBLAS runs on one thread and the inference kernels on all of
+ *  pcl_hfl::getNumThreads(): the forward's products are oneDNN's, in the libgomp team of kernelThreads(), and
+ *  OpenBLAS's woken workers would spin (sched_yield) on the cores that team needs. Nested and concurrent scopes
+ *  count: the first saves OpenBLAS's thread count, the last restores it. No-op without OpenBLAS. */
 
 class InferenceThreadScope {
  public:

@@ -4,10 +4,13 @@
 #include <chrono>
 #include <vector>
 
-#include <ATen/ATen.h>
+#include <random>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/octree/window_partition.h>
+
+#include "model/inference_kernels.h"
+#include "model/inference_threads.h"
 
 namespace pcl_hfl {
 
@@ -79,15 +82,18 @@ ModelCost estimateModelCost(const ModelConfig& cfg, const Octree& octree) {
 }
 
 double measureGemmGflops(int n) {
-  at::NoGradGuard no_grad;
-  const at::Tensor a = at::randn({n, n}), b = at::randn({n, n});
+  std::mt19937 engine(1);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<float> a(static_cast<std::size_t>(n) * n), b(a.size()), p(a.size());
+  for (auto& v : a) v = u(engine);
+  for (auto& v : b) v = u(engine);
+  const model::InferenceThreadScope threads;  // the inference forward's products, on its threads
   std::vector<double> rates;
   for (int r = 0; r < 5; ++r) {
     const auto t0 = std::chrono::steady_clock::now();
-    const at::Tensor p = at::mm(a, b);
+    model::product(a.data(), n, n, b.data(), n, p.data());
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (r > 0) rates.push_back(2.0 * n * n * n / s * 1e-9);
-    (void)p;
   }
   std::sort(rates.begin(), rates.end());
   return rates[rates.size() / 2];

@@ -7,29 +7,19 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/octree/window_partition.h>
 
+#include "model/network_structure.h"
+
 namespace pcl_hfl {
 namespace model {
 namespace {
 
-at::Tensor longTensor(std::vector<std::int64_t>&& v) {
-  auto t = at::empty({static_cast<std::int64_t>(v.size())}, at::kLong);
-  std::copy(v.begin(), v.end(), t.data_ptr<std::int64_t>());
-  return t;
-}
-
-at::Tensor floatTensor(const std::vector<float>& v, at::IntArrayRef shape) {
-  auto t = at::empty(shape, at::kFloat);
-  std::copy(v.begin(), v.end(), t.data_ptr<float>());
-  return t;
-}
-
-/** int32 table with -1 for "missing" -> int32 tensor where missing points at row \p missing. int32 (index_select
- *  accepts it) halves the largest tensors of the context: 27 entries per octant at every depth. */
-at::Tensor gatherTable(const std::vector<std::int32_t>& table, std::int64_t cols, std::int64_t missing) {
-  auto t = at::empty({static_cast<std::int64_t>(table.size())}, at::kInt);
-  std::transform(table.begin(), table.end(), t.data_ptr<std::int32_t>(),
+/** -1 for "missing" -> row \p missing (an appended zero row in the convolutions). int32 halves the largest arrays of
+ *  the context: 27 entries per octant at every depth. */
+std::vector<std::int32_t> gatherTable(const std::vector<std::int32_t>& table, std::int64_t missing) {
+  std::vector<std::int32_t> t(table.size());
+  std::transform(table.begin(), table.end(), t.begin(),
                  [missing](std::int32_t v) { return v < 0 ? static_cast<std::int32_t>(missing) : v; });
-  return t.view({-1, cols});
+  return t;
 }
 
 WindowLayout buildWindows(const OctreeLevel& lv, int batch_size, int patch, int dilation, bool relay) {
@@ -76,11 +66,9 @@ WindowLayout buildWindows(const OctreeLevel& lv, int batch_size, int patch, int 
         for (std::int64_t j = 0; j < T; ++j) masks.push_back(ids[i] == ids[j] ? 0.0f : kMaskValue);
     }
   }
-  wl.rpe_xyz = longTensor(std::move(window_xyz)).view({wl.num_windows, T, 3});
-  const std::int64_t nl = static_cast<std::int64_t>(leaky.size());
-  wl.leaky_list = leaky;
-  wl.leaky = longTensor(std::move(leaky));
-  wl.leaky_mask = floatTensor(masks, {nl, 1, T, T});
+  wl.rpe_xyz = std::move(window_xyz);
+  wl.leaky = std::move(leaky);
+  wl.leaky_mask = std::move(masks);
   return wl;
 }
 
@@ -101,11 +89,10 @@ LevelLayout buildLevel(const Octree& octree, const ModelConfig& cfg, int depth) 
     for (std::int64_t t = w * K; t < end; ++t)
       if (lv.batch_id[t] == owner) weights[t] = 1.0f / static_cast<float>(n);
   }
-  ll.pool_weights = floatTensor(weights, {nw, 1, K});
+  ll.pool_weights = std::move(weights);
   if (cfg.useAdape()) {
     const WindowPartition wp = computeWindowPartition(octree, depth, cfg.patch_size, cfg.dilation);
-    std::vector<float> stats(wp.window_stats.begin(), wp.window_stats.begin() + nw * 9);
-    ll.adape_stats = floatTensor(stats, {nw, 9});
+    ll.adape_stats.assign(wp.window_stats.begin(), wp.window_stats.begin() + nw * 9);
   }
   return ll;
 }
@@ -137,10 +124,10 @@ RtsaLayout buildRtsa(const std::vector<LevelLayout>& levels, int B) {
       for (std::int64_t i = 0; i < L; ++i)
         for (std::int64_t j = 0; j < L; ++j)
           mask[(b * L + i) * L + j] = ids[b * L + i] == ids[b * L + j] ? 0.0f : kMaskValue;
-    rl.mask = floatTensor(mask, {B, 1, L, L});
+    rl.mask = std::move(mask);
   }
-  rl.gather = longTensor(std::move(gather));
-  rl.scatter = longTensor(std::move(scatter));
+  rl.gather = std::move(gather);
+  rl.scatter = std::move(scatter);
   return rl;
 }
 
@@ -161,16 +148,12 @@ PoolLayout buildPool(const OctreeLevel& lv, int B) {
     }
     start += n;
   }
-  pl.gather = longTensor(std::move(gather));
-  if (padded) pl.mask = floatTensor(mask, {B, 1, L});
+  pl.gather = std::move(gather);
+  if (padded) pl.mask = std::move(mask);
   return pl;
 }
 
 }  // namespace
-
-int rpeBound(int patch_size, int dilation) {
-  return static_cast<int>(0.8 * patch_size * std::sqrt(static_cast<double>(dilation)));
-}
 
 OctreeContext buildOctreeContext(const Octree& octree, const ModelConfig& cfg) {
   if (octree.getDepth() != cfg.octree_depth)
@@ -186,15 +169,12 @@ OctreeContext buildOctreeContext(const Octree& octree, const ModelConfig& cfg) {
     DepthTables dt;
     dt.depth = d;
     dt.size = static_cast<std::int64_t>(lv.size());
-    dt.neighbours = gatherTable(lv.neighbours, 27, dt.size);
-    dt.neighbours_t = dt.neighbours.t().contiguous();
-    if (d < ctx.depth)
-      dt.children = gatherTable(lv.children, 8, static_cast<std::int64_t>(octree.getLevel(d + 1).size()));
+    dt.neighbours = gatherTable(lv.neighbours, dt.size);
+    if (d < ctx.depth) dt.children = gatherTable(lv.children, static_cast<std::int64_t>(octree.getLevel(d + 1).size()));
     dt.batch_count.assign(lv.batch_count.begin(), lv.batch_count.end());
     ctx.tables.emplace(d, std::move(dt));
   }
-  const auto& feat = octree.getInputFeatureP();
-  ctx.input_feature = floatTensor(feat, {static_cast<std::int64_t>(feat.size() / 3), 3});
+  ctx.input_feature = octree.getInputFeatureP();
 
   const OctreeLevel& stage = octree.getLevel(cfg.getStageDepth());
   ctx.octf_windows.emplace(1, buildWindows(stage, ctx.batch_size, cfg.patch_size, 1, false));

@@ -1,8 +1,10 @@
 #include "retrieval/exact_search.h"
 
+#include "threading_listeners.h"
+
 #include <algorithm>
 
-#include <cblas.h>
+#include <cblas.h>  // the enums; the functions come from detail::blas()
 
 namespace pcl_hfl {
 namespace retrieval {
@@ -44,6 +46,7 @@ std::vector<std::vector<Candidate>> exactKnn(const float* rows, const float* row
   const std::vector<float> qnorms = squaredNorms(queries, nq, dim);
   const std::size_t row_block = nq == 1 ? kRowBlockSingle : kRowBlock;
   std::vector<float> dots(std::min(nq, kQueryBlock) * std::min(n, row_block));
+  const pcl_hfl::detail::BlasLibrary& blas = pcl_hfl::detail::blas();
   for (std::size_t q0 = 0; q0 < nq; q0 += kQueryBlock) {
     const std::size_t qb = std::min(kQueryBlock, nq - q0);
     std::vector<TopK> sel(qb, TopK(k));
@@ -51,10 +54,10 @@ std::vector<std::vector<Candidate>> exactKnn(const float* rows, const float* row
       const std::size_t rb = std::min(row_block, n - r0);
       // dots[q * rb + r] = -2 q.x_r, so each query's distances are contiguous for the selection below.
       if (qb == 1)
-        cblas_sgemv(CblasRowMajor, CblasNoTrans, static_cast<int>(rb), dim, -2.0f, rows + r0 * dim, dim,
+        blas.sgemv(CblasRowMajor, CblasNoTrans, static_cast<int>(rb), dim, -2.0f, rows + r0 * dim, dim,
                     queries + q0 * dim, 1, 0.0f, dots.data(), 1);
       else
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, static_cast<int>(qb), static_cast<int>(rb), dim, -2.0f,
+        blas.sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, static_cast<int>(qb), static_cast<int>(rb), dim, -2.0f,
                     queries + q0 * dim, dim, rows + r0 * dim, dim, 0.0f, dots.data(), static_cast<int>(rb));
       const float* norms = row_norms + r0;
 #pragma omp parallel for schedule(static) if (qb > 1)

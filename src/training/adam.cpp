@@ -6,7 +6,7 @@
 
 #include <pcl_hfl/exceptions.h>
 
-#include "model/checkpoint.h"
+#include "training/checkpoint.h"
 
 namespace pcl_hfl {
 namespace training {

@@ -1,9 +1,7 @@
-#include "model/checkpoint.h"
+#include "training/checkpoint.h"
 
 #include <map>
 #include <mutex>
-#include <unordered_map>
-#include <unordered_set>
 
 #include <pcl_hfl/exceptions.h>
 
@@ -16,13 +14,6 @@ using io::PickleValue;
 using io::ScalarType;
 
 namespace {
-
-bool isStateDict(const PickleValue& v) {
-  if (!v.isDict()) return false;
-  for (const auto& item : v.toDict().items())
-    if (!item.first.isString() || !item.second.isArray()) return false;
-  return true;
-}
 
 at::ScalarType atType(ScalarType t) {
   switch (t) {
@@ -65,12 +56,6 @@ std::shared_ptr<io::ArrayStorage> sharedStorage(const at::Tensor& t) {
   return storage;
 }
 
-const PickleValue& entryOf(const PickleValue& top, const std::string& key, const std::string& path) {
-  const PickleValue* v = top.isDict() ? top.toDict().find(key) : nullptr;
-  if (!v) throw FormatError("'" + path + "' has no '" + key + "' entry");
-  return *v;
-}
-
 }  // namespace
 
 at::Tensor toTensor(const PickleValue& v) {
@@ -96,99 +81,29 @@ PickleValue toPickle(const at::Tensor& tensor) {
   return PickleValue(std::move(a));
 }
 
-StateDict stateDictFromPickle(const PickleValue& v, const std::string& what) {
-  if (!v.isDict()) throw FormatError(what + " is a " + PickleValue::kindName(v.kind()) + ", not a state dict");
+StateDict toTensors(const ArrayStateDict& arrays) {
   StateDict sd;
-  sd.reserve(v.toDict().size());
-  for (const auto& item : v.toDict().items()) {
-    if (!item.first.isString()) throw FormatError(what + " has a non-string key");
-    if (!item.second.isArray())
-      throw FormatError(what + " maps '" + item.first.toString() + "' to a " +
-                        PickleValue::kindName(item.second.kind()) + ", not a tensor");
-    sd.push_back({item.first.toString(), toTensor(item.second)});
-  }
+  sd.reserve(arrays.size());
+  for (const auto& nt : arrays) sd.push_back({nt.name, toTensor(PickleValue(nt.array))});
   return sd;
 }
 
-StateDict loadStateDict(const std::string& path, CheckpointEntry entry) {
-  const PickleValue top = io::loadTorchArchive(path);
-  if (!top.isDict())
-    throw FormatError("'" + path + "' holds a " + PickleValue::kindName(top.kind()) + ", not a checkpoint");
-  switch (entry) {
-    case CheckpointEntry::Auto:
-      if (isStateDict(top)) return stateDictFromPickle(top, "'" + path + "'");
-      if (!top.toDict().find("model_state_dict"))
-        throw FormatError("'" + path + "' is neither a state dict nor a checkpoint with 'model_state_dict'");
-      return stateDictFromPickle(entryOf(top, "model_state_dict", path), "'" + path + "' model_state_dict");
-    case CheckpointEntry::Model:
-      return stateDictFromPickle(entryOf(top, "model_state_dict", path), "'" + path + "' model_state_dict");
-    case CheckpointEntry::ModelEma: {
-      // timm's ModelEmaV2 wraps the model as `self.module`, hence the prefix.
-      StateDict sd = stateDictFromPickle(entryOf(top, "model_ema_state_dict", path),
-                                         "'" + path + "' model_ema_state_dict");
-      const std::string prefix = "module.";
-      for (auto& nt : sd)
-        if (nt.name.compare(0, prefix.size(), prefix) == 0) nt.name.erase(0, prefix.size());
-      return sd;
-    }
-  }
-  throw InvalidInputError("unknown checkpoint entry");
-}
+StateDict loadStateDict(const std::string& path, CheckpointEntry entry) { return toTensors(readStateDict(path, entry)); }
 
 StateDict loadAveragedStateDict(const std::vector<std::string>& paths, CheckpointEntry entry) {
-  if (paths.empty()) throw InvalidInputError("no weights file to average");
-  StateDict mean = loadStateDict(paths.front(), entry);
-  if (paths.size() == 1) return mean;
-  std::unordered_map<std::string, at::Tensor> sum;  // float64 sums: the mean does not depend on the file order
-  for (const auto& nt : mean) {
-    if (!nt.tensor.is_floating_point())
-      throw ModelError("'" + paths.front() + "' key '" + nt.name + "' is not a floating-point tensor");
-    sum.emplace(nt.name, nt.tensor.to(at::kDouble));
-  }
-  for (std::size_t i = 1; i < paths.size(); ++i) {
-    const StateDict sd = loadStateDict(paths[i], entry);
-    if (sd.size() != mean.size())
-      throw ModelError("'" + paths[i] + "' holds " + std::to_string(sd.size()) + " tensors, '" + paths.front() +
-                       "' " + std::to_string(mean.size()) + ": not the same network");
-    for (const auto& nt : sd) {
-      const auto it = sum.find(nt.name);
-      if (it == sum.end())
-        throw ModelError("'" + paths[i] + "' has key '" + nt.name + "', which '" + paths.front() + "' lacks");
-      if (nt.tensor.sizes() != it->second.sizes())
-        throw ModelError("'" + paths[i] + "' key '" + nt.name + "' differs in shape from '" + paths.front() + "'");
-      if (!nt.tensor.is_floating_point())
-        throw ModelError("'" + paths[i] + "' key '" + nt.name + "' is not a floating-point tensor");
-      it->second.add_(nt.tensor.to(at::kDouble));
-    }
-  }
-  const double n = static_cast<double>(paths.size());
-  for (auto& nt : mean) nt.tensor = sum.at(nt.name).div_(n).to(nt.tensor.scalar_type());
-  return mean;
+  return toTensors(readAveragedStateDict(paths, entry));
 }
 
-PickleValue stateDictToPickle(const StateDict& sd) {
-  PickleValue dict = PickleValue::dict(true);
-  PickleValue metadata = PickleValue::dict(true);
-  std::unordered_set<std::string> names;
-  // load_state_dict looks up each module's prefix (without the trailing dot) for its version.
-  auto addPrefix = [&](const std::string& prefix) {
-    if (metadata.toDict().find(prefix)) return;
-    PickleValue version = PickleValue::dict();
-    version.toDict().set("version", 1);
-    metadata.toDict().set(prefix, version);
-  };
-  addPrefix("");
-  for (const auto& nt : sd) {
-    if (!names.insert(nt.name).second) throw InvalidInputError("state dict repeats the key '" + nt.name + "'");
-    for (size_t dot = nt.name.find('.'); dot != std::string::npos; dot = nt.name.find('.', dot + 1))
-      addPrefix(nt.name.substr(0, dot));
-    dict.toDict().set(nt.name, toPickle(nt.tensor));
-  }
-  dict.toDict().attributes.emplace_back("_metadata", metadata);
-  return dict;
+ArrayStateDict toArrays(const StateDict& sd) {
+  ArrayStateDict arrays;
+  arrays.reserve(sd.size());
+  for (const auto& nt : sd) arrays.push_back({nt.name, toPickle(nt.tensor).toArray()});
+  return arrays;
 }
 
-void saveStateDict(const std::string& path, const StateDict& sd) { io::saveTorchArchive(path, stateDictToPickle(sd)); }
+PickleValue stateDictToPickle(const StateDict& sd) { return stateDictToPickle(toArrays(sd)); }
+
+void saveStateDict(const std::string& path, const StateDict& sd) { writeStateDict(path, toArrays(sd)); }
 
 void saveTrainingCheckpoint(const std::string& path, int64_t epoch, const StateDict& model,
                             const std::vector<std::pair<std::string, PickleValue>>& extra) {

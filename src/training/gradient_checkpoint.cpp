@@ -1,4 +1,4 @@
-#include "model/gradient_checkpoint.h"
+#include "training/gradient_checkpoint.h"
 
 #include <mutex>
 #include <string>

@@ -1,8 +1,8 @@
-#include "model/network.h"
+#include "training/network.h"
 
-#include "model/gradient_checkpoint.h"
 #include "model/inference_kernels.h"
-#include "model/torch_threads.h"
+#include "model/inference_network.h"
+#include "training/gradient_checkpoint.h"
 
 #include <algorithm>
 #include <atomic>
@@ -20,21 +20,6 @@
 namespace pcl_hfl {
 namespace model {
 namespace {
-
-LayerNorm layerNorm(int dim) { return LayerNorm(dim); }
-
-/** Target size of the big per-chunk temporaries (gathers, attention logits). */
-std::atomic<std::int64_t> chunk_bytes{std::int64_t(1) << 20};
-
-/** The inference forward's own products, MLP and LayerNorm (inference_kernels.h): without autograd and inside an
- *  InferenceThreadScope (not in training's no-grad passes, whose products stay with OpenBLAS's threads). */
-bool ownKernels() { return !at::GradMode::is_enabled() && inferenceScopeActive(); }
-
-/** Whether a block adds its branches straight into its own rows (the inference kernels' products and LayerNorms
- *  with a skip) instead of returning them to be added: inference only, never with stochastic depth. */
-bool foldsResiduals(const torch::nn::Module& block, double drop_path) {
-  return ownKernels() && !(block.is_training() && drop_path > 0.0);
-}
 
 /** Append one zero row: the target of every "missing" gather index. */
 at::Tensor withZeroRow(const at::Tensor& x) { return at::constant_pad_nd(x, {0, 0, 0, 1}); }
@@ -61,11 +46,6 @@ at::Tensor attentionCore(const at::Tensor& qkv, int heads, const at::Tensor& bia
     attn.index_add_(0, leaky, leaky_mask.expand({leaky.size(0), heads, T, T}).contiguous());
   attn = at::softmax(attn, -1);
   return at::matmul(attn, parts[2]).transpose(1, 2).reshape({W, T, C});
-}
-
-/** A bf16 copy for the matrix products of bf16 mode, or undefined (float32 mode). */
-at::Tensor lowPrecisionCopy(const at::Tensor& t, bool bf16) {
-  return bf16 ? t.detach().to(at::kBFloat16).contiguous() : at::Tensor();
 }
 
 /** Cloud index of every row of a depth (rows are batch-major). */
@@ -95,50 +75,37 @@ std::string shapeString(at::IntArrayRef s) {
 
 }  // namespace
 
-void setChunkBytes(std::int64_t bytes) { chunk_bytes = std::max<std::int64_t>(1, bytes); }
-
 // ---------------------------------------------------------------------------------------------------- primitives
 
-LayerNormImpl::LayerNormImpl(int dim) {
-  weight = register_parameter("weight", at::empty({dim}));
-  bias = register_parameter("bias", at::empty({dim}));
+LayerNormImpl::LayerNormImpl(const LayerNormSpec& spec) {
+  weight = register_parameter("weight", at::empty({spec.dim}));
+  bias = register_parameter("bias", at::empty({spec.dim}));
 }
 
 at::Tensor LayerNormImpl::forwardAdd(const at::Tensor& x, const at::Tensor& skip) {
-  if (ownKernels()) return model::layerNorm(x, weight, bias, eps, skip);
   const auto y = at::layer_norm(x, {weight.size(0)}, weight, bias, eps);
   return skip.defined() ? skip + y : y;
 }
 
-LinearImpl::LinearImpl(int in, int out) {
-  weight = register_parameter("weight", at::empty({out, in}));
-  bias = register_parameter("bias", at::empty({out}));
+LinearImpl::LinearImpl(const LinearSpec& spec) {
+  weight = register_parameter("weight", at::empty({spec.out, spec.in}));
+  bias = register_parameter("bias", at::empty({spec.out}));
 }
 
-at::Tensor LinearImpl::forward(const at::Tensor& x) {
-  // The bf16 copies exist only for inference (HotFormerLoc::setPrecision), which runs ownKernels().
-  if (!ownKernels()) return at::linear(x, weight, bias);
-  return model::linear(x, productWeight(), bias);
-}
+at::Tensor LinearImpl::forward(const at::Tensor& x) { return at::linear(x, weight, bias); }
 
-void LinearImpl::addInto(const at::Tensor& x, const at::Tensor& out) const {
-  model::linearInto(x, productWeight(), bias, out, /*accumulate=*/true);
-}
-
-OctreeConvImpl::OctreeConvImpl(int kdim, int in, int out, bool with_bias) {
-  weights = register_parameter("weights", at::empty({kdim, in, out}));
-  if (with_bias) bias = register_parameter("bias", at::empty({out}));
+OctreeConvImpl::OctreeConvImpl(const ConvSpec& spec) {
+  weights = register_parameter("weights", at::empty({spec.kdim, spec.in, spec.out}));
+  if (spec.bias) bias = register_parameter("bias", at::empty({spec.out}));
 }
 
 at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
-  if (ownKernels())
-    return octreeConv(x, idx, weights_bf16.defined() ? weights_bf16 : weights.view({-1, weights.size(2)}), bias);
   // Gather (rows, k*Cin) and multiply once by W viewed as (k*Cin, Cout), as ocnn does; in row chunks so the gather
   // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults).
   const auto xz = withZeroRow(x);
   const auto w = weights.view({-1, weights.size(2)});
   const std::int64_t rows = idx.size(0), kdim = idx.size(1);
-  const std::int64_t chunk = std::max<std::int64_t>(256, chunk_bytes.load() / (kdim * x.size(1) * 4));
+  const std::int64_t chunk = std::max<std::int64_t>(256, chunkBytes() / (kdim * x.size(1) * 4));
   auto conv = [&](std::int64_t first, std::int64_t n) {
     const auto g = xz.index_select(0, idx.narrow(0, first, n).reshape({-1})).view({n, -1});
     return bias.defined() ? at::addmm(bias, g, w) : at::mm(g, w);
@@ -149,13 +116,20 @@ at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
   return at::cat(parts, 0);
 }
 
-OctreeDWConvImpl::OctreeDWConvImpl(int channels) {
-  weights = register_parameter("weights", at::empty({27, 1, channels}));
+OctreeDWConvImpl::OctreeDWConvImpl(const DepthwiseSpec& spec) {
+  weights = register_parameter("weights", at::empty({27, 1, spec.channels}));
 }
 
-at::Tensor OctreeDWConvImpl::forward(const at::Tensor& x, const DepthTables& dt) {
+at::Tensor OctreeDWConvImpl::forward(const at::Tensor& x, const TensorDepthTables& dt) {
   const auto w = weights.view({27, -1});
-  if (!at::GradMode::is_enabled()) return depthwiseConv(x.contiguous(), dt.neighbours, w);
+  if (!at::GradMode::is_enabled() && x.device().is_cpu()) {  // the inference kernel
+    const auto xc = x.contiguous().to(at::kFloat);
+    const auto wc = w.contiguous();
+    auto out = at::empty_like(xc);
+    model::depthwiseConv(xc.data_ptr<float>(), xc.size(0), xc.size(1), dt.neighbours.data_ptr<std::int32_t>(),
+                         wc.data_ptr<float>(), out.data_ptr<float>());
+    return out;
+  }
   // Slot by slot: (N, C) buffers stay cache-sized instead of one (N, 27, C) gather.
   const auto xz = withZeroRow(x);
   auto out = xz.index_select(0, dt.neighbours_t[0]) * w[0];
@@ -163,9 +137,9 @@ at::Tensor OctreeDWConvImpl::forward(const at::Tensor& x, const DepthTables& dt)
   return out;
 }
 
-ConvNormImpl::ConvNormImpl(int kdim, int in, int out, bool bias, bool relu_) : relu(relu_) {
-  conv = register_module("conv", OctreeConv(kdim, in, out, bias));
-  norm = register_module("norm", layerNorm(out));
+ConvNormImpl::ConvNormImpl(const ConvNormSpec& spec) : relu(spec.relu) {
+  conv = register_module("conv", OctreeConv(spec.conv));
+  norm = register_module("norm", LayerNorm(spec.norm));
 }
 
 at::Tensor ConvNormImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
@@ -173,55 +147,44 @@ at::Tensor ConvNormImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
   return relu ? at::relu(y) : y;
 }
 
-CpeImpl::CpeImpl(int channels) {
-  conv = register_module("conv", OctreeDWConv(channels));
-  norm = register_module("norm", layerNorm(channels));
+CpeImpl::CpeImpl(const CpeSpec& spec) {
+  conv = register_module("conv", OctreeDWConv(spec.conv));
+  norm = register_module("norm", LayerNorm(spec.norm));
 }
 
-at::Tensor CpeImpl::forward(const at::Tensor& x, const DepthTables& dt, const at::Tensor& skip) {
+at::Tensor CpeImpl::forward(const at::Tensor& x, const TensorDepthTables& dt, const at::Tensor& skip) {
   return norm->forwardAdd(conv->forward(x, dt), skip);
 }
 
-MlpImpl::MlpImpl(int in, int hidden, int out) {
-  fc1 = register_module("fc1", Linear(in, hidden));
-  fc2 = register_module("fc2", Linear(hidden, out));
+MlpImpl::MlpImpl(const MlpSpec& spec) {
+  fc1 = register_module("fc1", Linear(spec.fc1));
+  fc2 = register_module("fc2", Linear(spec.fc2));
 }
 
 at::Tensor MlpImpl::forward(const at::Tensor& x, const at::Tensor& skip) {
-  const std::int64_t rows = x.dim() == 2 ? x.size(0) : 0;
-  if (!ownKernels() || rows == 0) {
-    const auto y = fc2->forward(at::gelu(fc1->forward(x)));
-    return skip.defined() ? skip + y : y;
-  }
-  return model::mlp(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, skip);
+  const auto y = fc2->forward(at::gelu(fc1->forward(x)));
+  return skip.defined() ? skip + y : y;
 }
 
-void MlpImpl::addNormedInto(const at::Tensor& x, const LayerNormImpl& norm, const at::Tensor& out) const {
-  model::mlpInto(x, fc1->productWeight(), fc1->bias, fc2->productWeight(), fc2->bias, out, /*accumulate=*/true,
-                 {norm.weight, norm.bias, norm.eps});
-}
+RpeImpl::RpeImpl(int rows, int heads) { rpe_table = register_parameter("rpe_table", at::empty({rows, heads})); }
 
-RpeImpl::RpeImpl(int patch_size, int dilation, int heads) {
-  const int bnd = rpeBound(patch_size, dilation);
-  rpe_table = register_parameter("rpe_table", at::empty({3 * (2 * bnd + 1), heads}));
-}
-
-void RpeImpl::check(const WindowLayout& wl) const {
+void RpeImpl::check(const TensorWindowLayout& wl) const {
   if (rpe_table.size(0) != wl.rpe_rows)
     throw ModelError("RPE table of " + std::to_string(rpe_table.size(0)) + " rows used with a window layout of " +
                      std::to_string(wl.rpe_rows));
 }
 
-void RpeImpl::kernelBias(const WindowLayout& wl, RpeBias& b) const {
+void RpeImpl::kernelBias(const TensorWindowLayout& wl, RpeBias& b) const {
   check(wl);
-  b.table = rpe_table.contiguous();
+  b.table = rpe_table.data_ptr<float>();
+  b.heads = rpe_table.size(1);
   b.xyz = wl.rpe_xyz.data_ptr<std::int64_t>();
   b.rows = wl.rpe_rows;
   b.bound = wl.rpe_bound;
   b.relay = wl.relay;
 }
 
-at::Tensor RpeImpl::forward(const WindowLayout& wl, std::int64_t first, std::int64_t count) {
+at::Tensor RpeImpl::forward(const TensorWindowLayout& wl, std::int64_t first, std::int64_t count) {
   check(wl);
   // Sum of the three per-axis rows per (i, j) as one embedding-bag gather; row of axis a for token pair (i, j):
   // a * R + clamp(xyz_i - xyz_j, -bnd, bnd) + bnd. The relay token's index points at an appended zero row.
@@ -240,21 +203,21 @@ at::Tensor RpeImpl::forward(const WindowLayout& wl, std::int64_t first, std::int
   return bias.view({count, T, T, H}).permute({0, 3, 1, 2});
 }
 
-OctreeAttentionImpl::OctreeAttentionImpl(int dim, int heads_, int patch_size, int dilation) : heads(heads_) {
-  qkv = register_module("qkv", Linear(dim, 3 * dim));
-  proj = register_module("proj", Linear(dim, dim));
-  rpe = register_module("rpe", Rpe(patch_size, dilation, heads));
+OctreeAttentionImpl::OctreeAttentionImpl(const AttentionSpec& spec) : heads(spec.heads) {
+  qkv = register_module("qkv", Linear(spec.qkv));
+  proj = register_module("proj", Linear(spec.proj));
+  rpe = register_module("rpe", Rpe(spec.rpe_rows, spec.heads));
 }
 
-void OctreeAttentionImpl::attend(const WindowLayout& wl,
+void OctreeAttentionImpl::attend(const TensorWindowLayout& wl,
                                  const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
                                  const std::function<void(std::int64_t, std::int64_t, const at::Tensor&)>& emit) {
   const std::int64_t T = wl.length, nw = wl.num_windows, dil = wl.dilation;
   // Logits/bias chunks are sized by chunk_bytes; the qkv and proj GEMMs get ~2048 rows per call at the default
   // (chunk_bytes / 512, at most 2048): 512-row calls cost ~10% of the forward here. Tiny chunk_bytes (tests) make
   // both levels one dilation block. Without autograd the fused kernel keeps no logits: only the GEMM chunks remain.
-  const bool fused = !at::GradMode::is_enabled();
-  const std::int64_t bytes = chunk_bytes.load();
+  const bool fused = !at::GradMode::is_enabled() && rpe->rpe_table.device().is_cpu();
+  const std::int64_t bytes = chunkBytes();
   const std::int64_t fit = std::max<std::int64_t>(1, bytes / (heads * T * T * 4));
   const std::int64_t inner = std::max<std::int64_t>(1, fit / dil) * dil;
   const std::int64_t gemm_rows = std::min<std::int64_t>(2048, bytes / 512);
@@ -274,7 +237,12 @@ void OctreeAttentionImpl::attend(const WindowLayout& wl,
       for (auto l = lo; l < hi; ++l) mask_of[static_cast<std::size_t>(leaky[l] - s)] = l;
       RpeBias chunk = bias;
       chunk.xyz += s * T * 3;
-      emit(s, n, windowAttention(qkv, heads, static_cast<float>(attentionScale(qkv, heads)), &chunk, masks, mask_of));
+      const auto q = qkv.contiguous();
+      const std::int64_t C = q.size(2) / 3;
+      auto out = at::empty({n, T, C}, q.options());
+      windowAttention(q.data_ptr<float>(), n, T, C, heads, static_cast<float>(attentionScale(q, heads)), &chunk,
+                      masks, mask_of, out.data_ptr<float>());
+      emit(s, n, out);
       continue;
     }
     std::vector<at::Tensor> parts;
@@ -295,15 +263,15 @@ void OctreeAttentionImpl::attend(const WindowLayout& wl,
 
 // ---------------------------------------------------------------------------------------------------- blocks
 
-OctFormerBlockImpl::OctFormerBlockImpl(int dim, int heads, int patch_size, int dilation_) : dilation(dilation_) {
-  norm1 = register_module("norm1", layerNorm(dim));
-  attention = register_module("attention", OctreeAttention(dim, heads, patch_size, dilation));
-  norm2 = register_module("norm2", layerNorm(dim));
-  mlp = register_module("mlp", Mlp(dim, 4 * dim, dim));
-  cpe = register_module("cpe", Cpe(dim));
+OctFormerBlockImpl::OctFormerBlockImpl(const AttentionBlockSpec& spec) : dilation(spec.dilation) {
+  norm1 = register_module("norm1", LayerNorm(spec.norm1));
+  attention = register_module("attention", OctreeAttention(spec.attention));
+  norm2 = register_module("norm2", LayerNorm(spec.norm2));
+  mlp = register_module("mlp", Mlp(spec.mlp));
+  cpe = register_module("cpe", Cpe(spec.cpe));
 }
 
-at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const WindowLayout& wl, bool into_x) {
+at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const TensorWindowLayout& wl) {
   const std::int64_t N = x.size(0), C = x.size(1), K = wl.patch, dil = wl.dilation;
   std::vector<at::Tensor> parts;
   // Windows [s, s+n) hold tokens [s*K, (s+n)*K), zero-padded past N (every chunk holds a real token); dilated
@@ -312,7 +280,6 @@ at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const Window
   attention->attend(
       wl,
       [&](std::int64_t s, std::int64_t n) {
-        // norm1 chunk by chunk (no normalised copy of x): a chunk's rows are read here before emit writes them.
         const auto qkv = padRows(attention->qkv->forward(norm1->forward(x.narrow(0, s * K, rows(s, n)))), n * K);
         return dil == 1 ? qkv.view({n, K, 3 * C})
                         : qkv.view({n / dil, K, dil, 3 * C}).transpose(1, 2).reshape({n, K, 3 * C});
@@ -321,23 +288,14 @@ at::Tensor OctFormerBlockImpl::attentionBranch(const at::Tensor& x, const Window
         const auto tokens = (dil == 1 ? o.reshape({n * K, C})
                                       : o.view({n / dil, dil, K, C}).transpose(1, 2).reshape({n * K, C}))
                                 .narrow(0, 0, rows(s, n));
-        if (into_x)  // the chunk's rows were normalised in qkv_of: they may change now
-          attention->proj->addInto(tokens, x.narrow(0, s * K, tokens.size(0)));
-        else
-          parts.push_back(attention->proj->forward(tokens));
+        parts.push_back(attention->proj->forward(tokens));
       });
-  if (into_x) return {};
   return parts.size() == 1 ? parts[0] : at::cat(parts, 0);
 }
 
-at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt) {
-  x = cpe->forward(x, dt, x);  // x + CPE(x): a tensor of this block's own from here on
-  if (foldsResiduals(*this, drop_path)) {
-    attentionBranch(x, wl, /*into_x=*/true);
-    mlp->addNormedInto(x, *norm2, x);
-    return x;
-  }
-  auto a = attentionBranch(x, wl, /*into_x=*/false);
+at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const TensorWindowLayout& wl, const TensorDepthTables& dt) {
+  x = cpe->forward(x, dt, x);  // x + CPE(x)
+  auto a = attentionBranch(x, wl);
   if (is_training() && drop_path > 0.0) {
     const auto rows = rowClouds(dt.batch_count, x.device());
     const auto b = static_cast<std::int64_t>(dt.batch_count.size());
@@ -349,16 +307,16 @@ at::Tensor OctFormerBlockImpl::forward(at::Tensor x, const WindowLayout& wl, con
   return mlp->forward(norm2->forward(x), x);
 }
 
-HosaBlockImpl::HosaBlockImpl(int dim, int heads, int patch_size) {
-  norm1 = register_module("norm1", layerNorm(dim));
-  attention = register_module("attention", OctreeAttention(dim, heads, patch_size, 1));
-  norm2 = register_module("norm2", layerNorm(dim));
-  mlp = register_module("mlp", Mlp(dim, 4 * dim, dim));
-  cpe = register_module("cpe", Cpe(dim));
+HosaBlockImpl::HosaBlockImpl(const AttentionBlockSpec& spec) {
+  norm1 = register_module("norm1", LayerNorm(spec.norm1));
+  attention = register_module("attention", OctreeAttention(spec.attention));
+  norm2 = register_module("norm2", LayerNorm(spec.norm2));
+  mlp = register_module("mlp", Mlp(spec.mlp));
+  cpe = register_module("cpe", Cpe(spec.cpe));
 }
 
 std::pair<at::Tensor, at::Tensor> HosaBlockImpl::attentionBranch(const at::Tensor& x, const at::Tensor& rt,
-                                                                 const WindowLayout& wl, bool into_x) {
+                                                                 const TensorWindowLayout& wl) {
   const std::int64_t N = x.size(0), C = x.size(1), K = wl.patch;
   const auto qkv_rt = attention->qkv->forward(norm1->forward(rt)).unsqueeze(1);
   std::vector<at::Tensor> x_parts, rt_parts;
@@ -371,27 +329,18 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::attentionBranch(const at::Tenso
       },
       [&](std::int64_t s, std::int64_t n, const at::Tensor& o) {
         const auto tokens = o.narrow(1, 1, K).reshape({n * K, C}).narrow(0, 0, rows(s, n));
-        if (into_x)
-          attention->proj->addInto(tokens, x.narrow(0, s * K, tokens.size(0)));
-        else
-          x_parts.push_back(attention->proj->forward(tokens));
+        x_parts.push_back(attention->proj->forward(tokens));
         rt_parts.push_back(attention->proj->forward(o.select(1, 0)));
       });
   auto join = [](std::vector<at::Tensor>& p) { return p.empty() ? at::Tensor() : p.size() == 1 ? p[0] : at::cat(p, 0); };
   return {join(x_parts), join(rt_parts)};
 }
 
-std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
-                                                         const DepthTables& dt) {
-  const WindowLayout& wl = ll.windows;
-  x = cpe->forward(x, dt, x);  // x + CPE(x): a tensor of this block's own from here on
-  if (foldsResiduals(*this, drop_path)) {
-    rt = rt + attentionBranch(x, rt, wl, /*into_x=*/true).second;
-    mlp->addNormedInto(x, *norm2, x);
-    mlp->addNormedInto(rt, *norm2, rt);
-    return {x, rt};
-  }
-  auto [ax, art] = attentionBranch(x, rt, wl, /*into_x=*/false);
+std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tensor rt, const TensorLevelLayout& ll,
+                                                         const TensorDepthTables& dt) {
+  const TensorWindowLayout& wl = ll.windows;
+  x = cpe->forward(x, dt, x);  // x + CPE(x)
+  auto [ax, art] = attentionBranch(x, rt, wl);
   if (is_training() && drop_path > 0.0) {
     // Local tokens and relay tokens of one cloud share its draw per branch, as the official batch ids do.
     const auto b = static_cast<std::int64_t>(dt.batch_count.size());
@@ -414,23 +363,23 @@ std::pair<at::Tensor, at::Tensor> HosaBlockImpl::forward(at::Tensor x, at::Tenso
   return {x, rt};
 }
 
-RtAttentionImpl::RtAttentionImpl(int dim, int heads_) : heads(heads_) {
-  qkv = register_module("qkv", Linear(dim, 3 * dim));
-  proj = register_module("proj", Linear(dim, dim));
+RtAttentionImpl::RtAttentionImpl(const AttentionSpec& spec) : heads(spec.heads) {
+  qkv = register_module("qkv", Linear(spec.qkv));
+  proj = register_module("proj", Linear(spec.proj));
 }
 
 at::Tensor RtAttentionImpl::forward(const at::Tensor& x, const at::Tensor& mask) {
   return proj->forward(attentionCore(qkv->forward(x), heads, mask, at::Tensor(), at::Tensor()));
 }
 
-RtsaBlockImpl::RtsaBlockImpl(int dim, int heads) {
-  norm1 = register_module("norm1", layerNorm(dim));
-  rt_attention = register_module("rt_attention", RtAttention(dim, heads));
-  norm2 = register_module("norm2", layerNorm(dim));
-  mlp = register_module("mlp", Mlp(dim, 4 * dim, dim));
+RtsaBlockImpl::RtsaBlockImpl(const RtsaBlockSpec& spec) {
+  norm1 = register_module("norm1", LayerNorm(spec.norm1));
+  rt_attention = register_module("rt_attention", RtAttention(spec.attention));
+  norm2 = register_module("norm2", LayerNorm(spec.norm2));
+  mlp = register_module("mlp", Mlp(spec.mlp));
 }
 
-at::Tensor RtsaBlockImpl::forward(const at::Tensor& rts, const RtsaLayout& rl) {
+at::Tensor RtsaBlockImpl::forward(const at::Tensor& rts, const TensorRtsaLayout& rl) {
   const std::int64_t C = rts.size(1), B = rl.gather.size(0) / std::max<std::int64_t>(rl.length, 1);
   auto X = withZeroRow(rts).index_select(0, rl.gather).view({B, rl.length, C});
   if (is_training() && drop_path > 0.0) {
@@ -443,27 +392,25 @@ at::Tensor RtsaBlockImpl::forward(const at::Tensor& rts, const RtsaLayout& rl) {
   return X.view({B * rl.length, C}).index_select(0, rl.scatter);
 }
 
-AdapeImpl::AdapeImpl(int dim) { mlp = register_module("mlp", Mlp(9, dim, dim)); }
+AdapeImpl::AdapeImpl(const MlpSpec& spec) { mlp = register_module("mlp", Mlp(spec)); }
 
-RelayTokeniserImpl::RelayTokeniserImpl(int dim) { cpe = register_module("cpe", Cpe(dim)); }
+RelayTokeniserImpl::RelayTokeniserImpl(const CpeSpec& spec) { cpe = register_module("cpe", Cpe(spec)); }
 
 // ---------------------------------------------------------------------------------------------------- stages
 
-PatchEmbedImpl::PatchEmbedImpl(int dim) {
-  // Channel ladder dim/4, dim/2, dim over two stride-2 downsamples (spec §3.1).
-  const int c[3] = {dim / 4, dim / 2, dim};
+PatchEmbedImpl::PatchEmbedImpl(const NetworkStructure& s) {
   convs = register_module("convs", torch::nn::ModuleList());
   downsamples = register_module("downsamples", torch::nn::ModuleList());
-  for (int i = 0; i < 2; ++i) {
-    conv_list.push_back(ConvNorm(27, i == 0 ? 3 : c[i], c[i], false, true));
+  for (std::size_t i = 0; i < s.stem_convs.size(); ++i) {
+    conv_list.push_back(ConvNorm(s.stem_convs[i]));
     convs->push_back(conv_list.back());
-    down_list.push_back(ConvNorm(8, c[i], c[i + 1], false, true));
+    down_list.push_back(ConvNorm(s.stem_downsamples[i]));
     downsamples->push_back(down_list.back());
   }
-  proj = register_module("proj", ConvNorm(27, dim, dim, false, true));
+  proj = register_module("proj", ConvNorm(s.stem_proj));
 }
 
-at::Tensor PatchEmbedImpl::forward(const OctreeContext& ctx) {
+at::Tensor PatchEmbedImpl::forward(const TensorContext& ctx) {
   auto x = ctx.input_feature;
   for (int i = 0; i < 2; ++i) {
     const int d = ctx.depth - i;
@@ -473,51 +420,50 @@ at::Tensor PatchEmbedImpl::forward(const OctreeContext& ctx) {
   return proj->forward(x, ctx.tables.at(ctx.depth - 2).neighbours);
 }
 
-OctFormerStageImpl::OctFormerStageImpl(const ModelConfig& cfg) {
+OctFormerStageImpl::OctFormerStageImpl(const NetworkStructure& s) {
   blocks = register_module("blocks", torch::nn::ModuleList());
-  for (int i = 0; i < cfg.num_blocks[0]; ++i) {
-    block_list.push_back(
-        OctFormerBlock(cfg.channels[0], cfg.num_heads[0], cfg.patch_size, i % 2 == 0 ? 1 : cfg.dilation));
+  for (const auto& spec : s.octformer_blocks) {
+    block_list.push_back(OctFormerBlock(spec));
     blocks->push_back(block_list.back());
   }
 }
 
-HotFormerStageImpl::HotFormerStageImpl(const ModelConfig& cfg) : grad_checkpoint(cfg.grad_checkpoint) {
-  const int dim = cfg.channels[1], heads = cfg.num_heads[1], levels = cfg.num_pyramid_levels;
+HotFormerStageImpl::HotFormerStageImpl(const NetworkStructure& s, bool grad_checkpoint_)
+    : grad_checkpoint(grad_checkpoint_) {
   hosa_blocks = register_module("hosa_blocks", torch::nn::ModuleList());
-  hosa_list.resize(static_cast<std::size_t>(levels));
-  for (int j = 0; j < levels; ++j) {
+  for (const auto& level : s.hosa_blocks) {
     torch::nn::ModuleList per_level;
-    for (int i = 0; i < cfg.num_blocks[1]; ++i) {
-      hosa_list[j].push_back(HosaBlock(dim, heads, cfg.patch_size));
-      per_level->push_back(hosa_list[j].back());
+    hosa_list.emplace_back();
+    for (const auto& spec : level) {
+      hosa_list.back().push_back(HosaBlock(spec));
+      per_level->push_back(hosa_list.back().back());
     }
     hosa_blocks->push_back(per_level);
   }
   rtsa_blocks = register_module("rtsa_blocks", torch::nn::ModuleList());
-  for (int i = 0; i < cfg.num_blocks[1]; ++i) {
-    rtsa_list.push_back(RtsaBlock(dim, heads));
+  for (const auto& spec : s.rtsa_blocks) {
+    rtsa_list.push_back(RtsaBlock(spec));
     rtsa_blocks->push_back(rtsa_list.back());
   }
-  if (cfg.useAdape())
-    rt_adape = register_module("rt_adape", Adape(dim));
+  if (s.adape)
+    rt_adape = register_module("rt_adape", Adape(s.rt_adape));
   else
-    relay_tokeniser = register_module("relay_tokeniser", RelayTokeniser(dim));
+    relay_tokeniser = register_module("relay_tokeniser", RelayTokeniser(s.relay_tokeniser));
   downsamples = register_module("downsamples", torch::nn::ModuleList());
-  for (int j = 0; j + 1 < levels; ++j) {
-    down_list.push_back(ConvNorm(8, dim, dim, true, false));
+  for (const auto& spec : s.level_downsamples) {
+    down_list.push_back(ConvNorm(spec));
     downsamples->push_back(down_list.back());
   }
 }
 
-std::vector<at::Tensor> HotFormerStageImpl::forward(at::Tensor x, const OctreeContext& ctx, Taps* taps) {
+std::vector<at::Tensor> HotFormerStageImpl::forward(at::Tensor x, const TensorContext& ctx, TensorTaps* taps) {
   const std::size_t levels = ctx.levels.size();
   std::vector<at::Tensor> feats(levels), rts(levels);
   std::vector<std::int64_t> rt_counts(levels);
   feats[0] = x;
   for (std::size_t j = 0; j < levels; ++j) {
-    const LevelLayout& ll = ctx.levels[j];
-    const DepthTables& dt = ctx.tables.at(ll.depth);
+    const TensorLevelLayout& ll = ctx.levels[j];
+    const TensorDepthTables& dt = ctx.tables.at(ll.depth);
     // Relay token = mean over the window's tokens of its owner cloud; without ADaPE the mean is of CPE features.
     const auto src = rt_adape ? feats[j] : relay_tokeniser->cpe->forward(feats[j], dt);
     const auto windows = padRows(src, ll.windows.num_padded).view({ll.windows.num_windows, ll.windows.patch, -1});
@@ -562,19 +508,19 @@ std::vector<at::Tensor> HotFormerStageImpl::forward(at::Tensor x, const OctreeCo
   return feats;
 }
 
-BackboneImpl::BackboneImpl(const ModelConfig& cfg)
-    : grad_checkpoint(cfg.grad_checkpoint), stage_depth(cfg.getStageDepth()) {
-  patch_embed = register_module("patch_embed", PatchEmbed(cfg.channels[0]));
+BackboneImpl::BackboneImpl(const NetworkStructure& s, bool grad_checkpoint_)
+    : grad_checkpoint(grad_checkpoint_), stage_depth(s.stage_depth) {
+  patch_embed = register_module("patch_embed", PatchEmbed(s));
   octf_stage = register_module("octf_stage", torch::nn::ModuleList());
-  stage = OctFormerStage(cfg);
+  stage = OctFormerStage(s);
   octf_stage->push_back(stage);
   downsample = register_module("downsample", torch::nn::ModuleList());
-  down = ConvNorm(8, cfg.channels[0], cfg.channels[1], true, false);
+  down = ConvNorm(s.octformer_downsample);
   downsample->push_back(down);
-  hotf_stage = register_module("hotf_stage", HotFormerStage(cfg));
+  hotf_stage = register_module("hotf_stage", HotFormerStage(s, grad_checkpoint_));
 }
 
-std::vector<at::Tensor> BackboneImpl::forward(const OctreeContext& ctx, Taps* taps) {
+std::vector<at::Tensor> BackboneImpl::forward(const TensorContext& ctx, TensorTaps* taps) {
   auto x = patch_embed->forward(ctx);
   if (taps) (*taps)["stem_out"] = x;
   const bool recompute = grad_checkpoint && is_training();
@@ -594,9 +540,11 @@ std::vector<at::Tensor> BackboneImpl::forward(const OctreeContext& ctx, Taps* ta
 
 // ---------------------------------------------------------------------------------------------------- pooling
 
-AdaptivePoolingImpl::AdaptivePoolingImpl(int k, int dim) { query = register_parameter("query", at::empty({k, dim})); }
+AdaptivePoolingImpl::AdaptivePoolingImpl(const PoolingSpec& spec) {
+  query = register_parameter("query", at::empty({spec.k, spec.dim}));
+}
 
-at::Tensor AdaptivePoolingImpl::forward(const at::Tensor& x, const PoolLayout& pl) {
+at::Tensor AdaptivePoolingImpl::forward(const at::Tensor& x, const TensorPoolLayout& pl) {
   const std::int64_t C = x.size(1);
   const auto X = withZeroRow(x).index_select(0, pl.gather).view({-1, pl.length, C});
   auto logits = at::matmul(query, X.transpose(1, 2)) * (1.0 / std::sqrt(static_cast<double>(C)));
@@ -604,20 +552,20 @@ at::Tensor AdaptivePoolingImpl::forward(const at::Tensor& x, const PoolLayout& p
   return at::matmul(at::softmax(logits, -1), X);
 }
 
-MixerLayerImpl::MixerLayerImpl(int dim) {
+MixerLayerImpl::MixerLayerImpl(const MixerLayerSpec& spec) {
   // Indices 0..3 as in the official nn.Sequential (index 2 is the parameter-free GELU).
-  mix = register_module("mix", torch::nn::Sequential(layerNorm(dim), Linear(dim, dim), torch::nn::GELU(),
-                                                     Linear(dim, dim)));
+  mix = register_module("mix", torch::nn::Sequential(LayerNorm(spec.norm), Linear(spec.fc1), torch::nn::GELU(),
+                                                     Linear(spec.fc2)));
 }
 
-MixerImpl::MixerImpl(int dim, int tokens, int out_tokens, int out_dim) {
+MixerImpl::MixerImpl(const MixerSpec& spec) {
   mix = register_module("mix", torch::nn::ModuleList());
-  for (int m = 0; m < 4; ++m) {
-    mix_list.push_back(MixerLayer(dim));
+  for (const auto& layer : spec.layers) {
+    mix_list.push_back(MixerLayer(layer));
     mix->push_back(mix_list.back());
   }
-  row_proj = register_module("row_proj", Linear(dim, out_dim));
-  channel_proj = register_module("channel_proj", Linear(tokens, out_tokens));
+  row_proj = register_module("row_proj", Linear(spec.row_proj));
+  channel_proj = register_module("channel_proj", Linear(spec.channel_proj));
 }
 
 at::Tensor MixerImpl::forward(at::Tensor t) {
@@ -626,20 +574,16 @@ at::Tensor MixerImpl::forward(at::Tensor t) {
   return row_proj->forward(t).flatten(1);
 }
 
-PyramidPoolingImpl::PyramidPoolingImpl(const ModelConfig& cfg) {
+PyramidPoolingImpl::PyramidPoolingImpl(const NetworkStructure& s) {
   attpool = register_module("attpool", torch::nn::ModuleList());
-  int k_sum = 0;
-  for (int k : cfg.k_pooled_tokens) {
-    pool_list.push_back(AdaptivePooling(k, cfg.feature_size));
+  for (const auto& spec : s.pools) {
+    pool_list.push_back(AdaptivePooling(spec));
     attpool->push_back(pool_list.back());
-    k_sum += k;
   }
-  const int k_out = k_sum / 4;
-  descriptor_extractor =
-      register_module("descriptor_extractor", Mixer(cfg.feature_size, k_sum, k_out, cfg.output_dim / k_out));
+  descriptor_extractor = register_module("descriptor_extractor", Mixer(s.mixer));
 }
 
-at::Tensor PyramidPoolingImpl::forward(const std::vector<at::Tensor>& feats, const OctreeContext& ctx, Taps* taps) {
+at::Tensor PyramidPoolingImpl::forward(const std::vector<at::Tensor>& feats, const TensorContext& ctx, TensorTaps* taps) {
   std::vector<at::Tensor> pooled;
   for (std::size_t j = 0; j < feats.size(); ++j) {
     pooled.push_back(pool_list[j]->forward(feats[j], ctx.pool[j]));
@@ -652,23 +596,23 @@ at::Tensor PyramidPoolingImpl::forward(const std::vector<at::Tensor>& feats, con
 
 // ---------------------------------------------------------------------------------------------------- model
 
-HotFormerLocNetImpl::HotFormerLocNetImpl(const ModelConfig& cfg) : config(cfg) {
+HotFormerLocNetImpl::HotFormerLocNetImpl(const ModelConfig& cfg) : config(cfg), structure(describeNetwork(cfg)) {
   config.validate();
   // The official wrappers HOTFormerLoc.backbone (HOTFormer) and .pooling (PoolingWrapper) hold no parameters of
   // their own; they only add the doubled prefixes.
   auto backbone = std::make_shared<torch::nn::Module>();
-  backbone_impl = backbone->register_module("backbone", Backbone(config));
+  backbone_impl = backbone->register_module("backbone", Backbone(structure, config.grad_checkpoint));
   register_module("backbone", backbone);
   auto pooling = std::make_shared<torch::nn::Module>();
-  pooling_impl = pooling->register_module("pooling", PyramidPooling(config));
+  pooling_impl = pooling->register_module("pooling", PyramidPooling(structure));
   register_module("pooling", pooling);
 }
 
-std::vector<at::Tensor> HotFormerLocNetImpl::localFeatures(const OctreeContext& ctx, Taps* taps) {
+std::vector<at::Tensor> HotFormerLocNetImpl::localFeatures(const TensorContext& ctx, TensorTaps* taps) {
   return backbone_impl->forward(ctx, taps);
 }
 
-at::Tensor HotFormerLocNetImpl::forward(const OctreeContext& ctx, Taps* taps) {
+at::Tensor HotFormerLocNetImpl::forward(const TensorContext& ctx, TensorTaps* taps) {
   auto d = pooling_impl->forward(localFeatures(ctx, taps), ctx, taps);
   if (config.normalize_embeddings) d = d / d.norm(2, {1}, true).clamp_min(1e-12);
   if (taps) (*taps)["descriptor"] = d;
@@ -747,16 +691,6 @@ void HotFormerLocNetImpl::loadStateDict(model::StateDict state) {
   for (auto& b : named_buffers(true)) assign(b.key(), b.value());
   for (const auto& nt : state)
     if (!used.count(nt.name)) throw ModelError("state dict has unexpected key '" + nt.name + "'");
-}
-
-void HotFormerLocNetImpl::setLowPrecision(bool bf16) {
-  torch::NoGradGuard no_grad;
-  for (const auto& item : named_modules()) {
-    if (auto* lin = dynamic_cast<LinearImpl*>(item.value().get()))
-      lin->weight_bf16 = lowPrecisionCopy(lin->weight, bf16);
-    else if (auto* conv = dynamic_cast<OctreeConvImpl*>(item.value().get()))
-      conv->weights_bf16 = lowPrecisionCopy(conv->weights.view({-1, conv->weights.size(2)}), bf16);
-  }
 }
 
 StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix) {

@@ -1,10 +1,13 @@
 #pragma once
-/** \file network.h The HOTFormerLoc network as LibTorch modules (spec §3). Module and parameter names mirror the
- *  official nesting literally, so `named_parameters()` equals the official state_dict (spec §4).
+/** \file network.h The HOTFormerLoc network as LibTorch modules (spec §3), for training: the autograd executor of
+ *  the structure of model/network_structure.h, every module built from its spec. Module and parameter names mirror
+ *  the official nesting literally, so `named_parameters()` equals the structure's parameter list and the official
+ *  state_dict (spec §4; tests hold the two equal, and this forward to the inference forward's).
  *
  * Features are (N, C) rows in the octree's (batch, Morton) order. Per-token layers (norms, MLPs, projections) run
  * on real tokens only; only the attention itself sees windows, where padding is masked exactly as in the official
- * code. Everything is differentiable; inference wraps calls in InferenceMode.
+ * code. Everything is differentiable; without autograd (the trainer's no-grad passes) the attention and the
+ * depth-wise convolution run the inference kernels.
  */
 #include <functional>
 #include <map>
@@ -20,44 +23,33 @@
 
 #include <pcl_hfl/model/model_config.h>
 
-#include "model/checkpoint.h"
-#include "model/octree_context.h"
+#include "model/network_structure.h"
+#include "training/checkpoint.h"
+#include "training/tensor_context.h"
 
 namespace pcl_hfl {
 namespace model {
 
 struct RpeBias;  // model/inference_kernels.h
 
-/** Size target of the large temporaries: the attention's qkv and logits and the differentiable convolution's
- *  gathers run in chunks of about this many bytes (default 1 MiB: a lower memory peak and less heap fragmentation
- *  than 4 MiB, and measured as fast); the inference convolution and MLP block their rows themselves
- *  (inference_kernels.h). Results do not depend on it; tests use it to exercise the chunked paths on small inputs. */
-void setChunkBytes(std::int64_t bytes);
-
-/** Optional sink for intermediate tensors, named like the official golden fixtures (e.g. "stem_out"). */
-using Taps = std::map<std::string, at::Tensor>;
+/** Optional sink for intermediate tensors, named like the official golden fixtures (e.g. "stem_out"). The chunk
+ *  sizes of the attention and the convolution follow model::setChunkBytes (model/inference_network.h). */
+using TensorTaps = std::map<std::string, at::Tensor>;
 
 /** nn.Linear with the official parameter names. Parameters start uninitialised: LibTorch's Linear draws Kaiming
  *  weights at construction, 35 M values (~0.4 s) that initialise() or a state dict overwrite anyway. */
 struct LinearImpl : torch::nn::Module {
-  LinearImpl(int in, int out);
+  explicit LinearImpl(const LinearSpec& spec);
   at::Tensor forward(const at::Tensor& x);
-  /** The weights the inference products use: the bf16 copy in bf16 mode, else weight. */
-  const at::Tensor& productWeight() const { return weight_bf16.defined() ? weight_bf16 : weight; }
-  /** out += x @ weight^T + bias into \p out's rows (a narrow of a larger tensor may be given): inference only
-   *  (ownKernels()), where it folds a residual addition into the product. */
-  void addInto(const at::Tensor& x, const at::Tensor& out) const;
   at::Tensor weight, bias;
-  at::Tensor weight_bf16;  ///< bf16 copy of weight when the network runs its products in bf16, else undefined
 };
 TORCH_MODULE(Linear);
 
-/** nn.LayerNorm over the last dimension (the official eps 1e-5) with its parameter names; without autograd the
- *  kernel of inference_kernels.h (rows over the threads; LibTorch's runs on one thread beside OpenBLAS). */
+/** nn.LayerNorm over the last dimension (the official eps 1e-5) with its parameter names. */
 struct LayerNormImpl : torch::nn::Module {
-  explicit LayerNormImpl(int dim);
+  explicit LayerNormImpl(const LayerNormSpec& spec);
   at::Tensor forward(const at::Tensor& x) { return forwardAdd(x, at::Tensor()); }
-  /** skip + LayerNorm(x) (one pass without autograd); LayerNorm(x) when \p skip is undefined. */
+  /** skip + LayerNorm(x); LayerNorm(x) when \p skip is undefined. */
   at::Tensor forwardAdd(const at::Tensor& x, const at::Tensor& skip);
   at::Tensor weight, bias;
   double eps = 1e-5;
@@ -66,25 +58,24 @@ TORCH_MODULE(LayerNorm);
 
 /** ocnn OctreeConv: out[n] = sum_k x[idx[n,k]] @ W[k], weights (k, Cin, Cout), optional bias. */
 struct OctreeConvImpl : torch::nn::Module {
-  OctreeConvImpl(int kdim, int in, int out, bool bias);
+  explicit OctreeConvImpl(const ConvSpec& spec);
   /** \param idx (N_out, kdim) rows of x; the value x.size(0) means "missing" (contributes 0). */
   at::Tensor forward(const at::Tensor& x, const at::Tensor& idx);
   at::Tensor weights, bias;
-  at::Tensor weights_bf16;  ///< (k*Cin, Cout) bf16 copy in bf16 mode, else undefined
 };
 TORCH_MODULE(OctreeConv);
 
 /** Depth-wise 3x3x3 octree conv, weights (27, 1, C), no bias. */
 struct OctreeDWConvImpl : torch::nn::Module {
-  explicit OctreeDWConvImpl(int channels);
-  at::Tensor forward(const at::Tensor& x, const DepthTables& dt);
+  explicit OctreeDWConvImpl(const DepthwiseSpec& spec);
+  at::Tensor forward(const at::Tensor& x, const TensorDepthTables& dt);
   at::Tensor weights;
 };
 TORCH_MODULE(OctreeDWConv);
 
 /** OctreeConv + LayerNorm [+ ReLU] (`OctreeConvNormRelu`, and the pyramid downsamples without ReLU). */
 struct ConvNormImpl : torch::nn::Module {
-  ConvNormImpl(int kdim, int in, int out, bool bias, bool relu);
+  explicit ConvNormImpl(const ConvNormSpec& spec);
   at::Tensor forward(const at::Tensor& x, const at::Tensor& idx);
   OctreeConv conv{nullptr};
   LayerNorm norm{nullptr};
@@ -94,47 +85,43 @@ TORCH_MODULE(ConvNorm);
 
 /** Conditional positional encoding: LayerNorm(DWConv(x)), or skip + that. */
 struct CpeImpl : torch::nn::Module {
-  explicit CpeImpl(int channels);
-  at::Tensor forward(const at::Tensor& x, const DepthTables& dt, const at::Tensor& skip = at::Tensor());
+  explicit CpeImpl(const CpeSpec& spec);
+  at::Tensor forward(const at::Tensor& x, const TensorDepthTables& dt, const at::Tensor& skip = at::Tensor());
   OctreeDWConv conv{nullptr};
   LayerNorm norm{nullptr};
 };
 TORCH_MODULE(Cpe);
 
 struct MlpImpl : torch::nn::Module {
-  MlpImpl(int in, int hidden, int out);
-  /** skip + fc2(gelu(fc1(x))) (no skip when undefined); without autograd, rows run in chunks so the 4x-wide hidden
-   *  activation stays small. */
+  explicit MlpImpl(const MlpSpec& spec);
+  /** skip + fc2(gelu(fc1(x))) (no skip when undefined). */
   at::Tensor forward(const at::Tensor& x, const at::Tensor& skip = at::Tensor());
-  /** out += fc2(gelu(fc1(norm(x)))) in \p out's rows (out may be x): inference only (ownKernels()), where the
-   *  residual's rows take it and the LayerNorm \p norm runs block by block. */
-  void addNormedInto(const at::Tensor& x, const LayerNormImpl& norm, const at::Tensor& out) const;
   Linear fc1{nullptr}, fc2{nullptr};
 };
 TORCH_MODULE(Mlp);
 
 /** Relative position bias table (3R, H), R = 2*bnd+1. */
 struct RpeImpl : torch::nn::Module {
-  RpeImpl(int patch_size, int dilation, int heads);
+  RpeImpl(int rows, int heads);
   /** (count, H, T, T) bias of windows [first, first+count) of a layout; relay rows/columns get 0. */
-  at::Tensor forward(const WindowLayout& wl, std::int64_t first, std::int64_t count);
+  at::Tensor forward(const TensorWindowLayout& wl, std::int64_t first, std::int64_t count);
   /** The table as windowAttention reads it, over the layout's windows (valid while \p wl lives). */
-  void kernelBias(const WindowLayout& wl, RpeBias& bias) const;
+  void kernelBias(const TensorWindowLayout& wl, RpeBias& bias) const;
   /** \throws ModelError if the table does not fit the layout's offsets. */
-  void check(const WindowLayout& wl) const;
+  void check(const TensorWindowLayout& wl) const;
   at::Tensor rpe_table;
 };
 TORCH_MODULE(Rpe);
 
 /** Windowed multi-head attention with RPE (`OctreeAttention`), on qkv already windowed. */
 struct OctreeAttentionImpl : torch::nn::Module {
-  OctreeAttentionImpl(int dim, int heads, int patch_size, int dilation);
+  explicit OctreeAttentionImpl(const AttentionSpec& spec);
   /** Attention core with mask + RPE, chunk of windows by chunk: `qkv_of(first, n)` gives the (n, T, 3C) qkv of
    *  windows [first, first + n), `emit(first, n, out)` receives their (n, T, C) outputs before proj. Chunks are
    *  whole blocks of `dilation` windows, so the tokens of a chunk are contiguous rows. Windows are independent:
    *  chunking keeps qkv, logits and bias small (they set the inference memory peak otherwise); logits run in
    *  smaller sub-chunks than the qkv/proj GEMMs. */
-  void attend(const WindowLayout& wl, const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
+  void attend(const TensorWindowLayout& wl, const std::function<at::Tensor(std::int64_t, std::int64_t)>& qkv_of,
               const std::function<void(std::int64_t, std::int64_t, const at::Tensor&)>& emit);
   Linear qkv{nullptr}, proj{nullptr};
   Rpe rpe{nullptr};
@@ -144,11 +131,10 @@ TORCH_MODULE(OctreeAttention);
 
 /** OctFormer block (CPE, windowed attention with RPE, MLP) on the stage depth. */
 struct OctFormerBlockImpl : torch::nn::Module {
-  OctFormerBlockImpl(int dim, int heads, int patch_size, int dilation);
-  at::Tensor forward(at::Tensor x, const WindowLayout& wl, const DepthTables& dt);
-  /** proj(attention(norm1(x))) over the (dilated) windows; with \p into_x (inference) added into x's rows instead,
-   *  and undefined returned. */
-  at::Tensor attentionBranch(const at::Tensor& x, const WindowLayout& wl, bool into_x);
+  explicit OctFormerBlockImpl(const AttentionBlockSpec& spec);
+  at::Tensor forward(at::Tensor x, const TensorWindowLayout& wl, const TensorDepthTables& dt);
+  /** proj(attention(norm1(x))) over the (dilated) windows. */
+  at::Tensor attentionBranch(const at::Tensor& x, const TensorWindowLayout& wl);
   LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
   LayerNorm norm2{nullptr};
@@ -161,14 +147,13 @@ TORCH_MODULE(OctFormerBlock);
 
 /** H-OSA: an OctFormer-style block over windows with their relay token in front. Same parameter names. */
 struct HosaBlockImpl : torch::nn::Module {
-  HosaBlockImpl(int dim, int heads, int patch_size);
+  explicit HosaBlockImpl(const AttentionBlockSpec& spec);
   /** \return (local features (N, C), relay tokens (num_windows, C)). */
-  std::pair<at::Tensor, at::Tensor> forward(at::Tensor x, at::Tensor rt, const LevelLayout& ll,
-                                            const DepthTables& dt);
-  /** (proj of the local tokens' attention output, proj of the relay tokens'); with \p into_x (inference) the local
-   *  tokens' is added into x's rows instead and the first of the pair is undefined. */
-  std::pair<at::Tensor, at::Tensor> attentionBranch(const at::Tensor& x, const at::Tensor& rt, const WindowLayout& wl,
-                                                    bool into_x);
+  std::pair<at::Tensor, at::Tensor> forward(at::Tensor x, at::Tensor rt, const TensorLevelLayout& ll,
+                                            const TensorDepthTables& dt);
+  /** (proj of the local tokens' attention output, proj of the relay tokens'). */
+  std::pair<at::Tensor, at::Tensor> attentionBranch(const at::Tensor& x, const at::Tensor& rt,
+                                                    const TensorWindowLayout& wl);
   LayerNorm norm1{nullptr};
   OctreeAttention attention{nullptr};
   LayerNorm norm2{nullptr};
@@ -180,7 +165,7 @@ TORCH_MODULE(HosaBlock);
 
 /** Plain multi-head self-attention over the relay tokens of each cloud (`RTAttention`). */
 struct RtAttentionImpl : torch::nn::Module {
-  RtAttentionImpl(int dim, int heads);
+  explicit RtAttentionImpl(const AttentionSpec& spec);
   at::Tensor forward(const at::Tensor& x, const at::Tensor& mask);
   Linear qkv{nullptr}, proj{nullptr};
   int heads;
@@ -189,8 +174,8 @@ TORCH_MODULE(RtAttention);
 
 /** RTSA block over the relay tokens of all levels (rows concatenated level after level). */
 struct RtsaBlockImpl : torch::nn::Module {
-  RtsaBlockImpl(int dim, int heads);
-  at::Tensor forward(const at::Tensor& rts, const RtsaLayout& rl);
+  explicit RtsaBlockImpl(const RtsaBlockSpec& spec);
+  at::Tensor forward(const at::Tensor& rts, const TensorRtsaLayout& rl);
   LayerNorm norm1{nullptr};
   RtAttention rt_attention{nullptr};
   LayerNorm norm2{nullptr};
@@ -201,7 +186,7 @@ TORCH_MODULE(RtsaBlock);
 
 /** ADaPE: relay-token offset from the window statistics (9 -> C -> C). */
 struct AdapeImpl : torch::nn::Module {
-  explicit AdapeImpl(int dim);
+  explicit AdapeImpl(const MlpSpec& spec);
   at::Tensor forward(const at::Tensor& stats) { return mlp->forward(stats); }
   Mlp mlp{nullptr};
 };
@@ -209,14 +194,14 @@ TORCH_MODULE(Adape);
 
 /** Relay-token CPE used instead of ADaPE (Wild-Places). */
 struct RelayTokeniserImpl : torch::nn::Module {
-  explicit RelayTokeniserImpl(int dim);
+  explicit RelayTokeniserImpl(const CpeSpec& spec);
   Cpe cpe{nullptr};
 };
 TORCH_MODULE(RelayTokeniser);
 
 struct PatchEmbedImpl : torch::nn::Module {
-  explicit PatchEmbedImpl(int dim);
-  at::Tensor forward(const OctreeContext& ctx);
+  explicit PatchEmbedImpl(const NetworkStructure& s);
+  at::Tensor forward(const TensorContext& ctx);
   torch::nn::ModuleList convs{nullptr}, downsamples{nullptr};
   ConvNorm proj{nullptr};
   std::vector<ConvNorm> conv_list, down_list;
@@ -224,16 +209,16 @@ struct PatchEmbedImpl : torch::nn::Module {
 TORCH_MODULE(PatchEmbed);
 
 struct OctFormerStageImpl : torch::nn::Module {
-  explicit OctFormerStageImpl(const ModelConfig& cfg);
+  explicit OctFormerStageImpl(const NetworkStructure& s);
   torch::nn::ModuleList blocks{nullptr};
   std::vector<OctFormerBlock> block_list;
 };
 TORCH_MODULE(OctFormerStage);
 
 struct HotFormerStageImpl : torch::nn::Module {
-  explicit HotFormerStageImpl(const ModelConfig& cfg);
+  HotFormerStageImpl(const NetworkStructure& s, bool grad_checkpoint);
   /** \param x finest pyramid level features (N, C). \return local features of every level. */
-  std::vector<at::Tensor> forward(at::Tensor x, const OctreeContext& ctx, Taps* taps);
+  std::vector<at::Tensor> forward(at::Tensor x, const TensorContext& ctx, TensorTaps* taps);
   torch::nn::ModuleList hosa_blocks{nullptr}, rtsa_blocks{nullptr}, downsamples{nullptr};
   Adape rt_adape{nullptr};
   RelayTokeniser relay_tokeniser{nullptr};
@@ -246,8 +231,8 @@ TORCH_MODULE(HotFormerStage);
 
 /** HOTFormerBase: stem, OctFormer stage, downsample, HOTFormer stage. */
 struct BackboneImpl : torch::nn::Module {
-  explicit BackboneImpl(const ModelConfig& cfg);
-  std::vector<at::Tensor> forward(const OctreeContext& ctx, Taps* taps);
+  BackboneImpl(const NetworkStructure& s, bool grad_checkpoint);
+  std::vector<at::Tensor> forward(const TensorContext& ctx, TensorTaps* taps);
   PatchEmbed patch_embed{nullptr};
   torch::nn::ModuleList octf_stage{nullptr}, downsample{nullptr};
   HotFormerStage hotf_stage{nullptr};
@@ -260,21 +245,21 @@ TORCH_MODULE(Backbone);
 
 /** Learnable-query single-head attention pooling without projections. */
 struct AdaptivePoolingImpl : torch::nn::Module {
-  AdaptivePoolingImpl(int k, int dim);
-  at::Tensor forward(const at::Tensor& x, const PoolLayout& pl);
+  explicit AdaptivePoolingImpl(const PoolingSpec& spec);
+  at::Tensor forward(const at::Tensor& x, const TensorPoolLayout& pl);
   at::Tensor query;
 };
 TORCH_MODULE(AdaptivePooling);
 
 struct MixerLayerImpl : torch::nn::Module {
-  explicit MixerLayerImpl(int dim);
+  explicit MixerLayerImpl(const MixerLayerSpec& spec);
   torch::nn::Sequential mix{nullptr};
 };
 TORCH_MODULE(MixerLayer);
 
 /** Token mixer (`descriptor_extractor`): 4 residual MLPs, token projection, channel projection, flatten. */
 struct MixerImpl : torch::nn::Module {
-  MixerImpl(int dim, int tokens, int out_tokens, int out_dim);
+  explicit MixerImpl(const MixerSpec& spec);
   at::Tensor forward(at::Tensor t);
   torch::nn::ModuleList mix{nullptr};
   Linear row_proj{nullptr}, channel_proj{nullptr};
@@ -283,8 +268,8 @@ struct MixerImpl : torch::nn::Module {
 TORCH_MODULE(Mixer);
 
 struct PyramidPoolingImpl : torch::nn::Module {
-  explicit PyramidPoolingImpl(const ModelConfig& cfg);
-  at::Tensor forward(const std::vector<at::Tensor>& feats, const OctreeContext& ctx, Taps* taps);
+  explicit PyramidPoolingImpl(const NetworkStructure& s);
+  at::Tensor forward(const std::vector<at::Tensor>& feats, const TensorContext& ctx, TensorTaps* taps);
   torch::nn::ModuleList attpool{nullptr};
   Mixer descriptor_extractor{nullptr};
   std::vector<AdaptivePooling> pool_list;
@@ -295,9 +280,9 @@ TORCH_MODULE(PyramidPooling);
 struct HotFormerLocNetImpl : torch::nn::Module {
   explicit HotFormerLocNetImpl(const ModelConfig& cfg);
   /** Local features of every pyramid level (finest first). */
-  std::vector<at::Tensor> localFeatures(const OctreeContext& ctx, Taps* taps = nullptr);
+  std::vector<at::Tensor> localFeatures(const TensorContext& ctx, TensorTaps* taps = nullptr);
   /** (B, output_dim) descriptors, L2-normalised if the config says so. */
-  at::Tensor forward(const OctreeContext& ctx, Taps* taps = nullptr);
+  at::Tensor forward(const TensorContext& ctx, TensorTaps* taps = nullptr);
 
   /** Stochastic depth for training (spec §5.7, `OctreeDropPath`): rates linspace(0, config.drop_path, blocks) over
    *  the OctFormer blocks then the HOTFormer iterations (shared by an iteration's RTSA and H-OSA blocks); each
@@ -311,11 +296,9 @@ struct HotFormerLocNetImpl : torch::nn::Module {
   /** Strict load: every parameter must be present with its shape, and no other key may exist.
    *  \throws ModelError naming the first offending key. */
   void loadStateDict(model::StateDict state);
-  /** bf16 matrix products (linear layers and octree convolutions, bf16 weight copies, float32 accumulation and
-   *  everything else float32) or float32 throughout. Inference only. */
-  void setLowPrecision(bool bf16);
 
   ModelConfig config;
+  NetworkStructure structure;
   Backbone backbone_impl{nullptr};
   PyramidPooling pooling_impl{nullptr};
 };

@@ -19,8 +19,8 @@
 #include <pcl_hfl/training/batch_sampler.h>
 
 #include "io/torch_archive.h"
-#include "model/checkpoint.h"
-#include "model/network.h"
+#include "training/checkpoint.h"
+#include "training/network.h"
 #include "training/adam.h"
 #include "training/cloud_store.h"
 #include "training/training_record.h"

@@ -10,7 +10,7 @@ void move(at::Tensor& t, const at::Device& d) {
   if (t.defined() && t.device() != d) t = t.to(d);
 }
 
-void move(model::WindowLayout& wl, const at::Device& d) {
+void move(model::TensorWindowLayout& wl, const at::Device& d) {
   move(wl.rpe_xyz, d);
   move(wl.leaky, d);
   move(wl.leaky_mask, d);
@@ -18,7 +18,7 @@ void move(model::WindowLayout& wl, const at::Device& d) {
 
 }  // namespace
 
-void moveToDevice(model::OctreeContext& ctx, const at::Device& d) {
+void moveToDevice(model::TensorContext& ctx, const at::Device& d) {
   if (d.is_cpu()) return;
   move(ctx.input_feature, d);
   for (auto& kv : ctx.tables) {
@@ -41,11 +41,11 @@ void moveToDevice(model::OctreeContext& ctx, const at::Device& d) {
   }
 }
 
-model::OctreeContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
+model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
                                        const at::Device& device) {
   Octree octree(config.octree_depth);
   octree.build(clouds);
-  auto ctx = model::buildOctreeContext(octree, config);
+  auto ctx = model::buildTensorContext(octree, config);
   moveToDevice(ctx, device);
   return ctx;
 }

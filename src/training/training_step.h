@@ -7,17 +7,17 @@
 
 #include <pcl_hfl/octree/octree.h>
 
-#include "model/network.h"
+#include "training/network.h"
 
 namespace pcl_hfl {
 namespace training {
 
 /** Every tensor of an octree context moved to \p device (a no-op on the CPU). */
-void moveToDevice(model::OctreeContext& ctx, const at::Device& device);
+void moveToDevice(model::TensorContext& ctx, const at::Device& device);
 
 /** The network's input for one sub-batch: its merged octree as tensors on \p device. Clouds must already be
  *  prepared (in the octree frame, cylindrical if the config says so). */
-model::OctreeContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
+model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
                                        const at::Device& device);
 
 /** Loss of the whole batch from its (B, D) descriptors. */

@@ -16,8 +16,8 @@ struct ModelCost {
 /** \throws InvalidInputError if the octree's depth differs from the config's. */
 ModelCost estimateModelCost(const ModelConfig& config, const Octree& octree);
 
-/** Measured float32 matrix-product rate of this machine through LibTorch/BLAS with the current thread setting,
- *  GFLOP/s (median of a few n x n products). */
+/** Measured float32 matrix-product rate of the inference forward's products (oneDNN, rows over the threads of
+ *  pcl_hfl::getNumThreads()), GFLOP/s (median of a few n x n products). */
 double measureGemmGflops(int n = 1024);
 
 }  // namespace pcl_hfl

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include <pcl_hfl/filters/rotation.h>
 #include <pcl_hfl/point_matrix.h>
 
 namespace pcl_hfl {
@@ -24,13 +25,6 @@ struct AugmentationOptions {
   double set_rotation_deg = 5.0;  ///< set_mode 1
   double flip_x = 0.25, flip_y = 0.25;
 };
-
-/** Rotation by \p theta radians about z, applied as the official `p @ R` (R = expm(theta * skew(z))). */
-void rotateAboutZ(PointMatrix& points, double theta);
-
-/** \p n yaws drawn uniformly from [-pi, pi) by a generator seeded with \p seed, in order: item i always gets the i-th
- *  draw, so every validation (or a run on the same list) turns each item by the same yaw again. */
-std::vector<double> seededYaws(std::size_t n, std::uint64_t seed);
 
 class Augmenter {
  public:

@@ -1,0 +1,132 @@
+#include "model/network_weights.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <sstream>
+#include <unordered_set>
+
+#include <pcl_hfl/exceptions.h>
+
+namespace pcl_hfl {
+namespace model {
+namespace {
+
+std::string shapeString(const std::vector<std::int64_t>& s) {
+  std::ostringstream os;
+  os << "(";
+  for (std::size_t i = 0; i < s.size(); ++i) os << (i ? ", " : "") << s[i];
+  os << ")";
+  return os.str();
+}
+
+/** Uniform and normal draws defined here (not by the standard library's distributions, whose algorithms differ
+ *  between implementations), so seeded random weights are the same everywhere. */
+class Draws {
+ public:
+  explicit Draws(std::uint64_t seed) : engine_(seed) {}
+  /** U[0, 1) with 53 random bits. */
+  double uniform() { return static_cast<double>(engine_() >> 11) * (1.0 / 9007199254740992.0); }
+  double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
+  /** N(0, 1) by Box-Muller (one value per pair of draws). */
+  double normal() {
+    const double u1 = 1.0 - uniform(), u2 = uniform();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2);
+  }
+
+ private:
+  std::mt19937_64 engine_;
+};
+
+}  // namespace
+
+NetworkWeights NetworkWeights::fromStateDict(const NetworkStructure& structure, ArrayStateDict state) {
+  NetworkWeights w;
+  w.params_ = structure.parameters();
+  std::unordered_map<std::string, NamedArray*> by_name;
+  for (auto& nt : state)
+    if (!by_name.emplace(nt.name, &nt).second) throw ModelError("state dict repeats key '" + nt.name + "'");
+  std::size_t total = 0;
+  for (const auto& p : w.params_) {
+    const auto it = by_name.find(p.name);
+    if (it == by_name.end()) throw ModelError("state dict lacks key '" + p.name + "'");
+    if (it->second->array.shape != p.shape)
+      throw ModelError("state dict key '" + p.name + "' has shape " + shapeString(it->second->array.shape) +
+                       ", the model expects " + shapeString(p.shape));
+    w.offset_.emplace(p.name, total);
+    total += static_cast<std::size_t>(p.numel());
+  }
+  if (by_name.size() != w.params_.size())
+    for (const auto& nt : state)
+      if (!w.offset_.count(nt.name)) throw ModelError("state dict has unexpected key '" + nt.name + "'");
+  w.values_ = std::shared_ptr<float[]>(new float[total > 0 ? total : 1]);  // uninitialised: every value is written
+  for (const auto& p : w.params_) {
+    NamedArray& src = *by_name.at(p.name);
+    copyAsFloat32(src.array, w.values_.get() + w.offset_.at(p.name), "state dict key '" + p.name + "'");
+    src.array = io::NdArray();  // loaded arrays may live in the file's mapping: give their pages back one by one
+  }
+  return w;
+}
+
+NetworkWeights NetworkWeights::random(const NetworkStructure& structure, std::uint64_t seed) {
+  NetworkWeights w;
+  w.params_ = structure.parameters();
+  std::size_t total = 0;
+  for (const auto& p : w.params_) {
+    w.offset_.emplace(p.name, total);
+    total += static_cast<std::size_t>(p.numel());
+  }
+  w.values_ = std::shared_ptr<float[]>(new float[total > 0 ? total : 1]);  // uninitialised: every value is written
+  Draws draws(seed);
+  std::int64_t linear_in = 1;  // a default-initialised bias takes its weight's bound
+  for (const auto& p : w.params_) {
+    float* v = w.values_.get() + w.offset_.at(p.name);
+    const std::int64_t n = p.numel();
+    auto fill = [&](auto draw) {
+      for (std::int64_t i = 0; i < n; ++i) v[i] = static_cast<float>(draw());
+    };
+    switch (p.init) {
+      case Init::kZeros: fill([] { return 0.0; }); break;
+      case Init::kOnes: fill([] { return 1.0; }); break;
+      case Init::kTruncNormal002: fill([&] { return std::min(2.0, std::max(-2.0, 0.02 * draws.normal())); }); break;
+      case Init::kNormal: fill([&] { return draws.normal(); }); break;
+      case Init::kXavierConv:
+      case Init::kXavierDepthwise: {
+        // ocnn's Xavier-uniform over (k, Cin, Cout); the depth-wise (27, 1, C) weights: fan_in 27, fan_out 27*C.
+        const double k = static_cast<double>(p.shape[0]);
+        const double fan_in = p.init == Init::kXavierConv ? k * p.shape[1] : k;
+        const double fan_out = k * p.shape[2];
+        const double a = std::sqrt(3.0) * std::sqrt(2.0 / (fan_in + fan_out));
+        fill([&] { return draws.uniform(-a, a); });
+        break;
+      }
+      case Init::kDefaultLinear: {
+        if (p.shape.size() == 2) linear_in = p.shape[1];
+        const double bound = 1.0 / std::sqrt(static_cast<double>(linear_in));
+        fill([&] { return draws.uniform(-bound, bound); });
+        break;
+      }
+    }
+  }
+  return w;
+}
+
+const float* NetworkWeights::get(const std::string& name) const {
+  const auto it = offset_.find(name);
+  if (it == offset_.end()) throw ModelError("the network has no weight '" + name + "'");
+  return values_.get() + it->second;
+}
+
+ArrayStateDict NetworkWeights::toStateDict() const {
+  // One storage per tensor, as torch.save writes a state dict of separate parameters.
+  ArrayStateDict sd;
+  for (const auto& p : params_) {
+    const float* data = get(p.name);
+    sd.push_back({p.name, io::NdArray::fromBytes(io::ScalarType::kFloat32, p.shape, data,
+                                                 static_cast<std::size_t>(p.numel()) * sizeof(float))});
+  }
+  return sd;
+}
+
+}  // namespace model
+}  // namespace pcl_hfl
