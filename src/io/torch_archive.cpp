@@ -9,18 +9,6 @@
 namespace pcl_hfl {
 namespace io {
 
-namespace {
-
-/** Keeps the mapping alive for a storage used in place, and drops its pages from this process when the last array
- *  over it dies (they are re-read from the page cache if touched again). */
-struct MappedPages {
-  std::shared_ptr<const MappedFile> mapping;
-  std::size_t offset = 0, size = 0;
-  ~MappedPages() { mapping->release(offset, size); }
-};
-
-}  // namespace
-
 PickleValue loadTorchArchive(const std::string& path) {
   const ZipArchiveReader zip(path);
   if (zip.has("byteorder") && zip.read("byteorder") != "little")
@@ -37,14 +25,14 @@ PickleValue loadTorchArchive(const std::string& path) {
       throw FormatError("'" + path + "': storage '" + clipped(key) + "' has " + std::to_string(size) + " bytes, expected " +
                         std::to_string(numel) + " elements");
     if (zip.isStored(name)) {
-      const ZipArchiveReader::Span span = zip.stored(name);  // CRC-checked
-      if (span.offset % element == 0) {
-        auto pages = std::make_shared<MappedPages>(MappedPages{zip.mapping(), span.offset, span.size});
-        pages->mapping->release(span.offset, span.size);  // paged back in from the page cache when used
-        return std::make_shared<ArrayStorage>(ArrayStorage{span.data, span.size, dtype, pages});
-      }
+      // pread straight into the storage's heap buffer, then the CRC over it: one copy and no page of the file mapped
+      // into this process (mapped, a 141 MB weights file cost two rounds of page faults and a copy out of the mapping).
+      const std::size_t bytes = static_cast<std::size_t>(size);
+      std::shared_ptr<char[]> buffer(new char[bytes ? bytes : 1]);
+      zip.readStoredInto(name, buffer.get());
+      return std::make_shared<ArrayStorage>(ArrayStorage{buffer.get(), bytes, dtype, std::shared_ptr<void>(buffer, buffer.get())});
     }
-    // Compressed (re-zipped) or unaligned records: into the heap.
+    // Compressed (re-zipped) records: inflated into the heap.
     const std::string bytes = zip.read(name);
     const NdArray flat = NdArray::fromBytes(dtype, {numel}, bytes.data(), bytes.size());
     return flat.storage;

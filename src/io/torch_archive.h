@@ -10,10 +10,9 @@ namespace pcl_hfl {
 namespace io {
 
 /** Reads a torch.save archive (any top folder name) and unpickles its data.pkl, reading each tensor storage once
- *  (tensors that share a storage in the file share it in memory). Every record's CRC-32 is verified. Storages stored
- *  uncompressed (all that torch.save writes) are used in place from a copy-on-write mapping of the file: no heap
- *  copy, writes stay private, and pages return to the system as the arrays die. Copy arrays you keep for long (as
- *  loading into a model does): a file truncated in place while mapped would fault on access.
+ *  (tensors that share a storage in the file share it in memory). Every record's CRC-32 is verified. Each storage is
+ *  read (pread, not mapped) into a heap buffer of its own, which lives as long as the arrays over it: they may be
+ *  kept (the network's weights use float32 ones in place), and the file may change afterwards.
  *  \throws IOError if the file cannot be read, FormatError if it is not a torch archive, is truncated or corrupt,
  *  or uses an opcode/global outside the whitelist. */
 PickleValue loadTorchArchive(const std::string& path);

@@ -129,6 +129,16 @@ ZipArchiveReader::Span ZipArchiveReader::stored(const std::string& name) const {
   return s;
 }
 
+void ZipArchiveReader::readStoredInto(const std::string& name, void* out) const {
+  const Entry& e = entry(name);
+  if (e.method != 0) bad("record '" + clipped(name) + "' is compressed");
+  if (e.compressed_size != e.size) bad("record '" + clipped(name) + "' has two sizes");
+  const std::uint64_t begin = dataOffset(name, e);
+  mapping_->readAt(static_cast<std::size_t>(begin), static_cast<std::size_t>(e.size), out);
+  if (!codec::checksumMatches(codec::crc32(static_cast<const char*>(out), static_cast<std::size_t>(e.size)), e.crc))
+    bad("record '" + clipped(name) + "' fails its CRC check");
+}
+
 std::string ZipArchiveReader::read(const std::string& name) const {
   const Entry& e = entry(name);
   if (e.method == 0) {

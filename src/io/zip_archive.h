@@ -44,6 +44,9 @@ class ZipArchiveReader {
   Span stored(const std::string& name) const;
   /** A record's bytes, inflated when compressed, CRC-checked. \throws FormatError. */
   std::string read(const std::string& name) const;
+  /** A stored record's size(name) bytes copied into \p out with pread (not through the mapping: no page of it is
+   *  mapped into this process), then CRC-checked. \throws FormatError as stored(), IOError if the read fails. */
+  void readStoredInto(const std::string& name, void* out) const;
 
   /** The file mapping: keep it alive as long as spans are used. */
   const std::shared_ptr<const MappedFile>& mapping() const { return mapping_; }

@@ -8,6 +8,8 @@
 #include <atomic>
 #include <mutex>
 
+#include <omp.h>
+
 #include "threading_listeners.h"
 
 namespace pcl_hfl {
@@ -32,7 +34,8 @@ int g_saved_blas_threads = 0;
 
 int kernelThreads() { return g_scope_depth > 0 || !g_blas_has_threads ? g_threads.load() : 1; }
 
-InferenceThreadScope::InferenceThreadScope() {
+InferenceThreadScope::InferenceThreadScope() : saved_omp_threads_(omp_get_max_threads()) {
+  omp_set_num_threads(1);
   std::lock_guard<std::mutex> lock(g_scope_mutex);
   if (g_scope_depth.fetch_add(1) > 0) return;
   g_saved_blas_threads = pcl_hfl::detail::blasThreads();
@@ -40,6 +43,7 @@ InferenceThreadScope::InferenceThreadScope() {
 }
 
 InferenceThreadScope::~InferenceThreadScope() {
+  omp_set_num_threads(saved_omp_threads_);
   std::lock_guard<std::mutex> lock(g_scope_mutex);
   if (g_scope_depth.fetch_sub(1) > 1) return;
   if (g_saved_blas_threads > 1) pcl_hfl::detail::setBlasThreads(g_saved_blas_threads);

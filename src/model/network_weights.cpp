@@ -46,25 +46,37 @@ NetworkWeights NetworkWeights::fromStateDict(const NetworkStructure& structure, 
   std::unordered_map<std::string, NamedArray*> by_name;
   for (auto& nt : state)
     if (!by_name.emplace(nt.name, &nt).second) throw ModelError("state dict repeats key '" + nt.name + "'");
-  std::size_t total = 0;
+  std::size_t to_convert = 0;
   for (const auto& p : w.params_) {
     const auto it = by_name.find(p.name);
     if (it == by_name.end()) throw ModelError("state dict lacks key '" + p.name + "'");
-    if (it->second->array.shape != p.shape)
-      throw ModelError("state dict key '" + p.name + "' has shape " + shapeString(it->second->array.shape) +
-                       ", the model expects " + shapeString(p.shape));
-    w.offset_.emplace(p.name, total);
-    total += static_cast<std::size_t>(p.numel());
+    const io::NdArray& a = it->second->array;
+    if (a.shape != p.shape)
+      throw ModelError("state dict key '" + p.name + "' has shape " + shapeString(a.shape) + ", the model expects " +
+                       shapeString(p.shape));
+    if (!(a.dtype() == io::ScalarType::kFloat32 && isContiguous(a))) to_convert += static_cast<std::size_t>(p.numel());
   }
-  if (by_name.size() != w.params_.size())
+  if (by_name.size() != w.params_.size()) {  // every parameter is there: the others are extra
+    std::unordered_set<std::string> names;
+    for (const auto& p : w.params_) names.insert(p.name);
     for (const auto& nt : state)
-      if (!w.offset_.count(nt.name)) throw ModelError("state dict has unexpected key '" + nt.name + "'");
-  w.values_ = std::shared_ptr<float[]>(new float[total > 0 ? total : 1]);  // uninitialised: every value is written
-  for (const auto& p : w.params_) {
-    NamedArray& src = *by_name.at(p.name);
-    copyAsFloat32(src.array, w.values_.get() + w.offset_.at(p.name), "state dict key '" + p.name + "'");
-    src.array = io::NdArray();  // loaded arrays may live in the file's mapping: give their pages back one by one
+      if (!names.count(nt.name)) throw ModelError("state dict has unexpected key '" + nt.name + "'");
   }
+  std::shared_ptr<float[]> converted(new float[to_convert > 0 ? to_convert : 1]);
+  std::size_t next = 0;
+  for (const auto& p : w.params_) {
+    const io::NdArray& a = by_name.at(p.name)->array;
+    if (a.dtype() == io::ScalarType::kFloat32 && isContiguous(a)) {
+      w.values_[p.name] = reinterpret_cast<const float*>(a.storage->data) + a.offset;
+      w.owners_.push_back(a.storage);
+    } else {
+      float* dst = converted.get() + next;
+      copyAsFloat32(a, dst, "state dict key '" + p.name + "'");
+      w.values_[p.name] = dst;
+      next += static_cast<std::size_t>(p.numel());
+    }
+  }
+  w.owners_.push_back(converted);
   return w;
 }
 
@@ -72,16 +84,17 @@ NetworkWeights NetworkWeights::random(const NetworkStructure& structure, std::ui
   NetworkWeights w;
   w.params_ = structure.parameters();
   std::size_t total = 0;
-  for (const auto& p : w.params_) {
-    w.offset_.emplace(p.name, total);
-    total += static_cast<std::size_t>(p.numel());
-  }
-  w.values_ = std::shared_ptr<float[]>(new float[total > 0 ? total : 1]);  // uninitialised: every value is written
+  for (const auto& p : w.params_) total += static_cast<std::size_t>(p.numel());
+  std::shared_ptr<float[]> block(new float[total > 0 ? total : 1]);  // uninitialised: every value is drawn
+  w.owners_.push_back(block);
   Draws draws(seed);
+  std::size_t next = 0;
   std::int64_t linear_in = 1;  // a default-initialised bias takes its weight's bound
   for (const auto& p : w.params_) {
-    float* v = w.values_.get() + w.offset_.at(p.name);
+    float* v = block.get() + next;
+    w.values_[p.name] = v;
     const std::int64_t n = p.numel();
+    next += static_cast<std::size_t>(n);
     auto fill = [&](auto draw) {
       for (std::int64_t i = 0; i < n; ++i) v[i] = static_cast<float>(draw());
     };
@@ -112,9 +125,9 @@ NetworkWeights NetworkWeights::random(const NetworkStructure& structure, std::ui
 }
 
 const float* NetworkWeights::get(const std::string& name) const {
-  const auto it = offset_.find(name);
-  if (it == offset_.end()) throw ModelError("the network has no weight '" + name + "'");
-  return values_.get() + it->second;
+  const auto it = values_.find(name);
+  if (it == values_.end()) throw ModelError("the network has no weight '" + name + "'");
+  return it->second;
 }
 
 ArrayStateDict NetworkWeights::toStateDict() const {

@@ -16,8 +16,8 @@ namespace model {
 class NetworkWeights {
  public:
   /** Strict load: every parameter of \p structure must be present with its shape and a floating-point dtype, and no
-   *  other key may exist. The arrays are copied as float32 one by one and released (their pages may be the file's
-   *  mapping). \throws ModelError naming the first offending key. */
+   *  other key may exist. Contiguous float32 arrays (what torch.save writes) are used in place, keeping their
+   *  storage alive; others are converted to float32 copies. \throws ModelError naming the first offending key. */
   static NetworkWeights fromStateDict(const NetworkStructure& structure, ArrayStateDict state);
   /** Deterministic random weights drawn from \p seed with the official schemes of each parameter (spec §5.7), from
    *  a generator of our own (std::mt19937_64 and Box-Muller): the same on every machine. */
@@ -32,8 +32,8 @@ class NetworkWeights {
 
  private:
   std::vector<ParameterSpec> params_;
-  std::shared_ptr<float[]> values_;  ///< every parameter, in the structure's order
-  std::unordered_map<std::string, std::size_t> offset_;  ///< into values_
+  std::unordered_map<std::string, const float*> values_;  ///< every parameter's float32 values
+  std::vector<std::shared_ptr<const void>> owners_;        ///< what keeps them alive
 };
 
 }  // namespace model

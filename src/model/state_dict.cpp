@@ -121,15 +121,6 @@ void forEachElement(const NdArray& a, const Fn& fn) {
   }
 }
 
-bool isContiguous(const NdArray& a) {
-  std::int64_t expected = 1;
-  for (std::size_t d = a.shape.size(); d-- > 0;) {
-    if (a.shape[d] != 1 && a.strides[d] != expected) return false;
-    expected *= a.shape[d];
-  }
-  return true;
-}
-
 NdArray fromValues(const std::vector<double>& v, ScalarType t, const std::vector<std::int64_t>& shape) {
   const std::size_t n = v.size();
   std::vector<char> bytes(n * io::elementSize(t));
@@ -154,6 +145,15 @@ NdArray fromValues(const std::vector<double>& v, ScalarType t, const std::vector
 }
 
 }  // namespace
+
+bool isContiguous(const NdArray& a) {
+  std::int64_t expected = 1;
+  for (std::size_t d = a.shape.size(); d-- > 0;) {
+    if (a.shape[d] != 1 && a.strides[d] != expected) return false;
+    expected *= a.shape[d];
+  }
+  return true;
+}
 
 std::vector<double> arrayValues(const NdArray& a, const std::string& what) {
   if (!isFloating(a.dtype())) throw ModelError(what + " is not a floating-point tensor");

@@ -49,6 +49,8 @@ ArrayStateDict stateDictFromPickle(const io::PickleValue& v, const std::string& 
  *  \throws InvalidInputError for duplicate names, IOError on write failure. */
 void writeStateDict(const std::string& path, const ArrayStateDict& sd);
 
+/** Whether \p a's elements lie in row-major order without gaps (a view in place of a copy is possible). */
+bool isContiguous(const io::NdArray& a);
 /** The elements of \p a in row-major order of its shape as float64 (any strides). \throws ModelError unless \p a
  *  holds floating-point values. */
 std::vector<double> arrayValues(const io::NdArray& a, const std::string& what);
