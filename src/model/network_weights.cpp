@@ -28,15 +28,33 @@ class Draws {
   /** U[0, 1) with 53 random bits. */
   double uniform() { return static_cast<double>(engine_() >> 11) * (1.0 / 9007199254740992.0); }
   double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
-  /** N(0, 1) by Box-Muller (one value per pair of draws). */
+  /** N(0, 1) by Box-Muller, both values of a pair used. */
   double normal() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
     const double u1 = 1.0 - uniform(), u2 = uniform();
-    return std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2);
+    const double r = std::sqrt(-2.0 * std::log(u1)), t = 6.283185307179586 * u2;
+    spare_ = r * std::sin(t);
+    has_spare_ = true;
+    return r * std::cos(t);
   }
 
  private:
   std::mt19937_64 engine_;
+  double spare_ = 0.0;
+  bool has_spare_ = false;
 };
+
+/** The seed of parameter \p index's own generator (splitmix64 of both): parameters draw independently, so they can
+ *  be drawn in parallel and each one's values do not depend on the others'. */
+std::uint64_t parameterSeed(std::uint64_t seed, std::size_t index) {
+  std::uint64_t z = seed + 0x9e3779b97f4a7c15ULL * (static_cast<std::uint64_t>(index) + 1);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
 
 }  // namespace
 
@@ -83,20 +101,24 @@ NetworkWeights NetworkWeights::fromStateDict(const NetworkStructure& structure, 
 NetworkWeights NetworkWeights::random(const NetworkStructure& structure, std::uint64_t seed) {
   NetworkWeights w;
   w.params_ = structure.parameters();
-  std::size_t total = 0;
-  for (const auto& p : w.params_) total += static_cast<std::size_t>(p.numel());
-  std::shared_ptr<float[]> block(new float[total > 0 ? total : 1]);  // uninitialised: every value is drawn
+  const std::size_t n_params = w.params_.size();
+  std::vector<std::size_t> first(n_params + 1, 0);
+  std::vector<std::int64_t> fan_in(n_params, 1);  // a default-initialised bias takes its weight's bound
+  for (std::size_t i = 0; i < n_params; ++i) {
+    first[i + 1] = first[i] + static_cast<std::size_t>(w.params_[i].numel());
+    const auto& p = w.params_[i];
+    if (p.init == Init::kDefaultLinear) fan_in[i] = p.shape.size() == 2 ? p.shape[1] : fan_in[i - 1];
+  }
+  std::shared_ptr<float[]> block(new float[first.back() > 0 ? first.back() : 1]);  // uninitialised: all drawn
   w.owners_.push_back(block);
-  Draws draws(seed);
-  std::size_t next = 0;
-  std::int64_t linear_in = 1;  // a default-initialised bias takes its weight's bound
-  for (const auto& p : w.params_) {
-    float* v = block.get() + next;
-    w.values_[p.name] = v;
+#pragma omp parallel for schedule(dynamic, 1)
+  for (std::size_t i = 0; i < n_params; ++i) {
+    const ParameterSpec& p = w.params_[i];
+    float* v = block.get() + first[i];
     const std::int64_t n = p.numel();
-    next += static_cast<std::size_t>(n);
+    Draws draws(parameterSeed(seed, i));
     auto fill = [&](auto draw) {
-      for (std::int64_t i = 0; i < n; ++i) v[i] = static_cast<float>(draw());
+      for (std::int64_t k = 0; k < n; ++k) v[k] = static_cast<float>(draw());
     };
     switch (p.init) {
       case Init::kZeros: fill([] { return 0.0; }); break;
@@ -107,20 +129,20 @@ NetworkWeights NetworkWeights::random(const NetworkStructure& structure, std::ui
       case Init::kXavierDepthwise: {
         // ocnn's Xavier-uniform over (k, Cin, Cout); the depth-wise (27, 1, C) weights: fan_in 27, fan_out 27*C.
         const double k = static_cast<double>(p.shape[0]);
-        const double fan_in = p.init == Init::kXavierConv ? k * p.shape[1] : k;
-        const double fan_out = k * p.shape[2];
-        const double a = std::sqrt(3.0) * std::sqrt(2.0 / (fan_in + fan_out));
+        const double fi = p.init == Init::kXavierConv ? k * p.shape[1] : k;
+        const double fo = k * p.shape[2];
+        const double a = std::sqrt(3.0) * std::sqrt(2.0 / (fi + fo));
         fill([&] { return draws.uniform(-a, a); });
         break;
       }
       case Init::kDefaultLinear: {
-        if (p.shape.size() == 2) linear_in = p.shape[1];
-        const double bound = 1.0 / std::sqrt(static_cast<double>(linear_in));
+        const double bound = 1.0 / std::sqrt(static_cast<double>(fan_in[i]));
         fill([&] { return draws.uniform(-bound, bound); });
         break;
       }
     }
   }
+  for (std::size_t i = 0; i < n_params; ++i) w.values_[w.params_[i].name] = block.get() + first[i];
   return w;
 }
 
