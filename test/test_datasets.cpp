@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -144,6 +145,36 @@ TEST(Layouts, EveryLayoutRoundTripsCloudsPosesAndTimes) {
     EXPECT_EQ(m.entries[2].has_orientation, !positions_only);
     EXPECT_EQ(m.entries[2].run, toString(layout));
   }
+}
+
+TEST(Layouts, CloudsCarryTheFieldsTheirEncodingHolds) {
+  TempDir tmp;
+  const PointMatrix pts = (PointMatrix(2, 3) << 1, 2, 3, 4, 5, 6).finished();
+  const std::vector<float> intensity = {7.5f, 8.25f};
+  const std::vector<std::uint8_t> label = {3, 4};
+  io::PcdPointFields fields;
+  fields.intensity = &intensity;
+  // A sequence's PCD takes every field; the PCD reader reads its x y z.
+  SequenceWriter writer(tmp / "seq", SequenceLayout::kSequence);
+  fields.label = &label;
+  const std::string pcd = writer.add(pts, poseAt(1, 2, 0.3), 5.0, fields);
+  writer.finish();
+  EXPECT_EQ(readSequence(tmp / "seq", SequenceLayout::kSequence).loadFrame(0).points, pts);
+  EXPECT_NE(io::readFile(pcd).find("FIELDS x y z intensity label\n"), std::string::npos);
+  // KITTI .bin records: x y z intensity.
+  fields.label = nullptr;
+  writeCloud(tmp / "a.bin", pts, CloudEncoding::kFloat32XYZI, fields);
+  const std::string bytes = io::readFile(tmp / "a.bin");
+  ASSERT_EQ(bytes.size(), 2u * 16u);
+  float i1;
+  std::memcpy(&i1, bytes.data() + 16 + 12, sizeof i1);
+  EXPECT_EQ(i1, 8.25f);
+  EXPECT_EQ(loadCloud(tmp / "a.bin", CloudEncoding::kFloat32XYZI).points, pts);
+  // Fields an encoding cannot hold are refused, not dropped.
+  fields.label = &label;
+  EXPECT_THROW(writeCloud(tmp / "b.bin", pts, CloudEncoding::kFloat32XYZI, fields), InvalidInputError);
+  fields.label = nullptr;
+  EXPECT_THROW(writeCloud(tmp / "c.bin", pts, CloudEncoding::kFloat64XYZ, fields), InvalidInputError);
 }
 
 TEST(Layouts, KittiCalibrationTurnsCameraPosesIntoVelodynePoses) {
@@ -343,7 +374,8 @@ TEST(TiledMap, RetilingStreamsTheMapAndKeepsEveryPoint) {
   }
   EXPECT_EQ(total, w.points.size());
   EXPECT_LT(worst, 1e-3);  // float32 relative to the origin, not to UTM zero
-  EXPECT_FALSE(fs::exists(tmp / "tiles/.spill_0_0.xyz"));
+  for (const auto& e : fs::directory_iterator(tmp / "tiles"))
+    EXPECT_NE(e.path().filename().string().rfind(".spill_", 0), 0u) << "spill files must be removed";
 }
 
 // ---- submaps ------------------------------------------------------------------------------------------------------

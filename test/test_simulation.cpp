@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -18,15 +19,19 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
 
+#include <pcl_hfl/datasets/sequence.h>
+#include <pcl_hfl/datasets/tiled_map.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/io/pcd_writer.h>
 #include <pcl_hfl/simulation/embree_scene.h>
 #include <pcl_hfl/simulation/lidar_simulator.h>
-#include <pcl_hfl/simulation/pcd_output.h>
 #include <pcl_hfl/simulation/platform_motion.h>
 #include <pcl_hfl/simulation/random.h>
 #include <pcl_hfl/simulation/rosette_pattern.h>
 #include <pcl_hfl/simulation/scanner_model.h>
+#include <pcl_hfl/simulation/sequence_writer.h>
 #include <pcl_hfl/simulation/spinning_pattern.h>
 #include <pcl_hfl/simulation/tiled_map_writer.h>
 #include <pcl_hfl/simulation/traversal_planner.h>
@@ -491,30 +496,150 @@ TEST(SimulationPlanner, RunsRevisitTheSamePlaces) {
 
 // ---- writers ----
 
-TEST(SimulationOutput, PcdFilesReadByPclAndTilesIndependentOfBuffering) {
+/** Field \p name of point \p i of a PCL blob, as T. */
+template <typename T>
+T blobValue(const pcl::PCLPointCloud2& blob, std::size_t i, const std::string& name) {
+  for (const auto& f : blob.fields)
+    if (f.name == name) {
+      T v;
+      std::memcpy(&v, &blob.data[i * blob.point_step + f.offset], sizeof v);
+      return v;
+    }
+  ADD_FAILURE() << "no field " << name;
+  return T();
+}
+
+TEST(SimulationOutput, PcdFieldsOfTheLibrarysWriterReadByPclAndByTheLibrarysReader) {
   TempDir tmp;
-  const float xyzi[8] = {1, 2, 3, 4, 5, 6, 7, 8};
-  writeBinaryPcd(tmp / "two.pcd", {{"x"}, {"y"}, {"z"}, {"intensity"}}, xyzi, 2);
-  pcl::PointCloud<pcl::PointXYZI> cloud;
-  ASSERT_EQ(pcl::io::loadPCDFile(tmp / "two.pcd", cloud), 0);
-  ASSERT_EQ(cloud.size(), 2u);
-  EXPECT_EQ(cloud[1].x, 5.0f);
-  EXPECT_EQ(cloud[1].intensity, 8.0f);
-  writeBinaryPcd(tmp / "none.pcd", {{"x"}, {"y"}, {"z"}, {"intensity"}}, xyzi, 0);
-  // Read as a PCLPointCloud2: PCL 1.13's fromPCLPointCloud2<PointT> binds a reference to data[0] of an empty
-  // vector, undefined behaviour that UBSan reports in the sanitizer build.
+  Random rng(2);
+  const std::size_t n = 6;
+  PointMatrix xyz(static_cast<Eigen::Index>(n), 3);
+  std::vector<float> intensity(n), time(n);
+  std::vector<std::uint8_t> label(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    xyz.row(static_cast<Eigen::Index>(i)) << float(rng.uniform(-50, 50)), float(rng.uniform(-50, 50)), float(rng.uniform(0, 9));
+    intensity[i] = float(rng.uniform(0, 255));
+    time[i] = float(rng.uniform(0, 0.1));
+    label[i] = static_cast<std::uint8_t>(rng.below(15));
+  }
+  io::PcdPointFields all;
+  all.intensity = &intensity;
+  all.time = &time;
+  all.label = &label;
+  io::writePointsPCD(tmp / "all.pcd", xyz, all);
+  EXPECT_EQ(io::loadPointsPCD(tmp / "all.pcd").points, xyz);
   pcl::PCLPointCloud2 blob;
+  ASSERT_EQ(pcl::io::loadPCDFile(tmp / "all.pcd", blob), 0);
+  ASSERT_EQ(blob.fields.size(), 6u);
+  const char* names[] = {"x", "y", "z", "intensity", "t", "label"};
+  for (std::size_t f = 0; f < 6; ++f) {
+    EXPECT_EQ(blob.fields[f].name, names[f]);
+    EXPECT_EQ(blob.fields[f].datatype, f < 5 ? pcl::PCLPointField::FLOAT32 : pcl::PCLPointField::UINT8);
+  }
+  ASSERT_EQ(blob.width * blob.height, n);
+  EXPECT_EQ(blob.height, 1u);
+  for (std::size_t i = 0; i < n; ++i) {
+    EXPECT_EQ(blobValue<float>(blob, i, "x"), xyz(static_cast<Eigen::Index>(i), 0));
+    EXPECT_EQ(blobValue<float>(blob, i, "intensity"), intensity[i]);
+    EXPECT_EQ(blobValue<float>(blob, i, "t"), time[i]);
+    EXPECT_EQ(blobValue<std::uint8_t>(blob, i, "label"), label[i]);
+  }
+  pcl::PointCloud<pcl::PointXYZI> cloud;  // PCL's point types bind the fields by name
+  ASSERT_EQ(pcl::io::loadPCDFile(tmp / "all.pcd", cloud), 0);
+  EXPECT_EQ(cloud[4].intensity, intensity[4]);
+  EXPECT_EQ(cloud[4].y, xyz(4, 1));
+
+  // Organised (the terrain's layout): width x height, labels only.
+  io::PcdPointFields grid;
+  grid.label = &label;
+  grid.width = 3;
+  grid.height = 2;
+  io::writePointsPCD(tmp / "grid.pcd", xyz, grid);
+  ASSERT_EQ(pcl::io::loadPCDFile(tmp / "grid.pcd", blob), 0);
+  EXPECT_EQ(blob.width, 3u);
+  EXPECT_EQ(blob.height, 2u);
+  ASSERT_EQ(blob.fields.size(), 4u);
+  EXPECT_EQ(blobValue<std::uint8_t>(blob, 5, "label"), label[5]);
+  EXPECT_EQ(io::loadPointsPCD(tmp / "grid.pcd").points, xyz);
+
+  // No point: PCL reads the header (as a PCLPointCloud2: PCL 1.13's fromPCLPointCloud2<PointT> binds a reference
+  // to data[0] of an empty vector, undefined behaviour that UBSan reports in the sanitizer build).
+  const std::vector<float> none;
+  io::PcdPointFields empty;
+  empty.intensity = &none;
+  io::writePointsPCD(tmp / "none.pcd", PointMatrix(0, 3), empty);
   ASSERT_EQ(pcl::io::loadPCDFile(tmp / "none.pcd", blob), 0);
   EXPECT_EQ(blob.width * blob.height, 0u);
   EXPECT_EQ(blob.fields.size(), 4u);
-  EXPECT_THROW(writeBinaryPcd(tmp / "no/such/dir.pcd", {{"x"}}, xyzi, 1), IOError);
-  EXPECT_THROW(writeBinaryPcd(tmp / "bad.pcd", {{"x", 'D'}}, xyzi, 1), InvalidInputError);
+  EXPECT_THROW(io::writePointsPCD(tmp / "no/such/dir.pcd", xyz, all), IOError);
+  EXPECT_THROW(io::writePointsPCD(tmp / "bad.pcd", xyz.topRows(2), all), InvalidInputError);  // 6 values, 2 points
+  grid.width = 4;
+  EXPECT_THROW(io::writePointsPCD(tmp / "bad.pcd", xyz, grid), InvalidInputError);
+}
 
+TEST(SimulationOutput, RunsReadBackThroughTheDatasetsReader) {
+  TempDir tmp;
+  Random rng(11);
+  const double origin = 1.7e9 + 36000.0;
+  SequenceWriter writer(tmp / "run", tmp / "labels", true, origin);
+  std::vector<Scan> scans(5);
+  for (std::size_t k = 0; k < scans.size(); ++k) {
+    Scan& s = scans[k];
+    s.time = 0.1 * static_cast<double>(k) + 1.0 / 3.0;
+    const Eigen::Vector3d axis(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(0.2, 1));
+    s.pose = Eigen::Translation3d(rng.uniform(0, 800), rng.uniform(0, 800), rng.uniform(0, 90)) *
+             Eigen::AngleAxisd(rng.uniform(-3, 3), axis.normalized());
+    for (std::size_t i = 0; i < 20 + k; ++i) {
+      ScanPoint p;
+      p.position = Eigen::Vector3f(float(rng.uniform(-60, 60)), float(rng.uniform(-60, 60)), float(rng.uniform(-3, 20)));
+      p.intensity = float(rng.uniform(0, 255));
+      p.time = float(rng.uniform(0, 0.1));
+      p.label = static_cast<Material>(rng.below(15));
+      s.points.push_back(p);
+    }
+    writer.write(s);
+  }
+  writer.finish("{}\n");
+  EXPECT_EQ(writer.getScans(), scans.size());
+  EXPECT_TRUE(fs::exists(tmp / "run/run.json"));
+
+  const datasets::Sequence seq = datasets::readSequence(tmp / "run", datasets::SequenceLayout::kSequence);
+  ASSERT_EQ(seq.size(), scans.size());
+  for (std::size_t k = 0; k < scans.size(); ++k) {
+    SCOPED_TRACE(k);
+    const datasets::SequenceFrame& f = seq.frames[k];
+    const Eigen::Isometry3d& truth = scans[k].pose;
+    // 17 significant digits: times and translations read back as the same doubles, rotations within the
+    // reader's nearest-rotation step.
+    EXPECT_EQ(f.time, origin + scans[k].time);
+    EXPECT_EQ(f.pose.translation(), truth.translation());
+    EXPECT_LE((f.pose.linear() - truth.linear()).norm(), 1e-12 * truth.linear().norm());
+    EXPECT_LE((f.pose.matrix() - truth.matrix()).norm(), 1e-12 * truth.matrix().norm());
+    const io::LoadedCloud cloud = seq.loadFrame(k);
+    ASSERT_EQ(cloud.points.rows(), static_cast<Eigen::Index>(scans[k].points.size()));
+    pcl::PCLPointCloud2 blob;
+    ASSERT_EQ(pcl::io::loadPCDFile(f.file, blob), 0);
+    ASSERT_EQ(blob.fields.size(), 5u);
+    const std::string labels = io::readFile(tmp / ("labels/" + fs::path(f.file).stem().string() + ".labels"));
+    ASSERT_EQ(labels.size(), scans[k].points.size());
+    for (std::size_t i = 0; i < scans[k].points.size(); ++i) {
+      const ScanPoint& p = scans[k].points[i];
+      EXPECT_EQ(cloud.points.row(static_cast<Eigen::Index>(i)), p.position.transpose());
+      EXPECT_EQ(blobValue<float>(blob, i, "intensity"), p.intensity);
+      EXPECT_EQ(blobValue<float>(blob, i, "t"), p.time);
+      EXPECT_EQ(static_cast<std::uint8_t>(labels[i]), static_cast<std::uint8_t>(p.label));
+    }
+  }
+}
+
+TEST(SimulationOutput, TilesListedInTheDatasetsLayoutAndIndependentOfBuffering) {
+  TempDir tmp;
   std::vector<ScanPoint> points;
   Random rng(4);
   for (int i = 0; i < 5000; ++i) {
     ScanPoint q;
     q.position = Eigen::Vector3f(static_cast<float>(rng.uniform(-2, 102)), static_cast<float>(rng.uniform(0, 100)), 1);
+    q.intensity = static_cast<float>(rng.uniform(0, 255));
     q.label = static_cast<Material>(rng.below(15));
     points.push_back(q);
   }
@@ -530,7 +655,41 @@ TEST(SimulationOutput, PcdFilesReadByPclAndTilesIndependentOfBuffering) {
   }
   expectSameTree(tmp / "tiles1048576", tmp / "tiles100");
   for (const auto& e : fs::directory_iterator(tmp / "tiles100"))
-    EXPECT_NE(e.path().extension(), ".spill") << "spill files must be removed";
+    EXPECT_NE(e.path().filename().string().rfind(".spill", 0), 0u) << "spill files must be removed";
+
+  // tiles.csv: the 8 columns of the datasets layout, read back by its reader.
+  std::ifstream csv(tmp / "tiles100/tiles.csv");
+  std::string line;
+  ASSERT_TRUE(std::getline(csv, line));
+  EXPECT_EQ(line, "file,xmin,ymin,xmax,ymax,ox,oy,oz");
+  while (std::getline(csv, line)) EXPECT_EQ(std::count(line.begin(), line.end(), ','), 7) << line;
+  const datasets::TiledMap map = datasets::TiledMap::readTilesCsv(tmp / "tiles100/tiles.csv");
+  ASSERT_EQ(map.tiles.size(), 9u);
+  std::size_t total = 0;
+  for (const auto& t : map.tiles) {
+    SCOPED_TRACE(t.file);
+    EXPECT_EQ(t.origin, Eigen::Vector3d::Zero());
+    EXPECT_GE(t.xmin, 0.0);
+    EXPECT_LE(t.xmax, 100.0);  // the last column of tiles is clipped to the map: [80, 100]
+    EXPECT_DOUBLE_EQ(t.xmax - t.xmin, t.xmin == 80.0 ? 20.0 : 40.0);
+    const io::LoadedCloud c = io::loadPointsPCD(t.file);
+    total += static_cast<std::size_t>(c.points.rows());
+    const std::string stem = fs::path(t.file).stem().string();
+    EXPECT_EQ(io::readFile(tmp / ("tiles100/labels/" + stem + ".labels")).size(), static_cast<std::size_t>(c.points.rows()));
+    for (Eigen::Index i = 0; i < c.points.rows(); ++i) {
+      const Eigen::Vector3d p = c.points.row(i).transpose().cast<double>() + t.origin;
+      // Points just outside the map go to the edge tiles.
+      EXPECT_TRUE((p.x() >= t.xmin || t.xmin == 0.0) && (p.x() < t.xmax || t.xmax == 100.0) && p.y() >= t.ymin &&
+                  (p.y() < t.ymax || t.ymax == 100.0));
+    }
+  }
+  EXPECT_EQ(total, points.size());
+  pcl::PointCloud<pcl::PointXYZI> tile;
+  ASSERT_EQ(pcl::io::loadPCDFile(map.tiles.front().file, tile), 0);
+  bool found = false;
+  for (const auto& p : points)
+    found |= p.position.x() == tile[0].x && p.position.y() == tile[0].y && p.intensity == tile[0].intensity;
+  EXPECT_TRUE(found) << "the first point of a tile carries its intensity";
 }
 
 // ---- whole worlds ----
@@ -584,6 +743,7 @@ TEST_F(SimulatedWorld, WritesTheDocumentedLayout) {
     }
     EXPECT_EQ(n, run["scans"].get<std::size_t>());
     EXPECT_GT(n, 3u);
+    EXPECT_EQ(datasets::readSequence(rd, datasets::SequenceLayout::kSequence).size(), n);
     const auto run_json = nlohmann::json::parse(io::readFile(rd + "/run.json"));
     EXPECT_EQ(run_json["fields"], nlohmann::json::array({"x", "y", "z", "intensity"}));
     pcl::PCLPointCloud2 blob;
@@ -603,6 +763,8 @@ TEST_F(SimulatedWorld, WritesTheDocumentedLayout) {
   }
   EXPECT_EQ(points, reader.aerialPoints());
   EXPECT_EQ(points, world["aerial"]["points"].get<std::size_t>());
+  EXPECT_EQ(datasets::TiledMap::readTilesCsv(dir() + "/aerial/tiles.csv").tiles.size(),
+            world["aerial"]["tiles"].get<std::size_t>());
   // No staging directories left beside the output.
   for (const auto& e : fs::directory_iterator(tmp_->path()))
     EXPECT_EQ(e.path().filename().string().find(".partial."), std::string::npos);

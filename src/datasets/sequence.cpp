@@ -297,17 +297,26 @@ io::LoadedCloud loadCloud(const std::string& path, CloudEncoding encoding) {
   return out;
 }
 
-void writeCloud(const std::string& path, const PointMatrix& points, CloudEncoding encoding) {
-  if (encoding == CloudEncoding::kPcd) return io::writePointsPCD(path, points);
-  std::string bytes;
+void writeCloud(const std::string& path, const PointMatrix& points, CloudEncoding encoding,
+                const io::PcdPointFields& fields) {
+  if (encoding == CloudEncoding::kPcd) return io::writePointsPCD(path, points, fields);
   const bool doubles = encoding == CloudEncoding::kFloat64XYZ;
+  if (fields.time || fields.label || (doubles && fields.intensity) || fields.width || fields.height)
+    throw InvalidInputError("'" + path + "': " + (doubles ? "x y z" : "x y z intensity") +
+                            " records hold no other field and no organised layout");
+  const std::vector<float>* intensity = fields.intensity;
+  if (intensity && intensity->size() != static_cast<std::size_t>(points.rows()))
+    throw InvalidInputError("'" + path + "': " + std::to_string(intensity->size()) + " intensities for " +
+                            std::to_string(points.rows()) + " points");
+  std::string bytes;
   bytes.reserve(static_cast<std::size_t>(points.rows()) * (doubles ? 24 : 16));
   for (Eigen::Index i = 0; i < points.rows(); ++i) {
     if (doubles) {
       const double v[3] = {points(i, 0), points(i, 1), points(i, 2)};
       bytes.append(reinterpret_cast<const char*>(v), sizeof v);
     } else {
-      const float v[4] = {points(i, 0), points(i, 1), points(i, 2), 0.0f};
+      const float v[4] = {points(i, 0), points(i, 1), points(i, 2),
+                          intensity ? (*intensity)[static_cast<std::size_t>(i)] : 0.0f};
       bytes.append(reinterpret_cast<const char*>(v), sizeof v);
     }
   }
@@ -379,7 +388,8 @@ SequenceWriter::SequenceWriter(const std::string& dir, SequenceLayout layout, co
   if (layout == SequenceLayout::kPointNetVlad) poses_ = "timestamp,northing,easting\n";
 }
 
-std::string SequenceWriter::add(const PointMatrix& points, const Eigen::Isometry3d& pose, double time) {
+std::string SequenceWriter::add(const PointMatrix& points, const Eigen::Isometry3d& pose, double time,
+                                const io::PcdPointFields& fields) {
   const LayoutDefaults d = defaultsOf(layout_);
   std::ostringstream row, name;
   row << std::setprecision(17);
@@ -406,7 +416,7 @@ std::string SequenceWriter::add(const PointMatrix& points, const Eigen::Isometry
     }
   }
   const std::string path = join(clouds_dir_, name.str() + extensionOf(d.encoding));
-  writeCloud(path, points, d.encoding);
+  writeCloud(path, points, d.encoding, fields);
   poses_ += row.str() + "\n";
   ++count_;
   return path;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -90,99 +91,173 @@ Eigen::Vector4d TiledMap::bounds() const {
   return b;
 }
 
-TiledMap retileMap(const std::vector<std::string>& pcd_files, const std::string& dir, double tile_size,
-                   std::size_t max_buffered_points) {
-  if (!(tile_size > 0.0)) throw InvalidInputError("the tile size must be positive");
+TiledMapWriter::TiledMapWriter(const std::string& dir, const Options& options)
+    : dir_(dir),
+      options_(options),
+      record_bytes_(3 * sizeof(float) + (options.intensity ? sizeof(float) : 0) + (options.labels ? 1 : 0)),
+      have_origin_(false) {
+  if (!(options_.tile_size > 0.0)) throw InvalidInputError("the tile size must be positive");
+  if (options_.has_origin) setOrigin(options_.origin);
+  options_.max_buffered_points = std::max<std::size_t>(options_.max_buffered_points, 1);
   std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw IOError("cannot create '" + dir + "': " + ec.message());
-  for (const auto& entry : fs::directory_iterator(dir, ec))  // a killed earlier run's spill files would add twice
+  fs::create_directories(dir_, ec);
+  if (ec) throw IOError("cannot create '" + dir_ + "': " + ec.message());
+  for (const auto& entry : fs::directory_iterator(dir_, ec))  // a killed earlier run's spill files would add twice
     if (entry.path().filename().string().rfind(".spill_", 0) == 0) fs::remove(entry.path(), ec);
-  // One flat buffer, allocated once (per-tile vectors that grow and shrink fragment the heap): points wait in it
-  // with their tile until it is full, then go to the tiles' spill files grouped by tile, in input order.
-  using Key = std::pair<long long, long long>;
-  std::map<Key, std::uint32_t> tile_of;
-  std::vector<Key> keys;
-  std::vector<std::size_t> spilled;  // points per tile's spill file
-  max_buffered_points = std::max<std::size_t>(max_buffered_points, 1);
-  std::vector<float> xyz, grouped;
-  std::vector<std::uint32_t> tiles;
-  xyz.reserve(3 * max_buffered_points);
-  tiles.reserve(max_buffered_points);
-  bool have_origin = false;
-  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-  const auto spillName = [&](std::uint32_t t) {
-    return (fs::path(dir) / (".spill_" + std::to_string(keys[t].first) + "_" + std::to_string(keys[t].second) + ".xyz"))
-        .string();
-  };
-  const auto spill = [&] {
-    std::vector<std::size_t> start(keys.size() + 1, 0);
-    for (std::uint32_t t : tiles) ++start[t + 1];
-    for (std::size_t t = 1; t < start.size(); ++t) start[t] += start[t - 1];
-    grouped.resize(xyz.size());
-    std::vector<std::size_t> next(start.begin(), start.end() - 1);
-    for (std::size_t i = 0; i < tiles.size(); ++i) std::copy_n(&xyz[3 * i], 3, &grouped[3 * next[tiles[i]]++]);
-    for (std::uint32_t t = 0; t < keys.size(); ++t) {
-      const std::size_t count = start[t + 1] - start[t];
-      if (count == 0) continue;
-      std::ofstream out(spillName(t), std::ios::binary | std::ios::app);
-      out.write(reinterpret_cast<const char*>(&grouped[3 * start[t]]), static_cast<std::streamsize>(3 * count * sizeof(float)));
-      if (!out) throw IOError("cannot write the spill file '" + spillName(t) + "'");
-      spilled[t] += count;
-    }
-    xyz.clear();
-    tiles.clear();
-  };
-  for (const auto& file : pcd_files)
-    io::streamPointsPCD(file, std::size_t(1) << 20, [&](const std::vector<Eigen::Vector3d>& chunk) {
-      if (!have_origin && !chunk.empty()) {
-        // Float32 keeps ~7 digits: coordinates beyond 1e4 m are stored relative to a rounded first point.
-        for (int a = 0; a < 3; ++a)
-          origin[a] = std::abs(chunk[0][a]) > 1e4 ? std::round(chunk[0][a] / 1000.0) * 1000.0 : 0.0;
-        have_origin = true;
-      }
-      for (const auto& p : chunk) {
-        const Eigen::Vector3d q = p - origin;
-        const Key k{static_cast<long long>(std::floor(q.x() / tile_size)), static_cast<long long>(std::floor(q.y() / tile_size))};
-        const auto it = tile_of.emplace(k, static_cast<std::uint32_t>(keys.size())).first;
-        if (it->second == keys.size()) {
-          keys.push_back(k);
-          spilled.push_back(0);
-        }
-        xyz.insert(xyz.end(), {static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z())});
-        tiles.push_back(it->second);
-        if (tiles.size() == max_buffered_points) spill();
-      }
-    });
-  spill();
-  std::vector<float>().swap(xyz);
-  std::vector<float>().swap(grouped);
-  if (keys.empty()) throw InvalidInputError("the map holds no finite point");
+  records_.reserve(record_bytes_ * options_.max_buffered_points);
+  tiles_.reserve(options_.max_buffered_points);
+}
+
+TiledMapWriter::~TiledMapWriter() {
+  for (std::uint32_t t = 0; t < keys_.size(); ++t)
+    if (spilled_[t]) std::remove(spillPath(t).c_str());
+}
+
+std::string TiledMapWriter::spillPath(std::uint32_t t) const {
+  return (fs::path(dir_) / (".spill_" + std::to_string(keys_[t].first) + "_" + std::to_string(keys_[t].second) + ".bin"))
+      .string();
+}
+
+void TiledMapWriter::setOrigin(const Eigen::Vector3d& origin) {
+  origin_ = origin;
+  have_origin_ = true;
+  if (options_.area.isEmpty()) return;
+  const double t = options_.tile_size;
+  const Eigen::Vector2d lo = options_.area.min() - origin_.head<2>(), hi = options_.area.max() - origin_.head<2>();
+  min_key_ = {static_cast<long long>(std::floor(lo.x() / t)), static_cast<long long>(std::floor(lo.y() / t))};
+  max_key_ = {std::max(min_key_.first, static_cast<long long>(std::ceil(hi.x() / t - 1e-9)) - 1),
+              std::max(min_key_.second, static_cast<long long>(std::ceil(hi.y() / t - 1e-9)) - 1)};
+}
+
+std::uint32_t TiledMapWriter::tileOf(const Eigen::Vector3d& q) {
+  const double t = options_.tile_size;
+  Key k{static_cast<long long>(std::floor(q.x() / t)), static_cast<long long>(std::floor(q.y() / t))};
+  if (!options_.area.isEmpty()) {
+    k.first = std::clamp(k.first, min_key_.first, max_key_.first);
+    k.second = std::clamp(k.second, min_key_.second, max_key_.second);
+  }
+  const auto it = tile_of_.emplace(k, static_cast<std::uint32_t>(keys_.size())).first;
+  if (it->second == keys_.size()) {
+    keys_.push_back(k);
+    spilled_.push_back(0);
+  }
+  return it->second;
+}
+
+void TiledMapWriter::add(const Eigen::Vector3d& point, float intensity, std::uint8_t label) {
+  if (!have_origin_) {
+    // Float32 keeps ~7 digits: coordinates beyond 1e4 m are stored relative to a rounded first point.
+    Eigen::Vector3d origin;
+    for (int a = 0; a < 3; ++a) origin[a] = std::abs(point[a]) > 1e4 ? std::round(point[a] / 1000.0) * 1000.0 : 0.0;
+    setOrigin(origin);
+  }
+  const Eigen::Vector3d q = point - origin_;
+  tiles_.push_back(tileOf(q));
+  const float xyz[3] = {static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z())};
+  const char* bytes = reinterpret_cast<const char*>(xyz);
+  records_.insert(records_.end(), bytes, bytes + sizeof xyz);
+  if (options_.intensity) {
+    bytes = reinterpret_cast<const char*>(&intensity);
+    records_.insert(records_.end(), bytes, bytes + sizeof intensity);
+  }
+  if (options_.labels) records_.push_back(static_cast<char>(label));
+  ++points_;
+  if (tiles_.size() == options_.max_buffered_points) spill();
+}
+
+void TiledMapWriter::group() {
+  start_.assign(keys_.size() + 1, 0);
+  for (std::uint32_t t : tiles_) ++start_[t + 1];
+  for (std::size_t t = 1; t < start_.size(); ++t) start_[t] += start_[t - 1];
+  grouped_.resize(records_.size());
+  std::vector<std::size_t> next(start_.begin(), start_.end() - 1);
+  for (std::size_t i = 0; i < tiles_.size(); ++i)
+    std::copy_n(&records_[record_bytes_ * i], record_bytes_, &grouped_[record_bytes_ * next[tiles_[i]]++]);
+  records_.clear();
+  tiles_.clear();
+}
+
+void TiledMapWriter::spill() {
+  group();
+  for (std::uint32_t t = 0; t < keys_.size(); ++t) {
+    const std::size_t count = start_[t + 1] - start_[t];
+    if (count == 0) continue;
+    std::ofstream out(spillPath(t), std::ios::binary | std::ios::app);
+    out.write(&grouped_[record_bytes_ * start_[t]], static_cast<std::streamsize>(record_bytes_ * count));
+    if (!out) throw IOError("cannot write the spill file '" + spillPath(t) + "'");
+    spilled_[t] += count;
+  }
+}
+
+TiledMap TiledMapWriter::finish(const TileLabels& labels) {
+  group();
+  std::vector<char>().swap(records_);
+  std::vector<std::uint32_t>().swap(tiles_);
+  std::vector<float> intensity;
+  std::vector<std::uint8_t> label;
+  std::vector<char> records;
   TiledMap map;
-  for (const auto& entry : tile_of) {  // in tile order
+  for (const auto& entry : tile_of_) {  // in tile order
     const std::uint32_t t = entry.second;
-    PointMatrix points(static_cast<Eigen::Index>(spilled[t]), 3);
-    std::ifstream in(spillName(t), std::ios::binary);
-    in.read(reinterpret_cast<char*>(points.data()), static_cast<std::streamsize>(points.size() * sizeof(float)));
-    if (!in) throw IOError("cannot read back the spill file '" + spillName(t) + "'");
-    in.close();
+    const std::size_t buffered = start_[t + 1] - start_[t], n = spilled_[t] + buffered;
+    records.resize(record_bytes_ * n);
+    if (spilled_[t]) {
+      std::ifstream in(spillPath(t), std::ios::binary);
+      in.read(records.data(), static_cast<std::streamsize>(record_bytes_ * spilled_[t]));
+      if (!in) throw IOError("cannot read back the spill file '" + spillPath(t) + "'");
+    }
+    std::copy_n(&grouped_[record_bytes_ * start_[t]], record_bytes_ * buffered, &records[record_bytes_ * spilled_[t]]);
+    PointMatrix points(static_cast<Eigen::Index>(n), 3);
+    intensity.resize(options_.intensity ? n : 0);
+    label.resize(options_.labels ? n : 0);
+    for (std::size_t i = 0; i < n; ++i) {
+      const char* r = &records[record_bytes_ * i];
+      std::memcpy(points.row(static_cast<Eigen::Index>(i)).data(), r, 3 * sizeof(float));
+      if (options_.intensity) std::memcpy(&intensity[i], r + 3 * sizeof(float), sizeof(float));
+      if (options_.labels) label[i] = static_cast<std::uint8_t>(r[record_bytes_ - 1]);
+    }
     const Key& k = entry.first;
     const std::string name = "tile_" + std::to_string(k.first) + "_" + std::to_string(k.second) + ".pcd";
-    io::writePointsPCD((fs::path(dir) / name).string(), points);
-    std::remove(spillName(t).c_str());
+    io::PcdPointFields fields;
+    if (options_.intensity) fields.intensity = &intensity;
+    io::writePointsPCD((fs::path(dir_) / name).string(), points, fields);
+    if (spilled_[t]) std::remove(spillPath(t).c_str());
+    spilled_[t] = 0;
     MapTile tile;
-    tile.file = (fs::path(dir) / name).string();
-    tile.xmin = origin.x() + tile_size * static_cast<double>(k.first);
-    tile.ymin = origin.y() + tile_size * static_cast<double>(k.second);
-    tile.xmax = tile.xmin + tile_size;
-    tile.ymax = tile.ymin + tile_size;
-    tile.origin = origin;
+    tile.file = (fs::path(dir_) / name).string();
+    tile.xmin = origin_.x() + options_.tile_size * static_cast<double>(k.first);
+    tile.ymin = origin_.y() + options_.tile_size * static_cast<double>(k.second);
+    tile.xmax = tile.xmin + options_.tile_size;
+    tile.ymax = tile.ymin + options_.tile_size;
+    if (!options_.area.isEmpty()) {
+      tile.xmin = std::max(tile.xmin, options_.area.min().x());
+      tile.ymin = std::max(tile.ymin, options_.area.min().y());
+      tile.xmax = std::min(tile.xmax, options_.area.max().x());
+      tile.ymax = std::min(tile.ymax, options_.area.max().y());
+    }
+    tile.origin = origin_;
+    if (labels) labels(tile, label);
     map.tiles.push_back(std::move(tile));
   }
+  std::vector<char>().swap(grouped_);
   TiledMap listed = map;  // tiles.csv names the files relative to itself
   for (auto& t : listed.tiles) t.file = fs::path(t.file).filename().string();
-  listed.writeTilesCsv((fs::path(dir) / "tiles.csv").string());
+  listed.writeTilesCsv((fs::path(dir_) / "tiles.csv").string());
   return map;
+}
+
+TiledMap retileMap(const std::vector<std::string>& pcd_files, const std::string& dir, double tile_size,
+                   std::size_t max_buffered_points) {
+  TiledMapWriter::Options options;
+  options.tile_size = tile_size;
+  options.max_buffered_points = max_buffered_points;
+  TiledMapWriter writer(dir, options);
+  for (const auto& file : pcd_files)
+    io::streamPointsPCD(file, std::size_t(1) << 20, [&](const std::vector<Eigen::Vector3d>& chunk) {
+      for (const auto& p : chunk) writer.add(p);
+    });
+  if (writer.getPoints() == 0) throw InvalidInputError("the map holds no finite point");
+  return writer.finish();
 }
 
 }  // namespace datasets

@@ -1,14 +1,14 @@
 #include <pcl_hfl/simulation/truth_writer.h>
 
+#include <algorithm>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <set>
 #include <sstream>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
-#include <pcl_hfl/simulation/pcd_output.h>
+#include <pcl_hfl/io/pcd_writer.h>
 
 namespace pcl_hfl {
 namespace simulation {
@@ -21,6 +21,10 @@ std::string format(const char* fmt, double a) {
 }
 std::string num(double v) { return format("%.4f", v); }
 }  // namespace
+
+void writeLabels(const std::string& path, const std::vector<std::uint8_t>& labels) {
+  io::writeFileAtomically(path, std::string(labels.begin(), labels.end()));
+}
 
 std::string meshToObj(const TriangleMesh& mesh, const std::string& name) {
   std::string out = "o " + name + "\n";
@@ -51,18 +55,20 @@ void writeWorldTruth(const World& world, const std::vector<int>& days, const std
   // Terrain: one point per heightfield node, labelled with the class of the cell it starts.
   const Terrain& t = world.getTerrain();
   const std::size_t nx = static_cast<std::size_t>(t.getNodesX()), ny = static_cast<std::size_t>(t.getNodesY());
-  std::vector<char> records(nx * ny * 13);
+  PointMatrix nodes(static_cast<Eigen::Index>(nx * ny), 3);
+  std::vector<std::uint8_t> labels(nx * ny);
   for (std::size_t j = 0; j < ny; ++j)
     for (std::size_t i = 0; i < nx; ++i) {
-      const float xyz[3] = {static_cast<float>(i * t.getSpacing()), static_cast<float>(j * t.getSpacing()),
-                            t.getNodeHeight(static_cast<int>(i), static_cast<int>(j))};
-      const auto label = static_cast<std::uint8_t>(
+      nodes.row(static_cast<Eigen::Index>(j * nx + i)) << static_cast<float>(i * t.getSpacing()),
+          static_cast<float>(j * t.getSpacing()), t.getNodeHeight(static_cast<int>(i), static_cast<int>(j));
+      labels[j * nx + i] = static_cast<std::uint8_t>(
           t.getCellMaterial(static_cast<int>(std::min(i, nx - 2)), static_cast<int>(std::min(j, ny - 2))));
-      char* r = &records[(j * nx + i) * 13];
-      std::memcpy(r, xyz, 12);
-      r[12] = static_cast<char>(label);
     }
-  writeBinaryPcd(truth_dir + "/terrain.pcd", {{"x"}, {"y"}, {"z"}, {"label", 'U'}}, records.data(), nx * ny, nx, ny);
+  io::PcdPointFields fields;
+  fields.label = &labels;
+  fields.width = nx;
+  fields.height = ny;
+  io::writePointsPCD(truth_dir + "/terrain.pcd", nodes, fields);
 
   const auto& protos = world.getPrototypes();
   const WorldState day0 = world.getState(0);

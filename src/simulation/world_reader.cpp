@@ -1,14 +1,15 @@
 #include <pcl_hfl/simulation/world_reader.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
 
+#include <pcl_hfl/datasets/sequence.h>
+#include <pcl_hfl/datasets/tiled_map.h>
 #include <pcl_hfl/exceptions.h>
 
 namespace pcl_hfl {
@@ -17,15 +18,6 @@ namespace simulation {
 namespace {
 namespace fs = std::filesystem;
 constexpr std::size_t kTileCache = 6;
-
-std::vector<std::string> readLines(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw IOError("cannot open '" + path + "'");
-  std::vector<std::string> lines;
-  for (std::string line; std::getline(in, line);)
-    if (!line.empty()) lines.push_back(line);
-  return lines;
-}
 
 Terrain loadTerrain(const std::string& path) {
   pcl::PointCloud<pcl::PointXYZ> grid;
@@ -49,36 +41,23 @@ WorldReader::WorldReader(const std::string& world_dir) : dir_(world_dir) {
       if (e.is_directory()) names.push_back(e.path().filename().string());
   std::sort(names.begin(), names.end());
   for (const auto& name : names) {
-    const std::string run_dir = dir_ + "/runs/" + name;
+    // The run layout is the datasets' `sequence` layout: read by its one reader.
+    const datasets::Sequence sequence = datasets::readSequence(dir_ + "/runs/" + name, datasets::SequenceLayout::kSequence);
     Run run;
     run.name = name;
-    for (const auto& l : readLines(run_dir + "/poses.txt")) {
-      std::istringstream is(l);
-      Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 4; ++c)
-          if (!(is >> pose.matrix()(r, c))) throw FormatError("'" + run_dir + "/poses.txt': a line without 12 numbers");
-      run.poses.push_back(pose);
+    for (const auto& f : sequence.frames) {
+      if (!std::isfinite(f.time)) throw FormatError("'" + dir_ + "/runs/" + name + "': no times.txt");
+      run.poses.push_back(f.pose);
+      run.times.push_back(f.time);
     }
-    for (const auto& l : readLines(run_dir + "/times.txt")) run.times.push_back(std::stod(l));
-    if (run.poses.size() != run.times.size())
-      throw FormatError("'" + run_dir + "': poses.txt and times.txt differ in length");
     runs_.push_back(std::move(run));
   }
-  if (fs::exists(dir_ + "/aerial/tiles.csv")) {
-    const auto lines = readLines(dir_ + "/aerial/tiles.csv");
-    for (std::size_t i = 1; i < lines.size(); ++i) {
-      std::istringstream is(lines[i]);
-      Tile t;
-      std::getline(is, t.file, ',');
-      double v[4];
-      char comma;
-      if (!(is >> v[0] >> comma >> v[1] >> comma >> v[2] >> comma >> v[3]))
-        throw FormatError("'" + dir_ + "/aerial/tiles.csv': bad line " + std::to_string(i + 1));
-      t.bounds = Eigen::AlignedBox2d(Eigen::Vector2d(v[0], v[1]), Eigen::Vector2d(v[2], v[3]));
-      tiles_.push_back(t);
-    }
-  }
+  const std::string tile_list = dir_ + "/aerial/tiles.csv";
+  if (fs::exists(tile_list))
+    for (const auto& t : datasets::TiledMap::readTilesCsv(tile_list).tiles)
+      tiles_.push_back({fs::path(t.file).lexically_relative(dir_ + "/aerial").string(),
+                        Eigen::AlignedBox2d(Eigen::Vector2d(t.xmin, t.ymin), Eigen::Vector2d(t.xmax, t.ymax)),
+                        t.origin.cast<float>()});
 }
 
 WorldReader::Points WorldReader::loadPoints(const std::string& pcd_path) {
@@ -136,7 +115,9 @@ WorldReader::Points WorldReader::aerialDisc(const Eigen::Vector2d& centre, doubl
     auto it = tile_cache_.find(t.file);
     if (it == tile_cache_.end()) {
       if (tile_cache_.size() >= kTileCache) tile_cache_.clear();
-      it = tile_cache_.emplace(t.file, loadPoints(dir_ + "/aerial/" + t.file)).first;
+      Points points = loadPoints(dir_ + "/aerial/" + t.file);
+      for (auto& p : points) p += t.origin;
+      it = tile_cache_.emplace(t.file, std::move(points)).first;
     }
     const Points c = cropDisc(it->second, centre, radius);
     out.insert(out.end(), c.begin(), c.end());

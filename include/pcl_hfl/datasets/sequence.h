@@ -21,6 +21,7 @@
 
 #include <pcl_hfl/datasets/dataset_manifest.h>
 #include <pcl_hfl/io/pcd_reader.h>
+#include <pcl_hfl/io/pcd_writer.h>
 #include <pcl_hfl/point_matrix.h>
 
 namespace pcl_hfl {
@@ -43,8 +44,11 @@ enum class CloudEncoding {
  *  \throws IOError, FormatError. */
 io::LoadedCloud loadCloud(const std::string& path, CloudEncoding encoding);
 
-/** Writes \p points (in the frame of the file) atomically; x y z i records get intensity 0. \throws IOError. */
-void writeCloud(const std::string& path, const PointMatrix& points, CloudEncoding encoding);
+/** Writes \p points (in the frame of the file) atomically, with \p fields: a PCD takes every field
+ *  (io::writePointsPCD), x y z i records take the intensity (0 without one), x y z records none.
+ *  \throws IOError, InvalidInputError (a field the encoding cannot hold, a field's count). */
+void writeCloud(const std::string& path, const PointMatrix& points, CloudEncoding encoding,
+                const io::PcdPointFields& fields = {});
 
 struct SequenceFrame {
   std::string file;                                          ///< cloud path
@@ -93,15 +97,20 @@ Sequence readSequence(const std::string& dir, SequenceLayout layout, const Layou
 std::vector<Sequence> readForest(const std::string& forest_dir, const LayoutOptions& options = LayoutOptions());
 
 /** Writes a sequence in a layout, one cloud at a time (nothing but the pose table is kept), and the pose/time
- *  files in finish(). Clouds are named by index (sequence, kitti), by time (wild-places: %.6f s; pointnetvlad:
- *  integer µs). Destroying an unfinished writer leaves the clouds written so far but no pose file. */
+ *  files in finish(): the one writer of these layouts (the simulator's runs are written through it). Clouds are
+ *  named by index (sequence, kitti: NNNNNN), by time (wild-places: %.6f s; pointnetvlad: integer µs). Poses and
+ *  times are written with 17 significant digits, so they read back as the same doubles (KITTI rotations to within
+ *  the nearest-rotation step of readKittiPoses). Destroying an unfinished writer leaves the clouds written so far
+ *  but no pose file. */
 class SequenceWriter {
  public:
   /** \throws IOError if \p dir cannot be created. */
   SequenceWriter(const std::string& dir, SequenceLayout layout, const LayoutOptions& options = LayoutOptions());
-  /** \p points in the cloud's own frame; \p pose its map_T_cloud. \throws IOError, InvalidInputError (a time-named
-   *  layout without a time). \return the cloud's path. */
-  std::string add(const PointMatrix& points, const Eigen::Isometry3d& pose, double time);
+  /** \p points in the cloud's own frame, with \p fields (see writeCloud); \p pose its map_T_cloud.
+   *  \throws IOError, InvalidInputError (a time-named layout without a time, fields the layout cannot hold).
+   *  \return the cloud's path. */
+  std::string add(const PointMatrix& points, const Eigen::Isometry3d& pose, double time,
+                  const io::PcdPointFields& fields = {});
   /** \throws IOError. */
   void finish();
 

@@ -1,12 +1,14 @@
 #pragma once
-/** \file sequence_writer.h Writes one ground run in the layout the MulRan / Wild-Places readers take:
- *  scans/NNNNNN.pcd (binary, x y z intensity [t], sensor frame), poses.txt (KITTI: 12 numbers per line, the top
- *  three rows of map_T_sensor at each scan's reference time), times.txt (seconds, one per scan) and run.json. Scans
- *  stream to disk one by one; poses, times and run.json are written when the run is finished. */
+/** \file sequence_writer.h Writes one ground run in the `sequence` layout through the datasets writer
+ *  (datasets::SequenceWriter, the one writer of that layout): scans/NNNNNN.pcd (binary, x y z intensity [t], sensor
+ *  frame), poses.txt (KITTI: 12 numbers per line, the top three rows of map_T_sensor at each scan's reference time,
+ *  17 significant digits), times.txt (seconds, one per scan, 17 significant digits); beside them run.json, and the
+ *  per-point material codes in truth/. Scans stream to disk one by one; poses, times and run.json are written when
+ *  the run is finished. */
 #include <cstdint>
 #include <string>
-#include <vector>
 
+#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/simulation/lidar_simulator.h>
 
 namespace pcl_hfl {
@@ -25,15 +27,13 @@ class SequenceWriter {
 
   std::size_t getScans() const { return scans_; }
   std::size_t getPoints() const { return points_; }
-  /** KITTI pose line of \p pose (12 numbers, no newline). */
-  static std::string poseLine(const Eigen::Isometry3d& pose);
 
  private:
+  datasets::SequenceWriter sequence_;
   std::string dir_, labels_dir_;
   bool point_times_;
   double time_origin_;
   std::size_t scans_ = 0, points_ = 0;
-  std::string poses_, times_;
 };
 
 }  // namespace simulation

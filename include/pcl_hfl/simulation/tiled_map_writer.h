@@ -1,20 +1,22 @@
 #pragma once
-/** \file tiled_map_writer.h Writes the aerial map as one global cloud cut into square tiles (aerial/tile_<i>_<j>.pcd,
- *  map frame, x y z intensity, i along x and j along y from the map origin) plus aerial/tiles.csv and, in truth/, one
- *  material code per point. Points arrive in flight order and are buffered per tile, spilling to temporary files
- *  when the buffer is full, so a map of any size is written in bounded memory and in a deterministic order. */
-#include <cstdint>
-#include <map>
+/** \file tiled_map_writer.h Writes the aerial map as one global cloud cut into square tiles through the datasets
+ *  tiled-map writer (datasets::TiledMapWriter): aerial/tile_<i>_<j>.pcd (map frame, x y z intensity, i along x and j
+ *  along y from the map's minimum corner) plus aerial/tiles.csv (`file,xmin,ymin,xmax,ymax,ox,oy,oz`, extents clipped
+ *  to the map, origin the map's minimum corner) and, in truth/, one material code per point. Points arrive in
+ *  flight order and are buffered, spilling to temporary files when the buffer is full, so a map of any size is
+ *  written in bounded memory and in a deterministic order. */
+#include <memory>
 #include <string>
-#include <utility>
 #include <vector>
 
-#include <Eigen/Core>
 #include <Eigen/Geometry>
 
 #include <pcl_hfl/simulation/lidar_simulator.h>
 
 namespace pcl_hfl {
+namespace datasets {
+class TiledMapWriter;
+}
 namespace simulation {
 
 class TiledMapWriter {
@@ -33,24 +35,13 @@ class TiledMapWriter {
   /** Writes every non-empty tile, its labels and tiles.csv; removes the spill files. \throws IOError. */
   void finish();
 
-  std::size_t getPoints() const { return points_; }
+  std::size_t getPoints() const;
   std::size_t getTiles() const { return tiles_written_; }
 
  private:
-  struct Record {
-    float x, y, z, intensity;
-    std::uint8_t label;
-  };
-  void spill();
-  std::string spillPath(const std::pair<int, int>& tile) const;
-
-  std::string dir_, labels_dir_;
-  Eigen::AlignedBox2d bounds_;
-  double tile_;
-  int nx_, ny_;
-  std::size_t buffer_limit_, buffered_ = 0, points_ = 0, tiles_written_ = 0;
-  std::map<std::pair<int, int>, std::vector<Record>> buffers_;
-  std::map<std::pair<int, int>, std::size_t> spilled_;  ///< records per tile already on disk
+  std::unique_ptr<datasets::TiledMapWriter> tiles_;
+  std::string labels_dir_;
+  std::size_t tiles_written_ = 0;
 };
 
 }  // namespace simulation

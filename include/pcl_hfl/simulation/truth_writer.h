@@ -3,6 +3,7 @@
  *  (an organised PCD, x y z label), the objects of day 0, the changes of each scanned day, the buildings, the paths,
  *  and every mesh as Wavefront OBJ, so evaluations (ground filters, change detection, registration) can compare the
  *  clouds against the geometry that made them. */
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,10 @@ namespace simulation {
 /** Writes terrain.pcd, objects.csv, changes.csv (for \p days), buildings.csv, paths.csv, test_regions.csv and
  *  meshes/<prototype>.obj + meshes/buildings.obj under \p truth_dir. \throws IOError. */
 void writeWorldTruth(const World& world, const std::vector<int>& days, const std::string& truth_dir);
+
+/** Writes a label file: one byte per point of the cloud beside it, its material code (truth/scan_labels/,
+ *  truth/aerial_labels/). \throws IOError. */
+void writeLabels(const std::string& path, const std::vector<std::uint8_t>& labels);
 
 /** One mesh as OBJ text (a `usemtl <material>` line wherever the material changes). */
 std::string meshToObj(const TriangleMesh& mesh, const std::string& name);

@@ -1,7 +1,7 @@
 #pragma once
 /** \file world_reader.h Reads back what WorldSimulation wrote: the runs (poses, times, scans), the aerial tiles and
- *  the true terrain. The one reader of the format beside its writers; the realism check, the pictures and the tests
- *  go through it, and it is a worked example for dataset readers. */
+ *  the true terrain. Runs and tiles are datasets layouts, read by their readers (datasets::readSequence,
+ *  datasets::TiledMap::readTilesCsv); the realism check, the pictures and the tests go through it. */
 #include <map>
 #include <memory>
 #include <string>
@@ -24,8 +24,9 @@ class WorldReader {
     std::vector<double> times;             ///< seconds per scan
   };
   struct Tile {
-    std::string file;
-    Eigen::AlignedBox2d bounds;
+    std::string file;            ///< relative to aerial/
+    Eigen::AlignedBox2d bounds;  ///< the tile's extent in the map frame
+    Eigen::Vector3f origin = Eigen::Vector3f::Zero();  ///< the tile's points are map coordinates minus this
   };
 
   /** Reads the run indices, aerial/tiles.csv and truth/terrain.pcd of \p world_dir (scans and tiles are read on
@@ -42,7 +43,7 @@ class WorldReader {
   /** Scans of \p run within +-window/2 of \p time, moved to the map frame with their poses and cropped to a
    *  horizontal disc of \p radius round the pose nearest \p time; \p centre receives that pose's position. */
   Points aggregate(std::size_t run, double time, double window, double radius, Eigen::Vector2d* centre = nullptr) const;
-  /** Aerial points within a horizontal disc (tiles cached, a few at a time). */
+  /** Aerial points (map frame) within a horizontal disc (tiles cached, a few at a time). */
   Points aerialDisc(const Eigen::Vector2d& centre, double radius) const;
   /** Points in all aerial tiles (from the headers). */
   std::size_t aerialPoints() const;
