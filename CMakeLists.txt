@@ -13,6 +13,7 @@ endif()
 option(PCL_HFL_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(PCL_HFL_BUILD_TOOLS "Build the pcl_hfl_* command line tools" ON)
 option(PCL_HFL_BUILD_BENCHMARKS "Build the benchmark programs" ON)
+option(PCL_HFL_BUILD_EXAMPLES "Build the example programs (examples/)" ON)
 option(PCL_HFL_BUILD_FUZZERS "Build the libFuzzer targets of every reader (clang; a build of its own: fuzz/)" OFF)
 # Off: everything but training (pcl_hfl_train, the trainer, the LibTorch reference of the forward), on a machine
 # without libtorch-dev.
@@ -147,6 +148,11 @@ endif()
 if(PCL_HFL_BUILD_TESTS)
   enable_testing()
   add_subdirectory(test)
+endif()
+
+# The example programs, built and run by the tests (examples/CMakeLists.txt).
+if(PCL_HFL_BUILD_EXAMPLES AND PCL_HFL_BUILD_TESTS)
+  add_subdirectory(examples)
 endif()
 
 if(PCL_HFL_BUILD_BENCHMARKS)
