@@ -7,6 +7,8 @@ set(PCL_HFL_TRAINING_TESTS test_checkpoint test_model_parity test_model_state_di
     test_training_loss test_training_step)
 set(PCL_HFL_INFERENCE_TESTS test_features test_inference_parity test_model_config test_place_recognizer)
 file(GLOB PCL_HFL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_library(pcl_hfl_gtest_main STATIC gtest_main.cpp)
+target_link_libraries(pcl_hfl_gtest_main PUBLIC GTest::gtest)
 foreach(src ${PCL_HFL_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   if(name IN_LIST PCL_HFL_TRAINING_TESTS AND NOT PCL_HFL_BUILD_TRAINING)
@@ -18,8 +20,8 @@ foreach(src ${PCL_HFL_TEST_SOURCES})
     PCL_HFL_SHARED_DIR="${PCL_HFL_SHARED_DIR}" PCL_HFL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     PCL_HFL_BINARY_DIR="${PROJECT_BINARY_DIR}")
   # pcl_io: tests write and read clouds with PCL's own I/O to check ours (the libraries do not link it).
-  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main nlohmann_json::nlohmann_json ZLIB::ZLIB PkgConfig::LIBDEFLATE
-                        pcl_io)
+  target_link_libraries(${name} PRIVATE GTest::gtest pcl_hfl_gtest_main nlohmann_json::nlohmann_json ZLIB::ZLIB
+                        PkgConfig::LIBDEFLATE PkgConfig::XXHASH pcl_io)
   if(name IN_LIST PCL_HFL_TRAINING_TESTS)
     target_link_libraries(${name} PRIVATE pcl_hfl::training ${TORCH_LIBRARIES})
   elseif(name IN_LIST PCL_HFL_INFERENCE_TESTS)
@@ -30,7 +32,8 @@ foreach(src ${PCL_HFL_TEST_SOURCES})
     target_link_libraries(${name} PRIVATE pcl_hfl::core)
   endif()
   add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 900)
+  # 77: every test of the suite skipped (test/gtest_main.cpp), shown by ctest as skipped.
+  set_tests_properties(${name} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" TIMEOUT 900 SKIP_RETURN_CODE 77)
 endforeach()
 # The pipeline tests check that pcl_hfl_describe runs on jemalloc with its options where the tools link it.
 if(PCL_HFL_JEMALLOC_LIBRARY)

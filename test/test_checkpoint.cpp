@@ -8,6 +8,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <ATen/ATen.h>
 #include <caffe2/serialize/inline_container.h>
 #include <torch/csrc/jit/serialization/pickle.h>
@@ -68,30 +69,15 @@ const at::Tensor& tensorNamed(const StateDict& sd, const std::string& name) {
   throw std::runtime_error("no tensor " + name);
 }
 
-// Expected numbers were read from the fixture files with an independent pure-Python unpickler (/tmp/py/ptread.py).
-struct FixtureExpectation {
-  std::string folder;
-  size_t keys;
-  int64_t numel;
-  double sum;
-  std::vector<float> first_values;  // of backbone.backbone.patch_embed.convs.0.conv.weights, shape (27, 3, 4)
-  std::vector<float> key100_values;  // of backbone.backbone.hotf_stage.hosa_blocks.1.1.norm1.bias, shape (32,)
-  int64_t last_size;                // of pooling.pooling.descriptor_extractor.channel_proj.bias
-  float last_first_value;
-};
-
-const std::vector<FixtureExpectation>& fixtureExpectations() {
-  static const std::vector<FixtureExpectation> e = {
-      {"tiny-cswp", 214, 166628, 984.2422798, {-0.12506340444087982f, -0.004791768733412027f, 0.17306466400623322f,
-                                               -0.11816459894180298f},
-       {0.01530823577195406f, 0.11289534717798233f, 0.08544240891933441f}, 32, 0.059480249881744385f},
-      {"tiny-oxford", 214, 166088, 1155.899945, {-0.14545533061027527f, -0.007347686216235161f,
-                                                 0.11066443473100662f, -0.1727907657623291f},
-       {0.026334522292017937f, -0.07674285024404526f, 0.11247368156909943f}, 32, 0.003384931944310665f},
-      {"tiny-wildplaces", 213, 181924, 1125.811056, {-0.012227218598127365f, -0.09522810578346252f,
-                                                     -0.016847793012857437f, 0.031042303889989853f},
-       {0.1903758943080902f, 0.1200757548213005f, -0.011749178171157837f}, 64, 0.1423758566379547f}};
-  return e;
+// The numbers of a weights file as test/torch_archive_check.py --numbers reads them: Python's zipfile and pickle,
+// the values unpacked with struct, nothing of pcl_hfl's reader.
+nlohmann::json independentNumbers(const std::string& path) {
+  int rc = -1;
+  const std::string out = pcl_hfl_test::runCommand("python3 '" + std::string(PCL_HFL_SOURCE_DIR) +
+                                                   "/test/torch_archive_check.py' --numbers '" + path + "' 2>&1",
+                                                   &rc);
+  EXPECT_EQ(rc, 0) << out;
+  return nlohmann::json::parse(out).at("numbers");
 }
 
 // Every dtype the writer supports, a 0-d and an empty tensor, a transposed view and two slices of one storage.
@@ -118,10 +104,13 @@ StateDict syntheticStateDict() {
 
 TEST(Checkpoint, OfficialFixturesLoadWithTheirNumbers) {
   PCL_HFL_REQUIRE_SHARED("fixtures/hotformerloc");
-  for (const auto& e : fixtureExpectations()) {
-    SCOPED_TRACE(e.folder);
-    const StateDict pth = loadStateDict(fixtureDir(e.folder) + "/weights.pth");
-    ASSERT_EQ(pth.size(), e.keys);
+  ASSERT_TRUE(pcl_hfl_test::pythonAvailable()) << "python3 is absent (scripts/install_deps.sh installs it)";
+  for (const char* folder : {"tiny-cswp", "tiny-oxford", "tiny-wildplaces"}) {
+    SCOPED_TRACE(folder);
+    const std::string path = fixtureDir(folder) + "/weights.pth";
+    const nlohmann::json e = independentNumbers(path);
+    const StateDict pth = loadStateDict(path);
+    ASSERT_EQ(pth.size(), e.at("keys").get<std::size_t>());
     EXPECT_EQ(pth.front().name, "backbone.backbone.patch_embed.convs.0.conv.weights");
     EXPECT_EQ(pth[100].name, "backbone.backbone.hotf_stage.hosa_blocks.1.1.norm1.bias");
     EXPECT_EQ(pth.back().name, "pooling.pooling.descriptor_extractor.channel_proj.bias");
@@ -130,12 +119,15 @@ TEST(Checkpoint, OfficialFixturesLoadWithTheirNumbers) {
     EXPECT_EQ(first.sizes(), (at::IntArrayRef{27, 3, 4}));
     EXPECT_EQ(first.scalar_type(), at::kFloat);
     const at::Tensor flat = first.reshape({-1});
-    for (size_t i = 0; i < e.first_values.size(); ++i) EXPECT_EQ(flat[i].item<float>(), e.first_values[i]);
+    const auto first_values = e.at("first_values").get<std::vector<float>>();
+    ASSERT_EQ(first_values.size(), 4u);
+    for (size_t i = 0; i < first_values.size(); ++i) EXPECT_EQ(flat[i].item<float>(), first_values[i]);
     EXPECT_EQ(pth[100].tensor.sizes(), (at::IntArrayRef{32}));
-    for (size_t i = 0; i < e.key100_values.size(); ++i)
-      EXPECT_EQ(pth[100].tensor[i].item<float>(), e.key100_values[i]);
-    EXPECT_EQ(pth.back().tensor.sizes(), (at::IntArrayRef{e.last_size}));
-    EXPECT_EQ(pth.back().tensor[0].item<float>(), e.last_first_value);
+    const auto key100 = e.at("key100_values").get<std::vector<float>>();
+    ASSERT_EQ(key100.size(), 3u);
+    for (size_t i = 0; i < key100.size(); ++i) EXPECT_EQ(pth[100].tensor[i].item<float>(), key100[i]);
+    EXPECT_EQ(pth.back().tensor.sizes().vec(), e.at("last_size").get<std::vector<int64_t>>());
+    EXPECT_EQ(pth.back().tensor[0].item<float>(), e.at("last_first_value").get<std::vector<float>>().at(0));
 
     int64_t numel = 0;
     double sum = 0;
@@ -143,12 +135,12 @@ TEST(Checkpoint, OfficialFixturesLoadWithTheirNumbers) {
       numel += nt.tensor.numel();
       sum += nt.tensor.to(at::kDouble).sum().item<double>();
     }
-    EXPECT_EQ(numel, e.numel);
-    EXPECT_NEAR(sum, e.sum, 1e-5);
+    EXPECT_EQ(numel, e.at("numel").get<int64_t>());
+    EXPECT_NEAR(sum, e.at("sum").get<double>(), 1e-6);
 
     // The .ckpt holds the same weights under model_state_dict.
-    expectSameStateDict(pth, loadStateDict(fixtureDir(e.folder) + "/weights.ckpt"));
-    expectSameStateDict(pth, loadStateDict(fixtureDir(e.folder) + "/weights.ckpt", CheckpointEntry::Model));
+    expectSameStateDict(pth, loadStateDict(fixtureDir(folder) + "/weights.ckpt"));
+    expectSameStateDict(pth, loadStateDict(fixtureDir(folder) + "/weights.ckpt", CheckpointEntry::Model));
   }
 }
 

@@ -1,9 +1,11 @@
 // Content digests of the model identity: the versioned XXH3-64 file digest (values fixed across versions, the same
 // whatever the block boundaries of the streamed pass) and the FNV-1a config digest.
+#include <cstdio>
 #include <fstream>
 #include <string>
 
 #include <gtest/gtest.h>
+#include <xxhash.h>
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/digest.h>
@@ -32,7 +34,12 @@ TEST(Digest, StreamedPassEqualsOneShotHash) {
   for (std::size_t i = 0; i < big.size(); ++i) big[i] = static_cast<char>(i * 7 + 1);
   pcl_hfl_test::TempDir tmp;
   writeBytes(tmp.file("big"), big);
-  EXPECT_EQ(pcl_hfl::io::digestFileHex(tmp.file("big")), "xxh3-64:985598dc058f0334");
+  // The one-shot hash of libxxhash itself over the whole buffer, independent of the streamed pass.
+  char expected[32];
+  std::snprintf(expected, sizeof(expected), "xxh3-64:%016llx",
+                static_cast<unsigned long long>(XXH3_64bits(big.data(), big.size())));
+  EXPECT_EQ(pcl_hfl::io::digestFileHex(tmp.file("big")), expected);
+  EXPECT_EQ(std::string(expected), "xxh3-64:985598dc058f0334");  // and the value identities were written with
 }
 
 TEST(Digest, ChangedFileIsHashedAgain) {

@@ -198,7 +198,7 @@ TEST_F(PipelineTools, CombinedRunKilledAndResumedEqualsACleanRun) {
     was_killed = WIFSIGNALED(status);
     if (!was_killed) fs::remove(killed);
   }
-  if (!was_killed) std::cerr << "note: every run finished before SIGKILL; checking the resume path only\n";
+  EXPECT_TRUE(was_killed) << "every run finished before SIGKILL: the kill path went unchecked";
   // Only a complete, valid file or none; a temporary never looks like an output.
   std::vector<fs::path> left;
   for (const auto& e : fs::directory_iterator(tmp_.path())) left.push_back(e.path());

@@ -377,6 +377,7 @@ TEST_F(PlaceRecognizerTest, KilledSavesAlwaysLeaveACompleteMap) {
     last = loaded.size();
   }
   std::cerr << "note: " << inside_saves << " of 8 kills interrupted a save; the last map held " << last << " scans\n";
+  EXPECT_GT(inside_saves, 0) << "no kill landed inside a save: the test checked nothing of interrupted saves";
   // Temporary links of killed saves are removed by the next save.
   filled(tinyConfig(model_)).save(map);
   for (const auto& e : fs::directory_iterator(map))

@@ -525,7 +525,7 @@ TEST(Reliability, KilledIndexWritesLeaveTheOldOrTheNewIndex) {
   std::size_t size = 30000;
   std::mt19937 rng(5);
   double clean_seconds = 0.0;
-  int killed = 0;
+  int killed = 0, inside_writes = 0;
   for (int i = 0; i < 16; ++i) {
     const std::string add = tmp / ("add" + std::to_string(i) + ".desc");
     io::writeDescriptorFile(add, randomSet(10, "add" + std::to_string(i) + "_", i));
@@ -540,12 +540,18 @@ TEST(Reliability, KilledIndexWritesLeaveTheOldOrTheNewIndex) {
     const int status = waitFor(pid);
     if (i == 0) clean_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     killed += status == 128 + SIGKILL;
+    // A killed write leaves its temporary (the next run removes it).
+    bool temporary = false;
+    for (const auto& e : fs::directory_iterator(tmp.path()))
+      temporary = temporary || e.path().filename().string().find(".tmp.") != std::string::npos;
+    inside_writes += status == 128 + SIGKILL && temporary;
     retrieval::DescriptorIndex index;
     ASSERT_NO_THROW(index = retrieval::DescriptorIndex::load(map)) << "after run " << i;
     ASSERT_TRUE(index.size() == size || index.size() == size + 10) << index.size() << " after run " << i;
     size = index.size();
   }
-  std::cerr << "note: " << killed << " of 15 index writes were killed part-way\n";
+  std::cerr << "note: " << killed << " of 15 index runs were killed, " << inside_writes << " inside the write\n";
+  EXPECT_GT(inside_writes, 0) << "no kill landed inside an index write";
   // The next complete run removes what the killed ones left behind.
   io::writeDescriptorFile(tmp / "last.desc", randomSet(1, "last"));
   ASSERT_EQ(run(tmp, kBin + "/pcl_hfl_index --base " + quote(map) + " -o " + quote(map) + " " + quote(tmp / "last.desc")).status, 0);

@@ -74,11 +74,14 @@ inline std::string checkTorchArchive(const std::string& path, int* exit_code) {
 
 }  // namespace pcl_hfl_test
 
-/** Skip the current test when ../shared (or a path below it) is missing. */
-#define PCL_HFL_REQUIRE_SHARED(rel)                                                           \
-  do {                                                                                        \
-    if (pcl_hfl_test::sharedDir().empty() || !pcl_hfl_test::pathExists(pcl_hfl_test::sharedDir() + "/" + (rel))) \
-      GTEST_SKIP() << "../shared/" << (rel) << " is absent: skipping (needs the shared fixtures/data)"; \
+/** Skip the current test when ../shared is not beside the checkout; where it is, a missing path below it fails
+ *  the test (a renamed fixture must not turn a check into a skip). */
+#define PCL_HFL_REQUIRE_SHARED(rel)                                                                          \
+  do {                                                                                                       \
+    if (pcl_hfl_test::sharedDir().empty())                                                                   \
+      GTEST_SKIP() << "../shared is absent: skipping (needs the shared fixtures/data: ../shared/" << (rel) << ")"; \
+    if (!pcl_hfl_test::pathExists(pcl_hfl_test::sharedDir() + "/" + (rel)))                                   \
+      FAIL() << "../shared is there but lacks " << (rel);                                                    \
   } while (0)
 
 /** Checks \p path with torch_archive_check.py; without python3 it says so and checks nothing (the test goes on). */

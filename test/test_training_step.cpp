@@ -299,9 +299,10 @@ TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
   double diff = 0.0;
   for (std::size_t i = 0; i < ours.size(); ++i) diff = std::max(diff, std::abs(double(ours[i]) - theirs[i]));
   EXPECT_LT(diff, 1e-6);
-  // Training changed the weights.
-  HotFormerLoc initial(compactConfig(), 42);
-  const auto before = initial.computeDescriptors(octree);
+  // Training changed the weights: against the same trainer before its first step.
+  Trainer untrained(tinyOptions(dir + "/untrained"), manifest);
+  const auto before = untrained.describe(probe);
+  ASSERT_EQ(before.size(), ours.size());
   double moved = 0.0;
   for (std::size_t i = 0; i < ours.size(); ++i) moved = std::max(moved, std::abs(double(before[i]) - theirs[i]));
   EXPECT_GT(moved, 1e-4);
@@ -328,6 +329,38 @@ TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
   rows = 0;
   while (std::getline(log2, line)) ++rows;
   EXPECT_EQ(rows, 4);
+}
+
+// The recipe learns: on the synthetic stretch (places 5 m apart, positives within 7 m) the training loss of the last
+// epochs is well below the first's. Not a figure of the model, a check that the gradients point downhill.
+TEST(TrainingTrainer, LossFallsOnATinyProblem) {
+  setNumThreads(2);
+  const TempDir scratch;
+  const auto manifest = syntheticDataset(scratch.path());
+  auto o = tinyOptions(scratch.path() + "/run");
+  // Plain gradient steps: no augmentation and no stochastic depth (their noise hides a trend over so few steps),
+  // batches of 4 (4 steps per epoch).
+  o.epochs = 12;
+  o.batch_size = 4;
+  o.batch_split_size = 4;
+  o.schedule.warmup_epochs = 0;
+  o.augmentation.mode = 0;
+  o.augmentation.set_mode = 0;
+  o.model.drop_path = 0.0;
+  o.val_every = 100;  // validation only before and after
+  o.save_every = 100;
+  Trainer trainer(o, manifest);
+  const auto rec = trainer.train();
+  std::vector<double> losses;
+  for (const auto& r : rec)
+    if (r.epoch > 0) losses.push_back(r.loss);
+  ASSERT_EQ(losses.size(), 12u);
+  for (double l : losses) ASSERT_TRUE(std::isfinite(l));
+  const double first = 0.5 * (losses[0] + losses[1]), last = 0.5 * (losses[10] + losses[11]);
+  std::printf("[training] loss by epoch:");
+  for (double l : losses) std::printf(" %.4f", l);
+  std::printf("\n");
+  EXPECT_LT(last, 0.7 * first) << "first two " << first << ", last two " << last;
 }
 
 TEST(TrainingTrainer, CloudsReadFromDiskAtEveryUseGiveTheSameRun) {

@@ -4,11 +4,16 @@ record's CRC-32) and pickle, with torch's persistent-load protocol and only the 
 weights_only unpickler (the default since torch 2.6) accepts. Then checks what Module.load_state_dict and
 Optimizer.load_state_dict need. Prints one JSON summary line; exits 1 with a message on the first violation.
 
-Usage: torch_archive_check.py FILE
+With --numbers, also prints the numbers the checkpoint tests compare the C++ reader with: for the (model) state
+dict its key count, element count, the sum of every float32 value, the first 4 values of the first tensor, the
+first 3 of the 101st, and the size and first value of the last (read here with struct, independently of pcl_hfl).
+
+Usage: torch_archive_check.py [--numbers] FILE
 """
 import collections
 import json
 import pickle
+import struct
 import sys
 import zipfile
 
@@ -28,6 +33,21 @@ class Tensor:
         for d in self.size:
             n *= d
         return n
+
+    def values(self, count=None):
+        """The first `count` (all) float32 values in row-major order of the view."""
+        if self.storage["type"] != "FloatStorage":
+            fail(f"--numbers reads float32 tensors, not {self.storage['type']}")
+        n = self.numel() if count is None else min(count, self.numel())
+        out = []
+        for k in range(n):
+            index, rest = [], k
+            for d in reversed(self.size):
+                index.append(rest % d)
+                rest //= d
+            element = self.offset + sum(i * s for i, s in zip(reversed(index), self.stride))
+            out.append(struct.unpack_from("<f", self.storage["data"], 4 * element)[0])
+        return out
 
 
 def fail(why):
@@ -79,7 +99,7 @@ def load(path):
                     data = zf.read(prefix + "data/" + key)  # zipfile checks the CRC-32
                     if len(data) != numel * ELEMENT_SIZE[storage_type]:
                         fail(f"storage {key}: {len(data)} bytes for {numel} x {storage_type}")
-                    storages[key] = {"type": storage_type, "numel": numel}
+                    storages[key] = {"type": storage_type, "numel": numel, "data": data}
                 return storages[key]
 
         with zf.open(prefix + "data.pkl") as f:
@@ -127,10 +147,22 @@ def check_optimizer(opt, model):
     return {"groups": len(groups), "states": len(state)}
 
 
+def numbers(sd):
+    tensors = list(sd.values())
+    return {"keys": len(sd), "numel": sum(t.numel() for t in tensors),
+            "sum": sum(sum(t.values()) for t in tensors),
+            "first_values": tensors[0].values(4), "key100_values": tensors[100].values(3) if len(tensors) > 100 else [],
+            "last_size": list(tensors[-1].size), "last_first_value": tensors[-1].values(1)}
+
+
 def main():
-    if len(sys.argv) != 2:
-        fail("usage: torch_archive_check.py FILE")
-    top, num_storages = load(sys.argv[1])
+    args = sys.argv[1:]
+    want_numbers = args[:1] == ["--numbers"]
+    if want_numbers:
+        args = args[1:]
+    if len(args) != 1:
+        fail("usage: torch_archive_check.py [--numbers] FILE")
+    top, num_storages = load(args[0])
     summary = {"storages": num_storages}
     if isinstance(top, collections.OrderedDict):
         summary["state_dict"] = check_state_dict(top, "the state dict")
@@ -150,6 +182,8 @@ def main():
             summary["scheduler_last_epoch"] = sched["last_epoch"]
     else:
         fail(f"top level is a {type(top).__name__}, neither a state dict nor a training checkpoint")
+    if want_numbers:
+        summary["numbers"] = numbers(top if isinstance(top, collections.OrderedDict) else top["model_state_dict"])
     print(json.dumps(summary))
 
 
