@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 cmake_minimum_required(VERSION 3.16)
 # C is needed: PCL's VTK/MPI targets require the C language to be enabled.
 project(pcl_hfl VERSION 0.2.0 LANGUAGES C CXX)

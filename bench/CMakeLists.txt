@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # Benchmarks print figures; they never run as tests. All of them measure the core library.
 file(GLOB PCL_HFL_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
 foreach(src ${PCL_HFL_BENCH_SOURCES})

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Cloth Simulation Filter on the reference fixtures: median wall and CPU time of ClothSimulationFilter::filter next
 // to the reference's recorded CPU time, label agreement with the reference, and ISPRS scores against the ground truth.
 //

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Benchmark: preprocessing + octree + neighbour tables (+ window partitions) for one cloud, median of N runs.
 // Usage: bench_octree [cloud.pcd ...] [--depth D] [--runs N] [--no-normalize] [--cylindrical] [--patch K]
 #include <algorithm>

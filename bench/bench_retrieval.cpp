@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Retrieval figures (docs/retrieval.md): exact single-query latency, batched throughput, the int8 compressed mode's
 // latency, recall against exact and memory, beside this machine's measured memory bandwidth and GEMM rate.
 // Usage: bench_retrieval [single_db=100000] [large_db=1000000] [batch_queries=1000]

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // bench_simulation: ray-casting throughput of the Embree scene (single rays, packets, streams; 1 and N threads), BVH
 // build times, full lidar frames, and optionally the generation time of a preset world. Figures only, no checks.
 #include <chrono>

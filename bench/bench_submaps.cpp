@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Submap generation throughput and memory: writes a synthetic forest map of the requested size as one binary PCD
 // (streamed: the map is never held in memory here either), then retiles it and cuts aerial submaps over a strip,
 // printing submaps/s, inputs read, the most input points held at once and the peak RSS after each phase.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Geometric verification figures (docs/verification.md): AR@1 before and after re-ranking, precision and recall of
 // the verified flag, pose error against the sequences' SLAM poses, and the cost per candidate at 1 and 2 threads,
 // on the real sequences in ../shared/data; plus the cost on a ~20k-point submap against a moved copy of itself.

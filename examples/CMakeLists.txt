@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # The example programs a PCL user copies: describe_pcd (the PCL estimator on one .pcd) and map_and_query (the
 # place-recognition facade building a map and querying it). Each links the umbrella target (core + inference) and
 # PCL's io component for pcl::io::loadPCDFile, which the library itself does not link. Not installed.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // describe_pcd: the HOTFormerLoc global descriptor of one .pcd file, the way any PCL feature is computed.
 //
 //   describe_pcd IN.pcd

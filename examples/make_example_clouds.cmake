@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # Writes the example programs' test clouds: cmake -DOUTPUT_DIR=DIR -P make_example_clouds.cmake
 # Four ASCII PCD files of 64 x 64 points from deterministic formulas (no data files, no network): a bowl, a saddle,
 # sawtooth ridges, and the saddle again with a few centimetres of pseudo-random noise (the query of map_and_query).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // map_and_query: build a place-recognition map from .pcd scans and ask which scan the last one looks like.
 //
 //   map_and_query [--save DIR] MAP1.pcd MAP2.pcd ... QUERY.pcd

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # Runs an example program for its test: cmake -P run_example.cmake -- PROGRAM ARGS...
 # Fails unless the program exits with EXPECTED_EXIT (default 0); echoes its output so that the test's
 # PASS_REGULAR_EXPRESSION checks what it printed as well.

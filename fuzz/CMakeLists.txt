@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # libFuzzer targets, one per reader (docs/reliability.md), built with clang in a build of their own: the core sources
 # they need are instrumented for coverage and compiled with the sanitizers, and accept every checksum
 # (FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION) so that mutations reach the parsers behind them. scripts/fuzz.sh

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer targets: the positions CSV (retrieval::readPositionsCsv, -DPCL_HFL_FUZZ_POSITIONS) and the dataset
 // manifest (datasets::DatasetManifest::fromCsv, -DPCL_HFL_FUZZ_MANIFEST): one source, two readers, the same rules.
 #include <cmath>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: io::decodeDescriptorFile (binary .desc and the pcl_hfl PCD form); what it accepts must write
 // back and read again to the same set.
 #include <cstring>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: ModelConfig::fromString (the official [MODEL] key=value format); what it accepts is valid.
 #include <pcl_hfl/model/model_config.h>
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: the official dataset pickles (datasets::readEvaluationPickle, datasets::readTrainingPickle) on
 // any bytes; what the training reader accepts keeps its promise (ids 0..n-1, neighbours in range).
 #include <pcl_hfl/datasets/official_pickles.h>

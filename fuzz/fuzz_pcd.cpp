@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: io::loadPointsPCD and io::streamPointsPCD on any bytes (every layout: ascii, binary,
 // binary_compressed). Both keep their contracts, and where both read a file they agree on it.
 #include <cmath>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer targets: io::loadTorchArchive on a torch.save zip (-DPCL_HFL_FUZZ_TORCH_ARCHIVE) and io::unpickle on
 // raw pickle bytes (-DPCL_HFL_FUZZ_UNPICKLE). Every array of a result is walked to its first and last element, so
 // a view reaching outside its storage is a sanitizer report.

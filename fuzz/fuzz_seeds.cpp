@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Writes the seed corpora of the fuzz targets into DIR/<target>/: small valid files of every form each reader takes,
 // written by the library itself (and PCL for the clouds). scripts/fuzz.sh adds the small files of ../shared.
 // Usage: fuzz_seeds DIR

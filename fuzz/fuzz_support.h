@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // What every fuzz target checks of its reader, whatever the input (docs/reliability.md): it returns or throws one of
 // pcl_hfl's typed errors with a one-line message under 200 characters. A foreign exception or a long message

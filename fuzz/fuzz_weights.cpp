@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // libFuzzer target: a weights file (.pth / .ckpt) read as the inference library loads a model: the state dict of the
 // archive (model/state_dict.h), matched strictly to a network's parameters and copied as float32 from any dtype and
 // strides (model/network_weights.h). Every weight the load accepts is touched.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The network whose weights the weights fuzz target loads, and whose random weights its seeds hold: small, so that
 // seeds and mutations stay quick (the tiny fixtures' structure).

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Start-up figures of docs/benchmarks.md: wall time and peak RSS of whole processes, as a shell loop of one-shot
 # calls sees them. Each command runs RUNS times; the median wall time and the largest peak RSS are printed.
 #   scripts/bench_startup.sh BUILD_DIR WEIGHTS.pth CLOUD.pcd [RUNS] [SCAN.pcd]

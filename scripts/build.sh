@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Configure and build pcl_hfl into ./build (or $PCL_HFL_BUILD_DIR). Incremental on re-runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Builds and tests everything but training as on a machine without LibTorch: in a private mount namespace (root, as
 # `unshare -m` needs) every file of libtorch-dev and of the LibTorch run-time libraries is hidden, then
 # `cmake -DPCL_HFL_BUILD_TRAINING=OFF`, a build and the test suite run in BUILD_DIR (default build-without-torch).

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # The whole job on data you did not have to find: install what is missing, build, simulate a small forest (two
 # ground runs on two days, the second walked the other way), cut one lidar scan per metre of each run (what a robot
 # hands the tools: 30 m around the sensor, ground kept), describe them with the default model, index the first run,

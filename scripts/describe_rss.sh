@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Resident memory of one pcl_hfl_describe process over many clouds (docs/reliability.md): N inputs (links to 16
 # synthetic clouds of P points, so that every input is a distinct path), the compact model (the structure of the
 # tests' tiny model, share/training/compact.cfg) with seeded random weights, one output per cloud into a directory

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Builds the libFuzzer targets of every reader (fuzz/, clang-14, AddressSanitizer + UndefinedBehaviorSanitizer) in
 # $PCL_HFL_FUZZ_BUILD_DIR (default build-fuzz in the checkout), writes their seed corpora (fuzz_seeds, plus the small files of
 # ../shared when it is there) and runs each target on its corpus. Any crash, leak, sanitizer report, foreign

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Install what pcl_hfl needs from Debian bookworm, only what is missing. Idempotent; needs root (or sudo).
 # PCL_HFL_WITHOUT_TORCH=1: everything but LibTorch (for a build with -DPCL_HFL_BUILD_TRAINING=OFF).
 set -euo pipefail

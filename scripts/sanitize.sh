@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # The test suite under AddressSanitizer + UndefinedBehaviorSanitizer (leak checking included): configures
 # $PCL_HFL_ASAN_BUILD_DIR (default $TMPDIR/asan-build, /tmp/asan-build without TMPDIR) with -DPCL_HFL_SANITIZE=address,undefined, builds it and runs
 # ctest there; extra arguments go to ctest (e.g. -R test_retrieval). Any report fails the test that caused it.

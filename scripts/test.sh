@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Install dependencies, build, run the whole test suite, then build and run a consumer program against the
 # installed package (proves find_package(pcl_hfl) works), then a short bounded fuzz pass of every reader: the fuzz
 # targets (clang, ASan+UBSan, a build of their own in $PCL_HFL_FUZZ_BUILD_DIR, default BUILD_DIR-fuzz) for

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # Install the built tree into a temporary prefix, build share/consumer against it with find_package(pcl_hfl), and
 # run the consumers and the installed tools as a user would (no LD_LIBRARY_PATH: the RPATH must find the libraries).
 set -euo pipefail

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include <pcl_hfl/point_types.h>
 
 #include <pcl/kdtree/impl/kdtree_flann.hpp>

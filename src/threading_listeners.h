@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // How libraries above the core (the inference kernels, LibTorch's pool in training) follow pcl_hfl::setNumThreads
 // without the core linking them, and the core's BLAS.

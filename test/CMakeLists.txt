@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 find_package(GTest REQUIRED)
 # ../shared (fixtures, real data) sits beside the checkout; tests skip with a message when it is absent.
 get_filename_component(PCL_HFL_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)

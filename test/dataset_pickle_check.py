@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Loads an official-layout dataset pickle with Python's own pickle module, as the official HOTFormerLoc code does
 (`pickle.load`), and prints its content as one JSON line, so a test can compare it with what pcl_hfl wrote.
 

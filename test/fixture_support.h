@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Reading the official-code parity fixtures (../shared/fixtures/hotformerloc/<name>/): fixture.json and the golden
 // tensors (torch.save archives of plain dicts), read with the core's own archive reader: no LibTorch.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The main of every suite: GoogleTest's, except that a run whose every test skipped exits 77, which ctest reports as
 // skipped (SKIP_RETURN_CODE in test/CMakeLists.txt) instead of passed.
 #include <gtest/gtest.h>

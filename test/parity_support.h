@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // What the parity suites of both executors share: a fixture's model config, the octree of a golden batch, and the
 // comparison of a forward's intermediates ("taps") with the golden tensors of the official code.

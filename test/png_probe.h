@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Reading back the PNGs pcl_hfl writes (8-bit RGB, one IDAT, filter 0), so tests can check what a picture shows.
 #include <cstdint>

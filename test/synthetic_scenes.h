@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Small synthetic lidar-like scenes and the tiny model they are described with, for the facade and pipeline tests.
 #include <cstdio>

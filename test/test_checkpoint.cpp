@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Checkpoint I/O: the official .pth/.ckpt fixtures, round trips, interoperability with LibTorch's own pickler,
 // and the ways a file can be broken or hostile.
 #include <cstdio>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Cloth Simulation Filter: labels, grid, fills, traces and cloth snapshots against the reference fixtures
 // (../shared/fixtures/csf), PCL filter semantics (indices, negative, removed indices, non-finite points), bad input.
 #include <cmath>

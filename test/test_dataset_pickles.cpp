@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The official dataset pickles: the fixtures made with the official classes (../shared/fixtures/official_pickles),
 // what Python's pickle reads back from our writers (test/dataset_pickle_check.py), hostile and malformed pickles,
 // and the evaluation over pickle-given neighbours against the position protocol.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_dataset end to end on a synthetic forest (two ground drives and an aerial map): submaps, import, split,
 // pickles (read back by Python's pickle), and pcl_hfl_eval on the official-layout pickles against the position
 // protocol on the same descriptors; hostile pickles through the tools.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Datasets: the public layouts (written in each layout, read back), region splits, map tiling, and submap generation
 // on synthetic worlds and on the real MulRan sequence in ../shared/data (skipped without it).
 #include <algorithm>

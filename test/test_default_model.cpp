@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The shipped default model (models/default.cfg + default.pth) through the tools, as a user without model flags
 // gets it: its preprocessing recorded, turned clouds described alike, and on the real HKU loop (../shared/data) the
 // bar the model card promises: above Scan Context (AR@1 0.60, AR@5 0.88) as recorded and with turned queries.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The .desc file (binary and PCD forms), the text export, and the registered signature point type.
 #include <cstdio>
 #include <cstdlib>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Content digests of the model identity: the versioned XXH3-64 file digest (values fixed across versions, the same
 // whatever the block boundaries of the streamed pass) and the FNV-1a config digest.
 #include <cstdio>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The §6 metrics on hand-computed cases, the protocol over descriptor sets, the plot, and pcl_hfl_eval.
 #include <algorithm>
 #include <cmath>

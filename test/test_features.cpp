@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // End to end from the raw fixture PCDs: the PCL classes and pcl_hfl_describe give the official descriptors.
 #include <cmath>
 #include <cstdio>

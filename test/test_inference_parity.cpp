@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The inference forward (no LibTorch) against the official code's golden fixtures: every intermediate the fixtures
 // hold, the descriptors, the chunked paths, bf16, the weights it loads and writes, and its kernels against plain
 // reference loops.

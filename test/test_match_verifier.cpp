@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // MatchVerifier: known poses recovered on synthetic scans of one world (yaw up to 180°, metres of translation,
 // noise, partial overlap), unrelated worlds not verified, re-ranking, determinism, bad input; and on the real
 // sequences (skipped without ../shared): revisits verify with a bounded pose error, distant pairs do not.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // ModelConfig: the official [MODEL] format, the shipped presets, and clear errors.
 #include <algorithm>
 #include <cstdio>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The training library's autograd network (LibTorch) against the official code's golden fixtures, and against the
 // inference forward (no LibTorch) built from the same structure: the same parameter list, the same descriptors.
 #include <algorithm>

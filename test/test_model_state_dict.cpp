@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The full-size network of every preset has exactly the official state_dict (names, shapes, order; spec §4 and
 // spec/state_dicts/*.tsv), the official parameter counts, and loads weights strictly.
 #include <algorithm>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Octree structure checked against brute-force definitions, and its behaviour on edge-case input.
 #include <cmath>
 #include <map>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The octree, from the raw fixture PCDs, reproduces the official ocnn/HOTFormerLoc structures exactly
 // (keys, counts, the P feature, window statistics, relay-token batch assignment).
 #include <cstring>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // End to end through the built tools: describe -> index -> query, bad inputs, resume after SIGKILL, the batch script.
 #include <algorithm>
 #include <chrono>

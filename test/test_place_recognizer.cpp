@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The place-recognition facade: add / query / exclude-recent / thresholds / save-load round trip / model refusal.
 #include <pcl_hfl/place_recognizer.h>
 

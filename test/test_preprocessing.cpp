@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Official evaluation preprocessing, the cylindrical filter and the PCD reader on every shared sample layout.
 #include <algorithm>
 #include <array>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The rules every reader and writer of descriptors shares (<pcl_hfl/limits.h>, validateDescriptorName), the check of
 // stored FLANN structures, and the file utilities behind the tools' reliability: stale temporaries, update locks.
 #include <atomic>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The failures a black-box fuzz of the tools found (docs/reliability.md), each reproduced through the public readers
 // or the built tools; then concurrency (two appends to one index) and SIGKILL at random moments of index writes and
 // training checkpoints.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // DescriptorIndex (exact, FLANN, int8 modes), growth, save/load, positions, query output, and the
 // pcl_hfl_index / pcl_hfl_query tools run on temporary files.
 #include <algorithm>

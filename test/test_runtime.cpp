@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Process-wide runtime settings the tools rely on: the heap (pcl_hfl/memory.h) and the BLAS (pcl_hfl/threading.h).
 #include <pcl_hfl/memory.h>
 #include <pcl_hfl/threading.h>

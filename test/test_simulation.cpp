@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Tests of the lidar world simulator: worlds, the Embree scene, scanner models, the lidar mechanism, the written
 // layout, determinism (same seed, same bytes, at any thread count) and the error paths.
 #include <algorithm>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Manifest, tuples, batch sampler, augmentations and LR schedule of the training library (no LibTorch needed).
 #include <algorithm>
 #include <cmath>

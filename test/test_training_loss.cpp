@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // TruncatedSmoothAP (spec §5.3), the MESA distillation term (§5.4) and Adam (§5.6) against hand computations,
 // finite differences and LibTorch's own Adam.
 #include <algorithm>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Multistaged backpropagation (spec §5.2) against single-pass backpropagation, and the trainer end to end on tiny
 // synthetic clouds: checkpoints in the official layout loaded back by the inference model, resume, errors.
 #include <cmath>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // VoxelDownsample (Open3D voxel_down_sample semantics) and PointNetVladNormalization, on hand-computed clouds.
 #include <array>
 #include <cmath>

@@ -1,4 +1,5 @@
 #!/usr/bin/env python3
+# SPDX-License-Identifier: BSD-3-Clause
 """Reads a torch.save zip archive the way torch.load does, without PyTorch: Python's zipfile (which verifies every
 record's CRC-32) and pickle, with torch's persistent-load protocol and only the globals that torch.load's
 weights_only unpickler (the default since torch 2.6) accepts. Then checks what Module.load_state_dict and

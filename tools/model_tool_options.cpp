@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "model_tool_options.h"
 
 #include <pcl_hfl/memory.h>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The model options of tool_common.h as the inference library's ModelSource (for the tools that run the network).
 #include <pcl_hfl/model/model_loading.h>

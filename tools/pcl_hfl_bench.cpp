@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_bench: latency of the descriptor pipeline (preprocessing, octree, network) on one cloud.
 #include <algorithm>
 #include <cstdio>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_dataset: the CS-Wild-Places data protocol on any lidar data (docs/datasets.md): submaps, ground removal,
 // voxels, public layouts, region splits and the official pickles. Argument parsing only; the work is in
 // pcl_hfl/datasets and pcl_hfl/filters.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_describe: lidar submaps (.pcd) -> HOTFormerLoc global descriptors (.desc / text / PCD).
 #include <filesystem>
 #include <iostream>

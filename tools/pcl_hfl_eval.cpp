@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_eval: the official place-recognition protocol (AR@N, AR@1%, MRR) over database and query descriptors.
 #include <iostream>
 #include <sstream>

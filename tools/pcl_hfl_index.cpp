@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_index: build, grow and inspect a descriptor index (.hfli) from .desc files.
 #include <filesystem>
 #include <iostream>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_query: top-k matches of query descriptors (or raw .pcd clouds, described with the given model) against an
 // index, as TSV (default) or JSON. Links only the core library: raw clouds are described by running
 // pcl_hfl_describe (installed beside this tool), so queries of .desc files never start LibTorch.

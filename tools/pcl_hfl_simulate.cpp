@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_simulate: generate a world from a seed, scan it with ground and aerial lidars, write it in real layouts.
 #include <cstdio>
 #include <memory>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // pcl_hfl_train: train HOTFormerLoc on a manifest of clouds with the official recipe (docs/training.md).
 #include <iostream>
 #include <sstream>

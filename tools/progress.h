@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Progress of a long run on stderr: a one-line bar with rate and ETA on a terminal; otherwise (logs, pipelines,
 // batch scripts) a plain line every PCL_HFL_PROGRESS_SECONDS (default 10 s), as rsync/pv do.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Shared plumbing of the pcl_hfl_* tools: exit codes, one-line errors, timing, option groups. No algorithms live
 // here, and nothing that needs LibTorch (model_tool_options.h holds what does).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file data_files.h Where shipped data (model presets, the default model) is found: one search order for the
  *  library, the tools and the installed package. No LibTorch, so tools that only list presets stay light. */

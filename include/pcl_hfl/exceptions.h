@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file exceptions.h Typed errors thrown by the pcl_hfl library. Tools turn them into one-line messages. */
 #include <stdexcept>

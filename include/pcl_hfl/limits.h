@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file limits.h The largest inputs pcl_hfl accepts. Readers check a file's claims against these (and against the
  *  file's size) before allocating, and writers refuse what a reader would refuse. docs/reliability.md says why. */

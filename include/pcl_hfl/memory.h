@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file memory.h Process-wide heap settings for running the network. */
 #include <cstddef>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file place_recognizer.h Place recognition for programs, in the shape Scan Context users know: add each scan
  *  (with its pose when known) to a growing map, ask which earlier scans look like a new one, save and reload the map.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file point_matrix.h The point matrix every stage of the pipeline takes (PCL-free, so the octree, the readers and
  *  the filters' cores need no PCL), and the one conversion from any cloud with x, y, z fields. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file point_types.h The registered point types of HOTFormerLoc's outputs: a global descriptor, and a local
  *  feature of the attention pyramid at its octant's centre. */

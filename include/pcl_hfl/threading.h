@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file threading.h One place that decides how many threads pcl_hfl (its kernels, OpenBLAS, LibTorch) uses. */
 #include <string>

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
 # A tiny downstream project: proves an installed pcl_hfl is usable with find_package, through the core and inference libraries and
 # both PCL routes (precompiled instantiations, and PCL_NO_PRECOMPILE with PCL's template bodies in the program).
 cmake_minimum_required(VERSION 3.16)

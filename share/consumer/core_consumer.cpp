@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The core library from an installed package: octree, a PCL filter, a descriptor index, and PCL's kd-trees over
 // the signature type (what pcl::registration and pcl::Feature search with). Checks the shipped data is found.
 #include <cstdio>

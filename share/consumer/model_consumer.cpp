@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The inference library from an installed package: the PCL estimator and the place-recognition facade, errors caught
 // through the library's exception base after including only the facade's header.
 #include <cstdio>

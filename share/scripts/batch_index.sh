@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # batch_index.sh: describe a directory tree of .pcd submaps in parallel, then build one descriptor index.
 # Resumable: after a kill (or a crash, or new files in the tree) run the same command again; valid outputs are kept.
 set -u -o pipefail

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # eval_real_sequences.sh: place recognition on the two real sequences of ../shared/data with any model, by the
 # protocols of models/README.md, with the queries as recorded and turned by a random yaw:
 #   hku     HKU Livox loop1 (314 keyframes): every keyframe within 5 m of a keyframe more than 30 m earlier along

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # make_sim_benchmark.sh: one command from nothing to a CS-Wild-Places-like benchmark of simulated forests and towns.
 # Simulates each world with pcl_hfl_simulate, then cuts, splits and indexes it with pcl_hfl_dataset.
 set -u -o pipefail

@@ -1,4 +1,5 @@
 #!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
 # train_default_model.sh: from nothing to the shipped default model (models/default.pth + models/default.cfg):
 # the simulated benchmark, training with pcl_hfl_train (resumable), the export of the weights in the official .pth
 # layout, and the evaluation on the simulated test regions. Every step can be re-run: it continues where it stopped.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Line charts with labelled axes, units, a title and a legend, drawn on the PNG canvas: the one plotting layer of
 // the recall plot, the precision-recall curve and the training curves.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // A tiny RGB raster with lines, rectangles and a 5x7 bitmap font, encoded as PNG with zlib: enough for a recall
 // plot without depending on an external plotting program.

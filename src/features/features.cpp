@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Explicit instantiations for the common point types (PCL_INSTANTIATE style): users need not include impl/.
 #include <pcl/point_types.h>
 

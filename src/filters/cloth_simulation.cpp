@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Cloth Simulation Filter, written from shared/spec/csf.md (section numbers below refer to it). Every
 // floating-point expression is evaluated as the reference evaluates it, in double, so cloth heights match the
 // reference's bit for bit and the labels exactly.

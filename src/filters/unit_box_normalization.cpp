@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include <pcl/point_types.h>
 
 #include <pcl_hfl/filters/impl/unit_box_normalization.hpp>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include <pcl/impl/instantiate.hpp>
 #include <pcl/point_types.h>
 

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The one reading of the small CSV files (positions, dataset manifests): fields split at commas and trimmed, blank
 // and '#' lines skipped, an optional header naming the columns in any order, finite numbers, and errors that name

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Private helpers shared by the .desc and index file formats: little-endian fields, bounds-checked reading, CRC-32.
 #include <cstdint>

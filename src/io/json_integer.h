@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Integers read from JSON metadata (.desc, .hfli, verifier parameters): nlohmann's get<int>() casts whatever number
 // the file holds, and a float such as 7e40 cast to an integer type is undefined behaviour (found by

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Private memory mapping of a whole file. Lets large indexes be parsed in place and their float32 rows stay in the
 // page cache instead of the heap (int8 mode keeps only the codes resident; docs/retrieval.md), and checkpoint tensors

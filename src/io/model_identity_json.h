@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The one JSON form of ModelIdentity, used by .desc files (binary and PCD), .hfli files and PlaceRecognizer maps.
 #include <string>

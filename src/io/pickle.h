@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file pickle.h A safe subset of Python pickle, reading and writing, with no LibTorch: the data.pkl of torch.save
  *  archives (tensors as strided views of storages) and the official dataset pickles (numpy arrays, TrainingTuple).

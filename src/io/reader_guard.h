@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // What every reader does at the library boundary: only pcl_hfl's typed errors leave it (a FormatError naming the
 // source for anything foreign: FLANN, nlohmann, the standard library), and input echoed into a message is clipped,

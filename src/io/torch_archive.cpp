@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "io/torch_archive.h"
 
 #include <pcl_hfl/exceptions.h>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file torch_archive.h torch.save's file layout (.pth/.ckpt): a zip archive holding data.pkl and one record per
  *  tensor storage. Read and written without LibTorch; the inference library copies the arrays into its weights, the training

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The zip container of torch.save archives (.pth/.ckpt), read from a private mapping and written as torch writes it:
 // every record stored (uncompressed) with its data 64-byte aligned, so tensors can be used in place. No LibTorch.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // bfloat16 as uint16 bit patterns: the conversions of the bf16 products (inference_kernels.cpp) and of averaged
 // bf16 weights (state_dict.cpp).

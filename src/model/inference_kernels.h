@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file inference_kernels.h The CPU kernels of the inference forward (no autograd, no LibTorch): matrix products
  *  over oneDNN, LayerNorm, GELU MLPs, octree and depth-wise convolutions and windowed attention on raw float rows.

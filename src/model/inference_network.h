@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file inference_network.h The HOTFormerLoc forward without LibTorch (spec §3): the network of a NetworkStructure
  *  run on our kernels (inference_kernels.h) over oneDNN, from float32 weights, in float32 or with bf16 products.

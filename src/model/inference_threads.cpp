@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // The inference library's threads, following pcl_hfl::setNumThreads (see src/threading.cpp). The forward's matrix
 // products and kernels (inference_kernels.cpp: oneDNN's sgemm split by rows, attention, depth-wise conv) run in
 // libgomp teams of all the threads while OpenBLAS has one (InferenceThreadScope). Outside a scope (the trainer's

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The inference library's thread counts, following pcl_hfl::setNumThreads (src/model/inference_threads.cpp).
 namespace pcl_hfl {

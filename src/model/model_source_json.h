@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The one JSON form of ModelSource (PlaceRecognizer maps record how to load their model again).
 #include <nlohmann/json.hpp>

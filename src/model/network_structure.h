@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file network_structure.h The HOTFormerLoc network written once: its blocks, their sizes and the names and shapes
  *  of their weights in the official state_dict (spec §3, §4), derived from a ModelConfig.

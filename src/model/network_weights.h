@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file network_weights.h The weights of one network structure as float32 arrays in one block, matched strictly
  *  to the structure's parameter list (spec §4). */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file octree_context.h Everything the network needs from an octree, as plain arrays, computed once per forward
  *  pass (the role of the official OctreeT; the training library views them as tensors, training/tensor_context.h): gather tables for the convolutions and the window layouts of the attention

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file state_dict.h Official HOTFormerLoc weights (.pth state dicts, .ckpt training checkpoints) as arrays, without
  *  LibTorch: read through the core's torch archive and pickle readers (io/torch_archive.h), averaged, written back in

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "retrieval/exact_search.h"
 
 #include "threading_listeners.h"

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Exact k-NN over row-major float32 descriptors: ||q||^2 + ||x||^2 - 2 q.x, the dot products by blocked BLAS
 // GEMM (GEMV for a single query), selection on each block while it is still in cache.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "retrieval/flann_structure.h"
 
 #include <cassert>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Checks a FLANN search structure (the bytes FLANN's saveIndex wrote) before FLANN's loadIndex reads it. FLANN's
 // loader trusts its input: it indexes the rows with node fields, sizes vectors from the file and throws from a

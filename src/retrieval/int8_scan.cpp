@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "retrieval/int8_scan.h"
 
 #include <algorithm>

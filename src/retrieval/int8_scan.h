@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Compressed search: every row stored as int8 codes with one scale (x ~ scale * code); the query is quantised to
 // int16, so the scan is integer multiply-adds over 1 byte per dimension (memory-bound), then a shortlist is

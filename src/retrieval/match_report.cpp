@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include <pcl_hfl/retrieval/match_report.h>
 
 #include <algorithm>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Bounded selection of the k smallest (distance, index) pairs; ties broken by the smaller index.
 #include <algorithm>

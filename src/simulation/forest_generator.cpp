@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Forest worlds: rolling terrain with gullies, a trail loop with cross trails, clearings, mixed species in patches,
 // saplings, undergrowth and fallen logs.
 #include <algorithm>

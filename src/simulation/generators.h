@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The two world generators behind generateWorld, and the terrain and network helpers they share.
 #include <vector>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The object meshes worlds are furnished with: tree species (with their fallen and cut twins), undergrowth, logs,
 // poles and car models. Each call appends prototypes to the world and returns the indices of the new ones.

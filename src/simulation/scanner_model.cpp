@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include <pcl_hfl/simulation/scanner_model.h>
 
 #include <pcl_hfl/exceptions.h>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // Urban worlds: a street grid of irregular blocks, districts from downtown towers to gabled houses and parks, poles,
 // street trees and parking slots along the curbs.
 #include <algorithm>

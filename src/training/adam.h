@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file adam.h Adam with coupled L2 weight decay, exactly torch.optim.Adam's update (amsgrad off), whose state can
  *  be written and read in the official `optimizer.state_dict()` layout so checkpoints round-trip with Python. */

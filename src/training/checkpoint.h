@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file checkpoint.h Official HOTFormerLoc weights (.pth state dicts, .ckpt training checkpoints) as LibTorch
  *  tensors, for training: the files are read, averaged and written as arrays (model/state_dict.h, over the core's

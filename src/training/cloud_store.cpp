@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "training/cloud_store.h"
 
 #include <pcl_hfl/exceptions.h>

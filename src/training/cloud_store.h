@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The trainer's clouds: each read and checked once when training starts, kept in memory while they fit the budget.
 #include <cstddef>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "training/gradient_checkpoint.h"
 
 #include <mutex>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Gradient checkpointing (the official configs' grad_checkpoint=True, spec §5.2): a block runs forward without
 // keeping its activations, and backward recomputes it from its saved inputs, with the same random draws (stochastic

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file losses.h Training losses on descriptor batches (spec §5.3, §5.4). */
 #include <ATen/ATen.h>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "training/network.h"
 
 #include "model/inference_kernels.h"

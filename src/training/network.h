@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file network.h The HOTFormerLoc network as LibTorch modules (spec §3), for training: the autograd executor of
  *  the structure of model/network_structure.h, every module built from its spec. Module and parameter names mirror

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The schedule's position in the layout of the official trainer's `sched_state_dict`: torch.optim.lr_scheduler
 // SequentialLR([LambdaLR warm-up, MultiStepLR], milestones=[warmup_epochs]).state_dict(), so the Python trainer can

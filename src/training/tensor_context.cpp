@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "training/tensor_context.h"
 
 #include <algorithm>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file tensor_context.h The octree context (model/octree_context.h) as LibTorch tensors, for the autograd network
  *  of training (training/network.h): the same layouts, field for field. */

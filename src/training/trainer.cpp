@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include <pcl_hfl/training/trainer.h>
 
 #include <algorithm>

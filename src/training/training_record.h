@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The trainer's record of a run: per-epoch figures in the checkpoint (so a resumed run keeps its whole log), the
 // CSV log and the curves.

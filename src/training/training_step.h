@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file training_step.h Forward passes over sub-batches and the multistaged backpropagation of spec §5.2. */
 #include <functional>

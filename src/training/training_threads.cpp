@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 // LibTorch's intra-op pool follows pcl_hfl::setNumThreads (src/threading.cpp): one thread while OpenBLAS holds the
 // cores (its products are training's), else the count in effect. LibTorch's element-wise ops beside OpenBLAS's
 // spinning workers ran slower on two threads than on one.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "training/validation_ranking.h"
 
 #include <algorithm>

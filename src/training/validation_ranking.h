@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file validation_ranking.h The trainer's held-out measure from descriptors: every validation cloud queries all
  *  the others (optionally only those of other runs), a true positive lies within a radius. */

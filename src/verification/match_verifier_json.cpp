@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include "verification/match_verifier_json.h"
 
 #include <cmath>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // The one JSON form of MatchVerifier::Params (PlaceRecognizer maps record how they verify).
 #include <nlohmann/json.hpp>

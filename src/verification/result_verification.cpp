@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #include <pcl_hfl/verification/result_verification.h>
 
 #include <pcl_hfl/exceptions.h>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file dataset_manifest.h The training dataset: a CSV manifest of clouds with their positions, and the training
  *  tuples (positives / non-negatives by distance) that the batch sampler and the loss use (spec §5.1, §6).

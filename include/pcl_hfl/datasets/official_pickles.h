@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file official_pickles.h The dataset pickles of the official HOTFormerLoc / MinkLoc3D code (spec §6): evaluation
  *  sets (`*_evaluation_database.pickle`, `*_evaluation_query.pickle`) and training tuples

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file regions.h Test and validation regions in map coordinates (boxes, circles, polygons) and the split of
  *  submaps by them into training, validation, query and database sets, as the Wild-Places / CS-Wild-Places

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file sequence.h A lidar sequence (clouds, each with a pose and a time) and the public layouts it is read from and
  *  written to: one abstraction, so that every layout feeds the same submap generation, manifests and pickles.

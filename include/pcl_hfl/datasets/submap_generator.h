@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file submap_generator.h Submaps the CS-Wild-Places way (spec §7) from any sequence or map: ground submaps that
  *  aggregate a sequence's scans around sample times, aerial submaps on a grid over a tiled map; each cut to a

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file tiled_map.h A large map-frame cloud as tiles with known bounds, read one tile at a time: what aerial submap
  *  generation streams over. TiledMapWriter writes this layout (`tile_<i>_<j>.pcd` + `tiles.csv`) in bounded

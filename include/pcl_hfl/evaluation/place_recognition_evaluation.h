@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file place_recognition_evaluation.h The §6 protocol over descriptor sets: true positives from positions,
  *  database/query pairs per run, per-location (split) and average tables, CSV and a recall@N plot. */

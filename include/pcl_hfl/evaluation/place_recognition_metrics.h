@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file place_recognition_metrics.h The official HOTFormerLoc/MinkLoc3D retrieval metrics (`get_recall` in
  *  eval/pnv_evaluate.py), as plain functions over ranked results. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file ranking.h The one exact ranking behind the evaluation protocol (pcl_hfl_eval) and the trainer's validation:
  *  exact L2 over float32 descriptors, as the official evaluation's flat index computes it. */

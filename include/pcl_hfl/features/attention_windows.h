@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file attention_windows.h Which attention window each point of a cloud falls in, at every attention depth of
  *  the model (the paper's supplementary figures colour points this way), and the pictures of it. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file descriptor_pipeline.h Raw points -> preprocessing -> octree -> network -> descriptors: the one path that the
  *  PCL classes, the tools and the place-recognition facade share. */

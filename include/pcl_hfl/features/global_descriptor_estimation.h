@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file global_descriptor_estimation.h HOTFormerLoc global descriptor of a point cloud, in the shape of PCL's
  *  global descriptors (VFH, ESF): pcl::Feature-like, the output is a cloud of exactly one signature point. */

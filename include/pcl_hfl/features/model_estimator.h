@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file model_estimator.h The model and preprocessing plumbing that GlobalDescriptorEstimation and
  *  OctreeAttentionEstimation share: which network, how clouds are preprocessed for it, and the input checks their

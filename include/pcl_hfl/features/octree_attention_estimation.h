@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file octree_attention_estimation.h Multi-scale local features of HOTFormerLoc's pyramid (the H-OSA outputs that
  *  the global descriptor pools), with each octant's centre in the input frame. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file cloth_simulation.h The Cloth Simulation Filter (CSF) ground classification on plain arrays, without PCL, so
  *  that the algorithm is compiled once and the PCL adapter (cloth_simulation_filter.h) stays a thin template.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file cloth_simulation_filter.h Cloth Simulation Filter (CSF) ground removal as a pcl::FilterIndices, the thin PCL
  *  adapter of ClothSimulation (cloth_simulation.h), which holds the algorithm. */

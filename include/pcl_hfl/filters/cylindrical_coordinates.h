@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file cylindrical_coordinates.h Cartesian <-> HOTFormerLoc cylindrical coordinates as a pcl::FilterIndices. */
 #include <pcl/filters/filter_indices.h>

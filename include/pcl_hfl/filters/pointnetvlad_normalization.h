@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file pointnetvlad_normalization.h The PointNetVLAD normalisation that the CS-Wild-Places ground submaps went
  *  through before they were saved (spec §7 step 6), as a pcl::Filter, so that pcl_hfl can make submaps like them. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file preprocessing.h The official evaluation preprocessing (spec §2.2–2.3), float32 operation for operation so
  *  that octree keys match the official code bit for bit. */

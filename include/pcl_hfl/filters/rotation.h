@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file rotation.h Turning clouds about z: the official augmentation's rotation (training) and the rotated-query
  *  tests of describing and validation (`pcl_hfl_describe --yaw-seed`, `pcl_hfl_train --val-rotate-queries`). */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file unit_box_normalization.h The official point normalisation (spec §2.2) as a pcl::Filter: what a PCL
  *  pipeline puts in front of CylindricalCoordinates or an octree built for a model that normalises. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file voxel_downsample.h Voxel downsampling with Open3D's `voxel_down_sample` semantics as a pcl::Filter: the
  *  HOTFormerLoc preprocessing (spec §7) voxelises with Open3D, whose grid differs from pcl::VoxelGrid's. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file atomic_file.h All-or-nothing file writes: write a temporary file beside the target, then rename it. */
 #include <fstream>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file descriptor_cloud.h Descriptor sets as PCL clouds of GlobalDescriptorSignature256 (one point per
  *  descriptor): the PCL edge of the descriptor files, for kd-trees and plain pcl::io PCD files. */

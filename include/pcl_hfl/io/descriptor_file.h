@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file descriptor_file.h Named global descriptors with the identity of the model that made them, and the `.desc`
  *  file (binary, or a PCD of GlobalDescriptorSignature256 carrying the same metadata). Format: docs/descriptor_format.md

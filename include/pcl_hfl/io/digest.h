@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file digest.h Content digests that identify configs and weights in descriptor files (not a security hash). */
 #include <string>

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file model_identity.h What made a descriptor: descriptors are comparable only when their identities agree, so
  *  descriptor files, indexes and saved maps record it and refuse to mix. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file pcd_reader.h Read the XYZ of any PCD layout PCL reads (ascii incl. v0.5, binary, binary_compressed, extra
  *  fields, xyz anywhere, organised clouds with NaNs, any numeric field type) into a float32 point matrix. The values

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file pcd_writer.h Writing point clouds as binary PCD, atomically: x y z float32 and, when given, the per-point
  *  fields `intensity` (float32), `t` (float32) and `label` (uint8), in that order. The one writer of the clouds

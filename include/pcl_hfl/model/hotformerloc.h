@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file hotformerloc.h The HOTFormerLoc network behind a LibTorch-free interface.
  *

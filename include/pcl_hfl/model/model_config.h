@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file model_config.h HOTFormerLoc model configuration: the official `[MODEL]` key=value format plus the
  *  inference settings of the official training config (spec §1).

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file model_cost.h Arithmetic cost of one official HOTFormerLoc forward pass on a given octree batch, counted the
  *  way the official code computes it (padding windows included), so that benchmarks can report achieved GFLOP/s. */

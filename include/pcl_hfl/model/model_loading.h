@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file model_loading.h From command-line style choices (preset or config file, weights, overrides) to a ready
  *  model plus the identity that descriptor files record. Shared by the tools and the facade. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file octree.h The ocnn-compatible octree of a batch of clouds (spec §2.4–2.6).
  *

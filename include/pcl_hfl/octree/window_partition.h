@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file window_partition.h Window structure of one octree depth for the attention layers (spec §3.2, §3.5).
  *

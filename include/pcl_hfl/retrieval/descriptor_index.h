@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file descriptor_index.h A searchable, growable, saveable database of named global descriptors.
  *  Modes and file format: docs/retrieval.md. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file index_params.h How a DescriptorIndex searches: the mode and its parameters, with their defaults
  *  (docs/retrieval.md). Saved in .hfli files and PlaceRecognizer maps through one JSON reader/writer. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file match_report.h Query results as TSV or JSON, with database names, distances and known positions. */
 #include <cstddef>

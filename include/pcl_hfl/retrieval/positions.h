@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file positions.h Where each named submap was taken, read from a CSV; used by the index and the evaluation. */
 #include <limits>

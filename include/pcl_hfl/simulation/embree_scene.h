@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file embree_scene.h The ray tracer: Intel Embree 3 BVHs over one region of a world on one day. Object
  *  prototypes are built once and placed by instances (a forest of 20,000 trees holds a few dozen tree meshes), each

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file lidar_simulator.h The scanner mechanism: fires a pattern from a moving platform into an EmbreeScene and
  *  turns hits into returns, the way a real sensor does. Per pulse: a dropout draw, a direction inside the divergence

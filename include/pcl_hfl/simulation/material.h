@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file material.h What a lidar pulse meets: the surface classes of the simulated worlds and how each reflects
  *  (near-infrared reflectivity) or, for foliage, attenuates (a turbid medium with an extinction coefficient). The

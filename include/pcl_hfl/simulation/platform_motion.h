@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file platform_motion.h How sensors move through a world: a person walking with a handheld or backpack lidar
  *  (gait bob and sway), a car keeping its lane, a drone flying a lawnmower survey at a height above the canopy.

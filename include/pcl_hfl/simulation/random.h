@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file random.h Counter-based random numbers: every draw is a pure function of a seed and a few keys, so a world,
  *  a scan or a single ray comes out the same whatever the thread count or evaluation order. std::random_device and

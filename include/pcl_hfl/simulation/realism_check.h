@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file realism_check.h The realism figures printed with every simulated world and kept in realism.json: points
  *  per scan and per 30 m submap, how ground-scan density falls with range, and the overlaps that make cross-source

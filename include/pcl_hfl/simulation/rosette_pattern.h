@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file rosette_pattern.h A forward-looking solid-state lidar with a non-repetitive rosette (Livox Avia-like): two
  *  counter-rotating prisms deflect each emitter by the sum of two circular motions, so coverage of the field of view

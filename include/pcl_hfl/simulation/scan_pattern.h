@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file scan_pattern.h Where and when a lidar fires: the one thing that differs between a spinning Velodyne, a
  *  pushbroom line scanner and a Livox rosette. The scanner mechanism (LidarSimulator) takes any pattern. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file scanner_model.h A lidar as the simulator sees it: a firing pattern plus the physics of each pulse (range
  *  limits, range noise, dropouts, beam divergence, multiple returns through foliage) and how it is mounted on its

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file sequence_writer.h Writes one ground run in the `sequence` layout through the datasets writer
  *  (datasets::SequenceWriter, the one writer of that layout): scans/NNNNNN.pcd (binary, x y z intensity [t], sensor

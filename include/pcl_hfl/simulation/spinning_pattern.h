@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file spinning_pattern.h A rotating head with a column of lasers (VLP-16, VLP-32C), or with a single laser and
  *  an azimuth window (a pushbroom line scanner): lasers fire in a fixed order every column period while the head

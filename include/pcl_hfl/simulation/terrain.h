@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file terrain.h The ground of a simulated world: a regular heightfield with a surface class per cell (soil,
  *  trail, road, sidewalk). The ray tracer meshes only the patch a scanner can reach, so worlds of several kilometres

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file tiled_map_writer.h Writes the aerial map as one global cloud cut into square tiles through the datasets
  *  tiled-map writer (datasets::TiledMapWriter): aerial/tile_<i>_<j>.pcd (map frame, x y z intensity, i along x and j

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file trajectory.h A platform's motion: time-stamped poses (map_T_platform) sampled densely enough that
  *  interpolating between them reproduces walking sway, vehicle turns and drone lines; the lidar asks it for the pose

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file traversal_planner.h Which runs a world gets: ground runs that revisit the same places on different paths,
  *  in both directions and on different days (so changes and seasons come between them), and the aerial survey.

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file triangle_mesh.h The geometry every world object is made of: an indexed triangle soup with one material
  *  per triangle, plus the few closed primitives (frusta, ellipsoids, cones, boxes, gables) the world generators

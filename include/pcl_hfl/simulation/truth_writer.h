@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file truth_writer.h Writes a world's ground truth apart from the sensor data, in truth/: the terrain heightfield
  *  (an organised PCD, x y z label), the objects of day 0, the changes of each scanned day, the buildings, the paths,

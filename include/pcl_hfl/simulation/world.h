@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file world.h A simulated place: terrain, object prototypes and their placed instances, unique meshes
  *  (buildings), the trail or street network runs follow, test regions, and how the place changes from day to day.

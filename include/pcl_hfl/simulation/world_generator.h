@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file world_generator.h Turns WorldParams into a World: the one entry point that dispatches on the kind, so
  *  callers never care which generator furnished a place. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file world_picture.h Pictures of what was simulated: the bird's-eye world.png (terrain, trails or streets,
  *  buildings, crowns, cars, the ground runs and the aerial coverage), and point clouds seen from above or from the

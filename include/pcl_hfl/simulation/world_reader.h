@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file world_reader.h Reads back what WorldSimulation wrote: the runs (poses, times, scans), the aerial tiles and
  *  the true terrain. Runs and tiles are datasets layouts, read by their readers (datasets::readSequence,

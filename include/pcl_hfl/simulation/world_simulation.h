@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file world_simulation.h One world, end to end: generate it from a seed, scan every planned ground run and the
  *  aerial survey, and write it all in the real-data layouts (see docs/simulator.md): world.json, runs/<run>/{scans,

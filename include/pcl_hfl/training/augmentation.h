@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file augmentation.h The official training augmentations (spec §5.5), seeded: per-sample `TrainTransform`
  *  (aug_mode 1 or 2) and the batch-wide `TrainSetTransform` (set_aug_mode 1 or 2). Clouds are N x 3 float. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file batch_sampler.h The official batch sampler (spec §5.1, `HFL: datasets/samplers.py::BatchSampler`): batches
  *  of (anchor, positive) pairs, each element used at most once per epoch where possible. */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file lr_schedule.h The official learning-rate schedule (spec §5.6): SequentialLR of a LambdaLR warm-up
  *  (factor max(e / warmup, 1e-3)) and MultiStepLR(milestones, gamma), stepped once per epoch. SequentialLR restarts

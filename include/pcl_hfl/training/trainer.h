@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file trainer.h Training HOTFormerLoc with the official recipe (spec §5): batch sampler, augmentations,
  *  multistaged backpropagation of TruncatedSmoothAP (+ optional MESA), Adam with warm-up and milestones,

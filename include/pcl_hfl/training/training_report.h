@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file training_report.h What a training run records per epoch, and its two outputs for people: the CSV log and
  *  the curves (loss and validation AR@1 over the epochs). */

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file match_verifier.h Geometric verification of retrieval candidates: the descriptors say "this place looks
  *  alike", registration says "and the clouds fit at this relative pose". It re-ranks the top-k and gives each

@@ -1,3 +1,4 @@
+// SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file result_verification.h Geometric verification of retrieval results: the step between an index's top-k and
  *  a loop closure, for query reports (pcl_hfl_query --verify) over submaps reachable by name. */
