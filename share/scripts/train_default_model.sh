@@ -193,11 +193,7 @@ do_export() {
   mkdir -p "$MODELS"
   # The trained network's weights alone (the mean of several checkpoints if given), in the official .pth layout (a
   # state dict), read back by every tool.
-  if [ ${#ckpts[@]} -gt 1 ]; then
-    "$(tool pcl_hfl_train)" --model-config "$CONFIG" --average "${ckpts[@]}" --output-weights "$MODELS/default.pth.tmp"
-  else
-    "$(tool pcl_hfl_bench)" --model-config "$CONFIG" --weights "${ckpts[0]}" --save-weights "$MODELS/default.pth.tmp"
-  fi && mv "$MODELS/default.pth.tmp" "$MODELS/default.pth" || return 1
+  "$HERE/share/scripts/export_weights.sh" ${BIN:+--bin "$BIN"} "$CONFIG" "$MODELS/default.pth" "${ckpts[@]}" || return 1
   ckpt=$(for c in "${ckpts[@]}"; do basename "$c"; done | paste -sd' ')
   # The shipped config (the trained structure, its inference settings), naming its weights ([INFERENCE] weights=,
   # relative to the config). Loading the weights with it above checked that the structures agree.
