@@ -420,7 +420,11 @@ TEST_F(PipelineTools, BatchScriptDescribesATreeAndIsResumable) {
   EXPECT_EQ(r.status, 0) << r.err;
   EXPECT_TRUE(fs::exists(tmp_ / "map/desc/linked/far.desc"));
   EXPECT_EQ(pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / "map/map.hfli").size(), 6u);
-  EXPECT_NE(r.err.find("progress"), std::string::npos) << r.err;
+  // At least the last progress line, once every chunk is done: "progress N/N chunks described".
+  const auto at = r.err.rfind("progress ");
+  ASSERT_NE(at, std::string::npos) << r.err;
+  const std::string counts = r.err.substr(at + 9, r.err.find(' ', at + 9) - at - 9);
+  EXPECT_EQ(counts.substr(0, counts.find('/')), counts.substr(counts.find('/') + 1)) << r.err;
 
   const std::string bare = std::string(PCL_HFL_SOURCE_DIR) + "/share/scripts/batch_index.sh ";
   EXPECT_EQ(run(bare + "--bogus").status, 2);

@@ -123,7 +123,8 @@ export PCL_HFL_BATCH_JOBS="$jobs_dir" PCL_HFL_BATCH_OUT="$out" PCL_HFL_BATCH_TRE
        PCL_HFL_BATCH_DESCRIBE="$describe"
 self=$(realpath "$0")
 chunks=$(find "$jobs_dir" -name 'chunk-*.list' | wc -l)
-# A progress line every PCL_HFL_PROGRESS_SECONDS (10 s) while the workers run, also into logs and pipes.
+# A progress line every PCL_HFL_PROGRESS_SECONDS (10 s) while the workers run, also into logs and pipes, and a last
+# one when they are done (a short run prints at least that).
 (
   while sleep "${PCL_HFL_PROGRESS_SECONDS:-10}"; do
     finished=$(find "$jobs_dir" -name 'chunk-*.list.rc' | wc -l)
@@ -138,6 +139,7 @@ else
 fi
 kill "$progress_pid" 2> /dev/null
 wait "$progress_pid" 2> /dev/null
+echo "batch_index.sh: progress $(find "$jobs_dir" -name 'chunk-*.list.rc' | wc -l)/$chunks chunks described" >&2
 
 # Collect: one line per failed cloud into describe.log; a usage error means bad MODEL_OPTIONS.
 : > "$out/describe.log"
