@@ -534,8 +534,20 @@ TEST(Reliability, KilledIndexWritesLeaveTheOldOrTheNewIndex) {
     const auto t0 = std::chrono::steady_clock::now();
     const pid_t pid = spawn(cmd);
     if (i > 0) {  // the first run measures how long one takes; the others are killed somewhere inside
-      std::this_thread::sleep_for(std::chrono::duration<double>(
-          std::uniform_real_distribution<double>(0.0, 1.1)(rng) * clean_seconds));
+      if (i % 2 == 0) {
+        // Even runs: as soon as the write's temporary appears (or after two clean runs' time), so that kills land
+        // inside the write and not only before or after it.
+        const auto start = std::chrono::steady_clock::now();
+        for (bool seen = false; !seen;) {
+          for (const auto& e : fs::directory_iterator(tmp.path()))
+            seen = seen || e.path().filename().string().find(".tmp.") != std::string::npos;
+          if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() > 2 * clean_seconds) break;
+          if (!seen) std::this_thread::sleep_for(std::chrono::microseconds(200));
+        }
+      } else {
+        std::this_thread::sleep_for(std::chrono::duration<double>(
+            std::uniform_real_distribution<double>(0.0, 1.1)(rng) * clean_seconds));
+      }
       ::kill(pid, SIGKILL);
     }
     const int status = waitFor(pid);
