@@ -46,6 +46,7 @@ for t in "${TARGETS[@]}"; do
   status=0
   max_len=65536
   [ "$t" = pcd ] && max_len=8192  # PCL's reader is slow on large inputs; headers and short data find the bugs
+  [ "$t" = weights ] && max_len=262144  # a whole weights file: the smallest network's is ~160 KB
   (cd "$BUILD" && "$BUILD/fuzz/fuzz_$t" -max_total_time="$SECONDS_EACH" ${FUZZ_RUNS:+-runs=$FUZZ_RUNS} \
      -max_len=$max_len -timeout=20 -rss_limit_mb=2048 -print_final_stats=1 "$CORPUS/$t" "$CORPUS/seeds/$t" \
      >"$log" 2>&1) || status=$?
