@@ -48,13 +48,7 @@ pcl_hfl::model::Tap tapOf(const at::Tensor& t) {
   return {c.sizes().vec(), std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel())};
 }
 
-class ModelParity : public ::testing::TestWithParam<std::string> {
- protected:
-  void SetUp() override {
-    PCL_HFL_REQUIRE_SHARED(kParityFixtures + "/" + GetParam() + "/weights.pth");
-    pcl_hfl::setNumThreads(0);
-  }
-};
+class ModelParity : public pcl_hfl_test::ParityTest {};
 
 TEST_P(ModelParity, AutogradIntermediatesAndDescriptorsMatchOfficial) {
   const Fixture fx = loadFixture(GetParam());
@@ -169,7 +163,7 @@ TEST(Executors, InferenceForwardEqualsTheAutogradForward) {
       }
       Octree octree(cfg.octree_depth);
       octree.build(clouds);
-      const auto plain = std::make_shared<const pcl_hfl::model::OctreeContext>(pcl_hfl::model::buildOctreeContext(octree, cfg));
+      const pcl_hfl::model::OctreeContext plain = pcl_hfl::model::buildOctreeContext(octree, cfg);
       at::Tensor reference;
       {
         torch::AutoGradMode grad(true);  // LibTorch's differentiable ops throughout
@@ -178,7 +172,7 @@ TEST(Executors, InferenceForwardEqualsTheAutogradForward) {
       std::vector<float> ours;
       {
         const pcl_hfl::model::InferenceThreadScope threads;
-        ours = inference.descriptors(*plain);
+        ours = inference.descriptors(plain);
       }
       ASSERT_EQ(ours.size(), static_cast<std::size_t>(reference.numel()));
       const double err = pcl_hfl_test::maxAbsDiff(ours.data(), reference.data_ptr<float>(), ours.size());

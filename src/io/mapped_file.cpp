@@ -15,8 +15,7 @@
 namespace pcl_hfl {
 namespace io {
 
-MappedFile::MappedFile(const std::string& path, Access access)
-    : path_(path), writable_(access == Access::kCopyOnWrite) {
+MappedFile::MappedFile(const std::string& path) : path_(path) {
   fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd_ < 0) throw IOError("cannot open '" + path + "': " + std::strerror(errno));
   auto fail = [&](const std::string& why) {
@@ -28,7 +27,7 @@ MappedFile::MappedFile(const std::string& path, Access access)
   if (!S_ISREG(st.st_mode)) fail("not a regular file");
   size_ = static_cast<std::size_t>(st.st_size);
   if (size_ > 0) {
-    void* p = ::mmap(nullptr, size_, writable_ ? PROT_READ | PROT_WRITE : PROT_READ, MAP_PRIVATE, fd_, 0);
+    void* p = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd_, 0);
     if (p == MAP_FAILED) fail(std::strerror(errno));
     data_ = static_cast<const char*>(p);
   }

@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Private memory mapping of a whole file. Lets large indexes be parsed in place and their float32 rows stay in the
-// page cache instead of the heap (int8 mode keeps only the codes resident; docs/retrieval.md), and checkpoint tensors
-// be used in place while weights are loaded.
+// page cache instead of the heap (int8 mode keeps only the codes resident; docs/retrieval.md), and zip directories be
+// parsed without reading the whole archive.
 #include <cstddef>
 #include <string>
 
@@ -11,19 +11,13 @@ namespace io {
 
 class MappedFile {
  public:
-  enum class Access {
-    kReadOnly,     ///< PROT_READ
-    kCopyOnWrite,  ///< PROT_READ | PROT_WRITE, MAP_PRIVATE: writes stay in this process, the file never changes
-  };
-  /** \throws IOError naming the file. An empty file maps to data() == nullptr, size() == 0. */
-  explicit MappedFile(const std::string& path, Access access = Access::kReadOnly);
+  /** Maps \p path read-only. \throws IOError naming the file. An empty file maps to data() == nullptr, size() == 0. */
+  explicit MappedFile(const std::string& path);
   ~MappedFile();
   MappedFile(const MappedFile&) = delete;
   MappedFile& operator=(const MappedFile&) = delete;
 
   const char* data() const { return data_; }
-  /** Only for Access::kCopyOnWrite (nullptr otherwise). */
-  char* writableData() const { return writable_ ? const_cast<char*>(data_) : nullptr; }
   std::size_t size() const { return size_; }
   const std::string& path() const { return path_; }
 
@@ -39,7 +33,6 @@ class MappedFile {
  private:
   std::string path_;
   int fd_ = -1;
-  bool writable_ = false;
   const char* data_ = nullptr;
   std::size_t size_ = 0;
 };

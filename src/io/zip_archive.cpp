@@ -38,7 +38,7 @@ std::uint64_t le(const char* p, std::size_t n) {
 void ZipArchiveReader::bad(const std::string& why) const { throw FormatError("'" + path_ + "' is corrupt: " + why); }
 
 ZipArchiveReader::ZipArchiveReader(const std::string& path)
-    : path_(path), mapping_(std::make_shared<const MappedFile>(path, MappedFile::Access::kCopyOnWrite)) {
+    : path_(path), mapping_(std::make_shared<const MappedFile>(path)) {
   const char* d = mapping_->data();
   const std::uint64_t size = mapping_->size();
   if (size < 22 || le(d, 4) != kLocalHeader)
@@ -120,16 +120,6 @@ std::uint64_t ZipArchiveReader::dataOffset(const std::string& name, const Entry&
   return begin;
 }
 
-ZipArchiveReader::Span ZipArchiveReader::stored(const std::string& name) const {
-  const Entry& e = entry(name);
-  if (e.method != 0) bad("record '" + clipped(name) + "' is compressed");
-  if (e.compressed_size != e.size) bad("record '" + clipped(name) + "' has two sizes");
-  const std::uint64_t begin = dataOffset(name, e);
-  Span s{mapping_->writableData() + begin, static_cast<std::size_t>(e.size), static_cast<std::size_t>(begin)};
-  if (!codec::checksumMatches(codec::crc32(s.data, s.size), e.crc)) bad("record '" + clipped(name) + "' fails its CRC check");
-  return s;
-}
-
 void ZipArchiveReader::readStoredInto(const std::string& name, void* out) const {
   const Entry& e = entry(name);
   if (e.method != 0) bad("record '" + clipped(name) + "' is compressed");
@@ -143,8 +133,9 @@ void ZipArchiveReader::readStoredInto(const std::string& name, void* out) const 
 std::string ZipArchiveReader::read(const std::string& name) const {
   const Entry& e = entry(name);
   if (e.method == 0) {
-    const Span s = stored(name);
-    return std::string(s.data, s.size);
+    std::string out(static_cast<std::size_t>(e.size), '\0');
+    readStoredInto(name, out.data());
+    return out;
   }
   if (e.method != 8) bad("record '" + clipped(name) + "' uses compression method " + std::to_string(e.method));
   const std::uint64_t begin = dataOffset(name, e);

@@ -20,14 +20,8 @@ namespace io {
  *  (torch.save's "<name>/"), as torch's reader takes it from the first entry. */
 class ZipArchiveReader {
  public:
-  /** A stored record's bytes inside the mapping (writable: the mapping is copy-on-write). */
-  struct Span {
-    char* data = nullptr;
-    std::size_t size = 0;
-    std::size_t offset = 0;  ///< in the file
-  };
-
-  /** Maps \p path copy-on-write and parses the central directory.
+  /** Maps \p path (read-only: the directory and compressed records are read through it) and parses the central
+   *  directory.
    *  \throws IOError if unreadable, FormatError if it is not a zip file or its directory is corrupt. */
   explicit ZipArchiveReader(const std::string& path);
 
@@ -40,17 +34,12 @@ class ZipArchiveReader {
   /** True when the record is stored uncompressed (what torch.save writes). */
   bool isStored(const std::string& name) const;
 
-  /** Where a stored record lies in the mapping, after checking its CRC. \throws FormatError if absent, compressed,
-   *  outside the file or corrupt. */
-  Span stored(const std::string& name) const;
   /** A record's bytes, inflated when compressed, CRC-checked. \throws FormatError. */
   std::string read(const std::string& name) const;
   /** A stored record's size(name) bytes copied into \p out with pread (not through the mapping: no page of it is
-   *  mapped into this process), then CRC-checked. \throws FormatError as stored(), IOError if the read fails. */
+   *  mapped into this process), then CRC-checked. \throws FormatError if absent, compressed, outside the file or
+   *  corrupt, IOError if the read fails. */
   void readStoredInto(const std::string& name, void* out) const;
-
-  /** The file mapping: keep it alive as long as spans are used. */
-  const std::shared_ptr<const MappedFile>& mapping() const { return mapping_; }
 
  private:
   struct Entry {

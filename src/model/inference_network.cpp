@@ -586,8 +586,6 @@ void InferenceNetwork::setLowPrecision(bool bf16) {
   impl_->bf16 = bf16;
 }
 
-bool InferenceNetwork::lowPrecision() const { return impl_->bf16; }
-
 std::vector<float> InferenceNetwork::descriptors(const OctreeContext& ctx, Taps* taps) const {
   return impl_->pooling(impl_->backbone(ctx, taps), ctx, taps);
 }

@@ -64,7 +64,6 @@ class InferenceNetwork {
   /** bf16 matrix products (linear layers and octree convolutions: bf16 weight copies, inputs rounded to bf16,
    *  float32 accumulation; everything else float32) or float32 throughout. */
   void setLowPrecision(bool bf16);
-  bool lowPrecision() const;
 
   /** (B, output_dim) descriptors, row-major, L2-normalised if the structure says so. Call inside an
    *  InferenceThreadScope for all threads. \throws ModelError if the context does not fit the structure. */

@@ -220,15 +220,16 @@ ArrayStateDict readAveragedStateDict(const std::vector<std::string>& paths, Chec
   ArrayStateDict mean = readStateDict(paths.front(), entry);
   if (paths.size() == 1) return mean;
   std::unordered_map<std::string, std::vector<double>> sum;
-  for (const auto& nt : mean)
+  std::unordered_map<std::string, const NdArray*> shapes;
+  for (const auto& nt : mean) {
     sum.emplace(nt.name, arrayValues(nt.array, "'" + paths.front() + "' key '" + nt.name + "'"));
+    shapes.emplace(nt.name, &nt.array);
+  }
   for (std::size_t i = 1; i < paths.size(); ++i) {
     const ArrayStateDict sd = readStateDict(paths[i], entry);
     if (sd.size() != mean.size())
       throw ModelError("'" + paths[i] + "' holds " + std::to_string(sd.size()) + " tensors, '" + paths.front() +
                        "' " + std::to_string(mean.size()) + ": not the same network");
-    std::unordered_map<std::string, const NdArray*> shapes;
-    for (const auto& nt : mean) shapes.emplace(nt.name, &nt.array);
     for (const auto& nt : sd) {
       const auto it = sum.find(nt.name);
       if (it == sum.end())

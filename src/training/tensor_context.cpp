@@ -30,14 +30,12 @@ TensorWindowLayout windowsOf(const WindowLayout& wl) {
   t.leaky = tensorOf(wl.leaky, at::kLong, {nl});
   t.leaky_list = wl.leaky;
   t.leaky_mask = tensorOf(wl.leaky_mask, at::kFloat, {nl, 1, wl.length, wl.length});
-  t.plain = &wl;
   return t;
 }
 
 }  // namespace
 
-TensorContext toTensorContext(std::shared_ptr<const OctreeContext> plain) {
-  const OctreeContext& ctx = *plain;
+TensorContext toTensorContext(const OctreeContext& ctx) {
   TensorContext t;
   t.batch_size = ctx.batch_size;
   t.depth = ctx.depth;
@@ -75,12 +73,11 @@ TensorContext toTensorContext(std::shared_ptr<const OctreeContext> plain) {
     if (!pl.mask.empty()) tp.mask = tensorOf(pl.mask, at::kFloat, {B, 1, pl.length});
     t.pool.push_back(std::move(tp));
   }
-  t.plain = std::move(plain);
   return t;
 }
 
 TensorContext buildTensorContext(const Octree& octree, const ModelConfig& cfg) {
-  return toTensorContext(std::make_shared<const OctreeContext>(buildOctreeContext(octree, cfg)));
+  return toTensorContext(buildOctreeContext(octree, cfg));
 }
 
 }  // namespace model

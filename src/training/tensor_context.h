@@ -29,7 +29,6 @@ struct TensorWindowLayout {
   at::Tensor leaky;                      ///< (nL) int64
   std::vector<std::int64_t> leaky_list;  ///< the same on the host, for chunking
   at::Tensor leaky_mask;                 ///< (nL, 1, length, length) float
-  const WindowLayout* plain = nullptr;   ///< the layout the tensors were made from (the fused no-grad kernels read it)
 };
 
 struct TensorLevelLayout {
@@ -61,11 +60,10 @@ struct TensorContext {
   std::vector<TensorLevelLayout> levels;
   TensorRtsaLayout rtsa;
   std::vector<TensorPoolLayout> pool;
-  std::shared_ptr<const OctreeContext> plain;  ///< kept alive for the layouts' plain views
 };
 
-/** The tensors of \p ctx (copies; the context is kept alive by the result). */
-TensorContext toTensorContext(std::shared_ptr<const OctreeContext> ctx);
+/** The tensors of \p ctx (copies of its arrays). */
+TensorContext toTensorContext(const OctreeContext& ctx);
 /** toTensorContext(buildOctreeContext(octree, cfg)). \throws as buildOctreeContext. */
 TensorContext buildTensorContext(const Octree& octree, const ModelConfig& cfg);
 
