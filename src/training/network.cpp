@@ -3,14 +3,11 @@
 
 #include "model/inference_kernels.h"
 #include "model/inference_network.h"
+#include "model/network_weights.h"
 #include "training/gradient_checkpoint.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
-#include <set>
-#include <sstream>
-#include <unordered_map>
 
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/nn/init.h>
@@ -66,13 +63,6 @@ at::Tensor perCloud(const at::Tensor& branch, const at::Tensor& mask, const at::
   return branch * mask.index_select(0, row_cloud).unsqueeze(1);
 }
 
-std::string shapeString(at::IntArrayRef s) {
-  std::ostringstream os;
-  os << "(";
-  for (std::size_t i = 0; i < s.size(); ++i) os << (i ? ", " : "") << s[i];
-  os << ")";
-  return os.str();
-}
 
 }  // namespace
 
@@ -671,27 +661,13 @@ void HotFormerLocNetImpl::initialise(std::uint64_t seed) {
 }
 
 void HotFormerLocNetImpl::loadStateDict(model::StateDict state) {
-  std::unordered_map<std::string, at::Tensor*> by_name;
-  for (auto& nt : state)
-    if (!by_name.emplace(nt.name, &nt.tensor).second) throw ModelError("state dict repeats key '" + nt.name + "'");
+  // The inference library's strict match (one set of rules and messages: missing, unexpected, repeated or mis-shaped
+  // keys, non-floating-point values), then the float32 values copied into the parameters.
+  const NetworkWeights weights = NetworkWeights::fromStateDict(structure, toArrays(state));
+  state.clear();
   torch::NoGradGuard no_grad;
-  std::set<std::string> used;
-  auto assign = [&](const std::string& name, at::Tensor dst) {
-    const auto it = by_name.find(name);
-    if (it == by_name.end()) throw ModelError("state dict lacks key '" + name + "'");
-    at::Tensor& src = *it->second;
-    if (src.sizes() != dst.sizes())
-      throw ModelError("state dict key '" + name + "' has shape " + shapeString(src.sizes()) + ", the model expects " +
-                       shapeString(dst.sizes()));
-    if (!src.is_floating_point()) throw ModelError("state dict key '" + name + "' is not a floating-point tensor");
-    dst.copy_(src);
-    src.reset();  // loaded tensors may live in the file's mapping: give their pages back one by one
-    used.insert(name);
-  };
-  for (auto& p : named_parameters(true)) assign(p.key(), p.value());
-  for (auto& b : named_buffers(true)) assign(b.key(), b.value());
-  for (const auto& nt : state)
-    if (!used.count(nt.name)) throw ModelError("state dict has unexpected key '" + nt.name + "'");
+  for (auto& p : named_parameters(true))
+    p.value().copy_(at::from_blob(const_cast<float*>(weights.get(p.key())), p.value().sizes(), at::kFloat));
 }
 
 StateDict stateDictOf(const torch::nn::Module& m, const std::string& prefix) {
