@@ -13,6 +13,7 @@
 
 #include <pcl_hfl/model/model_config.h>
 #include <pcl_hfl/octree/octree.h>
+#include <pcl_hfl/threading.h>
 
 #include "fixture_support.h"
 #include "model/inference_network.h"
@@ -39,6 +40,15 @@ inline ParityFixture loadParityFixture(const std::string& name) {
   for (const auto& b : f.batches) fx.batches.push_back(b.first);
   return fx;
 }
+
+/** A suite over the fixtures by name: skipped without ../shared, every thread of the machine. */
+class ParityTest : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    PCL_HFL_REQUIRE_SHARED(kParityFixtures + "/" + GetParam() + "/weights.pth");
+    pcl_hfl::setNumThreads(0);
+  }
+};
 
 /** The octree of a golden batch's prepared clouds. */
 inline pcl_hfl::Octree goldenOctree(const std::map<std::string, Golden>& golden, int depth) {

@@ -50,13 +50,7 @@ pcl_hfl::model::InferenceNetwork networkOf(const Fixture& fx, const std::string&
   return pcl_hfl::model::InferenceNetwork(std::move(structure), std::move(w));
 }
 
-class InferenceParity : public ::testing::TestWithParam<std::string> {
- protected:
-  void SetUp() override {
-    PCL_HFL_REQUIRE_SHARED(kParityFixtures + "/" + GetParam() + "/weights.pth");
-    pcl_hfl::setNumThreads(0);
-  }
-};
+class InferenceParity : public pcl_hfl_test::ParityTest {};
 
 TEST_P(InferenceParity, IntermediatesAndDescriptorsMatchOfficial) {
   const Fixture fx = loadFixture(GetParam());
