@@ -763,3 +763,33 @@ TEST(Reliability, DeflatedRecordClaimingMoreThanDeflateCanGiveIsRefused) {
   EXPECT_NE(err.find("claims"), std::string::npos) << err;
   EXPECT_NE(err.find("compressed"), std::string::npos) << err;
 }
+
+// ---- fuzz_torch_archive (CI, 2026-12-23): a stored record (data.pkl) whose directory entry claimed ~3 GB was
+// allocated before its extent was checked against the file (libFuzzer out-of-memory). Every record a torch archive
+// reads through the directory is checked before its size is trusted.
+TEST(Reliability, StoredRecordClaimingMoreThanTheFileIsRefusedBeforeItIsAllocated) {
+  const TempDir tmp;
+  const char zeros[8] = {};
+  io::PickleValue dict = io::PickleValue::dict();
+  dict.toDict().set("weight", io::NdArray::fromBytes(io::ScalarType::kFloat32, {2}, zeros, sizeof zeros));
+  io::saveTorchArchive(tmp / "ok.pt", dict);
+  ASSERT_NO_THROW(io::loadTorchArchive(tmp / "ok.pt"));
+  const std::size_t rss_before = peakRssBytes();  // a string of the claimed size is written through: 3 GB of RSS
+  for (const std::string record : {"archive/data.pkl", "archive/data/0"}) {
+    SCOPED_TRACE(record);
+    std::string bytes = io::readFile(tmp / "ok.pt");
+    const std::size_t cd = bytes.find("PK\x01\x02");
+    ASSERT_NE(cd, std::string::npos);
+    std::size_t at = bytes.find(record, cd);
+    ASSERT_NE(at, std::string::npos);
+    at -= 46;  // the central header the name follows
+    ASSERT_EQ(bytes.compare(at, 4, "PK\x01\x02"), 0);
+    const std::uint32_t claim = 2986344448u;  // the fuzzer's claim, rounded to whole float32 elements
+    std::memcpy(&bytes[at + 20], &claim, 4);  // compressed size
+    std::memcpy(&bytes[at + 24], &claim, 4);  // uncompressed size
+    io::writeFileAtomically(tmp / "claims.pt", bytes);
+    const std::string err = formatErrorOf([&] { io::loadTorchArchive(tmp / "claims.pt"); });
+    EXPECT_NE(err.find("extends past the end of the file"), std::string::npos) << err;
+  }
+  EXPECT_LT(peakRssBytes() - rss_before, std::size_t(256) << 20);
+}

@@ -107,24 +107,34 @@ const ZipArchiveReader::Entry& ZipArchiveReader::entry(const std::string& name) 
 }
 
 bool ZipArchiveReader::has(const std::string& name) const { return entries_.count(prefix_ + name) > 0; }
-std::uint64_t ZipArchiveReader::size(const std::string& name) const { return entry(name).size; }
+std::uint64_t ZipArchiveReader::size(const std::string& name) const {
+  const Entry& e = entry(name);
+  checkedDataOffset(name, e);
+  return e.size;
+}
 bool ZipArchiveReader::isStored(const std::string& name) const { return entry(name).method == 0; }
 
-std::uint64_t ZipArchiveReader::dataOffset(const std::string& name, const Entry& e) const {
+std::uint64_t ZipArchiveReader::checkedDataOffset(const std::string& name, const Entry& e) const {
   const std::uint64_t size = mapping_->size();
   const char* d = mapping_->data();
   if (e.local_header > size || size - e.local_header < 30 || le(d + e.local_header, 4) != kLocalHeader)
     bad("record '" + clipped(name) + "' has no local header");
   const std::uint64_t begin = e.local_header + 30 + le(d + e.local_header + 26, 2) + le(d + e.local_header + 28, 2);
   if (begin > size || size - begin < e.compressed_size) bad("record '" + clipped(name) + "' extends past the end of the file");
+  if (e.method != 0 && e.method != 8) bad("record '" + clipped(name) + "' uses compression method " + std::to_string(e.method));
+  if (e.method == 0 && e.compressed_size != e.size) bad("record '" + clipped(name) + "' has two sizes");
+  // Deflate expands by at most 1032:1 (a 258-byte match per 2 bits), so a larger claim is refused before anything
+  // is allocated for it.
+  if (e.method != 0 && (e.size > (std::uint64_t(1) << 40) || e.size > e.compressed_size * 1032 + 1024))
+    bad("record '" + clipped(name) + "' claims " + std::to_string(e.size) + " bytes from " +
+        std::to_string(e.compressed_size) + " compressed");
   return begin;
 }
 
 void ZipArchiveReader::readStoredInto(const std::string& name, void* out) const {
   const Entry& e = entry(name);
   if (e.method != 0) bad("record '" + clipped(name) + "' is compressed");
-  if (e.compressed_size != e.size) bad("record '" + clipped(name) + "' has two sizes");
-  const std::uint64_t begin = dataOffset(name, e);
+  const std::uint64_t begin = checkedDataOffset(name, e);
   mapping_->readAt(static_cast<std::size_t>(begin), static_cast<std::size_t>(e.size), out);
   if (!codec::checksumMatches(codec::crc32(static_cast<const char*>(out), static_cast<std::size_t>(e.size)), e.crc))
     bad("record '" + clipped(name) + "' fails its CRC check");
@@ -132,18 +142,13 @@ void ZipArchiveReader::readStoredInto(const std::string& name, void* out) const 
 
 std::string ZipArchiveReader::read(const std::string& name) const {
   const Entry& e = entry(name);
+  const std::uint64_t begin = checkedDataOffset(name, e);  // before the size is trusted for an allocation
   if (e.method == 0) {
     std::string out(static_cast<std::size_t>(e.size), '\0');
     readStoredInto(name, out.data());
     return out;
   }
-  if (e.method != 8) bad("record '" + clipped(name) + "' uses compression method " + std::to_string(e.method));
-  const std::uint64_t begin = dataOffset(name, e);
-  // The declared size bounds the allocation; inflate must produce exactly that many bytes. Deflate expands by at most
-  // 1032:1 (a 258-byte match per 2 bits), so a larger claim is refused before it is allocated.
-  if (e.size > (std::uint64_t(1) << 40) || e.size > e.compressed_size * 1032 + 1024)
-    bad("record '" + clipped(name) + "' claims " + std::to_string(e.size) + " bytes from " +
-        std::to_string(e.compressed_size) + " compressed");
+  // Inflate must produce exactly the declared (bounded) size.
   std::string out(static_cast<std::size_t>(e.size), '\0');
   z_stream z{};
   if (inflateInit2(&z, -MAX_WBITS) != Z_OK) bad("cannot start inflating '" + clipped(name) + "'");

@@ -29,7 +29,9 @@ class ZipArchiveReader {
   /** "archive/" for torch.save's default name. */
   const std::string& prefix() const { return prefix_; }
   bool has(const std::string& name) const;
-  /** Uncompressed size of a record. \throws FormatError if absent. */
+  /** Uncompressed size of a record, checked before it is returned, so callers may allocate it: a stored record lies
+   *  inside the file, a compressed one claims no more than deflate can expand its bytes to.
+   *  \throws FormatError if absent or out of those bounds. */
   std::uint64_t size(const std::string& name) const;
   /** True when the record is stored uncompressed (what torch.save writes). */
   bool isStored(const std::string& name) const;
@@ -50,7 +52,8 @@ class ZipArchiveReader {
     std::uint64_t local_header = 0;
   };
   const Entry& entry(const std::string& name) const;
-  std::uint64_t dataOffset(const std::string& name, const Entry& e) const;
+  /** Where a record's data begins, after checking its extent and sizes (see size()). */
+  std::uint64_t checkedDataOffset(const std::string& name, const Entry& e) const;
   [[noreturn]] void bad(const std::string& why) const;
 
   std::string path_;
