@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -15,6 +16,7 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/attention_windows.h>
+#include <pcl_hfl/features/describe_job.h>
 #include <pcl_hfl/features/descriptor_pipeline.h>
 #include <pcl_hfl/features/global_descriptor_estimation.h>
 #include <pcl_hfl/model/model_loading.h>
@@ -28,6 +30,8 @@
 #include "synthetic_scenes.h"
 
 #include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/descriptor_file.h>
+#include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/octree/octree.h>
 
 using namespace pcl_hfl_test;
@@ -428,4 +432,134 @@ TEST(DescriptorPipeline, RefusesNonFiniteAndZeroDescriptors) {
     const pcl_hfl::PointMatrix cloud = pipeline.prepare(syntheticScene(1, 600));
     EXPECT_THROW(pipeline.describeBatch({cloud}), pcl_hfl::InvalidInputError) << "weights filled with " << fill;
   }
+}
+
+// ---- DescribeJob: pcl_hfl_describe's work as a library call ----------------------------------------------------
+
+namespace {
+
+pcl_hfl::ModelSource randomTinyModel(const TempDir& tmp) {
+  pcl_hfl::ModelSource source;
+  source.config_path = tmp / "tiny.cfg";
+  std::ofstream(source.config_path) << tinyModelConfig();
+  source.random_weights = true;
+  source.seed = 5;
+  source.normalize_points = true;
+  return source;
+}
+
+}  // namespace
+
+// One file per input, each holding what the pipeline itself gives that cloud; an unreadable input is counted and
+// reported, the others written; a resumed run skips what is done and redoes nothing.
+TEST(DescribeJob, WritesOneFilePerInputEqualToThePipelineAndResumes) {
+  const TempDir tmp;
+  const pcl_hfl::ModelSource source = randomTinyModel(tmp);
+  std::filesystem::create_directories(tmp / "out");
+  std::vector<std::string> inputs;
+  for (unsigned seed : {1u, 2u, 3u}) {
+    inputs.push_back(tmp / ("scene" + std::to_string(seed) + ".pcd"));
+    writeScenePcd(inputs.back(), seed, 800);
+  }
+  inputs.push_back(tmp / "missing.pcd");
+  pcl_hfl::DescribeJob job(source, inputs, tmp / "out", {});
+  ASSERT_EQ(job.getTargets().size(), 4u);
+  EXPECT_EQ(job.getTargets()[0], tmp / "out/scene1.desc");
+  std::vector<std::string> messages;
+  std::size_t last_progress = 0;
+  pcl_hfl::DescribeJobHooks hooks;
+  hooks.message = [&](const std::string& line) { messages.push_back(line); };
+  hooks.progress = [&](std::size_t finished, std::size_t total) {
+    EXPECT_EQ(total, 4u);
+    last_progress = finished;
+  };
+  const pcl_hfl::DescribeJobSummary first = job.run(hooks);
+  EXPECT_EQ(first.done, 3u);
+  EXPECT_EQ(first.failed, 1u);
+  EXPECT_EQ(first.skipped, 0u);
+  EXPECT_EQ(last_progress, 4u);
+  ASSERT_EQ(messages.size(), 1u);
+  EXPECT_NE(messages[0].find("missing.pcd"), std::string::npos) << messages[0];
+
+  const pcl_hfl::LoadedModel loaded = pcl_hfl::loadModel(source);
+  pcl_hfl::DescriptorPipeline pipeline(loaded.model);
+  pipeline.setPreprocessing(loaded.preprocessing);
+  for (std::size_t i = 0; i < 3; ++i) {
+    const pcl_hfl::io::DescriptorSet written = pcl_hfl::io::readDescriptorFile(job.getTargets()[i]);
+    ASSERT_EQ(written.size(), 1u);
+    EXPECT_EQ(written.names[0], inputs[i]);
+    EXPECT_TRUE(written.model == loaded.identity);
+    const std::vector<float> expected =
+        pipeline.describeBatch({pipeline.prepare(pcl_hfl::io::loadPointsPCD(inputs[i]).points)});
+    ASSERT_EQ(expected.size(), written.data.size());
+    for (std::size_t k = 0; k < expected.size(); ++k) ASSERT_EQ(written.data[k], expected[k]) << i << " " << k;
+  }
+  EXPECT_FALSE(std::filesystem::exists(job.getTargets()[3]));
+
+  pcl_hfl::DescribeJobOptions resume;
+  resume.resume = true;
+  const pcl_hfl::DescribeJobSummary again = pcl_hfl::DescribeJob(source, inputs, tmp / "out", resume).run();
+  EXPECT_EQ(again.skipped, 3u);
+  EXPECT_EQ(again.done, 0u);
+  EXPECT_EQ(again.failed, 1u);
+}
+
+// Combined: one database in input order; resumed, only the new input is described; in memory nothing is written.
+TEST(DescribeJob, CombinedDatabaseResumesAndInMemoryWritesNothing) {
+  const TempDir tmp;
+  const pcl_hfl::ModelSource source = randomTinyModel(tmp);
+  std::vector<std::string> inputs;
+  for (unsigned seed : {4u, 5u, 6u}) {
+    inputs.push_back(tmp / ("s" + std::to_string(seed) + ".pcd"));
+    writeScenePcd(inputs.back(), seed, 700);
+  }
+  pcl_hfl::DescribeJobOptions combined;
+  combined.combine = true;
+  EXPECT_EQ(pcl_hfl::DescribeJob(source, {inputs[0], inputs[1]}, tmp / "db.desc", combined).run().done, 2u);
+  combined.resume = true;
+  const pcl_hfl::DescribeJobSummary resumed = pcl_hfl::DescribeJob(source, inputs, tmp / "db.desc", combined).run();
+  EXPECT_EQ(resumed.skipped, 2u);
+  EXPECT_EQ(resumed.done, 1u);
+  const pcl_hfl::io::DescriptorSet db = pcl_hfl::io::readDescriptorFile(tmp / "db.desc");
+  EXPECT_EQ(db.names, inputs);
+
+  pcl_hfl::DescribeJobOptions memory;
+  memory.in_memory = true;
+  pcl_hfl::DescribeJob in_memory(source, inputs, tmp / "never.desc", memory);
+  EXPECT_EQ(in_memory.run().done, 3u);
+  EXPECT_FALSE(std::filesystem::exists(tmp / "never.desc"));
+  EXPECT_EQ(in_memory.getCombined().names, inputs);
+  EXPECT_EQ(in_memory.getCombined().data, db.data);  // batch size 1: a cloud's descriptor is its own
+}
+
+TEST(DescribeJob, RefusesLayoutsThatCannotBe) {
+  const TempDir tmp;
+  const pcl_hfl::ModelSource source = randomTinyModel(tmp);
+  const std::string a = tmp / "a/scan.pcd", b = tmp / "b/scan.pcd";
+  const auto refused = [&](std::vector<std::string> inputs, const std::string& out, pcl_hfl::DescribeJobOptions o,
+                           const std::string& why) {
+    try {
+      pcl_hfl::DescribeJob(source, std::move(inputs), out, o);
+      ADD_FAILURE() << "accepted: " << why;
+    } catch (const pcl_hfl::InvalidInputError& e) {
+      EXPECT_NE(std::string(e.what()).find(why), std::string::npos) << e.what();
+    }
+  };
+  std::filesystem::create_directories(tmp / "out");
+  refused({}, tmp / "out", {}, "no input clouds");
+  refused({a, b}, tmp / "out", {}, "would both write");
+  refused({a, b}, tmp / "nodir", {}, "existing directory");
+  pcl_hfl::DescribeJobOptions combined;
+  combined.combine = true;
+  refused({a}, tmp / "out", combined, "is a directory");
+  pcl_hfl::DescribeJobOptions text;
+  text.format = pcl_hfl::io::DescriptorFileFormat::kText;  // text is always one file
+  refused({a, b}, tmp / "out", text, "is a directory");
+  pcl_hfl::DescribeJobOptions yaw;
+  yaw.resume = true;
+  yaw.yaw_seed = 3;
+  refused({a}, tmp / "x.desc", yaw, "cannot be resumed");
+  pcl_hfl::DescribeJobOptions batch;
+  batch.batch_size = 0;
+  refused({a}, tmp / "x.desc", batch, "batch size");
 }

@@ -166,7 +166,7 @@ TEST_F(PipelineTools, YawSeedTurnsEachInputByItsOwnDraw) {
   // The seed is not recorded in the outputs: resuming would keep descriptors of another seed silently, so it is refused.
   const Result resumed = describe("--resume --yaw-seed 7" + joined(clouds) + " " + quote(tmp_ / "a"));
   EXPECT_EQ(resumed.status, 2);
-  EXPECT_NE(resumed.err.find("--yaw-seed cannot be resumed"), std::string::npos) << resumed.err;
+  EXPECT_NE(resumed.err.find("a yaw seed cannot be resumed"), std::string::npos) << resumed.err;
 }
 
 TEST_F(PipelineTools, CombinedRunKilledAndResumedEqualsACleanRun) {

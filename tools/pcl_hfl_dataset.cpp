@@ -323,10 +323,30 @@ int runPipeline(const std::vector<std::string>& inputs, const std::string& out_d
   });
 }
 
-int ground(int argc, char** argv) {
+// The inputs, output folder and threads of `ground` and `voxel`: clouds in, clouds of the same names out.
+struct CloudBatchOptions {
   std::vector<std::string> inputs;
   std::string list, out_dir;
   int threads = 0;
+};
+
+po::options_description cloudBatchDescription(CloudBatchOptions& o) {
+  po::options_description d("Inputs and output");
+  d.add_options()
+      ("input", po::value(&o.inputs)->multitoken(), "clouds")
+      ("list", po::value(&o.list), "file of cloud paths, one per line ('-' = stdin)")
+      ("output-dir,o", po::value(&o.out_dir), "output folder")
+      ("threads", po::value(&o.threads)->default_value(0), "clouds processed at once (0: $OMP_NUM_THREADS or all cores)");
+  return d;
+}
+
+int runCloudBatch(const CloudBatchOptions& o, const ds::SubmapProcessing& p) {
+  setThreads(o.threads);
+  return runPipeline(collectInputs(o.inputs, o.list), o.out_dir, p);
+}
+
+int ground(int argc, char** argv) {
+  CloudBatchOptions batch;
   CsfOptions csf;
   po::options_description opts(
       "Usage: pcl_hfl_dataset ground PCD... --output-dir DIR [options]\n"
@@ -334,27 +354,21 @@ int ground(int argc, char** argv) {
       "x y z PCDs of the same names.\n"
       "Example: pcl_hfl_dataset ground scans/*.pcd --output-dir objects\n"
       "Options");
-  opts.add_options()("help,h", "this help")
-      ("input", po::value(&inputs)->multitoken(), "clouds")
-      ("list", po::value(&list), "file of cloud paths, one per line ('-' = stdin)")
-      ("output-dir,o", po::value(&out_dir), "output folder")
-      ("threads", po::value(&threads)->default_value(0), "clouds filtered at once (0: $OMP_NUM_THREADS or all cores)");
+  opts.add_options()("help,h", "this help");
+  opts.add(cloudBatchDescription(batch));
   opts.add(csfDescription(csf));
   po::variables_map vm;
   if (!parseCommandLine(argc, argv, opts, vm, "input")) return kExitOk;
-  setThreads(threads);
   ds::SubmapProcessing p = wholeCloud();
   p.remove_ground = true;
   p.csf = csfParams(csf);
-  return runPipeline(collectInputs(inputs, list), out_dir, p);
+  return runCloudBatch(batch, p);
 }
 
 int voxel(int argc, char** argv) {
-  std::vector<std::string> inputs;
-  std::string list, out_dir;
+  CloudBatchOptions batch;
   double leaf = 0.8;
   bool normalise = false;
-  int threads = 0;
   po::options_description opts(
       "Usage: pcl_hfl_dataset voxel PCD... --output-dir DIR [--leaf 0.8] [--pnv-normalise]\n"
       "Open3D voxel_down_sample (grid from the minimum minus half a leaf, voxel means) of each cloud, then\n"
@@ -362,20 +376,16 @@ int voxel(int argc, char** argv) {
       "Example: pcl_hfl_dataset voxel submaps/*.pcd --leaf 0.8 --output-dir voxels\n"
       "Options");
   opts.add_options()("help,h", "this help")
-      ("input", po::value(&inputs)->multitoken(), "clouds")
-      ("list", po::value(&list), "file of cloud paths, one per line ('-' = stdin)")
-      ("output-dir,o", po::value(&out_dir), "output folder")
       ("leaf", po::value(&leaf)->default_value(leaf), "voxel size (m); 0 = none")
-      ("pnv-normalise", po::bool_switch(&normalise), "PointNetVLAD normalisation after the voxels")
-      ("threads", po::value(&threads)->default_value(0), "clouds processed at once (0: $OMP_NUM_THREADS or all cores)");
+      ("pnv-normalise", po::bool_switch(&normalise), "PointNetVLAD normalisation after the voxels");
+  opts.add(cloudBatchDescription(batch));
   po::variables_map vm;
   if (!parseCommandLine(argc, argv, opts, vm, "input")) return kExitOk;
-  setThreads(threads);
   if (leaf < 0) throw po::error("--leaf must be >= 0");
   ds::SubmapProcessing p = wholeCloud();
   p.voxel_size = leaf;
   p.pointnetvlad_normalise = normalise;
-  return runPipeline(collectInputs(inputs, list), out_dir, p);
+  return runCloudBatch(batch, p);
 }
 
 // ---- import ----------------------------------------------------------------------------------------------------

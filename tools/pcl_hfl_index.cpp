@@ -19,74 +19,80 @@
 namespace po = boost::program_options;
 using namespace pcl_hfl;
 
-int main(int argc, char** argv) {
-  return pcl_hfl_tools::runTool("pcl_hfl_index", [&]() -> int {
-    std::string output, base, positions, info, assume_model;
-    std::vector<std::string> inputs;
-    pcl_hfl_tools::IndexOptions index_opts;
-    po::options_description opts(
-        "Usage: pcl_hfl_index [options] -o MAP.hfli DESC...\n"
-        "Builds an index from .desc files (binary or pcl_hfl PCD), or grows an existing one with --base.\n"
-        "Example: pcl_hfl_index -o map.hfli --positions poses.csv --mode int8 run1.desc run2.desc\n"
-        "         pcl_hfl_index --base map.hfli -o map.hfli run3.desc   (append)\n"
-        "         pcl_hfl_index --info map.hfli\n"
-        "Options");
-    opts.add_options()
-        ("help,h", "print this help")
-        ("output,o", po::value(&output), "index file to write (atomic; may equal --base)")
-        ("base", po::value(&base), "existing index to append the inputs to")
-        ("positions", po::value(&positions), "CSV name,x,y[,z] attached to matching names")
-        ("info", po::value(&info), "print a summary of an index and exit")
-        ("inputs", po::value(&inputs)->multitoken(), ".desc files");
-    opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, true));
-    opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
-    po::variables_map vm;
-    if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
-    if (!info.empty()) {
-      const auto index = retrieval::DescriptorIndex::load(info);
-      std::size_t with_pos = 0;
-      for (std::size_t i = 0; i < index.size(); ++i) with_pos += index.getPosition(i).has_value();
-      const auto& p = index.getParams();
-      std::cout << "descriptors\t" << index.size() << "\ndimension\t" << index.getDescriptorSize() << "\nmodel\t"
-                << index.getModel().toString() << "\nmode\t" << retrieval::toString(p.mode) << "\npositions\t"
-                << with_pos << "\ntrees\t" << p.kdtree_trees << "\nbranching\t" << p.kmeans_branching
-                << "\niterations\t" << p.kmeans_iterations << "\nchecks\t" << p.checks << "\nrerank\t" << p.rerank
-                << "\n";
-      return pcl_hfl_tools::kExitOk;
-    }
-    if (output.empty()) throw po::error("--output is required");
-    if (inputs.empty() && base.empty()) throw po::error("no input .desc files");
-    std::vector<std::string> read_only = inputs;  // the base is replaced only when it is the output
-    if (!positions.empty()) read_only.push_back(positions);
-    pcl_hfl_tools::refuseOutputOverInput({output}, read_only);
+namespace {
 
-    // Appends to one index are serialised: each reads the index the previous one wrote (none is lost).
-    std::optional<io::FileUpdateLock> lock;
-    if (std::filesystem::exists(output)) lock.emplace(output);
-    retrieval::DescriptorIndex index = base.empty() ? retrieval::DescriptorIndex() : retrieval::DescriptorIndex::load(base);
-    const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
-    index.setParams(params);
-    const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_index");
-    for (const auto& path : inputs) {
-      const io::DescriptorSet set = io::readDescriptorFile(path, read_options);
-      try {
-        index.add(set);
-      } catch (const InvalidInputError& e) {
-        throw InvalidInputError(path + ": " + e.what());
-      }
-      pcl_hfl_tools::logInfo("pcl_hfl_index: " + path + ": " + std::to_string(set.size()) + " descriptors");
-    }
-    if (!positions.empty()) {
-      const auto records = retrieval::readPositionsCsv(positions);
-      const std::size_t matched = index.attachPositions(records);
-      pcl_hfl_tools::logInfo("pcl_hfl_index: " + positions + ": " + std::to_string(matched) + " of " +
-                             std::to_string(records.size()) + " positions matched a descriptor name");
-    }
-    const std::filesystem::path out(output);
-    io::removeStaleTemporaries(out.parent_path().string(), {out.filename().string()});
-    index.save(output);
-    pcl_hfl_tools::logInfo("pcl_hfl_index: wrote " + output + " (" + std::to_string(index.size()) +
-                           " descriptors, mode " + retrieval::toString(params.mode) + ")");
+int run(int argc, char** argv) {
+  std::string output, base, positions, info, assume_model;
+  std::vector<std::string> inputs;
+  pcl_hfl_tools::IndexOptions index_opts;
+  po::options_description opts(
+      "Usage: pcl_hfl_index [options] -o MAP.hfli DESC...\n"
+      "Builds an index from .desc files (binary or pcl_hfl PCD), or grows an existing one with --base.\n"
+      "Example: pcl_hfl_index -o map.hfli --positions poses.csv --mode int8 run1.desc run2.desc\n"
+      "         pcl_hfl_index --base map.hfli -o map.hfli run3.desc   (append)\n"
+      "         pcl_hfl_index --info map.hfli\n"
+      "Options");
+  opts.add_options()
+      ("help,h", "print this help")
+      ("output,o", po::value(&output), "index file to write (atomic; may equal --base)")
+      ("base", po::value(&base), "existing index to append the inputs to")
+      ("positions", po::value(&positions), "CSV name,x,y[,z] attached to matching names")
+      ("info", po::value(&info), "print a summary of an index and exit")
+      ("inputs", po::value(&inputs)->multitoken(), ".desc files");
+  opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, true));
+  opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
+  po::variables_map vm;
+  if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
+  if (!info.empty()) {
+    const auto index = retrieval::DescriptorIndex::load(info);
+    std::size_t with_pos = 0;
+    for (std::size_t i = 0; i < index.size(); ++i) with_pos += index.getPosition(i).has_value();
+    const auto& p = index.getParams();
+    std::cout << "descriptors\t" << index.size() << "\ndimension\t" << index.getDescriptorSize() << "\nmodel\t"
+              << index.getModel().toString() << "\nmode\t" << retrieval::toString(p.mode) << "\npositions\t"
+              << with_pos << "\ntrees\t" << p.kdtree_trees << "\nbranching\t" << p.kmeans_branching
+              << "\niterations\t" << p.kmeans_iterations << "\nchecks\t" << p.checks << "\nrerank\t" << p.rerank
+              << "\n";
     return pcl_hfl_tools::kExitOk;
-  });
+  }
+  if (output.empty()) throw po::error("--output is required");
+  if (inputs.empty() && base.empty()) throw po::error("no input .desc files");
+  std::vector<std::string> read_only = inputs;  // the base is replaced only when it is the output
+  if (!positions.empty()) read_only.push_back(positions);
+  pcl_hfl_tools::refuseOutputOverInput({output}, read_only);
+
+  // Appends to one index are serialised: each reads the index the previous one wrote (none is lost).
+  std::optional<io::FileUpdateLock> lock;
+  if (std::filesystem::exists(output)) lock.emplace(output);
+  retrieval::DescriptorIndex index = base.empty() ? retrieval::DescriptorIndex() : retrieval::DescriptorIndex::load(base);
+  const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
+  index.setParams(params);
+  const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_index");
+  for (const auto& path : inputs) {
+    const io::DescriptorSet set = io::readDescriptorFile(path, read_options);
+    try {
+      index.add(set);
+    } catch (const InvalidInputError& e) {
+      throw InvalidInputError(path + ": " + e.what());
+    }
+    pcl_hfl_tools::logInfo("pcl_hfl_index: " + path + ": " + std::to_string(set.size()) + " descriptors");
+  }
+  if (!positions.empty()) {
+    const auto records = retrieval::readPositionsCsv(positions);
+    const std::size_t matched = index.attachPositions(records);
+    pcl_hfl_tools::logInfo("pcl_hfl_index: " + positions + ": " + std::to_string(matched) + " of " +
+                           std::to_string(records.size()) + " positions matched a descriptor name");
+  }
+  const std::filesystem::path out(output);
+  io::removeStaleTemporaries(out.parent_path().string(), {out.filename().string()});
+  index.save(output);
+  pcl_hfl_tools::logInfo("pcl_hfl_index: wrote " + output + " (" + std::to_string(index.size()) +
+                         " descriptors, mode " + retrieval::toString(params.mode) + ")");
+  return pcl_hfl_tools::kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return pcl_hfl_tools::runTool("pcl_hfl_index", [&] { return run(argc, argv); });
 }

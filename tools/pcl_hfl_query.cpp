@@ -84,125 +84,127 @@ io::DescriptorSet describeClouds(const std::vector<std::string>& clouds, const p
   return io::readDescriptorFile(out);
 }
 
+int run(int argc, char** argv) {
+  std::string index_path, format = "tsv", output, list_file, assume_model, submap_root;
+  std::vector<std::string> positional;
+  int k = 25, verify_k = 10;
+  bool verify = false;
+  pcl_hfl::MatchVerifier::Params verification;
+  float max_distance = std::numeric_limits<float>::infinity();
+  pcl_hfl_tools::IndexOptions index_opts;
+  pcl_hfl_tools::ModelOptions model_opts;
+  po::options_description opts(
+      "Usage: pcl_hfl_query [options] -i MAP.hfli QUERY.desc|QUERY.pcd...\n"
+      "Prints the k best database matches of every query descriptor. Raw .pcd clouds are described first (by\n"
+      "pcl_hfl_describe) with the model options, which must give the model the index was built with.\n"
+      "Exit status: 0 done, 1 failed input or model mismatch, 2 bad usage.\n"
+      "With --verify, the best --verify-k matches are registered to the query (their submaps are the clouds the\n"
+      "names point to, under --submap-root), re-ranked verified first, and get a relative pose (docs/verification.md).\n"
+      "Example: pcl_hfl_query -i map.hfli -k 5 --max-distance 0.8 scans.desc > matches.tsv\n"
+      "         pcl_hfl_query -i map.hfli --weights w.pth scan.pcd\n"
+      "         pcl_hfl_query -i map.hfli -k 1 --verify --submap-root /data/submaps queries.desc\n"
+      "Options");
+  opts.add_options()
+      ("help,h", "print this help")
+      ("index,i", po::value(&index_path), "index file (.hfli) from pcl_hfl_index")
+      ("k,k", po::value(&k)->default_value(k), "matches per query")
+      ("format", po::value(&format)->default_value(format), "tsv | json")
+      ("max-distance", po::value(&max_distance), "drop matches with a larger L2 descriptor distance")
+      ("output,o", po::value(&output), "write here (atomic) instead of stdout")
+      ("list", po::value(&list_file), "read query paths from FILE, one per line ('-' = stdin)")
+      ("verify", po::bool_switch(&verify), "register the best matches to the query and re-rank them")
+      ("verify-k", po::value(&verify_k)->default_value(verify_k), "--verify: matches registered per query")
+      ("submap-root", po::value(&submap_root), "--verify: relative submap names (cloud paths) are under DIR")
+      ("min-fitness", po::value(&verification.min_fitness)->default_value(verification.min_fitness),
+       "--verify: inlier fraction a verified match needs")
+      ("inputs", po::value(&positional)->multitoken(), "query .desc files or .pcd clouds");
+  opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, false));
+  opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
+  opts.add(pcl_hfl_tools::modelOptionsDescription(model_opts));
+  po::variables_map vm;
+  if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
+  if (index_path.empty()) throw po::error("--index is required");
+  if (format != "tsv" && format != "json") throw po::error("--format must be tsv or json, not '" + format + "'");
+  if (k < 1) throw po::error("-k must be >= 1");
+  if (verify_k < 1) throw po::error("--verify-k must be >= 1");
+  pcl_hfl::MatchVerifier verifier;
+  try {
+    verifier.setParams(verification);
+  } catch (const InvalidInputError& e) {
+    throw po::error(e.what());
+  }
+  const std::vector<std::string> inputs = pcl_hfl_tools::collectInputs(positional, list_file);
+  if (inputs.empty()) throw po::error("no query .desc files");
+  std::vector<std::string> read = inputs;
+  read.insert(read.end(), {index_path, list_file});
+  pcl_hfl_tools::refuseOutputOverInput({output}, read);
+  retrieval::DescriptorIndex index = retrieval::DescriptorIndex::load(index_path);
+  const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
+  index.setParams(params);
+
+  // Descriptor files are read here; the other inputs are clouds, described together in one run.
+  const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_query");
+  std::vector<io::DescriptorSet> sets;
+  std::vector<std::string> set_sources, clouds;
+  for (const auto& path : inputs) {
+    try {
+      sets.push_back(io::readDescriptorFile(path, read_options));
+      set_sources.push_back(path);
+    } catch (const FormatError&) {
+      // Not a descriptor file: a .pcd is a raw cloud to describe (descriptor PCDs carry pcl_hfl metadata).
+      if (!endsWith(path, ".pcd")) throw;
+      clouds.push_back(path);
+    }
+  }
+  if (!clouds.empty()) {
+    pcl_hfl_tools::validateModelOptions(model_opts);
+    io::DescriptorSet described = describeClouds(clouds, model_opts);
+    if (described.model != index.getModel())
+      throw InvalidInputError("model mismatch: index '" + index_path + "' holds descriptors of [" +
+                              index.getModel().toString() + "], the given model is [" +
+                              described.model.toString() + "]");
+    sets.push_back(std::move(described));
+    set_sources.push_back("the query clouds");
+  }
+  std::vector<retrieval::QueryResult> results;
+  for (std::size_t i = 0; i < sets.size(); ++i) {
+    std::vector<retrieval::QueryResult> r;
+    try {
+      r = retrieval::queryIndex(index, sets[i], verify ? std::max(k, verify_k) : k, max_distance);
+    } catch (const InvalidInputError& e) {
+      throw InvalidInputError(set_sources[i] + ": " + e.what());
+    }
+    results.insert(results.end(), r.begin(), r.end());
+  }
+  if (verify) {
+    pcl_hfl::ResultVerifier verifier_run(verifier, [&submap_root](const std::string& name) {
+      const std::filesystem::path p(name);
+      return io::loadPointsPCD((p.is_relative() && !submap_root.empty() ? std::filesystem::path(submap_root) / p : p)
+                                   .string())
+          .points;
+    });
+    verifier_run.verify(results, index, static_cast<std::size_t>(k));
+  }
+  auto write = [&](std::ostream& out) {
+    if (format == "json") retrieval::writeMatchesJson(out, index, results);
+    else retrieval::writeMatchesTsv(out, index, results);
+  };
+  if (!output.empty()) {
+    io::AtomicFileWriter writer(output);
+    write(writer.stream());
+    writer.commit();
+  } else {
+    write(std::cout);
+    std::cout.flush();
+    if (!std::cout) throw IOError("cannot write to stdout");
+  }
+  pcl_hfl_tools::logInfo("pcl_hfl_query: " + std::to_string(results.size()) + " queries against " +
+                         std::to_string(index.size()) + " descriptors (" + retrieval::toString(params.mode) + ")");
+  return pcl_hfl_tools::kExitOk;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  return pcl_hfl_tools::runTool("pcl_hfl_query", [&]() -> int {
-    std::string index_path, format = "tsv", output, list_file, assume_model, submap_root;
-    std::vector<std::string> positional;
-    int k = 25, verify_k = 10;
-    bool verify = false;
-    pcl_hfl::MatchVerifier::Params verification;
-    float max_distance = std::numeric_limits<float>::infinity();
-    pcl_hfl_tools::IndexOptions index_opts;
-    pcl_hfl_tools::ModelOptions model_opts;
-    po::options_description opts(
-        "Usage: pcl_hfl_query [options] -i MAP.hfli QUERY.desc|QUERY.pcd...\n"
-        "Prints the k best database matches of every query descriptor. Raw .pcd clouds are described first (by\n"
-        "pcl_hfl_describe) with the model options, which must give the model the index was built with.\n"
-        "Exit status: 0 done, 1 failed input or model mismatch, 2 bad usage.\n"
-        "With --verify, the best --verify-k matches are registered to the query (their submaps are the clouds the\n"
-        "names point to, under --submap-root), re-ranked verified first, and get a relative pose (docs/verification.md).\n"
-        "Example: pcl_hfl_query -i map.hfli -k 5 --max-distance 0.8 scans.desc > matches.tsv\n"
-        "         pcl_hfl_query -i map.hfli --weights w.pth scan.pcd\n"
-        "         pcl_hfl_query -i map.hfli -k 1 --verify --submap-root /data/submaps queries.desc\n"
-        "Options");
-    opts.add_options()
-        ("help,h", "print this help")
-        ("index,i", po::value(&index_path), "index file (.hfli) from pcl_hfl_index")
-        ("k,k", po::value(&k)->default_value(k), "matches per query")
-        ("format", po::value(&format)->default_value(format), "tsv | json")
-        ("max-distance", po::value(&max_distance), "drop matches with a larger L2 descriptor distance")
-        ("output,o", po::value(&output), "write here (atomic) instead of stdout")
-        ("list", po::value(&list_file), "read query paths from FILE, one per line ('-' = stdin)")
-        ("verify", po::bool_switch(&verify), "register the best matches to the query and re-rank them")
-        ("verify-k", po::value(&verify_k)->default_value(verify_k), "--verify: matches registered per query")
-        ("submap-root", po::value(&submap_root), "--verify: relative submap names (cloud paths) are under DIR")
-        ("min-fitness", po::value(&verification.min_fitness)->default_value(verification.min_fitness),
-         "--verify: inlier fraction a verified match needs")
-        ("inputs", po::value(&positional)->multitoken(), "query .desc files or .pcd clouds");
-    opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, false));
-    opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
-    opts.add(pcl_hfl_tools::modelOptionsDescription(model_opts));
-    po::variables_map vm;
-    if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
-    if (index_path.empty()) throw po::error("--index is required");
-    if (format != "tsv" && format != "json") throw po::error("--format must be tsv or json, not '" + format + "'");
-    if (k < 1) throw po::error("-k must be >= 1");
-    if (verify_k < 1) throw po::error("--verify-k must be >= 1");
-    pcl_hfl::MatchVerifier verifier;
-    try {
-      verifier.setParams(verification);
-    } catch (const InvalidInputError& e) {
-      throw po::error(e.what());
-    }
-    const std::vector<std::string> inputs = pcl_hfl_tools::collectInputs(positional, list_file);
-    if (inputs.empty()) throw po::error("no query .desc files");
-    std::vector<std::string> read = inputs;
-    read.insert(read.end(), {index_path, list_file});
-    pcl_hfl_tools::refuseOutputOverInput({output}, read);
-    retrieval::DescriptorIndex index = retrieval::DescriptorIndex::load(index_path);
-    const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
-    index.setParams(params);
-
-    // Descriptor files are read here; the other inputs are clouds, described together in one run.
-    const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_query");
-    std::vector<io::DescriptorSet> sets;
-    std::vector<std::string> set_sources, clouds;
-    for (const auto& path : inputs) {
-      try {
-        sets.push_back(io::readDescriptorFile(path, read_options));
-        set_sources.push_back(path);
-      } catch (const FormatError&) {
-        // Not a descriptor file: a .pcd is a raw cloud to describe (descriptor PCDs carry pcl_hfl metadata).
-        if (!endsWith(path, ".pcd")) throw;
-        clouds.push_back(path);
-      }
-    }
-    if (!clouds.empty()) {
-      pcl_hfl_tools::validateModelOptions(model_opts);
-      io::DescriptorSet described = describeClouds(clouds, model_opts);
-      if (described.model != index.getModel())
-        throw InvalidInputError("model mismatch: index '" + index_path + "' holds descriptors of [" +
-                                index.getModel().toString() + "], the given model is [" +
-                                described.model.toString() + "]");
-      sets.push_back(std::move(described));
-      set_sources.push_back("the query clouds");
-    }
-    std::vector<retrieval::QueryResult> results;
-    for (std::size_t i = 0; i < sets.size(); ++i) {
-      std::vector<retrieval::QueryResult> r;
-      try {
-        r = retrieval::queryIndex(index, sets[i], verify ? std::max(k, verify_k) : k, max_distance);
-      } catch (const InvalidInputError& e) {
-        throw InvalidInputError(set_sources[i] + ": " + e.what());
-      }
-      results.insert(results.end(), r.begin(), r.end());
-    }
-    if (verify) {
-      pcl_hfl::ResultVerifier verifier_run(verifier, [&submap_root](const std::string& name) {
-        const std::filesystem::path p(name);
-        return io::loadPointsPCD((p.is_relative() && !submap_root.empty() ? std::filesystem::path(submap_root) / p : p)
-                                     .string())
-            .points;
-      });
-      verifier_run.verify(results, index, static_cast<std::size_t>(k));
-    }
-    auto write = [&](std::ostream& out) {
-      if (format == "json") retrieval::writeMatchesJson(out, index, results);
-      else retrieval::writeMatchesTsv(out, index, results);
-    };
-    if (!output.empty()) {
-      io::AtomicFileWriter writer(output);
-      write(writer.stream());
-      writer.commit();
-    } else {
-      write(std::cout);
-      std::cout.flush();
-      if (!std::cout) throw IOError("cannot write to stdout");
-    }
-    pcl_hfl_tools::logInfo("pcl_hfl_query: " + std::to_string(results.size()) + " queries against " +
-                           std::to_string(index.size()) + " descriptors (" + retrieval::toString(params.mode) + ")");
-    return pcl_hfl_tools::kExitOk;
-  });
+  return pcl_hfl_tools::runTool("pcl_hfl_query", [&] { return run(argc, argv); });
 }
