@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 # Tools are argument parsing, progress and exit codes over the libraries. Those that run the network link the
 # inference library (no LibTorch); only pcl_hfl_train links the training library and so LibTorch.
-set(PCL_HFL_MODEL_TOOLS pcl_hfl_describe pcl_hfl_train pcl_hfl_bench)
+set(PCL_HFL_MODEL_TOOLS pcl_hfl_describe pcl_hfl_train pcl_hfl_bench pcl_hfl_loops)
 
 # Compiled once for all tools (not installed).
 add_library(pcl_hfl_tool_support STATIC tool_common.cpp progress.cpp)

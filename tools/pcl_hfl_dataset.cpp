@@ -126,16 +126,6 @@ std::vector<std::string> positionals(const std::vector<std::string>& given, cons
   return out;
 }
 
-po::options_description layoutDescription(ds::LayoutOptions& lo) {
-  po::options_description d("Layout file names (defaults: the layout's, docs/datasets.md)");
-  d.add_options()
-      ("clouds-dir", po::value(&lo.clouds_dir), "cloud folder inside the sequence")
-      ("poses", po::value(&lo.poses_file), "pose file inside the sequence (sequence/kitti: poses.txt)")
-      ("times", po::value(&lo.times_file), "time file inside the sequence (times.txt)")
-      ("calib", po::value(&lo.calib_file), "KITTI calibration file (calib.txt)");
-  return d;
-}
-
 std::vector<ds::Region> collectRegions(const std::vector<std::string>& texts, const std::string& file) {
   std::vector<ds::Region> out = file.empty() ? std::vector<ds::Region>() : ds::readRegions(file);
   for (const auto& t : texts) out.push_back(ds::Region::parse(t));

@@ -11,6 +11,7 @@
 #include <sys/stat.h>
 
 #include <boost/program_options/errors.hpp>
+#include <pcl/console/print.h>
 
 #include <pcl_hfl/data_files.h>
 #include <pcl_hfl/exceptions.h>
@@ -20,6 +21,9 @@ namespace pcl_hfl_tools {
 namespace po = boost::program_options;
 
 int runTool(const char* tool_name, const std::function<int()>& body) {
+  // The tools report in their own one-line messages; PCL's console lines (ICP's "Not enough correspondences" for a
+  // candidate that does not register, a reader's warnings) would interleave with them and the progress bar.
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   try {
     return body();
   } catch (const po::error& e) {
@@ -163,6 +167,16 @@ pcl_hfl::io::DescriptorReadOptions descriptorReadOptions(const std::string& ref,
   logInfo(std::string(tool) + ": warning: descriptor clouds without pcl_hfl metadata are taken as made by [" +
           options.assume_model->toString() + "] (--assume-model " + ref + ")");
   return options;
+}
+
+po::options_description layoutDescription(pcl_hfl::datasets::LayoutOptions& lo) {
+  po::options_description d("Layout file names (defaults: the layout's, docs/datasets.md)");
+  d.add_options()
+      ("clouds-dir", po::value(&lo.clouds_dir), "cloud folder inside the sequence")
+      ("poses", po::value(&lo.poses_file), "pose file inside the sequence (sequence/kitti: poses.txt)")
+      ("times", po::value(&lo.times_file), "time file inside the sequence (times.txt)")
+      ("calib", po::value(&lo.calib_file), "KITTI calibration file (calib.txt)");
+  return d;
 }
 
 std::vector<std::string> collectInputs(const std::vector<std::string>& args, const std::string& list_file) {

@@ -12,6 +12,7 @@
 
 #include <boost/program_options.hpp>
 
+#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
 
 namespace pcl_hfl_tools {
@@ -86,6 +87,9 @@ pcl_hfl::retrieval::IndexParams applyIndexOptions(const IndexOptions& options, p
 boost::program_options::options_description descriptorInputOptions(std::string& assume_model_ref);
 /** The read options for \p assume_model_ref (empty: none); logs which identity is assumed. \throws on a bad REF. */
 pcl_hfl::io::DescriptorReadOptions descriptorReadOptions(const std::string& assume_model_ref, const char* tool);
+
+/** The file names inside a sequence layout (--clouds-dir, --poses, --times, --calib): pcl_hfl_dataset, pcl_hfl_loops. */
+boost::program_options::options_description layoutDescription(pcl_hfl::datasets::LayoutOptions& options);
 
 /** Input paths from arguments, a list file, or '-' (stdin), one per line; blank lines and '#' comments skipped. */
 std::vector<std::string> collectInputs(const std::vector<std::string>& args, const std::string& list_file);

@@ -150,13 +150,28 @@ std::vector<PoseRow> readPoseCsv(const std::string& path, bool* has_orientation)
 Sequence readIndexed(const std::string& dir, const LayoutDefaults& d, const LayoutOptions& o, SequenceLayout layout) {
   const std::string clouds = join(dir, o.clouds_dir.empty() ? d.clouds_dir : o.clouds_dir);
   const std::string pose_path = join(dir, o.poses_file.empty() ? d.poses_file : o.poses_file);
-  auto poses = readKittiPoses(pose_path);
+  std::vector<Eigen::Isometry3d> poses;
+  const bool without_poses = o.poses_optional && !fs::exists(pose_path);
+  if (without_poses) {
+    // The clouds alone, counted from 000000 on: a recording without a trajectory.
+    char name[32];
+    for (;; poses.push_back(Eigen::Isometry3d::Identity())) {
+      std::snprintf(name, sizeof name, "%06zu", poses.size());
+      if (!fs::exists(join(clouds, std::string(name) + extensionOf(d.encoding))) &&
+          !(layout == SequenceLayout::kSequence && fs::exists(join(clouds, std::string(name) + ".bin"))))
+        break;
+    }
+    if (poses.empty()) throw InvalidInputError("'" + clouds + "' holds no cloud 000000 (and '" + pose_path + "' is absent)");
+  } else {
+    poses = readKittiPoses(pose_path);
+  }
   const auto times = readTimes(join(dir, o.times_file.empty() ? d.times_file : o.times_file), poses.size());
   Eigen::Isometry3d tr;
   if (layout == SequenceLayout::kKitti && readKittiCalibration(join(dir, o.calib_file.empty() ? "calib.txt" : o.calib_file), &tr))
     for (auto& p : poses) p = tr.inverse() * p * tr;  // camera-0 poses -> velodyne poses
   Sequence s;
   s.encoding = d.encoding;
+  s.has_poses = !without_poses;
   char name[32];
   for (std::size_t i = 0; i < poses.size(); ++i) {
     std::snprintf(name, sizeof name, "%06zu", i);

@@ -167,6 +167,7 @@ struct InlierStats {
   double fitness = 0.0;
   double rmse = std::numeric_limits<double>::infinity();
   double constraint = 0.0;
+  Eigen::Matrix<double, 6, 6> hessian = Eigen::Matrix<double, 6, 6>::Zero();  ///< point-to-plane, see Verification
 };
 
 /** Moves \p source by \p t and counts the points with a target neighbour within \p radius. When \p normals are
@@ -183,6 +184,7 @@ InlierStats inlierStats(const Cloud& source, const std::vector<Eigen::Vector3f>*
       structure && std::count(structure->begin(), structure->end(), 1) >= static_cast<long>(kMinFinePoints);
   std::size_t counted = 0, inliers = 0, all_inliers = 0;
   double sum2 = 0.0;
+  InlierStats s;
   Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
   pcl::Indices nn(1);
   std::vector<float> d2(1);
@@ -200,9 +202,14 @@ InlierStats inlierStats(const Cloud& source, const std::vector<Eigen::Vector3f>*
       const Eigen::Vector3d n = (r * (*normals)[i]).cast<double>();
       info += n * n.transpose();
       ++all_inliers;
+      // The residual n.(T p - q) against a right perturbation T exp(d) of the pose, in the query's frame:
+      // d/dt = n_q, d/dtheta = p x n_q (p, n_q: the query point and its normal before T).
+      Eigen::Matrix<double, 6, 1> j;
+      const Eigen::Vector3d nq = (*normals)[i].cast<double>(), pq = source[i].getVector3fMap().cast<double>();
+      j << nq, pq.cross(nq);
+      s.hessian.noalias() += j * j.transpose();
     }
   }
-  InlierStats s;
   s.fitness = counted ? static_cast<double>(inliers) / static_cast<double>(counted) : 0.0;
   if (inliers) s.rmse = std::sqrt(sum2 / static_cast<double>(inliers));
   if (all_inliers)
@@ -505,6 +512,9 @@ MatchVerifier::Verification MatchVerifier::verify(const PreparedCloud& query_clo
   v.fitness = stats.fitness;
   v.rmse = stats.rmse;
   v.constraint = stats.constraint;
+  // Residuals of about the inlier RMSE, never below 5 cm (a surface's noise): a tight fit is not trusted beyond it.
+  const double sigma = std::max(std::isfinite(stats.rmse) ? stats.rmse : p.inlier_distance, 0.05);
+  v.information = stats.hessian / (sigma * sigma);
   v.verified = v.converged && v.fitness >= p.min_fitness && v.rmse <= p.max_rmse && v.constraint >= p.min_constraint;
   return v;
 }

@@ -66,6 +66,7 @@ struct Sequence {
   std::string name;  ///< the run
   CloudEncoding encoding = CloudEncoding::kPcd;
   bool has_orientation = true;  ///< false where the layout stores positions only (PointNetVLAD)
+  bool has_poses = true;        ///< false when read without a pose file (LayoutOptions::poses_optional): identity
   std::vector<SequenceFrame> frames;
 
   std::size_t size() const { return frames.size(); }
@@ -81,6 +82,9 @@ struct LayoutOptions {
   std::string poses_file;
   std::string times_file;   ///< sequence / kitti
   std::string calib_file;   ///< kitti; applied when it exists
+  /** sequence / kitti: without the pose file, read the clouds from 000000 on with identity poses (and the times, if
+   *  any) instead of failing; Sequence::has_poses says which happened. */
+  bool poses_optional = false;
 };
 
 /** Reads the sequence in \p dir (named after the folder unless \p name is given). wild-places clouds are matched to

@@ -86,6 +86,10 @@ class MatchVerifier {
                               ///< tunnel-like road; 1/3: isotropic)
     bool verified = false;  ///< converged, fitness >= min_fitness, rmse <= max_rmse, constraint >= min_constraint
     bool converged = false; ///< GICP stopped by its own criterion before gicp_iterations
+    /** How firmly the fit pins each direction of the pose: the point-to-plane Gauss-Newton information of the
+     *  inliers (J^T J / sigma^2, sigma = max(rmse, 5 cm)) for a right perturbation candidate_T_query * exp(d),
+     *  d = (x, y, z, rotation vector) in the query's frame: what a pose-graph back end weighs the edge with. */
+    Eigen::Matrix<double, 6, 6> information = Eigen::Matrix<double, 6, 6>::Zero();
     EIGEN_MAKE_ALIGNED_OPERATOR_NEW
   };
 
