@@ -70,14 +70,15 @@ find_package(embree 3.13 REQUIRED)
 
 # Four libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
 #  core       - point types, PCD/descriptor/index files, filters, octree, retrieval, evaluation, datasets,
-#               verification; no libpcl_io (PCD files have a decoder of their own: libpcl_io loads ~40 VTK
-#               libraries), so retrieval-only programs and the tools that never run the network start in milliseconds;
+#               verification, visualization (the PNG canvas and charts); no libpcl_io (PCD files have a decoder of
+#               their own: libpcl_io loads ~40 VTK libraries), so retrieval-only programs and the tools that never
+#               run the network start in milliseconds;
 #  inference  - the network's structure and weights as arrays, its forward on our kernels over oneDNN, the PCL
 #               feature estimators and the place-recognition facade: no LibTorch, so describing starts in milliseconds;
 #  training   - the same network as LibTorch autograd modules (built from the inference library's structure), the
 #               trainer and its checkpoints: only pcl_hfl_train and the tests that hold both forwards equal load it;
 #  simulation - procedural worlds and lidar scanners over Embree (only the simulator pays for Embree and TBB).
-set(PCL_HFL_CORE_FOLDERS io filters octree retrieval evaluation datasets verification)
+set(PCL_HFL_CORE_FOLDERS io filters octree retrieval evaluation datasets verification visualization)
 set(PCL_HFL_CORE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/point_types.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/threading.cpp
                          ${CMAKE_CURRENT_SOURCE_DIR}/src/memory.cpp
                          ${CMAKE_CURRENT_SOURCE_DIR}/src/data_files.cpp)

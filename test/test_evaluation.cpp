@@ -16,7 +16,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
-#include "evaluation/png_canvas.h"
+#include "visualization/png_canvas.h"
 #include "png_probe.h"
 
 using namespace pcl_hfl;
@@ -368,12 +368,12 @@ TEST(Evaluation, MissingRunsOrTimesAreReportedNotIgnored) {
 }
 
 TEST(Plot, PngHasSignatureSizeAndDrawnCurves) {
-  detail::Canvas c(40, 30, {255, 255, 255});
+  visualization::Canvas c(40, 30, {255, 255, 255});
   c.text(2, 2, "AR@1", {0, 0, 0}, 1);
   EXPECT_EQ(c.at(2 + 2, 2).r, 0);      // top of the 'A' glyph
   // Titles hold commas ("TOP MATCHES, 18 DATABASE"): drawn as a comma, not as the unknown-character box, whose
   // top row is full.
-  detail::Canvas comma(10, 10, {255, 255, 255});
+  visualization::Canvas comma(10, 10, {255, 255, 255});
   comma.text(0, 0, ",", {0, 0, 0}, 1);
   EXPECT_EQ(comma.at(0, 0).r, 255);
   EXPECT_EQ(comma.at(2, 4).r, 0);

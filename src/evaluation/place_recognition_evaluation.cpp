@@ -15,7 +15,7 @@
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/evaluation/ranking.h>
 
-#include "evaluation/plot.h"
+#include "visualization/plot.h"
 #include "retrieval/exact_search.h"
 
 namespace pcl_hfl {
@@ -24,7 +24,7 @@ namespace evaluation {
 namespace {
 
 using retrieval::PositionRecord;
-using detail::Rgb;
+using visualization::Rgb;
 
 struct Group {
   std::string run;
@@ -340,11 +340,12 @@ std::vector<PrecisionRecallPoint> precisionRecall(const EvaluationReport& report
 
 void writePrecisionRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title) {
   const auto pr = precisionRecall(report);
-  detail::PlotSpec plot;
+  visualization::PlotSpec plot;
   plot.title = title.empty() ? "PRECISION-RECALL OVER THE MATCH DISTANCE" : title;
   plot.x = {"RECALL (% OF EVALUATED QUERIES)", 0.0, 100.0, 10.0, 0};
   plot.y = {"PRECISION (%)", 0.0, 100.0, 10.0, 0};
-  detail::PlotSeries curve{"top-1 match accepted below a distance", detail::paletteColour(0), {}, false, false};
+  visualization::PlotSeries curve{"top-1 match accepted below a distance", visualization::paletteColour(0), {}, false,
+                                  false};
   const PrecisionRecallPoint* best = nullptr;
   double best_f1 = -1.0;
   for (const auto& p : pr) {
@@ -359,9 +360,9 @@ void writePrecisionRecallPlot(const std::string& path, const EvaluationReport& r
   if (best) {
     char label[96];
     std::snprintf(label, sizeof(label), "best F1 at distance %.3f", best->threshold);
-    plot.series.push_back({label, detail::paletteColour(1), {{best->recall, best->precision}}, true, false});
+    plot.series.push_back({label, visualization::paletteColour(1), {{best->recall, best->precision}}, true, false});
   }
-  io::writeFileAtomically(path, detail::renderPlot(plot));
+  io::writeFileAtomically(path, visualization::renderPlot(plot));
 }
 
 void writeMatchMap(const std::string& path, const EvaluationReport& report, const io::DescriptorSet& database,
@@ -374,11 +375,11 @@ void writeMatchMap(const std::string& path, const EvaluationReport& report, cons
     const auto it = by_name.find(set.names[row]);
     return it == by_name.end() ? nullptr : it->second;
   };
-  detail::PlotSeries db{"database", Rgb{170, 170, 170}, {}, true, false, false, false, 1};
-  detail::PlotSeries right{"top match right", Rgb{44, 160, 44}, {}, false, false, true, true};
-  detail::PlotSeries wrong{"top match wrong", Rgb{214, 39, 40}, {}, false, false, true, true};
-  detail::PlotSeries query_right{"", Rgb{44, 160, 44}, {}, true, false, false, false, 2};
-  detail::PlotSeries query_wrong{"", Rgb{214, 39, 40}, {}, true, false, false, false, 2};
+  visualization::PlotSeries db{"database", Rgb{170, 170, 170}, {}, true, false, false, false, 1};
+  visualization::PlotSeries right{"top match right", Rgb{44, 160, 44}, {}, false, false, true, true};
+  visualization::PlotSeries wrong{"top match wrong", Rgb{214, 39, 40}, {}, false, false, true, true};
+  visualization::PlotSeries query_right{"", Rgb{44, 160, 44}, {}, true, false, false, false, 2};
+  visualization::PlotSeries query_wrong{"", Rgb{214, 39, 40}, {}, true, false, false, false, 2};
   double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
   auto extend = [&](const PositionRecord* r) {
     x0 = std::min(x0, r->position.x);
@@ -404,19 +405,19 @@ void writeMatchMap(const std::string& path, const EvaluationReport& report, cons
   }
   if (x0 > x1) throw InvalidInputError("map picture: no positions to draw");
   const double margin = 0.05 * std::max({x1 - x0, y1 - y0, 1.0});
-  detail::PlotSpec plot;
+  visualization::PlotSpec plot;
   plot.title = title.empty() ? "TOP MATCHES" : title;
   plot.width = plot.height = 900;
   plot.equal_aspect = true;
-  const double tick = detail::niceTick(0.0, std::max(x1 - x0, y1 - y0) + 2 * margin, 6);
+  const double tick = visualization::niceTick(0.0, std::max(x1 - x0, y1 - y0) + 2 * margin, 6);
   plot.x = {"X (M)", x0 - margin, x1 + margin, tick, tick < 1 ? 1 : 0};
   plot.y = {"Y (M)", y0 - margin, y1 + margin, tick, tick < 1 ? 1 : 0};
   plot.series = {db, right, wrong, query_right, query_wrong};
-  io::writeFileAtomically(path, detail::renderPlot(plot));
+  io::writeFileAtomically(path, visualization::renderPlot(plot));
 }
 
 void writeRecallPlot(const std::string& path, const EvaluationReport& report, const std::string& title) {
-  detail::PlotSpec plot;
+  visualization::PlotSpec plot;
   plot.title = title.empty() ? "RECALL@N" : title;
   plot.x = {"N (CANDIDATES RETRIEVED)", 1.0, static_cast<double>(kNumNeighbours), 5.0, 0};
   plot.y = {"AR@N (%)", 0.0, 100.0, 10.0, 0};
@@ -424,13 +425,13 @@ void writeRecallPlot(const std::string& path, const EvaluationReport& report, co
   for (const auto& l : report.locations) curves.push_back({l.location.empty() ? "all" : l.location, &l.metrics});
   if (report.locations.size() > 1) curves.push_back({"average", &report.average});
   for (std::size_t c = 0; c < curves.size(); ++c) {
-    detail::PlotSeries series;
+    visualization::PlotSeries series;
     series.label = curves[c].first;
-    series.colour = detail::paletteColour(c);
+    series.colour = visualization::paletteColour(c);
     for (int n = 1; n <= kNumNeighbours; ++n) series.points.push_back({n, curves[c].second->recall_at_n[n - 1]});
     plot.series.push_back(std::move(series));
   }
-  io::writeFileAtomically(path, detail::renderPlot(plot));
+  io::writeFileAtomically(path, visualization::renderPlot(plot));
 }
 
 }  // namespace evaluation

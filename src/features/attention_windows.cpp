@@ -9,14 +9,14 @@
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/octree/octree.h>
 
-#include "evaluation/png_canvas.h"
+#include "visualization/png_canvas.h"
 
 namespace pcl_hfl {
 
 namespace {
 
-using evaluation::detail::Canvas;
-using evaluation::detail::Rgb;
+using visualization::Canvas;
+using visualization::Rgb;
 
 // Neighbouring windows get far-apart hues (golden-ratio steps), so window borders show.
 Rgb windowColour(std::int64_t w) {

@@ -6,14 +6,14 @@
 
 #include <pcl_hfl/exceptions.h>
 
-#include "evaluation/png_canvas.h"
+#include "visualization/png_canvas.h"
 
 namespace pcl_hfl {
 namespace simulation {
 
 namespace {
-using evaluation::detail::Canvas;
-using evaluation::detail::Rgb;
+using visualization::Canvas;
+using visualization::Rgb;
 
 Rgb blend(Rgb a, Rgb b, double t) {
   auto mix = [t](std::uint8_t x, std::uint8_t y) {

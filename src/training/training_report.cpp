@@ -9,7 +9,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
-#include "evaluation/plot.h"
+#include "visualization/plot.h"
 #include "training/training_record.h"
 
 namespace pcl_hfl {
@@ -89,19 +89,19 @@ void writeTrainingCurves(const std::string& path, const std::vector<EpochRecord>
     if (std::isfinite(r.loss)) max_loss = std::max(max_loss, r.loss);
   }
   max_loss = max_loss > 0.0 ? max_loss * 1.05 : 1.0;
-  evaluation::detail::PlotSpec plot;
+  visualization::PlotSpec plot;
   plot.title = "TRAINING";
-  plot.x = {"EPOCH", 0.0, static_cast<double>(last), evaluation::detail::niceTick(0.0, last, 10), 0};
+  plot.x = {"EPOCH", 0.0, static_cast<double>(last), visualization::niceTick(0.0, last, 10), 0};
   plot.y = {"LOSS", 0.0, max_loss, max_loss / 5.0, 2};
-  plot.y_right = evaluation::detail::PlotAxis{"VAL AR@1 (%)", 0.0, 100.0, 20.0, 0};
-  evaluation::detail::PlotSeries loss{"training loss", evaluation::detail::paletteColour(0), {}, false, false};
-  evaluation::detail::PlotSeries ar1{"validation AR@1", evaluation::detail::paletteColour(1), {}, true, true};
+  plot.y_right = visualization::PlotAxis{"VAL AR@1 (%)", 0.0, 100.0, 20.0, 0};
+  visualization::PlotSeries loss{"training loss", visualization::paletteColour(0), {}, false, false};
+  visualization::PlotSeries ar1{"validation AR@1", visualization::paletteColour(1), {}, true, true};
   for (const auto& r : records) {
     if (std::isfinite(r.loss)) loss.points.push_back({r.epoch, r.loss});
     if (r.validated && std::isfinite(r.validation.ar1)) ar1.points.push_back({r.epoch, r.validation.ar1});
   }
   plot.series = {loss, ar1};
-  io::writeFileAtomically(path, evaluation::detail::renderPlot(plot));
+  io::writeFileAtomically(path, visualization::renderPlot(plot));
 }
 
 }  // namespace training

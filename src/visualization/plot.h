@@ -7,11 +7,10 @@
 #include <utility>
 #include <vector>
 
-#include "evaluation/png_canvas.h"
+#include "visualization/png_canvas.h"
 
 namespace pcl_hfl {
-namespace evaluation {
-namespace detail {
+namespace visualization {
 
 struct PlotAxis {
   std::string title;  ///< with its unit, e.g. "AR@N (%)"
@@ -50,6 +49,5 @@ std::string renderPlot(const PlotSpec& spec);
 /** A tick spacing giving about \p ticks labelled ticks over [min, max] (1, 2 or 5 times a power of ten). */
 double niceTick(double min, double max, int ticks = 5);
 
-}  // namespace detail
-}  // namespace evaluation
+}  // namespace visualization
 }  // namespace pcl_hfl

@@ -1,13 +1,12 @@
 // SPDX-License-Identifier: BSD-3-Clause
-#include "evaluation/plot.h"
+#include "visualization/plot.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 
 namespace pcl_hfl {
-namespace evaluation {
-namespace detail {
+namespace visualization {
 
 namespace {
 
@@ -123,6 +122,5 @@ std::string renderPlot(const PlotSpec& spec) {
   return cv.encodePng();
 }
 
-}  // namespace detail
-}  // namespace evaluation
+}  // namespace visualization
 }  // namespace pcl_hfl

@@ -7,8 +7,7 @@
 #include <vector>
 
 namespace pcl_hfl {
-namespace evaluation {
-namespace detail {
+namespace visualization {
 
 struct Rgb {
   std::uint8_t r, g, b;
@@ -35,6 +34,5 @@ class Canvas {
   std::vector<std::uint8_t> rgb_;
 };
 
-}  // namespace detail
-}  // namespace evaluation
+}  // namespace visualization
 }  // namespace pcl_hfl

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-#include "evaluation/png_canvas.h"
+#include "visualization/png_canvas.h"
 
 #include <algorithm>
 #include <cctype>
@@ -13,8 +13,7 @@
 #include "io/descriptor_file_codec.h"
 
 namespace pcl_hfl {
-namespace evaluation {
-namespace detail {
+namespace visualization {
 
 namespace {
 
@@ -147,6 +146,5 @@ std::string Canvas::encodePng() const {
   return out;
 }
 
-}  // namespace detail
-}  // namespace evaluation
+}  // namespace visualization
 }  // namespace pcl_hfl
