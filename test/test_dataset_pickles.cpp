@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <random>
 #include <sstream>
 #include <string>
@@ -225,6 +226,41 @@ TEST(OfficialPickles, PythonReadsWhatWeWrite) {
   EXPECT_EQ(e.at("northing").get<double>(), 1.0);
   EXPECT_EQ(e.at("neighbours").at("0").get<std::vector<int>>(), (std::vector<int>{3, 4}));
   EXPECT_EQ(pythonLoad(tmp / "db.pickle").at("sets")[1].size(), 12u);
+}
+
+// What pcl_hfl_dataset pickles --from reads back: the manifest an evaluation pair was made from, positions to the
+// bit, with the runs numbered as the pickles number their sets.
+TEST(OfficialPickles, EvaluationPicklesReadBackIntoTheirManifest) {
+  TempDir tmp;
+  auto entries = lineEntries(tmp.path());
+  for (auto& e : entries) {  // UTM-sized coordinates: every digit of a double must survive
+    e.x += 332871.0 + 1.0 / 3.0;
+    e.y += 5822054.0 + 0.1;
+  }
+  const std::vector<ManifestEntry> database(entries.begin(), entries.begin() + 24),
+      queries(entries.begin() + 12, entries.end());
+  std::vector<EvaluationSet> db_sets, q_sets;
+  evaluationPicklesFromManifest(database, queries, 1.5, tmp.path(), &db_sets, &q_sets);
+  writeEvaluationPickle(tmp / "db.pickle", db_sets);
+  writeEvaluationPickle(tmp / "q.pickle", q_sets);
+
+  const std::map<std::string, std::string> set_of_run = {{"a", "0"}, {"b", "1"}, {"c", "2"}};
+  const auto check = [&](const std::vector<ManifestEntry>& made, const std::string& pickle) {
+    const DatasetManifest back = manifestFromEvaluationPickle(readEvaluationPickle(pickle), tmp.path(), "test");
+    ASSERT_EQ(back.entries.size(), made.size()) << pickle;
+    for (std::size_t i = 0; i < made.size(); ++i) {
+      const ManifestEntry& e = back.entries[i];
+      EXPECT_EQ(e.file, made[i].file) << i;
+      EXPECT_EQ(e.x, made[i].x) << i;
+      EXPECT_EQ(e.y, made[i].y) << i;
+      EXPECT_EQ(e.run, set_of_run.at(made[i].run)) << i;
+      EXPECT_EQ(e.split, "test") << i;
+      EXPECT_TRUE(std::isnan(e.time)) << i;  // evaluation pickles hold no times
+      EXPECT_FALSE(e.has_z || e.has_orientation) << i;
+    }
+  };
+  check(database, tmp / "db.pickle");
+  check(queries, tmp / "q.pickle");
 }
 
 TEST(OfficialPickles, PicklePathsAreRelativeToTheRoot) {

@@ -147,6 +147,10 @@ TEST(DatasetTool, SubmapsSplitPicklesAndOfficialEvaluation) {
   const auto back = DatasetManifest::fromCsv(tmp / "back.csv");
   ASSERT_EQ(back.entries.size(), train.split("train").size());
   EXPECT_EQ(fs::path(back.entries[0].file).lexically_normal(), fs::path(train.split("train")[0].file).lexically_normal());
+  ASSERT_EQ(run(kDataset + " pickles --from " + tmp / "pk/forest_evaluation_query.pickle --dataset-root " + root +
+                " --manifest " + tmp / "back_queries.csv", &out), 0) << out;
+  EXPECT_EQ(DatasetManifest::fromCsv(tmp / "back_queries.csv").entries.size(),
+            DatasetManifest::fromCsv(tmp / "split/queries.csv").entries.size());
 
   // Descriptors (a noisy function of the position) named after the clouds, as pcl_hfl_describe names them.
   io::DescriptorSet db_desc, q_desc;

@@ -533,16 +533,7 @@ int pickles(int argc, char** argv) {
       what = "training tuples";
     } catch (const pcl_hfl::FormatError&) {
       const auto sets = ds::readEvaluationPickle(from);  // not a training pickle: an evaluation one, or an error
-      for (std::size_t n = 0; n < sets.size(); ++n)
-        for (const auto& e : sets[n]) {
-          ds::ManifestEntry entry;
-          entry.file = ds::resolveDatasetPath(root, e.query);
-          entry.x = e.easting;
-          entry.y = e.northing;
-          entry.run = std::to_string(n);
-          entry.split = "test";
-          m.entries.push_back(std::move(entry));
-        }
+      m = ds::manifestFromEvaluationPickle(sets, root, "test");
       what = "evaluation elements in " + std::to_string(sets.size()) + " sets";
     }
     m.writeCsv(to_manifest);

@@ -243,6 +243,22 @@ DatasetManifest manifestFromTrainingPickle(const std::vector<OfficialTrainingTup
   return m;
 }
 
+DatasetManifest manifestFromEvaluationPickle(const std::vector<EvaluationSet>& sets, const std::string& root,
+                                             const std::string& split) {
+  DatasetManifest m;
+  for (std::size_t n = 0; n < sets.size(); ++n)
+    for (const auto& e : sets[n]) {
+      ManifestEntry entry;
+      entry.file = resolveDatasetPath(root, e.query);
+      entry.x = e.easting;
+      entry.y = e.northing;
+      entry.run = std::to_string(n);
+      entry.split = split;
+      m.entries.push_back(std::move(entry));
+    }
+  return m;
+}
+
 std::vector<OfficialTrainingTuple> trainingPickleFromManifest(const std::vector<ManifestEntry>& entries,
                                                               const TrainingTuples& tuples, const std::string& root) {
   if (tuples.size() != entries.size())

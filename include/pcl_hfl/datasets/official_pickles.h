@@ -66,6 +66,12 @@ std::string relativeToRoot(const std::string& root, const std::string& path);
 DatasetManifest manifestFromTrainingPickle(const std::vector<OfficialTrainingTuple>& tuples, const std::string& root,
                                            const std::string& split, TrainingTuples* tuples_out);
 
+/** Manifest entries of a database or query pickle, in set and element order: file = root/query, x = easting,
+ *  y = northing, run = the set index (the pickles name no runs), split \p split; no time (the pickles hold none).
+ *  True neighbours are not kept: a manifest holds positions, from which they are found again. */
+DatasetManifest manifestFromEvaluationPickle(const std::vector<EvaluationSet>& sets, const std::string& root,
+                                             const std::string& split);
+
 /** The training pickle of \p entries with \p tuples (from buildTuples): ids in entry order, paths relative to
  *  \p root, timestamp = round(time * 1e6) (0 when the entry has no time). */
 std::vector<OfficialTrainingTuple> trainingPickleFromManifest(const std::vector<ManifestEntry>& entries,
