@@ -7,5 +7,4 @@
 #include <pcl_hfl/filters/cloth_simulation_filter.h>
 #include <pcl_hfl/filters/impl/cloth_simulation_filter.hpp>
 
-#define PCL_INSTANTIATE_ClothSimulationFilter(T) template class pcl_hfl::ClothSimulationFilter<T>;
 PCL_INSTANTIATE(ClothSimulationFilter, (pcl::PointXYZ)(pcl::PointXYZI)(pcl::PointXYZRGB))

@@ -4,5 +4,4 @@
 
 #include <pcl_hfl/filters/impl/pointnetvlad_normalization.hpp>
 
-#define PCL_INSTANTIATE_PointNetVladNormalization(T) template class pcl_hfl::PointNetVladNormalization<T>;
 PCL_INSTANTIATE(PointNetVladNormalization, (pcl::PointXYZ)(pcl::PointXYZI)(pcl::PointXYZRGB))

@@ -4,5 +4,4 @@
 
 #include <pcl_hfl/filters/impl/voxel_downsample.hpp>
 
-#define PCL_INSTANTIATE_VoxelDownsample(T) template class pcl_hfl::VoxelDownsample<T>;
 PCL_INSTANTIATE(VoxelDownsample, (pcl::PointXYZ)(pcl::PointXYZI)(pcl::PointXYZRGB))

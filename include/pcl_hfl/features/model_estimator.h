@@ -38,5 +38,3 @@ class ModelEstimator {
 };
 
 }  // namespace pcl_hfl
-
-#include <pcl_hfl/features/impl/model_estimator.hpp>

@@ -6,6 +6,7 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/global_descriptor_estimation.h>
+#include <pcl_hfl/features/impl/model_estimator.hpp>
 
 namespace pcl_hfl {
 
@@ -87,3 +88,5 @@ void GlobalDescriptorEstimation<PointInT, PointOutT>::computeBatch(const std::ve
 }
 
 }  // namespace pcl_hfl
+
+#define PCL_INSTANTIATE_GlobalDescriptorEstimation(T) template class pcl_hfl::GlobalDescriptorEstimation<T>;

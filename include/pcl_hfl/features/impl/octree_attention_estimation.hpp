@@ -6,6 +6,7 @@
 
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/features/octree_attention_estimation.h>
+#include <pcl_hfl/features/impl/model_estimator.hpp>
 
 namespace pcl_hfl {
 
@@ -63,3 +64,5 @@ void OctreeAttentionEstimation<PointInT, PointOutT>::compute(PointCloudOut& outp
 }
 
 }  // namespace pcl_hfl
+
+#define PCL_INSTANTIATE_OctreeAttentionEstimation(T) template class pcl_hfl::OctreeAttentionEstimation<T>;

@@ -68,3 +68,5 @@ void ClothSimulationFilter<PointT>::applyFilter(pcl::Indices& indices) {
 }
 
 }  // namespace pcl_hfl
+
+#define PCL_INSTANTIATE_ClothSimulationFilter(T) template class pcl_hfl::ClothSimulationFilter<T>;

@@ -53,3 +53,5 @@ void CylindricalCoordinates<PointT>::applyFilter(PointCloud& output) {
 }
 
 }  // namespace pcl_hfl
+
+#define PCL_INSTANTIATE_CylindricalCoordinates(T) template class pcl_hfl::CylindricalCoordinates<T>;

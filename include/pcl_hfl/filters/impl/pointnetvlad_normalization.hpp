@@ -58,3 +58,5 @@ void PointNetVladNormalization<PointT>::applyFilter(PointCloud& output) {
 }
 
 }  // namespace pcl_hfl
+
+#define PCL_INSTANTIATE_PointNetVladNormalization(T) template class pcl_hfl::PointNetVladNormalization<T>;

@@ -45,3 +45,5 @@ void UnitBoxNormalization<PointT>::applyFilter(PointCloud& output) {
 }
 
 }  // namespace pcl_hfl
+
+#define PCL_INSTANTIATE_UnitBoxNormalization(T) template class pcl_hfl::UnitBoxNormalization<T>;

@@ -92,3 +92,5 @@ void VoxelDownsample<PointT>::applyFilter(PointCloud& output) {
 }
 
 }  // namespace pcl_hfl
+
+#define PCL_INSTANTIATE_VoxelDownsample(T) template class pcl_hfl::VoxelDownsample<T>;
