@@ -92,7 +92,7 @@ int main(int argc, char** argv) {
               "ref cpu", "x wall", "x cpu", "agree", "ISPRS ours (reference): type I / type II / total % / kappa");
   struct Job {
     Cloud::Ptr cloud;
-    pcl_hfl::ClothSimulationParams params;
+    pcl_hfl::ClothSimulationOptions params;
     std::vector<std::uint8_t> reference;
     double reference_cpu;
   };
@@ -107,14 +107,14 @@ int main(int argc, char** argv) {
       if (!only_setting.empty() && setting != only_setting) continue;
       const auto& s = fx.at("settings").at(setting);
       pcl_hfl::ClothSimulationFilter<pcl::PointXYZ> csf;
-      pcl_hfl::ClothSimulationParams p;
+      pcl_hfl::ClothSimulationOptions p;
       p.slope_smoothing = s.at("bSloopSmooth").get<bool>();
       p.cloth_resolution = s.at("cloth_resolution").get<double>();
       p.rigidness = s.at("rigidness").get<int>();
       p.class_threshold = s.at("class_threshold").get<double>();
       p.time_step = s.at("time_step").get<double>();
       p.iterations = s.at("interations").get<int>();
-      csf.setParams(p);
+      csf.setOptions(p);
       csf.setNumberOfThreads(threads);
       csf.setInputCloud(cloud);
       std::vector<double> wall, cpu;
@@ -161,7 +161,7 @@ int main(int argc, char** argv) {
     for (long k = 0; k < static_cast<long>(jobs.size()); ++k) {
       const Job& j = jobs[static_cast<std::size_t>(k)];
       pcl_hfl::ClothSimulationFilter<pcl::PointXYZ> csf;
-      csf.setParams(j.params);
+      csf.setOptions(j.params);
       csf.setNumberOfThreads(1);
       csf.setInputCloud(j.cloud);
       pcl::Indices off_ground;

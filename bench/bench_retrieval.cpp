@@ -53,7 +53,7 @@ io::DescriptorSet makeDatabase(std::size_t n, int dim) {
   return s;
 }
 
-// Queries = database rows plus noise of relative size `noise`, renormalised (a revisit of a known place).
+// Queries = database rows plus noise of relative size `noise`, renormalized (a revisit of a known place).
 std::vector<float> makeQueries(const io::DescriptorSet& db, std::size_t nq, float noise) {
   std::vector<float> q(nq * db.descriptor_size), e(db.descriptor_size);
   std::uint64_t state = 777;

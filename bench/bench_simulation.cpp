@@ -64,7 +64,7 @@ int main(int argc, char** argv) {
     }
   }
 
-  WorldParams params;
+  WorldOptions params;
   params.size_x = params.size_y = size;
   params.seed = 7;
   double t = now();
@@ -147,7 +147,7 @@ int main(int argc, char** argv) {
       return 2;
     }
     for (auto kind : {WorldKind::kForest, WorldKind::kUrban}) {
-      SimulationConfig config = SimulationConfig::preset(generate, kind, 1);
+      SimulationOptions config = SimulationOptions::preset(generate, kind, 1);
       config.threads = threads;
       const std::string dir = out + "/bench_" + toString(kind);
       t = now();

@@ -116,7 +116,7 @@ int main(int argc, char** argv) {
   std::printf("retile (100 m tiles): %zu tiles in %.1f s (%.1f CPU s, %.2f M points/s); peak RSS %.0f MiB\n",
               map.tiles.size(), seconds(t), cpuSeconds() - cpu, n / 1e6 / seconds(t), peakRssMib());
 
-  pcl_hfl::datasets::SubmapGenerator::Config config;
+  pcl_hfl::datasets::SubmapGenerator::Options config;
   config.output_dir = dir + "/aerial";
   pcl_hfl::datasets::AerialGrid grid;
   grid.spacing = spacing;

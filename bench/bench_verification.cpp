@@ -460,7 +460,7 @@ void runCost(const std::string& data, const MatchVerifier& verifier) {
 int main(int argc, char** argv) {
   std::string data = "../shared/data", sequences = "hku,mulran,cost", candidates, candidates_for;
   int k = 10;
-  MatchVerifier::Params params;
+  MatchVerifier::Options params;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const auto next = [&]() -> std::string {

@@ -17,7 +17,7 @@ add_test(NAME example_clouds
          COMMAND ${CMAKE_COMMAND} -DOUTPUT_DIR=${clouds} -P ${CMAKE_CURRENT_SOURCE_DIR}/make_example_clouds.cmake)
 set_tests_properties(example_clouds PROPERTIES FIXTURES_SETUP example_clouds)
 
-# Exit 0 and an L2-normalised descriptor.
+# Exit 0 and an L2-normalized descriptor.
 add_test(NAME example_describe_pcd COMMAND ${run} $<TARGET_FILE:describe_pcd> ${clouds}/bowl.pcd)
 set_tests_properties(example_describe_pcd PROPERTIES PASS_REGULAR_EXPRESSION "norm: (1\\.0000|0\\.9999)")
 

@@ -3,7 +3,7 @@
 //
 //   describe_pcd IN.pcd
 //
-// Prints the descriptor's first 8 values and its L2 norm (1 for HOTFormerLoc: the descriptors are L2-normalised).
+// Prints the descriptor's first 8 values and its L2 norm (1 for HOTFormerLoc: the descriptors are L2-normalized).
 // Build it against pcl_hfl::pcl_hfl plus PCL's io component (pcl_io), which the library itself does not link.
 #include <cmath>
 #include <cstdio>

@@ -33,9 +33,9 @@ int main(int argc, char** argv) {
   }
 
   try {
-    // The default Config: the shipped default model, exact L2 search, no exclude-recent window (a loop-closure
+    // The default Options: the shipped default model, exact L2 search, no exclude-recent window (a loop-closure
     // program would set config.exclude_recent so that the scans just before the query never match).
-    pcl_hfl::PlaceRecognizer::Config config;
+    pcl_hfl::PlaceRecognizer::Options config;
     pcl_hfl::PlaceRecognizer recognizer(config);
 
     pcl::PointCloud<pcl::PointXYZ> cloud;

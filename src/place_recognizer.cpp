@@ -44,7 +44,7 @@ constexpr int kFormatVersion = 1;
 constexpr char kCurrentLink[] = "current";
 constexpr char kGenerationPrefix[] = "map-";
 
-void validateConfig(const PlaceRecognizer::Config& c) {
+void validateOptions(const PlaceRecognizer::Options& c) {
   if (c.batch_size < 1) throw InvalidInputError("PlaceRecognizer: batch_size must be >= 1, got " + std::to_string(c.batch_size));
   if (c.exclude_recent < 0)
     throw InvalidInputError("PlaceRecognizer: exclude_recent must be >= 0, got " + std::to_string(c.exclude_recent));
@@ -59,7 +59,7 @@ void validateName(const std::string& name) {
     throw InvalidInputError("scan name '" + name + "' contains a comma, tab or line break");
 }
 
-json configToJson(const PlaceRecognizer::Config& c) {
+json optionsToJson(const PlaceRecognizer::Options& c) {
   json out = {{"model", toJson(c.model)}, {"index", retrieval::toJson(c.index)}, {"batch_size", c.batch_size},
               {"exclude_recent", c.exclude_recent}, {"top_k", c.top_k}, {"verify", c.verify},
               {"verify_k", c.verify_k}, {"verification", toJson(c.verification)}};
@@ -68,8 +68,8 @@ json configToJson(const PlaceRecognizer::Config& c) {
   return out;
 }
 
-PlaceRecognizer::Config configFromJson(const json& j) {
-  PlaceRecognizer::Config c;
+PlaceRecognizer::Options optionsFromJson(const json& j) {
+  PlaceRecognizer::Options c;
   c.model = modelSourceFromJson(j.at("model"));
   if (j.contains("verify")) {  // maps saved before verification existed do not verify
     c.verify = j.at("verify").get<bool>();
@@ -128,11 +128,11 @@ std::string positionsCsv(const retrieval::DescriptorIndex& index) {
 }  // namespace
 
 struct PlaceRecognizer::Impl {
-  Config config;
+  Options config;
   LoadedModel loaded;
   std::unique_ptr<DescriptorPipeline> pipeline;
   retrieval::DescriptorIndex index;
-  // With Config::verify: per scan, its voxelised points (saved with the map) and their prepared form; empty for
+  // With Options::verify: per scan, its voxelised points (saved with the map) and their prepared form; empty for
   // scans added as descriptors.
   MatchVerifier verifier;
   std::vector<PointMatrix> submaps;
@@ -173,15 +173,15 @@ struct PlaceRecognizer::Impl {
   }
 };
 
-PlaceRecognizer::PlaceRecognizer(const Config& config) : impl_(std::make_unique<Impl>()) {
-  validateConfig(config);
+PlaceRecognizer::PlaceRecognizer(const Options& config) : impl_(std::make_unique<Impl>()) {
+  validateOptions(config);
   Impl& m = *impl_;
   m.config = config;
   m.loaded = loadModel(config.model);
   m.pipeline = std::make_unique<DescriptorPipeline>(m.loaded.model);
   m.pipeline->setPreprocessing(m.loaded.preprocessing);
   m.index = retrieval::DescriptorIndex(m.pipeline->getDescriptorSize(), m.loaded.identity);
-  m.verifier.setParams(config.verification);
+  m.verifier.setOptions(config.verification);
   m.index.setParams(config.index);
 }
 
@@ -189,12 +189,12 @@ PlaceRecognizer::~PlaceRecognizer() = default;
 PlaceRecognizer::PlaceRecognizer(PlaceRecognizer&&) noexcept = default;
 PlaceRecognizer& PlaceRecognizer::operator=(PlaceRecognizer&&) noexcept = default;
 
-const PlaceRecognizer::Config& PlaceRecognizer::getConfig() const { return impl_->config; }
+const PlaceRecognizer::Options& PlaceRecognizer::getOptions() const { return impl_->config; }
 
-void PlaceRecognizer::setConfig(const Config& config) {
-  validateConfig(config);
+void PlaceRecognizer::setOptions(const Options& config) {
+  validateOptions(config);
   impl_->index.setParams(config.index);
-  const Config fixed = impl_->config;  // the model and whether/how scans are kept for verification
+  const Options fixed = impl_->config;  // the model and whether/how scans are kept for verification
   impl_->config = config;
   impl_->config.model = fixed.model;
   impl_->config.verify = fixed.verify;
@@ -369,7 +369,7 @@ void PlaceRecognizer::save(const std::string& dir) const {
     }
     const json manifest = {{"format", kFormatName}, {"version", kFormatVersion},
                            {"scans", m.index.size()}, {"dimension", getDescriptorSize()},
-                           {"model_identity", io::toJson(m.loaded.identity)}, {"config", configToJson(m.config)}};
+                           {"model_identity", io::toJson(m.loaded.identity)}, {"config", optionsToJson(m.config)}};
     io::writeFileAtomically((gen / "recognizer.json").string(), manifest.dump(2) + "\n");
     // The switch: a relative symlink renamed over the old one (rename is atomic, replacing a symlink is not).
     // Named as AtomicFileWriter names temporaries, so that the links of killed saves are found and removed.
@@ -429,11 +429,11 @@ void PlaceRecognizer::load(const std::string& dir) {
   m.prepared = std::move(prepared);
 }
 
-PlaceRecognizer::Config PlaceRecognizer::loadConfig(const std::string& dir) {
+PlaceRecognizer::Options PlaceRecognizer::loadOptions(const std::string& dir) {
   const json manifest = readManifest(dir);
   try {
-    Config c = configFromJson(manifest.at("config"));
-    validateConfig(c);
+    Options c = optionsFromJson(manifest.at("config"));
+    validateOptions(c);
     return c;
   } catch (const json::exception& e) {
     throw FormatError((fs::path(dir) / kCurrentLink / "recognizer.json").string() + ": bad config (" + io::clipped(e.what(), 100) + ")");

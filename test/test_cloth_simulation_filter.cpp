@@ -35,8 +35,8 @@ nlohmann::json fixtureJson() {
   return nlohmann::json::parse(in);
 }
 
-pcl_hfl::ClothSimulationParams paramsOf(const nlohmann::json& s) {
-  pcl_hfl::ClothSimulationParams p;
+pcl_hfl::ClothSimulationOptions paramsOf(const nlohmann::json& s) {
+  pcl_hfl::ClothSimulationOptions p;
   p.slope_smoothing = s.at("bSloopSmooth").get<bool>();
   p.cloth_resolution = s.at("cloth_resolution").get<double>();
   p.rigidness = s.at("rigidness").get<int>();
@@ -100,7 +100,7 @@ TEST(ClothSimulationFilter, MatchesEveryReferenceLabelFile) {
     for (const auto& [setting, run] : c.at("runs").items()) {
       SCOPED_TRACE(name + "." + setting);
       Filter csf;
-      csf.setParams(paramsOf(fx.at("settings").at(setting)));
+      csf.setOptions(paramsOf(fx.at("settings").at(setting)));
       csf.setInputCloud(cloud);
       std::vector<std::uint8_t> labels;
       csf.classify(labels);
@@ -199,7 +199,7 @@ TEST(ClothSimulationFilter, SameLabelsWithOneAndTwoThreads) {
   std::vector<std::uint8_t> labels[2];
   for (unsigned threads : {1u, 2u}) {
     Filter csf;
-    csf.setParams(pcl_hfl::ClothSimulationParams::hotFormerLoc());
+    csf.setOptions(pcl_hfl::ClothSimulationOptions::hotFormerLoc());
     csf.setNumberOfThreads(threads);
     csf.setInputCloud(cloud);
     csf.classify(labels[threads - 1]);
@@ -228,7 +228,7 @@ TEST(ClothSimulationFilter, PlaneIsGroundAndBoxIsNot) {
     std::size_t roof = 0;
     const Cloud::Ptr cloud = planeWithBox(slope, &roof);
     Filter csf;
-    csf.setParams(pcl_hfl::ClothSimulationParams::hotFormerLoc());
+    csf.setOptions(pcl_hfl::ClothSimulationOptions::hotFormerLoc());
     csf.setInputCloud(cloud);
     std::vector<std::uint8_t> labels;
     csf.classify(labels);
@@ -245,7 +245,7 @@ TEST(ClothSimulationFilter, OutputIsOffGroundNegativeIsGroundRemovedIsTheRest) {
   std::size_t roof = 0;
   const Cloud::Ptr cloud = planeWithBox(0.0, &roof);
   Filter csf(true);
-  csf.setParams(pcl_hfl::ClothSimulationParams::hotFormerLoc());
+  csf.setOptions(pcl_hfl::ClothSimulationOptions::hotFormerLoc());
   csf.setInputCloud(cloud);
   std::vector<std::uint8_t> labels;
   csf.classify(labels);
@@ -278,7 +278,7 @@ TEST(ClothSimulationFilter, RunsOnTheSelectedIndicesOnly) {
   for (std::size_t k = 0; k < cloud->size(); k += 3)
     if ((*cloud)[k].x > 20) subset->push_back(static_cast<int>(k));
   Filter csf;
-  csf.setParams(pcl_hfl::ClothSimulationParams::hotFormerLoc());
+  csf.setOptions(pcl_hfl::ClothSimulationOptions::hotFormerLoc());
   csf.setInputCloud(cloud);
   csf.setIndices(subset);
   std::vector<std::uint8_t> on_indices;
@@ -288,7 +288,7 @@ TEST(ClothSimulationFilter, RunsOnTheSelectedIndicesOnly) {
   Cloud::Ptr extracted(new Cloud);
   pcl::copyPointCloud(*cloud, *subset, *extracted);
   Filter alone;
-  alone.setParams(pcl_hfl::ClothSimulationParams::hotFormerLoc());
+  alone.setOptions(pcl_hfl::ClothSimulationOptions::hotFormerLoc());
   alone.setInputCloud(extracted);
   std::vector<std::uint8_t> on_copy;
   alone.classify(on_copy);
@@ -318,7 +318,7 @@ TEST(ClothSimulationFilter, NonFinitePointsAreLeftOut) {
   }
   dirty->is_dense = false;
   Filter a, b(true);
-  for (Filter* f : {&a, &b}) f->setParams(pcl_hfl::ClothSimulationParams::hotFormerLoc());
+  for (Filter* f : {&a, &b}) f->setOptions(pcl_hfl::ClothSimulationOptions::hotFormerLoc());
   a.setInputCloud(clean);
   b.setInputCloud(dirty);
   std::vector<std::uint8_t> la, lb;
@@ -403,14 +403,14 @@ TEST(ClothSimulationFilter, DefaultsAreTheReferenceAndSettersReachTheParams) {
   csf.setClassThreshold(0.2);
   csf.setIterations(10);
   csf.setSlopeSmoothing(false);
-  const pcl_hfl::ClothSimulationParams& p = csf.getParams();
+  const pcl_hfl::ClothSimulationOptions& p = csf.getOptions();
   EXPECT_EQ(p.cloth_resolution, 0.5);
   EXPECT_EQ(p.rigidness, 1);
   EXPECT_EQ(p.time_step, 0.5);
   EXPECT_EQ(p.class_threshold, 0.2);
   EXPECT_EQ(p.iterations, 10);
   EXPECT_FALSE(p.slope_smoothing);
-  const auto paper = pcl_hfl::ClothSimulationParams::hotFormerLoc();
+  const auto paper = pcl_hfl::ClothSimulationOptions::hotFormerLoc();
   EXPECT_EQ(paper.cloth_resolution, 1.0);
   EXPECT_EQ(paper.rigidness, 2);
   EXPECT_EQ(paper.class_threshold, 0.5);
@@ -450,17 +450,17 @@ TEST(ClothSimulation, BadInputThrows) {
   xyz[3] = 1e12;  // a 1e12 m wide cloth
   EXPECT_THROW(sim.classify(xyz.data(), 2, labels.data()), pcl_hfl::InvalidInputError);
   xyz[3] = 1;
-  pcl_hfl::ClothSimulationParams p;
+  pcl_hfl::ClothSimulationOptions p;
   p.rigidness = -1;
-  sim.setParams(p);
+  sim.setOptions(p);
   EXPECT_THROW(sim.classify(xyz.data(), 2, labels.data()), pcl_hfl::InvalidInputError);
-  p = pcl_hfl::ClothSimulationParams();
+  p = pcl_hfl::ClothSimulationOptions();
   p.time_step = std::numeric_limits<double>::infinity();
-  sim.setParams(p);
+  sim.setOptions(p);
   EXPECT_THROW(sim.classify(xyz.data(), 2, labels.data()), pcl_hfl::InvalidInputError);
-  p = pcl_hfl::ClothSimulationParams();
+  p = pcl_hfl::ClothSimulationOptions();
   p.iterations = 0;  // no simulation: the cloth stays at its start, 0.05 below the lowest point
-  sim.setParams(p);
+  sim.setOptions(p);
   pcl_hfl::ClothSimulationStats st;
   sim.classify(xyz.data(), 2, labels.data(), &st);
   EXPECT_EQ(st.iterations_run, 0);

@@ -418,9 +418,9 @@ TEST(Submaps, PipelineDropsSmallCloudsAtEachCount) {
     above += kept(i, 2) - World::ground(kept(i, 0) + 30, kept(i, 1) + 30) > 0.4;
   }
   EXPECT_GT(above, kept.rows() * 95 / 100);
-  p.pointnetvlad_normalise = true;
-  const PointMatrix normalised = processSubmap(local, p, &s);
-  EXPECT_LE(normalised.cwiseAbs().maxCoeff(), 1.0f);
+  p.pointnetvlad_normalize = true;
+  const PointMatrix normalized = processSubmap(local, p, &s);
+  EXPECT_LE(normalized.cwiseAbs().maxCoeff(), 1.0f);
 }
 
 TEST(Submaps, GroundSubmapsFromASyntheticDrive) {
@@ -428,7 +428,7 @@ TEST(Submaps, GroundSubmapsFromASyntheticDrive) {
   const World w(220, 200);
   const std::string seq_dir = writeDrive(w, tmp / "drive", SequenceLayout::kSequence, 41);
   const Sequence seq = readSequence(seq_dir, SequenceLayout::kSequence);
-  SubmapGenerator::Config cfg;
+  SubmapGenerator::Options cfg;
   cfg.processing = testProcessing();
   cfg.processing.voxel_size = 0.0;  // points stay exact world points: checked below
   cfg.output_dir = tmp / "out";
@@ -492,7 +492,7 @@ TEST(Submaps, ResumeKeepsFinishedSubmapsAndRedoesBrokenOnes) {
   TempDir tmp;
   const World w(200, 200);
   const Sequence seq = readSequence(writeDrive(w, tmp / "drive", SequenceLayout::kSequence, 21), SequenceLayout::kSequence);
-  SubmapGenerator::Config cfg;
+  SubmapGenerator::Options cfg;
   cfg.processing = testProcessing();
   cfg.output_dir = tmp / "out";
   GroundSampling g;
@@ -523,7 +523,7 @@ TEST(Submaps, AerialGridOverATiledMapFarLargerRegion) {
   for (const auto& p : w.points) out.write(reinterpret_cast<const char*>(p.data()), 24);
   out.close();
   const TiledMap map = retileMap({tmp / "map.pcd"}, tmp / "tiles", 50.0);
-  SubmapGenerator::Config cfg;
+  SubmapGenerator::Options cfg;
   cfg.processing = testProcessing();
   cfg.output_dir = tmp / "aerial";
   cfg.batch = 5;
@@ -583,7 +583,7 @@ TEST(Submaps, MulRanRiversideSubmaps) {
       travelled = 0.0;
     }
   }
-  SubmapGenerator::Config cfg;
+  SubmapGenerator::Options cfg;
   cfg.output_dir = tmp / "rs";
   cfg.processing.voxel_size = 0.0;  // exact scan points, so the overlap check below is exact
   const SubmapReport r = SubmapGenerator(cfg).generateGround(seq, g);

@@ -404,7 +404,7 @@ TEST(DescribeTool, UsageErrorsExitTwoAndLeaveNoOutput) {
 
 }  // namespace
 
-// No descriptor file takes NaN or infinite values, nor a zero vector from a model that normalises its descriptors:
+// No descriptor file takes NaN or infinite values, nor a zero vector from a model that normalizes its descriptors:
 // the pipeline refuses them where they are made (pcl_hfl_describe reports the cloud and goes on).
 TEST(DescriptorPipeline, RefusesNonFiniteAndZeroDescriptors) {
   const TempDir tmp;

@@ -119,7 +119,7 @@ INSTANTIATE_TEST_SUITE_P(YawAndTranslation, KnownPose,
 
 // The yaw seeds start at zero translation: they find any yaw, but only for translations of a metre or two.
 TEST(MatchVerifier, YawSeedsRecoverAnyYawNearby) {
-  MatchVerifier::Params params;
+  MatchVerifier::Options params;
   params.initial_guess = MatchVerifier::InitialGuess::kYawSeeds;
   params.yaw_step_deg = 30.0;
   const MatchVerifier verifier(params);
@@ -152,7 +152,7 @@ TEST(MatchVerifier, UnrelatedScenesAreNotVerified) {
     const MatchVerifier::Verification v =
         verifier.verify(scan(7, planar(0, 0, 0), 1), scan(other, planar(0, 0, 0), 2));
     EXPECT_FALSE(v.verified) << "world " << other << " fitness " << v.fitness;
-    EXPECT_LT(v.fitness, verifier.getParams().min_fitness);
+    EXPECT_LT(v.fitness, verifier.getOptions().min_fitness);
   }
 }
 
@@ -209,18 +209,18 @@ TEST(MatchVerifier, BadInputThrowsTypedErrors) {
   EXPECT_THROW(verifier.verify(good, inf), pcl_hfl::InvalidInputError);
   EXPECT_THROW(verifier.prepare(PointMatrix::Zero(50, 3)), pcl_hfl::InvalidInputError);  // one voxel
 
-  MatchVerifier::Params bad;
+  MatchVerifier::Options bad;
   bad.voxel_size = 0.0;
   EXPECT_THROW(MatchVerifier{bad}, pcl_hfl::InvalidInputError);
-  bad = MatchVerifier::Params();
+  bad = MatchVerifier::Options();
   bad.min_fitness = 1.5;
-  EXPECT_THROW(MatchVerifier().setParams(bad), pcl_hfl::InvalidInputError);
-  bad = MatchVerifier::Params();
+  EXPECT_THROW(MatchVerifier().setOptions(bad), pcl_hfl::InvalidInputError);
+  bad = MatchVerifier::Options();
   bad.yaw_step_deg = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_THROW(MatchVerifier().setParams(bad), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(MatchVerifier().setOptions(bad), pcl_hfl::InvalidInputError);
 
   // A cloud prepared under another voxel size is refused, not silently misused.
-  MatchVerifier::Params other;
+  MatchVerifier::Options other;
   other.voxel_size = 0.8;
   const auto foreign = MatchVerifier(other).prepare(good);
   const auto mine = verifier.prepare(good);

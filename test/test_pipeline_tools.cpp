@@ -314,7 +314,7 @@ TEST_F(PipelineTools, YawAlignmentMakesTurnedQueriesDescribeAlikeAndIsRecorded) 
   const auto cosine = [](const pcl_hfl::io::DescriptorSet& a, const pcl_hfl::io::DescriptorSet& b, std::size_t i) {
     double dot = 0;
     for (std::size_t k = 0; k < a.descriptor_size; ++k) dot += double(a.row(i)[k]) * b.row(i)[k];
-    return dot;  // descriptors are L2-normalised
+    return dot;  // descriptors are L2-normalized
   };
   for (const std::string cfg : {std::string(tmp_ / "aligned.cfg"), model_.config_path}) {
     const std::string model = "--threads 1 --normalize --random-weights --seed 3 --model-config " + quote(cfg);
@@ -567,7 +567,7 @@ TEST_F(PipelineTools, ProgressLinesWhenStderrIsNotATerminal) {
 }
 
 TEST_F(PipelineTools, ModelOnlyConfigWithoutDatasetIsRefusedWithTheFlagToGive) {
-  // An official-style [MODEL]-only config of a generic name: no silent guess of the normalisation.
+  // An official-style [MODEL]-only config of a generic name: no silent guess of the normalization.
   const auto clouds = writeClouds(1);
   const std::string cfg = tmp_ / "generic_cfg.txt";
   std::ofstream(cfg) << pcl_hfl_test::tinyModelConfig();

@@ -32,8 +32,8 @@ namespace {
 
 constexpr int kScenes = 6;
 
-PlaceRecognizer::Config tinyConfig(const pcl_hfl_test::TinyModel& model, std::uint64_t seed = 3) {
-  PlaceRecognizer::Config c;
+PlaceRecognizer::Options tinyConfig(const pcl_hfl_test::TinyModel& model, std::uint64_t seed = 3) {
+  PlaceRecognizer::Options c;
   c.model.config_path = model.config_path;
   c.model.weights_path = model.weights_path;
   c.model.random_weights = model.weights_path.empty();
@@ -51,7 +51,7 @@ pcl_hfl::retrieval::Position positionOf(int i) {
   return p;
 }
 
-// The same place seen from elsewhere: a rigid translation, which the bbox normalisation removes.
+// The same place seen from elsewhere: a rigid translation, which the bbox normalization removes.
 pcl_hfl::PointMatrix shifted(const pcl_hfl::PointMatrix& m) {
   pcl_hfl::PointMatrix s = m;
   s.col(0).array() += 12.0f;
@@ -66,7 +66,7 @@ class PlaceRecognizerTest : public ::testing::Test {
     model_ = pcl_hfl_test::tinyModel(tmp_);
     for (int i = 0; i < kScenes; ++i) scenes_.push_back(syntheticScene(static_cast<unsigned>(i)));
   }
-  PlaceRecognizer filled(const PlaceRecognizer::Config& config) {
+  PlaceRecognizer filled(const PlaceRecognizer::Options& config) {
     PlaceRecognizer r(config);
     for (int i = 0; i < kScenes; ++i) EXPECT_EQ(r.addScan(scenes_[i], positionOf(i)), static_cast<std::size_t>(i));
     return r;
@@ -98,7 +98,7 @@ TEST_F(PlaceRecognizerTest, QueryFindsTheSamePlaceWithItsPosition) {
     for (int j = 0; j < 256; ++j) sq += (q[j] - d[j]) * (q[j] - d[j]);
     EXPECT_NEAR(matches[1].distance, std::sqrt(sq), 1e-4);
   }
-  // Default k is Config::top_k (1).
+  // Default k is Options::top_k (1).
   EXPECT_EQ(r.query(scenes_[0]).size(), 1u);
 }
 
@@ -139,16 +139,16 @@ TEST_F(PlaceRecognizerTest, BadScansAndNamesLeaveTheMapUnchanged) {
   EXPECT_EQ(r.size(), 1u);
   EXPECT_THROW(r.setPosition(5, positionOf(0)), pcl_hfl::InvalidInputError);
 
-  PlaceRecognizer::Config bad = tinyConfig(model_);
+  PlaceRecognizer::Options bad = tinyConfig(model_);
   bad.top_k = 0;
   EXPECT_THROW(PlaceRecognizer{bad}, pcl_hfl::InvalidInputError);
   bad = tinyConfig(model_);
   bad.exclude_recent = -1;
-  EXPECT_THROW(r.setConfig(bad), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(r.setOptions(bad), pcl_hfl::InvalidInputError);
 }
 
 TEST_F(PlaceRecognizerTest, ExcludeRecentDropsTheLastScansFromTheCandidates) {
-  PlaceRecognizer::Config config = tinyConfig(model_);
+  PlaceRecognizer::Options config = tinyConfig(model_);
   config.exclude_recent = 2;
   PlaceRecognizer r = filled(config);
   // Independently: the exact ranking over all scans, without the last two.
@@ -163,24 +163,24 @@ TEST_F(PlaceRecognizerTest, ExcludeRecentDropsTheLastScansFromTheCandidates) {
   EXPECT_EQ(r.query(scenes_[1])[0].id, 1u);  // older scans are still found
 
   config.exclude_recent = kScenes;  // everything is recent
-  r.setConfig(config);
+  r.setOptions(config);
   EXPECT_TRUE(r.query(scenes_[1], 3).empty());
 }
 
 TEST_F(PlaceRecognizerTest, MaxDistanceDropsFarMatches) {
-  PlaceRecognizer::Config config = tinyConfig(model_);
+  PlaceRecognizer::Options config = tinyConfig(model_);
   PlaceRecognizer r = filled(config);
   const auto matches = r.query(scenes_[3], kScenes);
   ASSERT_EQ(matches.size(), static_cast<std::size_t>(kScenes));
   config.max_distance = 0.5f * (matches[0].distance + matches[1].distance);
-  r.setConfig(config);
+  r.setOptions(config);
   const auto near = r.query(scenes_[3], kScenes);
   ASSERT_EQ(near.size(), 1u);
   EXPECT_EQ(near[0].id, 3u);
 }
 
 TEST_F(PlaceRecognizerTest, SaveLoadRoundTripKeepsEverything) {
-  PlaceRecognizer::Config config = tinyConfig(model_);
+  PlaceRecognizer::Options config = tinyConfig(model_);
   config.exclude_recent = 1;
   config.max_distance = 1.25f;
   config.index.mode = pcl_hfl::retrieval::SearchMode::kInt8;
@@ -195,7 +195,7 @@ TEST_F(PlaceRecognizerTest, SaveLoadRoundTripKeepsEverything) {
   for (const char* f : {"descriptors.desc", "index.hfli", "positions.csv", "recognizer.json"})
     EXPECT_TRUE(fs::exists(dir + "/current/" + f)) << f;
 
-  const PlaceRecognizer::Config saved = PlaceRecognizer::loadConfig(dir);
+  const PlaceRecognizer::Options saved = PlaceRecognizer::loadOptions(dir);
   EXPECT_EQ(saved.exclude_recent, 1);
   EXPECT_EQ(saved.max_distance, 1.25f);
   EXPECT_EQ(saved.index.mode, pcl_hfl::retrieval::SearchMode::kInt8);
@@ -233,12 +233,12 @@ TEST_F(PlaceRecognizerTest, SaveLoadRoundTripKeepsEverything) {
 TEST_F(PlaceRecognizerTest, SavedMapKeepsTheCropOverride) {
   // A map made with a crop override reloads with the same model (the saved config used to drop crop_radius, so
   // the reloaded recognizer had another identity and load() refused its own map).
-  PlaceRecognizer::Config config = tinyConfig(model_);
+  PlaceRecognizer::Options config = tinyConfig(model_);
   config.model.crop_radius = 4.0;
   PlaceRecognizer r = filled(config);
   const std::string dir = tmp_ / "cropped";
   r.save(dir);
-  const PlaceRecognizer::Config saved = PlaceRecognizer::loadConfig(dir);
+  const PlaceRecognizer::Options saved = PlaceRecognizer::loadOptions(dir);
   ASSERT_TRUE(saved.model.crop_radius.has_value());
   EXPECT_EQ(*saved.model.crop_radius, 4.0);
   PlaceRecognizer back(saved);
@@ -250,7 +250,7 @@ TEST_F(PlaceRecognizerTest, SavedMapKeepsTheCropOverride) {
 TEST_F(PlaceRecognizerTest, VerifyReRanksAndGivesTheRelativePose) {
   // The query is scene 3 seen from 2 m / 1 m away, turned by 30 degrees: verification registers it to scan 3 and
   // returns the pose that maps the query into scan 3's frame; the map keeps doing so after save/load.
-  PlaceRecognizer::Config config = tinyConfig(model_);
+  PlaceRecognizer::Options config = tinyConfig(model_);
   config.verify = true;
   config.verify_k = kScenes;
   PlaceRecognizer r(config);
@@ -285,7 +285,7 @@ TEST_F(PlaceRecognizerTest, VerifyReRanksAndGivesTheRelativePose) {
   const std::string dir = tmp_ / "verifying";
   r.save(dir);
   EXPECT_TRUE(fs::exists(dir + "/current/submaps/3.pcd"));
-  const PlaceRecognizer::Config saved = PlaceRecognizer::loadConfig(dir);
+  const PlaceRecognizer::Options saved = PlaceRecognizer::loadOptions(dir);
   EXPECT_TRUE(saved.verify);
   EXPECT_EQ(saved.verify_k, kScenes);
   PlaceRecognizer back(saved);
@@ -299,7 +299,7 @@ TEST_F(PlaceRecognizerTest, LoadRefusesAnotherModelAndBrokenMaps) {
   r.save(dir);
 
   // Another model: different (random) weights.
-  PlaceRecognizer::Config other = tinyConfig(model_);
+  PlaceRecognizer::Options other = tinyConfig(model_);
   other.model.weights_path.clear();
   other.model.random_weights = true;
   other.model.seed = 99;
@@ -321,7 +321,7 @@ TEST_F(PlaceRecognizerTest, LoadRefusesAnotherModelAndBrokenMaps) {
   EXPECT_THROW(r.load(dir), pcl_hfl::FormatError);
   EXPECT_EQ(r.size(), static_cast<std::size_t>(kScenes));
   std::ofstream(dir + "/current/recognizer.json", std::ios::trunc) << "{\"format\":\"something else\"}";
-  EXPECT_THROW(PlaceRecognizer::loadConfig(dir), pcl_hfl::FormatError);
+  EXPECT_THROW(PlaceRecognizer::loadOptions(dir), pcl_hfl::FormatError);
 }
 
 // SIGKILL at random moments of save() (a child process of this test binary saving in a loop) always leaves a map

@@ -26,7 +26,7 @@ using pcl_hfl::PointMatrix;
 
 namespace {
 
-TEST(Preprocessing, NormalisesLongestExtentToUnitAndCentresBox) {
+TEST(Preprocessing, NormalizesLongestExtentToUnitAndCentresBox) {
   PointMatrix p(3, 3);
   p << 10, 0, 5, 30, 4, 5, 20, 2, 6;
   pcl_hfl::normalizeToUnitBox(p);
@@ -54,7 +54,7 @@ TEST(Preprocessing, MaskDropsPointsOutsideAndEmptyResultIsAnError) {
   EXPECT_THROW(pcl_hfl::preparePoints(nan, opts), pcl_hfl::InvalidInputError);
 }
 
-TEST(Preprocessing, CropRadiusKeepsPointsNearTheSensorBeforeNormalising) {
+TEST(Preprocessing, CropRadiusKeepsPointsNearTheSensorBeforeNormalizing) {
   PointMatrix p(4, 3);
   p << 1, 1, 50, -3, 4, 0, 30, 0, 0, 0, -100, 2;  // horizontal distances 1.41, 5, 30, 100
   pcl_hfl::PreprocessingOptions opts;
@@ -64,7 +64,7 @@ TEST(Preprocessing, CropRadiusKeepsPointsNearTheSensorBeforeNormalising) {
   EXPECT_EQ(stats.num_cropped, 2u);
   EXPECT_EQ(stats.num_masked_out, 0u);
   ASSERT_EQ(kept.rows(), 2);
-  // Normalised over the two kept points only: their bounding box spans 50 in z.
+  // Normalized over the two kept points only: their bounding box spans 50 in z.
   EXPECT_NEAR(kept(0, 2), 1.0, 1e-5);
   EXPECT_NEAR(kept(1, 2), -1.0, 1e-5);
   PointMatrix cropped = p;
@@ -149,7 +149,7 @@ TEST(Preprocessing, YawAlignmentMakesPreparedCloudsIndependentOfTheSensorsHeadin
 }
 
 TEST(Preprocessing, SinglePointAndIdenticalPointsAreDefined) {
-  pcl_hfl::PreprocessingOptions opts;  // normalise: extent 0 -> scale 2/1e-6, all points at the centre
+  pcl_hfl::PreprocessingOptions opts;  // normalize: extent 0 -> scale 2/1e-6, all points at the centre
   const PointMatrix one = pcl_hfl::preparePoints(PointMatrix::Constant(1, 3, 7.f), opts);
   ASSERT_EQ(one.rows(), 1);
   EXPECT_EQ(one.cwiseAbs().maxCoeff(), 0.f);
@@ -232,8 +232,8 @@ TEST(CylindricalCoordinatesFilter, IndicesAndNegativeAsAnyFilterIndices) {
   EXPECT_EQ(kept, (pcl::Indices{3}));
 }
 
-TEST(UnitBoxNormalizationFilter, EqualsThePipelinesNormalisationAndInverts) {
-  // Raw metres normalised by the PCL filter land where preparePoints puts them, bit for bit, so a PCL pipeline of
+TEST(UnitBoxNormalizationFilter, EqualsThePipelinesNormalizationAndInverts) {
+  // Raw metres normalized by the PCL filter land where preparePoints puts them, bit for bit, so a PCL pipeline of
   // UnitBoxNormalization + CylindricalCoordinates reproduces the official preprocessing.
   pcl::PointCloud<pcl::PointXYZI>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZI>);
   pcl_hfl::PointMatrix raw(200, 3);

@@ -44,7 +44,7 @@ std::vector<std::string> listDir(const std::string& dir) {
 
 io::ModelIdentity model(const std::string& preset = "cswp") { return {preset, "c-" + preset, "w1", "p1"}; }
 
-// L2-normalised Gaussian vectors, named "<prefix><i>".
+// L2-normalized Gaussian vectors, named "<prefix><i>".
 io::DescriptorSet randomSet(std::size_t n, int dim, unsigned seed, const std::string& prefix = "db",
                             const std::string& preset = "cswp") {
   io::DescriptorSet s;
@@ -62,7 +62,7 @@ io::DescriptorSet randomSet(std::size_t n, int dim, unsigned seed, const std::st
   return s;
 }
 
-// Queries near given database rows: row + noise, renormalised.
+// Queries near given database rows: row + noise, renormalized.
 io::DescriptorSet noisyQueries(const io::DescriptorSet& db, const std::vector<std::size_t>& rows, float sigma,
                                unsigned seed) {
   io::DescriptorSet q;

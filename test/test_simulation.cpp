@@ -52,8 +52,8 @@ namespace {
 constexpr double kDeg = 3.141592653589793 / 180.0;
 
 /** A world small enough to simulate in a few seconds: a 120 m place, two short runs, a sparse survey. */
-SimulationConfig smallConfig(WorldKind kind, std::uint64_t seed) {
-  SimulationConfig c = SimulationConfig::preset("tiny", kind, seed);
+SimulationOptions smallConfig(WorldKind kind, std::uint64_t seed) {
+  SimulationOptions c = SimulationOptions::preset("tiny", kind, seed);
   c.world.size_x = c.world.size_y = 120.0;
   c.world.variants = 2;
   c.world.block_min = 40.0;
@@ -109,7 +109,7 @@ std::set<long> elevations(const ScanPattern& pattern) {
 
 /** A flat 60 m world holding one instance of one prototype: a metal wall 1 m thick (x), 4 m wide (y), 2 m high. */
 World::Ptr boxWorld(float yaw) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = p.size_y = 60.0;
   auto world = std::make_shared<World>(p);
   ObjectPrototype box;
@@ -174,7 +174,7 @@ TEST(SimulationMesh, PrimitivesAreClosedAndWoundOutward) {
 }
 
 TEST(SimulationWorld, SameParametersSameWorldAndVolumesWoundOutward) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = p.size_y = 150.0;
   p.seed = 3;
   const auto a = generateWorld(p), b = generateWorld(p);
@@ -200,7 +200,7 @@ TEST(SimulationWorld, SameParametersSameWorldAndVolumesWoundOutward) {
 }
 
 TEST(SimulationWorld, ChangesBetweenDays) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = p.size_y = 150.0;
   p.fallen_per_day = 0.05;
   p.removed_per_day = 0.05;
@@ -230,13 +230,13 @@ TEST(SimulationWorld, ChangesBetweenDays) {
 }
 
 TEST(SimulationWorld, RejectsUnusableParameters) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = 10.0;
   EXPECT_THROW(generateWorld(p), InvalidInputError);
-  p = WorldParams();
+  p = WorldOptions();
   p.terrain_spacing = 0.0;
   EXPECT_THROW(generateWorld(p), InvalidInputError);
-  p = WorldParams();
+  p = WorldOptions();
   p.variants = 0;
   EXPECT_THROW(generateWorld(p), InvalidInputError);
   EXPECT_THROW(parseWorldKind("desert"), InvalidInputError);
@@ -247,7 +247,7 @@ TEST(SimulationWorld, RejectsUnusableParameters) {
 // ---- ray tracing ----
 
 TEST(SimulationScene, TerrainHeightsMatchTheRayTracedSurface) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = p.size_y = 100.0;
   p.tree_density = p.shrub_density = p.log_density = 0.0;
   p.relief = 20.0;
@@ -347,9 +347,9 @@ TEST(SimulationScanners, RingCountsAnglesAndRates) {
   EXPECT_NEAR((spinning.mount_rotation * Eigen::Vector3d::UnitZ()).z(), std::cos(45 * kDeg), 1e-12);
 
   EXPECT_THROW(ScannerModel::preset("hdl64"), InvalidInputError);
-  SpinningPattern::Params bad;
+  SpinningPattern::Options bad;
   EXPECT_THROW(SpinningPattern{bad}, InvalidInputError);  // no lasers
-  RosettePattern::Params bad_rosette;
+  RosettePattern::Options bad_rosette;
   bad_rosette.half_fov_deg = 95.0;
   EXPECT_THROW(RosettePattern{bad_rosette}, InvalidInputError);
 }
@@ -357,7 +357,7 @@ TEST(SimulationScanners, RingCountsAnglesAndRates) {
 // ---- the lidar mechanism ----
 
 TEST(SimulationLidar, DeskewedScansLandOnTheGeometryAndRawScansAreDistorted) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = p.size_y = 120.0;
   p.tree_density = 60.0;
   const auto world = generateWorld(p);
@@ -406,7 +406,7 @@ TEST(SimulationLidar, DeskewedScansLandOnTheGeometryAndRawScansAreDistorted) {
 }
 
 TEST(SimulationLidar, SameOutputAtAnyThreadCountAndTraversalMode) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = p.size_y = 100.0;
   const auto world = generateWorld(p);
   EmbreeScene scene(world, 2);
@@ -432,7 +432,7 @@ TEST(SimulationLidar, SameOutputAtAnyThreadCountAndTraversalMode) {
 }
 
 TEST(SimulationLidar, FoliageGivesPartialAndMultipleReturns) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = p.size_y = 100.0;
   p.tree_density = 400.0;
   const auto world = generateWorld(p);
@@ -466,7 +466,7 @@ TEST(SimulationLidar, FoliageGivesPartialAndMultipleReturns) {
 }
 
 TEST(SimulationPlanner, RunsRevisitTheSamePlaces) {
-  WorldParams p;
+  WorldOptions p;
   p.size_x = p.size_y = 300.0;
   const auto world = generateWorld(p);
   TraversalOptions o;
@@ -699,7 +699,7 @@ class SimulatedWorld : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     tmp_ = new TempDir();
-    SimulationConfig c = smallConfig(WorldKind::kForest, 5);
+    SimulationOptions c = smallConfig(WorldKind::kForest, 5);
     c.realism = true;
     c.pictures = true;
     summary_ = new SimulationSummary(WorldSimulation(c).run(tmp_->file("forest")));
@@ -827,7 +827,7 @@ TEST_F(SimulatedWorld, AerialSeesCrownsAndGroundSeesTrunks) {
 
 TEST(SimulationDeterminism, SameSeedSameBytesAtAnyThreadCount) {
   TempDir tmp;
-  SimulationConfig c = smallConfig(WorldKind::kUrban, 9);
+  SimulationOptions c = smallConfig(WorldKind::kUrban, 9);
   c.aerial.scanner = "pushbroom";
   c.aerial.frame_stride = 8;
   c.point_times = true;
@@ -848,7 +848,7 @@ TEST(SimulationDeterminism, SameSeedSameBytesAtAnyThreadCount) {
 
 TEST(SimulationFailures, NothingHalfWrittenAndExistingOutputKept) {
   TempDir tmp;
-  SimulationConfig c = smallConfig(WorldKind::kForest, 2);
+  SimulationOptions c = smallConfig(WorldKind::kForest, 2);
   c.traversal.runs = 1;
   c.aerial.enabled = false;
   fs::create_directories(tmp / "exists");
@@ -863,10 +863,10 @@ TEST(SimulationFailures, NothingHalfWrittenAndExistingOutputKept) {
   // A failure half-way (the planned scanner does not exist) leaves no trace.
   c.traversal.sensors = {{"vlp16", Platform::kHandheld}};
   WorldSimulation sim(c);
-  SimulationConfig bad = c;
+  SimulationOptions bad = c;
   bad.traversal.sensors = {{"nonesuch", Platform::kHandheld}};
   EXPECT_THROW(WorldSimulation{bad}, InvalidInputError);
-  EXPECT_THROW(SimulationConfig::preset("huge", WorldKind::kForest, 1), InvalidInputError);
+  EXPECT_THROW(SimulationOptions::preset("huge", WorldKind::kForest, 1), InvalidInputError);
   // Overwrite replaces atomically.
   sim.run(tmp / "exists", true);
   EXPECT_FALSE(fs::exists(tmp / "exists/keep.txt"));

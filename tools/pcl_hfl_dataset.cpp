@@ -44,7 +44,7 @@ const char* kUsage =
     "  submaps ground DIR   ground submaps of a sequence: scans aggregated around samples, 30 m, CSF, voxels\n"
     "  submaps aerial       aerial submaps on a 10 m grid over a tiled map (tiles.csv) or PCD map files\n"
     "  ground PCD...        CSF ground removal of clouds\n"
-    "  voxel PCD...         Open3D-style voxel downsampling (and PointNetVLAD normalisation) of clouds\n"
+    "  voxel PCD...         Open3D-style voxel downsampling (and PointNetVLAD normalization) of clouds\n"
     "  import LAYOUT DIR    a manifest of a public layout (sequence, mulran, kitti, wild-places, cs-wild-places,\n"
     "                       pointnetvlad), optionally converted to another layout\n"
     "  split MANIFEST...    train/val/database/query manifests by test and validation regions\n"
@@ -54,7 +54,7 @@ const char* kUsage =
 // ---- shared option groups ----------------------------------------------------------------------------------
 
 struct CsfOptions {
-  pcl_hfl::ClothSimulationParams params = pcl_hfl::ClothSimulationParams::hotFormerLoc();
+  pcl_hfl::ClothSimulationOptions params = pcl_hfl::ClothSimulationOptions::hotFormerLoc();
   bool no_slope_smoothing = false;
 };
 
@@ -69,8 +69,8 @@ po::options_description csfDescription(CsfOptions& o) {
   return d;
 }
 
-pcl_hfl::ClothSimulationParams csfParams(const CsfOptions& o) {
-  pcl_hfl::ClothSimulationParams p = o.params;
+pcl_hfl::ClothSimulationOptions csfParams(const CsfOptions& o) {
+  pcl_hfl::ClothSimulationOptions p = o.params;
   p.slope_smoothing = !o.no_slope_smoothing;
   p.validate();
   return p;
@@ -95,8 +95,8 @@ po::options_description processingDescription(ProcessingOptions& o) {
        "drop submaps with fewer points after CSF and after the voxels")
       ("voxel", po::value(&o.p.voxel_size)->default_value(o.p.voxel_size), "voxel leaf (m); 0 = none")
       ("keep-ground", po::bool_switch(&o.keep_ground), "skip the CSF ground removal")
-      ("pnv-normalise", po::bool_switch(&o.p.pointnetvlad_normalise),
-       "store PointNetVLAD-normalised points (spec 7 step 6)");
+      ("pnv-normalize", po::bool_switch(&o.p.pointnetvlad_normalize),
+       "store PointNetVLAD-normalized points (spec 7 step 6)");
   d.add(csfDescription(o.csf));
   return d;
 }
@@ -237,7 +237,7 @@ int submaps(int argc, char** argv) {
   setThreads(threads);
   proc.p.remove_ground = !proc.keep_ground;
   proc.p.csf = csfParams(proc.csf);
-  ds::SubmapGenerator::Config config;
+  ds::SubmapGenerator::Options config;
   config.processing = proc.p;
   config.output_dir = output;
   config.run = run;
@@ -353,12 +353,12 @@ int voxel(int argc, char** argv) {
   std::vector<std::string> inputs;
   std::string list, out_dir;
   double leaf = 0.8;
-  bool normalise = false;
+  bool normalize = false;
   int threads = 0;
   po::options_description opts(
-      "Usage: pcl_hfl_dataset voxel PCD... --output-dir DIR [--leaf 0.8] [--pnv-normalise]\n"
+      "Usage: pcl_hfl_dataset voxel PCD... --output-dir DIR [--leaf 0.8] [--pnv-normalize]\n"
       "Open3D voxel_down_sample (grid from the minimum minus half a leaf, voxel means) of each cloud, then\n"
-      "optionally the PointNetVLAD normalisation (mean centroid, 0.5 / mean distance, |p| <= 1).\n"
+      "optionally the PointNetVLAD normalization (mean centroid, 0.5 / mean distance, |p| <= 1).\n"
       "Example: pcl_hfl_dataset voxel submaps/*.pcd --leaf 0.8 --output-dir voxels\n"
       "Options");
   opts.add_options()("help,h", "this help")
@@ -366,7 +366,7 @@ int voxel(int argc, char** argv) {
       ("list", po::value(&list), "file of cloud paths, one per line ('-' = stdin)")
       ("output-dir,o", po::value(&out_dir), "output folder")
       ("leaf", po::value(&leaf)->default_value(leaf), "voxel size (m); 0 = none")
-      ("pnv-normalise", po::bool_switch(&normalise), "PointNetVLAD normalisation after the voxels")
+      ("pnv-normalize", po::bool_switch(&normalize), "PointNetVLAD normalization after the voxels")
       ("threads", po::value(&threads)->default_value(0), "clouds processed at once (0: $OMP_NUM_THREADS or all cores)");
   po::variables_map vm;
   if (!parseCommandLine(argc, argv, opts, vm, "input")) return kExitOk;
@@ -374,7 +374,7 @@ int voxel(int argc, char** argv) {
   if (leaf < 0) throw po::error("--leaf must be >= 0");
   ds::SubmapProcessing p = wholeCloud();
   p.voxel_size = leaf;
-  p.pointnetvlad_normalise = normalise;
+  p.pointnetvlad_normalize = normalize;
   return runPipeline(collectInputs(inputs, list), out_dir, p);
 }
 

@@ -224,7 +224,7 @@ int run(int argc, char** argv) {
       }
     }
     std::vector<float> d;
-    try {  // a descriptor that is not finite (or zero where the model normalises) fails its clouds
+    try {  // a descriptor that is not finite (or zero where the model normalizes) fails its clouds
       if (!prepared.empty()) d = pipeline_storage->describeBatch(prepared);
     } catch (const pcl_hfl::InvalidInputError& e) {
       for (std::size_t m : members) progress.message("pcl_hfl_describe: error: " + inputs[m] + ": " + e.what());

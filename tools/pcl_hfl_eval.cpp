@@ -32,7 +32,7 @@ int main(int argc, char** argv) {
         "tables and their average. META.csv has a header: name,x,y[,z][,run][,time][,location].\n"
         "With the official pickles (one database/query pair per location, spec 6) the sets and their true\n"
         "neighbours come from the pickles: a pickle path P is the cloud ROOT/P, and the descriptor named after\n"
-        "that path (the path pcl_hfl_describe was given; compared as absolute, normalised paths) is used. Queries\n"
+        "that path (the path pcl_hfl_describe was given; compared as absolute, normalized paths) is used. Queries\n"
         "are looked up in --queries, or in the --database files when --queries is not given.\n"
         "Example: pcl_hfl_eval --database db.desc --queries q.desc --metadata meta.csv --threshold 30 \\\n"
         "           --csv results.csv --plot recall.png\n"

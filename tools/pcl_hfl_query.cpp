@@ -92,7 +92,7 @@ int main(int argc, char** argv) {
     std::vector<std::string> positional;
     int k = 25, verify_k = 10;
     bool verify = false;
-    pcl_hfl::MatchVerifier::Params verification;
+    pcl_hfl::MatchVerifier::Options verification;
     float max_distance = std::numeric_limits<float>::infinity();
     pcl_hfl_tools::IndexOptions index_opts;
     pcl_hfl_tools::ModelOptions model_opts;
@@ -132,7 +132,7 @@ int main(int argc, char** argv) {
     if (verify_k < 1) throw po::error("--verify-k must be >= 1");
     pcl_hfl::MatchVerifier verifier;
     try {
-      verifier.setParams(verification);
+      verifier.setOptions(verification);
     } catch (const InvalidInputError& e) {
       throw po::error(e.what());
     }

@@ -22,9 +22,9 @@ namespace {
 const char* kTool = "pcl_hfl_simulate";
 
 /** The presets with the command line's overrides. \throws po::error for unusable values (exit 2). */
-SimulationConfig configure(const po::variables_map& vm) {
+SimulationOptions configure(const po::variables_map& vm) {
   try {
-    SimulationConfig c = SimulationConfig::preset(vm["scale"].as<std::string>(),
+    SimulationOptions c = SimulationOptions::preset(vm["scale"].as<std::string>(),
                                                   parseWorldKind(vm["kind"].as<std::string>()),
                                                   vm["seed"].as<std::uint64_t>());
     bool custom = false;
@@ -115,7 +115,7 @@ int main(int argc, char** argv) {
     po::variables_map vm;
     if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm)) return pcl_hfl_tools::kExitOk;
     if (!vm.count("output")) throw po::error("--output is required");
-    SimulationConfig config = configure(vm);
+    SimulationOptions config = configure(vm);
     config.threads = setNumThreads(vm["threads"].as<int>());
 
     const bool quiet = vm.count("quiet") > 0;

@@ -58,7 +58,7 @@ po::options_description modelOptionsDescription(ModelOptions& o) {
      "seeded random weights (pipeline testing only: the descriptors mean nothing)")
     ("seed", po::value(&o.seed)->default_value(0), "seed for --random-weights")
     ("octree-depth", optionalValue(&o.octree_depth), "override the config's octree depth")
-    ("normalize", po::bool_switch(&o.normalize), "force bbox normalisation of the input points")
+    ("normalize", po::bool_switch(&o.normalize), "force bbox normalization of the input points")
     ("no-normalize", po::bool_switch(&o.no_normalize), "points are already in [-1,1]")
     ("coordinates", po::value(&o.coordinates), "override: cartesian | cylindrical")
     ("crop-radius", optionalValue(&o.crop_radius),

@@ -4,11 +4,11 @@
  *  (with its pose when known) to a growing map, ask which earlier scans look like a new one, save and reload the map.
  *
  *  \code
- *  pcl_hfl::PlaceRecognizer::Config config;
- *  config.model.preset = "cs-wild-places";
- *  config.model.weights_path = "hotformerloc_cs-wild-places.pth";
- *  config.exclude_recent = 50;                    // loop closure: never match the last 50 scans
- *  pcl_hfl::PlaceRecognizer recognizer(config);
+ *  pcl_hfl::PlaceRecognizer::Options options;
+ *  options.model.preset = "cs-wild-places";
+ *  options.model.weights_path = "hotformerloc_cs-wild-places.pth";
+ *  options.exclude_recent = 50;                   // loop closure: never match the last 50 scans
+ *  pcl_hfl::PlaceRecognizer recognizer(options);
  *  for (const auto& scan : scans) {
  *    const auto descriptor = recognizer.describe(*scan);      // one network pass per scan
  *    for (const auto& m : recognizer.queryDescriptor(descriptor)) use(m.id, m.distance);
@@ -43,7 +43,7 @@ class PlaceRecognizer {
   using ConstPtr = std::shared_ptr<const PlaceRecognizer>;
 
   /** Everything that decides what the recognizer computes and returns. */
-  struct Config {
+  struct Options {
     ModelSource model;                  ///< preset or config file, weights (or seeded random weights), overrides
     retrieval::IndexParams index;       ///< search mode and its parameters (default exact L2)
     int batch_size = 1;                 ///< clouds per octree batch in addScans(); 1 = batch-independent descriptors
@@ -55,7 +55,7 @@ class PlaceRecognizer {
      *  the map). Fixed at construction, as the model. */
     bool verify = false;
     int verify_k = 10;
-    MatchVerifier::Params verification;
+    MatchVerifier::Options verification;
   };
 
   /** One candidate place, closest first. */
@@ -64,21 +64,21 @@ class PlaceRecognizer {
     std::string name;
     float distance = 0.0f;                        ///< L2 distance between the descriptors
     std::optional<retrieval::Position> position;  ///< when the scan was added with a pose
-    /** With Config::verify: what registration found (the pose maps the query into this scan's frame); empty for
+    /** With Options::verify: what registration found (the pose maps the query into this scan's frame); empty for
      *  scans without points (addDescriptor) and for queryDescriptor(). */
     std::optional<retrieval::MatchCheck> verification;
   };
 
   /** Loads the model. \throws ModelError / IOError / FormatError (weights, config), InvalidInputError (config). */
-  explicit PlaceRecognizer(const Config& config);
+  explicit PlaceRecognizer(const Options& options);
   ~PlaceRecognizer();
   PlaceRecognizer(PlaceRecognizer&&) noexcept;
   PlaceRecognizer& operator=(PlaceRecognizer&&) noexcept;
 
-  const Config& getConfig() const;
+  const Options& getOptions() const;
   /** exclude_recent, top_k, max_distance, verify_k and the index params take effect at once; the model, verify and
    *  verification are fixed at construction. \throws InvalidInputError for negative or zero counts. */
-  void setConfig(const Config& config);
+  void setOptions(const Options& options);
   /** The identity recorded in descriptor files and saved maps. */
   const io::ModelIdentity& getModelIdentity() const;
   int getDescriptorSize() const;
@@ -102,7 +102,7 @@ class PlaceRecognizer {
                       const std::string& name = std::string()) {
     return addScan(toPointMatrix(cloud), position, name);
   }
-  /** Many clouds in octree batches of Config::batch_size; returns their ids. `names` is empty or one per cloud.
+  /** Many clouds in octree batches of Options::batch_size; returns their ids. `names` is empty or one per cloud.
    *  All or nothing: on an error (naming the cloud's index) nothing is added. */
   std::vector<std::size_t> addScans(const std::vector<PointMatrix>& clouds,
                                     const std::vector<std::string>& names = {});
@@ -112,7 +112,7 @@ class PlaceRecognizer {
                             const std::string& name = std::string());
 
   /** The best matches of a cloud among the scans added so far, except the last exclude_recent ones and those
-   *  farther than max_distance. k <= 0 means Config::top_k. The cloud is not added. With Config::verify the best
+   *  farther than max_distance. k <= 0 means Options::top_k. The cloud is not added. With Options::verify the best
    *  verify_k are registered and re-ranked (verified first) before the first k are returned. */
   std::vector<Match> query(const PointMatrix& points, int k = 0) const;
   template <typename PointT>
@@ -136,12 +136,12 @@ class PlaceRecognizer {
    *  current/index.hfli (with positions and search parameters, for pcl_hfl_query), current/positions.csv,
    *  current/recognizer.json (config and model identity). One writer at a time. \throws IOError. */
   void save(const std::string& dir) const;
-  /** Replaces the map with the one saved in \p dir; the search settings stay this recognizer's Config.
+  /** Replaces the map with the one saved in \p dir; the search settings stay this recognizer's Options.
    *  \throws ModelError when the map was made by another model (naming both identities), IOError / FormatError
    *  for a missing, corrupt or inconsistent map. The current map is kept on any error. */
   void load(const std::string& dir);
-  /** The Config a map was saved with (to construct a recognizer for it). \throws IOError / FormatError. */
-  static Config loadConfig(const std::string& dir);
+  /** The Options a map was saved with (to construct a recognizer for it). \throws IOError / FormatError. */
+  static Options loadOptions(const std::string& dir);
 
  private:
   struct Impl;

@@ -10,7 +10,7 @@
 
 namespace pcl_hfl {
 
-/** One 256-d L2-normalised global descriptor, as a PCL signature point (like pcl::VFHSignature308): a cloud of one
+/** One 256-d L2-normalized global descriptor, as a PCL signature point (like pcl::VFHSignature308): a cloud of one
  *  such point describes one submap. Registered for PCD I/O under the field name "descriptor" (COUNT 256). */
 struct GlobalDescriptorSignature256 {
   float descriptor[256];

@@ -13,7 +13,7 @@ int main() {
   pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
   for (int i = 0; i < 2000; ++i) cloud->push_back(pcl::PointXYZ(0.01f * (i % 50), 0.02f * (i / 50), 0.1f * (i % 7)));
 
-  pcl_hfl::PlaceRecognizer::Config config;
+  pcl_hfl::PlaceRecognizer::Options config;
   config.model.preset = "cs-wild-places";
   config.model.random_weights = true;  // no trained weights ship yet
   pcl_hfl::PlaceRecognizer recognizer(config);

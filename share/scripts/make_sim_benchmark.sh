@@ -13,7 +13,7 @@ a CS-Wild-Places-like benchmark in OUT/benchmark/ with pcl_hfl_dataset (spec sec
   submaps/<world>/<run>/   ground submaps of every ground run (forests: a 2 s window every 2 s; towns, driven at
                            8 m/s: a 1 s window every 5 m), 30 m radius, CSF ground
                            removal (1 m cloth, rigidness 2, 0.5 m, slope smoothing), fewer than 4096 points dropped,
-                           0.8 m Open3D voxels, PointNetVLAD normalisation, fewer than 4096 points dropped again
+                           0.8 m Open3D voxels, PointNetVLAD normalization, fewer than 4096 points dropped again
   submaps/<world>/aerial/  aerial submaps on a 10 m grid over the world's aerial tiles, the same pipeline
                            (towns: a floor of --urban-min-points instead of 4096)
   regions/<world>_{test,val}.txt   the world's test regions (truth/test_regions.csv) and one validation disc
@@ -181,7 +181,7 @@ metadata() {
       print $col["file"] "," $col["x"] "," $col["y"] "," $col["z"] "," $col["run"] "," (("time" in col) ? $col["time"] : "") }' "$@"
 }
 
-SUB=(--radius 30 --voxel 0.8 --pnv-normalise --cloth-resolution 1.0 --rigidness 2 --class-threshold 0.5 \
+SUB=(--radius 30 --voxel 0.8 --pnv-normalize --cloth-resolution 1.0 --rigidness 2 --class-threshold 0.5 \
      --threads "$THREADS" --resume)
 [ "$DRY" = 1 ] || mkdir -p "$B/regions" "$B/meta" "$B/pickles"
 train_parts=()

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 # train_crossview_model.sh: a ground-to-aerial (cross-view) HOTFormerLoc trained on the simulated benchmark's own
 # format (aggregated ground submaps and aerial submaps, CSF ground removal, 0.8 m voxels, PointNetVLAD
-# normalisation: the CS-Wild-Places format), with positives across the views only. Long and resumable: re-running
+# normalization: the CS-Wild-Places format), with positives across the views only. Long and resumable: re-running
 # `train` continues from RUN/latest.ckpt. Modelled on train_default_model.sh (models/README.md has the attempts whose
 # failure this recipe answers).
 set -u -o pipefail

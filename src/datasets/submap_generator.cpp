@@ -127,7 +127,7 @@ bool validExisting(const std::string& path, std::size_t min_points) {
 // Runs `jobs` in batches: loads the inputs a batch needs (each input once while it is still needed), processes
 // the batch's submaps in parallel, frees the inputs no later submap needs.
 SubmapReport runJobs(const std::vector<Job>& jobs, const std::function<InputPtr(std::size_t)>& load,
-                     const SubmapGenerator::Config& config, const std::string& run,
+                     const SubmapGenerator::Options& config, const std::string& run,
                      const std::function<void(std::size_t, std::size_t)>& progress) {
   const auto start = std::chrono::steady_clock::now();
   const fs::path out(config.output_dir);
@@ -243,7 +243,7 @@ PointMatrix processSubmap(const PointMatrix& local, const SubmapProcessing& p, S
   if (cloud->empty()) return PointMatrix();
   if (p.remove_ground) {
     ClothSimulationFilter<pcl::PointXYZ> csf;
-    csf.setParams(p.csf);
+    csf.setOptions(p.csf);
     csf.setNumberOfThreads(1);  // submaps run in parallel; CSF itself stays on one thread
     csf.setInputCloud(cloud);
     Cloud::Ptr objects(new Cloud);
@@ -260,12 +260,12 @@ PointMatrix processSubmap(const PointMatrix& local, const SubmapProcessing& p, S
     voxels.filter(*down);
     cloud = down;
   }
-  if (p.pointnetvlad_normalise) {
-    PointNetVladNormalization<pcl::PointXYZ> normalise;
-    normalise.setInputCloud(cloud);
-    Cloud::Ptr normalised(new Cloud);
-    normalise.filter(*normalised);
-    cloud = normalised;
+  if (p.pointnetvlad_normalize) {
+    PointNetVladNormalization<pcl::PointXYZ> normalize;
+    normalize.setInputCloud(cloud);
+    Cloud::Ptr normalized(new Cloud);
+    normalize.filter(*normalized);
+    cloud = normalized;
   }
   *status = SubmapStatus::kTooFewAfterVoxels;
   if (cloud->size() < p.min_points) return PointMatrix();

@@ -24,14 +24,14 @@ std::vector<float> DescriptorPipeline::describeBatch(const std::vector<PointMatr
   octree.build(prepared);
   std::vector<float> out = model_->computeDescriptors(octree);
   // What no descriptor file takes: NaN or infinite values (bad weights or input); and a zero vector from a model
-  // that normalises its embeddings (it normalised nothing: the vector carries no place).
+  // that normalizes its embeddings (it normalized nothing: the vector carries no place).
   const std::size_t dim = static_cast<std::size_t>(getDescriptorSize());
   for (std::size_t b = 0; b < prepared.size(); ++b) {
     const float* row = out.data() + b * dim;
     const std::string name = "batch item " + std::to_string(b);
     io::validateDescriptorValues(row, dim, name);
     if (model_->getConfig().normalize_embeddings && std::all_of(row, row + dim, [](float v) { return v == 0.0f; }))
-      throw InvalidInputError("descriptor '" + name + "' is zero although the model normalises its descriptors");
+      throw InvalidInputError("descriptor '" + name + "' is zero although the model normalizes its descriptors");
   }
   return out;
 }

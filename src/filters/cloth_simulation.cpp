@@ -99,8 +99,8 @@ typedef double Pair __attribute__((vector_size(16)));
 
 }  // namespace
 
-ClothSimulationParams ClothSimulationParams::hotFormerLoc() {
-  ClothSimulationParams p;
+ClothSimulationOptions ClothSimulationOptions::hotFormerLoc() {
+  ClothSimulationOptions p;
   p.cloth_resolution = 1.0;
   p.rigidness = 2;
   p.class_threshold = 0.5;
@@ -110,7 +110,7 @@ ClothSimulationParams ClothSimulationParams::hotFormerLoc() {
   return p;
 }
 
-void ClothSimulationParams::validate() const {
+void ClothSimulationOptions::validate() const {
   if (!(std::isfinite(cloth_resolution) && cloth_resolution > 0))
     throw InvalidInputError("CSF: cloth_resolution must be finite and > 0, got " + std::to_string(cloth_resolution));
   if (rigidness < 0) throw InvalidInputError("CSF: rigidness must be >= 0, got " + std::to_string(rigidness));
@@ -170,7 +170,7 @@ struct ClothSimulation::Workspace {
   void rasterise(std::size_t n, int threads);
   void fillTerrain(ClothSimulationStats& stats);
   double neighbourSearch(int p);
-  void simulate(const ClothSimulationParams& params, ClothSimulationStats& stats, ClothSimulationTrace* trace);
+  void simulate(const ClothSimulationOptions& params, ClothSimulationStats& stats, ClothSimulationTrace* trace);
   void timeStep(double gravity_step);
   template <int L>
   void sweepMovable(const int* p);
@@ -189,7 +189,7 @@ struct ClothSimulation::Workspace {
   void snapshot(std::vector<double>& z, std::vector<std::uint8_t>& mov) const;
 };
 
-ClothSimulation::ClothSimulation(const ClothSimulationParams& params)
+ClothSimulation::ClothSimulation(const ClothSimulationOptions& params)
     : params_(params), work_(std::make_unique<Workspace>()) {}
 ClothSimulation::~ClothSimulation() = default;
 ClothSimulation::ClothSimulation(const ClothSimulation& other)
@@ -555,7 +555,7 @@ void ClothSimulation::Workspace::snapshot(std::vector<double>& z, std::vector<st
     }
 }
 
-void ClothSimulation::Workspace::simulate(const ClothSimulationParams& params, ClothSimulationStats& stats,
+void ClothSimulation::Workspace::simulate(const ClothSimulationOptions& params, ClothSimulationStats& stats,
                                           ClothSimulationTrace* trace) {
   const std::size_t padded_nodes = static_cast<std::size_t>(Wp) * (H + 4 + 5);
   const int rig = params.rigidness;

@@ -69,7 +69,7 @@ float alignYaw(PointMatrix& points, YawAlignment mode) {
 }
 
 NormalizationTransform unitBoxTransform(const PointMatrix& points) {
-  if (points.rows() == 0) throw InvalidInputError("cannot normalise an empty cloud");
+  if (points.rows() == 0) throw InvalidInputError("cannot normalize an empty cloud");
   // float32 throughout, in the order of the official Normalize(): centre, then one scalar scale.
   const Eigen::RowVector3f lo = points.colwise().minCoeff();
   const Eigen::RowVector3f hi = points.colwise().maxCoeff();
@@ -160,7 +160,7 @@ PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& op
   if (kept.rows() == 0)
     throw InvalidInputError("no point lies inside the unit cube after preprocessing" +
                             std::string(options.normalize ? "" : " (the model expects points already in [-1,1]; "
-                                                                 "enable normalisation?)"));
+                                                                 "enable normalization?)"));
   if (cylindrical)
     for (Eigen::Index i = 0; i < kept.rows(); ++i) {
       const float in[3] = {kept(i, 0), kept(i, 1), kept(i, 2)};

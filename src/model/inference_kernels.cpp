@@ -453,7 +453,7 @@ void mlpInto(const float* x, std::int64_t M, const ProductWeights& p1, const flo
              const float* b2, float* out, bool accumulate, const RowNorm& norm) {
   const std::int64_t C = p1.K, hidden = p1.N, cout = p2.N;
   if (p2.K != hidden) throw InvalidInputError("mlp: the second product's inputs differ from the first's outputs");
-  // Each block's hidden activations (and its normalised input rows) stay in cache between the two products; a block
+  // Each block's hidden activations (and its normalized input rows) stay in cache between the two products; a block
   // reads its rows before it writes them, so out may be x itself.
   forRowBlocks(M, hidden, [&](std::int64_t first, std::int64_t n, float* h, std::vector<std::uint16_t>& scratch) {
     const float* in = x + first * C;

@@ -56,8 +56,8 @@ struct RowNorm {
 
 /** out = fc2(GELU(fc1(x))), or with \p accumulate out += that, into contiguous (M, Cout) rows \p out (which may be
  *  \p x itself): blocks of rows over the threads, each block's hidden activations kept in a per-thread buffer
- *  between the two products. With \p norm the rows of x are layer-normalised block by block on the way in (no
- *  normalised copy of x). \param x (M, w1.K) contiguous. */
+ *  between the two products. With \p norm the rows of x are layer-normalized block by block on the way in (no
+ *  normalized copy of x). \param x (M, w1.K) contiguous. */
 void mlpInto(const float* x, std::int64_t M, const ProductWeights& w1, const float* b1, const ProductWeights& w2,
              const float* b2, float* out, bool accumulate, const RowNorm& norm = {});
 

@@ -6,7 +6,7 @@
  * Features are (N, C) rows in the octree's (batch, Morton) order. Per-token layers (norms, MLPs, projections) run on
  * real tokens only; only the attention sees windows, where padding is masked exactly as in the official code. The
  * residual branches add straight into the block's own rows, the LayerNorms before the attention and the MLP run
- * block by block: a block keeps no normalised copy of its rows.
+ * block by block: a block keeps no normalized copy of its rows.
  */
 #include <cstdint>
 #include <map>
@@ -65,7 +65,7 @@ class InferenceNetwork {
    *  float32 accumulation; everything else float32) or float32 throughout. */
   void setLowPrecision(bool bf16);
 
-  /** (B, output_dim) descriptors, row-major, L2-normalised if the structure says so. Call inside an
+  /** (B, output_dim) descriptors, row-major, L2-normalized if the structure says so. Call inside an
    *  InferenceThreadScope for all threads. \throws ModelError if the context does not fit the structure. */
   std::vector<float> descriptors(const OctreeContext& ctx, Taps* taps = nullptr) const;
   /** Local features of every pyramid level after the HOTFormer stage (finest first). */

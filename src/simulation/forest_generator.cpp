@@ -62,7 +62,7 @@ bool inClearing(const std::vector<Clearing>& clearings, double x, double y, doub
 }  // namespace
 
 void furnishForest(World& world) {
-  const WorldParams& p = world.getParams();
+  const WorldOptions& p = world.getOptions();
   Terrain& terrain = world.terrain();
   const double sx = terrain.getSizeX(), sy = terrain.getSizeY(), area_km2 = sx * sy / 1e6;
   shapeTerrain(world, p.relief, kKeyTerrain);

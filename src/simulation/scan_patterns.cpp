@@ -13,7 +13,7 @@ constexpr double kPi = 3.141592653589793;
 constexpr double kDeg = kPi / 180.0;
 }  // namespace
 
-SpinningPattern::SpinningPattern(const Params& params) : params_(params) {
+SpinningPattern::SpinningPattern(const Options& params) : params_(params) {
   if (params_.elevations_deg.empty()) throw InvalidInputError("SpinningPattern: no lasers");
   if (!(params_.rotation_hz > 0) || !(params_.column_period > 0) || !(params_.laser_period >= 0) ||
       params_.lasers_per_group < 1 || !(params_.fov_deg > 0 && params_.fov_deg <= 360))
@@ -46,7 +46,7 @@ void SpinningPattern::generate(std::uint64_t /*frame*/, std::vector<Firing>& fir
     }
 }
 
-RosettePattern::RosettePattern(const Params& params) : params_(params) {
+RosettePattern::RosettePattern(const Options& params) : params_(params) {
   if (!(params_.pulse_rate > 0) || !(params_.frame_period > 0) || !(params_.half_fov_deg > 0 && params_.half_fov_deg < 89) ||
       params_.emitters < 1)
     throw InvalidInputError("RosettePattern: rates, emitters and field of view must be positive (fov below 89 deg)");

@@ -9,15 +9,15 @@ namespace pcl_hfl {
 namespace simulation {
 
 namespace {
-SpinningPattern::Params vlp16() {
-  SpinningPattern::Params p;
+SpinningPattern::Options vlp16() {
+  SpinningPattern::Options p;
   p.name = "vlp16";
   p.elevations_deg = {-15, 1, -13, 3, -11, 5, -9, 7, -7, 9, -5, 11, -3, 13, -1, 15};  // Velodyne's firing order
   return p;
 }
 
-SpinningPattern::Params vlp32c() {
-  SpinningPattern::Params p;
+SpinningPattern::Options vlp32c() {
+  SpinningPattern::Options p;
   p.name = "vlp32c";
   // The VLP-32C's non-uniform laser table (degrees), dense around the horizon; fired two at a time.
   p.elevations_deg = {-25.0,  -1.0,   -1.667, -15.639, -11.31, 0.0,    -0.667, -8.843, -7.254, 0.333, -0.333,
@@ -55,7 +55,7 @@ ScannerModel ScannerModel::preset(const std::string& name) {
     m.range_max = 200.0;
     m.range_noise = 0.02;
   } else if (name == "livox_avia") {
-    RosettePattern::Params p;
+    RosettePattern::Options p;
     p.name = "livox_avia";
     m.pattern = std::make_shared<RosettePattern>(p);
     m.range_min = 1.0;
@@ -71,7 +71,7 @@ ScannerModel ScannerModel::preset(const std::string& name) {
     m.max_returns = 2;
     m.mount_rotation = lookingDown();
   } else if (name == "pushbroom") {
-    SpinningPattern::Params p;
+    SpinningPattern::Options p;
     p.name = "pushbroom";
     p.elevations_deg = {0.0};
     p.rotation_hz = 100.0;           // scan lines per second

@@ -146,7 +146,7 @@ std::vector<RunSpec> planRuns(const World& world, const TraversalOptions& option
   if (options.frame_stride < 1) throw InvalidInputError("planRuns: frame stride must be at least 1");
   if (options.runs == 0) return {};
   if (world.getPaths().empty()) throw InvalidInputError("planRuns: the world has no paths");
-  const bool forest = world.getParams().kind == WorldKind::kForest;
+  const bool forest = world.getOptions().kind == WorldKind::kForest;
   auto sensors = options.sensors;
   if (sensors.empty())
     sensors = forest ? std::vector<std::pair<std::string, Platform>>{{"vlp16_spinning", Platform::kHandheld},

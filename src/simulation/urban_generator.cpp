@@ -46,7 +46,7 @@ enum class District { kDowntown, kCommercial, kResidential, kPark };
 }  // namespace
 
 void furnishUrban(World& world) {
-  const WorldParams& p = world.getParams();
+  const WorldOptions& p = world.getOptions();
   Terrain& terrain = world.terrain();
   const double sx = terrain.getSizeX(), sy = terrain.getSizeY();
   shapeTerrain(world, 0.3 * p.relief, kKeyTerrain);

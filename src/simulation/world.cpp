@@ -93,7 +93,7 @@ Eigen::Vector2d Path::pointAt(double s) const {
   return points.back();
 }
 
-World::World(const WorldParams& params)
+World::World(const WorldOptions& params)
     : params_(params), terrain_(params.size_x, params.size_y, params.terrain_spacing) {}
 
 Eigen::AlignedBox2d World::getBounds() const {

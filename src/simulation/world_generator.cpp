@@ -16,7 +16,7 @@ namespace detail {
 
 void shapeTerrain(World& world, double relief, std::uint64_t key) {
   Terrain& t = world.terrain();
-  Random rng(world.getParams().seed, key);
+  Random rng(world.getOptions().seed, key);
   const double tilt_x = rng.uniform(-0.02, 0.02), tilt_y = rng.uniform(-0.02, 0.02);
   const std::uint64_t s1 = rng.next(), s2 = rng.next();
   const double sp = t.getSpacing();
@@ -63,7 +63,7 @@ std::vector<Eigen::Vector2d> resample(const std::vector<Eigen::Vector2d>& line, 
 
 }  // namespace detail
 
-World::Ptr generateWorld(const WorldParams& params) {
+World::Ptr generateWorld(const WorldOptions& params) {
   if (!(params.size_x >= 50.0 && params.size_y >= 50.0 && params.size_x <= 20000.0 && params.size_y <= 20000.0))
     throw InvalidInputError("world sizes must lie in [50 m, 20 km]");
   if (!(params.terrain_spacing >= 0.25 && params.terrain_spacing <= 10.0))

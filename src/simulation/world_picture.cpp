@@ -161,8 +161,8 @@ std::string renderWorldPng(const World& world, const WorldState& state, const Ma
   legendBox(c, legend, 8, 8);
 
   // Title and a 100 m scale bar at the bottom left.
-  const std::string title = toString(world.getParams().kind) + " " + std::to_string(static_cast<int>(sx)) + " x " +
-                            std::to_string(static_cast<int>(sy)) + " m  seed " + std::to_string(world.getParams().seed) +
+  const std::string title = toString(world.getOptions().kind) + " " + std::to_string(static_cast<int>(sx)) + " x " +
+                            std::to_string(static_cast<int>(sy)) + " m  seed " + std::to_string(world.getOptions().seed) +
                             "  day " + std::to_string(state.day);
   c.fillRect(8, h - 44, 16 + Canvas::textWidth(title, 2), h - 8, {255, 255, 255});
   c.text(12, h - 40, title, {0, 0, 0}, 2);

@@ -173,8 +173,8 @@ class Staging {
 };
 }  // namespace
 
-SimulationConfig SimulationConfig::preset(const std::string& scale, WorldKind kind, std::uint64_t seed) {
-  SimulationConfig c;
+SimulationOptions SimulationOptions::preset(const std::string& scale, WorldKind kind, std::uint64_t seed) {
+  SimulationOptions c;
   c.scale = scale;
   c.world.kind = kind;
   c.world.seed = seed;
@@ -209,7 +209,7 @@ double SimulationSummary::raysPerSecond() const {
   return seconds > 0 ? rays / seconds : 0.0;
 }
 
-WorldSimulation::WorldSimulation(const SimulationConfig& config) : config_(config) {
+WorldSimulation::WorldSimulation(const SimulationOptions& config) : config_(config) {
   if (!(config_.chunk_length >= 10.0)) throw InvalidInputError("chunk length must be at least 10 m");
   if (config_.aerial.enabled) {
     ScannerModel::preset(config_.aerial.scanner);  // validates the name
@@ -382,7 +382,7 @@ SimulationSummary WorldSimulation::run(const std::string& out_dir, bool overwrit
     const WorldState s = world->getState(d);
     days_json.push_back({{"day", d}, {"foliage_factor", decimal(s.foliage_factor)}, {"changes", s.changes.size()}});
   }
-  const WorldParams& p = config_.world;
+  const WorldOptions& p = config_.world;
   json world_json = {
       {"format", "pcl_hfl simulated world"},
       {"format_version", kFormatVersion},

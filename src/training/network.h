@@ -282,7 +282,7 @@ struct HotFormerLocNetImpl : torch::nn::Module {
   explicit HotFormerLocNetImpl(const ModelConfig& cfg);
   /** Local features of every pyramid level (finest first). */
   std::vector<at::Tensor> localFeatures(const TensorContext& ctx, TensorTaps* taps = nullptr);
-  /** (B, output_dim) descriptors, L2-normalised if the config says so. */
+  /** (B, output_dim) descriptors, L2-normalized if the config says so. */
   at::Tensor forward(const TensorContext& ctx, TensorTaps* taps = nullptr);
 
   /** Stochastic depth for training (spec §5.7, `OctreeDropPath`): rates linspace(0, config.drop_path, blocks) over

@@ -287,7 +287,7 @@ struct Trainer::Impl {
 Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest& manifest,
                  const datasets::TrainingTuples* train_tuples)
     : impl_(std::make_unique<Impl>()) {
-  (void)options.model.preprocessing();  // refuses a config whose octree depth and normalisation are unknown
+  (void)options.model.preprocessing();  // refuses a config whose octree depth and normalization are unknown
   auto& s = *impl_;
   s.opt = options;
   auto& o = s.opt;

@@ -52,11 +52,11 @@ constexpr float kGroundClearance = 0.3f;
 constexpr float kMaxStructureExtent = 4.0f;
 
 /** The parameters that shape a prepared cloud, compared when it is used. */
-auto shapingKey(const MatchVerifier::Params& p) {
+auto shapingKey(const MatchVerifier::Options& p) {
   return std::make_tuple(p.voxel_size, p.coarse_voxel_size, p.max_points, p.max_coarse_points,
                          p.covariance_neighbours, p.bev_cell, p.bev_range);
 }
-using ShapingKey = decltype(shapingKey(MatchVerifier::Params()));
+using ShapingKey = decltype(shapingKey(MatchVerifier::Options()));
 
 /** PCL's KdTreeFLANN wraps every single-point query in a FLANN batch search with its own OpenMP region: ~5 us per
  *  query here against ~1 us for FLANN's single-point search. Registration is nearly all single-point queries, so
@@ -261,9 +261,9 @@ std::size_t MatchVerifier::PreparedCloud::size() const { return data_->sample->s
 
 MatchVerifier::MatchVerifier() = default;
 
-MatchVerifier::MatchVerifier(const Params& params) { setParams(params); }
+MatchVerifier::MatchVerifier(const Options& params) { setOptions(params); }
 
-void MatchVerifier::setParams(const Params& p) {
+void MatchVerifier::setOptions(const Options& p) {
   const auto positive = [](double v, const char* name) {
     if (!(v > 0.0) || !std::isfinite(v))
       throw InvalidInputError(std::string("MatchVerifier: ") + name + " must be positive and finite");
@@ -295,7 +295,7 @@ void MatchVerifier::setParams(const Params& p) {
 MatchVerifier::PreparedCloud::ConstPtr MatchVerifier::prepare(const PointMatrix& points) const {
   if (points.rows() == 0) throw InvalidInputError("MatchVerifier::prepare: empty cloud");
   if (!points.allFinite()) throw InvalidInputError("MatchVerifier::prepare: the cloud has a non-finite point");
-  const Params& p = params_;
+  const Options& p = params_;
   Cloud::Ptr raw(new Cloud);
   raw->resize(static_cast<std::size_t>(points.rows()));
   for (Eigen::Index i = 0; i < points.rows(); ++i) (*raw)[i].getVector3fMap() = points.row(i).transpose();
@@ -377,7 +377,7 @@ MatchVerifier::Verification MatchVerifier::verify(const PointMatrix& query, cons
 
 MatchVerifier::Verification MatchVerifier::verify(const PreparedCloud& query_cloud,
                                                   const PreparedCloud& candidate_cloud) const {
-  const Params& p = params_;
+  const Options& p = params_;
   const PreparedCloud::Data& q = *query_cloud.data_;
   const PreparedCloud::Data& c = *candidate_cloud.data_;
   if (q.key != shapingKey(p) || c.key != shapingKey(p))

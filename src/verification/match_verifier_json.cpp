@@ -12,7 +12,7 @@ namespace {
 nlohmann::json limit(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 }  // namespace
 
-nlohmann::json toJson(const MatchVerifier::Params& p) {
+nlohmann::json toJson(const MatchVerifier::Options& p) {
   return {{"initial_guess", p.initial_guess == MatchVerifier::InitialGuess::kBevCorrelation ? "bev" : "seeds"},
           {"voxel_size", p.voxel_size},
           {"coarse_voxel_size", p.coarse_voxel_size},
@@ -34,8 +34,8 @@ nlohmann::json toJson(const MatchVerifier::Params& p) {
           {"min_constraint", p.min_constraint}};
 }
 
-MatchVerifier::Params matchVerifierParamsFromJson(const nlohmann::json& j) {
-  MatchVerifier::Params p;
+MatchVerifier::Options matchVerifierParamsFromJson(const nlohmann::json& j) {
+  MatchVerifier::Options p;
   p.initial_guess = j.at("initial_guess").get<std::string>() == "seeds" ? MatchVerifier::InitialGuess::kYawSeeds
                                                                         : MatchVerifier::InitialGuess::kBevCorrelation;
   p.voxel_size = j.at("voxel_size").get<double>();
@@ -56,7 +56,7 @@ MatchVerifier::Params matchVerifierParamsFromJson(const nlohmann::json& j) {
   p.min_fitness = j.at("min_fitness").get<double>();
   p.max_rmse = j.at("max_rmse").is_null() ? std::numeric_limits<double>::infinity() : j.at("max_rmse").get<double>();
   p.min_constraint = j.at("min_constraint").get<double>();
-  MatchVerifier().setParams(p);  // range checks
+  MatchVerifier().setOptions(p);  // range checks
   return p;
 }
 

@@ -54,10 +54,10 @@ std::vector<OfficialTrainingTuple> readTrainingPickle(const std::string& path);
  *  (pickle protocol 5), atomically. \throws IOError. */
 void writeTrainingPickle(const std::string& path, const std::vector<OfficialTrainingTuple>& tuples);
 
-/** `root/rel` (just `rel` for an empty root), lexically normalised: how pickle paths name clouds. */
+/** `root/rel` (just `rel` for an empty root), lexically normalized: how pickle paths name clouds. */
 std::string resolveDatasetPath(const std::string& root, const std::string& rel);
 
-/** \p path relative to \p root (both made absolute and normalised first). \throws InvalidInputError if it is not
+/** \p path relative to \p root (both made absolute and normalized first). \throws InvalidInputError if it is not
  *  below the root. */
 std::string relativeToRoot(const std::string& root, const std::string& path);
 
@@ -88,7 +88,7 @@ void evaluationPicklesFromManifest(const std::vector<ManifestEntry>& database, c
 
 /** One location of the official evaluation (a database and a query pickle) as evaluation::NeighbourSets over
  *  descriptor names: a pickle path p names the cloud root/p, and a descriptor whose name is the same file path
- *  matches it (both made absolute against the working directory and normalised, so `a/./b.pcd` and an absolute
+ *  matches it (both made absolute against the working directory and normalized, so `a/./b.pcd` and an absolute
  *  spelling agree). The location is named after the database file without `_evaluation_database.pickle`.
  *  \throws IOError, FormatError (the pickles), InvalidInputError naming a cloud without a descriptor. */
 evaluation::NeighbourSets neighbourSetsFromPickles(const std::string& database_pickle, const std::string& query_pickle,

@@ -26,15 +26,15 @@ namespace datasets {
 struct SubmapProcessing {
   double radius = 30.0;  ///< keep points within this horizontal distance of the submap origin (submap frame, m)
   bool remove_ground = true;
-  ClothSimulationParams csf = ClothSimulationParams::hotFormerLoc();
+  ClothSimulationOptions csf = ClothSimulationOptions::hotFormerLoc();
   std::size_t min_points = 4096;  ///< dropped below this after the ground removal and again after the voxels
   double voxel_size = 0.8;        ///< Open3D voxel_down_sample leaf (m); 0 = none
-  bool pointnetvlad_normalise = false;  ///< spec §7 step 6 after the voxels (the stored points are then normalised)
+  bool pointnetvlad_normalize = false;  ///< spec §7 step 6 after the voxels (the stored points are then normalized)
 };
 
 enum class SubmapStatus { kWritten, kExisting, kEmpty, kTooFewAfterGround, kTooFewAfterVoxels };
 
-/** The pipeline on one cloud in its submap frame: crop, [CSF], count, [voxels], [normalise], count. Returns the
+/** The pipeline on one cloud in its submap frame: crop, [CSF], count, [voxels], [normalize], count. Returns the
  *  kept points; empty with *status saying why when the submap is dropped. \throws InvalidInputError for bad
  *  parameters. */
 PointMatrix processSubmap(const PointMatrix& local, const SubmapProcessing& processing, SubmapStatus* status);
@@ -66,7 +66,7 @@ struct SubmapReport {
 
 class SubmapGenerator {
  public:
-  struct Config {
+  struct Options {
     SubmapProcessing processing;
     std::string output_dir;   ///< created; gets clouds/ and submaps.csv
     std::string run;          ///< run name in the manifest (default: the sequence's name, or "aerial")
@@ -74,7 +74,7 @@ class SubmapGenerator {
     std::size_t batch = 0;    ///< submaps processed together (inputs loaded for them at once); 0 = 4 per thread
   };
 
-  explicit SubmapGenerator(Config config) : config_(std::move(config)) {}
+  explicit SubmapGenerator(Options config) : config_(std::move(config)) {}
 
   /** Called after every batch with (submaps done, submaps planned). */
   void setProgressCallback(std::function<void(std::size_t, std::size_t)> callback) { progress_ = std::move(callback); }
@@ -88,7 +88,7 @@ class SubmapGenerator {
   SubmapReport generateAerial(const TiledMap& map, const AerialGrid& grid);
 
  private:
-  Config config_;
+  Options config_;
   std::function<void(std::size_t, std::size_t)> progress_;
 };
 

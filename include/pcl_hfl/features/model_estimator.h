@@ -19,7 +19,7 @@ class ModelEstimator {
   void setModel(const HotFormerLoc::ConstPtr& model);
   HotFormerLoc::ConstPtr getModel() const { return pipeline_ ? pipeline_->getModelPtr() : nullptr; }
 
-  /** Override the model's preprocessing (e.g. clouds that are already normalised). Call after setModel.
+  /** Override the model's preprocessing (e.g. clouds that are already normalized). Call after setModel.
    *  \throws InvalidInputError without a model. */
   void setPreprocessing(const PreprocessingOptions& options);
   /** \throws InvalidInputError without a model. */

@@ -11,7 +11,7 @@
 namespace pcl_hfl {
 
 /** CSF parameters. The defaults are the reference's (`CSF::Params`); hotFormerLoc() gives the paper's settings. */
-struct ClothSimulationParams {
+struct ClothSimulationOptions {
   double cloth_resolution = 1.0;  ///< grid spacing of the cloth in X and Y (m), > 0
   int rigidness = 3;              ///< index into the reference's spring tables (0..14; > 14 acts as fully rigid), >= 0
   double time_step = 0.65;        ///< dt of the Verlet step (only dt^2 is used), > 0
@@ -21,7 +21,7 @@ struct ClothSimulationParams {
 
   /** HOTFormerLoc's ground removal (CS-Wild-Places pipeline): resolution 1.0, rigidness 2, threshold 0.5,
    *  slope smoothing on, dt 0.65, 500 iterations. */
-  static ClothSimulationParams hotFormerLoc();
+  static ClothSimulationOptions hotFormerLoc();
 
   /** \throws InvalidInputError naming the first parameter outside the ranges above. */
   void validate() const;
@@ -73,7 +73,7 @@ struct ClothSimulationTrace {
  */
 class ClothSimulation {
  public:
-  explicit ClothSimulation(const ClothSimulationParams& params = ClothSimulationParams());
+  explicit ClothSimulation(const ClothSimulationOptions& params = ClothSimulationOptions());
   ~ClothSimulation();
   /** Copies the parameters; the copy gets its own buffers. */
   ClothSimulation(const ClothSimulation& other);
@@ -81,8 +81,8 @@ class ClothSimulation {
   ClothSimulation(ClothSimulation&&) noexcept;
   ClothSimulation& operator=(ClothSimulation&&) noexcept;
 
-  void setParams(const ClothSimulationParams& params) { params_ = params; }
-  const ClothSimulationParams& getParams() const { return params_; }
+  void setOptions(const ClothSimulationOptions& params) { params_ = params; }
+  const ClothSimulationOptions& getOptions() const { return params_; }
 
   /** Threads for the classification; 0 (default) = OpenMP's default (OMP_NUM_THREADS or the cores). */
   void setNumberOfThreads(unsigned int n) { num_threads_ = n; }
@@ -98,7 +98,7 @@ class ClothSimulation {
 
  private:
   struct Workspace;
-  ClothSimulationParams params_;
+  ClothSimulationOptions params_;
   unsigned int num_threads_ = 0;
   std::unique_ptr<Workspace> work_;
 };

@@ -22,7 +22,7 @@ namespace pcl_hfl {
  *
  *  \code
  *  pcl_hfl::ClothSimulationFilter<pcl::PointXYZ> csf(true);
- *  csf.setParams(pcl_hfl::ClothSimulationParams::hotFormerLoc());
+ *  csf.setOptions(pcl_hfl::ClothSimulationOptions::hotFormerLoc());
  *  csf.setInputCloud(cloud);
  *  pcl::PointCloud<pcl::PointXYZ> objects;
  *  csf.filter(objects);                          // off-ground points
@@ -54,9 +54,9 @@ class ClothSimulationFilter : public pcl::FilterIndices<PointT> {
     filter_name_ = "ClothSimulationFilter";
   }
 
-  /** All parameters at once (defaults: the reference's; ClothSimulationParams::hotFormerLoc() for the paper's). */
-  void setParams(const ClothSimulationParams& params) { params_ = params; }
-  const ClothSimulationParams& getParams() const { return params_; }
+  /** All parameters at once (defaults: the reference's; ClothSimulationOptions::hotFormerLoc() for the paper's). */
+  void setOptions(const ClothSimulationOptions& params) { params_ = params; }
+  const ClothSimulationOptions& getOptions() const { return params_; }
 
   /** Cloth grid spacing in X and Y (m); default 1.0. */
   void setClothResolution(double r) { params_.cloth_resolution = r; }
@@ -93,7 +93,7 @@ class ClothSimulationFilter : public pcl::FilterIndices<PointT> {
   /** Labels of the selected points into labels_; false (after a PCL_ERROR) if there is nothing to classify. */
   bool computeLabels();
 
-  ClothSimulationParams params_;
+  ClothSimulationOptions params_;
   ClothSimulation sim_;
   ClothSimulationStats stats_;
   std::vector<double> xyz_;

@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-/** \file pointnetvlad_normalization.h The PointNetVLAD normalisation that the CS-Wild-Places ground submaps went
+/** \file pointnetvlad_normalization.h The PointNetVLAD normalization that the CS-Wild-Places ground submaps went
  *  through before they were saved (spec §7 step 6), as a pcl::Filter, so that pcl_hfl can make submaps like them. */
 #include <Eigen/Core>
 #include <pcl/filters/filter.h>
@@ -13,7 +13,7 @@ namespace pcl_hfl {
  *  float. Other fields are copied. Points with a non-finite coordinate are skipped. The removed points are in
  *  getRemovedIndices() when constructed with extract_removed_indices = true.
  *
- *  This is not the bounding-box normalisation the network applies at load time (preprocessing.h, spec §2.2); the
+ *  This is not the bounding-box normalization the network applies at load time (preprocessing.h, spec §2.2); the
  *  official CS-Wild-Places data went through both.
  *
  *  Bad input (no finite point, or all points identical): PCL_ERROR and an empty output. */

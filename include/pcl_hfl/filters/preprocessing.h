@@ -13,7 +13,7 @@ namespace pcl_hfl {
 
 enum class CoordinateSystem { Cartesian, Cylindrical };
 
-/** How a cloud is turned about the vertical axis before normalisation (pcl_hfl extension, not in the official
+/** How a cloud is turned about the vertical axis before normalization (pcl_hfl extension, not in the official
  *  pipeline). A learnt descriptor is not yaw-invariant; turning every cloud into a frame fixed by its own shape makes
  *  a query seen from another heading look like the database cloud. */
 enum class YawAlignment {
@@ -34,13 +34,13 @@ CoordinateSystem parseCoordinateSystem(const std::string& name);
 std::string toString(CoordinateSystem c);
 
 struct PreprocessingOptions {
-  bool normalize = true;  ///< bbox-centre / longest-extent normalisation (CS-Wild-Places, Wild-Places)
+  bool normalize = true;  ///< bbox-centre / longest-extent normalization (CS-Wild-Places, Wild-Places)
   CoordinateSystem coordinates = CoordinateSystem::Cartesian;
   /** Keep points within this horizontal distance (m) of the sensor origin before anything else; 0 keeps all.
    *  Not in the official pipeline: for models trained with pcl_hfl_train --crop-radius (360-degree scans whose
-   *  far points would otherwise dominate the normalisation). */
+   *  far points would otherwise dominate the normalization). */
   double crop_radius = 0.0;
-  /** Applied after the crop, before normalisation. */
+  /** Applied after the crop, before normalization. */
   YawAlignment yaw_alignment = YawAlignment::None;
 };
 
@@ -50,17 +50,17 @@ struct NormalizationTransform {
   Eigen::Vector3f centre = Eigen::Vector3f::Zero();
   float scale = 1.0f;
   float yaw = 0.0f;  ///< radians: the cloud's own heading that alignYaw turned to +x
-  /** One coordinate into the normalised frame, float32 as the official Normalize() computes it. */
+  /** One coordinate into the normalized frame, float32 as the official Normalize() computes it. */
   float forward(float v, int axis) const { return (v - centre[axis]) * scale; }
   /** Back to the input frame. */
-  Eigen::Vector3f inverse(const Eigen::Vector3f& normalised) const {
-    const Eigen::Vector3f p = normalised / scale + centre;
+  Eigen::Vector3f inverse(const Eigen::Vector3f& normalized) const {
+    const Eigen::Vector3f p = normalized / scale + centre;
     const float c = std::cos(yaw), s = std::sin(yaw);
     return {c * p.x() - s * p.y(), s * p.x() + c * p.y(), p.z()};
   }
 };
 
-/** The official normalisation of \p points: centre = bbox centre, scale = 2 / (longest bbox extent + 1e-6).
+/** The official normalization of \p points: centre = bbox centre, scale = 2 / (longest bbox extent + 1e-6).
  *  \throws InvalidInputError if empty. */
 NormalizationTransform unitBoxTransform(const PointMatrix& points);
 
@@ -88,7 +88,7 @@ struct PreprocessingStats {
   std::size_t num_cropped = 0;     ///< dropped by crop_radius
   std::size_t num_masked_out = 0;  ///< dropped by the |p| <= 1 (and cylinder) mask
   /** Fraction of the cropped cloud that survived the mask: well below 1 means the cloud is not in the frame the
-   *  model expects (e.g. metres without normalisation). */
+   *  model expects (e.g. metres without normalization). */
   double keptFraction() const {
     const std::size_t after_crop = num_input - num_cropped;
     return after_crop ? double(after_crop - num_masked_out) / double(after_crop) : 0.0;
@@ -98,7 +98,7 @@ struct PreprocessingStats {
 /** Below this kept fraction the tools and the PCL classes warn that the preprocessing looks wrong. */
 constexpr double kLowKeptFraction = 0.05;
 
-/** The whole evaluation path: [crop], [align yaw], [normalise], mask, [cylindrical]. The result is what the octree is built from.
+/** The whole evaluation path: [crop], [align yaw], [normalize], mask, [cylindrical]. The result is what the octree is built from.
  *  \throws InvalidInputError if the cloud is empty or nothing survives the crop or the mask. */
 PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& options,
                           PreprocessingStats* stats = nullptr);

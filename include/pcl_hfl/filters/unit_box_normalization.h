@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-/** \file unit_box_normalization.h The official point normalisation (spec §2.2) as a pcl::Filter: what a PCL
- *  pipeline puts in front of CylindricalCoordinates or an octree built for a model that normalises. */
+/** \file unit_box_normalization.h The official point normalization (spec §2.2) as a pcl::Filter: what a PCL
+ *  pipeline puts in front of CylindricalCoordinates or an octree built for a model that normalizes. */
 #include <pcl/filters/filter.h>
 #include <pcl/point_cloud.h>
 
@@ -33,7 +33,7 @@ class UnitBoxNormalization : public pcl::Filter<PointT> {
   /** The transform of the last filter() call (identity before). */
   const NormalizationTransform& getTransform() const { return transform_; }
 
-  /** Drop points outside [-1, 1]^3 after normalising (the official mask; default true). */
+  /** Drop points outside [-1, 1]^3 after normalizing (the official mask; default true). */
   void setMaskOutside(bool mask) { mask_outside_ = mask; }
   bool getMaskOutside() const { return mask_outside_; }
 

@@ -74,7 +74,7 @@ class HotFormerLoc {
   const ModelConfig& getConfig() const;
   int getDescriptorSize() const;
 
-  /** Descriptors of every cloud of the octree's batch: B x getDescriptorSize(), row-major, L2-normalised when the
+  /** Descriptors of every cloud of the octree's batch: B x getDescriptorSize(), row-major, L2-normalized when the
    *  config's normalize_embeddings is set. \throws InvalidInputError if the octree depth differs from the config. */
   std::vector<float> computeDescriptors(const Octree& octree) const;
 

@@ -59,7 +59,7 @@ struct ModelConfig {
   double crop_radius = 0.0;  ///< pcl_hfl extension: PreprocessingOptions::crop_radius (0 = the official pipeline)
   std::string yaw_alignment = "none";  ///< pcl_hfl extension: PreprocessingOptions::yaw_alignment
   /** False for a [MODEL]-only file whose model name matches no preset (an official *_cfg.txt of another name):
-   *  its octree depth and normalisation are unknown until set, and preprocessing() refuses. */
+   *  its octree depth and normalization are unknown until set, and preprocessing() refuses. */
   bool inference_known = true;
   /** Where the inference settings came from (the file, or the preset of the same model name), for messages. */
   std::string inference_origin;

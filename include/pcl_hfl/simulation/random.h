@@ -58,7 +58,7 @@ class Random {
 
 /** Smooth 2-D value noise in [-1, 1] from a seed: the building block of terrain, density and species patches. */
 double valueNoise(std::uint64_t seed, double x, double y);
-/** Sum of `octaves` value-noise layers (frequency doubling, amplitude halving), normalised to about [-1, 1]. */
+/** Sum of `octaves` value-noise layers (frequency doubling, amplitude halving), normalized to about [-1, 1]. */
 double fractalNoise(std::uint64_t seed, double x, double y, int octaves);
 
 }  // namespace simulation

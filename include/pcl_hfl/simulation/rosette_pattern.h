@@ -10,7 +10,7 @@ namespace simulation {
 
 class RosettePattern : public ScanPattern {
  public:
-  struct Params {
+  struct Options {
     std::string name = "rosette";
     double pulse_rate = 240000.0;      ///< pulses per second, all emitters together
     double frame_period = 0.1;         ///< seconds per output frame
@@ -22,16 +22,16 @@ class RosettePattern : public ScanPattern {
   };
 
   /** \throws InvalidInputError for non-positive rates or field of view. */
-  explicit RosettePattern(const Params& params);
+  explicit RosettePattern(const Options& params);
 
   std::string getName() const override { return params_.name; }
   double getFramePeriod() const override { return params_.frame_period; }
   int getChannels() const override { return params_.emitters; }
   void generate(std::uint64_t frame, std::vector<Firing>& firings) const override;
-  const Params& getParams() const { return params_; }
+  const Options& getOptions() const { return params_; }
 
  private:
-  Params params_;
+  Options params_;
 };
 
 }  // namespace simulation

@@ -10,7 +10,7 @@ namespace simulation {
 
 class SpinningPattern : public ScanPattern {
  public:
-  struct Params {
+  struct Options {
     std::string name = "spinning";
     std::vector<double> elevations_deg;  ///< per laser, in firing order
     double rotation_hz = 10.0;           ///< revolutions per second (one frame per revolution)
@@ -21,16 +21,16 @@ class SpinningPattern : public ScanPattern {
   };
 
   /** \throws InvalidInputError for an empty laser table or non-positive rates. */
-  explicit SpinningPattern(const Params& params);
+  explicit SpinningPattern(const Options& params);
 
   std::string getName() const override { return params_.name; }
   double getFramePeriod() const override { return 1.0 / params_.rotation_hz; }
   int getChannels() const override { return static_cast<int>(params_.elevations_deg.size()); }
   void generate(std::uint64_t frame, std::vector<Firing>& firings) const override;
-  const Params& getParams() const { return params_; }
+  const Options& getOptions() const { return params_; }
 
  private:
-  Params params_;
+  Options params_;
   std::vector<float> sin_el_, cos_el_;
 };
 

@@ -2,7 +2,7 @@
 #pragma once
 /** \file world.h A simulated place: terrain, object prototypes and their placed instances, unique meshes
  *  (buildings), the trail or street network runs follow, test regions, and how the place changes from day to day.
- *  Everything is a pure function of WorldParams (see world_generator.h), so a seed names a world. Map frame: metres,
+ *  Everything is a pure function of WorldOptions (see world_generator.h), so a seed names a world. Map frame: metres,
  *  origin at the world's south-west corner, x east, y north, z up. */
 #include <cstdint>
 #include <memory>
@@ -24,7 +24,7 @@ std::string toString(WorldKind kind);
 WorldKind parseWorldKind(const std::string& name);
 
 /** Everything that decides a world. Defaults describe a 300 m forest. */
-struct WorldParams {
+struct WorldOptions {
   WorldKind kind = WorldKind::kForest;
   std::uint64_t seed = 1;
   double size_x = 300.0, size_y = 300.0;  ///< metres
@@ -117,9 +117,9 @@ class World {
   using Ptr = std::shared_ptr<World>;
   using ConstPtr = std::shared_ptr<const World>;
 
-  explicit World(const WorldParams& params);
+  explicit World(const WorldOptions& params);
 
-  const WorldParams& getParams() const { return params_; }
+  const WorldOptions& getOptions() const { return params_; }
   Eigen::AlignedBox2d getBounds() const;
   Terrain& terrain() { return terrain_; }
   const Terrain& getTerrain() const { return terrain_; }
@@ -150,7 +150,7 @@ class World {
   void updateSurfaceTop();
 
  private:
-  WorldParams params_;
+  WorldOptions params_;
   Terrain terrain_;
   std::vector<ObjectPrototype> prototypes_;
   std::vector<ObjectInstance> instances_;

@@ -18,9 +18,9 @@
 namespace pcl_hfl {
 namespace simulation {
 
-struct SimulationConfig {
+struct SimulationOptions {
   std::string scale = "tiny";  ///< preset name recorded in world.json ("custom" once edited by hand)
-  WorldParams world;
+  WorldOptions world;
   TraversalOptions traversal;
   AerialSpec aerial;
   PointFrame scan_frame = PointFrame::kRaw;  ///< ground scans: raw (not deskewed) by default, as drivers give them
@@ -34,7 +34,7 @@ struct SimulationConfig {
 
   /** "tiny" (250 m, two short runs, seconds to a minute) or "standard" (800 m, three runs, minutes).
    *  \throws InvalidInputError for other names. */
-  static SimulationConfig preset(const std::string& scale, WorldKind kind, std::uint64_t seed);
+  static SimulationOptions preset(const std::string& scale, WorldKind kind, std::uint64_t seed);
 };
 
 struct RunSummary {
@@ -62,10 +62,10 @@ class WorldSimulation {
   using LogCallback = std::function<void(const std::string& line)>;
 
   /** \throws InvalidInputError for unusable settings (checked before anything is written). */
-  explicit WorldSimulation(const SimulationConfig& config);
+  explicit WorldSimulation(const SimulationOptions& config);
   void setProgressCallback(ProgressCallback callback) { progress_ = std::move(callback); }
   void setLogCallback(LogCallback callback) { log_ = std::move(callback); }
-  const SimulationConfig& getConfig() const { return config_; }
+  const SimulationOptions& getOptions() const { return config_; }
 
   /** Writes the world to \p out_dir. \throws InvalidInputError if it exists and \p overwrite is false; IOError on
    *  write failures (nothing is left behind then). */
@@ -73,7 +73,7 @@ class WorldSimulation {
 
  private:
   void log(const std::string& line) const;
-  SimulationConfig config_;
+  SimulationOptions config_;
   ProgressCallback progress_;
   LogCallback log_;
 };

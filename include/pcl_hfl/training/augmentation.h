@@ -16,7 +16,7 @@ namespace training {
 struct AugmentationOptions {
   int mode = 2;                   ///< 0 none, 1 without rotation (Oxford), 2 with rotation (CS-WP, WP, Campus)
   int set_mode = 2;               ///< 0 none, 1 small rotation then flip, 2 flip only
-  bool normalize = true;          ///< bbox normalisation first (normalize_points)
+  bool normalize = true;          ///< bbox normalization first (normalize_points)
   double jitter_sigma = 0.001, jitter_clip = 0.002;
   double remove_max_fraction = 0.1;  ///< RemoveRandomPoints: r ~ U(0, this), set to the origin
   double rotation_deg = 180.0;    ///< RandomRotation about z: theta ~ U(-this, this)
@@ -31,7 +31,7 @@ class Augmenter {
  public:
   Augmenter(const AugmentationOptions& options, std::uint64_t seed) : options_(options), rng_(seed) {}
 
-  /** Per-sample transform in the official order: [normalise], jitter, remove points, rotation (mode 2),
+  /** Per-sample transform in the official order: [normalize], jitter, remove points, rotation (mode 2),
    *  translation, block removal; then the |p| <= 1 mask (and the unit-cylinder mask when \p cylindrical_mask).
    *  \throws InvalidInputError if the cloud is empty or nothing survives the mask. */
   PointMatrix sample(const PointMatrix& raw, bool cylindrical_mask = false);

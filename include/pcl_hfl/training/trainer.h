@@ -28,7 +28,7 @@ struct TrainerOptions {
   /** Network (its drop_path = stochastic depth, grad_checkpoint) + the [INFERENCE] settings. Its crop_radius > 0
    *  keeps only points within that horizontal distance of the sensor when a cloud is loaded (before augmentation),
    *  as the official CS-Wild-Places submaps are cut to 30 m (spec §7): raw 360° scans need it, their bounding box,
-   *  which the normalisation scales by, swings with a few far returns. Inference crops the same way. */
+   *  which the normalization scales by, swings with a few far returns. Inference crops the same way. */
   ModelConfig model;
   std::string initial_weights;       ///< optional .pth/.ckpt to start from (fine-tuning); else seeded init
   std::string resume;                ///< a .ckpt written by this trainer (or the official one) to continue

@@ -36,7 +36,7 @@ class MatchVerifier {
   };
 
   /** Everything that decides the result. Distances in metres, angles in degrees. */
-  struct Params {
+  struct Options {
     InitialGuess initial_guess = InitialGuess::kBevCorrelation;
     double voxel_size = 0.5;         ///< fine voxel grid (dense cloud): the fitness target, GICP's neighbourhoods
     double coarse_voxel_size = 2.0;  ///< coarse grid of the hypothesis ICP
@@ -106,11 +106,11 @@ class MatchVerifier {
   };
 
   MatchVerifier();
-  explicit MatchVerifier(const Params& params);
+  explicit MatchVerifier(const Options& params);
 
   /** \throws InvalidInputError on non-positive sizes, counts or steps, or thresholds out of range. */
-  void setParams(const Params& params);
-  const Params& getParams() const { return params_; }
+  void setOptions(const Options& params);
+  const Options& getOptions() const { return params_; }
 
   /** Voxel grids, trees, covariances, BEV image of \p points (sensor frame, z up).
    *  \throws InvalidInputError on an empty cloud, a non-finite point, or fewer than 10 fine points. */
@@ -129,7 +129,7 @@ class MatchVerifier {
   std::vector<VerifiedMatch> rerank(const PointMatrix& query, const std::vector<Candidate>& candidates) const;
 
  private:
-  Params params_;
+  Options params_;
 };
 
 }  // namespace pcl_hfl

@@ -57,7 +57,7 @@ void GlobalDescriptorEstimation<PointInT, PointOutT>::computeFeature(PointCloudO
   }
   output.width = static_cast<std::uint32_t>(output.size());
   output.height = 1;
-  output.is_dense = true;  // descriptors are finite (the network normalises them)
+  output.is_dense = true;  // descriptors are finite (the network normalizes them)
 }
 
 template <typename PointInT, typename PointOutT>

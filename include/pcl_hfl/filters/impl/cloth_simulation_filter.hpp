@@ -31,7 +31,7 @@ bool ClothSimulationFilter<PointT>::computeLabels() {
   }
   finite_labels_.resize(n);
   try {
-    sim_.setParams(params_);
+    sim_.setOptions(params_);
     sim_.classify(xyz_.data(), n, finite_labels_.data(), &stats_);
   } catch (const InvalidInputError& e) {
     PCL_ERROR("[pcl_hfl::%s::applyFilter] %s\n", filter_name_.c_str(), e.what());

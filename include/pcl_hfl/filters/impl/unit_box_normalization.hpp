@@ -22,7 +22,7 @@ void UnitBoxNormalization<PointT>::applyFilter(PointCloud& output) {
       removed_indices_->push_back(idx);
   }
   if (finite.empty()) {
-    PCL_ERROR("[pcl_hfl::%s::applyFilter] No finite point to normalise.\n", filter_name_.c_str());
+    PCL_ERROR("[pcl_hfl::%s::applyFilter] No finite point to normalize.\n", filter_name_.c_str());
     transform_ = NormalizationTransform();
     return;
   }
