@@ -176,7 +176,7 @@ DescribeJobSummary DescribeJob::run(const DescribeJobHooks& hooks) {
       }
     }
     std::vector<float> d;
-    try {  // a descriptor that is not finite (or zero where the model normalises) fails its clouds
+    try {  // a descriptor that is not finite (or zero where the model normalizes) fails its clouds
       if (!prepared.empty()) d = pipeline->describeBatch(prepared);
     } catch (const InvalidInputError& e) {
       for (std::size_t m : members) message("error: " + inputs_[m] + ": " + e.what());

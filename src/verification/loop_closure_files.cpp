@@ -7,7 +7,7 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 
-#include "evaluation/plot.h"
+#include "visualization/plot.h"
 
 namespace pcl_hfl {
 namespace io {
@@ -85,8 +85,8 @@ void writeLoopClosureMap(const std::string& path, const std::vector<LoopClosure>
   if (!correct.empty() && correct.size() != closures.size())
     throw InvalidInputError("'" + path + "': " + std::to_string(correct.size()) + " scores for " +
                             std::to_string(closures.size()) + " closures");
-  using evaluation::detail::PlotSeries;
-  using evaluation::detail::Rgb;
+  using visualization::PlotSeries;
+  using visualization::Rgb;
   PlotSeries trajectory{"trajectory", Rgb{150, 150, 150}, {}, false, false, true, false, 1};
   PlotSeries right{"closure, pose right", Rgb{44, 160, 44}, {}, false, false, true, true};
   PlotSeries wrong{"closure, pose wrong", Rgb{214, 39, 40}, {}, false, false, true, true};
@@ -105,17 +105,17 @@ void writeLoopClosureMap(const std::string& path, const std::vector<LoopClosure>
       s.points.push_back({poses[k].translation().x(), poses[k].translation().y()});
   }
   const double margin = 0.05 * std::max({x1 - x0, y1 - y0, 1.0});
-  evaluation::detail::PlotSpec plot;
+  visualization::PlotSpec plot;
   plot.title = title.empty() ? "LOOP CLOSURES" : title;
   plot.width = plot.height = 900;
   plot.equal_aspect = true;
-  const double tick = evaluation::detail::niceTick(0.0, std::max(x1 - x0, y1 - y0) + 2 * margin, 6);
+  const double tick = visualization::niceTick(0.0, std::max(x1 - x0, y1 - y0) + 2 * margin, 6);
   plot.x = {"X (M)", x0 - margin, x1 + margin, tick, tick < 1 ? 1 : 0};
   plot.y = {"Y (M)", y0 - margin, y1 + margin, tick, tick < 1 ? 1 : 0};
   plot.series = {trajectory};
   for (PlotSeries* s : {&right, &wrong, &unscored})
     if (!s->points.empty()) plot.series.push_back(*s);
-  writeFileAtomically(path, evaluation::detail::renderPlot(plot));
+  writeFileAtomically(path, visualization::renderPlot(plot));
 }
 
 }  // namespace io

@@ -44,7 +44,7 @@ class LoopClosureDetector {
     int candidates = 2;
     /** Candidates farther than this in descriptor space are not verified. */
     float max_distance = std::numeric_limits<float>::infinity();
-    MatchVerifier::Params verification;
+    MatchVerifier::Options verification;
   };
 
   /** Where and when a keyframe was taken; either may be unknown. */
