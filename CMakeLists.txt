@@ -112,6 +112,59 @@ set_target_properties(pcl_hfl_simulation PROPERTIES EXPORT_NAME simulation)
 target_include_directories(pcl_hfl_simulation PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(pcl_hfl_simulation PUBLIC pcl_hfl_core PRIVATE embree pcl_io nlohmann_json::nlohmann_json)
 
+# ROS recordings (src/bags, pcl_hfl::bags): ROS 2 bags (.db3) through SQLite, ROS 1 bags (.bag) through Debian's
+# rosbag_storage (librosbag-storage-dev) where it is found. A library of its own, linked only by pcl_hfl_dataset and
+# its tests: rosbag_storage loads ~20 libraries (libpython among them, through rospack) no other program needs.
+find_package(SQLite3 REQUIRED)
+find_library(PCL_HFL_ROSBAG_STORAGE_LIBRARY NAMES rosbag_storage)
+# rosbag/bag.h includes pluginlib, class_loader, rcutils, rcpputils and ament_index_cpp headers, which Debian installs
+# one folder deeper (/usr/include/<package>/<package>/, the ament layout) than catkin's did: found one by one, as
+# rosbag_storage's catkin CMake package and its pkg-config file (which requires a pluginlib.pc Debian lacks) cannot.
+set(PCL_HFL_ROSBAG_HEADERS rosbag/bag.h console_bridge/console.h pluginlib/class_loader.hpp
+    class_loader/multi_library_class_loader.hpp rcutils/types.h rcpputils/shared_library.hpp
+    ament_index_cpp/get_package_prefix.hpp)
+set(PCL_HFL_ROSBAG_INCLUDE_DIRS "")
+set(PCL_HFL_ROSBAG_FOUND ${PCL_HFL_ROSBAG_STORAGE_LIBRARY})
+foreach(header ${PCL_HFL_ROSBAG_HEADERS})
+  string(REGEX REPLACE "/.*" "" package ${header})
+  string(MAKE_C_IDENTIFIER ${package} id)
+  find_path(PCL_HFL_ROSBAG_INCLUDE_${id} ${header} PATH_SUFFIXES ${package})
+  if(PCL_HFL_ROSBAG_INCLUDE_${id})
+    list(APPEND PCL_HFL_ROSBAG_INCLUDE_DIRS ${PCL_HFL_ROSBAG_INCLUDE_${id}})
+  else()
+    set(PCL_HFL_ROSBAG_FOUND FALSE)
+  endif()
+endforeach()
+foreach(lib rostime cpp_common roscpp_serialization console_bridge)
+  find_library(PCL_HFL_ROSBAG_${lib}_LIBRARY NAMES ${lib})
+  if(NOT PCL_HFL_ROSBAG_${lib}_LIBRARY)
+    set(PCL_HFL_ROSBAG_FOUND FALSE)
+  endif()
+endforeach()
+if(PCL_HFL_ROSBAG_FOUND)
+  set(PCL_HFL_ROSBAG_DEFAULT ON)
+else()
+  set(PCL_HFL_ROSBAG_DEFAULT OFF)
+endif()
+option(PCL_HFL_WITH_ROSBAG "Read ROS 1 .bag files through rosbag_storage (librosbag-storage-dev)" ${PCL_HFL_ROSBAG_DEFAULT})
+if(PCL_HFL_WITH_ROSBAG AND NOT PCL_HFL_ROSBAG_FOUND)
+  message(FATAL_ERROR "PCL_HFL_WITH_ROSBAG needs librosbag-storage-dev (scripts/install_deps.sh), or -DPCL_HFL_WITH_ROSBAG=OFF")
+endif()
+message(STATUS "pcl_hfl: ROS 1 bags ${PCL_HFL_WITH_ROSBAG} (PCL_HFL_WITH_ROSBAG), ROS 2 bags through SQLite ${SQLite3_VERSION}")
+file(GLOB PCL_HFL_BAGS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/bags/*.cpp)
+add_library(pcl_hfl_bags SHARED ${PCL_HFL_BAGS_SOURCES})
+add_library(pcl_hfl::bags ALIAS pcl_hfl_bags)
+set_target_properties(pcl_hfl_bags PROPERTIES EXPORT_NAME bags)
+target_include_directories(pcl_hfl_bags PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(pcl_hfl_bags PUBLIC pcl_hfl_core PRIVATE SQLite::SQLite3)
+if(PCL_HFL_WITH_ROSBAG)
+  target_compile_definitions(pcl_hfl_bags PRIVATE PCL_HFL_WITH_ROSBAG)
+  target_include_directories(pcl_hfl_bags SYSTEM PRIVATE ${PCL_HFL_ROSBAG_INCLUDE_DIRS})
+  target_link_libraries(pcl_hfl_bags PRIVATE ${PCL_HFL_ROSBAG_STORAGE_LIBRARY} ${PCL_HFL_ROSBAG_roscpp_serialization_LIBRARY}
+                        ${PCL_HFL_ROSBAG_rostime_LIBRARY} ${PCL_HFL_ROSBAG_cpp_common_LIBRARY}
+                        ${PCL_HFL_ROSBAG_console_bridge_LIBRARY})
+endif()
+
 add_library(pcl_hfl_inference SHARED ${PCL_HFL_INFERENCE_SOURCES})
 add_library(pcl_hfl::inference ALIAS pcl_hfl_inference)
 set_target_properties(pcl_hfl_inference PROPERTIES EXPORT_NAME inference)
@@ -119,7 +172,7 @@ target_include_directories(pcl_hfl_inference PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
 target_include_directories(pcl_hfl_inference SYSTEM PRIVATE ${PCL_HFL_DNNL_INCLUDE_DIR})
 target_link_libraries(pcl_hfl_inference PUBLIC pcl_hfl_core
                       PRIVATE nlohmann_json::nlohmann_json ${PCL_HFL_DNNL_LIBRARY})
-set(PCL_HFL_LIBRARIES pcl_hfl_core pcl_hfl_inference pcl_hfl_simulation)
+set(PCL_HFL_LIBRARIES pcl_hfl_core pcl_hfl_inference pcl_hfl_simulation pcl_hfl_bags)
 
 if(PCL_HFL_BUILD_TRAINING)
   add_library(pcl_hfl_training SHARED ${PCL_HFL_TRAINING_SOURCES})

@@ -16,6 +16,12 @@ PACKAGES=(build-essential cmake pkg-config libpcl-dev libflann-dev libboost-prog
           libjemalloc-dev
           # the lidar simulator's ray tracer (pcl_hfl::simulation)
           libembree-dev
+          # ROS 2 bags (.db3) are SQLite databases (pcl_hfl::bags)
+          libsqlite3-dev
+          # ROS 1 bags (.bag) through rosbag_storage, without a ROS install (pcl_hfl::bags; optional: PCL_HFL_WITH_ROSBAG)
+          librosbag-storage-dev
+          # test_bags writes ROS 1 bags with the reference writer (test/make_bags.py)
+          python3-rosbag python3-sensor-msgs python3-nav-msgs python3-tf2-msgs python3-geometry-msgs
           # the tests check our .pth/.ckpt files the way Python's torch.load reads them (test/torch_archive_check.py)
           python3
           # cblas.h and libblas.so for the exact descriptor search (the run-time BLAS is OpenBLAS, below)

@@ -14,6 +14,8 @@
 
 #include <boost/program_options.hpp>
 
+#include <pcl_hfl/bags/bag_import.h>
+#include <pcl_hfl/bags/bag_reader.h>
 #include <pcl_hfl/datasets/dataset_manifest.h>
 #include <pcl_hfl/datasets/official_pickles.h>
 #include <pcl_hfl/datasets/regions.h>
@@ -47,6 +49,7 @@ const char* kUsage =
     "  voxel PCD...         Open3D-style voxel downsampling (and PointNetVLAD normalisation) of clouds\n"
     "  import LAYOUT DIR    a manifest of a public layout (sequence, mulran, kitti, wild-places, cs-wild-places,\n"
     "                       pointnetvlad), optionally converted to another layout\n"
+    "  import rosbag BAG    a ROS 1 .bag or ROS 2 .db3 recording -> a sequence (clouds, poses, times)\n"
     "  split MANIFEST...    train/val/database/query manifests by test and validation regions\n"
     "  pickles              official training and evaluation pickles from manifests, or manifests from pickles\n"
     "Exit status: 0 done, 1 failure, 2 bad usage, 3 some inputs failed (ground, voxel).";
@@ -380,12 +383,96 @@ int voxel(int argc, char** argv) {
 
 // ---- import ----------------------------------------------------------------------------------------------------
 
+namespace bags = pcl_hfl::bags;
+
+void printTopics(const std::string& bag_path) {
+  const auto bag = bags::openBag(bag_path);
+  for (const auto& t : bag->getTopics()) std::cout << t.name << "\t" << t.type << "\t" << t.messages << "\n";
+}
+
+int importRosbag(int argc, char** argv) {
+  std::string convert, manifest, tf_frames, run;
+  std::vector<std::string> args;
+  bags::BagImportParams p;
+  bool identity = false, list_topics = false, quiet = false;
+  po::options_description opts(std::string(
+      "Usage: pcl_hfl_dataset import rosbag BAG --cloud-topic TOPIC\n"
+      "           (--odom-topic TOPIC | --tf-frames WORLD[,SENSOR] | --identity-poses) --convert OUT_DIR [options]\n"
+      "       pcl_hfl_dataset import rosbag BAG --list-topics\n"
+      "Reads the sensor_msgs/PointCloud2 clouds of a recording (ROS 1 .bag; ROS 2 .db3 or its folder; .mcap is not\n"
+      "read: `ros2 bag convert` it to sqlite3) and writes the sequence layout the other commands read:\n"
+      "OUT_DIR/scans/NNNNNN.pcd (x y z, and intensity, t (s after the stamp), label (ring) where the cloud has them;\n"
+      "NaN points dropped), poses.txt (KITTI map_T_sensor), times.txt (header stamps, s).\n"
+      "A cloud's pose is taken at its header stamp, interpolated between the two nearest poses:\n"
+      "  --odom-topic: nav_msgs/Odometry (composed with /tf_static from its child frame to the cloud frame);\n"
+      "  --tf-frames:  the /tf + /tf_static chain WORLD -> SENSOR (SENSOR: the cloud's frame_id by default);\n"
+      "  neither: refused, unless --identity-poses puts every cloud at the origin.\n"
+      "Clouds without a pose within reach (--max-pose-gap, --pose-tolerance) are skipped and counted.\n"
+      "ROS 1 bags: ") + (bags::canReadRos1Bags() ? "read (rosbag_storage)" : "NOT read: built without rosbag_storage") +
+      "\nExample: pcl_hfl_dataset import rosbag drive.bag --cloud-topic /velodyne_points --tf-frames map \\\n"
+      "           --min-motion 1 --convert drive_seq\nOptions");
+  opts.add_options()("help,h", "this help")
+      ("args", po::value(&args)->multitoken(), "rosbag BAG (positional)")
+      ("cloud-topic", po::value(&p.cloud_topic), "sensor_msgs/PointCloud2 topic")
+      ("odom-topic", po::value(&p.odometry_topic), "nav_msgs/Odometry topic of the poses")
+      ("tf-frames", po::value(&tf_frames), "WORLD[,SENSOR]: poses from the /tf tree")
+      ("identity-poses", po::bool_switch(&identity), "no pose source: every pose the identity")
+      ("tf-topic", po::value(&p.tf_topic)->default_value(p.tf_topic), "tf2_msgs/TFMessage topic")
+      ("tf-static-topic", po::value(&p.tf_static_topic)->default_value(p.tf_static_topic), "static transforms")
+      ("start", po::value(&p.start)->default_value(p.start), "first header stamp kept, s after the bag's start")
+      ("end", po::value(&p.end), "last header stamp kept, s after the bag's start (default: the end)")
+      ("every", po::value(&p.every)->default_value(p.every), "keep every K-th cloud of the range")
+      ("min-motion", po::value(&p.min_motion)->default_value(p.min_motion),
+       "keep a cloud only this far (m) from the last kept one")
+      ("max-pose-gap", po::value(&p.lookup.max_gap)->default_value(p.lookup.max_gap),
+       "interpolate between poses at most this far apart (s)")
+      ("pose-tolerance", po::value(&p.lookup.tolerance)->default_value(p.lookup.tolerance),
+       "else take the nearest pose within this (s)")
+      ("convert", po::value(&convert), "output sequence folder")
+      ("manifest", po::value(&manifest), "also write the manifest of the written sequence")
+      ("run", po::value(&run), "run name of the manifest (default: the output folder's name)")
+      ("list-topics", po::bool_switch(&list_topics), "print the bag's topics (name, type, messages) and stop")
+      ("quiet,q", po::bool_switch(&quiet), "no progress");
+  po::variables_map vm;
+  if (!parseCommandLine(argc, argv, opts, vm, "args")) return kExitOk;
+  const std::string bag = positionals(args, {"rosbag", "BAG"}, 2)[1];
+  if (list_topics) {
+    printTopics(bag);
+    return kExitOk;
+  }
+  if (p.cloud_topic.empty()) throw po::error("import rosbag needs --cloud-topic (--list-topics shows them)");
+  if (convert.empty()) throw po::error("import rosbag needs --convert OUT_DIR");
+  const int sources = !p.odometry_topic.empty() + !tf_frames.empty() + identity;
+  if (sources != 1)
+    throw po::error("give one pose source: --odom-topic, --tf-frames or (to put every cloud at the origin) --identity-poses");
+  if (!tf_frames.empty()) {
+    const auto frames = splitList(tf_frames);
+    if (frames.empty() || frames.size() > 2) throw po::error("--tf-frames takes WORLD or WORLD,SENSOR");
+    p.pose_source = bags::PoseSource::kTransforms;
+    p.world_frame = frames[0];
+    if (frames.size() == 2) p.sensor_frame = frames[1];
+  } else if (identity) {
+    p.pose_source = bags::PoseSource::kIdentity;
+  }
+  const auto report = bags::importBag(bag, convert, p, progressReporter(quiet));
+  for (const auto& note : report.notes) logInfo(std::string(kTool) + ": note: " + note);
+  if (!manifest.empty()) ds::readSequence(convert, ds::SequenceLayout::kSequence, {}, run).toManifest().writeCsv(manifest);
+  logInfo(std::string(kTool) + ": " + std::to_string(report.written) + " clouds written to " + convert + " (" +
+          std::to_string(report.clouds_on_topic) + " read, " + std::to_string(report.clouds_in_range) + " in range; skipped: " +
+          std::to_string(report.skipped_every) + " by --every, " + std::to_string(report.skipped_no_pose) + " without a pose, " +
+          std::to_string(report.skipped_motion) + " by --min-motion; " + std::to_string(report.points_written) +
+          " points, " + std::to_string(report.points_non_finite) + " NaN points dropped)");
+  return kExitOk;
+}
+
 int importLayout(int argc, char** argv) {
+  if (argc > 1 && std::string(argv[1]) == "rosbag") return importRosbag(argc, argv);
   std::string manifest, convert, to = "sequence", run;
   std::vector<std::string> args;
   ds::LayoutOptions lo;
   po::options_description opts(
       "Usage: pcl_hfl_dataset import LAYOUT DIR (--manifest OUT.csv | --convert OUT_DIR [--to LAYOUT])\n"
+      "       (ROS recordings: pcl_hfl_dataset import rosbag BAG ..., see import rosbag -h)\n"
       "Reads a public layout: sequence | mulran (scans/ + KITTI poses + times.txt), kitti (velodyne/*.bin +\n"
       "poses.txt [+ calib.txt] + times.txt), wild-places (Clouds/ + poses*.csv), cs-wild-places (a forest\n"
       "folder of wild-places runs), pointnetvlad (<run>/pointcloud_20m_10overlap/*.bin + locations CSV).\n"
