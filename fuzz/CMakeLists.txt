@@ -19,7 +19,11 @@ list(APPEND PCL_HFL_FUZZ_SOURCES
   ${PROJECT_SOURCE_DIR}/src/datasets/dataset_manifest.cpp ${PROJECT_SOURCE_DIR}/src/datasets/sequence.cpp
   ${PROJECT_SOURCE_DIR}/src/datasets/official_pickles.cpp ${PROJECT_SOURCE_DIR}/src/model/model_config.cpp
   ${PROJECT_SOURCE_DIR}/src/model/state_dict.cpp ${PROJECT_SOURCE_DIR}/src/model/network_structure.cpp
-  ${PROJECT_SOURCE_DIR}/src/model/network_weights.cpp ${PROJECT_SOURCE_DIR}/src/filters/preprocessing.cpp)
+  ${PROJECT_SOURCE_DIR}/src/model/network_weights.cpp ${PROJECT_SOURCE_DIR}/src/filters/preprocessing.cpp
+  # the ROS message decoders and the ROS 2 bag reader (pcl_hfl::bags; ROS 1 bags are rosbag_storage's, not built here)
+  ${PROJECT_SOURCE_DIR}/src/bags/ros_messages.cpp ${PROJECT_SOURCE_DIR}/src/bags/point_cloud2.cpp
+  ${PROJECT_SOURCE_DIR}/src/bags/bag_reader.cpp ${PROJECT_SOURCE_DIR}/src/bags/ros1_bag_reader.cpp
+  ${PROJECT_SOURCE_DIR}/src/bags/ros2_bag_reader.cpp)
 add_library(pcl_hfl_fuzz_core STATIC ${PCL_HFL_FUZZ_SOURCES})
 target_include_directories(pcl_hfl_fuzz_core PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(pcl_hfl_fuzz_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
@@ -29,7 +33,7 @@ target_compile_definitions(pcl_hfl_fuzz_core PUBLIC ${PCL_DEFINITIONS}
 target_compile_options(pcl_hfl_fuzz_core PRIVATE -fsanitize=fuzzer-no-link ${PCL_HFL_FUZZ_FLAGS})
 target_link_libraries(pcl_hfl_fuzz_core
   PUBLIC pcl_common pcl_kdtree pcl_search Eigen3::Eigen OpenMP::OpenMP_CXX ${PCL_HFL_LZ4_LIBRARY} ZLIB::ZLIB
-         nlohmann_json::nlohmann_json PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${CMAKE_DL_LIBS})
+         nlohmann_json::nlohmann_json PkgConfig::XXHASH PkgConfig::LIBDEFLATE SQLite::SQLite3 ${CMAKE_DL_LIBS})
 target_link_options(pcl_hfl_fuzz_core INTERFACE -fsanitize=${PCL_HFL_FUZZ_SANITIZERS})
 
 add_custom_target(pcl_hfl_fuzzers)
@@ -57,6 +61,8 @@ target_compile_definitions(fuzz_manifest PRIVATE PCL_HFL_FUZZ_MANIFEST)
 pcl_hfl_add_fuzzer(official_pickles fuzz_official_pickles.cpp)
 pcl_hfl_add_fuzzer(model_config fuzz_model_config.cpp)
 pcl_hfl_add_fuzzer(weights fuzz_weights.cpp)
+pcl_hfl_add_fuzzer(ros_messages fuzz_ros_messages.cpp)
+pcl_hfl_add_fuzzer(ros2_bag fuzz_ros2_bag.cpp)
 
 add_executable(fuzz_seeds fuzz_seeds.cpp)
 target_compile_options(fuzz_seeds PRIVATE ${PCL_HFL_FUZZ_FLAGS})

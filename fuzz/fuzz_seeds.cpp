@@ -2,7 +2,10 @@
 // Writes the seed corpora of the fuzz targets into DIR/<target>/: small valid files of every form each reader takes,
 // written by the library itself (and PCL for the clouds). scripts/fuzz.sh adds the small files of ../shared.
 // Usage: fuzz_seeds DIR
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -10,6 +13,8 @@
 
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
+
+#include <sqlite3.h>
 
 #include <pcl_hfl/datasets/official_pickles.h>
 #include <pcl_hfl/io/atomic_file.h>
@@ -68,6 +73,123 @@ io::PickleValue smallStateDict() {
   return top;
 }
 
+// ROS messages as recorders write them: ROS 1 (packed little-endian, header.seq) or CDR (encapsulation header, each
+// value aligned to its size after it, either byte order).
+class MessageWriter {
+ public:
+  MessageWriter(bool cdr, bool big) : cdr_(cdr), big_(big) {
+    if (cdr) out_ = {'\0', big ? '\0' : '\1', '\0', '\0'};
+  }
+  template <typename T>
+  void put(T v) {
+    if (cdr_)
+      while ((out_.size() - 4) % sizeof(T)) out_.push_back('\0');
+    char b[sizeof(T)];
+    std::memcpy(b, &v, sizeof(T));
+    if (big_) std::reverse(b, b + sizeof(T));
+    out_.append(b, sizeof(T));
+  }
+  void string(const std::string& s) {
+    put<std::uint32_t>(static_cast<std::uint32_t>(s.size() + (cdr_ ? 1 : 0)));
+    out_ += s;
+    if (cdr_) out_.push_back('\0');
+  }
+  void header(std::uint32_t sec, std::uint32_t nsec, const std::string& frame) {
+    if (!cdr_) put<std::uint32_t>(7);  // seq
+    put<std::uint32_t>(sec);
+    put<std::uint32_t>(nsec);
+    string(frame);
+  }
+  void pose(double x, double y, double z, double yaw) {
+    for (double v : {x, y, z, 0.0, 0.0, std::sin(yaw / 2), std::cos(yaw / 2)}) put<double>(v);
+  }
+  const std::string& bytes() const { return out_; }
+
+ private:
+  bool cdr_, big_;
+  std::string out_;
+};
+
+// 2 x 2 organised, x y z intensity (float32), ring (uint16), t (uint32 ns), one NaN point; big-endian data when big.
+std::string pointCloud2(bool cdr, bool big) {
+  MessageWriter m(cdr, big);
+  m.header(1700000000, 5000, "lidar");
+  m.put<std::uint32_t>(2);
+  m.put<std::uint32_t>(2);
+  const struct { const char* name; std::uint32_t offset; std::uint8_t type; } fields[] = {
+      {"x", 0, 7}, {"y", 4, 7}, {"z", 8, 7}, {"intensity", 12, 7}, {"ring", 16, 4}, {"t", 20, 6}};
+  m.put<std::uint32_t>(6);
+  for (const auto& f : fields) {
+    m.string(f.name);
+    m.put<std::uint32_t>(f.offset);
+    m.put<std::uint8_t>(f.type);
+    m.put<std::uint32_t>(1);
+  }
+  m.put<std::uint8_t>(big);
+  m.put<std::uint32_t>(24);
+  m.put<std::uint32_t>(48);
+  MessageWriter data(false, big);  // the point records: no alignment, the cloud's byte order
+  for (int i = 0; i < 4; ++i) {
+    data.put<float>(i == 2 ? std::nanf("") : 1.5f * i);
+    data.put<float>(-2.0f);
+    data.put<float>(0.5f);
+    data.put<float>(10.0f * i);
+    data.put<std::uint16_t>(static_cast<std::uint16_t>(i / 2));
+    data.put<std::uint32_t>(static_cast<std::uint32_t>(i * 1000000));
+  }
+  m.put<std::uint32_t>(static_cast<std::uint32_t>(data.bytes().size()));
+  return m.bytes() + data.bytes() + '\0';  // is_dense: a byte, no alignment
+}
+
+std::string odometry(bool cdr, bool big) {
+  MessageWriter m(cdr, big);
+  m.header(1700000000, 0, "map");
+  m.string("base_link");
+  m.pose(1.0, -2.0, 0.5, 0.3);
+  for (int i = 0; i < 36 + 6 + 36; ++i) m.put<double>(0.0);
+  return m.bytes();
+}
+
+std::string tfMessage(bool cdr, bool big) {
+  MessageWriter m(cdr, big);
+  m.put<std::uint32_t>(2);
+  m.header(1700000000, 0, "map");
+  m.string("base_link");
+  m.pose(1.0, 2.0, 0.0, 1.0);
+  m.header(1700000000, 0, "base_link");
+  m.string("lidar");
+  m.pose(0.3, 0.0, 1.2, 0.5);
+  return m.bytes();
+}
+
+// A ROS 2 bag of the sqlite3 storage with one message of each type.
+void writeDb3(const std::string& path) {
+  std::remove(path.c_str());
+  sqlite3* db = nullptr;
+  sqlite3_open(path.c_str(), &db);
+  sqlite3_exec(db,
+               "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, "
+               "serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);"
+               "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, timestamp INTEGER NOT NULL, "
+               "data BLOB NOT NULL);"
+               "INSERT INTO topics VALUES(1, '/points', 'sensor_msgs/msg/PointCloud2', 'cdr', '');"
+               "INSERT INTO topics VALUES(2, '/odom', 'nav_msgs/msg/Odometry', 'cdr', '');"
+               "INSERT INTO topics VALUES(3, '/tf', 'tf2_msgs/msg/TFMessage', 'cdr', '');",
+               nullptr, nullptr, nullptr);
+  const std::string messages[] = {pointCloud2(true, false), odometry(true, false), tfMessage(true, true)};
+  sqlite3_stmt* insert = nullptr;
+  sqlite3_prepare_v2(db, "INSERT INTO messages(topic_id, timestamp, data) VALUES(?, ?, ?)", -1, &insert, nullptr);
+  for (int i = 0; i < 3; ++i) {
+    sqlite3_bind_int(insert, 1, i + 1);
+    sqlite3_bind_int64(insert, 2, 1700000000000000000LL + i);
+    sqlite3_bind_blob(insert, 3, messages[i].data(), static_cast<int>(messages[i].size()), SQLITE_TRANSIENT);
+    sqlite3_step(insert);
+    sqlite3_reset(insert);
+  }
+  sqlite3_finalize(insert);
+  sqlite3_close(db);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -77,7 +199,7 @@ int main(int argc, char** argv) {
   }
   const fs::path dir = argv[1];
   for (const char* t : {"pcd", "descriptor_file", "index", "torch_archive", "unpickle", "positions", "manifest",
-                        "official_pickles", "model_config", "weights"})
+                        "official_pickles", "model_config", "weights", "ros_messages", "ros2_bag"})
     fs::create_directories(dir / t);
   const auto at = [&](const char* target, const std::string& name) { return (dir / target / name).string(); };
 
@@ -160,5 +282,15 @@ int main(int argc, char** argv) {
   datasets::writeTrainingPickle(at("official_pickles", "training_queries.pickle"), tuples);
   io::writeFileAtomically(at("model_config", "minimal.cfg"), "[MODEL]\nchannels=16,32\nfeature_size=32\n"
                                                              "[INFERENCE]\noctree_depth=7\nnormalize_points=True\n");
+  // fuzz_ros_messages: the first byte picks the serialisation (bit 0: CDR) and the type (PointCloud2, Odometry, TF).
+  for (int type = 0; type < 3; ++type)
+    for (int form = 0; form < 3; ++form) {  // ROS 1, CDR little-endian, CDR big-endian
+      const bool cdr = form > 0, big = form == 2;
+      const std::string body = type == 0 ? pointCloud2(cdr, big) : type == 1 ? odometry(cdr, big) : tfMessage(cdr, big);
+      const char selector = static_cast<char>((type << 1) | (cdr ? 1 : 0));
+      io::writeFileAtomically(at("ros_messages", std::to_string(type) + "_" + std::to_string(form) + ".msg"),
+                              std::string(1, selector) + body);
+    }
+  writeDb3(at("ros2_bag", "bag_0.db3"));
   return 0;
 }
