@@ -10,7 +10,10 @@ The clouds are the sequence's scans/NNNNNN.pcd (binary PCDs; their fields and by
 times.txt; poses (KITTI map_T_sensor) go out as nav_msgs/Odometry of base_link on /odom or as /tf map -> base_link,
 with /tf_static base_link -> lidar (a fixed mounting), so that the importer has to chain them back.
 --odom-count K: odometry for the first K clouds only. --short-data I: cloud I carries one point's bytes too few.
---big-endian: ROS 2 messages in big-endian CDR."""
+--big-endian: ROS 2 messages in big-endian CDR.
+--ouster: each scan re-laid as an organised big-endian Ouster-style cloud (2 rows: the points, then as many NaN
+returns; 48-byte records x y z . t reflectivity ring ambient range, rows padded by 16 bytes) with t = i us,
+reflectivity = int(intensity), ring = i % 64 for point i."""
 import argparse
 import math
 import os
@@ -91,6 +94,23 @@ def stamp_of(text):
     return int(sec), int(frac)
 
 
+def ouster(fields, step, width, data):
+    """The scan (x y z intensity float32 records) as an organised big-endian Ouster-style cloud."""
+    assert [f[0] for f in fields][:4] == ['x', 'y', 'z', 'intensity'] and step == 16
+    out = [('x', 0, 7, 1), ('y', 4, 7, 1), ('z', 8, 7, 1), ('t', 20, 6, 1), ('reflectivity', 24, 4, 1),
+           ('ring', 26, 4, 1), ('ambient', 28, 4, 1), ('range', 32, 6, 1)]
+    rows = bytearray()
+    for i in range(width):
+        x, y, z, intensity = struct.unpack_from('<4f', data, 16 * i)
+        rows += struct.pack('>3f8xIHHHxxI12x', x, y, z, i * 1000, int(intensity), i % 64, 7, 1234)
+    rows += b'\xee' * 16
+    nan = bytearray()
+    for i in range(width):
+        nan += struct.pack('>3f8xIHHHxxI12x', float('nan'), float('nan'), float('nan'), 0, 0, 0, 0, 0)
+    nan += b'\xee' * 16
+    return out, 48, width, 2, bytes(rows + nan)
+
+
 def frames(args):
     poses = read_poses(os.path.join(args.sequence, args.poses))
     times = [l for l in open(os.path.join(args.sequence, 'times.txt')) if l.strip()]
@@ -98,6 +118,8 @@ def frames(args):
         fields, step, width, height, data = read_pcd(os.path.join(args.sequence, 'scans', '%06d.pcd' % i))
         if i == args.short_data:
             data = data[:-step]
+        if args.ouster:
+            fields, step, width, height, data = ouster(fields, step, width, data)
         yield i, stamp_of(times[i]), fields, step, width, height, data, matmul(poses[i], inverse(MOUNT))
 
 
@@ -131,7 +153,7 @@ def write_ros1(args):
         c.header.frame_id = 'lidar'
         c.height, c.width = height, width
         c.fields = [PointField(n, o, d, k) for n, o, d, k in fields]
-        c.is_bigendian, c.point_step, c.row_step = False, step, step * width
+        c.is_bigendian, c.point_step, c.row_step = args.ouster, step, step * width + (16 if args.ouster else 0)
         c.data, c.is_dense = data, True
         if args.pose_source == 'odom':
             if i < args.odom_count:
@@ -218,9 +240,9 @@ def write_ros2(args):
             c.put('I', o)
             c.put('B', d)
             c.put('I', k)
-        c.put('B', 0)
+        c.put('B', 1 if args.ouster else 0)
         c.put('I', step)
-        c.put('I', step * width)
+        c.put('I', step * width + (16 if args.ouster else 0))
         c.put('I', len(data))
         c.out += data
         c.put('B', 1)
@@ -255,6 +277,7 @@ def main():
     p.add_argument('--odom-count', type=int, default=sys.maxsize)
     p.add_argument('--short-data', type=int, default=-1)
     p.add_argument('--big-endian', action='store_true')
+    p.add_argument('--ouster', action='store_true')
     args = p.parse_args()
     (write_ros1 if args.format == 'ros1' else write_ros2)(args)
 

@@ -444,6 +444,50 @@ TEST_F(BagImport, Ros2BagsLittleAndBigEndianGiveTheSourceSequence) {
   expectSourceFrames(tmp_ / "be_seq", range(0, kScans));
 }
 
+// The values of one float32 / uint8 field of every point of a PCD (the fields our writer writes).
+template <typename T>
+std::vector<T> pcdField(const std::string& path, const std::string& name) {
+  pcl::PCLPointCloud2 cloud;
+  EXPECT_EQ(pcl::io::loadPCDFile(path, cloud), 0) << path;
+  const auto f = std::find_if(cloud.fields.begin(), cloud.fields.end(), [&](const pcl::PCLPointField& x) { return x.name == name; });
+  if (f == cloud.fields.end()) {
+    ADD_FAILURE() << path << " has no field " << name;
+    return {};
+  }
+  std::vector<T> v(cloud.width * cloud.height);
+  for (std::size_t i = 0; i < v.size(); ++i) std::memcpy(&v[i], &cloud.data[i * cloud.point_step + f->offset], sizeof(T));
+  return v;
+}
+
+TEST_F(BagImport, OrganisedBigEndianOusterCloudsKeepPointsTimesAndRings) {
+  const std::string src = pcl_hfl_test::sharedDir() + "/" + kLivox;
+  for (const std::string format : {"ros1", "ros2"}) {
+    if (format == "ros1" && (std::string(PCL_HFL_ROS_PYTHON).empty() || !canReadRos1Bags())) continue;
+    const std::string bag = tmp_ / ("ouster_" + format + (format == "ros1" ? ".bag" : ""));
+    ASSERT_TRUE(makeBag(format, bag, "--ouster"));
+    const ToolRun r = import(bag, "--odom-topic /odom --every 7", format);
+    ASSERT_EQ(r.status, 0) << r.out;
+    const datasets::Sequence seq = datasets::readSequence(tmp_ / format, datasets::SequenceLayout::kSequence);
+    ASSERT_EQ(seq.size(), 5u) << format;
+    for (std::size_t k = 0; k < seq.size(); ++k) {
+      char name[32];
+      std::snprintf(name, sizeof name, "/scans/%06zu.pcd", 7 * k);
+      const auto expected = loadXyzi(src + name), got = loadXyzi(seq.frames[k].file);
+      ASSERT_EQ(got.size(), expected.size()) << format << " " << k << ": the NaN row dropped, every point kept";
+      const auto t = pcdField<float>(seq.frames[k].file, "t");
+      const auto label = pcdField<std::uint8_t>(seq.frames[k].file, "label");
+      ASSERT_EQ(t.size(), got.size());
+      ASSERT_EQ(label.size(), got.size());
+      std::size_t differing = 0;
+      for (std::size_t p = 0; p < got.size(); ++p)
+        differing += got[p].x != expected[p].x || got[p].y != expected[p].y || got[p].z != expected[p].z ||
+                     got[p].intensity != std::floor(expected[p].intensity) ||
+                     t[p] != static_cast<float>(static_cast<double>(p) * 1e-6) || label[p] != p % 64;
+      EXPECT_EQ(differing, 0u) << format << " frame " << 7 * k;
+    }
+  }
+}
+
 TEST_F(BagImport, TimeRangeAndMinMotionSelectTheExpectedClouds) {
   ASSERT_TRUE(makeBag("ros2", tmp_ / "r2"));
   const auto times = readNumbers(pcl_hfl_test::sharedDir() + "/" + kLivox + "/times.txt");
