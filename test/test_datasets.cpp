@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdint>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -22,6 +23,7 @@
 #include <pcl_hfl/datasets/tiled_map.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
+#include <pcl_hfl/io/digest.h>
 #include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/io/pcd_writer.h>
 
@@ -103,6 +105,14 @@ std::string writeDrive(const World& w, const std::string& dir, SequenceLayout la
   }
   writer.finish();
   return dir;
+}
+
+/** The world's points as one float64 binary PCD: a map to retile. */
+void writeWorldPcd(const World& w, const std::string& path) {
+  std::ofstream out(path);
+  out << "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH " << w.points.size()
+      << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << w.points.size() << "\nDATA binary\n";
+  for (const auto& p : w.points) out.write(reinterpret_cast<const char*>(p.data()), 24);
 }
 
 // ---- layouts ----------------------------------------------------------------------------------------------------
@@ -517,11 +527,7 @@ TEST(Submaps, ResumeKeepsFinishedSubmapsAndRedoesBrokenOnes) {
 TEST(Submaps, AerialGridOverATiledMapFarLargerRegion) {
   TempDir tmp;
   const World w(200, 300, 3000.0, -1000.0);
-  std::ofstream out(tmp / "map.pcd");
-  out << "VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH " << w.points.size()
-      << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << w.points.size() << "\nDATA binary\n";
-  for (const auto& p : w.points) out.write(reinterpret_cast<const char*>(p.data()), 24);
-  out.close();
+  writeWorldPcd(w, tmp / "map.pcd");
   const TiledMap map = retileMap({tmp / "map.pcd"}, tmp / "tiles", 50.0);
   SubmapGenerator::Config cfg;
   cfg.processing = testProcessing();
@@ -560,6 +566,76 @@ TEST(Submaps, AerialGridOverATiledMapFarLargerRegion) {
   EXPECT_EQ(SubmapGenerator(cfg).generateAerial(map, grid).planned, 9u);
   grid.regions = {Region::box(0, 0, 10, 10)};
   EXPECT_THROW(SubmapGenerator(cfg).generateAerial(map, grid), InvalidInputError);
+}
+
+// The outputs of the submap pipeline, pinned by a digest of every kept point's float bits and of the statuses
+// (computed with the PCL-filter pipeline of pcl_hfl 0.3 on x86-64): the filters may be reorganised, the points may not
+// change. Six settings of processSubmap on one scan with non-finite rows added, then a ground and an aerial run.
+std::string pointsDigest(const std::vector<std::pair<SubmapStatus, PointMatrix>>& outputs) {
+  std::string bytes;
+  for (const auto& o : outputs) {
+    const auto status = static_cast<int>(o.first);
+    const auto rows = static_cast<std::int64_t>(o.second.rows());
+    bytes.append(reinterpret_cast<const char*>(&status), sizeof status);
+    bytes.append(reinterpret_cast<const char*>(&rows), sizeof rows);
+    bytes.append(reinterpret_cast<const char*>(o.second.data()), sizeof(float) * static_cast<std::size_t>(o.second.size()));
+  }
+  return io::digestHex(bytes);
+}
+
+std::string manifestDigest(const std::string& csv) {
+  std::vector<std::pair<SubmapStatus, PointMatrix>> outputs;
+  for (const auto& e : DatasetManifest::fromCsv(csv).entries)
+    outputs.emplace_back(SubmapStatus::kWritten, io::loadPointsPCD(e.file).points);
+  return pointsDigest(outputs);
+}
+
+TEST(Submaps, OutputsArePinned) {
+  const World w(120, 120);
+  PointMatrix scan = scanAt(w, poseAt(60, 60, 0.4, 0.02), 40.0);
+  const Eigen::Index n = scan.rows();
+  scan.conservativeResize(n + 3, 3);
+  scan.row(n) << 1.0f, 2.0f, NAN;  // kept by the crop, skipped by every filter
+  scan.row(n + 1) << NAN, 1.0f, 1.0f;
+  scan.row(n + 2) << 1.0f, 2.0f, INFINITY;
+  struct Setting {
+    bool ground;
+    double voxel;
+    bool normalise;
+  };
+  std::vector<std::pair<SubmapStatus, PointMatrix>> outputs;
+  for (const Setting& s : {Setting{true, 0.8, false}, Setting{true, 0.8, true}, Setting{false, 0.5, true},
+                           Setting{false, 0.0, true}, Setting{true, 0.0, false}, Setting{false, 0.0, false}}) {
+    SubmapProcessing p = testProcessing();
+    p.remove_ground = s.ground;
+    p.voxel_size = s.voxel;
+    p.pointnetvlad_normalise = s.normalise;
+    SubmapStatus status;
+    PointMatrix kept = processSubmap(scan, p, &status);
+    outputs.emplace_back(status, std::move(kept));
+  }
+  EXPECT_EQ(pointsDigest(outputs), "16e8718ea84a8cf5");
+
+  TempDir tmp;
+  const Sequence seq = readSequence(writeDrive(w, tmp / "drive", SequenceLayout::kSequence, 11), SequenceLayout::kSequence);
+  SubmapGenerator::Config cfg;
+  cfg.processing = testProcessing();
+  cfg.output_dir = tmp / "ground";
+  GroundSampling g;
+  g.every_frame = true;
+  g.window_frames = 1;
+  ASSERT_EQ(SubmapGenerator(cfg).generateGround(seq, g).written, 11u);
+  EXPECT_EQ(manifestDigest(tmp / "ground/submaps.csv"), "16e12fc2f547c663");
+
+  writeWorldPcd(w, tmp / "map.pcd");
+  const TiledMap map = retileMap({tmp / "map.pcd"}, tmp / "tiles", 50.0);
+  cfg.output_dir = tmp / "aerial";
+  cfg.processing.pointnetvlad_normalise = true;
+  AerialGrid grid;
+  grid.spacing = 30.0;
+  const SubmapReport r = SubmapGenerator(cfg).generateAerial(map, grid);
+  EXPECT_GT(r.written, 10u);
+  EXPECT_EQ(manifestDigest(tmp / "aerial/submaps.csv"), "6e7b0ff817830fc4");
 }
 
 // ---- the real MulRan sequence -------------------------------------------------------------------------------------
