@@ -1,14 +1,21 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// VoxelDownsample (Open3D voxel_down_sample semantics) and PointNetVladNormalization, on hand-computed clouds.
+// VoxelDownsample (Open3D voxel_down_sample semantics) and PointNetVladNormalization, on hand-computed clouds; their
+// PointMatrix cores against the PCL adapters on random clouds, and the cores' edge cases.
+#include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <random>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <pcl/point_types.h>
 
+#include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/filters/pointnetvlad_normalization.h>
 #include <pcl_hfl/filters/voxel_downsample.h>
+#include <pcl_hfl/point_matrix.h>
 
 namespace {
 
@@ -142,6 +149,167 @@ TEST(PointNetVladNormalization, SymmetricCloudAndDegenerateInput) {
   f.setInputCloud(cloudOf({{1, 1, 1}, {1, 1, 1}}));
   f.filter(out);
   EXPECT_TRUE(out.empty());
+}
+
+// ---- the cores against the adapters -----------------------------------------------------------------------------
+
+/** 5000 points over 40 x 40 x 10 m (a few NaN among them, and a far outlier), the same draws for every point type. */
+template <typename PointT>
+typename pcl::PointCloud<PointT>::Ptr randomCloud(unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-20.0f, 20.0f);
+  typename pcl::PointCloud<PointT>::Ptr c(new pcl::PointCloud<PointT>);
+  for (int i = 0; i < 5000; ++i) {
+    PointT p;
+    p.x = u(rng);
+    p.y = u(rng);
+    p.z = 0.25f * u(rng);
+    if (i % 997 == 5) p.y = std::numeric_limits<float>::quiet_NaN();
+    if (i == 4321) p.x = 300.0f;  // outside PointNetVLAD's unit box
+    c->push_back(p);
+  }
+  return c;
+}
+
+void setIntensity(pcl::PointXYZ&, float) {}
+void setIntensity(pcl::PointXYZI& p, float v) { p.intensity = v; }
+
+template <typename PointT>
+class Cores : public ::testing::Test {};
+using CorePointTypes = ::testing::Types<pcl::PointXYZ, pcl::PointXYZI>;
+TYPED_TEST_SUITE(Cores, CorePointTypes);
+
+/** The rows a PCL cloud gives the cores: every point of \p indices (all without), non-finite ones included. */
+template <typename PointT>
+pcl_hfl::PointMatrix rowsOf(const pcl::PointCloud<PointT>& c, const pcl::Indices* indices = nullptr) {
+  const std::size_t n = indices ? indices->size() : c.size();
+  pcl_hfl::PointMatrix m(static_cast<Eigen::Index>(n), 3);
+  for (std::size_t i = 0; i < n; ++i) {
+    const PointT& p = c[indices ? static_cast<std::size_t>((*indices)[i]) : i];
+    m.row(static_cast<Eigen::Index>(i)) << p.x, p.y, p.z;
+  }
+  return m;
+}
+
+template <typename PointT>
+void expectSameXyz(const pcl::PointCloud<PointT>& adapter, const pcl_hfl::PointMatrix& core) {
+  ASSERT_EQ(static_cast<Eigen::Index>(adapter.size()), core.rows());
+  for (std::size_t k = 0; k < adapter.size(); ++k) {
+    const auto row = static_cast<Eigen::Index>(k);
+    ASSERT_EQ(adapter[k].x, core(row, 0)) << k;
+    ASSERT_EQ(adapter[k].y, core(row, 1)) << k;
+    ASSERT_EQ(adapter[k].z, core(row, 2)) << k;
+  }
+}
+
+TYPED_TEST(Cores, VoxelAdapterEqualsTheCore) {
+  using PointT = TypeParam;
+  auto c = randomCloud<PointT>(11);
+  for (std::size_t i = 0; i < c->size(); ++i) setIntensity((*c)[i], static_cast<float>(i % 7));
+  pcl::IndicesPtr every_other(new pcl::Indices);
+  for (int i = 1; i < static_cast<int>(c->size()); i += 2) every_other->push_back(i);
+  for (const double leaf : {0.3, 0.8, 2.5}) {
+    pcl_hfl::VoxelDownsample<PointT> f;
+    f.setLeafSize(leaf);
+    f.setInputCloud(c);
+    pcl::PointCloud<PointT> out;
+    f.filter(out);
+    std::vector<std::int64_t> voxel_of;
+    const pcl_hfl::PointMatrix core = pcl_hfl::voxelDownsample(rowsOf(*c), leaf, &voxel_of);
+    EXPECT_GT(core.rows(), 100);
+    expectSameXyz(out, core);
+    // voxel_of: -1 exactly for the non-finite rows; every output row is some point's voxel.
+    std::vector<bool> hit(static_cast<std::size_t>(core.rows()), false);
+    for (std::size_t i = 0; i < voxel_of.size(); ++i) {
+      EXPECT_EQ(voxel_of[i] < 0, !std::isfinite((*c)[i].y)) << i;
+      if (voxel_of[i] >= 0) hit[static_cast<std::size_t>(voxel_of[i])] = true;
+    }
+    EXPECT_EQ(std::count(hit.begin(), hit.end(), false), 0);
+    f.setIndices(every_other);
+    f.filter(out);
+    expectSameXyz(out, pcl_hfl::voxelDownsample(rowsOf(*c, every_other.get()), leaf));
+  }
+}
+
+TYPED_TEST(Cores, PointNetVladAdapterEqualsTheCore) {
+  using PointT = TypeParam;
+  auto c = randomCloud<PointT>(12);
+  pcl_hfl::PointNetVladNormalization<PointT> f(true);
+  f.setInputCloud(c);
+  pcl::PointCloud<PointT> out;
+  f.filter(out);
+  pcl_hfl::PointNetVladTransform t;
+  std::vector<Eigen::Index> kept;
+  const pcl_hfl::PointMatrix core = pcl_hfl::normalizePointNetVlad(rowsOf(*c), &t, &kept);
+  expectSameXyz(out, core);
+  EXPECT_EQ(f.getCentroid(), t.centroid);
+  EXPECT_EQ(f.getScale(), t.scale);
+  // Removed: the complement of the kept rows (the NaN points and those outside the unit box), in order.
+  pcl::Indices removed;
+  std::size_t next = 0;
+  for (int i = 0; i < static_cast<int>(c->size()); ++i)
+    if (next < kept.size() && kept[next] == i)
+      ++next;
+    else
+      removed.push_back(i);
+  EXPECT_EQ(*f.getRemovedIndices(), removed);
+  EXPECT_GT(removed.size(), 5u);  // the NaN points, the outlier and the corners of the box
+  EXPECT_LE(core.cwiseAbs().maxCoeff(), 1.0f);
+}
+
+TEST(Cores, EmptyNonFiniteAndSinglePointInputs) {
+  using pcl_hfl::InvalidInputError;
+  using pcl_hfl::PointMatrix;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::vector<std::int64_t> voxel_of{7};
+  EXPECT_EQ(pcl_hfl::voxelDownsample(PointMatrix(), 0.8, &voxel_of).rows(), 0);
+  EXPECT_TRUE(voxel_of.empty());
+  PointMatrix all_nan(2, 3);
+  all_nan << nan, 0, 0, 0, 0, nan;
+  EXPECT_EQ(pcl_hfl::voxelDownsample(all_nan, 0.8, &voxel_of).rows(), 0);
+  EXPECT_EQ(voxel_of, (std::vector<std::int64_t>{-1, -1}));
+  PointMatrix one(1, 3);
+  one << 1.5f, -2.25f, 3.0f;
+  EXPECT_EQ(pcl_hfl::voxelDownsample(one, 0.8), one);
+  PointMatrix one_and_nan(2, 3);
+  one_and_nan << nan, 0, 0, 1.5f, -2.25f, 3.0f;
+  EXPECT_EQ(pcl_hfl::voxelDownsample(one_and_nan, 0.8, &voxel_of), one);
+  EXPECT_EQ(voxel_of, (std::vector<std::int64_t>{-1, 0}));
+  // Nothing to normalise, or no scale: typed errors (the adapter's PCL_ERROR and empty output are checked above).
+  EXPECT_THROW(pcl_hfl::normalizePointNetVlad(PointMatrix()), InvalidInputError);
+  EXPECT_THROW(pcl_hfl::normalizePointNetVlad(all_nan), InvalidInputError);
+  EXPECT_THROW(pcl_hfl::normalizePointNetVlad(one), InvalidInputError);
+  EXPECT_THROW(pcl_hfl::normalizePointNetVlad(one_and_nan), InvalidInputError);
+  PointMatrix two(3, 3);
+  two << 0, 0, 0, nan, nan, nan, 2, 0, 0;
+  std::vector<Eigen::Index> kept;
+  pcl_hfl::PointNetVladTransform t;
+  const PointMatrix n = pcl_hfl::normalizePointNetVlad(two, &t, &kept);  // centroid (1, 0, 0), scale 0.5
+  EXPECT_EQ(kept, (std::vector<Eigen::Index>{0, 2}));
+  EXPECT_EQ(t.centroid, Eigen::Vector3d(1, 0, 0));
+  EXPECT_EQ(t.scale, 0.5);
+  ASSERT_EQ(n.rows(), 2);
+  EXPECT_EQ(n(0, 0), -0.5f);
+  EXPECT_EQ(n(1, 0), 0.5f);
+  // The adapters on a single point: its own voxel; no scale, so PCL_ERROR and an empty output.
+  Cloud out;
+  EXPECT_EQ(voxelise(cloudOf({{1.5f, -2.25f, 3.0f}}), 0.8).size(), 1u);
+  pcl_hfl::PointNetVladNormalization<pcl::PointXYZ> f;
+  f.setInputCloud(cloudOf({{1.5f, -2.25f, 3.0f}}));
+  f.filter(out);
+  EXPECT_TRUE(out.empty());
+  EXPECT_EQ(f.getScale(), 1.0);
+}
+
+TEST(Cores, LeafSizeThatIsNotPositiveIsATypedError) {
+  const pcl_hfl::PointMatrix m = pcl_hfl::PointMatrix::Zero(2, 3);
+  for (const double leaf : {0.0, -1.0, -std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                            std::numeric_limits<double>::quiet_NaN()})
+    EXPECT_THROW(pcl_hfl::voxelDownsample(m, leaf), pcl_hfl::InvalidInputError) << leaf;
+  pcl_hfl::PointMatrix wide(2, 3);
+  wide << 0, 0, 0, 1e9f, 0, 0;
+  EXPECT_THROW(pcl_hfl::voxelDownsample(wide, 1e-3), pcl_hfl::InvalidInputError);  // indices overflow 32 bits
+  EXPECT_TRUE(voxelise(cloudOf({{0, 0, 0}}), std::numeric_limits<double>::quiet_NaN()).empty());
 }
 
 }  // namespace

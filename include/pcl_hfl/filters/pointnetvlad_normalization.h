@@ -1,22 +1,23 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file pointnetvlad_normalization.h The PointNetVLAD normalisation that the CS-Wild-Places ground submaps went
- *  through before they were saved (spec §7 step 6), as a pcl::Filter, so that pcl_hfl can make submaps like them. */
+ *  through before they were saved (spec §7 step 6) as a pcl::Filter, so that pcl_hfl can make submaps like them: the
+ *  thin PCL adapter of normalizePointNetVlad (pointnetvlad_normalization_core.h), which holds the algorithm. */
 #include <Eigen/Core>
 #include <pcl/filters/filter.h>
 #include <pcl/point_cloud.h>
 
+#include <pcl_hfl/filters/pointnetvlad_normalization_core.h>
+
 namespace pcl_hfl {
 
 /** p' = s (p − c) with c the mean of the points and s = 0.5 / (mean distance of the points to c); then only the
- *  points with every |p'| <= 1 are kept. Computed in double (the official code runs numpy float64), stored as
- *  float. Other fields are copied. Points with a non-finite coordinate are skipped. The removed points are in
- *  getRemovedIndices() when constructed with extract_removed_indices = true.
+ *  points with every |p'| <= 1 are kept (normalizePointNetVlad() gives the precision). Other fields are copied.
+ *  Points with a non-finite coordinate are skipped. The removed points are in getRemovedIndices() when constructed
+ *  with extract_removed_indices = true.
  *
- *  This is not the bounding-box normalisation the network applies at load time (preprocessing.h, spec §2.2); the
- *  official CS-Wild-Places data went through both.
- *
- *  Bad input (no finite point, or all points identical): PCL_ERROR and an empty output. */
+ *  Bad input (no finite point, or all points identical): PCL_ERROR and an empty output, as PCL's filters do;
+ *  normalizePointNetVlad() throws instead. */
 template <typename PointT>
 class PointNetVladNormalization : public pcl::Filter<PointT> {
   using PointCloud = typename pcl::Filter<PointT>::PointCloud;

@@ -1,21 +1,19 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-/** \file voxel_downsample.h Voxel downsampling with Open3D's `voxel_down_sample` semantics as a pcl::Filter: the
- *  HOTFormerLoc preprocessing (spec §7) voxelises with Open3D, whose grid differs from pcl::VoxelGrid's. */
+/** \file voxel_downsample.h Voxel downsampling with Open3D's `voxel_down_sample` semantics as a pcl::Filter, the thin
+ *  PCL adapter of voxelDownsample (voxel_downsample_core.h), which holds the algorithm: the HOTFormerLoc
+ *  preprocessing (spec §7) voxelises with Open3D, whose grid differs from pcl::VoxelGrid's. */
 #include <pcl/filters/filter.h>
 #include <pcl/point_cloud.h>
 
+#include <pcl_hfl/filters/voxel_downsample_core.h>
+
 namespace pcl_hfl {
 
-/** Replaces the points of every occupied voxel by their mean, as Open3D's `PointCloud::VoxelDownSample` does:
- *  the grid starts half a voxel below the minimum of the points (origin = min − leaf/2 per axis, computed in double),
- *  a point falls in voxel floor((p − origin) / leaf), and x, y, z are averaged in double. Other fields (intensity,
- *  colour, normals ...) are averaged as pcl::CentroidPoint averages them. pcl::VoxelGrid instead aligns its grid at
- *  multiples of the leaf size, so the two disagree on which points share a voxel.
- *
- *  Output order: voxels in the order of their first point (Open3D's order is a hash map's, i.e. unspecified).
- *  Points with a non-finite coordinate are skipped and do not move the grid. With setIndices only those points
- *  count, including for the grid origin.
+/** Replaces the points of every occupied voxel by their mean, as Open3D's `PointCloud::VoxelDownSample` does
+ *  (voxelDownsample() gives the grid, the order and the precision). Other fields (intensity, colour, normals ...)
+ *  are averaged as pcl::CentroidPoint averages them. Points with a non-finite coordinate are skipped and do not move
+ *  the grid. With setIndices only those points count, including for the grid origin.
  *
  *  \code
  *  pcl_hfl::VoxelDownsample<pcl::PointXYZ> voxels;
@@ -25,7 +23,7 @@ namespace pcl_hfl {
  *  \endcode
  *
  *  Bad input (leaf size <= 0, or a cloud so large for the leaf that voxel indices overflow 32 bits, which Open3D
- *  refuses too): PCL_ERROR and an empty output. */
+ *  refuses too): PCL_ERROR and an empty output, as PCL's filters do; voxelDownsample() throws instead. */
 template <typename PointT>
 class VoxelDownsample : public pcl::Filter<PointT> {
   using PointCloud = typename pcl::Filter<PointT>::PointCloud;

@@ -1,11 +1,13 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-#include <cmath>
+#include <cstdint>
+#include <vector>
 
-#include <pcl/common/point_tests.h>
 #include <pcl/console/print.h>
 
+#include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/filters/pointnetvlad_normalization.h>
+#include <pcl_hfl/filters/pointnetvlad_normalization_core.h>
 
 namespace pcl_hfl {
 
@@ -16,42 +18,37 @@ void PointNetVladNormalization<PointT>::applyFilter(PointCloud& output) {
   if (extract_removed_indices_) removed_indices_->clear();
   centroid_.setZero();
   scale_ = 1.0;
-  const auto xyz = [](const PointT& p) { return Eigen::Vector3d(p.x, p.y, p.z); };
-  std::size_t n = 0;
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  for (const auto i : *indices_)
-    if (pcl::isXYZFinite((*input_)[i])) {
-      sum += xyz((*input_)[i]);
-      ++n;
-    }
-  if (n == 0) {
-    PCL_ERROR("[pcl_hfl::%s::applyFilter] No finite point selected.\n", filter_name_.c_str());
+  // Every selected point, non-finite ones included: the core skips those and names the rows it keeps.
+  PointMatrix xyz(static_cast<Eigen::Index>(indices_->size()), 3);
+  for (std::size_t pos = 0; pos < indices_->size(); ++pos) {
+    const PointT& p = (*input_)[(*indices_)[pos]];
+    xyz.row(static_cast<Eigen::Index>(pos)) << p.x, p.y, p.z;
+  }
+  PointNetVladTransform transform;
+  std::vector<Eigen::Index> kept;
+  PointMatrix normalized;
+  try {
+    normalized = normalizePointNetVlad(xyz, &transform, &kept);
+  } catch (const InvalidInputError& e) {
+    PCL_ERROR("[pcl_hfl::%s::applyFilter] %s\n", filter_name_.c_str(), e.what());
     return;
   }
-  const Eigen::Vector3d centroid = sum / static_cast<double>(n);
-  double distance = 0.0;
-  for (const auto i : *indices_)
-    if (pcl::isXYZFinite((*input_)[i])) distance += (xyz((*input_)[i]) - centroid).norm();
-  distance /= static_cast<double>(n);
-  if (!(distance > 0.0)) {
-    PCL_ERROR("[pcl_hfl::%s::applyFilter] All points coincide: no scale.\n", filter_name_.c_str());
-    return;
-  }
-  centroid_ = centroid;
-  scale_ = 0.5 / distance;
-  output.reserve(n);
-  for (const auto i : *indices_) {
-    const PointT& p = (*input_)[i];
-    const Eigen::Vector3d q = scale_ * (xyz(p) - centroid_);
-    if (!pcl::isXYZFinite(p) || q.cwiseAbs().maxCoeff() > 1.0) {
-      if (extract_removed_indices_) removed_indices_->push_back(i);
-      continue;
+  centroid_ = transform.centroid;
+  scale_ = transform.scale;
+  output.resize(kept.size());
+  std::size_t next = 0;  // kept rows are ascending: one pass sorts every selected point into kept or removed
+  for (std::size_t pos = 0; pos < indices_->size(); ++pos) {
+    const auto index = (*indices_)[pos];
+    if (next < kept.size() && kept[next] == static_cast<Eigen::Index>(pos)) {
+      PointT& out = output[next];
+      out = (*input_)[index];
+      const auto row = static_cast<Eigen::Index>(next++);
+      out.x = normalized(row, 0);
+      out.y = normalized(row, 1);
+      out.z = normalized(row, 2);
+    } else if (extract_removed_indices_) {
+      removed_indices_->push_back(index);
     }
-    PointT out = p;
-    out.x = static_cast<float>(q.x());
-    out.y = static_cast<float>(q.y());
-    out.z = static_cast<float>(q.z());
-    output.push_back(out);
   }
   output.width = static_cast<std::uint32_t>(output.size());
   output.height = 1;

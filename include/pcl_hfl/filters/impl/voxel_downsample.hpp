@@ -1,16 +1,14 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-#include <cmath>
 #include <cstdint>
-#include <limits>
-#include <unordered_map>
 #include <vector>
 
 #include <pcl/common/centroid.h>
-#include <pcl/common/point_tests.h>
 #include <pcl/console/print.h>
 
+#include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/filters/voxel_downsample.h>
+#include <pcl_hfl/filters/voxel_downsample_core.h>
 
 namespace pcl_hfl {
 
@@ -18,74 +16,31 @@ template <typename PointT>
 void VoxelDownsample<PointT>::applyFilter(PointCloud& output) {
   output.clear();
   output.is_dense = true;
-  if (!(leaf_size_ > 0.0) || !std::isfinite(leaf_size_)) {
-    PCL_ERROR("[pcl_hfl::%s::applyFilter] The leaf size must be positive (got %g).\n", filter_name_.c_str(), leaf_size_);
+  // Every selected point, non-finite ones included: the core skips those and says where each other point went.
+  PointMatrix xyz(static_cast<Eigen::Index>(indices_->size()), 3);
+  for (std::size_t pos = 0; pos < indices_->size(); ++pos) {
+    const PointT& p = (*input_)[(*indices_)[pos]];
+    xyz.row(static_cast<Eigen::Index>(pos)) << p.x, p.y, p.z;
+  }
+  std::vector<std::int64_t> voxel_of;
+  PointMatrix means;
+  try {
+    means = voxelDownsample(xyz, leaf_size_, &voxel_of);
+  } catch (const InvalidInputError& e) {
+    PCL_ERROR("[pcl_hfl::%s::applyFilter] %s\n", filter_name_.c_str(), e.what());
     return;
   }
-  double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
-                  std::numeric_limits<double>::infinity()};
-  double hi[3] = {-lo[0], -lo[1], -lo[2]};
-  for (const auto i : *indices_) {
-    const PointT& p = (*input_)[i];
-    if (!pcl::isXYZFinite(p)) continue;
-    const double c[3] = {p.x, p.y, p.z};
-    for (int a = 0; a < 3; ++a) {
-      lo[a] = std::min(lo[a], c[a]);
-      hi[a] = std::max(hi[a], c[a]);
-    }
-  }
-  if (!(lo[0] <= hi[0])) return;  // no finite point
-  double origin[3];
-  for (int a = 0; a < 3; ++a) {
-    origin[a] = lo[a] - 0.5 * leaf_size_;
-    // Open3D's own overflow check: the grid's extent in voxels must fit an int.
-    if ((hi[a] + 0.5 * leaf_size_ - origin[a]) > leaf_size_ * std::numeric_limits<std::int32_t>::max()) {
-      PCL_ERROR("[pcl_hfl::%s::applyFilter] Leaf size %g is too small for the cloud's extent.\n",
-                filter_name_.c_str(), leaf_size_);
-      return;
-    }
-  }
-
-  struct Voxel {
-    double sum[3] = {0.0, 0.0, 0.0};
-    std::size_t count = 0;
-    pcl::CentroidPoint<PointT> fields;
-  };
-  std::vector<Voxel> voxels;
-  // Voxel indices are >= 0 (the grid starts below the minimum) and fit 32 bits: (x, y) share one word.
-  struct Key {
-    std::int64_t a, b;
-    bool operator==(const Key& o) const { return a == o.a && b == o.b; }
-  };
-  struct KeyHash {
-    std::size_t operator()(const Key& k) const {
-      return static_cast<std::size_t>(k.a * 0x9E3779B97F4A7C15ULL ^ (k.b + 0x632BE59BD9B4E019ULL + (k.a << 6)));
-    }
-  };
-  std::unordered_map<Key, std::size_t, KeyHash> slot;
-  slot.reserve(indices_->size() / 4 + 16);
-  for (const auto i : *indices_) {
-    const PointT& p = (*input_)[i];
-    if (!pcl::isXYZFinite(p)) continue;
-    const double c[3] = {p.x, p.y, p.z};
-    std::int64_t v[3];
-    for (int a = 0; a < 3; ++a) v[a] = static_cast<std::int64_t>(std::floor((c[a] - origin[a]) / leaf_size_));
-    const Key key{(v[0] << 32) | (v[1] & 0xffffffffLL), v[2]};
-    const auto it = slot.emplace(key, voxels.size());
-    if (it.second) voxels.emplace_back();
-    Voxel& voxel = voxels[it.first->second];
-    for (int a = 0; a < 3; ++a) voxel.sum[a] += c[a];
-    ++voxel.count;
-    voxel.fields.add(p);
-  }
-  output.resize(voxels.size());
-  for (std::size_t k = 0; k < voxels.size(); ++k) {
+  std::vector<pcl::CentroidPoint<PointT>> fields(static_cast<std::size_t>(means.rows()));
+  for (std::size_t pos = 0; pos < voxel_of.size(); ++pos)
+    if (voxel_of[pos] >= 0) fields[static_cast<std::size_t>(voxel_of[pos])].add((*input_)[(*indices_)[pos]]);
+  output.resize(fields.size());
+  for (std::size_t k = 0; k < fields.size(); ++k) {
     PointT& out = output[k];
-    voxels[k].fields.get(out);
-    const double n = static_cast<double>(voxels[k].count);
-    out.x = static_cast<float>(voxels[k].sum[0] / n);
-    out.y = static_cast<float>(voxels[k].sum[1] / n);
-    out.z = static_cast<float>(voxels[k].sum[2] / n);
+    fields[k].get(out);
+    const auto row = static_cast<Eigen::Index>(k);
+    out.x = means(row, 0);
+    out.y = means(row, 1);
+    out.z = means(row, 2);
   }
   output.width = static_cast<std::uint32_t>(output.size());
   output.height = 1;
