@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <exception>
 #include <filesystem>
@@ -12,13 +13,12 @@
 #include <memory>
 #include <mutex>
 #include <unordered_map>
-
-#include <pcl/point_types.h>
+#include <vector>
 
 #include <pcl_hfl/exceptions.h>
-#include <pcl_hfl/filters/cloth_simulation_filter.h>
-#include <pcl_hfl/filters/pointnetvlad_normalization.h>
-#include <pcl_hfl/filters/voxel_downsample.h>
+#include <pcl_hfl/filters/cloth_simulation.h>
+#include <pcl_hfl/filters/pointnetvlad_normalization_core.h>
+#include <pcl_hfl/filters/voxel_downsample_core.h>
 #include <pcl_hfl/io/pcd_reader.h>
 #include <pcl_hfl/io/pcd_writer.h>
 #include <pcl_hfl/threading.h>
@@ -28,7 +28,6 @@ namespace datasets {
 namespace {
 
 namespace fs = std::filesystem;
-using Cloud = pcl::PointCloud<pcl::PointXYZ>;
 
 // Tiles are bucketed into square cells of this size, so a submap visits only the cells under its disc.
 constexpr double kTileCell = 10.0;
@@ -235,42 +234,69 @@ PointMatrix processSubmap(const PointMatrix& local, const SubmapProcessing& p, S
   if (!(p.radius > 0.0)) throw InvalidInputError("the submap radius must be positive");
   if (p.voxel_size < 0.0) throw InvalidInputError("the voxel size must be >= 0");
   const double r2 = p.radius * p.radius;
-  Cloud::Ptr cloud(new Cloud);
+  const auto finite = [](const PointMatrix& m, Eigen::Index i) {
+    return std::isfinite(m(i, 0)) && std::isfinite(m(i, 1)) && std::isfinite(m(i, 2));
+  };
+  // The crop keeps a row whose z alone is not finite: it counts until a filter skips it (and goes at the end).
+  std::vector<Eigen::Index> inside;
   for (Eigen::Index i = 0; i < local.rows(); ++i)
     if (static_cast<double>(local(i, 0)) * local(i, 0) + static_cast<double>(local(i, 1)) * local(i, 1) <= r2)
-      cloud->push_back(pcl::PointXYZ(local(i, 0), local(i, 1), local(i, 2)));
+      inside.push_back(i);
   *status = SubmapStatus::kEmpty;
-  if (cloud->empty()) return PointMatrix();
+  if (inside.empty()) return PointMatrix();
+  PointMatrix cloud;
   if (p.remove_ground) {
-    ClothSimulationFilter<pcl::PointXYZ> csf;
-    csf.setParams(p.csf);
+    std::vector<Eigen::Index> rows;
+    std::vector<double> xyz;
+    rows.reserve(inside.size());
+    xyz.reserve(3 * inside.size());
+    for (const Eigen::Index i : inside)
+      if (finite(local, i)) {
+        rows.push_back(i);
+        xyz.insert(xyz.end(), {local(i, 0), local(i, 1), local(i, 2)});
+      }
+    std::vector<std::uint8_t> ground(rows.size(), 1);
+    ClothSimulation csf(p.csf);
     csf.setNumberOfThreads(1);  // submaps run in parallel; CSF itself stays on one thread
-    csf.setInputCloud(cloud);
-    Cloud::Ptr objects(new Cloud);
-    csf.filter(*objects);
-    cloud = objects;
+    try {
+      if (!rows.empty()) csf.classify(xyz.data(), rows.size(), ground.data());
+    } catch (const InvalidInputError&) {
+      // Parameters CSF refuses (or a cloth grid too large to index) leave no point, so the count drops the submap.
+      ground.assign(ground.size(), 1);
+    }
+    cloud.resize(static_cast<Eigen::Index>(std::count(ground.begin(), ground.end(), 0)), 3);
+    Eigen::Index k = 0;
+    for (std::size_t j = 0; j < rows.size(); ++j)
+      if (ground[j] == 0) cloud.row(k++) = local.row(rows[j]);
+  } else {
+    cloud.resize(static_cast<Eigen::Index>(inside.size()), 3);
+    for (std::size_t j = 0; j < inside.size(); ++j) cloud.row(static_cast<Eigen::Index>(j)) = local.row(inside[j]);
   }
   *status = SubmapStatus::kTooFewAfterGround;
-  if (cloud->size() < p.min_points) return PointMatrix();
+  if (static_cast<std::size_t>(cloud.rows()) < p.min_points) return PointMatrix();
+  // A leaf too small for the extent, or points with no scale, leave no point: the count drops the submap.
   if (p.voxel_size > 0.0) {
-    VoxelDownsample<pcl::PointXYZ> voxels;
-    voxels.setLeafSize(p.voxel_size);
-    voxels.setInputCloud(cloud);
-    Cloud::Ptr down(new Cloud);
-    voxels.filter(*down);
-    cloud = down;
+    try {
+      cloud = voxelDownsample(cloud, p.voxel_size);
+    } catch (const InvalidInputError&) {
+      cloud.resize(0, 3);
+    }
   }
   if (p.pointnetvlad_normalise) {
-    PointNetVladNormalization<pcl::PointXYZ> normalise;
-    normalise.setInputCloud(cloud);
-    Cloud::Ptr normalised(new Cloud);
-    normalise.filter(*normalised);
-    cloud = normalised;
+    try {
+      cloud = normalizePointNetVlad(cloud);
+    } catch (const InvalidInputError&) {
+      cloud.resize(0, 3);
+    }
   }
   *status = SubmapStatus::kTooFewAfterVoxels;
-  if (cloud->size() < p.min_points) return PointMatrix();
+  if (static_cast<std::size_t>(cloud.rows()) < p.min_points) return PointMatrix();
   *status = SubmapStatus::kWritten;
-  return toPointMatrix(*cloud);
+  Eigen::Index k = 0;  // without any filter, the rows whose z alone is not finite are still here
+  for (Eigen::Index i = 0; i < cloud.rows(); ++i)
+    if (finite(cloud, i)) cloud.row(k++) = cloud.row(i);
+  cloud.conservativeResize(k, 3);
+  return cloud;
 }
 
 SubmapReport SubmapGenerator::generateGround(const Sequence& seq, const GroundSampling& s) {
