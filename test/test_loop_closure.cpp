@@ -3,6 +3,7 @@
 // the true relative pose, nothing closes within the travel gap, time alone works without poses; the closure files
 // (TSV, g2o, picture) read back; bad keyframes are refused.
 #include <cmath>
+#include <limits>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -259,4 +260,29 @@ TEST(LoopClosureDetector, BadKeyframesAreRefused) {
   t.time = 4.0;
   EXPECT_THROW(by_time.add(d.descriptors[1], d.scans[1], t), pcl_hfl::InvalidInputError);
   EXPECT_EQ(detector.size(), 1u);
+}
+
+// Poses that disagree with the registration by far more than odometry drifts (here: the revisits' poses moved
+// 20 m away) refuse the closure; without the check it is taken.
+TEST(LoopClosureDetector, ClosuresFarFromThePosesAreRefused) {
+  const Drive& d = drive();
+  const auto closuresOf = [&](const LoopClosureDetector::Options& o) {
+    LoopClosureDetector detector(256, o);
+    for (std::size_t k = 0; k < d.poses.size(); ++k) {
+      LoopClosureDetector::Keyframe kf;
+      kf.pose = d.poses[k];
+      if (k >= d.first_revisit) kf.pose->translation().x() += 20.0;
+      kf.time = 2.0 * static_cast<double>(k);
+      detector.add(d.descriptors[k], d.scans[k], kf);
+    }
+    std::size_t revisits = 0;
+    for (const pcl_hfl::LoopClosure& c : detector.getClosures()) revisits += c.query >= d.first_revisit;
+    return revisits;
+  };
+  LoopClosureDetector::Options strict;
+  strict.max_drift = 0.05;  // 6 m + 3 m over the block's 120 m
+  EXPECT_EQ(closuresOf(strict), 0u);
+  LoopClosureDetector::Options off;
+  off.max_drift = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(closuresOf(off), 5u);
 }

@@ -59,6 +59,10 @@ int run(int argc, char** argv) {
        "seconds between them (default: 0 with poses, 30 without)")
       ("candidates", po::value(&o.candidates)->default_value(o.candidates),
        "nearest eligible keyframes (by descriptor) verified per keyframe")
+      ("max-drift", po::value(&o.max_drift)->default_value(o.max_drift),
+       "a closure's registered position may differ from the poses' by this fraction of the travel between its "
+       "keyframes (+ --drift-floor m)")
+      ("drift-floor", po::value(&o.drift_floor)->default_value(o.drift_floor), "m, see --max-drift")
       ("max-distance", po::value(&o.max_distance), "descriptor distance beyond which nothing is verified")
       ("min-fitness", po::value(&o.verification.min_fitness)->default_value(o.verification.min_fitness),
        "inlier fraction a verified closure needs")

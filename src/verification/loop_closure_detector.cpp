@@ -15,6 +15,8 @@ LoopClosureDetector::LoopClosureDetector(int descriptor_size, const Options& opt
   if (options.candidates < 1) throw InvalidInputError("LoopClosureDetector: candidates must be >= 1");
   if (!(options.min_travel >= 0.0) || !(options.min_time_gap >= 0.0))
     throw InvalidInputError("LoopClosureDetector: the minimum travel and time gap must be >= 0");
+  if (!(options.max_drift >= 0.0) || !(options.drift_floor >= 0.0))
+    throw InvalidInputError("LoopClosureDetector: the drift allowance must be >= 0");
   if (!(options.max_distance > 0.0f)) throw InvalidInputError("LoopClosureDetector: max_distance must be > 0");
 }
 
@@ -78,15 +80,22 @@ std::optional<LoopClosure> LoopClosureDetector::add(const std::vector<float>& de
   std::vector<MatchVerifier::Candidate> candidates;
   for (std::size_t c = 0; c < keep; ++c)
     candidates.push_back({nearest[c].second, nearest[c].first, keyframes_[nearest[c].second].cloud});
-  const std::vector<MatchVerifier::VerifiedMatch> ranked = verifier_.rerank(*cloud, candidates);
-  if (!ranked.front().verification.verified) return std::nullopt;
-  LoopClosure closure;
-  closure.query = i;
-  closure.match = ranked.front().id;
-  closure.distance = ranked.front().distance;
-  closure.verification = ranked.front().verification;
-  closures_.push_back(closure);
-  return closure;
+  for (const MatchVerifier::VerifiedMatch& m : verifier_.rerank(*cloud, candidates)) {
+    if (!m.verification.verified) break;  // verified ones come first
+    if (keyframe.pose) {
+      const Eigen::Vector3d by_poses = (keyframes_[m.id].keyframe.pose->inverse() * *keyframe.pose).translation();
+      const double drift = (m.verification.candidate_T_query.topRightCorner<3, 1>() - by_poses).norm();
+      if (drift > options_.max_drift * (travel_[i] - travel_[m.id]) + options_.drift_floor) continue;
+    }
+    LoopClosure closure;
+    closure.query = i;
+    closure.match = m.id;
+    closure.distance = m.distance;
+    closure.verification = m.verification;
+    closures_.push_back(closure);
+    return closure;
+  }
+  return std::nullopt;
 }
 
 std::pair<double, double> poseError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {

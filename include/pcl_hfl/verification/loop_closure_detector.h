@@ -42,6 +42,11 @@ class LoopClosureDetector {
     double min_time_gap = 0.0;
     /** Nearest eligible keyframes by descriptor that are verified (the registration is the costly part). */
     int candidates = 2;
+    /** With poses: a closure's registered relative position may differ from the poses' by at most this fraction of
+     *  the travel between its keyframes plus drift_floor metres (odometry drifts by a few percent of the distance;
+     *  a straight road that registers metres off is not a loop). Infinity: no check. */
+    double max_drift = 0.1;
+    double drift_floor = 3.0;
     /** Candidates farther than this in descriptor space are not verified. */
     float max_distance = std::numeric_limits<float>::infinity();
     MatchVerifier::Options verification;
