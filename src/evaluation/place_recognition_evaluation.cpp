@@ -380,38 +380,25 @@ void writeMatchMap(const std::string& path, const EvaluationReport& report, cons
   visualization::PlotSeries wrong{"top match wrong", Rgb{214, 39, 40}, {}, false, false, true, true};
   visualization::PlotSeries query_right{"", Rgb{44, 160, 44}, {}, true, false, false, false, 2};
   visualization::PlotSeries query_wrong{"", Rgb{214, 39, 40}, {}, true, false, false, false, 2};
-  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
-  auto extend = [&](const PositionRecord* r) {
-    x0 = std::min(x0, r->position.x);
-    x1 = std::max(x1, r->position.x);
-    y0 = std::min(y0, r->position.y);
-    y1 = std::max(y1, r->position.y);
-  };
+
   for (std::size_t i = 0; i < database.size(); ++i)
     if (const auto* r = position(database, i); r && (drawn_runs.empty() || drawn_runs.count(r->run))) {
       db.points.push_back({r->position.x, r->position.y});
-      extend(r);
     }
   for (const auto& o : report.outcomes) {
     if (!o.evaluated || o.top_match == SIZE_MAX) continue;  // queries without a true place say nothing here
     const auto* q = position(queries, o.query);
     const auto* m = position(database, o.top_match);
     if (!q || !m) continue;
-    extend(q);
     auto& line = o.correct ? right : wrong;
     line.points.push_back({q->position.x, q->position.y});
     line.points.push_back({m->position.x, m->position.y});
     (o.correct ? query_right : query_wrong).points.push_back({q->position.x, q->position.y});
   }
-  if (x0 > x1) throw InvalidInputError("map picture: no positions to draw");
-  const double margin = 0.05 * std::max({x1 - x0, y1 - y0, 1.0});
-  visualization::PlotSpec plot;
-  plot.title = title.empty() ? "TOP MATCHES" : title;
-  plot.width = plot.height = 900;
-  plot.equal_aspect = true;
-  const double tick = visualization::niceTick(0.0, std::max(x1 - x0, y1 - y0) + 2 * margin, 6);
-  plot.x = {"X (M)", x0 - margin, x1 + margin, tick, tick < 1 ? 1 : 0};
-  plot.y = {"Y (M)", y0 - margin, y1 + margin, tick, tick < 1 ? 1 : 0};
+  std::vector<std::pair<double, double>> extent = db.points;
+  extent.insert(extent.end(), query_right.points.begin(), query_right.points.end());
+  extent.insert(extent.end(), query_wrong.points.begin(), query_wrong.points.end());
+  visualization::PlotSpec plot = visualization::mapPlot(title.empty() ? "TOP MATCHES" : title, extent);
   plot.series = {db, right, wrong, query_right, query_wrong};
   io::writeFileAtomically(path, visualization::renderPlot(plot));
 }

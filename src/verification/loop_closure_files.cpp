@@ -91,27 +91,13 @@ void writeLoopClosureMap(const std::string& path, const std::vector<LoopClosure>
   PlotSeries right{"closure, pose right", Rgb{44, 160, 44}, {}, false, false, true, true};
   PlotSeries wrong{"closure, pose wrong", Rgb{214, 39, 40}, {}, false, false, true, true};
   PlotSeries unscored{"closure", Rgb{31, 119, 180}, {}, false, false, true, true};
-  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
-  for (const auto& p : poses) {
-    trajectory.points.push_back({p.translation().x(), p.translation().y()});
-    x0 = std::min(x0, p.translation().x());
-    x1 = std::max(x1, p.translation().x());
-    y0 = std::min(y0, p.translation().y());
-    y1 = std::max(y1, p.translation().y());
-  }
+  for (const auto& p : poses) trajectory.points.push_back({p.translation().x(), p.translation().y()});
   for (std::size_t c = 0; c < closures.size(); ++c) {
     PlotSeries& s = correct.empty() ? unscored : correct[c] ? right : wrong;
     for (const std::size_t k : {closures[c].query, closures[c].match})
       s.points.push_back({poses[k].translation().x(), poses[k].translation().y()});
   }
-  const double margin = 0.05 * std::max({x1 - x0, y1 - y0, 1.0});
-  visualization::PlotSpec plot;
-  plot.title = title.empty() ? "LOOP CLOSURES" : title;
-  plot.width = plot.height = 900;
-  plot.equal_aspect = true;
-  const double tick = visualization::niceTick(0.0, std::max(x1 - x0, y1 - y0) + 2 * margin, 6);
-  plot.x = {"X (M)", x0 - margin, x1 + margin, tick, tick < 1 ? 1 : 0};
-  plot.y = {"Y (M)", y0 - margin, y1 + margin, tick, tick < 1 ? 1 : 0};
+  visualization::PlotSpec plot = visualization::mapPlot(title.empty() ? "LOOP CLOSURES" : title, trajectory.points);
   plot.series = {trajectory};
   for (PlotSeries* s : {&right, &wrong, &unscored})
     if (!s->points.empty()) plot.series.push_back(*s);

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include <pcl_hfl/exceptions.h>
+
 namespace pcl_hfl {
 namespace visualization {
 
@@ -120,6 +122,26 @@ std::string renderPlot(const PlotSpec& spec) {
     cv.text(lx + 40, ly, series.label.substr(0, max_chars), black);
   }
   return cv.encodePng();
+}
+
+PlotSpec mapPlot(const std::string& title, const std::vector<std::pair<double, double>>& xy) {
+  if (xy.empty()) throw InvalidInputError("map picture: no positions to draw");
+  double x0 = xy[0].first, x1 = x0, y0 = xy[0].second, y1 = y0;
+  for (const auto& [x, y] : xy) {
+    x0 = std::min(x0, x);
+    x1 = std::max(x1, x);
+    y0 = std::min(y0, y);
+    y1 = std::max(y1, y);
+  }
+  const double margin = 0.05 * std::max({x1 - x0, y1 - y0, 1.0});
+  PlotSpec plot;
+  plot.title = title;
+  plot.width = plot.height = 900;
+  plot.equal_aspect = true;
+  const double tick = niceTick(0.0, std::max(x1 - x0, y1 - y0) + 2 * margin, 6);
+  plot.x = {"X (M)", x0 - margin, x1 + margin, tick, tick < 1 ? 1 : 0};
+  plot.y = {"Y (M)", y0 - margin, y1 + margin, tick, tick < 1 ? 1 : 0};
+  return plot;
 }
 
 }  // namespace visualization

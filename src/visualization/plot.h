@@ -49,5 +49,9 @@ std::string renderPlot(const PlotSpec& spec);
 /** A tick spacing giving about \p ticks labelled ticks over [min, max] (1, 2 or 5 times a power of ten). */
 double niceTick(double min, double max, int ticks = 5);
 
+/** A bird's-eye map chart (900 x 900, equal aspect, metres) over the points \p xy with a 5 % margin: the frame of
+ *  the match maps and the loop-closure map; the caller adds the series. \throws InvalidInputError when empty. */
+PlotSpec mapPlot(const std::string& title, const std::vector<std::pair<double, double>>& xy);
+
 }  // namespace visualization
 }  // namespace pcl_hfl
