@@ -1,8 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The shipped default model (models/default.cfg + default.pth) through the tools, as a user without model flags
 // gets it: its preprocessing recorded, turned clouds described alike, and on the real HKU loop (../shared/data) the
-// bar the model card promises: above Scan Context (AR@1 0.60, AR@5 0.88) as recorded and with turned queries.
+// bar the model card promises: above Scan Context (AR@1 0.60, AR@5 0.88) and above random weights, as recorded and
+// with turned queries.
 #include <cstdlib>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -51,33 +53,60 @@ TEST(DefaultModel, IsShippedAndDescribesTurnedCloudsAlike) {
   EXPECT_GT(dot, 0.9999);
 }
 
-TEST(DefaultModel, BeatsScanContextOnTheRealHkuLoop) {
-  PCL_HFL_REQUIRE_SHARED("data/hku_livox_loop1");
-  if (!pcl_hfl_test::pathExists(kBin + "/pcl_hfl_eval")) GTEST_SKIP() << "the tools are not built";
+struct HkuScores {
+  double ar1 = -1, ar5 = -1, mrr = -1;
+  int n = 0;
+};
+
+/** eval_real_sequences.sh --only hku with \p model_args: the rows hku and hku_rotated. */
+std::map<std::string, HkuScores> hkuScores(const std::string& model_args) {
   int rc = -1;
   const std::string out = pcl_hfl_test::runCommand(
       defaultModelRun(kSource + "/share/scripts/eval_real_sequences.sh --bin " + quote(kBin) +
-                      " --only hku -- --threads 2 2>&1"),
+                      " --only hku -- --threads 2 " + model_args + " 2>&1"),
       &rc);
-  ASSERT_EQ(rc, 0) << out;
+  EXPECT_EQ(rc, 0) << out;
   // Rows: label AR@1 AR@5 AR@1% MRR n (models/README.md: the protocol and the figures).
+  std::map<std::string, HkuScores> scores;
   std::istringstream in(out);
-  double recorded_ar1 = -1, turned_ar1 = -1;
   for (std::string line; std::getline(in, line);) {
     std::istringstream row(line);
     std::string label;
-    double ar1 = 0, ar5 = 0, ar1pc = 0, mrr = 0;
-    int n = 0;
-    if (!(row >> label >> ar1 >> ar5 >> ar1pc >> mrr >> n) || (label != "hku" && label != "hku_rotated")) continue;
-    SCOPED_TRACE(line);
-    EXPECT_EQ(n, 52);
-    EXPECT_GT(ar1, 60.0);  // Scan Context: recall@1 0.60, recall@5 0.88 (the default-model issue)
-    EXPECT_GT(ar5, 88.0);
-    (label == "hku" ? recorded_ar1 : turned_ar1) = ar1;
+    HkuScores s;
+    double ar1pc = 0;
+    if ((row >> label >> s.ar1 >> s.ar5 >> ar1pc >> s.mrr >> s.n) && (label == "hku" || label == "hku_rotated"))
+      scores[label] = s;
   }
-  ASSERT_GE(recorded_ar1, 0) << out;
-  ASSERT_GE(turned_ar1, 0) << out;
-  EXPECT_NEAR(turned_ar1, recorded_ar1, 4.0);  // yaw alignment: a turned query scores as recorded (one query: 1.9)
+  EXPECT_EQ(scores.size(), 2u) << out;
+  return scores;
+}
+
+// The bars sit between the shipped model (AR@1 75.0, MRR 84.0 as recorded and turned) and the same network with
+// random weights (seeds 0-17: AR@1 40.4-73.1, MRR 58.0-83.3; seed 15 is the best of them, one query short): a model
+// that passes is above every random network tried, if only just. AR@5 does not tell them apart (random: 84-98).
+// These are the figures of validation data (the model's settings were chosen on this loop): a regression bar, not
+// a test figure.
+bool passesHkuBars(const HkuScores& s) { return s.n == 52 && s.ar1 > 74.0 && s.mrr > 83.5 && s.ar5 > 90.0; }
+
+TEST(DefaultModel, BeatsRandomWeightsAndScanContextOnTheRealHkuLoop) {
+  PCL_HFL_REQUIRE_SHARED("data/hku_livox_loop1");
+  if (!pcl_hfl_test::pathExists(kBin + "/pcl_hfl_eval")) GTEST_SKIP() << "the tools are not built";
+  const auto trained = hkuScores("");
+  for (const auto& [label, s] : trained) {
+    SCOPED_TRACE(label);
+    EXPECT_EQ(s.n, 52);
+    EXPECT_TRUE(passesHkuBars(s)) << "AR@1 " << s.ar1 << " AR@5 " << s.ar5 << " MRR " << s.mrr;
+    EXPECT_GT(s.ar1, 60.0);  // Scan Context: recall@1 0.60, recall@5 0.88
+    EXPECT_GT(s.ar5, 88.0);
+  }
+  ASSERT_EQ(trained.count("hku") + trained.count("hku_rotated"), 2u);
+  // yaw alignment: a turned query scores as recorded (one query: 1.9)
+  EXPECT_NEAR(trained.at("hku_rotated").ar1, trained.at("hku").ar1, 4.0);
+  // The bars can fail: the best random network of 18 seeds does not pass them.
+  for (const auto& [label, s] : hkuScores("--random-weights --seed 15")) {
+    SCOPED_TRACE(label);
+    EXPECT_FALSE(passesHkuBars(s)) << "AR@1 " << s.ar1 << " AR@5 " << s.ar5 << " MRR " << s.mrr;
+  }
 }
 
 TEST(DefaultModel, DemoRunsTheWholeJob) {
