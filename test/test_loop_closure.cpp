@@ -2,6 +2,7 @@
 // LoopClosureDetector on a synthetic drive around a block that comes back to its start: the revisits close with
 // the true relative pose, nothing closes within the travel gap, time alone works without poses; the closure files
 // (TSV, g2o, picture) read back; bad keyframes are refused.
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <fstream>
@@ -13,6 +14,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/verification/loop_closure_detector.h>
@@ -285,4 +287,46 @@ TEST(LoopClosureDetector, ClosuresFarFromThePosesAreRefused) {
   LoopClosureDetector::Options off;
   off.max_drift = std::numeric_limits<double>::infinity();
   EXPECT_EQ(closuresOf(off), 5u);
+}
+
+// pcl_hfl_loops over the drive written as a sequence (default model): the three files, one row per closure it
+// reports, every closure right by pose; bad usage exits 2, a missing sequence 1, each with one line.
+TEST(LoopsTool, WritesTheClosureFilesOfASequence) {
+  const std::string bin = std::string(PCL_HFL_BINARY_DIR) + "/pcl_hfl_loops";
+  if (!pcl_hfl_test::pathExists(bin)) GTEST_SKIP() << bin << " is not built";
+  const Drive& d = drive();
+  const TempDir tmp;
+  pcl_hfl::datasets::SequenceWriter writer(tmp / "seq", pcl_hfl::datasets::SequenceLayout::kSequence);
+  for (std::size_t k = 0; k < d.poses.size(); ++k) writer.add(d.scans[k], d.poses[k], 2.0 * static_cast<double>(k));
+  writer.finish();
+  int rc = -1;
+  const std::string out =
+      pcl_hfl_test::runCommand(bin + " -q --evaluate --threads 2 '" + (tmp / "seq") + "' '" + (tmp / "out") + "' 2>&1", &rc);
+  ASSERT_EQ(rc, 0) << out;
+  const std::size_t at = out.find(" closures over 45 keyframes");
+  ASSERT_NE(at, std::string::npos) << out;
+  const std::size_t reported = std::stoul(out.substr(out.rfind(' ', at - 1) + 1));
+  std::istringstream tsv(pcl_hfl::io::readFile(tmp / "out/closures.tsv"));
+  std::size_t rows = 0;
+  for (std::string line; std::getline(tsv, line);) rows += line.rfind("query\t", 0) != 0;
+  EXPECT_GE(reported, 1u) << out;  // the revisits of the block, at least
+  EXPECT_EQ(rows, reported);
+  EXPECT_NE(out.find("right " + std::to_string(reported) + " of " + std::to_string(reported)), std::string::npos) << out;
+  std::istringstream g2o(pcl_hfl::io::readFile(tmp / "out/closures.g2o"));
+  std::size_t vertices = 0, edges = 0;
+  for (std::string line; std::getline(g2o, line);) {
+    vertices += line.rfind("VERTEX_SE3:QUAT ", 0) == 0;
+    edges += line.rfind("EDGE_SE3:QUAT ", 0) == 0;
+  }
+  EXPECT_EQ(vertices, 45u);
+  EXPECT_EQ(edges, reported);
+  EXPECT_EQ(pcl_hfl_test::decodePng(pcl_hfl::io::readFile(tmp / "out/closures.png")).width, 900);
+
+  std::string err = pcl_hfl_test::runCommand(bin + " '" + (tmp / "seq") + "' 2>&1", &rc);
+  EXPECT_EQ(rc, 2) << err;
+  err = pcl_hfl_test::runCommand(bin + " --candidates 0 '" + (tmp / "seq") + "' '" + (tmp / "o2") + "' 2>&1", &rc);
+  EXPECT_EQ(rc, 2) << err;
+  err = pcl_hfl_test::runCommand(bin + " '" + (tmp / "missing") + "' '" + (tmp / "o3") + "' 2>&1", &rc);
+  EXPECT_EQ(rc, 1) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
 }
