@@ -4,8 +4,8 @@
 // (TSV, g2o, picture) read back; bad keyframes are refused.
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <vector>

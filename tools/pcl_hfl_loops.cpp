@@ -136,8 +136,7 @@ int run(int argc, char** argv) {
                         " keyframes, " + std::to_string(1000.0 * seconds / static_cast<double>(sequence.size())) +
                         " ms per keyframe";
   if (evaluate) {
-    const std::vector<Eigen::Isometry3d> truth = poses;
-    const pcl_hfl::LoopClosureScore s = pcl_hfl::scoreLoopClosures(*detector, truth, score_options);
+    const pcl_hfl::LoopClosureScore s = pcl_hfl::scoreLoopClosures(*detector, poses, score_options);
     correct = s.correct_closures;
     summary += "; right " + std::to_string(s.correct) + " of " + std::to_string(s.closures) + " (precision " +
                std::to_string(s.precision()) + "), revisits found " + std::to_string(s.recalled) + " of " +

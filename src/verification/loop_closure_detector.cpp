@@ -44,11 +44,12 @@ std::optional<LoopClosure> LoopClosureDetector::add(const std::vector<float>& de
     throw InvalidInputError(which + ": poses must be given for every keyframe or for none");
   if (!keyframe.pose && options_.min_time_gap <= 0.0)
     throw InvalidInputError(which + ": without poses a minimum time gap (> 0 s) decides which keyframes may close");
-  if ((options_.min_time_gap > 0.0 || !keyframe.pose) && !std::isfinite(keyframe.time))
+  if (options_.min_time_gap > 0.0 && !std::isfinite(keyframe.time))
     throw InvalidInputError(which + ": no time, and the minimum time gap needs one");
   if (i > 0 && std::isfinite(keyframe.time) && keyframe.time < keyframes_.back().keyframe.time)
     throw InvalidInputError(which + ": its time lies before the previous keyframe's");
-  if (keyframe.pose && !keyframe.pose->matrix().allFinite()) throw InvalidInputError(which + ": the pose is not finite");
+  if (keyframe.pose && !keyframe.pose->matrix().allFinite())
+    throw InvalidInputError(which + ": the pose is not finite");
 
   double travel = 0.0;
   if (i > 0 && keyframe.pose)

@@ -23,13 +23,6 @@ std::string poseFields(const Eigen::Isometry3d& t) {
   return buf;
 }
 
-Eigen::Isometry3d isometry(const Eigen::Matrix4d& m) {
-  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
-  t.linear() = m.topLeftCorner<3, 3>();
-  t.translation() = m.topRightCorner<3, 1>();
-  return t;
-}
-
 void checkIds(const std::vector<LoopClosure>& closures, std::size_t keyframes, const std::string& path) {
   for (const LoopClosure& c : closures)
     if (c.query >= keyframes || c.match >= keyframes)
@@ -47,7 +40,8 @@ void writeLoopClosuresTsv(const std::string& path, const std::vector<LoopClosure
     char buf[128];
     std::snprintf(buf, sizeof buf, "\t%zu\t%zu\t%.9g\t%.6g\t%.6g\t", c.query, c.match, c.distance,
                   c.verification.fitness, c.verification.rmse);
-    out += names[c.query] + "\t" + names[c.match] + buf + poseFields(isometry(c.verification.candidate_T_query)) + "\n";
+    out += names[c.query] + "\t" + names[c.match] + buf +
+           poseFields(Eigen::Isometry3d(c.verification.candidate_T_query)) + "\n";
   }
   writeFileAtomically(path, out);
 }
@@ -65,7 +59,7 @@ void writeLoopClosuresG2o(const std::string& path, const std::vector<LoopClosure
   for (const LoopClosure& c : closures) {
     const Eigen::Matrix<double, 6, 6> info = scale * c.verification.information * scale;
     out += "EDGE_SE3:QUAT " + std::to_string(c.match) + " " + std::to_string(c.query) + "\t" +
-           poseFields(isometry(c.verification.candidate_T_query));
+           poseFields(Eigen::Isometry3d(c.verification.candidate_T_query));
     char buf[32];
     for (int r = 0; r < 6; ++r)
       for (int k = r; k < 6; ++k) {
