@@ -17,6 +17,7 @@ file(GLOB PCL_HFL_FUZZ_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/io/*.
 list(APPEND PCL_HFL_FUZZ_SOURCES
   ${PROJECT_SOURCE_DIR}/src/point_types.cpp ${PROJECT_SOURCE_DIR}/src/threading.cpp ${PROJECT_SOURCE_DIR}/src/data_files.cpp
   ${PROJECT_SOURCE_DIR}/src/datasets/dataset_manifest.cpp ${PROJECT_SOURCE_DIR}/src/datasets/sequence.cpp
+  ${PROJECT_SOURCE_DIR}/src/datasets/map_poses.cpp
   ${PROJECT_SOURCE_DIR}/src/datasets/official_pickles.cpp ${PROJECT_SOURCE_DIR}/src/model/model_config.cpp
   ${PROJECT_SOURCE_DIR}/src/model/state_dict.cpp ${PROJECT_SOURCE_DIR}/src/model/network_structure.cpp
   ${PROJECT_SOURCE_DIR}/src/model/network_weights.cpp ${PROJECT_SOURCE_DIR}/src/filters/preprocessing.cpp
@@ -58,6 +59,8 @@ pcl_hfl_add_fuzzer(positions fuzz_csv.cpp)
 target_compile_definitions(fuzz_positions PRIVATE PCL_HFL_FUZZ_POSITIONS)
 pcl_hfl_add_fuzzer(manifest fuzz_csv.cpp)
 target_compile_definitions(fuzz_manifest PRIVATE PCL_HFL_FUZZ_MANIFEST)
+pcl_hfl_add_fuzzer(pose_files fuzz_csv.cpp)
+target_compile_definitions(fuzz_pose_files PRIVATE PCL_HFL_FUZZ_POSE_FILES)
 pcl_hfl_add_fuzzer(official_pickles fuzz_official_pickles.cpp)
 pcl_hfl_add_fuzzer(model_config fuzz_model_config.cpp)
 pcl_hfl_add_fuzzer(weights fuzz_weights.cpp)

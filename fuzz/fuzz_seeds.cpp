@@ -199,7 +199,7 @@ int main(int argc, char** argv) {
   }
   const fs::path dir = argv[1];
   for (const char* t : {"pcd", "descriptor_file", "index", "torch_archive", "unpickle", "positions", "manifest",
-                        "official_pickles", "model_config", "weights", "ros_messages", "ros2_bag"})
+                        "pose_files", "official_pickles", "model_config", "weights", "ros_messages", "ros2_bag"})
     fs::create_directories(dir / t);
   const auto at = [&](const char* target, const std::string& name) { return (dir / target / name).string(); };
 
@@ -255,6 +255,11 @@ int main(int argc, char** argv) {
   io::writeFileAtomically(at("positions", "plain.csv"), "run1/a.pcd,1.5,2\nrun1/b.pcd,-3,4e2,5\n# comment\n\n");
   io::writeFileAtomically(at("positions", "header.csv"),
                           "name,x,y,z,run,time,location\nq1,8,7,1,r2,10.5,Venman\nq2,9,6,,r2,11,Venman\n");
+  io::writeFileAtomically(at("pose_files", "kitti.txt"), "1 0 0 0 0 1 0 0 0 0 1 0\n0 -1 0 2 1 0 0 3 0 0 1 4\n");
+  io::writeFileAtomically(at("pose_files", "traj.tum"),
+                          "# t tx ty tz qx qy qz qw\n1597042001.25 1 2 3 0 0 0.7071068 0.7071068\n");
+  io::writeFileAtomically(at("pose_files", "poses.csv"), "name,x,y,z,qx,qy,qz,qw\n000000.pcd,1,2,3,0,0,0,1\n");
+  io::writeFileAtomically(at("pose_files", "manifest.csv"), "file,x,y,z,qx,qy,qz,qw\na.pcd,1,2,3,0,0,0,1\n");
   io::writeFileAtomically(at("manifest", "plain.csv"), "scans/000001.pcd,1,2\n/abs/000002.pcd,3,4,5\n");
   io::writeFileAtomically(at("manifest", "header.csv"), "file,x,y,z,run,split\na.pcd,1,2,3,r1,train\nb.pcd,4,5,,r2,val\n");
   std::vector<datasets::EvaluationSet> sets(2);

@@ -16,7 +16,7 @@ CORPUS=${PCL_HFL_FUZZ_CORPUS:-$BUILD/corpus}
 SECONDS_EACH=${1:-60}
 shift || true
 TARGETS=("$@")
-[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(pcd descriptor_file index torch_archive unpickle official_pickles positions manifest model_config weights ros_messages ros2_bag)
+[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(pcd descriptor_file index torch_archive unpickle official_pickles positions manifest pose_files model_config weights ros_messages ros2_bag)
 
 cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
   -DPCL_HFL_BUILD_FUZZERS=ON -DPCL_HFL_BUILD_TESTS=OFF -DPCL_HFL_BUILD_TOOLS=OFF -DPCL_HFL_BUILD_BENCHMARKS=OFF >/dev/null

@@ -113,16 +113,10 @@ std::string uniqueGenerationName() {
 }
 
 std::string positionsCsv(const retrieval::DescriptorIndex& index) {
-  std::ostringstream s;
-  s.precision(17);
-  s << "name,x,y,z\n";
+  std::vector<retrieval::PositionRecord> records;
   for (std::size_t i = 0; i < index.size(); ++i)
-    if (const auto p = index.getPosition(i)) {
-      s << index.getName(i) << ',' << p->x << ',' << p->y << ',';
-      if (p->has_z) s << p->z;
-      s << '\n';
-    }
-  return s.str();
+    if (const auto p = index.getPosition(i)) records.push_back({index.getName(i), *p});
+  return retrieval::positionsCsvText(records);
 }
 
 }  // namespace
@@ -302,6 +296,7 @@ std::vector<PlaceRecognizer::Match> PlaceRecognizer::query(const PointMatrix& po
       match.verification->rmse = v.verification.rmse;
       match.verification->candidate_T_query = v.verification.candidate_T_query;
       match.verification->rank_before = v.rank_before;
+      match.world_T_query = retrieval::worldTQuery(m.index, {v.id, v.distance}, *match.verification);
       out.push_back(std::move(match));
     }
   }

@@ -500,7 +500,11 @@ TEST_F(PipelineTools, QueryVerifyAddsPosesAndDumpWindowsWritesPictures) {
   std::vector<std::string> f;
   std::istringstream cells(first);
   for (std::string c; std::getline(cells, c, '\t');) f.push_back(c);
-  ASSERT_EQ(f.size(), 17u) << first;
+  // The map has no poses: the world_T_query columns (7) are there, empty (getline drops the last empty cell).
+  EXPECT_NE(header.find("\trank_before\tworld_tx\tworld_ty\tworld_tz\tworld_qx\tworld_qy\tworld_qz\tworld_qw"),
+            std::string::npos);
+  ASSERT_EQ(f.size(), 23u) << first;
+  EXPECT_EQ(f[17], "") << first;
   EXPECT_EQ(f[0], f[2]) << "the query's own cloud comes first";
   EXPECT_EQ(f[7], "1") << first;
   EXPECT_LT(std::abs(std::stod(f[10])), 0.05) << first;  // tx

@@ -51,6 +51,15 @@ pcl_hfl::retrieval::Position positionOf(int i) {
   return p;
 }
 
+// A full pose for scene i: positionOf(i), turned about z and tilted, so that its rotation matters.
+Eigen::Isometry3d worldOf(int i) {
+  const pcl_hfl::retrieval::Position p = positionOf(i);
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.translate(Eigen::Vector3d(p.x, p.y, p.z));
+  t.rotate(Eigen::AngleAxisd(0.4 * i + 0.1, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(0.05, Eigen::Vector3d::UnitX()));
+  return t;
+}
+
 // The same place seen from elsewhere: a rigid translation, which the bbox normalization removes.
 pcl_hfl::PointMatrix shifted(const pcl_hfl::PointMatrix& m) {
   pcl_hfl::PointMatrix s = m;
@@ -249,7 +258,8 @@ TEST_F(PlaceRecognizerTest, SavedMapKeepsTheCropOverride) {
 
 TEST_F(PlaceRecognizerTest, VerifyReRanksAndGivesTheRelativePose) {
   // The query is scene 3 seen from 2 m / 1 m away, turned by 30 degrees: verification registers it to scan 3 and
-  // returns the pose that maps the query into scan 3's frame; the map keeps doing so after save/load.
+  // returns the pose that maps the query into scan 3's frame and, as the scans were added with full poses, the
+  // query's pose in the map frame; the map keeps doing so after save/load.
   PlaceRecognizer::Options config = tinyConfig(model_);
   config.verify = true;
   config.verify_k = kScenes;
@@ -257,7 +267,7 @@ TEST_F(PlaceRecognizerTest, VerifyReRanksAndGivesTheRelativePose) {
   std::vector<pcl_hfl::PointMatrix> dense;
   for (int i = 0; i < kScenes; ++i) {
     dense.push_back(syntheticScene(static_cast<unsigned>(i), 8000));
-    r.addScan(dense.back(), positionOf(i));
+    r.addScan(dense.back(), pcl_hfl::retrieval::positionFromPose(worldOf(i)));
   }
   Eigen::Matrix4d scan_T_query = Eigen::Matrix4d::Identity();
   const double yaw = 30.0 * M_PI / 180.0;
@@ -279,6 +289,11 @@ TEST_F(PlaceRecognizerTest, VerifyReRanksAndGivesTheRelativePose) {
     EXPECT_LT((got.topRightCorner<3, 1>() - scan_T_query.topRightCorner<3, 1>()).norm(), 0.5) << got;
     const double yaw_got = std::atan2(got(1, 0), got(0, 0));
     EXPECT_LT(std::abs(yaw_got - yaw) * 180.0 / M_PI, 3.0);
+    // world_T_query is world_T_scan * scan_T_query, with the registration's scan_T_query.
+    ASSERT_TRUE(m[0].world_T_query.has_value());
+    EXPECT_TRUE(m[0].world_T_query->matrix().isApprox(worldOf(3).matrix() * got, 1e-9));
+    const Eigen::Isometry3d want = worldOf(3) * Eigen::Isometry3d(scan_T_query);
+    EXPECT_LT((m[0].world_T_query->translation() - want.translation()).norm(), 0.5);
   };
   check(r);
   EXPECT_FALSE(r.queryDescriptor(r.describe(query), 1).at(0).verification.has_value());

@@ -52,12 +52,6 @@ retrieval::DescriptorIndex randomIndex(std::size_t n, retrieval::SearchMode mode
   return index;
 }
 
-void fixTrailingCrc(std::string& bytes) {
-  const auto crc = static_cast<std::uint32_t>(
-      ::crc32(0, reinterpret_cast<const Bytef*>(bytes.data()), static_cast<uInt>(bytes.size() - 4)));
-  std::memcpy(&bytes[bytes.size() - 4], &crc, 4);
-}
-
 }  // namespace
 
 TEST(DescriptorNames, AreShortUtf8WithoutControlCharacters) {
@@ -126,7 +120,7 @@ TEST(FlannStructures, EveryDamageWithAValidCrcIsAFormatError) {
           bad[at + 8 + std::uniform_int_distribution<std::size_t>(0, length - 1)(rng)] ^=
               static_cast<char>(1 << (trial % 8));
       }
-      fixTrailingCrc(bad);
+      pcl_hfl_test::fixTrailingCrc(bad);
       io::writeFileAtomically(tmp / "bad.hfli", bad);
       try {
         const auto index = retrieval::DescriptorIndex::load(tmp / "bad.hfli");
@@ -149,7 +143,7 @@ TEST(FlannStructures, MustAgreeWithTheIndexParameters) {
   const std::size_t at = bytes.find(trees);
   ASSERT_NE(at, std::string::npos);
   bytes[at + trees.size() - 1] = '5';
-  fixTrailingCrc(bytes);
+  pcl_hfl_test::fixTrailingCrc(bytes);
   io::writeFileAtomically(tmp / "other.hfli", bytes);
   try {
     retrieval::DescriptorIndex::load(tmp / "other.hfli");
@@ -230,7 +224,7 @@ TEST(JsonMetadata, IntegerFieldsHoldIntegersOfTheirType) {
     const auto at = bytes.find(from);
     ASSERT_NE(at, std::string::npos) << from;
     bytes.replace(at, std::strlen(from), to);
-    fixTrailingCrc(bytes);
+    pcl_hfl_test::fixTrailingCrc(bytes);
     io::writeFileAtomically(index_path, bytes);
     expectRefused(index_path, field, [&] { retrieval::DescriptorIndex::load(index_path); });
   }
@@ -272,7 +266,7 @@ TEST(FlannStructures, HeaderTypesOutsideTheirEnumsAreRefused) {
     std::string bad = good;
     const std::int32_t value = 1763730805;
     std::memcpy(&bad[signature + field], &value, sizeof(value));
-    fixTrailingCrc(bad);
+    pcl_hfl_test::fixTrailingCrc(bad);
     io::writeFileAtomically(tmp / "bad.hfli", bad);
     try {
       retrieval::DescriptorIndex::load(tmp / "bad.hfli");

@@ -1,8 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 // Helpers shared by the test suites: where ../shared is, and skipping cleanly without it.
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <stdexcept>
@@ -11,6 +13,7 @@
 #include <sys/wait.h>
 
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 namespace pcl_hfl_test {
 
@@ -48,6 +51,14 @@ class TempDir {
  private:
   std::string path_;
 };
+
+/** Rewrites the trailing CRC-32 of a pcl_hfl file (index, descriptors) so that damage inside it reaches the parser
+ *  instead of the checksum check. */
+inline void fixTrailingCrc(std::string& bytes) {
+  const auto crc = static_cast<std::uint32_t>(
+      ::crc32(0, reinterpret_cast<const Bytef*>(bytes.data()), static_cast<uInt>(bytes.size() - 4)));
+  std::memcpy(&bytes[bytes.size() - 4], &crc, 4);
+}
 
 /** Run a shell command; returns its stdout, and its exit code in *exit_code (-1 if it did not exit normally). */
 inline std::string runCommand(const std::string& cmd, int* exit_code) {

@@ -12,6 +12,7 @@
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
 #include <pcl_hfl/retrieval/descriptor_index.h>
+#include <pcl_hfl/datasets/map_poses.h>
 #include <pcl_hfl/retrieval/positions.h>
 
 #include "tool_common.h"
@@ -22,13 +23,17 @@ using namespace pcl_hfl;
 namespace {
 
 int run(int argc, char** argv) {
-  std::string output, base, positions, info, assume_model;
+  std::string output, base, positions, pose_format = "auto", info, assume_model;
   std::vector<std::string> inputs;
   pcl_hfl_tools::IndexOptions index_opts;
   po::options_description opts(
       "Usage: pcl_hfl_index [options] -o MAP.hfli DESC...\n"
       "Builds an index from .desc files (binary or pcl_hfl PCD), or grows an existing one with --base.\n"
+      "Positions, or full poses for localization (pcl_hfl_query --verify prints world_T_query), come from a\n"
+      "positions CSV (name,x,y[,z][,qx,qy,qz,qw]), a dataset manifest, a KITTI pose file (line i: the entry whose\n"
+      "file stem is i, e.g. scans/000012.pcd) or a TUM trajectory (the entry whose stem is the time).\n"
       "Example: pcl_hfl_index -o map.hfli --positions poses.csv --mode int8 run1.desc run2.desc\n"
+      "         pcl_hfl_index -o map.hfli --positions run1/poses.txt run1.desc   (KITTI poses of run1/scans)\n"
       "         pcl_hfl_index --base map.hfli -o map.hfli run3.desc   (append)\n"
       "         pcl_hfl_index --info map.hfli\n"
       "Options");
@@ -36,7 +41,9 @@ int run(int argc, char** argv) {
       ("help,h", "print this help")
       ("output,o", po::value(&output), "index file to write (atomic; may equal --base)")
       ("base", po::value(&base), "existing index to append the inputs to")
-      ("positions", po::value(&positions), "CSV name,x,y[,z] attached to matching names")
+      ("positions", po::value(&positions), "positions or poses attached to matching names (formats above)")
+      ("pose-format", po::value(&pose_format)->default_value(pose_format),
+       "--positions file: auto | positions | manifest | kitti | tum")
       ("info", po::value(&info), "print a summary of an index and exit")
       ("inputs", po::value(&inputs)->multitoken(), ".desc files");
   opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, true));
@@ -46,16 +53,27 @@ int run(int argc, char** argv) {
   if (!info.empty()) {
     const auto index = retrieval::DescriptorIndex::load(info);
     std::size_t with_pos = 0;
-    for (std::size_t i = 0; i < index.size(); ++i) with_pos += index.getPosition(i).has_value();
+    std::size_t with_pose = 0;
+    for (std::size_t i = 0; i < index.size(); ++i) {
+      const auto p = index.getPosition(i);
+      with_pos += p.has_value();
+      with_pose += p && p->has_orientation;
+    }
     const auto& p = index.getParams();
     std::cout << "descriptors\t" << index.size() << "\ndimension\t" << index.getDescriptorSize() << "\nmodel\t"
               << index.getModel().toString() << "\nmode\t" << retrieval::toString(p.mode) << "\npositions\t"
-              << with_pos << "\ntrees\t" << p.kdtree_trees << "\nbranching\t" << p.kmeans_branching
+              << with_pos << "\nposes\t" << with_pose << "\ntrees\t" << p.kdtree_trees << "\nbranching\t" << p.kmeans_branching
               << "\niterations\t" << p.kmeans_iterations << "\nchecks\t" << p.checks << "\nrerank\t" << p.rerank
               << "\n";
     return pcl_hfl_tools::kExitOk;
   }
   if (output.empty()) throw po::error("--output is required");
+  std::optional<datasets::PoseFileFormat> format;
+  if (pose_format != "auto") try {
+      format = datasets::parsePoseFileFormat(pose_format);
+    } catch (const InvalidInputError& e) {
+      throw po::error(std::string("--pose-format: ") + e.what());
+    }
   if (inputs.empty() && base.empty()) throw po::error("no input .desc files");
   std::vector<std::string> read_only = inputs;  // the base is replaced only when it is the output
   if (!positions.empty()) read_only.push_back(positions);
@@ -78,10 +96,16 @@ int run(int argc, char** argv) {
     pcl_hfl_tools::logInfo("pcl_hfl_index: " + path + ": " + std::to_string(set.size()) + " descriptors");
   }
   if (!positions.empty()) {
-    const auto records = retrieval::readPositionsCsv(positions);
+    if (!format) format = datasets::detectPoseFileFormat(positions);
+    std::vector<std::string> names(index.size());
+    for (std::size_t i = 0; i < index.size(); ++i) names[i] = index.getName(i);
+    const auto records = datasets::readMapPoses(positions, *format, names);
     const std::size_t matched = index.attachPositions(records);
-    pcl_hfl_tools::logInfo("pcl_hfl_index: " + positions + ": " + std::to_string(matched) + " of " +
-                           std::to_string(records.size()) + " positions matched a descriptor name");
+    std::size_t poses = 0;
+    for (const auto& r : records) poses += r.position.has_orientation;
+    pcl_hfl_tools::logInfo("pcl_hfl_index: " + positions + " (" + datasets::toString(*format) + "): " +
+                           std::to_string(matched) + " of " + std::to_string(records.size()) +
+                           (poses ? " poses" : " positions") + " matched a descriptor name");
   }
   const std::filesystem::path out(output);
   io::removeStaleTemporaries(out.parent_path().string(), {out.filename().string()});

@@ -3,6 +3,8 @@
 // index, as TSV (default) or JSON. Links only the core library: raw clouds are described by running
 // pcl_hfl_describe (installed beside this tool), so queries of .desc files never start LibTorch.
 #include <cerrno>
+#include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <algorithm>
 #include <filesystem>
@@ -18,6 +20,8 @@
 
 #include <boost/program_options.hpp>
 
+#include <pcl_hfl/datasets/map_poses.h>
+#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
@@ -84,8 +88,33 @@ io::DescriptorSet describeClouds(const std::vector<std::string>& clouds, const p
   return io::readDescriptorFile(out);
 }
 
+/** The time of each query for a TUM trajectory: line <stem> of `times_file`, or the stem itself. */
+std::vector<double> queryTimes(const std::vector<retrieval::QueryResult>& results, const std::string& times_file) {
+  std::vector<double> table;
+  if (!times_file.empty()) table = datasets::readTimes(times_file);
+  std::vector<double> times;
+  for (const auto& r : results) {
+    const std::string stem = datasets::nameStem(r.query);
+    char* end = nullptr;
+    const double v = std::strtod(stem.c_str(), &end);
+    const bool number = !stem.empty() && end == stem.c_str() + stem.size() && std::isfinite(v);
+    if (!number)
+      throw InvalidInputError("query '" + r.query + "': a TUM line needs a time: name the clouds by time or by "
+                              "frame number with --query-times");
+    if (table.empty()) {
+      times.push_back(v);
+      continue;
+    }
+    if (stem.find_first_not_of("0123456789") != std::string::npos || v >= static_cast<double>(table.size()))
+      throw InvalidInputError("query '" + r.query + "': no line " + stem + " in " + times_file + " (" +
+                              std::to_string(table.size()) + " times)");
+    times.push_back(table[static_cast<std::size_t>(v)]);
+  }
+  return times;
+}
+
 int run(int argc, char** argv) {
-  std::string index_path, format = "tsv", output, list_file, assume_model, submap_root;
+  std::string index_path, format = "tsv", output, list_file, assume_model, submap_root, query_times;
   std::vector<std::string> positional;
   int k = 25, verify_k = 10;
   bool verify = false;
@@ -99,16 +128,23 @@ int run(int argc, char** argv) {
       "pcl_hfl_describe) with the model options, which must give the model the index was built with.\n"
       "Exit status: 0 done, 1 failed input or model mismatch, 2 bad usage.\n"
       "With --verify, the best --verify-k matches are registered to the query (their submaps are the clouds the\n"
-      "names point to, under --submap-root), re-ranked verified first, and get a relative pose (docs/verification.md).\n"
+      "names point to, under --submap-root), re-ranked verified first, and get a relative pose (docs/verification.md)\n"
+      "and, where the index holds the match's full pose (pcl_hfl_index --positions with poses), the query's pose in\n"
+      "the map frame, world_T_query; --format tum writes those as a TUM trajectory (docs/loop_closure.md).\n"
       "Example: pcl_hfl_query -i map.hfli -k 5 --max-distance 0.8 scans.desc > matches.tsv\n"
       "         pcl_hfl_query -i map.hfli --weights w.pth scan.pcd\n"
       "         pcl_hfl_query -i map.hfli -k 1 --verify --submap-root /data/submaps queries.desc\n"
+      "         pcl_hfl_query -i map.hfli --verify --format tum -o localized.tum run2/scans/*.pcd\n"
       "Options");
   opts.add_options()
       ("help,h", "print this help")
       ("index,i", po::value(&index_path), "index file (.hfli) from pcl_hfl_index")
       ("k,k", po::value(&k)->default_value(k), "matches per query")
-      ("format", po::value(&format)->default_value(format), "tsv | json")
+      ("format", po::value(&format)->default_value(format),
+       "tsv | json | tum (with --verify: time tx ty tz qx qy qz qw of each localized query)")
+      ("query-times", po::value(&query_times),
+       "--format tum: times.txt of the queries' sequence (line i: the time of the query whose stem is i); "
+       "otherwise a query's time is its stem (time-named clouds)")
       ("max-distance", po::value(&max_distance), "drop matches with a larger L2 descriptor distance")
       ("output,o", po::value(&output), "write here (atomic) instead of stdout")
       ("list", po::value(&list_file), "read query paths from FILE, one per line ('-' = stdin)")
@@ -124,7 +160,10 @@ int run(int argc, char** argv) {
   po::variables_map vm;
   if (!pcl_hfl_tools::parseCommandLine(argc, argv, opts, vm, "inputs")) return pcl_hfl_tools::kExitOk;
   if (index_path.empty()) throw po::error("--index is required");
-  if (format != "tsv" && format != "json") throw po::error("--format must be tsv or json, not '" + format + "'");
+  if (format != "tsv" && format != "json" && format != "tum")
+    throw po::error("--format must be tsv, json or tum, not '" + format + "'");
+  if (format == "tum" && !verify) throw po::error("--format tum needs --verify (poses come from registration)");
+  if (!query_times.empty() && format != "tum") throw po::error("--query-times goes with --format tum");
   if (k < 1) throw po::error("-k must be >= 1");
   if (verify_k < 1) throw po::error("--verify-k must be >= 1");
   pcl_hfl::MatchVerifier verifier;
@@ -136,7 +175,7 @@ int run(int argc, char** argv) {
   const std::vector<std::string> inputs = pcl_hfl_tools::collectInputs(positional, list_file);
   if (inputs.empty()) throw po::error("no query .desc files");
   std::vector<std::string> read = inputs;
-  read.insert(read.end(), {index_path, list_file});
+  read.insert(read.end(), {index_path, list_file, query_times});
   pcl_hfl_tools::refuseOutputOverInput({output}, read);
   retrieval::DescriptorIndex index = retrieval::DescriptorIndex::load(index_path);
   const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
@@ -185,8 +224,13 @@ int run(int argc, char** argv) {
     });
     verifier_run.verify(results, index, static_cast<std::size_t>(k));
   }
+  std::vector<double> times;
+  if (format == "tum") times = queryTimes(results, query_times);
+  std::size_t localized = 0;
+  for (const auto& r : results) localized += retrieval::localize(index, r).has_value();
   auto write = [&](std::ostream& out) {
     if (format == "json") retrieval::writeMatchesJson(out, index, results);
+    else if (format == "tum") retrieval::writeLocalizationTum(out, index, results, times);
     else retrieval::writeMatchesTsv(out, index, results);
   };
   if (!output.empty()) {
@@ -199,7 +243,8 @@ int run(int argc, char** argv) {
     if (!std::cout) throw IOError("cannot write to stdout");
   }
   pcl_hfl_tools::logInfo("pcl_hfl_query: " + std::to_string(results.size()) + " queries against " +
-                         std::to_string(index.size()) + " descriptors (" + retrieval::toString(params.mode) + ")");
+                         std::to_string(index.size()) + " descriptors (" + retrieval::toString(params.mode) + ")" +
+                         (verify ? ", " + std::to_string(localized) + " localized in the map frame" : ""));
   return pcl_hfl_tools::kExitOk;
 }
 

@@ -67,6 +67,9 @@ class PlaceRecognizer {
     /** With Options::verify: what registration found (the pose maps the query into this scan's frame); empty for
      *  scans without points (addDescriptor) and for queryDescriptor(). */
     std::optional<retrieval::MatchCheck> verification;
+    /** With Options::verify, for a verified match of a scan added with a full pose (retrieval::positionFromPose):
+     *  the query's pose in the map frame, world_T_scan * scan_T_query. Localization against a prior map. */
+    std::optional<Eigen::Isometry3d> world_T_query;
   };
 
   /** Loads the model. \throws ModelError / IOError / FormatError (weights, config), InvalidInputError (config). */
@@ -91,7 +94,8 @@ class PlaceRecognizer {
     return describe(toPointMatrix(cloud));
   }
 
-  /** Adds a scan; returns its id (0, 1, 2, ... in order). An empty name becomes "scan<id>".
+  /** Adds a scan; returns its id (0, 1, 2, ... in order). An empty name becomes "scan<id>". A position with an
+   *  orientation (retrieval::positionFromPose(world_T_scan)) lets verified queries return world_T_query.
    *  \throws InvalidInputError (bad cloud, a name already in the map); the map is unchanged then. */
   std::size_t addScan(const PointMatrix& points, const std::optional<retrieval::Position>& position = std::nullopt,
                       const std::string& name = std::string());

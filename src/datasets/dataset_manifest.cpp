@@ -41,12 +41,7 @@ DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
       header_allowed = false;
       if (header) {
         columns.setHeader(fields, where);
-        const auto quaternion = std::count_if(fields.begin(), fields.end(), [](const std::string& c) {
-          return c == "qx" || c == "qy" || c == "qz" || c == "qw";
-        });
-        if (quaternion != 0 && quaternion != 4)
-          throw FormatError(where + ": an orientation needs all of qx, qy, qz, qw");
-        orientation_columns = quaternion == 4;
+        orientation_columns = io::hasQuaternionColumns(fields, where);
         return;
       }
       columns.checkRow(fields, where);
@@ -63,11 +58,9 @@ DatasetManifest DatasetManifest::fromCsv(const std::string& path) {
       e.run = columns.field(fields, "run");
       if (!columns.field(fields, "split").empty()) e.split = columns.field(fields, "split");
       if (!columns.field(fields, "time").empty()) e.time = io::parseFiniteNumber(columns.field(fields, "time"), where, "time");
-      if (orientation_columns && !columns.field(fields, "qw").empty()) {
-        e.qx = io::parseFiniteNumber(columns.field(fields, "qx"), where, "qx");
-        e.qy = io::parseFiniteNumber(columns.field(fields, "qy"), where, "qy");
-        e.qz = io::parseFiniteNumber(columns.field(fields, "qz"), where, "qz");
-        e.qw = io::parseFiniteNumber(columns.field(fields, "qw"), where, "qw");
+      double q[4];
+      if (orientation_columns && io::parseQuaternion(columns, fields, where, q)) {
+        e.qx = q[0], e.qy = q[1], e.qz = q[2], e.qw = q[3];
         e.has_orientation = true;
       }
       m.entries.push_back(std::move(e));

@@ -66,14 +66,9 @@ double number(const std::string& s, const std::string& where) {
   return v;
 }
 
-std::vector<double> readTimes(const std::string& path, std::size_t expected) {
-  std::vector<double> times(expected, std::numeric_limits<double>::quiet_NaN());
-  std::ifstream in(path);
-  if (!in) return times;  // optional: frames then have no time
-  std::vector<double> read;
-  std::string line;
-  for (int lineno = 1; std::getline(in, line); ++lineno)
-    if (!trim(line).empty()) read.push_back(number(trim(line), path + ":" + std::to_string(lineno)));
+std::vector<double> readOptionalTimes(const std::string& path, std::size_t expected) {
+  if (!fs::exists(path)) return std::vector<double>(expected, std::numeric_limits<double>::quiet_NaN());  // no times
+  const std::vector<double> read = readTimes(path);
   if (read.size() != expected)
     throw FormatError("'" + path + "' holds " + std::to_string(read.size()) + " times for " + std::to_string(expected) + " poses");
   return read;
@@ -165,7 +160,7 @@ Sequence readIndexed(const std::string& dir, const LayoutDefaults& d, const Layo
   } else {
     poses = readKittiPoses(pose_path);
   }
-  const auto times = readTimes(join(dir, o.times_file.empty() ? d.times_file : o.times_file), poses.size());
+  const auto times = readOptionalTimes(join(dir, o.times_file.empty() ? d.times_file : o.times_file), poses.size());
   Eigen::Isometry3d tr;
   if (layout == SequenceLayout::kKitti && readKittiCalibration(join(dir, o.calib_file.empty() ? "calib.txt" : o.calib_file), &tr))
     for (auto& p : poses) p = tr.inverse() * p * tr;  // camera-0 poses -> velodyne poses
@@ -237,6 +232,16 @@ Sequence readTimeNamed(const std::string& dir, const LayoutDefaults& d, const La
 
 }  // namespace
 
+std::vector<double> readTimes(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw IOError("cannot read times file '" + path + "'");
+  std::vector<double> read;
+  std::string line;
+  for (int lineno = 1; std::getline(in, line); ++lineno)
+    if (!trim(line).empty()) read.push_back(number(trim(line), path + ":" + std::to_string(lineno)));
+  return read;
+}
+
 std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw IOError("cannot read pose file '" + path + "'");
@@ -257,6 +262,34 @@ std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path) {
     if (r.determinant() < 0.0) throw FormatError(path + ":" + std::to_string(lineno) + ": the rotation is a reflection");
     pose.linear() = r;
     poses.push_back(pose);
+  }
+  if (poses.empty()) throw FormatError("pose file '" + path + "' holds no pose");
+  return poses;
+}
+
+std::vector<TimedPose, Eigen::aligned_allocator<TimedPose>> readTumPoses(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw IOError("cannot read pose file '" + path + "'");
+  std::vector<TimedPose, Eigen::aligned_allocator<TimedPose>> poses;
+  std::string line;
+  for (int lineno = 1; std::getline(in, line); ++lineno) {
+    const std::string t = trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    std::replace(line.begin(), line.end(), ',', ' ');
+    std::istringstream ss(line);
+    const std::string where = path + ":" + std::to_string(lineno);
+    double v[8];
+    for (double& x : v)
+      if (!(ss >> x) || !std::isfinite(x)) throw FormatError(where + ": expected 8 numbers (TUM: time tx ty tz qx qy qz qw)");
+    std::string extra;
+    if (ss >> extra) throw FormatError(where + ": more than 8 fields (TUM: time tx ty tz qx qy qz qw)");
+    const Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
+    if (std::abs(q.norm() - 1.0) > 1e-3) throw FormatError(where + ": the quaternion is not a unit quaternion");
+    TimedPose p;
+    p.time = v[0];
+    p.pose.linear() = q.normalized().toRotationMatrix();
+    p.pose.translation() = Eigen::Vector3d(v[1], v[2], v[3]);
+    poses.push_back(p);
   }
   if (poses.empty()) throw FormatError("pose file '" + path + "' holds no pose");
   return poses;

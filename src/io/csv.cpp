@@ -100,5 +100,23 @@ double parseFiniteNumber(const std::string& field, const std::string& where, con
   return v;
 }
 
+bool hasQuaternionColumns(const std::vector<std::string>& header, const std::string& where) {
+  const auto n = std::count_if(header.begin(), header.end(),
+                               [](const std::string& c) { return c == "qx" || c == "qy" || c == "qz" || c == "qw"; });
+  if (n != 0 && n != 4) throw FormatError(where + ": an orientation needs all of qx, qy, qz, qw");
+  return n == 4;
+}
+
+bool parseQuaternion(const CsvColumns& columns, const std::vector<std::string>& row, const std::string& where,
+                     double q[4]) {
+  static const char* const kNames[4] = {"qx", "qy", "qz", "qw"};
+  int given = 0;
+  for (const char* c : kNames) given += !columns.field(row, c).empty();
+  if (given == 0) return false;
+  if (given != 4) throw FormatError(where + ": an orientation needs all of qx, qy, qz, qw");
+  for (int i = 0; i < 4; ++i) q[i] = parseFiniteNumber(columns.field(row, kNames[i]), where, kNames[i]);
+  return true;
+}
+
 }  // namespace io
 }  // namespace pcl_hfl

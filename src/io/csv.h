@@ -34,6 +34,15 @@ class CsvColumns {
 void forEachCsvRow(const std::string& path,
                    const std::function<void(const std::vector<std::string>& fields, const std::string& where)>& row);
 
+/** Whether a header names the orientation columns: all of qx, qy, qz, qw or none. \throws FormatError naming
+ *  \p where for some of them only. */
+bool hasQuaternionColumns(const std::vector<std::string>& header, const std::string& where);
+
+/** Reads qx, qy, qz, qw of \p row into \p q (x, y, z, w): false when all four are empty (no orientation).
+ *  \throws FormatError for some empty, or one that is not a finite number. */
+bool parseQuaternion(const CsvColumns& columns, const std::vector<std::string>& row, const std::string& where,
+                     double q[4]);
+
 /** \p field as a finite number. \throws FormatError "<where>: column '<column>': '<field>' is not a finite number". */
 double parseFiniteNumber(const std::string& field, const std::string& where, const std::string& column);
 

@@ -2,6 +2,7 @@
 #include <pcl_hfl/retrieval/descriptor_index.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -32,8 +33,11 @@ namespace retrieval {
 namespace {
 
 constexpr char kMagic[8] = {'P', 'H', 'F', 'L', 'I', 'N', 'D', 'X'};
-// Version 2 appends the serialised FLANN structure (kdtree/kmeans) after the rows; version 1 files still load.
-constexpr std::uint32_t kVersion = 2;
+// Version 2 appends the serialised FLANN structure (kdtree/kmeans) after the rows; version 3 adds an orientation
+// (qx qy qz qw) after the x y z of the position records that have one (flag 4). Older files still load.
+constexpr std::uint32_t kVersion = 3;
+// Position record flags, as stored in the file.
+constexpr std::uint8_t kKnown = 1, kHasZ = 2, kHasOrientation = 4;
 constexpr std::size_t kPayloadAlignment = 64;
 
 std::vector<Match> toMatches(const std::vector<detail::Candidate>& cands) {
@@ -57,8 +61,11 @@ struct DescriptorIndex::Impl {
   std::unique_ptr<io::MappedFile> mapping;
   const float* rows = nullptr;
   std::vector<float> norms;
-  std::vector<Position> positions;
-  std::vector<std::uint8_t> has_position;
+  // Positions: x y z and the file's flags per row; orientations (qx qy qz qw) are allocated with the first one, so a
+  // map of positions only does not pay for them.
+  std::vector<std::array<double, 3>> xyz;
+  std::vector<std::uint8_t> position_flags;
+  std::vector<std::array<double, 4>> orientations;
 
   // Search structures, rebuilt lazily after changes. FLANN keeps pointers into `rows`, so any add() drops it.
   mutable std::mutex build_mutex;
@@ -80,8 +87,30 @@ struct DescriptorIndex::Impl {
     const std::size_t first = size();
     for (std::size_t i = 0; i < fresh_names.size(); ++i) rows_by_name.emplace(fresh_names[i], first + i);
     names.insert(names.end(), fresh_names.begin(), fresh_names.end());
-    positions.resize(size());
-    has_position.resize(size(), 0);
+    xyz.resize(size());
+    position_flags.resize(size(), 0);
+    if (!orientations.empty()) orientations.resize(size());
+  }
+
+  void setPosition(std::size_t i, const Position& p) {
+    xyz[i] = {p.x, p.y, p.z};
+    position_flags[i] = kKnown | (p.has_z ? kHasZ : 0) | (p.has_orientation ? kHasOrientation : 0);
+    if (p.has_orientation) {
+      if (orientations.empty()) orientations.resize(size(), {0.0, 0.0, 0.0, 1.0});
+      orientations[i] = {p.qx, p.qy, p.qz, p.qw};
+    }
+  }
+
+  std::optional<Position> position(std::size_t i) const {
+    const std::uint8_t f = position_flags[i];
+    if (!(f & kKnown)) return std::nullopt;
+    Position p;
+    p.x = xyz[i][0], p.y = xyz[i][1], p.z = xyz[i][2], p.has_z = (f & kHasZ) != 0;
+    if (f & kHasOrientation) {
+      p.qx = orientations[i][0], p.qy = orientations[i][1], p.qz = orientations[i][2], p.qw = orientations[i][3];
+      p.has_orientation = true;
+    }
+    return p;
   }
 
   void buildSearchStructure() const {
@@ -252,13 +281,12 @@ std::optional<std::size_t> DescriptorIndex::find(const std::string& name) const 
 
 void DescriptorIndex::setPosition(std::size_t i, const Position& p) {
   if (i >= size()) throw InvalidInputError("row " + std::to_string(i) + " out of range");
-  impl_->positions[i] = p;
-  impl_->has_position[i] = 1;
+  impl_->setPosition(i, validatedPosition(p));
 }
 
 std::optional<Position> DescriptorIndex::getPosition(std::size_t i) const {
-  if (i >= size() || !impl_->has_position[i]) return std::nullopt;
-  return impl_->positions[i];
+  if (i >= size()) return std::nullopt;
+  return impl_->position(i);
 }
 
 std::size_t DescriptorIndex::attachPositions(const std::vector<PositionRecord>& records) {
@@ -305,7 +333,8 @@ std::vector<std::vector<Match>> DescriptorIndex::searchExact(const float* querie
 std::size_t DescriptorIndex::memoryBytes() const {
   const Impl& m = *impl_;
   std::size_t bytes = m.owned.capacity() * sizeof(float) + m.norms.capacity() * sizeof(float) +
-                      m.positions.capacity() * sizeof(Position) + m.has_position.capacity() + m.codes.memoryBytes();
+                      m.xyz.capacity() * sizeof(m.xyz[0]) + m.position_flags.capacity() +
+                      m.orientations.capacity() * sizeof(m.orientations[0]) + m.codes.memoryBytes();
   for (const auto& n : m.names) bytes += sizeof(std::string) + (n.size() > 15 ? n.capacity() + 1 : 0);
   bytes += m.rows_by_name.size() * (sizeof(std::string) + sizeof(std::size_t) + 2 * sizeof(void*));
   for (const auto& kv : m.rows_by_name) bytes += kv.first.size() > 15 ? kv.first.capacity() + 1 : 0;
@@ -328,11 +357,11 @@ void DescriptorIndex::save(const std::string& path) const {
   w.string(meta.dump());
   for (const auto& n : m.names) w.string(n);
   for (std::size_t i = 0; i < m.size(); ++i) {
-    const std::uint8_t flags = m.has_position[i] ? (m.positions[i].has_z ? 3 : 1) : 0;
+    const std::uint8_t flags = m.position_flags[i];
     w.put<std::uint8_t>(flags);
-    w.put<double>(m.positions[i].x);
-    w.put<double>(m.positions[i].y);
-    w.put<double>(m.positions[i].z);
+    for (double v : m.xyz[i]) w.put<double>(v);
+    if (flags & kHasOrientation)
+      for (double v : m.orientations[i]) w.put<double>(v);
   }
   w.padTo(kPayloadAlignment);
   const char* rows = reinterpret_cast<const char*>(m.rows);
@@ -386,15 +415,34 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     for (std::uint64_t i = 0; i < count; ++i) names.push_back(r.string("descriptor name"));
     std::vector<std::pair<std::uint8_t, Position>> pos(count);
     for (auto& p : pos) {
+      const std::size_t record = r.position();
       p.first = r.get<std::uint8_t>("position flags");
       p.second.x = r.get<double>("position");
       p.second.y = r.get<double>("position");
       p.second.z = r.get<double>("position");
-      p.second.has_z = (p.first & 2) != 0;
-      // Flags 0 (unknown), 1 (x, y) or 3 (x, y, z); a known position is finite, as the positions CSV insists.
-      const bool finite = std::isfinite(p.second.x) && std::isfinite(p.second.y) && std::isfinite(p.second.z);
-      if (p.first > 3 || p.first == 2 || (p.first != 0 && !finite))
-        throw FormatError(path + ": bad position record at offset " + std::to_string(r.position() - 25));
+      p.second.has_z = (p.first & kHasZ) != 0;
+      // Flags 0 (unknown), 1 (x, y), 3 (x, y, z) or, from version 3, 7 (a pose); a known position is finite and a
+      // pose's quaternion has unit norm, as the writers insist.
+      const std::uint8_t most = version >= 3 ? (kKnown | kHasZ | kHasOrientation) : (kKnown | kHasZ);
+      const bool valid_flags = p.first == 0 || p.first == kKnown || p.first == (kKnown | kHasZ) || p.first == most;
+      if (valid_flags && (p.first & kHasOrientation)) {
+        p.second.qx = r.get<double>("orientation");
+        p.second.qy = r.get<double>("orientation");
+        p.second.qz = r.get<double>("orientation");
+        p.second.qw = r.get<double>("orientation");
+        p.second.has_orientation = true;
+      }
+      bool valid = valid_flags;
+      if (valid && p.first != 0) {
+        try {
+          validatedPosition(p.second);
+          const Position& q = p.second;
+          valid = !q.has_orientation || std::abs(q.qx * q.qx + q.qy * q.qy + q.qz * q.qz + q.qw * q.qw - 1.0) < 1e-9;
+        } catch (const InvalidInputError&) {
+          valid = false;
+        }
+      }
+      if (!valid) throw FormatError(path + ": bad position record at offset " + std::to_string(record));
     }
     r.skipTo(kPayloadAlignment, "padding");
     const std::size_t payload = static_cast<std::size_t>(count) * dim * sizeof(float);
@@ -428,7 +476,7 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     m.mapping = std::move(mapping);
     index.setParams(params);
     for (std::size_t i = 0; i < count; ++i)
-      if (pos[i].first & 1) index.setPosition(i, pos[i].second);
+      if (pos[i].first & kKnown) m.setPosition(i, pos[i].second);
     if (structure_bytes > 0)
       m.loadFlann(structure, static_cast<std::size_t>(structure_bytes), path);
     if (params.mode == SearchMode::kInt8) index.buildSearchStructure();  // encode now, and drop the rows from RSS

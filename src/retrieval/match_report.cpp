@@ -62,10 +62,52 @@ bool anyChecks(const std::vector<QueryResult>& results) {
 
 }  // namespace
 
+std::optional<Eigen::Isometry3d> worldTQuery(const DescriptorIndex& index, const Match& match, const MatchCheck& check) {
+  if (!check.verified) return std::nullopt;
+  const auto p = index.getPosition(match.id);
+  if (!p || !p->has_orientation) return std::nullopt;
+  Eigen::Isometry3d candidate_T_query;
+  candidate_T_query.matrix() = check.candidate_T_query;
+  return toIsometry(*p) * candidate_T_query;
+}
+
+std::optional<Localization> localize(const DescriptorIndex& index, const QueryResult& result) {
+  for (std::size_t i = 0; i < result.checks.size() && i < result.matches.size(); ++i)
+    if (const auto pose = worldTQuery(index, result.matches[i], result.checks[i])) {
+      Localization l;
+      l.rank = i;
+      l.world_T_query = *pose;
+      return l;
+    }
+  return std::nullopt;
+}
+
+std::size_t writeLocalizationTum(std::ostream& out, const DescriptorIndex& index,
+                                 const std::vector<QueryResult>& results, const std::vector<double>& times) {
+  if (times.size() != results.size())
+    throw InvalidInputError(std::to_string(times.size()) + " times for " + std::to_string(results.size()) + " queries");
+  std::size_t written = 0;
+  char line[512];
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    const auto l = localize(index, results[i]);
+    if (!l) continue;
+    const Eigen::Vector3d t = l->world_T_query.translation();
+    const Eigen::Quaterniond q(l->world_T_query.rotation());
+    std::snprintf(line, sizeof line, "%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n", times[i], t.x(), t.y(), t.z(),
+                  q.x(), q.y(), q.z(), q.w());
+    out << line;
+    ++written;
+  }
+  return written;
+}
+
 void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std::vector<QueryResult>& results) {
   const bool verified = anyChecks(results);
   out << "query\trank\tname\tdistance\tx\ty\tz"
-      << (verified ? "\tverified\tfitness\trmse\ttx\tty\ttz\troll\tpitch\tyaw\trank_before" : "") << '\n';
+      << (verified ? "\tverified\tfitness\trmse\ttx\tty\ttz\troll\tpitch\tyaw\trank_before"
+                     "\tworld_tx\tworld_ty\tworld_tz\tworld_qx\tworld_qy\tworld_qz\tworld_qw"
+                   : "")
+      << '\n';
   for (const auto& r : results)
     for (std::size_t i = 0; i < r.matches.size(); ++i) {
       const Match& m = r.matches[i];
@@ -80,8 +122,16 @@ void writeMatchesTsv(std::ostream& out, const DescriptorIndex& index, const std:
           out << '\t' << (c.verified ? 1 : 0) << '\t' << shortest(c.fitness) << '\t' << shortest(c.rmse);
           for (double v : xyzRpy(c.candidate_T_query)) out << '\t' << shortest(v);
           out << '\t' << c.rank_before + 1;
+          if (const auto w = worldTQuery(index, m, c)) {
+            const Eigen::Quaterniond q(w->rotation());
+            for (double v : {w->translation().x(), w->translation().y(), w->translation().z(), q.x(), q.y(), q.z(),
+                             q.w()})
+              out << '\t' << shortest(v);
+          } else {
+            out << "\t\t\t\t\t\t\t";
+          }
         } else {
-          out << "\t\t\t\t\t\t\t\t\t\t";
+          out << std::string(17, '\t');
         }
       }
       out << '\n';
@@ -98,6 +148,7 @@ void writeMatchesJson(std::ostream& out, const DescriptorIndex& index, const std
       if (const auto p = index.getPosition(r.matches[i].id)) {
         m["position"] = {{"x", p->x}, {"y", p->y}};
         if (p->has_z) m["position"]["z"] = p->z;
+        if (p->has_orientation) m["position"]["q"] = {p->qx, p->qy, p->qz, p->qw};
       }
       if (i < r.checks.size()) {
         const MatchCheck& c = r.checks[i];
@@ -111,6 +162,12 @@ void writeMatchesJson(std::ostream& out, const DescriptorIndex& index, const std
                              {"rank_before", c.rank_before + 1},
                              {"candidate_T_query", pose},
                              {"xyz_rpy", std::vector<double>(x.begin(), x.end())}};
+        if (const auto w = worldTQuery(index, r.matches[i], c)) {
+          std::vector<double> world;
+          for (int row = 0; row < 4; ++row)
+            for (int col = 0; col < 4; ++col) world.push_back(w->matrix()(row, col));
+          m["verification"]["world_T_query"] = world;
+        }
       }
       matches.push_back(std::move(m));
     }

@@ -94,6 +94,22 @@ struct LayoutOptions {
  *  so each rotation is replaced by the nearest rotation (SVD). \throws IOError, FormatError naming file:line. */
 std::vector<Eigen::Isometry3d> readKittiPoses(const std::string& path);
 
+/** Reads a times file (times.txt): one time in seconds per line, blank lines skipped. \throws IOError, FormatError
+ *  naming file:line. */
+std::vector<double> readTimes(const std::string& path);
+
+/** A pose at a time: one line of a TUM trajectory. */
+struct TimedPose {
+  double time = 0.0;                                        ///< seconds
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();   ///< map_T_sensor
+  EIGEN_MAKE_ALIGNED_OPERATOR_NEW
+};
+
+/** Reads a TUM trajectory: `time tx ty tz qx qy qz qw` per line (spaces or commas), '#' comments and blank lines
+ *  skipped; quaternions must have unit norm to 1e-3 and are normalized. \throws IOError, FormatError naming
+ *  file:line. */
+std::vector<TimedPose, Eigen::aligned_allocator<TimedPose>> readTumPoses(const std::string& path);
+
 Sequence readSequence(const std::string& dir, SequenceLayout layout, const LayoutOptions& options = LayoutOptions(),
                       const std::string& name = "");
 
