@@ -173,6 +173,8 @@ TEST(MapPoses, EveryFormatIsDetectedAndMatchedToTheNames) {
   EXPECT_EQ(datasets::detectPoseFileFormat(tmp / "traj.tum"), datasets::PoseFileFormat::kTum);
   EXPECT_EQ(datasets::detectPoseFileFormat(tmp / "p.csv"), datasets::PoseFileFormat::kPositions);
   EXPECT_EQ(datasets::detectPoseFileFormat(tmp / "m.csv"), datasets::PoseFileFormat::kManifest);
+  write(tmp / "commas.csv", ",\n");  // found by fuzz_pose_files: no field at all
+  EXPECT_EQ(datasets::detectPoseFileFormat(tmp / "commas.csv"), datasets::PoseFileFormat::kPositions);
   write(tmp / "odd.txt", "1 2 3\n");
   EXPECT_THROW(datasets::detectPoseFileFormat(tmp / "odd.txt"), pcl_hfl::FormatError);
 

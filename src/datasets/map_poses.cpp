@@ -94,6 +94,7 @@ PoseFileFormat detectPoseFileFormat(const std::string& path) {
     std::istringstream ss(spaced);
     std::vector<std::string> fields;
     for (std::string f; ss >> f;) fields.push_back(f);
+    if (fields.empty()) return PoseFileFormat::kPositions;  // only commas: a CSV row, for its reader to judge
     for (const auto& f : fields)
       if (f == "file") return PoseFileFormat::kManifest;
     double v = 0.0;
