@@ -13,6 +13,10 @@ namespace pcl_hfl {
 /** N x 3 float points, row-major (the layout of a torch (N,3) tensor). */
 using PointMatrix = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
 
+/** A read-only N x 3 view of float rows with any row stride: binds a PointMatrix without a copy, and rows that live
+ *  elsewhere (the x, y, z of a numpy (N, k >= 3) float32 array, python/) through an Eigen::Map. */
+using PointMatrixView = Eigen::Ref<const PointMatrix, 0, Eigen::OuterStride<>>;
+
 /** Finite x, y, z of (the indexed part of) a cloud: any container with size() and operator[] whose points have x, y,
  *  z members, e.g. pcl::PointCloud<PointT> with pcl::Indices. Non-finite points are skipped. */
 template <typename CloudT, typename IndexT = int>

@@ -15,7 +15,7 @@ DescriptorPipeline::DescriptorPipeline(HotFormerLoc::ConstPtr model) : model_(st
   preprocessing_ = model_->getConfig().preprocessing();
 }
 
-PointMatrix DescriptorPipeline::prepare(const PointMatrix& raw, PreprocessingStats* stats) const {
+PointMatrix DescriptorPipeline::prepare(const PointMatrixView& raw, PreprocessingStats* stats) const {
   return preparePoints(raw, preprocessing_, stats);
 }
 

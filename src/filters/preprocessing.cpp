@@ -137,7 +137,7 @@ void cropHorizontal(PointMatrix& points, double radius) {
   points.conservativeResize(kept, 3);
 }
 
-PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& options, PreprocessingStats* stats) {
+PointMatrix preparePoints(const PointMatrixView& raw, const PreprocessingOptions& options, PreprocessingStats* stats) {
   if (raw.rows() == 0) throw InvalidInputError("empty cloud");
   if (!raw.allFinite()) throw InvalidInputError("cloud contains NaN or Inf coordinates");
   PointMatrix points = raw;

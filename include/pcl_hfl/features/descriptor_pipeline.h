@@ -34,7 +34,7 @@ class DescriptorPipeline {
   int getDescriptorSize() const { return model_->getDescriptorSize(); }
 
   /** Official evaluation preprocessing of one raw cloud. \throws InvalidInputError (empty, NaN, nothing left). */
-  PointMatrix prepare(const PointMatrix& raw, PreprocessingStats* stats = nullptr) const;
+  PointMatrix prepare(const PointMatrixView& raw, PreprocessingStats* stats = nullptr) const;
 
   /** Descriptors of prepared clouds run as ONE octree batch (B x dim row-major). */
   std::vector<float> describeBatch(const std::vector<PointMatrix>& prepared) const;

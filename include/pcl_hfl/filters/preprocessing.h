@@ -100,7 +100,7 @@ constexpr double kLowKeptFraction = 0.05;
 
 /** The whole evaluation path: [crop], [align yaw], [normalize], mask, [cylindrical]. The result is what the octree is built from.
  *  \throws InvalidInputError if the cloud is empty or nothing survives the crop or the mask. */
-PointMatrix preparePoints(const PointMatrix& raw, const PreprocessingOptions& options,
+PointMatrix preparePoints(const PointMatrixView& raw, const PreprocessingOptions& options,
                           PreprocessingStats* stats = nullptr);
 
 }  // namespace pcl_hfl
