@@ -218,6 +218,23 @@ if(PCL_HFL_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
 
+# The Python package (python/, `import pcl_hfl`): on where pybind11 is found (Debian's python3-pybind11), so CI
+# builds and tests it. Debian's interpreter by default: its python3-numpy / -pytest / -distributed are what the
+# package and its tests use, which a python3 earlier on PATH (pyenv's) may lack; -DPython_EXECUTABLE=... for another.
+if(NOT Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3)
+endif()
+set(PYBIND11_FINDPYTHON ON)
+find_package(pybind11 2.6 CONFIG QUIET)
+option(PCL_HFL_BUILD_PYTHON "Build the Python package pcl_hfl (python/; needs python3-pybind11)" ${pybind11_FOUND})
+if(PCL_HFL_BUILD_PYTHON)
+  if(NOT pybind11_FOUND)
+    message(FATAL_ERROR "PCL_HFL_BUILD_PYTHON needs pybind11 (python3-pybind11, scripts/install_deps.sh), or -DPCL_HFL_BUILD_PYTHON=OFF")
+  endif()
+  add_subdirectory(python)
+endif()
+message(STATUS "pcl_hfl: Python package ${PCL_HFL_BUILD_PYTHON} (PCL_HFL_BUILD_PYTHON), ${Python_EXECUTABLE}")
+
 # ---- install + package ----
 install(TARGETS ${PCL_HFL_LIBRARIES} pcl_hfl EXPORT pcl_hflTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

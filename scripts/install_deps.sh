@@ -28,6 +28,9 @@ PACKAGES=(build-essential cmake pkg-config libpcl-dev libflann-dev libboost-prog
           libblas-dev
           # LibTorch falls back to Debian's reference BLAS without this: matrix products ~20x slower.
           libopenblas0-pthread
+          # the Python package (python/: pybind11 over the inference library, numpy arrays in and out), its pytest
+          # suite, and the cluster fan-out of describing over dask.distributed (python/pcl_hfl/cluster.py)
+          python3-dev python3-pybind11 python3-numpy python3-pytest python3-distributed python3-venv python3-pip
           # the fuzz targets of the readers (scripts/fuzz.sh: libFuzzer, the sanitizers, OpenMP for clang)
           clang-14 libclang-rt-14-dev libomp-14-dev)
 # the training library (pcl_hfl_train, the trainer, the autograd network the inference forward is tested against)

@@ -35,5 +35,18 @@ if [ -f models/default.cfg ]; then
   check "installed default model describes a cloud with no model flags" bash -c \
     "cd / && '$PREFIX/usr/bin/pcl_hfl_describe' -q '$PREFIX/cloud.pcd' '$PREFIX/cloud.desc' && test -s '$PREFIX/cloud.desc'"
 fi
+# The Python package as CMake installs it (PCL_HFL_BUILD_PYTHON): found under the prefix, its RPATH finds the
+# installed libraries, it loads no LibTorch, and the installed default model describes a cloud.
+module=$(find "$PREFIX/usr" -name '_pcl_hfl*.so' -print -quit)
+if [ -n "$module" ] && [ -f "$PREFIX/cloud.pcd" ]; then
+  pydir=$(dirname "$(dirname "$module")")
+  check "Python package imports from the prefix and describes with the default model" env -u PCL_HFL_MODELS_DIR \
+    PYTHONPATH="$pydir" /usr/bin/python3 -c "
+import os, sys, numpy as np, pcl_hfl
+assert os.path.dirname(pcl_hfl.__file__).startswith('$PREFIX'), pcl_hfl.__file__
+d = pcl_hfl.Model().describe(pcl_hfl.read_pcd('$PREFIX/cloud.pcd'))
+assert d.shape == (256,) and np.isfinite(d).all()
+assert 'libtorch' not in open('/proc/self/maps').read()"
+fi
 echo "install tree: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]

@@ -1,0 +1,73 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The official place-recognition evaluation (pcl_hfl_eval's) with its table as Python values."""
+from __future__ import annotations
+
+import os
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Union
+
+from . import _pcl_hfl
+
+
+class Evaluation(dict):
+    """The result of evaluate(): a dict with
+
+    - ``"average"``: the average row (mean over the locations that evaluated a query),
+    - ``"locations"``: {location: row}, ``"pairs"``: [row] (one per database run / query run pair),
+    - ``"rows"``: every row in pcl_hfl_eval's CSV order (pairs, locations, average),
+    - ``"outcomes"``: each query's top match ({"query", "top_match", "distance", "evaluated", "correct"}),
+    - ``"database_entries"``, ``"pairs_without_evaluated_queries"``.
+
+    A row holds pcl_hfl_eval --csv's columns, unrounded: level, location, database_run, query_run, num_queries,
+    num_evaluated, ar@1 ... ar@25, ar@1%, mrr (percent; NaN where nothing was evaluated).
+    """
+
+    def to_dataframe(self):
+        """The rows as a pandas DataFrame (the CSV's columns). Raises ImportError without pandas."""
+        try:
+            import pandas
+        except ImportError as e:  # pragma: no cover - depends on the machine
+            raise ImportError("Evaluation.to_dataframe needs pandas (python3-pandas); the rows are in ['rows']") from e
+        return pandas.DataFrame(self["rows"])
+
+
+def evaluate(
+    database: Union[_pcl_hfl.DescriptorSet, str, os.PathLike],
+    queries: Union[_pcl_hfl.DescriptorSet, str, os.PathLike],
+    metadata: Union[str, os.PathLike, Iterable[Mapping[str, Any]]],
+    *,
+    threshold: float = 25.0,
+    skip_same_run: bool = True,
+    pooled: bool = False,
+    exclude_time: float = 0.0,
+    past_only: bool = False,
+    database_runs: Sequence[str] = (),
+) -> Evaluation:
+    """Evaluates ``queries`` against ``database`` as pcl_hfl_eval does (the official protocol, exact L2 retrieval).
+
+    database, queries: DescriptorSets or .desc files. metadata: a CSV file (``name,x,y[,z,run,time,location]``, as
+    pcl_hfl_eval --metadata) or rows as dicts with those keys. threshold: a true positive lies within this 2-D
+    distance (m). skip_same_run=False is pcl_hfl_eval --keep-same-run; pooled: one database of all runs of a
+    location (--pooled); exclude_time: same-run entries within this many seconds of the query are removed
+    (--exclude-time); past_only: only entries before the query count (--past-only); database_runs: only these runs
+    form the database (--database-runs). Raises InvalidInputError (sets of different models, a name without
+    metadata), IOError, FormatError.
+    """
+    # pcl_hfl_eval's checks of its options.
+    if not threshold > 0:
+        raise _pcl_hfl.InvalidInputError("threshold must be positive")
+    if not exclude_time >= 0:
+        raise _pcl_hfl.InvalidInputError("exclude_time must be >= 0")
+    if past_only and not exclude_time > 0:
+        raise _pcl_hfl.InvalidInputError("past_only needs exclude_time > 0")
+    raw = _pcl_hfl._evaluate(database, queries, metadata, float(threshold), bool(skip_same_run), bool(pooled),
+                             float(exclude_time), bool(past_only), list(database_runs))
+    rows: List[Dict[str, Any]] = raw["rows"]
+    result = Evaluation()
+    result["average"] = rows[-1]
+    result["locations"] = {r["location"]: r for r in rows if r["level"] == "location"}
+    result["pairs"] = [r for r in rows if r["level"] == "pair"]
+    result["rows"] = rows
+    result["outcomes"] = raw["outcomes"]
+    result["database_entries"] = raw["database_entries"]
+    result["pairs_without_evaluated_queries"] = raw["pairs_without_evaluated_queries"]
+    return result

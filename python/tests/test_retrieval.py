@@ -1,0 +1,156 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Index (against numpy, pcl_hfl_index and pcl_hfl_query), PlaceRecognizer, verify."""
+import csv
+import io
+
+import numpy as np
+import pytest
+
+import pcl_hfl
+from conftest import bits, run_tool
+
+
+def brute_force(db, queries, k):
+    d = np.sqrt(((queries[:, None, :].astype(np.float64) - db[None, :, :]) ** 2).sum(-1))
+    order = np.argsort(d, axis=1, kind="stable")[:, :k]
+    return order, np.take_along_axis(d, order, axis=1)
+
+
+def test_exact_search_is_the_brute_force_nearest(hku_cli):
+    _, db = hku_cli
+    s = pcl_hfl.read_descriptors(db)
+    index = pcl_hfl.Index(s)
+    assert len(index) == len(s) and index.descriptor_size == 256 and index.names == s.names
+    ids, dist = index.search(s.data[:10], k=5)
+    assert ids.shape == (10, 5) and ids.dtype == np.int64 and dist.dtype == np.float32
+    want_ids, want_dist = brute_force(s.data, s.data[:10], 5)
+    np.testing.assert_array_equal(ids[:, 0], np.arange(10))  # each finds itself first
+    np.testing.assert_allclose(dist, want_dist, atol=1e-4)
+    assert (ids == want_ids).mean() > 0.95  # ties within float32 rounding may swap
+    one_ids, one_dist = index.search(s.data[3], k=2)
+    assert one_ids.shape == (2,) and one_ids[0] == 3
+
+
+def test_fewer_matches_than_k_and_max_distance_pad_with_minus_one(hku_cli):
+    s = pcl_hfl.read_descriptors(hku_cli[1])
+    index = pcl_hfl.Index(s)
+    ids, dist = index.search(s.data[0], k=len(s) + 3)
+    assert (ids[-3:] == -1).all() and np.isinf(dist[-3:]).all()
+    ids, dist = index.search(s.data[0], k=5, max_distance=float(np.nextafter(np.float32(0), 1)))
+    assert ids[0] == 0 and (ids[1:] == -1).all()
+
+
+def test_index_files_round_trip_with_the_tools(hku_cli, tmp_path):
+    _, db = hku_cli
+    s = pcl_hfl.read_descriptors(db)
+    run_tool("pcl_hfl_index", "-o", tmp_path / "cli.hfli", db)
+    loaded = pcl_hfl.Index.load(tmp_path / "cli.hfli")
+    ours = pcl_hfl.Index(s)
+    assert loaded.names == ours.names and loaded.model == s.model
+    for a, b in zip(loaded.search(s.data, k=3), ours.search(s.data, k=3)):
+        np.testing.assert_array_equal(a, b)
+    # Ours, saved, is what pcl_hfl_query searches: its TSV lists our matches.
+    ours.set_position(0, (1.5, -2.0, 0.25))
+    ours.save(tmp_path / "py.hfli")
+    q = tmp_path / "q.desc"
+    pcl_hfl.write_descriptors(q, pcl_hfl.DescriptorSet([s.names[5]], s.data[5:6], s.model))
+    tsv = run_tool("pcl_hfl_query", "-i", tmp_path / "py.hfli", "-k", 3, q).stdout
+    rows = list(csv.DictReader(io.StringIO(tsv), delimiter="\t"))
+    ids, dist = ours.search(s.data[5], k=3)
+    assert [r["name"] for r in rows] == [s.names[i] for i in ids]
+    np.testing.assert_allclose([float(r["distance"]) for r in rows], dist, rtol=1e-6)
+    again = pcl_hfl.Index.load(tmp_path / "py.hfli")
+    assert again.position(0) == (1.5, -2.0, 0.25) and again.position(1) is None
+    np.testing.assert_array_equal(bits(again.descriptor(4)), bits(s.data[4]))
+
+
+def test_modes_and_params(hku_cli):
+    s = pcl_hfl.read_descriptors(hku_cli[1])
+    exact_ids, _ = pcl_hfl.Index(s).search(s.data, k=1)
+    for mode in ("int8", "kdtree", "kmeans"):
+        index = pcl_hfl.Index(s, mode=mode, checks=1024, kmeans_branching=8)
+        assert index.params.mode == mode
+        ids, _ = index.search(s.data, k=1)
+        assert (ids[:, 0] == exact_ids[:, 0]).mean() > 0.9, mode
+        truth, _ = index.search_exact(s.data, k=1)
+        np.testing.assert_array_equal(truth, exact_ids)
+    p = pcl_hfl.IndexParams(mode="int8", rerank=64)
+    index = pcl_hfl.Index(params=p)
+    index.add(s)
+    assert index.params.rerank == 64 and len(index) == len(s)
+    with pytest.raises(pcl_hfl.InvalidInputError):
+        pcl_hfl.IndexParams(mode="faster")
+    with pytest.raises(pcl_hfl.InvalidInputError, match="has no option"):
+        pcl_hfl.IndexParams(trees=3)
+
+
+def test_index_errors(hku_cli, tmp_path):
+    s = pcl_hfl.read_descriptors(hku_cli[1])
+    index = pcl_hfl.Index(s)
+    with pytest.raises(pcl_hfl.InvalidInputError):
+        index.search(np.zeros(128, np.float32))
+    with pytest.raises(pcl_hfl.InvalidInputError):
+        index.add(s)  # the names are there already
+    with pytest.raises(pcl_hfl.IOError):
+        pcl_hfl.Index.load(tmp_path / "missing.hfli")
+    (tmp_path / "bad.hfli").write_bytes(b"HFLI" + b"\0" * 60)
+    with pytest.raises(pcl_hfl.FormatError):
+        pcl_hfl.Index.load(tmp_path / "bad.hfli")
+    with pytest.raises(pcl_hfl.InvalidInputError, match="empty"):
+        pcl_hfl.Index().search(np.zeros(256, np.float32))
+
+
+def test_place_recognizer_finds_revisits_verifies_and_saves(hku_scans, hku_poses, tmp_path):
+    # The loop's first keyframes as the map, a revisit near its end as the query.
+    r = pcl_hfl.PlaceRecognizer(top_k=3, verify=True, verify_k=3)
+    ids = [r.add_scan(pcl_hfl.read_pcd(hku_scans[i]), position=tuple(hku_poses[i][:3, 3]), name=f"kf{i}")
+           for i in range(0, 40, 2)]
+    assert ids == list(range(20)) and len(r) == 20 and r.find("kf10") == 5
+    query = pcl_hfl.read_pcd(hku_scans[300])
+    matches = r.query(query)
+    assert 1 <= len(matches) <= 3
+    best = matches[0]
+    assert isinstance(best, pcl_hfl.Match) and best.name.startswith("kf")
+    assert np.linalg.norm(np.array(best.position[:2]) - hku_poses[300][:2, 3]) < 10.0
+    v = best.verification
+    assert v is not None and v["candidate_T_query"].shape == (4, 4)
+    if v["verified"]:  # the registration's pose agrees with the SLAM poses
+        truth = np.linalg.inv(hku_poses[int(best.name[2:])]) @ hku_poses[300]
+        assert np.linalg.norm(v["candidate_T_query"][:3, 3] - truth[:3, 3]) < 1.0
+    desc = r.describe(query)
+    plain = r.query_descriptor(desc)
+    assert plain[0].verification is None
+    assert plain[0].distance <= min(m.distance for m in matches) + 1e-6  # unverified: by distance alone
+    r.save(tmp_path / "map")
+    again = pcl_hfl.PlaceRecognizer.open(tmp_path / "map")
+    assert len(again) == 20 and again.name(5) == "kf10" and again.position(5) == pytest.approx(
+        tuple(hku_poses[10][:3, 3]))
+    assert [m.id for m in again.query(query)] == [m.id for m in matches]
+    # pcl_hfl_query reads the saved map's index.
+    q = tmp_path / "q.desc"
+    pcl_hfl.write_descriptors(q, pcl_hfl.DescriptorSet(["query"], desc[None, :], r.identity))
+    tsv = run_tool("pcl_hfl_query", "-i", tmp_path / "map" / "current" / "index.hfli", q).stdout
+    assert tsv.splitlines()[1].split("\t")[2] == plain[0].name
+    with pytest.raises(pcl_hfl.InvalidInputError):
+        r.add_scan(query, name="kf10")  # a name already in the map
+    with pytest.raises(pcl_hfl.InvalidInputError):
+        r.query_descriptor(np.zeros(3, np.float32))
+    other = pcl_hfl.PlaceRecognizer(random_weights=True)
+    with pytest.raises(pcl_hfl.ModelError):
+        other.load(tmp_path / "map")
+
+
+def test_verify_gives_the_relative_pose(hku_scans, hku_poses):
+    # Two keyframes 2 apart, and a revisit at the loop's end: the registration agrees with the SLAM poses.
+    for q, c in ((10, 8), (300, 20)):
+        v = pcl_hfl.verify(pcl_hfl.read_pcd(hku_scans[q]), pcl_hfl.read_pcd(hku_scans[c]))
+        assert v["verified"] and v["fitness"] > 0.5, (q, c)
+        truth = np.linalg.inv(hku_poses[c]) @ hku_poses[q]
+        assert np.linalg.norm(v["candidate_T_query"][:3, 3] - truth[:3, 3]) < 0.5, (q, c)
+        rotation = v["candidate_T_query"][:3, :3].T @ truth[:3, :3]
+        assert np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1, 1))) < 3.0, (q, c)
+    assert v["information"].shape == (6, 6)
+    with pytest.raises(pcl_hfl.InvalidInputError):
+        pcl_hfl.verify(np.zeros((3, 3), np.float32), pcl_hfl.read_pcd(hku_scans[c]))
+    with pytest.raises(pcl_hfl.InvalidInputError, match="no option"):
+        pcl_hfl.VerifierOptions(voxel=3)
