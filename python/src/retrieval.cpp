@@ -20,18 +20,45 @@ using pcl_hfl::retrieval::DescriptorIndex;
 using pcl_hfl::retrieval::IndexParams;
 using pcl_hfl::retrieval::Position;
 
-// ---- positions: (x, y) / (x, y, z) sequences in, tuples out ----
+// ---- positions: (x, y) / (x, y, z) sequences or 4 x 4 poses world_T_entry in; tuples and 4 x 4 arrays out ----
+
+Eigen::Matrix4d matrix4Arg(const py::handle& object, const char* what) {
+  const auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(object);
+  if (!a || a.ndim() != 2 || a.shape(0) != 4 || a.shape(1) != 4)
+    throw InvalidInputError(std::string(what) + " must be a 4 x 4 matrix");
+  Eigen::Matrix4d m;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) m(r, c) = a.at(r, c);
+  return m;
+}
+
+/** A rigid transform: a rotation block within 1e-4 of orthonormal (poses read from text files carry ~6 digits)
+ *  with determinant 1, bottom row 0 0 0 1; stored as its unit quaternion. */
+Eigen::Isometry3d isometryArg(const py::handle& object, const char* what) {
+  const Eigen::Matrix4d m = matrix4Arg(object, what);
+  const Eigen::Matrix3d r = m.topLeftCorner<3, 3>();
+  if (!m.allFinite() || (r * r.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-4 ||
+      r.determinant() < 0 || (m.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() > 0)
+    throw InvalidInputError(std::string(what) + " must be a rigid transform (rotation, translation, last row 0 0 0 1)");
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.linear() = r;
+  t.translation() = m.topRightCorner<3, 1>();
+  return t;
+}
 
 Position positionArg(const py::handle& object) {
+  if (py::isinstance<py::array>(object) && py::reinterpret_borrow<py::array>(object).ndim() == 2)
+    return pcl_hfl::retrieval::validatedPosition(pcl_hfl::retrieval::positionFromPose(isometryArg(object, "a pose")));
   const auto values = object.cast<std::vector<double>>();
   if (values.size() != 2 && values.size() != 3)
-    throw InvalidInputError("a position is (x, y) or (x, y, z), not " + std::to_string(values.size()) + " numbers");
+    throw InvalidInputError("a position is (x, y), (x, y, z) or a 4 x 4 pose, not " + std::to_string(values.size()) +
+                            " numbers");
   Position p;
   p.x = values[0];
   p.y = values[1];
   p.has_z = values.size() == 3;
   if (p.has_z) p.z = values[2];
-  return p;
+  return pcl_hfl::retrieval::validatedPosition(p);
 }
 
 std::optional<Position> optionalPositionArg(const py::object& object) {
@@ -43,6 +70,17 @@ py::object positionObject(const std::optional<Position>& p) {
   if (!p) return py::none();
   if (p->has_z) return py::make_tuple(p->x, p->y, p->z);
   return py::make_tuple(p->x, p->y);
+}
+
+py::object poseObject(const std::optional<Eigen::Isometry3d>& pose) {
+  if (!pose) return py::none();
+  return toArray(Eigen::MatrixXd(pose->matrix()));
+}
+
+/** world_T_entry of a position with an orientation, else None. */
+py::object poseObject(const std::optional<Position>& p) {
+  if (!p || !p->has_orientation) return py::none();
+  return poseObject(std::optional<Eigen::Isometry3d>(pcl_hfl::retrieval::toIsometry(*p)));
 }
 
 std::vector<pcl_hfl::retrieval::PositionRecord> positionRecordsArg(const py::handle& records) {
@@ -260,18 +298,26 @@ void bindRetrieval(py::module_& m) {
           },
           py::arg("row"), "(x, y) or (x, y, z) of a row, or None.")
       .def(
+          "pose",
+          [](const DescriptorIndex& i, std::size_t row) {
+            checkId(row, i.size(), "row");
+            return poseObject(i.getPosition(row));
+          },
+          py::arg("row"), "The 4 x 4 pose world_T_entry of a row given one (set_position with a pose, a positions "
+                          "CSV with qx,qy,qz,qw, pcl_hfl_index --positions of poses), else None.")
+      .def(
           "set_position",
           [](DescriptorIndex& i, std::size_t row, const py::handle& p) {
             checkId(row, i.size(), "row");
             i.setPosition(row, positionArg(p));
           },
-          py::arg("row"), py::arg("position"))
+          py::arg("row"), py::arg("position"), "position: (x, y), (x, y, z) or a 4 x 4 pose world_T_entry.")
       .def(
           "attach_positions",
           [](DescriptorIndex& i, const py::handle& records) { return i.attachPositions(positionRecordsArg(records)); },
           py::arg("positions"),
-          "Positions of the rows named in a CSV file (name,x,y[,z], as pcl_hfl_index --positions) or a dict "
-          "name -> (x, y[, z]); returns how many rows got one.")
+          "Positions of the rows named in a CSV file (name,x,y[,z][,qx,qy,qz,qw], as pcl_hfl_index --positions) or "
+          "a dict name -> (x, y[, z]) or 4 x 4 pose; returns how many rows got one.")
       .def("memory_bytes", &DescriptorIndex::memoryBytes)
       .def(
           "save",
@@ -355,6 +401,13 @@ void bindRetrieval(py::module_& m) {
           "position", [](const Recognizer::Match& mt) { return positionObject(mt.position); },
           "(x, y[, z]) when the scan was added with one, else None")
       .def_property_readonly(
+          "pose", [](const Recognizer::Match& mt) { return poseObject(mt.position); },
+          "world_T_scan (4 x 4) when the scan was added with a pose, else None")
+      .def_property_readonly(
+          "world_T_query", [](const Recognizer::Match& mt) { return poseObject(mt.world_T_query); },
+          "with verify=True, for a verified match of a scan added with a pose: the query's pose in the map frame "
+          "(4 x 4, world_T_scan @ candidate_T_query), else None")
+      .def_property_readonly(
           "verification", [](const Recognizer::Match& mt) { return matchCheckObject(mt.verification); },
           "with verify=True: {'verified', 'fitness', 'rmse', 'candidate_T_query' (4x4), 'rank_before'}, else None")
       .def("__repr__", [](const Recognizer::Match& mt) {
@@ -416,7 +469,8 @@ void bindRetrieval(py::module_& m) {
             return r.addScan(p, pos, name);
           },
           py::arg("points"), py::arg("position") = py::none(), py::arg("name") = "",
-          "Adds a scan; returns its id (0, 1, 2, ...). position: (x, y[, z]); an empty name becomes 'scan<id>'.")
+          "Adds a scan; returns its id (0, 1, 2, ...). position: (x, y[, z]) or its 4 x 4 pose world_T_scan (then "
+          "verified queries give Match.world_T_query); an empty name becomes 'scan<id>'.")
       .def(
           "add_scans",
           [](Recognizer& r, const py::sequence& clouds, const std::vector<std::string>& names) {
@@ -478,6 +532,13 @@ void bindRetrieval(py::module_& m) {
             return positionObject(r.getPosition(id));
           },
           py::arg("id"))
+      .def(
+          "pose",
+          [](const Recognizer& r, std::size_t id) {
+            checkId(id, r.size(), "scan");
+            return poseObject(r.getPosition(id));
+          },
+          py::arg("id"), "world_T_scan (4 x 4) of a scan added with a pose, else None.")
       .def(
           "set_position",
           [](Recognizer& r, std::size_t id, const py::handle& p) {

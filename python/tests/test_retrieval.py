@@ -51,6 +51,10 @@ def test_index_files_round_trip_with_the_tools(hku_cli, tmp_path):
         np.testing.assert_array_equal(a, b)
     # Ours, saved, is what pcl_hfl_query searches: its TSV lists our matches.
     ours.set_position(0, (1.5, -2.0, 0.25))
+    pose = np.eye(4)
+    pose[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # 90 degrees about z
+    pose[:3, 3] = [10.0, 20.0, 1.0]
+    ours.set_position(2, pose)
     ours.save(tmp_path / "py.hfli")
     q = tmp_path / "q.desc"
     pcl_hfl.write_descriptors(q, pcl_hfl.DescriptorSet([s.names[5]], s.data[5:6], s.model))
@@ -61,6 +65,12 @@ def test_index_files_round_trip_with_the_tools(hku_cli, tmp_path):
     np.testing.assert_allclose([float(r["distance"]) for r in rows], dist, rtol=1e-6)
     again = pcl_hfl.Index.load(tmp_path / "py.hfli")
     assert again.position(0) == (1.5, -2.0, 0.25) and again.position(1) is None
+    assert again.pose(0) is None and again.position(2) == (10.0, 20.0, 1.0)
+    np.testing.assert_allclose(again.pose(2), pose, atol=1e-12)
+    with pytest.raises(pcl_hfl.InvalidInputError, match="rigid transform"):
+        ours.set_position(1, np.diag([2.0, 1.0, 1.0, 1.0]))
+    with pytest.raises(pcl_hfl.InvalidInputError):
+        ours.set_position(1, (np.nan, 0.0))
     np.testing.assert_array_equal(bits(again.descriptor(4)), bits(s.data[4]))
 
 
@@ -103,7 +113,7 @@ def test_index_errors(hku_cli, tmp_path):
 def test_place_recognizer_finds_revisits_verifies_and_saves(hku_scans, hku_poses, tmp_path):
     # The loop's first keyframes as the map, a revisit near its end as the query.
     r = pcl_hfl.PlaceRecognizer(top_k=3, verify=True, verify_k=3)
-    ids = [r.add_scan(pcl_hfl.read_pcd(hku_scans[i]), position=tuple(hku_poses[i][:3, 3]), name=f"kf{i}")
+    ids = [r.add_scan(pcl_hfl.read_pcd(hku_scans[i]), position=hku_poses[i], name=f"kf{i}")  # full poses
            for i in range(0, 40, 2)]
     assert ids == list(range(20)) and len(r) == 20 and r.find("kf10") == 5
     query = pcl_hfl.read_pcd(hku_scans[300])
@@ -114,9 +124,12 @@ def test_place_recognizer_finds_revisits_verifies_and_saves(hku_scans, hku_poses
     assert np.linalg.norm(np.array(best.position[:2]) - hku_poses[300][:2, 3]) < 10.0
     v = best.verification
     assert v is not None and v["candidate_T_query"].shape == (4, 4)
-    if v["verified"]:  # the registration's pose agrees with the SLAM poses
-        truth = np.linalg.inv(hku_poses[int(best.name[2:])]) @ hku_poses[300]
-        assert np.linalg.norm(v["candidate_T_query"][:3, 3] - truth[:3, 3]) < 1.0
+    np.testing.assert_allclose(best.pose, hku_poses[int(best.name[2:])], atol=1e-4)  # 6-digit text poses
+    assert v["verified"]  # the registration's pose agrees with the SLAM poses, and so does the query's map pose
+    truth = np.linalg.inv(hku_poses[int(best.name[2:])]) @ hku_poses[300]
+    assert np.linalg.norm(v["candidate_T_query"][:3, 3] - truth[:3, 3]) < 1.0
+    np.testing.assert_allclose(best.world_T_query, best.pose @ v["candidate_T_query"], atol=1e-9)
+    assert np.linalg.norm(best.world_T_query[:3, 3] - hku_poses[300][:3, 3]) < 1.0
     desc = r.describe(query)
     plain = r.query_descriptor(desc)
     assert plain[0].verification is None
@@ -125,6 +138,7 @@ def test_place_recognizer_finds_revisits_verifies_and_saves(hku_scans, hku_poses
     again = pcl_hfl.PlaceRecognizer.open(tmp_path / "map")
     assert len(again) == 20 and again.name(5) == "kf10" and again.position(5) == pytest.approx(
         tuple(hku_poses[10][:3, 3]))
+    np.testing.assert_allclose(again.pose(5), hku_poses[10], atol=1e-4)
     assert [m.id for m in again.query(query)] == [m.id for m in matches]
     # pcl_hfl_query reads the saved map's index.
     q = tmp_path / "q.desc"
