@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import pcl_hfl
-from conftest import bits, require_shared, run_tool
+from conftest import ROOT, bits, require_shared, run_tool
 
 
 def test_describe_equals_pcl_hfl_describe_bit_for_bit(model, hku_cli):
@@ -93,9 +93,16 @@ def test_prepare_is_the_preprocessing(model, hku_scans):
     assert model.preprocessing.normalize is True and model.preprocessing.coordinates == "cartesian"
 
 
-def test_options_rebuild_the_same_model(model):
+def test_options_rebuild_the_same_model(model, hku_scans):
     again = pcl_hfl.Model(**model.options)
     assert again.identity == model.identity
+    # The default model's [MODEL] config file and weights given by path: the same network (identities compare by
+    # digest), the same descriptors.
+    by_path = pcl_hfl.Model(config=os.path.join(ROOT, "models", "default.cfg"),
+                            weights=os.path.join(ROOT, "models", "default.pth"))
+    assert by_path.identity == model.identity and by_path.identity.preset == ""
+    points = pcl_hfl.read_pcd(hku_scans[5])
+    np.testing.assert_array_equal(bits(by_path.describe(points)), bits(model.describe(points)))
     assert "default" in pcl_hfl.presets()
     random = pcl_hfl.Model(random_weights=True, seed=3)
     assert random.identity != model.identity and random.identity.weights_hash == "random-seed-3"
