@@ -67,6 +67,11 @@ find_path(PCL_HFL_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h REQUIRED)
 find_library(PCL_HFL_DNNL_LIBRARY NAMES dnnl REQUIRED)
 # The lidar simulator's ray tracer (src/simulation): a real BVH with packet traversal instead of our own.
 find_package(embree 3.13 REQUIRED)
+# The faiss search mode (src/retrieval/faiss_structure.cpp): IVF-PQ with OPQ, HNSW and on-disk inverted lists from
+# Debian's libfaiss-dev (a static archive). Its BLAS/LAPACK calls go to the system's libraries loaded on first use
+# (src/retrieval/faiss_lapack.cpp) instead of FAISS's CMake target, which would link them into every process.
+find_path(PCL_HFL_FAISS_INCLUDE_DIR faiss/index_factory.h REQUIRED)
+find_library(PCL_HFL_FAISS_LIBRARY NAMES libfaiss.a faiss REQUIRED)
 
 # Four libraries, one folder of src/ (mirrored in include/pcl_hfl/) per concept:
 #  core       - point types, PCD/descriptor/index files, filters, octree, retrieval, evaluation, datasets,
@@ -104,7 +109,11 @@ target_compile_definitions(pcl_hfl_core PUBLIC ${PCL_DEFINITIONS}
 target_link_libraries(pcl_hfl_core
   PUBLIC pcl_common pcl_kdtree pcl_search pcl_filters pcl_registration Eigen3::Eigen OpenMP::OpenMP_CXX
          ${PCL_HFL_LZ4_LIBRARY}
-  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${CMAKE_DL_LIBS})
+  PRIVATE ZLIB::ZLIB nlohmann_json::nlohmann_json PkgConfig::XXHASH PkgConfig::LIBDEFLATE ${PCL_HFL_FAISS_LIBRARY}
+          ${CMAKE_DL_LIBS})
+target_include_directories(pcl_hfl_core SYSTEM PRIVATE ${PCL_HFL_FAISS_INCLUDE_DIR})
+# FAISS stays an implementation detail: its symbols are not exported from the core library.
+target_link_options(pcl_hfl_core PRIVATE -Wl,--exclude-libs,libfaiss.a)
 
 file(GLOB PCL_HFL_SIMULATION_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/simulation/*.cpp)
 add_library(pcl_hfl_simulation SHARED ${PCL_HFL_SIMULATION_SOURCES})

@@ -27,14 +27,15 @@ list(APPEND PCL_HFL_FUZZ_SOURCES
   ${PROJECT_SOURCE_DIR}/src/bags/ros2_bag_reader.cpp)
 add_library(pcl_hfl_fuzz_core STATIC ${PCL_HFL_FUZZ_SOURCES})
 target_include_directories(pcl_hfl_fuzz_core PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)
-target_include_directories(pcl_hfl_fuzz_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
+target_include_directories(pcl_hfl_fuzz_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS} ${PCL_HFL_FAISS_INCLUDE_DIR})
 target_compile_definitions(pcl_hfl_fuzz_core PUBLIC ${PCL_DEFINITIONS}
   PRIVATE FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION PCL_HFL_DATA_DIR_BUILD="${PROJECT_SOURCE_DIR}"
           PCL_HFL_DATA_DIR_INSTALL="${CMAKE_INSTALL_FULL_DATADIR}/pcl_hfl")
 target_compile_options(pcl_hfl_fuzz_core PRIVATE -fsanitize=fuzzer-no-link ${PCL_HFL_FUZZ_FLAGS})
 target_link_libraries(pcl_hfl_fuzz_core
   PUBLIC pcl_common pcl_kdtree pcl_search Eigen3::Eigen OpenMP::OpenMP_CXX ${PCL_HFL_LZ4_LIBRARY} ZLIB::ZLIB
-         nlohmann_json::nlohmann_json PkgConfig::XXHASH PkgConfig::LIBDEFLATE SQLite::SQLite3 ${CMAKE_DL_LIBS})
+         nlohmann_json::nlohmann_json PkgConfig::XXHASH PkgConfig::LIBDEFLATE SQLite::SQLite3 ${PCL_HFL_FAISS_LIBRARY}
+         ${CMAKE_DL_LIBS})
 target_link_options(pcl_hfl_fuzz_core INTERFACE -fsanitize=${PCL_HFL_FUZZ_SANITIZERS})
 
 add_custom_target(pcl_hfl_fuzzers)

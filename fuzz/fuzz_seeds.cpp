@@ -236,6 +236,22 @@ int main(int argc, char** argv) {
   }
   retrieval::DescriptorIndex empty(8, smallSet(0, 8).model);
   empty.save(at("index", "empty.hfli"));
+  // The faiss section (FAISS's own serialisation behind checkFaissStructure): IVF-Flat, HNSW, OPQ + IVF-PQ, and an
+  // IVF-PQ whose lists a load leaves in the file's mapping.
+  const std::pair<const char*, const char*> faiss_seeds[] = {
+      {"faiss_ivf_flat", "IVF2,Flat"}, {"faiss_hnsw", "HNSW4"}, {"faiss_opq_ivfpq", "OPQ2,IVF4,PQ2x4"},
+      {"faiss_ivfpq_on_disk", "IVF4,PQ2x4"}};
+  for (const auto& [name, structure] : faiss_seeds) {
+    retrieval::DescriptorIndex index;
+    retrieval::IndexParams p;
+    p.mode = retrieval::SearchMode::kFaiss;
+    p.faiss = structure;
+    p.on_disk = std::string(name).find("on_disk") != std::string::npos;
+    index.setParams(p);
+    index.add(smallSet(std::string(structure).find("PQ") != std::string::npos ? 300 : 12, 8));
+    index.setPosition(1, {5.0, 6.0, 7.0, true});
+    index.save(at("index", std::string(name) + ".hfli"));
+  }
 
   io::saveTorchArchive(at("torch_archive", "checkpoint.ckpt"), smallStateDict());
   io::saveTorchArchive(at("torch_archive", "state_dict.pth"), smallStateDict().toDict().find("model_state_dict")[0]);

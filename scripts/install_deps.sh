@@ -16,6 +16,10 @@ PACKAGES=(build-essential cmake pkg-config libpcl-dev libflann-dev libboost-prog
           libjemalloc-dev
           # the lidar simulator's ray tracer (pcl_hfl::simulation)
           libembree-dev
+          # the faiss search mode: IVF-PQ with OPQ, HNSW, on-disk inverted lists (maps of 10-100M descriptors)
+          libfaiss-dev
+          # the tests run shards of batch_index.sh through GNU parallel, as on many machines (docs/retrieval.md)
+          parallel
           # ROS 2 bags (.db3) are SQLite databases (pcl_hfl::bags)
           libsqlite3-dev
           # ROS 1 bags (.bag) through rosbag_storage, without a ROS install (pcl_hfl::bags; optional: PCL_HFL_WITH_ROSBAG)

@@ -521,3 +521,212 @@ TEST(RetrievalTools, IndexQueryAppendAndErrors) {
   EXPECT_NE(err.find("trunc.desc"), std::string::npos) << err;
   EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
 }
+
+namespace {
+
+retrieval::IndexParams faissParams(const std::string& structure) {
+  retrieval::IndexParams p;
+  p.mode = SearchMode::kFaiss;
+  p.faiss = structure;
+  p.nprobe = 32;
+  return p;
+}
+
+DescriptorIndex makeFaissIndex(const io::DescriptorSet& set, const std::string& structure) {
+  DescriptorIndex index;
+  index.add(set);
+  index.setParams(faissParams(structure));
+  return index;
+}
+
+// The index's structure section (u64 length + bytes before the CRC) of a saved file.
+std::pair<std::size_t, std::size_t> structureSection(const std::string& bytes) {
+  std::size_t lo = 0, hi = 0;
+  for (std::size_t len = 0; len + 12 <= bytes.size(); ++len) {  // the length that points back at itself
+    std::uint64_t stored;
+    std::memcpy(&stored, bytes.data() + bytes.size() - 12 - len, 8);
+    if (stored == len && len > 0 && bytes[bytes.size() - 4 - len] == 'I') {  // FAISS's type codes start so
+      lo = bytes.size() - 4 - len;
+      hi = bytes.size() - 4;
+      break;
+    }
+  }
+  return {lo, hi};
+}
+
+double l2(const float* a, const float* b, int dim) {
+  double s = 0;
+  for (int d = 0; d < dim; ++d) s += (double(a[d]) - b[d]) * (double(a[d]) - b[d]);
+  return std::sqrt(s);
+}
+
+std::string withCrc(std::string bytes) {
+  const std::uint32_t crc = io::codec::crc32(bytes.data(), bytes.size() - 4);
+  std::memcpy(&bytes[bytes.size() - 4], &crc, 4);
+  return bytes;
+}
+
+}  // namespace
+
+TEST(DescriptorIndex, FaissModesFindTheExactNeighbourAndReturnExactDistances) {
+  const auto db = randomSet(3000, 64, 31);
+  std::vector<std::size_t> rows;
+  for (std::size_t i = 0; i < 100; ++i) rows.push_back(i * 29);
+  const auto q = noisyQueries(db, rows, 0.04f, 32);
+  // Small PQ codebooks (4 bits) keep the training short; the ivfpq preset is trained below.
+  for (const char* structure : {"IVF16,PQ16x4", "OPQ8,IVF16,PQ8x4", "IVF16,Flat", "hnsw"}) {
+    const DescriptorIndex index = makeFaissIndex(db, structure);
+    const auto got = index.search(q.data.data(), q.size(), 5);
+    const auto exact = index.searchExact(q.data.data(), q.size(), 5);
+    std::size_t same = 0;
+    for (std::size_t i = 0; i < q.size(); ++i) {
+      ASSERT_EQ(got[i].size(), 5u) << structure;
+      same += got[i][0].id == exact[i][0].id;
+      // Re-ranked: every distance is the exact one of its row.
+      for (const auto& m : got[i]) EXPECT_NEAR(m.distance, l2(db.row(m.id), q.row(i), 64), 1e-5);
+    }
+    EXPECT_GE(same, 98u) << structure;
+    EXPECT_NE(index.describeSearchStructure().find(structure == std::string("hnsw") ? "HNSW32" : "IVF"),
+              std::string::npos) << index.describeSearchStructure();
+  }
+}
+
+TEST(DescriptorIndex, FaissStructureIsSavedLoadedOnDiskAndGrows) {
+  const auto a = randomSet(3000, 64, 33, "a"), b = randomSet(500, 64, 34, "b");
+  std::vector<std::size_t> rows{1, 700, 2999};
+  const auto q = noisyQueries(a, rows, 0.04f, 35);
+  DescriptorIndex built = makeFaissIndex(a, "IVF16,PQ8x4");
+  const auto expected = built.search(q.data.data(), q.size(), 10);
+  const TempDir scratch;
+  const std::string path = scratch.path() + "/f.hfli";
+  built.save(path);
+  for (bool on_disk : {false, true}) {
+    if (on_disk) {  // the flag is part of the saved parameters
+      auto p = built.getParams();
+      p.on_disk = true;
+      built.setParams(p);
+      built.save(path);
+    }
+    DescriptorIndex loaded = DescriptorIndex::load(path);
+    EXPECT_EQ(loaded.getParams().on_disk, on_disk);
+    EXPECT_NE(loaded.describeSearchStructure().find(on_disk ? "in the file's mapping" : "on the heap"),
+              std::string::npos) << loaded.describeSearchStructure();
+    const auto got = loaded.search(q.data.data(), q.size(), 10);
+    for (std::size_t i = 0; i < q.size(); ++i)
+      for (std::size_t j = 0; j < 10; ++j) {
+        EXPECT_EQ(got[i][j].id, expected[i][j].id);
+        EXPECT_EQ(got[i][j].distance, expected[i][j].distance);
+      }
+    // 3000 rows x (4 B codes + 8 B ids) leave the heap when the lists stay in the file.
+    if (on_disk) EXPECT_LE(loaded.memoryBytes() + 3000 * 12, DescriptorIndex::load(path + ".heap").memoryBytes());
+    else built.save(path + ".heap");
+    // Growing a loaded index extends its structure (no retraining) and finds the new rows.
+    loaded.add(b);
+    EXPECT_EQ(loaded.search(b.row(123), 1).at(0).id, 3123u);
+    loaded.save(path + ".grown");
+    const auto grown = DescriptorIndex::load(path + ".grown");
+    EXPECT_EQ(grown.size(), 3500u);
+    EXPECT_EQ(grown.search(b.row(499), 1).at(0).id, 3499u);
+    EXPECT_EQ(grown.search(q.row(1), 1).at(0).id, expected[1][0].id);
+  }
+}
+
+TEST(DescriptorIndex, FaissModeSearchesExactlyUntilTheMapCanTrainIt) {
+  const auto db = randomSet(200, 64, 36);
+  DescriptorIndex index = makeFaissIndex(db, "ivfpq");  // OPQ and 8-bit PQ codes need 256 training rows
+  EXPECT_EQ(index.search(db.row(17), 1).at(0).id, 17u);
+  EXPECT_NE(index.describeSearchStructure().find("not trained"), std::string::npos);
+  const TempDir scratch;
+  index.save(scratch.path() + "/small.hfli");  // no structure yet: it is trained once the map is large enough
+  DescriptorIndex back = DescriptorIndex::load(scratch.path() + "/small.hfli");
+  back.add(randomSet(300, 64, 37, "more"));
+  EXPECT_EQ(back.search(db.row(18), 1).at(0).id, 18u);
+  EXPECT_NE(back.describeSearchStructure().find("OPQ8,IVF64,PQ8"), std::string::npos)
+      << back.describeSearchStructure();
+}
+
+TEST(DescriptorIndex, FaissRejectsBadStructuresWithOneLineErrors) {
+  const auto db = randomSet(600, 64, 38);
+  for (const char* bad : {"IVF16,PQ7", "PCA32,Flat", "LSH", "nonsense"}) {
+    try {
+      makeFaissIndex(db, bad).buildSearchStructure();
+      FAIL() << bad;
+    } catch (const InvalidInputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(bad), std::string::npos) << what;
+      EXPECT_EQ(what.find('\n'), std::string::npos) << what;
+    }
+  }
+  // A structure section that passes the CRC but does not fit the index: refused naming the file.
+  const TempDir scratch;
+  const std::string dir = scratch.path();
+  makeFaissIndex(db, "IVF16,Flat").save(dir + "/ok.hfli");
+  makeFaissIndex(randomSet(601, 64, 39), "IVF16,Flat").save(dir + "/other.hfli");
+  const std::string ok = io::readFile(dir + "/ok.hfli"), other = io::readFile(dir + "/other.hfli");
+  const auto [lo, hi] = structureSection(ok);
+  const auto [olo, ohi] = structureSection(other);
+  ASSERT_GT(hi, lo);
+  ASSERT_GT(ohi, olo);
+  std::string swapped = ok.substr(0, lo - 8);
+  const std::uint64_t other_length = ohi - olo;
+  swapped.append(reinterpret_cast<const char*>(&other_length), 8);
+  swapped.append(other, olo, ohi - olo);
+  swapped.append(4, '\0');
+  std::string bad_id = ok;
+  std::int64_t id;
+  std::memcpy(&id, &bad_id[hi - 8], 8);  // the last id of the last list
+  id = 600;
+  std::memcpy(&bad_id[hi - 8], &id, 8);
+  std::string truncated = ok;
+  const std::uint64_t short_length = hi - lo - 100;
+  std::memcpy(&truncated[lo - 8], &short_length, 8);
+  truncated.erase(lo + short_length, 100);
+  for (const auto& [name, bytes] : {std::pair<std::string, std::string>{"swapped", swapped}, {"bad_id", bad_id},
+                                    {"truncated", truncated}}) {
+    io::writeFileAtomically(dir + "/" + name + ".hfli", withCrc(bytes));
+    try {
+      DescriptorIndex::load(dir + "/" + name + ".hfli");
+      FAIL() << name;
+    } catch (const FormatError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(name + ".hfli: "), std::string::npos) << what;
+      EXPECT_NE(what.find("faiss"), std::string::npos) << what;
+    }
+  }
+}
+
+TEST(DescriptorIndex, MergingShardIndexesEqualsIndexingTheWholeMap) {
+  const auto a = randomSet(400, 64, 40, "a"), b = randomSet(300, 64, 41, "b"), c = randomSet(350, 64, 42, "c");
+  io::DescriptorSet all = a;
+  all.append(b);
+  all.append(c);
+  const TempDir scratch;
+  const std::string dir = scratch.path();
+  for (const char* structure : {"", "OPQ4,IVF8,PQ8x4"}) {
+    // Shards in exact mode (what batch_index.sh builds); the whole map and the merge in the structure's mode.
+    auto build = [&](const io::DescriptorSet& set, std::size_t first_row) {
+      DescriptorIndex index = makeIndex(set, SearchMode::kExact);
+      if (first_row == 0 && set.size() == all.size() && *structure) index.setParams(faissParams(structure));
+      for (std::size_t i = 0; i < set.size(); ++i) {
+        const std::size_t row = first_row + i;
+        if (row % 7 != 0) continue;
+        retrieval::Position p{double(row), -1.0, 2.0, row % 2 == 0};
+        if (row % 14 == 0) p.qz = 0.6, p.qw = 0.8, p.has_orientation = p.has_z = true;  // a full pose
+        index.setPosition(i, p);
+      }
+      return index;
+    };
+    build(all, 0).save(dir + "/whole.hfli");
+    DescriptorIndex merged;
+    if (*structure) merged.setParams(faissParams(structure));
+    for (const auto& [set, first] : {std::pair<const io::DescriptorSet*, std::size_t>{&a, 0}, {&b, 400}, {&c, 700}}) {
+      build(*set, first).save(dir + "/shard.hfli");
+      merged.add(DescriptorIndex::load(dir + "/shard.hfli"));
+    }
+    EXPECT_THROW(merged.add(merged), InvalidInputError);
+    EXPECT_THROW(merged.add(DescriptorIndex::load(dir + "/shard.hfli")), InvalidInputError);  // the names again
+    merged.save(dir + "/merged.hfli");
+    // Row order, names, positions, rows, parameters and (trained on the same sample) the structure: the same bytes.
+    EXPECT_TRUE(io::readFile(dir + "/merged.hfli") == io::readFile(dir + "/whole.hfli")) << structure;
+  }
+}

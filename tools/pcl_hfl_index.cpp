@@ -25,6 +25,7 @@ namespace {
 int run(int argc, char** argv) {
   std::string output, base, positions, pose_format = "auto", info, assume_model;
   std::vector<std::string> inputs;
+  bool merge = false;
   pcl_hfl_tools::IndexOptions index_opts;
   po::options_description opts(
       "Usage: pcl_hfl_index [options] -o MAP.hfli DESC...\n"
@@ -35,6 +36,8 @@ int run(int argc, char** argv) {
       "Example: pcl_hfl_index -o map.hfli --positions poses.csv --mode int8 run1.desc run2.desc\n"
       "         pcl_hfl_index -o map.hfli --positions run1/poses.txt run1.desc   (KITTI poses of run1/scans)\n"
       "         pcl_hfl_index --base map.hfli -o map.hfli run3.desc   (append)\n"
+      "         pcl_hfl_index -o map.hfli --faiss ivfpq --train-sample 200000 run*.desc   (FAISS IVF-PQ)\n"
+      "         pcl_hfl_index --merge -o map.hfli shard-1.hfli shard-2.hfli   (shards of one map, in order)\n"
       "         pcl_hfl_index --info map.hfli\n"
       "Options");
   opts.add_options()
@@ -45,6 +48,9 @@ int run(int argc, char** argv) {
       ("pose-format", po::value(&pose_format)->default_value(pose_format),
        "--positions file: auto | positions | manifest | kitti | tum")
       ("info", po::value(&info), "print a summary of an index and exit")
+      ("merge", po::bool_switch(&merge),
+       "the inputs are indexes (.hfli) to concatenate in the order given, rows, names and positions; the mode is the "
+       "first's unless given, its structure built over the merged map")
       ("inputs", po::value(&inputs)->multitoken(), ".desc files");
   opts.add(pcl_hfl_tools::indexOptionsDescription(index_opts, true));
   opts.add(pcl_hfl_tools::descriptorInputOptions(assume_model));
@@ -65,6 +71,11 @@ int run(int argc, char** argv) {
               << with_pos << "\nposes\t" << with_pose << "\ntrees\t" << p.kdtree_trees << "\nbranching\t" << p.kmeans_branching
               << "\niterations\t" << p.kmeans_iterations << "\nchecks\t" << p.checks << "\nrerank\t" << p.rerank
               << "\n";
+    if (p.mode == retrieval::SearchMode::kFaiss)
+      std::cout << "faiss\t" << p.faiss << "\nnprobe\t" << p.nprobe << "\nef_search\t" << p.ef_search
+                << "\ntrain_sample\t" << p.train_sample << "\non_disk\t" << (p.on_disk ? "yes" : "no")
+                << "\nstructure\t" << index.describeSearchStructure() << "\nmemory_bytes\t" << index.memoryBytes()
+                << "\n";
     return pcl_hfl_tools::kExitOk;
   }
   if (output.empty()) throw po::error("--output is required");
@@ -75,6 +86,7 @@ int run(int argc, char** argv) {
       throw po::error(std::string("--pose-format: ") + e.what());
     }
   if (inputs.empty() && base.empty()) throw po::error("no input .desc files");
+  if (merge && !base.empty()) throw po::error("--merge takes the indexes as inputs, not --base");
   std::vector<std::string> read_only = inputs;  // the base is replaced only when it is the output
   if (!positions.empty()) read_only.push_back(positions);
   pcl_hfl_tools::refuseOutputOverInput({output}, read_only);
@@ -86,7 +98,19 @@ int run(int argc, char** argv) {
   const retrieval::IndexParams params = pcl_hfl_tools::applyIndexOptions(index_opts, index.getParams());
   index.setParams(params);
   const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_index");
-  for (const auto& path : inputs) {
+  for (std::size_t i = 0; merge && i < inputs.size(); ++i) {
+    const auto& path = inputs[i];
+    const auto shard = retrieval::DescriptorIndex::load(path);
+    // The merged map searches in the first shard's mode (or the one given), with a structure built over all rows.
+    if (i == 0) index.setParams(pcl_hfl_tools::applyIndexOptions(index_opts, shard.getParams()));
+    try {
+      index.add(shard);
+    } catch (const InvalidInputError& e) {
+      throw InvalidInputError(path + ": " + e.what());
+    }
+    pcl_hfl_tools::logInfo("pcl_hfl_index: " + path + ": " + std::to_string(shard.size()) + " descriptors");
+  }
+  for (const auto& path : merge ? std::vector<std::string>() : inputs) {
     const io::DescriptorSet set = io::readDescriptorFile(path, read_options);
     try {
       index.add(set);
@@ -111,7 +135,7 @@ int run(int argc, char** argv) {
   io::removeStaleTemporaries(out.parent_path().string(), {out.filename().string()});
   index.save(output);
   pcl_hfl_tools::logInfo("pcl_hfl_index: wrote " + output + " (" + std::to_string(index.size()) +
-                         " descriptors, mode " + retrieval::toString(params.mode) + ")");
+                         " descriptors, mode " + retrieval::toString(index.getParams().mode) + ")");
   return pcl_hfl_tools::kExitOk;
 }
 

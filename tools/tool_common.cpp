@@ -118,18 +118,27 @@ po::options_description indexOptionsDescription(IndexOptions& o, bool build) {
   auto help = [](const std::string& what, int value) { return what + " (default " + std::to_string(value) + ")"; };
   po::options_description d("Search");
   d.add_options()
-    ("mode", optionalValue(&o.mode), build ? "exact | kdtree | kmeans | int8 (default exact, or the base's); kdtree/"
-                                             "kmeans structures are built here and stored in the index"
-                                           : "override the index's search mode: exact | kdtree | kmeans | int8");
+    ("mode", optionalValue(&o.mode), build ? "exact | kdtree | kmeans | int8 | faiss (default exact, or the base's); "
+                                             "kdtree/kmeans/faiss structures are built here and stored in the index"
+                                           : "override the index's search mode: exact | kdtree | kmeans | int8 | faiss");
   if (build)
     d.add_options()
       ("trees", optionalValue(&o.trees), help("kdtree: randomised trees", defaults.kdtree_trees).c_str())
       ("branching", optionalValue(&o.branching), help("kmeans: branching factor", defaults.kmeans_branching).c_str())
       ("iterations", optionalValue(&o.iterations),
-       help("kmeans: iterations per level", defaults.kmeans_iterations).c_str());
+       help("kmeans: iterations per level", defaults.kmeans_iterations).c_str())
+      ("faiss", optionalValue(&o.faiss),
+       "faiss structure (implies --mode faiss): ivfpq (OPQ + IVF + 32-byte PQ codes, default) | hnsw (HNSW32) | a "
+       "FAISS index_factory string, e.g. OPQ32,IVF4096,PQ32")
+      ("train-sample", optionalValue(&o.train_sample),
+       help("faiss: rows sampled to train the structure", static_cast<int>(defaults.train_sample)).c_str())
+      ("on-disk", po::bool_switch(&o.on_disk),
+       "faiss IVF: loading the index leaves the inverted lists in the file (page cache) instead of the heap");
   d.add_options()
     ("checks", optionalValue(&o.checks), help("kdtree/kmeans: leaves checked per query", defaults.checks).c_str())
-    ("rerank", optionalValue(&o.rerank), help("int8: shortlist re-ranked exactly", defaults.rerank).c_str());
+    ("rerank", optionalValue(&o.rerank), help("int8/faiss: shortlist re-ranked exactly", defaults.rerank).c_str())
+    ("nprobe", optionalValue(&o.nprobe), help("faiss IVF: inverted lists visited per query", defaults.nprobe).c_str())
+    ("ef-search", optionalValue(&o.ef_search), help("faiss HNSW: graph candidates per query", defaults.ef_search).c_str());
   return d;
 }
 
@@ -141,6 +150,15 @@ pcl_hfl::retrieval::IndexParams applyIndexOptions(const IndexOptions& o, pcl_hfl
     if (o.iterations) p.kmeans_iterations = *o.iterations;
     if (o.checks) p.checks = *o.checks;
     if (o.rerank) p.rerank = *o.rerank;
+    if (o.faiss && o.mode && *o.mode != "faiss") throw po::error("--faiss needs --mode faiss (or no --mode)");
+    if (o.faiss) {
+      p.mode = pcl_hfl::retrieval::SearchMode::kFaiss;
+      p.faiss = *o.faiss;
+    }
+    if (o.nprobe) p.nprobe = *o.nprobe;
+    if (o.ef_search) p.ef_search = *o.ef_search;
+    if (o.train_sample) p.train_sample = *o.train_sample;
+    if (o.on_disk) p.on_disk = true;
     pcl_hfl::retrieval::validate(p);
   } catch (const pcl_hfl::InvalidInputError& e) {
     throw po::error(e.what());

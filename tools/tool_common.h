@@ -75,7 +75,10 @@ std::vector<std::string> modelArguments(const ModelOptions& options);
 /** Search-parameter overrides shared by pcl_hfl_index (building) and pcl_hfl_query (searching). */
 struct IndexOptions {
   std::optional<std::string> mode;
-  std::optional<int> trees, branching, iterations, checks, rerank;
+  std::optional<int> trees, branching, iterations, checks, rerank, nprobe, ef_search;
+  std::optional<std::string> faiss;  ///< implies --mode faiss
+  std::optional<std::uint64_t> train_sample;
+  bool on_disk = false;
 };
 /** \p build adds the options that only matter when a structure is built (trees, branching, iterations). */
 boost::program_options::options_description indexOptionsDescription(IndexOptions& options, bool build);

@@ -23,6 +23,7 @@
 #include "io/model_identity_json.h"
 #include "io/reader_guard.h"
 #include "retrieval/exact_search.h"
+#include "retrieval/faiss_structure.h"
 #include "retrieval/flann_structure.h"
 #include "retrieval/index_params_json.h"
 #include "retrieval/int8_scan.h"
@@ -34,8 +35,9 @@ namespace {
 
 constexpr char kMagic[8] = {'P', 'H', 'F', 'L', 'I', 'N', 'D', 'X'};
 // Version 2 appends the serialised FLANN structure (kdtree/kmeans) after the rows; version 3 adds an orientation
-// (qx qy qz qw) after the x y z of the position records that have one (flag 4). Older files still load.
-constexpr std::uint32_t kVersion = 3;
+// (qx qy qz qw) after the x y z of the position records that have one (flag 4); version 4 may hold a FAISS index in
+// the structure section (faiss mode), refused by older readers by its version. Older files still load.
+constexpr std::uint32_t kVersion = 4;
 // Position record flags, as stored in the file.
 constexpr std::uint8_t kKnown = 1, kHasZ = 2, kHasOrientation = 4;
 constexpr std::size_t kPayloadAlignment = 64;
@@ -71,12 +73,46 @@ struct DescriptorIndex::Impl {
   mutable std::mutex build_mutex;
   mutable std::unique_ptr<flann::NNIndex<flann::L2<float>>> flann_index;
   mutable detail::Int8Codes codes;
+  // faiss mode: trained once there are enough rows (searches are exact before), extended by later adds.
+  mutable std::unique_ptr<detail::FaissStructure> faiss;
 
   std::size_t size() const { return names.size(); }
   bool usesFlann() const { return params.mode == SearchMode::kKdTree || params.mode == SearchMode::kKMeans; }
+  /** faiss mode with a trained structure over every row (otherwise searches are exact). */
+  bool faissReady() const { return params.mode == SearchMode::kFaiss && faiss && faiss->size() == size(); }
   std::size_t rowBytes() const { return size() * dim * sizeof(float); }
   /** Offset of the rows in the mapped file (only with a mapping). */
   std::size_t rowsOffset() const { return reinterpret_cast<const char*>(rows) - mapping->data(); }
+
+  // Appends rows (`fresh_names.size()` rows of `d` floats at `data`) after checking model, dimension and names;
+  // nothing changes when a check fails.
+  void append(int d, const io::ModelIdentity& of_model, const std::vector<std::string>& fresh_names,
+              const float* data) {
+    if (dim == 0 && names.empty()) {
+      dim = d;
+      model = of_model;
+      codes = detail::Int8Codes(d);
+    }
+    if (d != dim)
+      throw InvalidInputError("dimension mismatch: index has " + std::to_string(dim) + ", descriptors have " +
+                              std::to_string(d));
+    if (of_model != model)
+      throw InvalidInputError("model mismatch: index [" + model.toString() + "] vs descriptors [" +
+                              of_model.toString() + "]");
+    std::lock_guard<std::mutex> lock(build_mutex);
+    appendNames(fresh_names);  // throws before anything changes on a duplicate
+    const std::size_t n = fresh_names.size();
+    flann_index.reset();
+    if (faiss) faiss->makeListsResident();  // its lists may be in the mapping that goes away
+    if (mapping) {
+      owned.assign(rows, rows + (size() - n) * dim);
+      mapping.reset();
+    }
+    owned.insert(owned.end(), data, data + n * dim);
+    rows = owned.data();
+    const auto new_norms = detail::squaredNorms(data, n, dim);
+    norms.insert(norms.end(), new_norms.begin(), new_norms.end());
+  }
 
   // Validates and registers new names; nothing changes when one is a duplicate.
   void appendNames(const std::vector<std::string>& fresh_names) {
@@ -125,7 +161,25 @@ struct DescriptorIndex::Impl {
       flann::seed_random(params.seed);
       flann_index = newFlannIndex();
       flann_index->buildIndex();
+    } else if (params.mode == SearchMode::kFaiss && size() > 0 && (!faiss || faiss->size() < size())) {
+      buildFaiss();
     }
+  }
+
+  // Creates, trains (on a sample) and extends the FAISS structure up to every row; leaves it untrained while the
+  // map is smaller than its training needs. A map that grew 8-fold since a training on fewer rows than the sample
+  // (one built scan by scan) is trained afresh, so its lists and codes fit what the map has become.
+  void buildFaiss() const {
+    const bool outgrown = faiss && faiss->isTrained() && faiss->trainedOn() < params.train_sample &&
+                          size() >= 8 * faiss->trainedOn();
+    if (!faiss || !faiss->isTrained() || outgrown) {
+      auto fresh = std::make_unique<detail::FaissStructure>(params, dim, size());  // presets size to the map
+      if (size() >= fresh->minimumTrainingRows()) fresh->train(rows, size(), params);
+      faiss = std::move(fresh);
+      if (!faiss->isTrained()) return;
+    }
+    faiss->add(rows + faiss->size() * dim, size() - faiss->size());
+    if (mapping) mapping->release(rowsOffset(), rowBytes());  // training and adding read every row once
   }
 
   // A FLANN index of the current mode over `rows`, not built.
@@ -139,7 +193,11 @@ struct DescriptorIndex::Impl {
 
   // FLANN's own serialisation of the built structure (the rows are not included), empty in the other modes. Saved
   // with the index because a kd-tree cannot be rebuilt identically: FLANN shuffles it from std::random_device.
-  std::string serializedFlann() const {
+  std::string serializedStructure() const {
+    if (params.mode == SearchMode::kFaiss) {
+      buildSearchStructure();
+      return faissReady() ? faiss->serialize() : std::string();
+    }
     if (!usesFlann()) return {};
     buildSearchStructure();
     if (!flann_index) return {};
@@ -173,9 +231,21 @@ struct DescriptorIndex::Impl {
     return out;
   }
 
+  std::size_t shortlist(int k) const { return std::max<std::size_t>(static_cast<std::size_t>(params.rerank), k); }
+
   std::vector<Match> int8Search(const float* query, int k) const {
-    const std::size_t shortlist = std::max<std::size_t>(static_cast<std::size_t>(params.rerank), k);
-    const auto approx = codes.scan(query, norms.data(), shortlist);
+    return rerank(query, codes.scan(query, norms.data(), shortlist(k)), k);
+  }
+
+  std::vector<std::vector<Match>> faissSearch(const float* queries, std::size_t nq, int k) const {
+    const auto approx = faiss->search(queries, nq, shortlist(k));
+    std::vector<std::vector<Match>> out(nq);
+    for (std::size_t q = 0; q < nq; ++q) out[q] = rerank(queries + q * dim, approx[q], k);
+    return out;
+  }
+
+  // The k best of a shortlist by exact float32 distance.
+  std::vector<Match> rerank(const float* query, const std::vector<detail::Candidate>& approx, int k) const {
     detail::TopK sel(static_cast<std::size_t>(k));
     std::vector<float> row(mapping ? dim : 0);
     const std::size_t row_bytes = dim * sizeof(float);
@@ -228,6 +298,13 @@ void DescriptorIndex::setParams(const IndexParams& params) {
   std::lock_guard<std::mutex> lock(impl_->build_mutex);
   const IndexParams old = impl_->params;
   impl_->params = params;
+  if (impl_->faiss) {
+    if (old.mode != params.mode || old.faiss != params.faiss || old.train_sample != params.train_sample ||
+        old.seed != params.seed)
+      impl_->faiss.reset();
+    else
+      impl_->faiss->setSearchParams(params);
+  }
   if (old.mode != params.mode || old.kdtree_trees != params.kdtree_trees ||
       old.kmeans_branching != params.kmeans_branching || old.kmeans_iterations != params.kmeans_iterations ||
       old.seed != params.seed)
@@ -239,29 +316,17 @@ const IndexParams& DescriptorIndex::getParams() const { return impl_->params; }
 
 void DescriptorIndex::add(const io::DescriptorSet& set) {
   set.validate();
-  Impl& m = *impl_;
-  if (m.dim == 0 && m.names.empty()) {
-    m.dim = set.descriptor_size;
-    m.model = set.model;
-    m.codes = detail::Int8Codes(set.descriptor_size);
-  }
-  if (set.descriptor_size != m.dim)
-    throw InvalidInputError("dimension mismatch: index has " + std::to_string(m.dim) + ", descriptors have " +
-                            std::to_string(set.descriptor_size));
-  if (set.model != m.model)
-    throw InvalidInputError("model mismatch: index [" + m.model.toString() + "] vs descriptors [" +
-                            set.model.toString() + "]");
-  std::lock_guard<std::mutex> lock(m.build_mutex);
-  m.appendNames(set.names);  // throws before anything changes on a duplicate
-  m.flann_index.reset();
-  if (m.mapping) {
-    m.owned.assign(m.rows, m.rows + (m.size() - set.size()) * m.dim);
-    m.mapping.reset();
-  }
-  m.owned.insert(m.owned.end(), set.data.begin(), set.data.end());
-  m.rows = m.owned.data();
-  const auto new_norms = detail::squaredNorms(set.data.data(), set.size(), set.descriptor_size);
-  m.norms.insert(m.norms.end(), new_norms.begin(), new_norms.end());
+  impl_->append(set.descriptor_size, set.model, set.names, set.data.data());
+}
+
+void DescriptorIndex::add(const DescriptorIndex& other) {
+  if (&other == this) throw InvalidInputError("cannot add an index to itself");
+  const Impl& o = *other.impl_;
+  if (o.size() == 0) return;
+  const std::size_t first = size();
+  impl_->append(o.dim, o.model, o.names, o.rows);
+  for (std::size_t i = 0; i < o.size(); ++i)
+    if (const auto p = o.position(i)) impl_->setPosition(first + i, *p);
 }
 
 std::size_t DescriptorIndex::size() const { return impl_->size(); }
@@ -301,6 +366,20 @@ std::size_t DescriptorIndex::attachPositions(const std::vector<PositionRecord>& 
 
 void DescriptorIndex::buildSearchStructure() const { impl_->buildSearchStructure(); }
 
+std::string DescriptorIndex::describeSearchStructure() const {
+  const Impl& m = *impl_;
+  switch (m.params.mode) {
+    case SearchMode::kExact: return {};
+    case SearchMode::kKdTree:
+    case SearchMode::kKMeans:
+      return m.flann_index ? "FLANN structure, " + std::to_string(m.flann_index->usedMemory()) + " B" : "not built";
+    case SearchMode::kInt8: return "int8 codes of " + std::to_string(m.codes.size()) + " rows";
+    case SearchMode::kFaiss:
+      return m.faissReady() ? m.faiss->describe() : "not trained yet (too few rows: searches are exact until then)";
+  }
+  return {};
+}
+
 std::vector<Match> DescriptorIndex::search(const float* query, int k) const {
   return std::move(search(query, 1, k).front());
 }
@@ -315,6 +394,9 @@ std::vector<std::vector<Match>> DescriptorIndex::search(const float* queries, st
     case SearchMode::kKdTree:
     case SearchMode::kKMeans:
       return impl_->flannSearch(queries, num_queries, k);
+    case SearchMode::kFaiss:
+      if (impl_->faissReady()) return impl_->faissSearch(queries, num_queries, k);
+      return impl_->exact(queries, num_queries, k);  // too few rows to train yet
     case SearchMode::kInt8: {
       std::vector<std::vector<Match>> out(num_queries);
       for (std::size_t q = 0; q < num_queries; ++q) out[q] = impl_->int8Search(queries + q * impl_->dim, k);
@@ -339,6 +421,7 @@ std::size_t DescriptorIndex::memoryBytes() const {
   bytes += m.rows_by_name.size() * (sizeof(std::string) + sizeof(std::size_t) + 2 * sizeof(void*));
   for (const auto& kv : m.rows_by_name) bytes += kv.first.size() > 15 ? kv.first.capacity() + 1 : 0;
   if (m.flann_index) bytes += m.flann_index->usedMemory();
+  if (m.faiss) bytes += m.faiss->memoryBytes();
   return bytes;
 }
 
@@ -365,7 +448,7 @@ void DescriptorIndex::save(const std::string& path) const {
   }
   w.padTo(kPayloadAlignment);
   const char* rows = reinterpret_cast<const char*>(m.rows);
-  const std::string structure = m.serializedFlann();
+  const std::string structure = m.serializedStructure();
   const std::uint64_t structure_bytes = structure.size();
   std::uint32_t crc = io::codec::crc32(rows, m.rowBytes(), io::codec::crc32(head.data(), head.size()));
   crc = io::codec::crc32(reinterpret_cast<const char*>(&structure_bytes), sizeof(structure_bytes), crc);
@@ -457,7 +540,8 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     if (r.remaining() != 0) throw FormatError(path + ": unexpected bytes after the checksum");
     io::codec::verifyTrailingCrc(bytes, size, path);
 
-    if (structure_bytes > 0 && params.mode != SearchMode::kKdTree && params.mode != SearchMode::kKMeans)
+    if (structure_bytes > 0 && params.mode != SearchMode::kKdTree && params.mode != SearchMode::kKMeans &&
+        params.mode != SearchMode::kFaiss)
       throw FormatError(path + ": a search structure in " + toString(params.mode) + " mode");
 
     DescriptorIndex index(static_cast<int>(dim), model);
@@ -477,7 +561,10 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     index.setParams(params);
     for (std::size_t i = 0; i < count; ++i)
       if (pos[i].first & kKnown) m.setPosition(i, pos[i].second);
-    if (structure_bytes > 0)
+    if (structure_bytes > 0 && params.mode == SearchMode::kFaiss)
+      m.faiss = std::make_unique<detail::FaissStructure>(detail::FaissStructure::load(
+          structure, static_cast<std::size_t>(structure_bytes), params, m.dim, count, params.on_disk, path));
+    else if (structure_bytes > 0)
       m.loadFlann(structure, static_cast<std::size_t>(structure_bytes), path);
     if (params.mode == SearchMode::kInt8) index.buildSearchStructure();  // encode now, and drop the rows from RSS
     return index;

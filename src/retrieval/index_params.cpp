@@ -15,14 +15,16 @@ const char* toString(SearchMode mode) {
     case SearchMode::kKdTree: return "kdtree";
     case SearchMode::kKMeans: return "kmeans";
     case SearchMode::kInt8: return "int8";
+    case SearchMode::kFaiss: return "faiss";
   }
   return "?";
 }
 
 SearchMode parseSearchMode(const std::string& name) {
-  for (SearchMode m : {SearchMode::kExact, SearchMode::kKdTree, SearchMode::kKMeans, SearchMode::kInt8})
+  for (SearchMode m :
+       {SearchMode::kExact, SearchMode::kKdTree, SearchMode::kKMeans, SearchMode::kInt8, SearchMode::kFaiss})
     if (name == toString(m)) return m;
-  throw InvalidInputError("unknown search mode '" + name + "' (use exact, kdtree, kmeans or int8)");
+  throw InvalidInputError("unknown search mode '" + name + "' (use exact, kdtree, kmeans, int8 or faiss)");
 }
 
 void validate(const IndexParams& p) {
@@ -35,12 +37,17 @@ void validate(const IndexParams& p) {
   if (p.checks < 1 && p.checks != -1)
     throw InvalidInputError("checks must be >= 1 (or -1 for unlimited), got " + std::to_string(p.checks));
   if (p.rerank < 1) throw InvalidInputError("rerank must be >= 1, got " + std::to_string(p.rerank));
+  if (p.faiss.empty()) throw InvalidInputError("the faiss structure must be a preset or a FAISS factory string");
+  if (p.nprobe < 1) throw InvalidInputError("nprobe must be >= 1, got " + std::to_string(p.nprobe));
+  if (p.ef_search < 1) throw InvalidInputError("ef_search must be >= 1, got " + std::to_string(p.ef_search));
+  if (p.train_sample < 1) throw InvalidInputError("train_sample must be >= 1");
 }
 
 nlohmann::json toJson(const IndexParams& p) {
   return {{"mode", toString(p.mode)},           {"kdtree_trees", p.kdtree_trees}, {"kmeans_branching", p.kmeans_branching},
           {"kmeans_iterations", p.kmeans_iterations}, {"checks", p.checks},   {"rerank", p.rerank},
-          {"seed", p.seed}};
+          {"seed", p.seed}, {"faiss", p.faiss}, {"nprobe", p.nprobe}, {"ef_search", p.ef_search},
+          {"train_sample", p.train_sample}, {"on_disk", p.on_disk}};
 }
 
 IndexParams indexParamsFromJson(const nlohmann::json& j, const std::string& where) {
@@ -52,6 +59,14 @@ IndexParams indexParamsFromJson(const nlohmann::json& j, const std::string& wher
   p.checks = io::jsonInteger<int>(j, "checks", where);
   p.rerank = io::jsonInteger<int>(j, "rerank", where);
   p.seed = io::jsonInteger<unsigned>(j, "seed", where);
+  // The faiss fields came later: files and maps written before them have none.
+  if (j.contains("faiss")) {
+    p.faiss = j.at("faiss").get<std::string>();
+    p.nprobe = io::jsonInteger<int>(j, "nprobe", where);
+    p.ef_search = io::jsonInteger<int>(j, "ef_search", where);
+    p.train_sample = io::jsonInteger<std::uint64_t>(j, "train_sample", where);
+    p.on_disk = j.at("on_disk").get<bool>();
+  }
   return p;
 }
 

@@ -42,6 +42,10 @@ class DescriptorIndex {
   /** Appends `set` (a map that grows). \throws InvalidInputError on a model/dimension mismatch or a name already
    *  in the index; nothing is added then. */
   void add(const io::DescriptorSet& set);
+  /** Appends every row of `other` with its name and position, after the rows already here (merging the indexes of
+   *  shards of one map, in shard order, gives the index of the whole map). The search structure is rebuilt or
+   *  extended as after add(set). \throws InvalidInputError as add(set). */
+  void add(const DescriptorIndex& other);
 
   std::size_t size() const;
   int getDescriptorSize() const;
@@ -58,6 +62,8 @@ class DescriptorIndex {
 
   /** Builds the structures of the current mode now (otherwise the first search does). */
   void buildSearchStructure() const;
+  /** One line on the built structure of the mode (e.g. the FAISS index, its lists and code size); empty for exact. */
+  std::string describeSearchStructure() const;
 
   /** The k nearest rows of one query (`getDescriptorSize()` floats), closest first. Fewer when the index is smaller. */
   std::vector<Match> search(const float* query, int k) const;
