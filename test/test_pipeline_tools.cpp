@@ -436,6 +436,51 @@ TEST_F(PipelineTools, BatchScriptDescribesATreeAndIsResumable) {
   EXPECT_NE(r.err.find("nowhere"), std::string::npos) << r.err;
 }
 
+TEST_F(PipelineTools, ShardsRunThroughGnuParallelMergeIntoTheSingleRunIndex) {
+  const std::string tree = tmp_ / "tree";
+  for (const char* d : {"run1", "run2"}) fs::create_directories(tree + "/" + d);
+  const char* rel[] = {"run1/a.pcd", "run1/b.pcd", "run1/c.pcd", "run2/a.pcd", "run2/b.pcd", "top.pcd", "zz.pcd"};
+  for (unsigned i = 0; i < 7; ++i) pcl_hfl_test::writeScenePcd(tree + "/" + rel[i], 20 + i, 300);
+  std::ofstream(tmp_ / "pos.csv") << "name,x,y\nrun1/c.pcd,1,2\nrun2/b.pcd,3,4\nzz.pcd,5,6\n";
+  const std::string script = std::string(PCL_HFL_SOURCE_DIR) + "/share/scripts/batch_index.sh --bin " + quote(kBin) +
+                             " -P 1 --positions " + quote(tmp_ / "pos.csv");
+  Result r = run(script + " " + quote(tree) + " " + quote(tmp_ / "single") + " -- " + model_args_);
+  ASSERT_EQ(r.status, 0) << r.err;
+  // Three shards through GNU parallel, as on three machines (docs/retrieval.md), then merged in shard order.
+  r = run("parallel --will-cite -j 3 " + script + " --shard {}/3 " + quote(tree) + " " + quote(tmp_ / "shard-{}") +
+          " -- " + model_args_ + " ::: 1 2 3");
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::size_t sizes = 0;
+  for (int i = 1; i <= 3; ++i)
+    sizes += pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / ("shard-" + std::to_string(i) + "/map.hfli")).size();
+  EXPECT_EQ(sizes, 7u);
+  r = run(kBin + "/pcl_hfl_index --merge -o " + quote(tmp_ / "merged.hfli") + " " + quote(tmp_ / "shard-1/map.hfli") +
+          " " + quote(tmp_ / "shard-2/map.hfli") + " " + quote(tmp_ / "shard-3/map.hfli"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  // Rows, names, their order and the positions: the very bytes of the single run's index.
+  const auto single = pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / "single/map.hfli");
+  const auto merged = pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / "merged.hfli");
+  ASSERT_EQ(merged.size(), 7u);
+  for (std::size_t i = 0; i < 7; ++i) EXPECT_EQ(merged.getName(i), single.getName(i)) << i;
+  EXPECT_EQ(merged.getPosition(*merged.find("zz.pcd"))->x, 5.0);
+  EXPECT_TRUE(pcl_hfl::io::readFile(tmp_ / "merged.hfli") == pcl_hfl::io::readFile(tmp_ / "single/map.hfli"));
+  // Merging chooses the mode; a shard twice is refused (its names again), as is a bad shard spec.
+  r = run(kBin + "/pcl_hfl_index --merge --mode int8 -o " + quote(tmp_ / "int8.hfli") + " " +
+          quote(tmp_ / "shard-1/map.hfli") + " " + quote(tmp_ / "shard-2/map.hfli"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(pcl_hfl::retrieval::DescriptorIndex::load(tmp_ / "int8.hfli").getParams().mode,
+            pcl_hfl::retrieval::SearchMode::kInt8);
+  r = run(kBin + "/pcl_hfl_index --merge -o " + quote(tmp_ / "twice.hfli") + " " + quote(tmp_ / "shard-1/map.hfli") +
+          " " + quote(tmp_ / "shard-1/map.hfli"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("duplicate descriptor name"), std::string::npos) << r.err;
+  for (const char* bad : {"0/3", "4/3", "2", "a/b"})
+    EXPECT_EQ(run(script + " --shard " + bad + " " + quote(tree) + " " + quote(tmp_ / "bad") + " -- " + model_args_).status, 2)
+        << bad;
+  r = run(script + " --shard 1/8 " + quote(tree) + " " + quote(tmp_ / "empty") + " -- " + model_args_);
+  EXPECT_EQ(r.status, 1);  // 7 clouds in 8 shards: the first one is empty
+}
+
 TEST_F(PipelineTools, CombinedResumeRefusesAnotherModel) {
   // A database of seed-1 descriptors must not receive a seed-9 one (it used to: exit 0, header still seed 1).
   const auto clouds = writeClouds(3);

@@ -17,7 +17,13 @@ Options:
   -P, --jobs N        parallel describe processes (default: nproc)
   --chunk N           clouds per describe process (default 64; the model is loaded once per process)
   --positions CSV     name,x,y[,z] positions attached to the index (pcl_hfl_index --positions)
-  --mode M            index search mode: exact | kdtree | kmeans | int8 (default exact)
+  --mode M            index search mode: exact | kdtree | kmeans | int8 | faiss (default exact)
+  --faiss F           faiss structure (implies --mode faiss): ivfpq | hnsw | a FAISS factory string
+  --shard I/N         describe and index only the I-th of N parts of the tree (1 <= I <= N): the sorted file
+                      list cut into N contiguous runs, the same on every machine. Merging the N indexes in order
+                      (pcl_hfl_index --merge -o map.hfli OUT1/map.hfli ... OUTN/map.hfli) gives the index of the
+                      whole tree. Give each shard its own OUT; build shards in exact mode and choose the mode when
+                      merging (docs/retrieval.md: GNU parallel over SSH hosts, Slurm job arrays)
   --bin DIR           where pcl_hfl_describe and pcl_hfl_index are (default: $PCL_HFL_BIN, else PATH)
   -h, --help          this help
 
@@ -58,6 +64,8 @@ jobs=$(nproc 2>/dev/null || echo 1)
 chunk_size=64
 positions=""
 mode=""
+faiss=""
+shard=""
 bin_dir="${PCL_HFL_BIN:-}"
 positional=()
 model_args=()
@@ -68,6 +76,8 @@ while [ $# -gt 0 ]; do
     --chunk) [ $# -ge 2 ] || usage_error "$1 needs a value"; chunk_size="$2"; shift 2 ;;
     --positions) [ $# -ge 2 ] || usage_error "$1 needs a value"; positions="$2"; shift 2 ;;
     --mode) [ $# -ge 2 ] || usage_error "$1 needs a value"; mode="$2"; shift 2 ;;
+    --faiss) [ $# -ge 2 ] || usage_error "$1 needs a value"; faiss="$2"; shift 2 ;;
+    --shard) [ $# -ge 2 ] || usage_error "$1 needs a value"; shard="$2"; shift 2 ;;
     --bin) [ $# -ge 2 ] || usage_error "$1 needs a value"; bin_dir="$2"; shift 2 ;;
     --) shift; model_args=("$@"); break ;;
     -*) usage_error "unknown option '$1'" ;;
@@ -80,7 +90,15 @@ done
 [ ${#model_args[@]} -gt 0 ] || usage_error "no MODEL_OPTIONS after -- (e.g. -- --preset cs-wild-places --weights w.pth)"
 tree="${positional[0]}"
 out="${positional[1]}"
-case "$mode" in ""|exact|kdtree|kmeans|int8) ;; *) usage_error "--mode must be exact, kdtree, kmeans or int8, not '$mode'" ;; esac
+case "$mode" in ""|exact|kdtree|kmeans|int8|faiss) ;; *) usage_error "--mode must be exact, kdtree, kmeans, int8 or faiss, not '$mode'" ;; esac
+shard_index=1
+shard_count=1
+if [ -n "$shard" ]; then
+  [[ "$shard" =~ ^([1-9][0-9]*)/([1-9][0-9]*)$ ]] || usage_error "--shard must be I/N (e.g. 2/8), not '$shard'"
+  shard_index=${BASH_REMATCH[1]}
+  shard_count=${BASH_REMATCH[2]}
+  [ "$shard_index" -le "$shard_count" ] || usage_error "--shard $shard: I must be at most N"
+fi
 [ -d "$tree" ] || die "TREE '$tree' is not a directory"
 [ -z "$positions" ] || [ -r "$positions" ] || die "cannot read positions file '$positions'"
 
@@ -110,9 +128,16 @@ printf '%s\0' "${model_args[@]}" > "$jobs_dir/describe.args"
 inputs="$jobs_dir/inputs.txt"
 (cd "$tree" && find -L . -type f -name '*.pcd' -printf '%P\n') \
   | awk '{ d = $0; sub(/\/[^\/]*$/, "", d); if (d == $0) d = "."; print d "\t" $0 }' \
-  | LC_ALL=C sort -t "$(printf '\t')" -k1,1 -k2,2 | cut -f2- > "$inputs"
+  | LC_ALL=C sort -t "$(printf '\t')" -k1,1 -k2,2 | cut -f2- > "$inputs.all"
+all=$(wc -l < "$inputs.all")
+[ "$all" -gt 0 ] || die "no .pcd files below '$tree'"
+# Shard I of N: lines (I-1)*all/N + 1 .. I*all/N of the sorted list, so the shards in order are the whole list.
+first=$(( (shard_index - 1) * all / shard_count + 1 ))
+last=$(( shard_index * all / shard_count ))
+awk -v a="$first" -v b="$last" 'NR >= a && NR <= b' "$inputs.all" > "$inputs"
 total=$(wc -l < "$inputs")
-[ "$total" -gt 0 ] || die "no .pcd files below '$tree'"
+[ "$total" -gt 0 ] || die "shard $shard of $all clouds is empty (more shards than clouds)"
+[ -z "$shard" ] || echo "batch_index.sh: shard $shard: clouds $first-$last of $all" >&2
 awk -v dir="$jobs_dir" -v n="$chunk_size" '
   { d = $0; sub(/\/[^\/]*$/, "", d); if (d == $0) d = ".";
     if (d != prev || count == n) { ++chunk; count = 0; prev = d; file = sprintf("%s/chunk-%06d.list", dir, chunk) }
@@ -173,11 +198,14 @@ failed=$((total - described))
 [ "$described" -gt 0 ] || die "no cloud could be described (see $out/describe.log)"
 [ "$failed" -eq 0 ] || [ "$chunk_failed" -eq 1 ] || die "$failed outputs are missing but no describe run failed"
 
-# The index grows from slices of the list (100k paths do not fit in one argument list); every slice call also
-# applies the mode and re-attaches the positions, so the last one leaves the complete index.
+# The index grows from slices of the list (100k paths do not fit in one argument list), in exact mode; every
+# slice call also re-attaches the positions. A last call applies the mode, so a structure (FLANN trees, a FAISS
+# index trained on a sample) is built once, over the whole map.
 extra=()
-[ -z "$mode" ] || extra+=(--mode "$mode")
 [ -z "$positions" ] || extra+=(--positions "$positions")
+mode_args=()
+[ -z "$mode" ] || mode_args+=(--mode "$mode")
+[ -z "$faiss" ] || mode_args+=(--faiss "$faiss")
 partial="$out/.map.hfli.partial"
 rm -f "$partial"
 xargs -0 -n 1000 -s 1000000 sh -c '
@@ -186,6 +214,10 @@ xargs -0 -n 1000 -s 1000000 sh -c '
   exec "$index" -o "$partial" "$@"
 ' _ "$index" "$partial" "${extra[@]}" < "$desc_list" 2> "$jobs_dir/index.log"
 rc=$?
+if [ "$rc" -eq 0 ] && [ ${#mode_args[@]} -gt 0 ]; then
+  "$index" --base "$partial" -o "$partial" "${mode_args[@]}" 2>> "$jobs_dir/index.log"
+  rc=$?
+fi
 if [ "$rc" -ne 0 ] || ! mv -f "$partial" "$out/map.hfli"; then
   grep -v ': descriptors$' "$jobs_dir/index.log" | tail -n 1 >&2
   rm -f "$partial"
