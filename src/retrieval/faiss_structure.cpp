@@ -214,6 +214,11 @@ FaissStructure::FaissStructure(const IndexParams& params, int dim, std::size_t r
         opq_pq_ = std::make_unique<faiss::ProductQuantizer>(opq->d_out, opq->M, 8);
         opq_pq_->cp.min_points_per_centroid = 1;
         opq->pq = opq_pq_.get();
+        // FAISS's defaults (50 rotations, 236 PQ k-means passes over 65536 points) took most of a 13.5-minute
+        // build of 1M 256-d rows on two shared cores; 10 rotations (46 passes) over 32768 points are a tenth of that.
+        opq->niter = 10;
+        opq->niter_pq_0 = 10;
+        opq->max_train_points = 32768;
       }
   setSearchParams(params);
 }
