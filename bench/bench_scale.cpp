@@ -13,7 +13,7 @@
 //
 // Usage: bench_scale [--rows N] [--queries Q] [--real a.desc,b.desc] [--modes exact,int8,ivfpq,hnsw,ondisk]
 //                    [--nprobe 8,16,32,64] [--ef 32,64,128] [--rerank R] [--train-sample N] [--work DIR]
-//                    [--plot out.png]
+//                    [--faiss STRUCTURE (of maps above --in-memory)] [--plot out.png]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -203,6 +203,7 @@ struct Options {
   std::vector<int> nprobe{8, 16, 32, 64, 128}, ef{32, 64, 128, 256};
   int rerank = 128;
   std::size_t train_sample = 100000;
+  std::string faiss = "ivfpq";  ///< the structure of the streamed (large) run
   std::string work = ".", plot;
   int threads = 0;
 };
@@ -214,6 +215,8 @@ Workload makeWorkload(const Options& o, const PlaceGenerator& gen) {
   w.real_db.model = {"bench", "-", "-", "-"};
   std::vector<const float*> real_queries;
   io::DescriptorSet real_all;
+  real_all.descriptor_size = gen.dim;
+  real_all.model = w.real_db.model;
   for (const auto& path : o.real) {
     auto set = io::readDescriptorFile(path);
     if (set.descriptor_size != gen.dim) {
@@ -264,7 +267,8 @@ std::vector<Result> inMemoryRun(const Options& o, const Workload& w, const Place
   auto searcher = [&](const retrieval::DescriptorIndex& ix) {
     return [&](const float* q, std::size_t n) { return ix.search(q, n, 1); };
   };
-  auto run = [&](const std::string& mode, retrieval::IndexParams p, const std::vector<int>& sweep, int* knob,
+  // `knob` points into `p` (nprobe or ef_search): each value of `sweep` is searched with it.
+  auto run = [&](const std::string& mode, retrieval::IndexParams& p, const std::vector<int>& sweep, int* knob,
                  const retrieval::DescriptorIndex* loaded = nullptr) {
     const retrieval::DescriptorIndex& ix = loaded ? *loaded : index;
     Result r;
@@ -334,7 +338,7 @@ std::vector<Result> streamedRun(const Options& o, const Workload& w, const Place
   const std::string rows_path = o.work + "/bench_scale_rows.f32";
   retrieval::IndexParams p;
   p.mode = retrieval::SearchMode::kFaiss;
-  p.faiss = "ivfpq";
+  p.faiss = o.faiss;
   p.rerank = o.rerank;
   p.train_sample = o.train_sample;
   retrieval::detail::FaissStructure faiss(p, w.dim, n);
@@ -498,6 +502,7 @@ int main(int argc, char** argv) {
     else if (a == "--ef") o.ef = splitInts(value());
     else if (a == "--rerank") o.rerank = std::stoi(value());
     else if (a == "--train-sample") o.train_sample = std::stoull(value());
+    else if (a == "--faiss") o.faiss = value();
     else if (a == "--work") o.work = value();
     else if (a == "--plot") o.plot = value();
     else {
@@ -506,6 +511,7 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  setNumThreads(0);  // batches on every core (or OMP_NUM_THREADS), single queries on one
   PlaceGenerator gen;
   const Workload w = makeWorkload(o, gen);
   std::printf("bench_scale: %zu descriptors (%zu real), %zu queries (%zu real), %d threads\n", w.size(),
