@@ -25,6 +25,10 @@ list(APPEND PCL_HFL_FUZZ_SOURCES
   ${PROJECT_SOURCE_DIR}/src/bags/ros_messages.cpp ${PROJECT_SOURCE_DIR}/src/bags/point_cloud2.cpp
   ${PROJECT_SOURCE_DIR}/src/bags/bag_reader.cpp ${PROJECT_SOURCE_DIR}/src/bags/ros1_bag_reader.cpp
   ${PROJECT_SOURCE_DIR}/src/bags/ros2_bag_reader.cpp)
+# FAISS's BLAS/LAPACK forwarders go into each program, not the archive: libfaiss.a comes after the archive on the
+# link line, so forwarders inside it would never be pulled in for FAISS's references.
+set(PCL_HFL_FUZZ_LAPACK ${PROJECT_SOURCE_DIR}/src/retrieval/faiss_lapack.cpp)
+list(REMOVE_ITEM PCL_HFL_FUZZ_SOURCES ${PCL_HFL_FUZZ_LAPACK})
 add_library(pcl_hfl_fuzz_core STATIC ${PCL_HFL_FUZZ_SOURCES})
 target_include_directories(pcl_hfl_fuzz_core PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(pcl_hfl_fuzz_core SYSTEM PUBLIC ${PCL_INCLUDE_DIRS} ${PCL_HFL_FAISS_INCLUDE_DIR})
@@ -41,7 +45,7 @@ target_link_options(pcl_hfl_fuzz_core INTERFACE -fsanitize=${PCL_HFL_FUZZ_SANITI
 add_custom_target(pcl_hfl_fuzzers)
 # fuzz_<target> SOURCE [DEFINITION] [EXTRA SOURCES...]: one executable per reader.
 function(pcl_hfl_add_fuzzer target source)
-  add_executable(fuzz_${target} ${source} ${ARGN})
+  add_executable(fuzz_${target} ${source} ${ARGN} ${PCL_HFL_FUZZ_LAPACK})
   target_include_directories(fuzz_${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_options(fuzz_${target} PRIVATE -fsanitize=fuzzer-no-link ${PCL_HFL_FUZZ_FLAGS})
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer,${PCL_HFL_FUZZ_SANITIZERS})
@@ -68,7 +72,7 @@ pcl_hfl_add_fuzzer(weights fuzz_weights.cpp)
 pcl_hfl_add_fuzzer(ros_messages fuzz_ros_messages.cpp)
 pcl_hfl_add_fuzzer(ros2_bag fuzz_ros2_bag.cpp)
 
-add_executable(fuzz_seeds fuzz_seeds.cpp)
+add_executable(fuzz_seeds fuzz_seeds.cpp ${PCL_HFL_FUZZ_LAPACK})
 target_compile_options(fuzz_seeds PRIVATE ${PCL_HFL_FUZZ_FLAGS})
 # The seeds are written with PCL's own writer (its three PCD layouts), so this program alone links pcl_io.
 target_include_directories(fuzz_seeds PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
