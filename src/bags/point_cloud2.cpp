@@ -8,6 +8,8 @@
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/limits.h>
 
+#include "io/reader_guard.h"
+
 namespace pcl_hfl {
 namespace bags {
 namespace {
@@ -53,7 +55,8 @@ const char* kFieldsOf = "sensor_msgs/PointCloud2: ";
 
 std::string fieldList(const PointCloud2& c) {
   std::string s;
-  for (const auto& f : c.fields) s += (s.empty() ? "" : " ") + f.name.substr(0, 24);
+  // Field names come from the bag: control characters would break the one-line message (found by fuzz_ros_messages).
+  for (const auto& f : c.fields) s += (s.empty() ? "" : " ") + io::clipped(f.name, 24);
   return s.size() > 80 ? s.substr(0, 80) + "..." : s;
 }
 
