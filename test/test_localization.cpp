@@ -181,6 +181,22 @@ TEST(MapPoses, EveryFormatIsDetectedAndMatchedToTheNames) {
   EXPECT_EQ(datasets::nameStem("run/scans/000012.pcd"), "000012");
   EXPECT_EQ(datasets::nameStem("1597042001.250000.pcd"), "1597042001.250000");
   EXPECT_EQ(datasets::nameStem("1597042001.250000"), "1597042001.250000");
+  EXPECT_EQ(datasets::frameNumberOf("run/scans/000012.pcd"), std::optional<std::size_t>(12));
+  EXPECT_FALSE(datasets::frameNumberOf("12.abc.pcd"));  // stem "12.abc": not a frame number
+  EXPECT_FALSE(datasets::frameNumberOf("1597042001.25.pcd"));
+  EXPECT_FALSE(datasets::frameNumberOf("1234567890123.pcd"));  // more digits than any frame count
+  EXPECT_EQ(datasets::timeOf("1597042001.250000.pcd"), std::optional<double>(1597042001.25));
+  EXPECT_FALSE(datasets::timeOf("scan_7.pcd"));
+  EXPECT_FALSE(datasets::timeOf("inf.pcd"));
+
+  // Times of names: the stem itself, or line i of a times file for frame i.
+  EXPECT_EQ(datasets::timesOfNames({"a/12.5.pcd", "b/3.pcd"}, ""), (std::vector<double>{12.5, 3.0}));
+  write(tmp / "times.txt", "100.5\n101.5\n102.5\n");
+  EXPECT_EQ(datasets::timesOfNames({"s/000002.pcd", "s/000000.pcd"}, tmp / "times.txt"),
+            (std::vector<double>{102.5, 100.5}));
+  EXPECT_THROW(datasets::timesOfNames({"s/000003.pcd"}, tmp / "times.txt"), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(datasets::timesOfNames({"s/first.pcd"}, ""), pcl_hfl::InvalidInputError);
+  EXPECT_THROW(datasets::timesOfNames({"s/000000.pcd"}, tmp / "missing.txt"), pcl_hfl::IOError);
 
   // KITTI: line i belongs to the name whose stem is i; names of no line are left alone.
   const auto k = datasets::readMapPoses(tmp / "poses.txt", datasets::PoseFileFormat::kKitti,
@@ -340,5 +356,5 @@ TEST(LocalizationTool, QueryPrintsTheMapFramePosesOfARevisit) {
                                      "/pcl_hfl_query' -i map.hfli --verify --format tum q/first.pcd 2>&1",
                                  &rc);
   EXPECT_EQ(rc, 1) << out;
-  EXPECT_NE(out.find("needs a time"), std::string::npos) << out;
+  EXPECT_NE(out.find("stands for no time"), std::string::npos) << out;
 }

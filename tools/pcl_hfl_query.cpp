@@ -89,30 +89,6 @@ io::DescriptorSet describeClouds(const std::vector<std::string>& clouds, const p
 }
 
 /** The time of each query for a TUM trajectory: line <stem> of `times_file`, or the stem itself. */
-std::vector<double> queryTimes(const std::vector<retrieval::QueryResult>& results, const std::string& times_file) {
-  std::vector<double> table;
-  if (!times_file.empty()) table = datasets::readTimes(times_file);
-  std::vector<double> times;
-  for (const auto& r : results) {
-    const std::string stem = datasets::nameStem(r.query);
-    char* end = nullptr;
-    const double v = std::strtod(stem.c_str(), &end);
-    const bool number = !stem.empty() && end == stem.c_str() + stem.size() && std::isfinite(v);
-    if (!number)
-      throw InvalidInputError("query '" + r.query + "': a TUM line needs a time: name the clouds by time or by "
-                              "frame number with --query-times");
-    if (table.empty()) {
-      times.push_back(v);
-      continue;
-    }
-    if (stem.find_first_not_of("0123456789") != std::string::npos || v >= static_cast<double>(table.size()))
-      throw InvalidInputError("query '" + r.query + "': no line " + stem + " in " + times_file + " (" +
-                              std::to_string(table.size()) + " times)");
-    times.push_back(table[static_cast<std::size_t>(v)]);
-  }
-  return times;
-}
-
 int run(int argc, char** argv) {
   std::string index_path, format = "tsv", output, list_file, assume_model, submap_root, query_times;
   std::vector<std::string> positional;
@@ -225,12 +201,15 @@ int run(int argc, char** argv) {
     verifier_run.verify(results, index, static_cast<std::size_t>(k));
   }
   std::vector<double> times;
-  if (format == "tum") times = queryTimes(results, query_times);
+  if (format == "tum") {
+    std::vector<std::string> names;
+    for (const auto& r : results) names.push_back(r.query);
+    times = datasets::timesOfNames(names, query_times);
+  }
   std::size_t localized = 0;
-  for (const auto& r : results) localized += retrieval::localize(index, r).has_value();
   auto write = [&](std::ostream& out) {
     if (format == "json") retrieval::writeMatchesJson(out, index, results);
-    else if (format == "tum") retrieval::writeLocalizationTum(out, index, results, times);
+    else if (format == "tum") localized = retrieval::writeLocalizationTum(out, index, results, times);
     else retrieval::writeMatchesTsv(out, index, results);
   };
   if (!output.empty()) {
@@ -242,6 +221,8 @@ int run(int argc, char** argv) {
     std::cout.flush();
     if (!std::cout) throw IOError("cannot write to stdout");
   }
+  if (verify && format != "tum")
+    for (const auto& r : results) localized += retrieval::localize(index, r).has_value();
   pcl_hfl_tools::logInfo("pcl_hfl_query: " + std::to_string(results.size()) + " queries against " +
                          std::to_string(index.size()) + " descriptors (" + retrieval::toString(params.mode) + ")" +
                          (verify ? ", " + std::to_string(localized) + " localized in the map frame" : ""));

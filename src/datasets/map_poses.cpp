@@ -35,8 +35,8 @@ std::string absoluteNormal(const std::string& path) {
   return (ec ? fs::path(path) : p).lexically_normal().string();
 }
 
-// One record per name whose stem is a key of `poses` (the row or time it stands for); two names of one key are two
-// sequences' scans, which one trajectory cannot give.
+// One record per name that stands for a row of the trajectory (key_of: by its frame number or time); two names of
+// one row are two sequences' scans, which one trajectory cannot give.
 template <typename KeyOf>
 std::vector<retrieval::PositionRecord> matchByStem(const std::string& path, const std::vector<std::string>& names,
                                                    KeyOf key_of) {
@@ -45,7 +45,7 @@ std::vector<retrieval::PositionRecord> matchByStem(const std::string& path, cons
   for (const auto& name : names) {
     std::size_t row = 0;
     Eigen::Isometry3d pose;
-    if (!key_of(nameStem(name), &row, &pose)) continue;
+    if (!key_of(name, &row, &pose)) continue;
     const auto [it, fresh] = taken.emplace(row, name);
     if (!fresh)
       throw InvalidInputError(path + ": the names '" + it->second + "' and '" + name +
@@ -122,6 +122,41 @@ std::string nameStem(const std::string& name) {
   return base;
 }
 
+std::optional<std::size_t> frameNumberOf(const std::string& name) {
+  const std::string stem = nameStem(name);
+  if (stem.empty() || stem.size() > 12 || stem.find_first_not_of("0123456789") != std::string::npos) return {};
+  return static_cast<std::size_t>(std::stoull(stem));
+}
+
+std::optional<double> timeOf(const std::string& name) {
+  double t = 0.0;
+  if (!parseNumber(nameStem(name), &t)) return {};
+  return t;
+}
+
+std::vector<double> timesOfNames(const std::vector<std::string>& names, const std::string& times_file) {
+  std::vector<double> table;
+  if (!times_file.empty()) table = readTimes(times_file);
+  std::vector<double> times;
+  times.reserve(names.size());
+  for (const auto& name : names) {
+    if (times_file.empty()) {
+      const auto t = timeOf(name);
+      if (!t)
+        throw InvalidInputError("'" + name + "' stands for no time: name the clouds by time, or by frame number "
+                                "with a times file");
+      times.push_back(*t);
+      continue;
+    }
+    const auto frame = frameNumberOf(name);
+    if (!frame || *frame >= table.size())
+      throw InvalidInputError("'" + name + "' stands for no line of " + times_file + " (" +
+                              std::to_string(table.size()) + " times; names like 000012.pcd for line 12)");
+    times.push_back(table[*frame]);
+  }
+  return times;
+}
+
 std::vector<retrieval::PositionRecord> readMapPoses(const std::string& path, PoseFileFormat format,
                                                     const std::vector<std::string>& names) {
   switch (format) {
@@ -155,10 +190,10 @@ std::vector<retrieval::PositionRecord> readMapPoses(const std::string& path, Pos
     }
     case PoseFileFormat::kKitti: {
       const auto poses = readKittiPoses(path);
-      return matchByStem(path, names, [&](const std::string& stem, std::size_t* row, Eigen::Isometry3d* pose) {
-        if (stem.empty() || stem.find_first_not_of("0123456789") != std::string::npos || stem.size() > 12) return false;
-        *row = std::stoull(stem);
-        if (*row >= poses.size()) return false;
+      return matchByStem(path, names, [&](const std::string& name, std::size_t* row, Eigen::Isometry3d* pose) {
+        const auto frame = frameNumberOf(name);
+        if (!frame || *frame >= poses.size()) return false;
+        *row = *frame;
         *pose = poses[*row];
         return true;
       });
@@ -168,9 +203,10 @@ std::vector<retrieval::PositionRecord> readMapPoses(const std::string& path, Pos
       std::vector<std::pair<double, std::size_t>> by_time;
       for (std::size_t i = 0; i < poses.size(); ++i) by_time.emplace_back(poses[i].time, i);
       std::sort(by_time.begin(), by_time.end());
-      return matchByStem(path, names, [&](const std::string& stem, std::size_t* row, Eigen::Isometry3d* pose) {
-        double t = 0.0;
-        if (!parseNumber(stem, &t)) return false;
+      return matchByStem(path, names, [&](const std::string& name, std::size_t* row, Eigen::Isometry3d* pose) {
+        const auto time = timeOf(name);
+        if (!time) return false;
+        const double t = *time;
         // The nearest time within 1 ms: times in file names are printed with fewer digits than the trajectory's.
         auto it = std::lower_bound(by_time.begin(), by_time.end(), std::make_pair(t - 1e-3, std::size_t{0}));
         if (it == by_time.end() || std::abs(it->first - t) > 1e-3) return false;

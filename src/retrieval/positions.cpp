@@ -77,7 +77,6 @@ std::vector<PositionRecord> readPositionsCsv(const std::string& path) {
       }
       double q[4];
       if (orientation_columns && io::parseQuaternion(columns, f, where, q)) {
-        if (!r.position.has_z) throw FormatError(where + ": an orientation needs a z");
         r.position.qx = q[0], r.position.qy = q[1], r.position.qz = q[2], r.position.qw = q[3];
         r.position.has_orientation = true;
         try {

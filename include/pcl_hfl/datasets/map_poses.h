@@ -2,6 +2,8 @@
 #pragma once
 /** \file map_poses.h The poses of a map's entries, from the files mapping pipelines write: a positions CSV, a dataset
  *  manifest, a KITTI pose file or a TUM trajectory, matched to the entries' names (docs/loop_closure.md). */
+#include <cstddef>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -29,6 +31,17 @@ PoseFileFormat detectPoseFileFormat(const std::string& path);
 /** The number or time a name stands for: its file name without a trailing extension that is not numeric
  *  ("scans/000012.pcd" -> "000012", "1597042001.123456.pcd" -> "1597042001.123456"). */
 std::string nameStem(const std::string& name);
+
+/** The frame number a name stands for: a stem of digits only, at most 12 ("000012.pcd" -> 12); none otherwise. */
+std::optional<std::size_t> frameNumberOf(const std::string& name);
+
+/** The time a name stands for: a stem that is a finite number ("1597042001.123456.pcd"); none otherwise. */
+std::optional<double> timeOf(const std::string& name);
+
+/** The time of every name: with an empty \p times_file its stem (timeOf), otherwise line i of the times file
+ *  (datasets::readTimes, one time per frame) for the name of frame number i (frameNumberOf).
+ *  \throws InvalidInputError naming the first name that has no time, IOError / FormatError for the times file. */
+std::vector<double> timesOfNames(const std::vector<std::string>& names, const std::string& times_file);
 
 /** The pose records of the entries named \p names, read from \p path: every row of a positions CSV or manifest (the
  *  index keeps those whose name it holds), and for KITTI and TUM files one record per name whose stem is a line
