@@ -327,7 +327,7 @@ std::vector<PlaceRecognizer::Match> PlaceRecognizer::queryDescriptor(const std::
 }
 
 std::size_t PlaceRecognizer::size() const { return impl_->index.size(); }
-const std::string& PlaceRecognizer::getName(std::size_t id) const { return impl_->index.getName(id); }
+std::string PlaceRecognizer::getName(std::size_t id) const { return impl_->index.getName(id); }
 std::optional<std::size_t> PlaceRecognizer::find(const std::string& name) const { return impl_->index.find(name); }
 std::optional<retrieval::Position> PlaceRecognizer::getPosition(std::size_t id) const {
   return impl_->index.getPosition(id);

@@ -23,6 +23,7 @@
 #include <pcl_hfl/retrieval/positions.h>
 
 #include "io/descriptor_file_codec.h"
+#include "retrieval/name_table.h"
 
 using namespace pcl_hfl;
 using retrieval::DescriptorIndex;
@@ -259,6 +260,44 @@ TEST(DescriptorIndex, RejectsMismatchedOrDuplicateDescriptorsAndStaysUnchanged) 
   EXPECT_THROW(index.add(dup), InvalidInputError);
   EXPECT_EQ(index.size(), 10u);
   EXPECT_FALSE(index.find("new0"));
+  dup.names[2] = "new0";  // twice in one batch
+  EXPECT_THROW(index.add(dup), InvalidInputError);
+  EXPECT_EQ(index.size(), 10u);
+  EXPECT_FALSE(index.find("new0"));
+  EXPECT_THROW(index.getName(10), InvalidInputError);
+}
+
+TEST(NameTable, FindsEveryNameAcrossGrowthAndTakesBackAFailedBatch) {
+  retrieval::detail::NameTable table;
+  EXPECT_FALSE(table.find("a"));
+  std::vector<std::string> names;
+  for (int i = 0; i < 5000; ++i) names.push_back("submaps/" + std::to_string(i * 7919 % 100003) + ".pcd");
+  for (std::size_t i = 0; i < 100; ++i) table.push_back(names[i]);  // one at a time, as scans are added
+  table.append(std::vector<std::string>(names.begin() + 100, names.end()));
+  ASSERT_EQ(table.size(), names.size());
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    EXPECT_EQ(table[i], names[i]);
+    EXPECT_EQ(table.find(names[i]), std::optional<std::size_t>(i));
+  }
+  EXPECT_FALSE(table.find("submaps/1.pc"));
+  EXPECT_FALSE(table.find(""));
+  // The characters (growth at most doubles them) + 8 B of offset (likewise) + 4 B slots at most a quarter full.
+  std::size_t chars = 0;
+  for (const auto& n : names) chars += n.size();
+  EXPECT_LE(table.memoryBytes(), 2 * chars + names.size() * (16 + 16));
+  EXPECT_LT(table.memoryBytes(), names.size() * 64);  // a vector<string> and a map of them took ~160 B per name
+  // A batch with a repeat inside it, large enough to grow the slots: nothing of it stays.
+  std::vector<std::string> batch;
+  for (int i = 0; i < 20000; ++i) batch.push_back("b" + std::to_string(i));
+  batch.push_back("b17");
+  EXPECT_THROW(table.append(batch), InvalidInputError);
+  EXPECT_EQ(table.size(), names.size());
+  EXPECT_FALSE(table.find("b0"));
+  EXPECT_FALSE(table.find("b19999"));
+  EXPECT_EQ(table.find(names.back()), std::optional<std::size_t>(names.size() - 1));
+  EXPECT_THROW(table.push_back(names[42]), InvalidInputError);
+  table.push_back("");  // names are checked by the index's callers; the table only keeps them apart
+  EXPECT_EQ(table.find(""), std::optional<std::size_t>(names.size()));
 }
 
 TEST(DescriptorIndex, SaveLoadRoundTripAndRejectsDamagedFiles) {

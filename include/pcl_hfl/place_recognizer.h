@@ -127,7 +127,7 @@ class PlaceRecognizer {
   std::vector<Match> queryDescriptor(const std::vector<float>& descriptor, int k = 0) const;
 
   std::size_t size() const;
-  const std::string& getName(std::size_t id) const;
+  std::string getName(std::size_t id) const;
   std::optional<std::size_t> find(const std::string& name) const;
   std::optional<retrieval::Position> getPosition(std::size_t id) const;
   void setPosition(std::size_t id, const retrieval::Position& position);

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <string_view>
 
 #include <libdeflate.h>
 
@@ -44,7 +45,7 @@ class Writer {
   }
   void bytes(const void* data, std::size_t size) { out_.append(static_cast<const char*>(data), size); }
   /** u32 length, then the bytes. */
-  void string(const std::string& s) {
+  void string(std::string_view s) {
     put<std::uint32_t>(static_cast<std::uint32_t>(s.size()));
     out_.append(s);
   }
@@ -75,9 +76,11 @@ class Reader {
     pos_ += n;
     return p;
   }
-  std::string string(const char* what) {
+  std::string string(const char* what) { return std::string(stringView(what)); }
+  /** The same field in place (valid while the buffer is). */
+  std::string_view stringView(const char* what) {
     const auto n = get<std::uint32_t>(what);
-    return std::string(take(n, what), n);
+    return std::string_view(take(n, what), n);
   }
   void skipTo(std::size_t alignment, const char* what) {
     if (pos_ % alignment) take(alignment - pos_ % alignment, what);

@@ -9,7 +9,6 @@
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
-#include <unordered_map>
 
 #include <flann/flann.hpp>
 #include <nlohmann/json.hpp>
@@ -27,6 +26,7 @@
 #include "retrieval/flann_structure.h"
 #include "retrieval/index_params_json.h"
 #include "retrieval/int8_scan.h"
+#include "retrieval/name_table.h"
 
 namespace pcl_hfl {
 namespace retrieval {
@@ -55,8 +55,7 @@ struct DescriptorIndex::Impl {
   int dim = 0;
   io::ModelIdentity model;
   IndexParams params;
-  std::vector<std::string> names;
-  std::unordered_map<std::string, std::size_t> rows_by_name;
+  detail::NameTable names;
   // Rows live either in `owned` or, for a loaded index, in the file's mapping (`rows` points at one of them), so a
   // loaded int8 index keeps only codes, norms and names in RAM. add() copies mapped rows into `owned` first.
   std::vector<float> owned;
@@ -114,15 +113,14 @@ struct DescriptorIndex::Impl {
     norms.insert(norms.end(), new_norms.begin(), new_norms.end());
   }
 
-  // Validates and registers new names; nothing changes when one is a duplicate.
+  // Registers new names; nothing changes when one is a duplicate.
   void appendNames(const std::vector<std::string>& fresh_names) {
-    std::unordered_map<std::string, std::size_t> fresh;
-    for (std::size_t i = 0; i < fresh_names.size(); ++i)
-      if (rows_by_name.count(fresh_names[i]) || !fresh.emplace(fresh_names[i], i).second)
-        throw InvalidInputError("duplicate descriptor name '" + fresh_names[i] + "'");
-    const std::size_t first = size();
-    for (std::size_t i = 0; i < fresh_names.size(); ++i) rows_by_name.emplace(fresh_names[i], first + i);
-    names.insert(names.end(), fresh_names.begin(), fresh_names.end());
+    names.append(fresh_names);
+    resizePositions();
+  }
+
+  // Unknown positions for the rows that have none yet.
+  void resizePositions() {
     xyz.resize(size());
     position_flags.resize(size(), 0);
     if (!orientations.empty()) orientations.resize(size());
@@ -324,7 +322,9 @@ void DescriptorIndex::add(const DescriptorIndex& other) {
   const Impl& o = *other.impl_;
   if (o.size() == 0) return;
   const std::size_t first = size();
-  impl_->append(o.dim, o.model, o.names, o.rows);
+  std::vector<std::string> names(o.size());
+  for (std::size_t i = 0; i < o.size(); ++i) names[i] = o.names[i];
+  impl_->append(o.dim, o.model, names, o.rows);
   for (std::size_t i = 0; i < o.size(); ++i)
     if (const auto p = o.position(i)) impl_->setPosition(first + i, *p);
 }
@@ -332,16 +332,17 @@ void DescriptorIndex::add(const DescriptorIndex& other) {
 std::size_t DescriptorIndex::size() const { return impl_->size(); }
 int DescriptorIndex::getDescriptorSize() const { return impl_->dim; }
 const io::ModelIdentity& DescriptorIndex::getModel() const { return impl_->model; }
-const std::string& DescriptorIndex::getName(std::size_t i) const { return impl_->names.at(i); }
+std::string DescriptorIndex::getName(std::size_t i) const {
+  if (i >= size()) throw InvalidInputError("row " + std::to_string(i) + " out of range");
+  return std::string(impl_->names[i]);
+}
 const float* DescriptorIndex::getDescriptor(std::size_t i) const {
   if (i >= size()) throw InvalidInputError("row " + std::to_string(i) + " out of range");
   return impl_->rows + i * impl_->dim;
 }
 
 std::optional<std::size_t> DescriptorIndex::find(const std::string& name) const {
-  const auto it = impl_->rows_by_name.find(name);
-  if (it == impl_->rows_by_name.end()) return std::nullopt;
-  return it->second;
+  return impl_->names.find(name);
 }
 
 void DescriptorIndex::setPosition(std::size_t i, const Position& p) {
@@ -416,10 +417,8 @@ std::size_t DescriptorIndex::memoryBytes() const {
   const Impl& m = *impl_;
   std::size_t bytes = m.owned.capacity() * sizeof(float) + m.norms.capacity() * sizeof(float) +
                       m.xyz.capacity() * sizeof(m.xyz[0]) + m.position_flags.capacity() +
-                      m.orientations.capacity() * sizeof(m.orientations[0]) + m.codes.memoryBytes();
-  for (const auto& n : m.names) bytes += sizeof(std::string) + (n.size() > 15 ? n.capacity() + 1 : 0);
-  bytes += m.rows_by_name.size() * (sizeof(std::string) + sizeof(std::size_t) + 2 * sizeof(void*));
-  for (const auto& kv : m.rows_by_name) bytes += kv.first.size() > 15 ? kv.first.capacity() + 1 : 0;
+                      m.orientations.capacity() * sizeof(m.orientations[0]) + m.codes.memoryBytes() +
+                      m.names.memoryBytes();
   if (m.flann_index) bytes += m.flann_index->usedMemory();
   if (m.faiss) bytes += m.faiss->memoryBytes();
   return bytes;
@@ -438,7 +437,7 @@ void DescriptorIndex::save(const std::string& path) const {
   w.put<std::uint64_t>(m.size());
   const nlohmann::json meta{{"model", io::toJson(m.model)}, {"params", toJson(m.params)}};
   w.string(meta.dump());
-  for (const auto& n : m.names) w.string(n);
+  for (std::size_t i = 0; i < m.size(); ++i) w.string(m.names[i]);
   for (std::size_t i = 0; i < m.size(); ++i) {
     const std::uint8_t flags = m.position_flags[i];
     w.put<std::uint8_t>(flags);
@@ -493,39 +492,50 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     } catch (const InvalidInputError& e) {
       throw FormatError(path + ": bad index parameters (" + e.what() + ")");
     }
-    std::vector<std::string> names;
-    names.reserve(count);
-    for (std::uint64_t i = 0; i < count; ++i) names.push_back(r.string("descriptor name"));
-    std::vector<std::pair<std::uint8_t, Position>> pos(count);
-    for (auto& p : pos) {
+    // Names and positions go straight into the index (a large map's would otherwise be held twice while loading).
+    DescriptorIndex index(static_cast<int>(dim), model);
+    Impl& m = *index.impl_;
+    m.names.reserve(static_cast<std::size_t>(count), 0);
+    try {  // the rules of every descriptor file
+      for (std::uint64_t i = 0; i < count; ++i) {
+        const std::string_view name = r.stringView("descriptor name");
+        io::validateDescriptorName(std::string(name));
+        m.names.push_back(name);
+      }
+    } catch (const InvalidInputError& e) {
+      throw FormatError(path + ": " + e.what());
+    }
+    m.resizePositions();
+    for (std::size_t i = 0; i < count; ++i) {
       const std::size_t record = r.position();
-      p.first = r.get<std::uint8_t>("position flags");
-      p.second.x = r.get<double>("position");
-      p.second.y = r.get<double>("position");
-      p.second.z = r.get<double>("position");
-      p.second.has_z = (p.first & kHasZ) != 0;
+      const auto flags = r.get<std::uint8_t>("position flags");
+      Position p;
+      p.x = r.get<double>("position");
+      p.y = r.get<double>("position");
+      p.z = r.get<double>("position");
+      p.has_z = (flags & kHasZ) != 0;
       // Flags 0 (unknown), 1 (x, y), 3 (x, y, z) or, from version 3, 7 (a pose); a known position is finite and a
       // pose's quaternion has unit norm, as the writers insist.
       const std::uint8_t most = version >= 3 ? (kKnown | kHasZ | kHasOrientation) : (kKnown | kHasZ);
-      const bool valid_flags = p.first == 0 || p.first == kKnown || p.first == (kKnown | kHasZ) || p.first == most;
-      if (valid_flags && (p.first & kHasOrientation)) {
-        p.second.qx = r.get<double>("orientation");
-        p.second.qy = r.get<double>("orientation");
-        p.second.qz = r.get<double>("orientation");
-        p.second.qw = r.get<double>("orientation");
-        p.second.has_orientation = true;
+      const bool valid_flags = flags == 0 || flags == kKnown || flags == (kKnown | kHasZ) || flags == most;
+      if (valid_flags && (flags & kHasOrientation)) {
+        p.qx = r.get<double>("orientation");
+        p.qy = r.get<double>("orientation");
+        p.qz = r.get<double>("orientation");
+        p.qw = r.get<double>("orientation");
+        p.has_orientation = true;
       }
       bool valid = valid_flags;
-      if (valid && p.first != 0) {
+      if (valid && flags != 0) {
         try {
-          validatedPosition(p.second);
-          const Position& q = p.second;
-          valid = !q.has_orientation || std::abs(q.qx * q.qx + q.qy * q.qy + q.qz * q.qz + q.qw * q.qw - 1.0) < 1e-9;
+          validatedPosition(p);
+          valid = !p.has_orientation || std::abs(p.qx * p.qx + p.qy * p.qy + p.qz * p.qz + p.qw * p.qw - 1.0) < 1e-9;
         } catch (const InvalidInputError&) {
           valid = false;
         }
       }
       if (!valid) throw FormatError(path + ": bad position record at offset " + std::to_string(record));
+      if (flags & kKnown) m.setPosition(i, p);
     }
     r.skipTo(kPayloadAlignment, "padding");
     const std::size_t payload = static_cast<std::size_t>(count) * dim * sizeof(float);
@@ -544,23 +554,16 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
         params.mode != SearchMode::kFaiss)
       throw FormatError(path + ": a search structure in " + toString(params.mode) + " mode");
 
-    DescriptorIndex index(static_cast<int>(dim), model);
-    Impl& m = *index.impl_;
     m.rows = reinterpret_cast<const float*>(values);  // 64-byte aligned in the file, and mmap is page aligned
     m.norms = detail::squaredNorms(m.rows, count, m.dim);
-    try {  // the rules of every descriptor file
-      for (const auto& name : names) io::validateDescriptorName(name);
-      m.appendNames(names);
-      // A NaN or infinite value makes the row's norm so: only those rows need a look.
+    try {  // a NaN or infinite value makes the row's norm so: only those rows need a look
       for (std::size_t i = 0; i < count; ++i)
-        if (!std::isfinite(m.norms[i])) io::validateDescriptorValues(m.rows + i * m.dim, m.dim, names[i]);
+        if (!std::isfinite(m.norms[i])) io::validateDescriptorValues(m.rows + i * m.dim, m.dim, std::string(m.names[i]));
     } catch (const InvalidInputError& e) {
       throw FormatError(path + ": " + e.what());
     }
     m.mapping = std::move(mapping);
     index.setParams(params);
-    for (std::size_t i = 0; i < count; ++i)
-      if (pos[i].first & kKnown) m.setPosition(i, pos[i].second);
     if (structure_bytes > 0 && params.mode == SearchMode::kFaiss)
       m.faiss = std::make_unique<detail::FaissStructure>(detail::FaissStructure::load(
           structure, static_cast<std::size_t>(structure_bytes), params, m.dim, count, params.on_disk, path));

@@ -50,7 +50,8 @@ class DescriptorIndex {
   std::size_t size() const;
   int getDescriptorSize() const;
   const io::ModelIdentity& getModel() const;
-  const std::string& getName(std::size_t i) const;
+  /** \throws InvalidInputError when i >= size(). */
+  std::string getName(std::size_t i) const;
   const float* getDescriptor(std::size_t i) const;
   /** Row of `name`, or nullopt. */
   std::optional<std::size_t> find(const std::string& name) const;
