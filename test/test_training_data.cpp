@@ -471,6 +471,8 @@ TEST(TrainingValidationRanking, HandComputedCase) {
   EXPECT_DOUBLE_EQ(r.ar1, 50.0);
   EXPECT_DOUBLE_EQ(r.ar5, 100.0);
   EXPECT_DOUBLE_EQ(r.mrr, 75.0);  // ranks 1 and 2
+  // A random ranking: 0 has 1 positive among its 3 candidates, 1 has 1 of 3.
+  EXPECT_DOUBLE_EQ(r.chance_ar1, 100.0 / 3.0);
   // With runs: if 0 and 1 share a run and same-run candidates are skipped, neither has a true neighbour left.
   std::vector<ManifestEntry> runs{entryAt(0, "a"), entryAt(5, "a"), entryAt(25, "b"), entryAt(200, "b")};
   o.skip_same_run = true;

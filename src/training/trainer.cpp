@@ -358,17 +358,18 @@ std::vector<EpochRecord> Trainer::train() {
     s.history.push_back(r0);
     out.push_back(r0);
     char line[160];
-    std::snprintf(line, sizeof(line), "epoch 0 (untrained): val AR@1 %.2f AR@5 %.2f", r0.validation.ar1,
-                  r0.validation.ar5);
+    std::snprintf(line, sizeof(line), "epoch 0 (untrained): val AR@1 %.2f AR@5 %.2f (a random ranking: AR@1 %.2f)",
+                  r0.validation.ar1, r0.validation.ar5, r0.validation.chance_ar1);
     s.say(line);
   }
   while (s.epoch < s.opt.epochs) {
     const auto r = s.trainEpoch();
     out.push_back(r);
-    char line[240];
+    char line[240], val[80] = "";
+    if (r.validated)
+      std::snprintf(val, sizeof(val), " val AR@1 %.2f (random ranking %.2f)", r.validation.ar1, r.validation.chance_ar1);
     std::snprintf(line, sizeof(line), "epoch %d/%d done: loss %.4f lr %.2e %.1f clouds/s%s", r.epoch, s.opt.epochs,
-                  r.loss, r.lr, r.clouds_per_second,
-                  r.validated ? (" val AR@1 " + std::to_string(r.validation.ar1)).c_str() : "");
+                  r.loss, r.lr, r.clouds_per_second, val);
     s.say(line);
   }
   if (!s.opt.output_dir.empty()) s.saveCheckpoint(s.opt.output_dir + "/final.ckpt");

@@ -32,6 +32,7 @@ PickleValue recordToPickle(const EpochRecord& r) {
   m.set("ar5", r.validation.ar5);
   m.set("ar1_percent", r.validation.ar1_percent);
   m.set("mrr", r.validation.mrr);
+  m.set("chance_ar1", r.validation.chance_ar1);
   m.set("num_evaluated", static_cast<std::int64_t>(r.validation.num_evaluated));
   m.set("peak_rss_mib", r.peak_rss_mib);
   return d;
@@ -57,6 +58,7 @@ EpochRecord recordFromPickle(const PickleValue& v) {
   r.validation.ar5 = num("ar5");
   r.validation.ar1_percent = num("ar1_percent");
   r.validation.mrr = num("mrr");
+  if (m.find("chance_ar1")) r.validation.chance_ar1 = num("chance_ar1");  // absent before it was recorded
   r.validation.num_evaluated = static_cast<std::size_t>(num("num_evaluated"));
   r.peak_rss_mib = num("peak_rss_mib");
   return r;
@@ -65,16 +67,16 @@ EpochRecord recordFromPickle(const PickleValue& v) {
 std::string epochLogCsv(const std::vector<EpochRecord>& records) {
   std::ostringstream out;
   out << "epoch,lr,loss,batches,clouds,train_seconds,clouds_per_second,val_ar1,val_ar5,val_ar1_percent,val_mrr,"
-         "val_evaluated,peak_rss_mib\n";
+         "val_evaluated,peak_rss_mib,val_chance_ar1\n";
   char buf[400];
   for (const auto& r : records) {
     if (r.validated)
-      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,%.3f,%.3f,%.3f,%.3f,%zu,%.1f\n", r.epoch, r.lr,
-                    r.loss, r.batches, r.clouds, r.train_seconds, r.clouds_per_second, r.validation.ar1,
+      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,%.3f,%.3f,%.3f,%.3f,%zu,%.1f,%.3f\n", r.epoch,
+                    r.lr, r.loss, r.batches, r.clouds, r.train_seconds, r.clouds_per_second, r.validation.ar1,
                     r.validation.ar5, r.validation.ar1_percent, r.validation.mrr, r.validation.num_evaluated,
-                    r.peak_rss_mib);
+                    r.peak_rss_mib, r.validation.chance_ar1);
     else
-      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,,,,,,%.1f\n", r.epoch, r.lr, r.loss, r.batches,
+      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,,,,,,%.1f,\n", r.epoch, r.lr, r.loss, r.batches,
                     r.clouds, r.train_seconds, r.clouds_per_second, r.peak_rss_mib);
     out << buf;
   }

@@ -22,6 +22,7 @@ ValidationResult rankValidation(const std::vector<float>& queries, const std::ve
   };
   std::size_t max_excluded = 0, db_size = 0;  // db_size: candidates per query (the AR@1% cut-off), the largest
   std::vector<std::vector<std::size_t>> truth(n);
+  double chance_sum = 0.0;
   const double r2 = options.eval_distance * options.eval_distance;
   for (std::size_t i = 0; i < n; ++i) {
     std::size_t skipped = 0;
@@ -33,6 +34,7 @@ ValidationResult rankValidation(const std::vector<float>& queries, const std::ve
       const double dx = entries[i].x - entries[j].x, dy = entries[i].y - entries[j].y;
       if (dx * dx + dy * dy <= r2) truth[i].push_back(j);
     }
+    if (!truth[i].empty()) chance_sum += double(truth[i].size()) / double(n - skipped);
     max_excluded = std::max(max_excluded, skipped);
     db_size = std::max(db_size, n - skipped);
   }
@@ -46,6 +48,7 @@ ValidationResult rankValidation(const std::vector<float>& queries, const std::ve
   r.mrr = m.mrr;
   r.num_queries = m.num_queries;
   r.num_evaluated = m.num_evaluated;
+  r.chance_ar1 = m.num_evaluated ? 100.0 * chance_sum / double(m.num_evaluated) : 0.0;
   return r;
 }
 

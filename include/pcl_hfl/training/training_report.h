@@ -11,6 +11,9 @@ namespace training {
 
 struct ValidationResult {
   double ar1 = 0, ar5 = 0, ar1_percent = 0, mrr = 0;
+  /** AR@1 (%) of a ranking drawn at random from the same candidates (the mean share of true positives among a
+   *  query's candidates): the floor to read ar1 against, high where the validation clouds lie close together. */
+  double chance_ar1 = 0;
   std::size_t num_queries = 0, num_evaluated = 0;
 };
 
