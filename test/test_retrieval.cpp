@@ -281,10 +281,10 @@ TEST(NameTable, FindsEveryNameAcrossGrowthAndTakesBackAFailedBatch) {
   }
   EXPECT_FALSE(table.find("submaps/1.pc"));
   EXPECT_FALSE(table.find(""));
-  // The characters (growth at most doubles them) + 8 B of offset (likewise) + 4 B slots at most a quarter full.
+  // The characters (growth at most doubles them) + 8 B of offset (likewise) + 4 B slots at least 3/8 full.
   std::size_t chars = 0;
   for (const auto& n : names) chars += n.size();
-  EXPECT_LE(table.memoryBytes(), 2 * chars + names.size() * (16 + 16));
+  EXPECT_LE(table.memoryBytes(), 2 * chars + names.size() * (16 + 11));
   EXPECT_LT(table.memoryBytes(), names.size() * 64);  // a vector<string> and a map of them took ~160 B per name
   // A batch with a repeat inside it, large enough to grow the slots: nothing of it stays.
   std::vector<std::string> batch;

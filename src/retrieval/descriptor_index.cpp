@@ -495,7 +495,12 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     // Names and positions go straight into the index (a large map's would otherwise be held twice while loading).
     DescriptorIndex index(static_cast<int>(dim), model);
     Impl& m = *index.impl_;
-    m.names.reserve(static_cast<std::size_t>(count), 0);
+    {  // room for exactly these names (growing by doubling would leave up to half of the buffer unused)
+      io::codec::Reader lengths = r;
+      std::size_t chars = 0;
+      for (std::uint64_t i = 0; i < count; ++i) chars += lengths.stringView("descriptor name").size();
+      m.names.reserve(static_cast<std::size_t>(count), chars);
+    }
     try {  // the rules of every descriptor file
       for (std::uint64_t i = 0; i < count; ++i) {
         const std::string_view name = r.stringView("descriptor name");

@@ -33,9 +33,9 @@ std::optional<std::size_t> NameTable::find(std::string_view name) const {
 
 void NameTable::growSlots(std::size_t rows) {
   if (rows > kMaxRows) throw InvalidInputError("an index holds at most " + std::to_string(kMaxRows) + " descriptors");
-  if (rows * 2 <= slots_.size()) return;
+  if (rows * 4 <= slots_.size() * 3) return;
   std::size_t capacity = 16;
-  while (capacity < rows * 2) capacity *= 2;
+  while (capacity * 3 < rows * 4) capacity *= 2;
   slots_.assign(capacity, 0);
   for (std::size_t i = 0; i < size(); ++i) insertSlot(i);
 }

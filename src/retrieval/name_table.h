@@ -42,7 +42,7 @@ class NameTable {
   }
 
  private:
-  // Slots hold row + 1 (0 = empty), at most half full; linear probing. Rows past 2^32 - 2 are refused.
+  // Slots hold row + 1 (0 = empty), at most three quarters full; linear probing. Rows past 2^32 - 2 are refused.
   std::size_t slotOf(std::string_view name) const;
   void growSlots(std::size_t rows);
   void insertSlot(std::size_t row);
