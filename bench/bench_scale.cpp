@@ -14,6 +14,8 @@
 // Usage: bench_scale [--rows N] [--queries Q] [--real a.desc,b.desc] [--modes exact,int8,ivfpq,hnsw,ondisk]
 //                    [--nprobe 8,16,32,64] [--ef 32,64,128] [--rerank R] [--train-sample N] [--work DIR]
 //                    [--faiss STRUCTURE (of maps above --in-memory)] [--plot out.png]
+//                    [--place-spread 0.7] [--visit-spread 0.35] [--visits 8]   (the data: smaller place spreads
+//                    put places closer together, so the approximate modes' shortlists miss more true neighbours)
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -37,6 +39,7 @@
 
 #include "retrieval/exact_search.h"
 #include "retrieval/faiss_structure.h"
+#include "retrieval/name_table.h"
 #include "visualization/plot.h"
 
 using namespace pcl_hfl;
@@ -430,6 +433,21 @@ std::vector<Result> streamedRun(const Options& o, const Workload& w, const Place
   };
   r.bytes_per_row = faiss.bytesPerRow();
   r.heap_mb = double(faiss.memoryBytes()) / 1e6;
+  {
+    // The rest of a loaded index's heap at this size: names (as a map of submap files would have them), positions
+    // (x y z as doubles + flags) and the rows' squared norms, as DescriptorIndex keeps them.
+    retrieval::detail::NameTable names;
+    char name[64];
+    for (std::size_t i = 0; i < n; ++i) {
+      std::snprintf(name, sizeof name, "region_%03zu/run_%02zu/%08zu.pcd", i / 1000000, (i / 10000) % 100, i);
+      names.push_back(name);
+    }
+    const double per_row = double(names.memoryBytes()) / double(n) + 3 * sizeof(double) + 1 + sizeof(float);
+    std::printf("index heap besides the structure: %.1f B per descriptor (names %.1f B of %zu-character names, "
+                "positions 25 B, norms 4 B): %.1f MB; with the structure %.1f MB\n",
+                per_row, double(names.memoryBytes()) / double(n), std::strlen(name), per_row * double(n) / 1e6,
+                per_row * double(n) / 1e6 + r.heap_mb);
+  }
   for (int v : o.nprobe) {
     p.nprobe = v;
     faiss.setSearchParams(p);
@@ -484,6 +502,7 @@ void writePlot(const std::string& path, const std::vector<Result>& results, std:
 
 int main(int argc, char** argv) {
   Options o;
+  PlaceGenerator gen;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto value = [&]() -> std::string {
@@ -505,17 +524,25 @@ int main(int argc, char** argv) {
     else if (a == "--faiss") o.faiss = value();
     else if (a == "--work") o.work = value();
     else if (a == "--plot") o.plot = value();
+    else if (a == "--place-spread") gen.place_spread = std::stof(value());
+    else if (a == "--visit-spread") gen.visit_spread = std::stof(value());
+    else if (a == "--visits") gen.visits = std::stoi(value());
     else {
       std::fprintf(stderr, "usage: bench_scale [--rows N] [--queries Q] [--real a.desc,...] [--modes LIST] "
-                           "[--nprobe LIST] [--ef LIST] [--rerank R] [--work DIR] [--plot out.png]\n");
+                           "[--nprobe LIST] [--ef LIST] [--rerank R] [--work DIR] [--plot out.png] [--place-spread S] "
+                           "[--visit-spread S] [--visits V]\n");
       return 2;
     }
   }
+  if (gen.visits < 1 || !(gen.place_spread >= 0) || !(gen.visit_spread >= 0)) {
+    std::fprintf(stderr, "bench_scale: --visits must be >= 1 and the spreads >= 0\n");
+    return 2;
+  }
   setNumThreads(0);  // batches on every core (or OMP_NUM_THREADS), single queries on one
-  PlaceGenerator gen;
   const Workload w = makeWorkload(o, gen);
-  std::printf("bench_scale: %zu descriptors (%zu real), %zu queries (%zu real), %d threads\n", w.size(),
-              w.real_db.size(), w.numQueries(), w.real_queries, getNumThreads());
+  std::printf("bench_scale: %zu descriptors (%zu real), %zu queries (%zu real), %d threads; place spread %.2f, "
+              "visit spread %.2f, %d visits per place\n", w.size(), w.real_db.size(), w.numQueries(), w.real_queries,
+              getNumThreads(), gen.place_spread, gen.visit_spread, gen.visits);
   const auto results = w.size() <= o.in_memory ? inMemoryRun(o, w, gen) : streamedRun(o, w, gen);
   if (!o.plot.empty()) writePlot(o.plot, results, w.size());
   return 0;
