@@ -104,12 +104,17 @@ def describe_targets(inputs: Sequence[PathLike], output: PathLike, combine: bool
                      format: str = "desc") -> List[str]: ...
 
 class IndexParams:
-    mode: str  # "exact" | "kdtree" | "kmeans" | "int8"
+    mode: str  # "exact" | "kdtree" | "kmeans" | "int8" | "faiss"
     kdtree_trees: int
     kmeans_branching: int
     kmeans_iterations: int
     checks: int
     rerank: int
+    faiss: str  # "ivfpq" | "hnsw" | a FAISS index_factory string
+    nprobe: int
+    ef_search: int
+    train_sample: int
+    on_disk: bool
     seed: int
     def __init__(self, **options: Any) -> None: ...
 

@@ -201,7 +201,8 @@ py::list matchList(const std::vector<pcl_hfl::PlaceRecognizer::Match>& matches) 
 void bindRetrieval(py::module_& m) {
   py::class_<IndexParams>(m, "IndexParams",
                           "How an Index searches (docs/retrieval.md): mode 'exact' (float32 L2, the official flat "
-                          "index), 'kdtree', 'kmeans' (FLANN, approximate) or 'int8' (int8 scan, exact re-ranking).")
+                          "index), 'kdtree', 'kmeans' (FLANN, approximate), 'int8' (int8 scan, exact re-ranking) or "
+                          "'faiss' (a FAISS structure, exact re-ranking).")
       .def(py::init([](const py::kwargs& kwargs) { return optionsFromKwargs<IndexParams>(kwargs, "IndexParams"); }))
       .def_property(
           "mode", [](const IndexParams& p) { return std::string(pcl_hfl::retrieval::toString(p.mode)); },
@@ -211,12 +212,19 @@ void bindRetrieval(py::module_& m) {
       .def_readwrite("kmeans_iterations", &IndexParams::kmeans_iterations)
       .def_readwrite("checks", &IndexParams::checks)
       .def_readwrite("rerank", &IndexParams::rerank)
+      .def_readwrite("faiss", &IndexParams::faiss, "faiss: 'ivfpq', 'hnsw' or a FAISS index_factory string")
+      .def_readwrite("nprobe", &IndexParams::nprobe)
+      .def_readwrite("ef_search", &IndexParams::ef_search)
+      .def_readwrite("train_sample", &IndexParams::train_sample)
+      .def_readwrite("on_disk", &IndexParams::on_disk)
       .def_readwrite("seed", &IndexParams::seed)
       .def("__repr__", [](const IndexParams& p) {
         return "<pcl_hfl.IndexParams mode=" + std::string(pcl_hfl::retrieval::toString(p.mode)) +
                " kdtree_trees=" + std::to_string(p.kdtree_trees) + " kmeans_branching=" +
                std::to_string(p.kmeans_branching) + " kmeans_iterations=" + std::to_string(p.kmeans_iterations) +
-               " checks=" + std::to_string(p.checks) + " rerank=" + std::to_string(p.rerank) +
+               " checks=" + std::to_string(p.checks) + " rerank=" + std::to_string(p.rerank) + " faiss=" + p.faiss +
+               " nprobe=" + std::to_string(p.nprobe) + " ef_search=" + std::to_string(p.ef_search) +
+               " train_sample=" + std::to_string(p.train_sample) + " on_disk=" + (p.on_disk ? "True" : "False") +
                " seed=" + std::to_string(p.seed) + ">";
       });
 

@@ -77,8 +77,8 @@ def test_index_files_round_trip_with_the_tools(hku_cli, tmp_path):
 def test_modes_and_params(hku_cli):
     s = pcl_hfl.read_descriptors(hku_cli[1])
     exact_ids, _ = pcl_hfl.Index(s).search(s.data, k=1)
-    for mode in ("int8", "kdtree", "kmeans"):
-        index = pcl_hfl.Index(s, mode=mode, checks=1024, kmeans_branching=8)
+    for mode in ("int8", "kdtree", "kmeans", "faiss"):
+        index = pcl_hfl.Index(s, mode=mode, checks=1024, kmeans_branching=8, faiss="hnsw")
         assert index.params.mode == mode
         ids, _ = index.search(s.data, k=1)
         assert (ids[:, 0] == exact_ids[:, 0]).mean() > 0.9, mode
