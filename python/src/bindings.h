@@ -53,7 +53,7 @@ py::array_t<double> toArray(const Eigen::MatrixXd& matrix);
 std::vector<float> descriptorArg(const py::handle& object, int size);
 
 /** Options structs from keywords: each keyword sets the attribute of that name of a default-constructed T (bound
- *  with def_readwrite). \throws InvalidInputError for a name T lacks. */
+ *  with def_readwrite). \throws InvalidInputError for a name T lacks or a value of the wrong type. */
 template <typename T>
 T optionsFromKwargs(const py::kwargs& kwargs, const char* what) {
   py::object o = py::cast(T());
@@ -61,7 +61,14 @@ T optionsFromKwargs(const py::kwargs& kwargs, const char* what) {
     const std::string key = py::str(item.first);
     if (key.empty() || key[0] == '_' || !py::hasattr(o, key.c_str()))
       throw pcl_hfl::InvalidInputError(std::string(what) + " has no option '" + key + "'");
-    py::setattr(o, key.c_str(), item.second);
+    try {
+      py::setattr(o, key.c_str(), item.second);
+    } catch (py::error_already_set& e) {  // a value of the wrong type: a bad option like an out-of-range one
+      if (!e.matches(PyExc_TypeError)) throw;
+      const std::string type = py::str(py::type::of(py::getattr(o, key.c_str())).attr("__name__"));
+      throw pcl_hfl::InvalidInputError(std::string(what) + " option '" + key + "': " +
+                                       std::string(py::repr(item.second)) + " is not a valid " + type + " value");
+    }
   }
   return o.cast<T>();
 }

@@ -327,6 +327,9 @@ void bindRetrieval(py::module_& m) {
           "Positions of the rows named in a CSV file (name,x,y[,z][,qx,qy,qz,qw], as pcl_hfl_index --positions) or "
           "a dict name -> (x, y[, z]) or 4 x 4 pose; returns how many rows got one.")
       .def("memory_bytes", &DescriptorIndex::memoryBytes)
+      .def_property_readonly("structure", &DescriptorIndex::describeSearchStructure,
+                             "One line on the mode's structure as built by build() or the first search (the FAISS "
+                             "index, its lists and code size, on the heap or in the file's mapping); '' in exact mode.")
       .def(
           "save",
           [](const DescriptorIndex& i, const py::handle& path) {

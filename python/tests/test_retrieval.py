@@ -94,6 +94,73 @@ def test_modes_and_params(hku_cli):
         pcl_hfl.IndexParams(trees=3)
 
 
+def test_faiss_mode_is_the_tools_index(hku_cli, tmp_path):
+    """A FAISS structure built from Python is pcl_hfl_index's, byte for byte; on_disk loads search the same."""
+    model = pcl_hfl.read_descriptors(hku_cli[1]).model
+    rng = np.random.default_rng(7)
+    data = rng.standard_normal((1200, 256)).astype(np.float32)
+    data /= np.linalg.norm(data, axis=1, keepdims=True)
+    s = pcl_hfl.DescriptorSet([f"r{i:04d}" for i in range(len(data))], data, model)
+    pcl_hfl.write_descriptors(tmp_path / "db.desc", s)
+    # Small PQ codebooks (4 bits) keep the training short; a sample below the map's size exercises the seed.
+    params = dict(mode="faiss", faiss="IVF16,PQ16x4", nprobe=4, rerank=32, train_sample=1000)
+    index = pcl_hfl.Index(s, **params)
+    assert (index.params.faiss, index.params.nprobe, index.params.train_sample) == ("IVF16,PQ16x4", 4, 1000)
+    # The training's BLAS products round by the thread count; pcl_hfl_index (no --threads) trains on one thread.
+    threads = pcl_hfl.get_num_threads()
+    pcl_hfl.set_num_threads(1)
+    try:
+        index.build()
+    finally:
+        pcl_hfl.set_num_threads(threads)
+    assert "IVF16" in index.structure and "on the heap" in index.structure, index.structure
+    index.save(tmp_path / "py.hfli")
+    run_tool("pcl_hfl_index", "-o", tmp_path / "cli.hfli", "--faiss", "IVF16,PQ16x4", "--nprobe", 4,
+             "--rerank", 32, "--train-sample", 1000, tmp_path / "db.desc")
+    assert (tmp_path / "py.hfli").read_bytes() == (tmp_path / "cli.hfli").read_bytes()
+    queries = data[::40] + 0.02 * rng.standard_normal((30, 256)).astype(np.float32)
+    ids, dist = index.search(queries, k=5)
+    want_ids, want_dist = brute_force(data, queries, 5)
+    np.testing.assert_array_equal(ids[:, 0], np.arange(0, 1200, 40))
+    np.testing.assert_allclose(dist, np.take_along_axis(
+        np.sqrt(((queries[:, None, :].astype(np.float64) - data[ids]) ** 2).sum(-1)), np.arange(5)[None, :], 1),
+        atol=1e-5)  # re-ranked: the exact distances of the rows found
+    # Trained on this process's threads: the same rows found.
+    np.testing.assert_array_equal(pcl_hfl.Index(s, **params).search(queries, k=1)[0][:, 0], ids[:, 0])
+    # The saved parameters travel; on_disk leaves the lists in the file's mapping and finds the same rows.
+    loaded = pcl_hfl.Index.load(tmp_path / "cli.hfli")
+    assert loaded.params.mode == "faiss" and loaded.params.nprobe == 4 and not loaded.params.on_disk
+    for a, b in zip(loaded.search(queries, k=5), (ids, dist)):
+        np.testing.assert_array_equal(a, b)
+    run_tool("pcl_hfl_index", "--base", tmp_path / "cli.hfli", "-o", tmp_path / "disk.hfli", "--on-disk")
+    on_disk = pcl_hfl.Index.load(tmp_path / "disk.hfli")
+    assert on_disk.params.on_disk
+    on_disk.build()
+    assert "in the file's mapping" in on_disk.structure, on_disk.structure
+    assert on_disk.memory_bytes() + 1200 * 8 <= loaded.memory_bytes()  # the lists' codes and ids left the heap
+    for a, b in zip(on_disk.search(queries, k=5), (ids, dist)):
+        np.testing.assert_array_equal(a, b)
+    # HNSW through a PlaceRecognizer's index parameters.
+    r = pcl_hfl.PlaceRecognizer(index=pcl_hfl.IndexParams(mode="faiss", faiss="hnsw", ef_search=64))
+    for i in range(0, 1200, 3):
+        r.add_descriptor(data[i], name=s.names[i])
+    assert [m.name for m in r.query_descriptor(queries[3])] == ["r0120"]
+
+
+def test_faiss_params_errors(hku_cli):
+    s = pcl_hfl.read_descriptors(hku_cli[1])
+    for bad in (dict(nprobe=0), dict(ef_search=0), dict(train_sample=0), dict(faiss=""), dict(rerank=0)):
+        with pytest.raises(pcl_hfl.InvalidInputError):
+            pcl_hfl.Index(s, mode="faiss", **bad)
+    for bad in (dict(train_sample=-1), dict(nprobe="8"), dict(on_disk="yes")):
+        with pytest.raises(pcl_hfl.InvalidInputError, match=next(iter(bad))):
+            pcl_hfl.IndexParams(mode="faiss", **bad)
+    for structure in ("IVF16,PQ7", "nonsense"):  # FAISS refuses it when the structure is built
+        index = pcl_hfl.Index(s, mode="faiss", faiss=structure)
+        with pytest.raises(pcl_hfl.InvalidInputError, match=structure):
+            index.build()
+
+
 def test_index_errors(hku_cli, tmp_path):
     s = pcl_hfl.read_descriptors(hku_cli[1])
     index = pcl_hfl.Index(s)
