@@ -12,11 +12,13 @@ themselves, so every worker must see the input and output paths (a shared file s
     summary = pcl_hfl.cluster.describe_tree(client, "submaps/", "descriptors/", model={"preset": "default"})
 
 From a shell: ``python3 -m pcl_hfl.cluster --local-workers 2 submaps/ descriptors/`` (--help). Scaling: docs/python.md.
+``shard="I/N"`` (``--shard I/N``) describes the I-th of N parts of the tree, cut as batch_index.sh --shard cuts it.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
@@ -74,25 +76,97 @@ def describe_on_cluster(client, jobs: Sequence[Tuple[Sequence[str], str]], *, mo
     return summary
 
 
-def tree_jobs(root: str, output: str, pattern: str = ".pcd") -> List[Tuple[List[str], str]]:
-    """The jobs of a tree: every folder under ``root`` holding ``*.pcd`` files gives (its files, sorted, the same
-    folder under ``output``), so that runs with equal file names do not collide."""
+def parse_shard(shard) -> Tuple[int, int]:
+    """``"I/N"`` or ``(I, N)`` with 1 <= I <= N, as batch_index.sh --shard takes it; else InvalidInputError."""
+    if isinstance(shard, str):
+        parsed = re.fullmatch(r"([1-9][0-9]*)/([1-9][0-9]*)", shard, re.ASCII)
+        if not parsed:
+            raise _pcl_hfl.InvalidInputError(f"shard must be I/N (e.g. 2/8), not '{shard}'")
+        index, count = int(parsed.group(1)), int(parsed.group(2))
+    else:
+        try:
+            index, count = (int(v) for v in shard)
+        except (TypeError, ValueError):
+            raise _pcl_hfl.InvalidInputError(f"shard must be I/N or (I, N), not {shard!r}") from None
+    if not 1 <= index <= count:
+        raise _pcl_hfl.InvalidInputError(f"shard {index}/{count}: I must be between 1 and N")
+    return index, count
+
+
+def shard_range(total: int, shard) -> Tuple[int, int]:
+    """The rows [first, last) of shard I of N in a list of ``total``: (I-1)*total/N .. I*total/N, rounded down, so the
+    N shards in order are the whole list (batch_index.sh's cut)."""
+    index, count = parse_shard(shard)
+    return (index - 1) * total // count, index * total // count
+
+
+def tree_files(root: str, pattern: str = ".pcd") -> List[str]:
+    """The ``*.pcd`` files under ``root`` (symbolic links followed), relative to it, in batch_index.sh's order:
+    grouped by folder, folders and then paths compared byte by byte (``LC_ALL=C sort``), top-level files in the
+    folder ``.``. This order is what --shard cuts, so every machine and both fan-outs pick the same files."""
     root = os.fspath(root)
-    jobs = []
-    for folder, dirs, files in os.walk(root):
-        dirs.sort()
-        pcds = sorted(f for f in files if f.endswith(pattern))
-        if pcds:
-            rel = os.path.relpath(folder, root)
-            jobs.append(([os.path.join(folder, f) for f in pcds], os.path.normpath(os.path.join(output, rel))))
+    found = []
+    for folder, dirs, files in os.walk(root, followlinks=True):
+        rel = os.path.relpath(folder, root)
+        parts = [] if rel == "." else rel.split(os.sep)
+        up = {os.path.realpath(os.path.join(root, *parts[:i])) for i in range(len(parts))}
+        if os.path.realpath(folder) in up:  # a link back up the tree: find -L reports the loop and skips it
+            dirs[:] = []
+            continue
+        for f in files:
+            if f.endswith(pattern) and os.path.isfile(os.path.join(folder, f)):
+                found.append(os.path.normpath(os.path.join(rel, f)))
+
+    def key(path: str):
+        folder = os.path.dirname(path) or "."
+        return os.fsencode(folder), os.fsencode(path)
+
+    return sorted(found, key=key)
+
+
+def shard_files(files: Sequence[str], shard) -> List[str]:
+    """Shard I of N (``"I/N"`` or ``(I, N)``) of a tree_files list: its rows shard_range; an empty shard (more
+    shards than files) raises InvalidInputError, as batch_index.sh refuses it."""
+    first, last = shard_range(len(files), shard)
+    if first == last:
+        index, count = parse_shard(shard)
+        raise _pcl_hfl.InvalidInputError(
+            f"shard {index}/{count} of {len(files)} clouds is empty (more shards than clouds)")
+    return list(files[first:last])
+
+
+def folder_jobs(root: str, output: str, files: Sequence[str]) -> List[Tuple[List[str], str]]:
+    """Jobs of tree_files paths: each run of files of one folder gives (their paths under ``root``, the same folder
+    under ``output``), so that runs with equal file names do not collide."""
+    jobs: List[Tuple[List[str], str]] = []
+    for rel in files:
+        out_dir = os.path.normpath(os.path.join(output, os.path.dirname(rel)))
+        if not jobs or jobs[-1][1] != out_dir:
+            jobs.append(([], out_dir))
+        jobs[-1][0].append(os.path.join(root, rel))
     return jobs
 
 
-def describe_tree(client, root: str, output: str, **options) -> Dict[str, Any]:
+def tree_jobs(root: str, output: str, pattern: str = ".pcd", shard=None) -> List[Tuple[List[str], str]]:
+    """The jobs of every ``*.pcd`` under ``root`` (folder_jobs of tree_files), or of shard ``"I/N"`` of them."""
+    root, output = os.fspath(root), os.fspath(output)
+    files = tree_files(root, pattern)
+    return folder_jobs(root, output, files if shard is None else shard_files(files, shard))
+
+
+def describe_tree(client, root: str, output: str, shard=None, **options) -> Dict[str, Any]:
     """describe_on_cluster over every folder of PCDs under ``root``, mirrored under ``output``:
     ``root/a/b/x.pcd`` -> ``output/a/b/x.desc`` (named ``root/a/b/x.pcd``, as pcl_hfl_describe names it given that
-    path). Options: those of describe_on_cluster."""
-    return describe_on_cluster(client, tree_jobs(root, output), **options)
+    path). shard: ``"I/N"``, only that part of the tree (tree_jobs); the N shards together write the files of one
+    run without. Options: those of describe_on_cluster."""
+    return describe_on_cluster(client, tree_jobs(root, output, shard=shard), **options)
+
+
+def _shard_argument(text: str) -> Tuple[int, int]:
+    try:
+        return parse_shard(text)
+    except _pcl_hfl.InvalidInputError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -107,12 +181,27 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     where.add_argument("--local-workers", type=int, default=2, help="else: a LocalCluster of this many processes")
     parser.add_argument("--threads", type=int, default=None, help="library threads per worker")
     parser.add_argument("--chunk-size", type=int, default=32)
+    parser.add_argument("--shard", type=_shard_argument, metavar="I/N",
+                        help="describe only the I-th of N parts of the tree (1 <= I <= N): the sorted file list cut "
+                             "into N contiguous runs, batch_index.sh --shard's cut")
     parser.add_argument("--no-resume", action="store_true")
     parser.add_argument("--preset", default="default")
     parser.add_argument("--config")
     parser.add_argument("--weights")
     parser.add_argument("--precision", default="fp32")
     args = parser.parse_args(argv)
+    files = tree_files(args.root)
+    if args.shard is not None:  # before a cluster is started: an empty shard is an error
+        try:
+            selected = shard_files(files, args.shard)
+        except _pcl_hfl.Error as e:
+            print(f"pcl_hfl.cluster: error: {e}", file=sys.stderr)
+            return 1
+        first, last = shard_range(len(files), args.shard)
+        print(f"pcl_hfl.cluster: shard {args.shard[0]}/{args.shard[1]}: clouds {first + 1}-{last} of {len(files)}",
+              file=sys.stderr)
+        files = selected
+    jobs = folder_jobs(args.root, args.out, files)
     from dask.distributed import Client, LocalCluster
 
     model = {"preset": args.preset, "precision": args.precision}
@@ -127,8 +216,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         cluster = LocalCluster(n_workers=args.local_workers, threads_per_worker=1, processes=True)
         client = Client(cluster)
     try:
-        s = describe_tree(client, args.root, args.out, model=model, resume=not args.no_resume,
-                          chunk_size=args.chunk_size, threads=args.threads)
+        s = describe_on_cluster(client, jobs, model=model, resume=not args.no_resume, chunk_size=args.chunk_size,
+                                threads=args.threads)
+    except _pcl_hfl.Error as e:
+        print(f"pcl_hfl.cluster: error: {e}", file=sys.stderr)
+        return 1
     finally:
         client.close()
         if cluster is not None:

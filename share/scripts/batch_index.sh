@@ -20,7 +20,8 @@ Options:
   --mode M            index search mode: exact | kdtree | kmeans | int8 | faiss (default exact)
   --faiss F           faiss structure (implies --mode faiss): ivfpq | hnsw | a FAISS factory string
   --shard I/N         describe and index only the I-th of N parts of the tree (1 <= I <= N): the sorted file
-                      list cut into N contiguous runs, the same on every machine. Merging the N indexes in order
+                      list cut into N contiguous runs, the same on every machine (and in the Python fan-out,
+                      python3 -m pcl_hfl.cluster --shard I/N). Merging the N indexes in order
                       (pcl_hfl_index --merge -o map.hfli OUT1/map.hfli ... OUTN/map.hfli) gives the index of the
                       whole tree. Give each shard its own OUT; build shards in exact mode and choose the mode when
                       merging (docs/retrieval.md: GNU parallel over SSH hosts, Slurm job arrays)
