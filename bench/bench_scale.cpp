@@ -326,6 +326,7 @@ std::vector<Result> inMemoryRun(const Options& o, const Workload& w, const Place
       t0 = Clock::now();
       const auto loaded = retrieval::DescriptorIndex::load(path);
       std::printf("loaded in %.1f s (%s)\n", since(t0), loaded.describeSearchStructure().c_str());
+      std::printf("RSS growth over the load: %.1f B per descriptor\n", (rssBytes() - rss0) / double(loaded.size()));
       run(mode, p, o.nprobe, &p.nprobe, &loaded);
       std::printf("RSS growth over load + queries: %.1f B per descriptor\n", (rssBytes() - rss0) / double(loaded.size()));
       std::remove(path.c_str());
