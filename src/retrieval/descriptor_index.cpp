@@ -575,6 +575,10 @@ DescriptorIndex DescriptorIndex::load(const std::string& path) {
     else if (structure_bytes > 0)
       m.loadFlann(structure, static_cast<std::size_t>(structure_bytes), path);
     if (params.mode == SearchMode::kInt8) index.buildSearchStructure();  // encode now, and drop the rows from RSS
+    if (m.faissReady()) {  // the checks read every row and list once: only the probed lists and re-ranked rows return
+      m.mapping->release(m.rowsOffset(), m.rowBytes());
+      if (params.on_disk) m.mapping->release(static_cast<std::size_t>(structure - bytes), structure_bytes);
+    }
     return index;
   });
 }
