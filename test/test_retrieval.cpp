@@ -734,6 +734,52 @@ TEST(DescriptorIndex, FaissRejectsBadStructuresWithOneLineErrors) {
   }
 }
 
+namespace {
+
+// Resident bytes of the mapping that holds `address` (/proc/self/smaps); 0 when none does.
+std::size_t residentBytesOfMapping(const void* address) {
+  const auto a = reinterpret_cast<std::uintptr_t>(address);
+  std::ifstream smaps("/proc/self/smaps");
+  bool inside = false;
+  for (std::string line; std::getline(smaps, line);) {
+    std::istringstream head(line);
+    std::uintptr_t lo = 0, hi = 0;
+    char dash = 0;
+    if (head >> std::hex >> lo >> dash >> hi && dash == '-') inside = lo <= a && a < hi;  // a mapping's first line
+    else if (inside && line.rfind("Rss:", 0) == 0) return std::stoull(line.substr(4)) * 1024;
+  }
+  return 0;
+}
+
+}  // namespace
+
+TEST(DescriptorIndex, LoadingLeavesTheRowsOutOfTheProcessWhereSearchesNeedFewOfThem) {
+  // The load's checksum and checks read every row; int8 and faiss searches read only the re-ranked ones again, so
+  // the loaded mapping's pages leave the process (they stay in the page cache).
+  const auto db = randomSet(2000, 256, 43);
+  const std::size_t row_bytes = db.size() * 256 * sizeof(float);
+  const TempDir scratch;
+  struct Case {
+    const char* name;
+    SearchMode mode;
+    bool on_disk;
+  };
+  for (const Case& c : {Case{"int8", SearchMode::kInt8, false}, Case{"faiss", SearchMode::kFaiss, false},
+                        Case{"faiss on_disk", SearchMode::kFaiss, true}}) {
+    retrieval::IndexParams p = faissParams("IVF16,PQ16x4");
+    p.mode = c.mode;
+    p.on_disk = c.on_disk;
+    DescriptorIndex built;
+    built.add(db);
+    built.setParams(p);
+    built.save(scratch.path() + "/m.hfli");
+    const auto loaded = DescriptorIndex::load(scratch.path() + "/m.hfli");
+    const std::size_t resident = residentBytesOfMapping(loaded.getDescriptor(0));
+    EXPECT_LT(resident, row_bytes / 8) << c.name << ": " << resident << " B resident";
+    EXPECT_EQ(loaded.search(db.row(1234), 1).at(0).id, 1234u);  // the rows come back where they are read
+  }
+}
+
 TEST(DescriptorIndex, MergingShardIndexesEqualsIndexingTheWholeMap) {
   const auto a = randomSet(400, 64, 40, "a"), b = randomSet(300, 64, 41, "b"), c = randomSet(350, 64, 42, "c");
   io::DescriptorSet all = a;
