@@ -14,6 +14,7 @@
 // Usage: bench_scale [--rows N] [--queries Q] [--real a.desc,b.desc] [--modes exact,int8,ivfpq,hnsw,ondisk]
 //                    [--nprobe 8,16,32,64] [--ef 32,64,128] [--rerank R] [--train-sample N] [--work DIR]
 //                    [--faiss STRUCTURE (of maps above --in-memory)] [--plot out.png]
+//                    [--replot RUN.log --plot out.png]   (the plot again from a run's printed output)
 //                    [--place-spread 0.7] [--visit-spread 0.35] [--visits 8]   (the data: smaller place spreads
 //                    put places closer together, so the approximate modes' shortlists miss more true neighbours)
 #include <algorithm>
@@ -207,7 +208,7 @@ struct Options {
   int rerank = 128;
   std::size_t train_sample = 100000;
   std::string faiss = "ivfpq";  ///< the structure of the streamed (large) run
-  std::string work = ".", plot;
+  std::string work = ".", plot, replot;
   int threads = 0;
 };
 
@@ -483,7 +484,11 @@ void writePlot(const std::string& path, const std::vector<Result>& results, std:
   lo = std::floor(lo);
   hi = std::ceil(hi);
   plot.x = {"LOG10 TIME PER QUERY, ONE THREAD (MS)", lo, hi, 0.5, 1};
-  plot.y = {"RECALL@1 VS EXACT", 0.5, 1.0, 0.05, 2};
+  // Recall from the next 0.05 below the lowest point (at least 0.95) to 1, so that differences of 0.01 show.
+  double worst = 1.0;
+  for (const auto& r : results) worst = std::min(worst, r.recall);
+  const double y_lo = std::max(0.0, std::min(0.95, std::floor(worst / 0.05) * 0.05));
+  plot.y = {"RECALL@1 VS EXACT", y_lo, 1.0, y_lo >= 0.9 ? 0.01 : 0.05, 2};
   std::map<std::string, std::size_t> index;
   for (const auto& r : results) {
     if (!index.count(r.mode)) {
@@ -493,10 +498,39 @@ void writePlot(const std::string& path, const std::vector<Result>& results, std:
       s.colour = visualization::paletteColour(plot.series.size());
       plot.series.push_back(s);
     }
-    plot.series[index[r.mode]].points.push_back({std::log10(r.single_ms), std::max(r.recall, 0.5)});
+    plot.series[index[r.mode]].points.push_back({std::log10(r.single_ms), r.recall});
   }
   io::writeFileAtomically(path, visualization::renderPlot(plot));
   std::printf("wrote %s\n", path.c_str());
+}
+
+// The result lines of an earlier run's output (print's format), to draw its plot again.
+std::vector<Result> readResults(const std::string& log_path, std::size_t* rows) {
+  std::ifstream in(log_path);
+  if (!in) {
+    std::fprintf(stderr, "bench_scale: cannot read %s\n", log_path.c_str());
+    std::exit(1);
+  }
+  std::vector<Result> results;
+  for (std::string line; std::getline(in, line);) {
+    std::size_t n = 0;
+    if (std::sscanf(line.c_str(), "bench_scale: %zu descriptors", &n) == 1) *rows = n;
+    const auto recall = line.find("recall@1 "), single = line.find(" ms/query single");
+    if (line.empty() || line[0] == ' ' || recall == std::string::npos || single == std::string::npos) continue;
+    Result r;
+    r.mode = line.substr(0, line.find(' '));
+    r.recall = std::atof(line.c_str() + recall + 9);
+    // the number just before " ms/query single"
+    const auto start = line.find_last_not_of(' ', single - 1);
+    const auto begin = line.rfind(' ', start);
+    r.single_ms = std::atof(line.substr(begin + 1, start - begin).c_str());
+    if (r.single_ms > 0) results.push_back(r);
+  }
+  if (results.empty()) {
+    std::fprintf(stderr, "bench_scale: no result lines in %s\n", log_path.c_str());
+    std::exit(1);
+  }
+  return results;
 }
 
 }  // namespace
@@ -525,15 +559,22 @@ int main(int argc, char** argv) {
     else if (a == "--faiss") o.faiss = value();
     else if (a == "--work") o.work = value();
     else if (a == "--plot") o.plot = value();
+    else if (a == "--replot") o.replot = value();
     else if (a == "--place-spread") gen.place_spread = std::stof(value());
     else if (a == "--visit-spread") gen.visit_spread = std::stof(value());
     else if (a == "--visits") gen.visits = std::stoi(value());
     else {
       std::fprintf(stderr, "usage: bench_scale [--rows N] [--queries Q] [--real a.desc,...] [--modes LIST] "
                            "[--nprobe LIST] [--ef LIST] [--rerank R] [--work DIR] [--plot out.png] [--place-spread S] "
-                           "[--visit-spread S] [--visits V]\n");
+                           "[--visit-spread S] [--visits V] [--replot RUN.log --plot out.png]\n");
       return 2;
     }
+  }
+  if (!o.replot.empty()) {  // --replot LOG --plot out.png: the plot of an earlier run's printed results
+    std::size_t rows = 0;
+    const auto results = readResults(o.replot, &rows);
+    writePlot(o.plot.empty() ? "scale.png" : o.plot, results, rows);
+    return 0;
   }
   if (gen.visits < 1 || !(gen.place_spread >= 0) || !(gen.visit_spread >= 0)) {
     std::fprintf(stderr, "bench_scale: --visits must be >= 1 and the spreads >= 0\n");
