@@ -330,12 +330,13 @@ TEST(LocalizationTool, QueryPrintsTheMapFramePosesOfARevisit) {
                                              &rc);
   ASSERT_EQ(rc, 0) << out;
   EXPECT_NE(out.find("(kitti): 20 of 20 poses matched"), std::string::npos) << out;
-  out = pcl_hfl_test::runCommand("cd '" + tmp.path() + "' && '" + bin +
+  out = pcl_hfl_test::runCommand("cd '" + tmp.path() + "' && PCL_HFL_PROGRESS_SECONDS=0.000001 '" + bin +
                                      "/pcl_hfl_query' -i map.hfli -k 1 --verify-k 20 --verify --format tum "
                                      "--query-times q/times.txt -o q.tum q/scans/*.pcd 2>&1",
                                  &rc);
   ASSERT_EQ(rc, 0) << out;
   EXPECT_NE(out.find("4 localized in the map frame"), std::string::npos) << out;
+  EXPECT_NE(out.find("pcl_hfl_query: progress 3/4"), std::string::npos) << out;  // plain lines off a terminal
   const auto got = datasets::readTumPoses(tmp / "q.tum");
   ASSERT_EQ(got.size(), truth.size());
   for (std::size_t i = 0; i < truth.size(); ++i) {
@@ -343,6 +344,15 @@ TEST(LocalizationTool, QueryPrintsTheMapFramePosesOfARevisit) {
     EXPECT_LT((got[i].pose.translation() - truth[i].translation()).norm(), 0.2) << i;
     EXPECT_LT(angleDeg(got[i].pose.rotation(), truth[i].rotation()), 1.0) << i;
   }
+
+  // -q: the same trajectory, nothing on stderr (no progress, no summary).
+  out = pcl_hfl_test::runCommand("cd '" + tmp.path() + "' && '" + bin +
+                                     "/pcl_hfl_query' -q -i map.hfli -k 1 --verify-k 20 --verify --format tum "
+                                     "--query-times q/times.txt -o q2.tum q/scans/*.pcd 2>&1",
+                                 &rc);
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_EQ(out, "");
+  EXPECT_EQ(pcl_hfl::io::readFile(tmp / "q2.tum"), pcl_hfl::io::readFile(tmp / "q.tum"));
 
   // Usage errors: TUM without verification, times without TUM; input errors: a query without a time.
   for (const std::string& bad : {std::string(" --format tum q/scans/000000.pcd"),

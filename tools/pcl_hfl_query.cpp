@@ -30,6 +30,7 @@
 #include <pcl_hfl/retrieval/match_report.h>
 #include <pcl_hfl/verification/result_verification.h>
 
+#include "progress.h"
 #include "tool_common.h"
 
 extern char** environ;
@@ -93,7 +94,7 @@ int run(int argc, char** argv) {
   std::string index_path, format = "tsv", output, list_file, assume_model, submap_root, query_times;
   std::vector<std::string> positional;
   int k = 25, verify_k = 10;
-  bool verify = false;
+  bool verify = false, quiet = false;
   pcl_hfl::MatchVerifier::Options verification;
   float max_distance = std::numeric_limits<float>::infinity();
   pcl_hfl_tools::IndexOptions index_opts;
@@ -125,6 +126,7 @@ int run(int argc, char** argv) {
       ("output,o", po::value(&output), "write here (atomic) instead of stdout")
       ("list", po::value(&list_file), "read query paths from FILE, one per line ('-' = stdin)")
       ("verify", po::bool_switch(&verify), "register the best matches to the query and re-rank them")
+      ("quiet,q", po::bool_switch(&quiet), "no progress bar (--verify) and no summary line")
       ("verify-k", po::value(&verify_k)->default_value(verify_k), "--verify: matches registered per query")
       ("submap-root", po::value(&submap_root), "--verify: relative submap names (cloud paths) are under DIR")
       ("min-fitness", po::value(&verification.min_fitness)->default_value(verification.min_fitness),
@@ -198,7 +200,10 @@ int run(int argc, char** argv) {
                                    .string())
           .points;
     });
+    pcl_hfl_tools::ProgressBar progress(results.size(), !quiet, "pcl_hfl_query");
+    verifier_run.setProgressCallback([&progress](std::size_t done, std::size_t) { progress.update(done); });
     verifier_run.verify(results, index, static_cast<std::size_t>(k));
+    progress.finish();
   }
   std::vector<double> times;
   if (format == "tum") {
@@ -223,9 +228,10 @@ int run(int argc, char** argv) {
   }
   if (verify && format != "tum")
     for (const auto& r : results) localized += retrieval::localize(index, r).has_value();
-  pcl_hfl_tools::logInfo("pcl_hfl_query: " + std::to_string(results.size()) + " queries against " +
-                         std::to_string(index.size()) + " descriptors (" + retrieval::toString(params.mode) + ")" +
-                         (verify ? ", " + std::to_string(localized) + " localized in the map frame" : ""));
+  if (!quiet)
+    pcl_hfl_tools::logInfo("pcl_hfl_query: " + std::to_string(results.size()) + " queries against " +
+                           std::to_string(index.size()) + " descriptors (" + retrieval::toString(params.mode) + ")" +
+                           (verify ? ", " + std::to_string(localized) + " localized in the map frame" : ""));
   return pcl_hfl_tools::kExitOk;
 }
 

@@ -20,7 +20,8 @@ MatchVerifier::PreparedCloud::ConstPtr ResultVerifier::prepared(const std::strin
 
 void ResultVerifier::verify(std::vector<retrieval::QueryResult>& results, const retrieval::DescriptorIndex& index,
                             std::size_t keep) {
-  for (auto& r : results) {
+  for (std::size_t q = 0; q < results.size(); ++q) {
+    auto& r = results[q];
     std::vector<MatchVerifier::Candidate> candidates;
     for (const auto& m : r.matches) candidates.push_back({m.id, m.distance, prepared(index.getName(m.id))});
     // The query's own cloud is used once: it is not kept in the cache.
@@ -46,6 +47,7 @@ void ResultVerifier::verify(std::vector<retrieval::QueryResult>& results, const 
       r.checks.push_back(c);
     }
     r.matches = std::move(matches);
+    if (progress_) progress_(q + 1, results.size());
   }
 }
 

@@ -29,11 +29,17 @@ class ResultVerifier {
   void verify(std::vector<retrieval::QueryResult>& results, const retrieval::DescriptorIndex& index,
               std::size_t keep = 0);
 
+  /** Called after each verified query with (queries done, queries in all): registration takes ~0.1 s per query,
+   *  so a long list wants a progress report. */
+  using ProgressCallback = std::function<void(std::size_t done, std::size_t total)>;
+  void setProgressCallback(ProgressCallback progress) { progress_ = std::move(progress); }
+
  private:
   MatchVerifier::PreparedCloud::ConstPtr prepared(const std::string& name);
 
   const MatchVerifier& verifier_;
   CloudLoader loader_;
+  ProgressCallback progress_;
   std::map<std::string, MatchVerifier::PreparedCloud::ConstPtr> cache_;
 };
 
