@@ -90,6 +90,14 @@ TrainerOptions tinyOptions(const std::string& out) {
   return o;
 }
 
+/** One epoch, no validation. */
+TrainerOptions oneEpochOptions(const std::string& out) {
+  auto o = tinyOptions(out);
+  o.epochs = 1;
+  o.val_every = 0;
+  return o;
+}
+
 }  // namespace
 
 TEST(TrainingTool, TrainsWithACropAndRejectsBadOptions) {
@@ -395,14 +403,70 @@ TEST(TrainingTrainer, CloudsReadFromDiskAtEveryUseGiveTheSameRun) {
   EXPECT_EQ(Trainer(o, manifest).numCachedClouds(), 1u);
 }
 
+// Loading overlapped with the steps does the same work in the same order as serial loading: identical losses,
+// validations and weights, with stochastic depth on (its draws stay on the training thread).
+TEST(TrainingTrainer, OverlappedLoadingGivesTheSerialRun) {
+  setNumThreads(1);
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
+  const auto manifest = syntheticDataset(dir);
+  auto run = [&](bool overlap, const std::string& out) {
+    auto o = tinyOptions(dir + "/" + out);
+    o.model.drop_path = 0.3;
+    o.overlap_loading = overlap;
+    Trainer t(o, manifest);
+    const auto rec = t.train();
+    return std::make_pair(rec, t.describe({sceneAt(12.0, 99)}));
+  };
+  const auto serial = run(false, "serial"), overlapped = run(true, "overlapped");
+  ASSERT_EQ(serial.first.size(), 3u);
+  ASSERT_EQ(overlapped.first.size(), 3u);
+  for (std::size_t e = 1; e < 3; ++e) {
+    const auto &a = serial.first[e], &b = overlapped.first[e];
+    ASSERT_TRUE(std::isfinite(a.loss));
+    EXPECT_EQ(a.loss, b.loss) << e;
+    EXPECT_EQ(a.validation.ar1, b.validation.ar1) << e;
+    EXPECT_EQ(a.validation.mrr, b.validation.mrr) << e;
+    EXPECT_GT(a.train_cpu_seconds, 0.0);
+    EXPECT_GT(b.phases.forward + b.phases.backward, 0.0);
+  }
+  EXPECT_EQ(serial.second, overlapped.second);  // the same weights
+}
+
+// Validation and Trainer::describe run the inference library's network over the training weights: the LibTorch
+// network with those weights gives the same descriptors up to float rounding (their sums run in another order).
+TEST(TrainingTrainer, ValidationDescriptorsMatchTheTorchNetwork) {
+  setNumThreads(1);
+  const TempDir scratch;
+  const std::string& dir = scratch.path();
+  const auto manifest = syntheticDataset(dir);
+  Trainer t(oneEpochOptions(dir + "/run"), manifest);
+  t.train();
+  const std::vector<PointMatrix> probe = {sceneAt(12.0, 99), sceneAt(41.0, 7), sceneAt(77.0, 3)};
+  const auto ours = t.describe(probe);
+  model::HotFormerLocNet net(compactConfig());
+  model::loadWeightsFiles(*net, {dir + "/run/final.ckpt"});
+  net->eval();
+  std::vector<PointMatrix> prepared;
+  for (const auto& p : probe) prepared.push_back(preparePoints(p, compactConfig().preprocessing()));
+  const auto torch_desc = embedChunks(*net, {{prepared[0]}, {prepared[1]}, {prepared[2]}}, at::Device(at::kCPU));
+  ASSERT_EQ(static_cast<std::size_t>(torch_desc.numel()), ours.size());
+  const auto theirs = torch_desc.contiguous();
+  double diff = 0.0, largest = 0.0;
+  for (std::size_t i = 0; i < ours.size(); ++i) {
+    diff = std::max(diff, std::abs(double(ours[i]) - theirs.data_ptr<float>()[i]));
+    largest = std::max(largest, std::abs(double(ours[i])));
+  }
+  EXPECT_GT(largest, 1e-2);
+  EXPECT_LT(diff, 1e-5);
+}
+
 TEST(TrainingTrainer, MesaKeepsAnEmaTeacherInTheCheckpoint) {
   setNumThreads(2);
   const TempDir scratch;
   const std::string& dir = scratch.path();
   const auto manifest = syntheticDataset(dir);
-  auto o = tinyOptions(dir + "/m");
-  o.epochs = 1;
-  o.val_every = 0;
+  auto o = oneEpochOptions(dir + "/m");
   o.mesa = 1.0;
   o.mesa_start_ratio = 0.0;  // active from the first epoch
   o.ema_decay = 0.5;         // so the teacher visibly moves

@@ -93,7 +93,7 @@ int run(int argc, char** argv) {
   std::string manifest_path, milestones = "50", make_manifest, poses = "optimized_poses.txt", run_name, stretch,
               out_manifest, official_train, official_val, dataset_root, output_weights;
   std::vector<std::string> average;
-  bool quiet = false;
+  bool quiet = false, serial_loading = false;
   long long cache_mib = static_cast<long long>(pcl_hfl::training::TrainerOptions().cloud_cache_bytes >> 20);
   po::options_description opts(kUsage);
   opts.add_options()("help,h", "this help")
@@ -140,6 +140,8 @@ int run(int argc, char** argv) {
       ("save-every", po::value(&t.save_every)->default_value(t.save_every), "also keep e<N>.ckpt every N epochs")
       ("cloud-cache-mib", po::value(&cache_mib)->default_value(cache_mib),
        "MiB of clouds kept in memory; the rest are read from disk at every use")
+      ("serial-loading", po::bool_switch(&serial_loading),
+       "read and augment each batch when it is needed, not beside the previous step (same results)")
       ("quiet,q", po::bool_switch(&quiet), "only epoch summaries")
       ("make-manifest", po::value(&make_manifest), "write a manifest of a KITTI-pose dataset dir and exit")
       ("poses", po::value(&poses)->default_value(poses), "pose file inside the dataset dir (--make-manifest)")
@@ -172,6 +174,7 @@ int run(int argc, char** argv) {
   t.schedule.milestones = parseIntList(milestones, "milestones");
   if (cache_mib < 0) throw po::error("--cloud-cache-mib must be >= 0");
   t.cloud_cache_bytes = static_cast<std::size_t>(cache_mib) << 20;
+  t.overlap_loading = !serial_loading;
 
   namespace ds = pcl_hfl::datasets;
   ds::DatasetManifest manifest;

@@ -6,9 +6,11 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <future>
 #include <limits>
 #include <sstream>
 #include <sys/resource.h>
+#include <time.h>
 
 #include <torch/utils.h>
 #include <torch/cuda.h>
@@ -20,6 +22,10 @@
 #include <pcl_hfl/training/batch_sampler.h>
 
 #include "io/torch_archive.h"
+#include "model/inference_network.h"
+#include "model/inference_threads.h"
+#include "model/network_weights.h"
+#include "model/octree_context.h"
 #include "training/checkpoint.h"
 #include "training/network.h"
 #include "training/adam.h"
@@ -50,6 +56,17 @@ at::Device parseDevice(const std::string& name) {
     throw InvalidInputError("device '" + name + "': this LibTorch has no CUDA support or no GPU is visible");
   if (!d.is_cpu() && !d.is_cuda()) throw InvalidInputError("unsupported device '" + name + "'");
   return d;
+}
+
+using Clock = std::chrono::steady_clock;
+
+double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+/** CPU seconds of the whole process (every thread), which a machine shared with other jobs does not inflate. */
+double processCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 double peakRssMib() {
@@ -87,6 +104,14 @@ at::Tensor maskTensor(const std::vector<std::uint8_t>& m, int b, const at::Devic
   return at::from_blob(const_cast<std::uint8_t*>(m.data()), {b, b}, at::kByte).to(d, at::kBool);
 }
 
+/** One step's input: the batch's augmented clouds as sub-batch contexts, and its masks. */
+struct PreparedBatch {
+  int size = 0;
+  std::vector<model::TensorContext> contexts;
+  at::Tensor positives, negatives;
+  double data_seconds = 0.0, context_seconds = 0.0;
+};
+
 }  // namespace
 
 struct Trainer::Impl {
@@ -109,22 +134,41 @@ struct Trainer::Impl {
 
 
   /** Descriptors of \p n raw clouds, `cloud(i)` giving the i-th, prepared and embedded one validation batch at a
-   *  time (so a split never sits in memory prepared). */
+   *  time (so a split never sits in memory prepared). On the CPU they come from the inference library's network
+   *  (what pcl_hfl_describe runs) over the current weights; elsewhere from the LibTorch network in eval mode. */
   std::vector<float> describe(std::size_t n, const std::function<const PointMatrix&(std::size_t)>& cloud) {
-    net->eval();
-    std::vector<at::Tensor> parts;
     const std::size_t batch = static_cast<std::size_t>(std::max(1, opt.val_batch_size));
     // The whole inference preprocessing: the store's clouds are cropped and aligned already, but rotated validation
     // queries and Trainer::describe's raw clouds need the alignment (as inference would give them).
     const PreprocessingOptions preprocessing = opt.model.preprocessing();
+    auto chunk = [&](std::size_t first) {
+      std::vector<PointMatrix> clouds;
+      for (std::size_t i = first; i < std::min(n, first + batch); ++i)
+        clouds.push_back(preparePoints(cloud(i), preprocessing));
+      return clouds;
+    };
+    std::vector<float> out;
+    out.reserve(n * static_cast<std::size_t>(opt.model.output_dim));
+    if (device.is_cpu()) {
+      // The weights are the parameters' own memory (no copy); nothing trains while this network lives.
+      const model::InferenceNetwork inference(
+          net->structure, model::NetworkWeights::fromStateDict(net->structure, model::toArrays(model::stateDictOf(*net))));
+      const model::InferenceThreadScope threads;
+      for (std::size_t first = 0; first < n; first += batch) {
+        Octree octree(opt.model.octree_depth);
+        octree.build(chunk(first));
+        const auto d = inference.descriptors(model::buildOctreeContext(octree, opt.model));
+        out.insert(out.end(), d.begin(), d.end());
+      }
+      return out;
+    }
+    net->eval();
     for (std::size_t first = 0; first < n; first += batch) {
-      std::vector<PointMatrix> chunk;
-      for (std::size_t i = first; i < std::min(n, first + batch); ++i) chunk.push_back(preparePoints(cloud(i), preprocessing));
-      parts.push_back(embedChunks(*net, {chunk}, device));
+      const auto d = embedChunks(*net, {chunk(first)}, device).cpu().contiguous();
+      out.insert(out.end(), d.data_ptr<float>(), d.data_ptr<float>() + d.numel());
     }
     net->train();
-    const auto d = at::cat(parts, 0).cpu().contiguous();
-    return {d.data_ptr<float>(), d.data_ptr<float>() + d.numel()};
+    return out;
   }
 
   ValidationResult validate() {
@@ -155,6 +199,30 @@ struct Trainer::Impl {
     for (std::size_t i = 0; i < src.size(); ++i) dst[i].lerp_(src[i], 1.0 - opt.ema_decay);
   }
 
+  /** Reads and augments the clouds of \p batch (the augmenter's draws in batch order) and builds their sub-batch
+   *  contexts. Runs on the preparing thread when loading overlaps the steps. */
+  PreparedBatch prepareBatch(const std::vector<int>& batch) {
+    PreparedBatch p;
+    const auto t0 = Clock::now();
+    p.size = static_cast<int>(batch.size());
+    const bool cyl = opt.model.cylindrical();
+    std::vector<PointMatrix> clouds;
+    clouds.reserve(batch.size());
+    PointMatrix scratch;
+    for (int idx : batch) clouds.push_back(augmenter->sample(train_clouds->get(idx, scratch), cyl));
+    augmenter->batch(clouds);
+    if (cyl)
+      for (auto& c : clouds) toCylindrical(c);
+    const auto masks = batchMasks(tuples, batch);
+    p.positives = maskTensor(masks.positives, masks.size, device);
+    p.negatives = maskTensor(masks.negatives, masks.size, device);
+    p.data_seconds = secondsSince(t0);
+    const auto t1 = Clock::now();
+    p.contexts = buildChunkContexts(splitChunks(std::move(clouds), opt.batch_split_size), opt.model, device);
+    p.context_seconds = secondsSince(t1);
+    return p;
+  }
+
   EpochRecord trainEpoch() {
     ++epoch;
     EpochRecord rec;
@@ -164,52 +232,67 @@ struct Trainer::Impl {
     const bool mesa_active = opt.mesa > 0.0 && static_cast<double>(epoch) / opt.epochs > opt.mesa_start_ratio;
     const auto batches = sampler->epoch();
     net->train();
-    const auto t0 = std::chrono::steady_clock::now();
+    const auto t0 = Clock::now();
+    const double cpu0 = processCpuSeconds();
     double loss_sum = 0.0;
     SmoothApOptions ap;
     ap.tau = opt.tau;
     ap.positives_per_query = opt.positives_per_query;
-    const bool cyl = opt.model.cylindrical();
+    // Batch b + 1 is read, augmented and turned into octree contexts while batch b trains (or, serially, when it is
+    // needed): the same work in the same order either way, so the results are identical.
+    auto launch = [&](std::size_t b) {
+      return std::async(opt.overlap_loading ? std::launch::async : std::launch::deferred,
+                        [this, &batches, b] { return prepareBatch(batches[b]); });
+    };
+    std::future<PreparedBatch> next;
+    if (!batches.empty()) next = launch(0);
+    PhaseSeconds& ph = rec.phases;
     for (std::size_t b = 0; b < batches.size(); ++b) {
-      const auto& batch = batches[b];
-      std::vector<PointMatrix> clouds;
-      clouds.reserve(batch.size());
-      PointMatrix scratch;
-      for (int idx : batch) clouds.push_back(augmenter->sample(train_clouds->get(idx, scratch), cyl));
-      augmenter->batch(clouds);
-      if (cyl)
-        for (auto& c : clouds) toCylindrical(c);
-      const auto chunks = splitChunks(std::move(clouds), opt.batch_split_size);
-      const auto masks = batchMasks(tuples, batch);
-      const auto pos = maskTensor(masks.positives, masks.size, device);
-      const auto neg = maskTensor(masks.negatives, masks.size, device);
+      const auto tw = Clock::now();
+      const PreparedBatch batch = next.get();
+      ph.waiting_for_data += secondsSince(tw);
+      if (b + 1 < batches.size()) next = launch(b + 1);
+      ph.data += batch.data_seconds;
+      ph.contexts += batch.context_seconds;
       at::Tensor teacher;
-      if (mesa_active) teacher = embedChunks(*ema, chunks, device);
+      if (mesa_active) {
+        const auto tt = Clock::now();
+        teacher = embedContexts(*ema, batch.contexts);
+        ph.forward += secondsSince(tt);
+      }
       const BatchLoss loss = [&](const at::Tensor& e) {
-        auto l = truncatedSmoothAp(e, pos, neg, ap);
+        auto l = truncatedSmoothAp(e, batch.positives, batch.negatives, ap);
         if (teacher.defined()) l = l + opt.mesa * mesaDistillation(e, teacher);
         return l;
       };
       adam->zeroGrad();
-      const auto r = multistagedBackward(*net, chunks, loss, device);
+      const auto r = multistagedBackward(*net, batch.contexts, loss);
+      const auto ts = Clock::now();
       adam->step();
       if (ema) updateEma();
+      ph.optimiser += secondsSince(ts);
+      ph.forward += r.forward_seconds;
+      ph.loss += r.loss_seconds;
+      ph.backward += r.backward_seconds;
       loss_sum += r.loss;
-      rec.clouds += static_cast<int>(batch.size());
+      rec.clouds += batch.size;
       ++rec.batches;
-      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double s = secondsSince(t0);
       char line[200];
       std::snprintf(line, sizeof(line), "epoch %d/%d batch %zu/%zu loss %.4f lr %.2e %.1f clouds/s", epoch,
                     opt.epochs, b + 1, batches.size(), r.loss, rec.lr, rec.clouds / std::max(s, 1e-9));
       say(line);
     }
-    rec.train_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    rec.train_seconds = secondsSince(t0);
+    rec.train_cpu_seconds = processCpuSeconds() - cpu0;
     rec.loss = rec.batches ? loss_sum / rec.batches : std::numeric_limits<double>::quiet_NaN();
     rec.clouds_per_second = rec.clouds / std::max(rec.train_seconds, 1e-9);
     const bool last = epoch >= opt.epochs;
     if (val_clouds->size() > 0 && opt.val_every > 0 && (epoch % opt.val_every == 0 || last)) {
+      const auto tv = Clock::now();
       rec.validated = true;
       rec.validation = validate();
+      ph.validation = secondsSince(tv);
     }
     rec.peak_rss_mib = peakRssMib();
     history.push_back(rec);
@@ -371,6 +454,14 @@ std::vector<EpochRecord> Trainer::train() {
     std::snprintf(line, sizeof(line), "epoch %d/%d done: loss %.4f lr %.2e %.1f clouds/s%s", r.epoch, s.opt.epochs,
                   r.loss, r.lr, r.clouds_per_second, val);
     s.say(line);
+    const PhaseSeconds& p = r.phases;
+    char phase_line[360];
+    std::snprintf(phase_line, sizeof(phase_line),
+                  "epoch %d seconds: data %.2f contexts %.2f waiting %.2f forward %.2f loss %.2f backward %.2f "
+                  "optimiser %.2f validation %.2f; %.2f CPU s training (%.1f clouds per CPU s)",
+                  r.epoch, p.data, p.contexts, p.waiting_for_data, p.forward, p.loss, p.backward, p.optimiser,
+                  p.validation, r.train_cpu_seconds, r.clouds / std::max(r.train_cpu_seconds, 1e-9));
+    s.say(phase_line);
   }
   if (!s.opt.output_dir.empty()) s.saveCheckpoint(s.opt.output_dir + "/final.ckpt");
   return out;

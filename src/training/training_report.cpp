@@ -27,6 +27,7 @@ PickleValue recordToPickle(const EpochRecord& r) {
   m.set("clouds", r.clouds);
   m.set("train_seconds", r.train_seconds);
   m.set("clouds_per_second", r.clouds_per_second);
+  m.set("train_cpu_seconds", r.train_cpu_seconds);
   m.set("validated", r.validated);
   m.set("ar1", r.validation.ar1);
   m.set("ar5", r.validation.ar5);
@@ -53,6 +54,7 @@ EpochRecord recordFromPickle(const PickleValue& v) {
   r.clouds = static_cast<int>(num("clouds"));
   r.train_seconds = num("train_seconds");
   r.clouds_per_second = num("clouds_per_second");
+  if (const auto* cpu = m.find("train_cpu_seconds")) r.train_cpu_seconds = cpu->toDouble();  // older histories lack it
   r.validated = m.find("validated") && m.find("validated")->toBool();
   r.validation.ar1 = num("ar1");
   r.validation.ar5 = num("ar5");
@@ -67,17 +69,17 @@ EpochRecord recordFromPickle(const PickleValue& v) {
 std::string epochLogCsv(const std::vector<EpochRecord>& records) {
   std::ostringstream out;
   out << "epoch,lr,loss,batches,clouds,train_seconds,clouds_per_second,val_ar1,val_ar5,val_ar1_percent,val_mrr,"
-         "val_evaluated,peak_rss_mib,val_chance_ar1\n";
+         "val_evaluated,peak_rss_mib,val_chance_ar1,train_cpu_seconds\n";
   char buf[400];
   for (const auto& r : records) {
     if (r.validated)
-      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,%.3f,%.3f,%.3f,%.3f,%zu,%.1f,%.3f\n", r.epoch,
-                    r.lr, r.loss, r.batches, r.clouds, r.train_seconds, r.clouds_per_second, r.validation.ar1,
-                    r.validation.ar5, r.validation.ar1_percent, r.validation.mrr, r.validation.num_evaluated,
-                    r.peak_rss_mib, r.validation.chance_ar1);
+      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,%.3f,%.3f,%.3f,%.3f,%zu,%.1f,%.3f,%.2f\n",
+                    r.epoch, r.lr, r.loss, r.batches, r.clouds, r.train_seconds, r.clouds_per_second,
+                    r.validation.ar1, r.validation.ar5, r.validation.ar1_percent, r.validation.mrr,
+                    r.validation.num_evaluated, r.peak_rss_mib, r.validation.chance_ar1, r.train_cpu_seconds);
     else
-      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,,,,,,%.1f,\n", r.epoch, r.lr, r.loss, r.batches,
-                    r.clouds, r.train_seconds, r.clouds_per_second, r.peak_rss_mib);
+      std::snprintf(buf, sizeof(buf), "%d,%.6g,%.6f,%d,%d,%.2f,%.3f,,,,,,%.1f,,%.2f\n", r.epoch, r.lr, r.loss,
+                    r.batches, r.clouds, r.train_seconds, r.clouds_per_second, r.peak_rss_mib, r.train_cpu_seconds);
     out << buf;
   }
   return out.str();

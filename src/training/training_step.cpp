@@ -1,6 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "training/training_step.h"
 
+#include <chrono>
+
 #include <torch/utils.h>
 
 namespace pcl_hfl {
@@ -51,8 +53,24 @@ model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, c
   return ctx;
 }
 
+std::vector<model::TensorContext> buildChunkContexts(const std::vector<std::vector<PointMatrix>>& chunks,
+                                                     const ModelConfig& config, const at::Device& device) {
+  std::vector<model::TensorContext> contexts;
+  contexts.reserve(chunks.size());
+  for (const auto& c : chunks) contexts.push_back(buildChunkContext(c, config, device));
+  return contexts;
+}
+
+at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<model::TensorContext>& contexts) {
+  torch::NoGradGuard no_grad;
+  std::vector<at::Tensor> parts;
+  for (const auto& ctx : contexts) parts.push_back(net.forward(ctx));
+  return at::cat(parts, 0);
+}
+
 at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
                        const at::Device& device) {
+  // One context at a time: only one sub-batch's octree is alive.
   torch::NoGradGuard no_grad;
   std::vector<at::Tensor> parts;
   for (const auto& c : chunks) parts.push_back(net.forward(buildChunkContext(c, net.config, device)));
@@ -61,23 +79,36 @@ at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::v
 
 StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
                                const BatchLoss& loss, const at::Device& device) {
+  return multistagedBackward(net, buildChunkContexts(chunks, net.config, device), loss);
+}
+
+StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<model::TensorContext>& contexts,
+                               const BatchLoss& loss) {
+  using Clock = std::chrono::steady_clock;
+  auto seconds = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
   StepResult r;
-  // Stage 1: descriptors without the autograd graph. The contexts are rebuilt in stage 3 rather than kept: for
-  // official batch sizes their window tables would outweigh the saving.
-  const auto e = embedChunks(net, chunks, device).requires_grad_(true);
+  // Stage 1: descriptors without the autograd graph, from the contexts stage 3 uses again.
+  const auto t0 = Clock::now();
+  const auto e = embedContexts(net, contexts).requires_grad_(true);
   // Stage 2: dL/dE.
+  const auto t1 = Clock::now();
   const auto l = loss(e);
   l.backward();
   const auto grad = e.grad();
   r.loss = l.item<double>();
   r.embeddings = e.detach();
   // Stage 3: per sub-batch, re-run with gradients and push dL/dE_chunk through it.
+  const auto t2 = Clock::now();
   std::int64_t row = 0;
-  for (const auto& c : chunks) {
-    const auto ec = net.forward(buildChunkContext(c, net.config, device));
+  for (const auto& ctx : contexts) {
+    const auto ec = net.forward(ctx);
     ec.backward(grad.narrow(0, row, ec.size(0)));
     row += ec.size(0);
   }
+  const auto t3 = Clock::now();
+  r.forward_seconds = seconds(t0, t1);
+  r.loss_seconds = seconds(t1, t2);
+  r.backward_seconds = seconds(t2, t3);
   return r;
 }
 

@@ -20,6 +20,9 @@ void moveToDevice(model::TensorContext& ctx, const at::Device& device);
  *  prepared (in the octree frame, cylindrical if the config says so). */
 model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
                                        const at::Device& device);
+/** buildChunkContext of every sub-batch, in batch order. */
+std::vector<model::TensorContext> buildChunkContexts(const std::vector<std::vector<PointMatrix>>& chunks,
+                                                     const ModelConfig& config, const at::Device& device);
 
 /** Loss of the whole batch from its (B, D) descriptors. */
 using BatchLoss = std::function<at::Tensor(const at::Tensor& embeddings)>;
@@ -27,6 +30,9 @@ using BatchLoss = std::function<at::Tensor(const at::Tensor& embeddings)>;
 struct StepResult {
   double loss = 0.0;
   at::Tensor embeddings;  ///< (B, D), detached
+  /** Wall seconds of the stages: forward passes without gradients (stage 1), the loss and dL/dE (stage 2), the
+   *  forward passes with gradients and their backward (stage 3; all of it for singlePassBackward). */
+  double forward_seconds = 0.0, loss_seconds = 0.0, backward_seconds = 0.0;
 };
 
 /** Multistaged backpropagation: (1) descriptors of every sub-batch without gradients, (2) the loss on their
@@ -35,6 +41,10 @@ struct StepResult {
  *  \param chunks prepared clouds of each sub-batch, in batch order. */
 StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
                                const BatchLoss& loss, const at::Device& device);
+/** The same from the sub-batches' contexts (buildChunkContexts), which stages 1 and 3 share: each octree is built
+ *  once per step. */
+StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<model::TensorContext>& contexts,
+                               const BatchLoss& loss);
 
 /** The same gradient by one ordinary backward pass through all sub-batches (holds every activation). */
 StepResult singlePassBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
@@ -43,6 +53,8 @@ StepResult singlePassBackward(model::HotFormerLocNetImpl& net, const std::vector
 /** Descriptors of prepared sub-batches without gradients, in the network's current train/eval mode. */
 at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
                        const at::Device& device);
+/** The same from the sub-batches' contexts. */
+at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<model::TensorContext>& contexts);
 
 }  // namespace training
 }  // namespace pcl_hfl

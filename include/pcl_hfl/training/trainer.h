@@ -58,6 +58,9 @@ struct TrainerOptions {
   /** Bytes of (cropped) clouds kept in memory between uses; clouds beyond it are read from disk at every use
    *  (each is read and checked once when the trainer starts either way). */
   std::size_t cloud_cache_bytes = std::size_t(2) << 30;
+  /** Read, augment and build the octrees of the next batch on a second thread while the current one trains (the
+   *  same results as serial loading; one more batch's contexts in memory). */
+  bool overlap_loading = true;
 };
 
 class Trainer {
