@@ -13,6 +13,7 @@
 #include "test_support.h"
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
+#include <ATen/CPUGeneratorImpl.h>
 #include <torch/utils.h>
 
 #include <pcl_hfl/exceptions.h>
@@ -22,6 +23,7 @@
 #include <pcl_hfl/training/trainer.h>
 
 #include "training/checkpoint.h"
+#include "training/gather.h"
 #include "io/torch_archive.h"
 #include "training/losses.h"
 #include "training/training_step.h"
@@ -236,6 +238,49 @@ TEST(TrainingStep, GradientCheckpointingGivesTheSameGradientsWithStochasticDepth
   // kernels, whose sums run in another order than LibTorch's ops (seen: 1.1e-6 on gradients up to 0.69). A redrawn
   // stochastic-depth mask would differ by orders of magnitude more.
   EXPECT_LT(worst, 1e-5 * largest);
+}
+
+// The CPU gathers of the training network against LibTorch's ops: the same forward, bitwise the same gradient for
+// the row gather (its scatter adds in index_add_'s order), the bias table's gradient up to float rounding.
+TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
+  auto gen = at::detail::createCPUGenerator(5);
+  const auto x = at::randn({50, 8}, gen, at::kFloat).requires_grad_(true);
+  const auto idx = at::randint(0, 51, {300}, gen, at::kInt);  // 50: the zero row
+  const auto g = at::randn({300, 8}, gen, at::kFloat);
+  const auto ours = model::gatherRows(x, idx);
+  ours.backward(g);
+  const auto ours_grad = x.grad().clone();
+  x.grad().zero_();
+  const auto ref = at::constant_pad_nd(x, {0, 0, 0, 1}).index_select(0, idx);
+  ref.backward(g);
+  EXPECT_TRUE(at::equal(ours, ref));
+  EXPECT_TRUE(at::equal(ours_grad, x.grad()));
+  EXPECT_GT(ours_grad.abs().max().item<double>(), 0.1);
+  EXPECT_THROW(model::gatherRows(x, at::full({1}, 51, at::kLong)), c10::Error);
+
+  const std::int64_t bound = 3, R = 2 * bound + 1, W = 4, T = 6, H = 2;
+  for (bool relay : {false, true}) {
+    const auto table = at::randn({3 * R, H}, gen, at::kFloat).requires_grad_(true);
+    const auto xyz = at::randint(-5, 6, {W, T, 3}, gen, at::kLong);
+    const auto gb = at::randn({W, H, T, T}, gen, at::kFloat);
+    const auto bias = model::relativePositionBias(table, xyz, bound, relay);
+    bias.backward(gb);
+    const auto bias_grad = table.grad().clone();
+    table.grad().zero_();
+    // Reference: (W, T, T, 3) row indices, their table rows summed over the axes.
+    const auto rows = (xyz.unsqueeze(2) - xyz.unsqueeze(1)).clamp(-bound, bound) + bound + at::arange(3, at::kLong) * R;
+    auto expected = table.index_select(0, rows.reshape({-1})).view({W, T, T, 3, H}).sum(3).permute({0, 3, 1, 2});
+    if (relay) {
+      auto keep = at::ones({T, T}, at::kFloat);
+      keep.select(0, 0).zero_();
+      keep.select(1, 0).zero_();
+      expected = expected * keep;
+    }
+    expected.backward(gb);
+    EXPECT_LT((bias - expected).abs().max().item<double>(), 1e-6) << relay;
+    EXPECT_LT((bias_grad - table.grad()).abs().max().item<double>(), 1e-5) << relay;
+    EXPECT_GT(bias_grad.abs().max().item<double>(), 0.1);
+  }
 }
 
 TEST(TrainingStep, StochasticDepthOnlyInTrainModeWhenEnabled) {

@@ -4,6 +4,7 @@
 #include "model/inference_kernels.h"
 #include "model/inference_network.h"
 #include "model/network_weights.h"
+#include "training/gather.h"
 #include "training/gradient_checkpoint.h"
 
 #include <algorithm>
@@ -93,12 +94,14 @@ OctreeConvImpl::OctreeConvImpl(const ConvSpec& spec) {
 at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
   // Gather (rows, k*Cin) and multiply once by W viewed as (k*Cin, Cout), as ocnn does; in row chunks so the gather
   // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults).
-  const auto xz = withZeroRow(x);
+  const bool cpu = x.device().is_cpu();
+  const auto xz = cpu ? at::Tensor() : withZeroRow(x);
   const auto w = weights.view({-1, weights.size(2)});
   const std::int64_t rows = idx.size(0), kdim = idx.size(1);
   const std::int64_t chunk = std::max<std::int64_t>(256, chunkBytes() / (kdim * x.size(1) * 4));
   auto conv = [&](std::int64_t first, std::int64_t n) {
-    const auto g = xz.index_select(0, idx.narrow(0, first, n).reshape({-1})).view({n, -1});
+    const auto i = idx.narrow(0, first, n).reshape({-1});
+    const auto g = (cpu ? gatherRows(x, i) : xz.index_select(0, i)).view({n, -1});
     return bias.defined() ? at::addmm(bias, g, w) : at::mm(g, w);
   };
   if (rows <= chunk) return conv(0, rows);
@@ -122,9 +125,11 @@ at::Tensor OctreeDWConvImpl::forward(const at::Tensor& x, const TensorDepthTable
     return out;
   }
   // Slot by slot: (N, C) buffers stay cache-sized instead of one (N, 27, C) gather.
-  const auto xz = withZeroRow(x);
-  auto out = xz.index_select(0, dt.neighbours_t[0]) * w[0];
-  for (int k = 1; k < 27; ++k) out.addcmul_(xz.index_select(0, dt.neighbours_t[k]), w[k]);
+  const bool cpu = x.device().is_cpu();
+  const auto xz = cpu ? at::Tensor() : withZeroRow(x);
+  auto slot = [&](int k) { return cpu ? gatherRows(x, dt.neighbours_t[k]) : xz.index_select(0, dt.neighbours_t[k]); };
+  auto out = slot(0) * w[0];
+  for (int k = 1; k < 27; ++k) out.addcmul_(slot(k), w[k]);
   return out;
 }
 
@@ -177,6 +182,8 @@ void RpeImpl::kernelBias(const TensorWindowLayout& wl, RpeBias& b) const {
 
 at::Tensor RpeImpl::forward(const TensorWindowLayout& wl, std::int64_t first, std::int64_t count) {
   check(wl);
+  if (rpe_table.device().is_cpu())
+    return relativePositionBias(rpe_table, wl.rpe_xyz.narrow(0, first, count), wl.rpe_bound, wl.relay);
   // Sum of the three per-axis rows per (i, j) as one embedding-bag gather; row of axis a for token pair (i, j):
   // a * R + clamp(xyz_i - xyz_j, -bnd, bnd) + bnd. The relay token's index points at an appended zero row.
   const auto table = wl.relay ? withZeroRow(rpe_table) : rpe_table;
@@ -372,7 +379,7 @@ RtsaBlockImpl::RtsaBlockImpl(const RtsaBlockSpec& spec) {
 
 at::Tensor RtsaBlockImpl::forward(const at::Tensor& rts, const TensorRtsaLayout& rl) {
   const std::int64_t C = rts.size(1), B = rl.gather.size(0) / std::max<std::int64_t>(rl.length, 1);
-  auto X = withZeroRow(rts).index_select(0, rl.gather).view({B, rl.length, C});
+  auto X = gatherRows(rts, rl.gather).view({B, rl.length, C});
   if (is_training() && drop_path > 0.0) {
     X = X + rt_attention->forward(norm1->forward(X), rl.mask) * dropMask(B, drop_path, X.options()).view({B, 1, 1});
     X = X + mlp->forward(norm2->forward(X)) * dropMask(B, drop_path, X.options()).view({B, 1, 1});
@@ -380,7 +387,7 @@ at::Tensor RtsaBlockImpl::forward(const at::Tensor& rts, const TensorRtsaLayout&
     X = X + rt_attention->forward(norm1->forward(X), rl.mask);
     X = X + mlp->forward(norm2->forward(X));
   }
-  return X.view({B * rl.length, C}).index_select(0, rl.scatter);
+  return gatherRows(X.view({B * rl.length, C}), rl.scatter);
 }
 
 AdapeImpl::AdapeImpl(const MlpSpec& spec) { mlp = register_module("mlp", Mlp(spec)); }
@@ -537,7 +544,7 @@ AdaptivePoolingImpl::AdaptivePoolingImpl(const PoolingSpec& spec) {
 
 at::Tensor AdaptivePoolingImpl::forward(const at::Tensor& x, const TensorPoolLayout& pl) {
   const std::int64_t C = x.size(1);
-  const auto X = withZeroRow(x).index_select(0, pl.gather).view({-1, pl.length, C});
+  const auto X = gatherRows(x, pl.gather).view({-1, pl.length, C});
   auto logits = at::matmul(query, X.transpose(1, 2)) * (1.0 / std::sqrt(static_cast<double>(C)));
   if (pl.mask.defined()) logits = logits + pl.mask;
   return at::matmul(at::softmax(logits, -1), X);

@@ -1,0 +1,137 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "training/gather.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include <torch/autograd.h>
+
+namespace pcl_hfl {
+namespace model {
+namespace {
+
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+template <typename Index>
+void copyRows(const float* x, std::int64_t rows, std::int64_t cols, const Index* index, std::int64_t n, float* out) {
+  for (std::int64_t i = 0; i < n; ++i) {
+    const std::int64_t r = index[i];
+    TORCH_CHECK(r >= 0 && r <= rows, "gatherRows: index ", r, " out of range for ", rows, " rows");
+    if (r == rows)
+      std::memset(out + i * cols, 0, static_cast<std::size_t>(cols) * sizeof(float));
+    else
+      std::memcpy(out + i * cols, x + r * cols, static_cast<std::size_t>(cols) * sizeof(float));
+  }
+}
+
+template <typename Index>
+void addRows(const float* g, std::int64_t rows, std::int64_t cols, const Index* index, std::int64_t n, float* dx) {
+  for (std::int64_t i = 0; i < n; ++i) {
+    const std::int64_t r = index[i];
+    if (r == rows) continue;
+    float* d = dx + r * cols;
+    const float* s = g + i * cols;
+    for (std::int64_t c = 0; c < cols; ++c) d[c] += s[c];
+  }
+}
+
+struct GatherRows : torch::autograd::Function<GatherRows> {
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x, const at::Tensor& index) {
+    const auto xc = x.contiguous();
+    const std::int64_t rows = xc.size(0), cols = xc.size(1), n = index.numel();
+    auto out = at::empty({n, cols}, xc.options());
+    AT_DISPATCH_INDEX_TYPES(index.scalar_type(), "gatherRows", [&] {
+      copyRows(xc.data_ptr<float>(), rows, cols, index.data_ptr<index_t>(), n, out.data_ptr<float>());
+    });
+    ctx->save_for_backward({index});
+    ctx->saved_data["rows"] = rows;
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad) {
+    const auto index = ctx->get_saved_variables()[0];
+    const std::int64_t rows = ctx->saved_data["rows"].toInt();
+    const auto g = grad[0].contiguous();
+    auto dx = at::zeros({rows, g.size(1)}, g.options());
+    AT_DISPATCH_INDEX_TYPES(index.scalar_type(), "gatherRows backward", [&] {
+      addRows(g.data_ptr<float>(), rows, g.size(1), index.data_ptr<index_t>(), index.numel(), dx.data_ptr<float>());
+    });
+    return {dx, at::Tensor()};
+  }
+};
+
+/** Visits the three table rows of every (window, i, j) pair; relay pairs have none. */
+template <typename Visit>
+void forEachPair(const std::int64_t* xyz, std::int64_t count, std::int64_t T, std::int64_t bound, bool relay,
+                 Visit&& visit) {
+  const std::int64_t R = 2 * bound + 1;
+  for (std::int64_t w = 0; w < count; ++w) {
+    const std::int64_t* p = xyz + w * T * 3;
+    for (std::int64_t i = 0; i < T; ++i)
+      for (std::int64_t j = 0; j < T; ++j) {
+        if (relay && (i == 0 || j == 0)) continue;
+        std::int64_t r[3];
+        for (int a = 0; a < 3; ++a)
+          r[a] = a * R + std::clamp(p[i * 3 + a] - p[j * 3 + a], -bound, bound) + bound;
+        visit(w, i, j, r);
+      }
+  }
+}
+
+struct RelativePositionBias : torch::autograd::Function<RelativePositionBias> {
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& table, const at::Tensor& xyz, std::int64_t bound,
+                            bool relay) {
+    const auto t = table.contiguous();
+    const auto p = xyz.contiguous();
+    const std::int64_t count = p.size(0), T = p.size(1), H = t.size(1);
+    auto out = at::zeros({count, H, T, T}, t.options());
+    const float* tv = t.data_ptr<float>();
+    float* o = out.data_ptr<float>();
+    forEachPair(p.data_ptr<std::int64_t>(), count, T, bound, relay,
+                [&](std::int64_t w, std::int64_t i, std::int64_t j, const std::int64_t* r) {
+                  for (std::int64_t h = 0; h < H; ++h)
+                    o[((w * H + h) * T + i) * T + j] = tv[r[0] * H + h] + tv[r[1] * H + h] + tv[r[2] * H + h];
+                });
+    ctx->save_for_backward({p});
+    ctx->saved_data["rows"] = t.size(0);
+    ctx->saved_data["bound"] = bound;
+    ctx->saved_data["relay"] = relay;
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad) {
+    const auto p = ctx->get_saved_variables()[0];
+    const auto g = grad[0].contiguous();
+    const std::int64_t count = p.size(0), T = p.size(1), H = g.size(1);
+    auto dt = at::zeros({ctx->saved_data["rows"].toInt(), H}, g.options());
+    const float* gv = g.data_ptr<float>();
+    float* d = dt.data_ptr<float>();
+    forEachPair(p.data_ptr<std::int64_t>(), count, T, ctx->saved_data["bound"].toInt(),
+                ctx->saved_data["relay"].toBool(),
+                [&](std::int64_t w, std::int64_t i, std::int64_t j, const std::int64_t* r) {
+                  for (int a = 0; a < 3; ++a)
+                    for (std::int64_t h = 0; h < H; ++h) d[r[a] * H + h] += gv[((w * H + h) * T + i) * T + j];
+                });
+    return {dt, at::Tensor(), at::Tensor(), at::Tensor()};
+  }
+};
+
+}  // namespace
+
+at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index) {
+  if (!x.device().is_cpu() || x.scalar_type() != at::kFloat)
+    return at::constant_pad_nd(x, {0, 0, 0, 1}).index_select(0, index);
+  TORCH_CHECK(index.dim() == 1 && (index.scalar_type() == at::kInt || index.scalar_type() == at::kLong),
+              "gatherRows: a 1-D int32/int64 index");
+  return GatherRows::apply(x, index.contiguous());
+}
+
+at::Tensor relativePositionBias(const at::Tensor& table, const at::Tensor& xyz, std::int64_t bound, bool relay) {
+  TORCH_CHECK(table.device().is_cpu() && table.scalar_type() == at::kFloat && xyz.scalar_type() == at::kLong,
+              "relativePositionBias: a float32 CPU table and int64 offsets");
+  return RelativePositionBias::apply(table, xyz, bound, relay);
+}
+
+}  // namespace model
+}  // namespace pcl_hfl

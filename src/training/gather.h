@@ -1,0 +1,27 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#pragma once
+/** \file gather.h Differentiable row gathers of the training network with a cheap backward on the CPU. LibTorch
+ *  1.13's backward of index_select is index_add_, which on the CPU runs one TensorIterator call per gathered row,
+ *  and embedding_bag's (the relative position bias) sorts its indices first: together a quarter of a training step
+ *  of the compact model. Here the backward is one serial scatter-add loop in index order, the order index_add_
+ *  adds in, so gradients are bitwise those of index_select; forwards are the same copies and sums. Other devices
+ *  keep LibTorch's ops. */
+#include <cstdint>
+
+#include <ATen/ATen.h>
+
+namespace pcl_hfl {
+namespace model {
+
+/** Rows \p index (int32 or int64, 1-D) of \p x (N, C); the index N gives a zero row (a missing neighbour), as
+ *  gathering from x with one zero row appended. Differentiable in \p x. */
+at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index);
+
+/** Relative position bias (count, H, T, T) of \p count windows: for tokens i, j the sum over the three axes a of
+ *  table[a * (2 * bound + 1) + clamp(xyz[i][a] - xyz[j][a], -bound, bound) + bound], as the official code's
+ *  three-row lookup; with \p relay, token 0 of every window (the relay token) gets 0 in its row and column.
+ *  \param table (3 * (2 * bound + 1), H) float \param xyz (count, T, 3) int64. Differentiable in \p table. */
+at::Tensor relativePositionBias(const at::Tensor& table, const at::Tensor& xyz, std::int64_t bound, bool relay);
+
+}  // namespace model
+}  // namespace pcl_hfl
