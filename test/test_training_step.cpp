@@ -241,7 +241,8 @@ TEST(TrainingStep, GradientCheckpointingGivesTheSameGradientsWithStochasticDepth
 }
 
 // The CPU gathers of the training network against LibTorch's ops: the same forward, bitwise the same gradient for
-// the row gather (its scatter adds in index_add_'s order), the bias table's gradient up to float rounding.
+// the row gather (its scatter adds in index_add_'s order); the depth-wise convolution and the bias table up to float
+// rounding.
 TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
   auto gen = at::detail::createCPUGenerator(5);
   const auto x = at::randn({50, 8}, gen, at::kFloat).requires_grad_(true);
@@ -257,6 +258,24 @@ TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
   EXPECT_TRUE(at::equal(ours_grad, x.grad()));
   EXPECT_GT(ours_grad.abs().max().item<double>(), 0.1);
   EXPECT_THROW(model::gatherRows(x, at::full({1}, 51, at::kLong)), c10::Error);
+
+  // Depth-wise convolution against the slot-by-slot LibTorch form.
+  const auto w = at::randn({27, 8}, gen, at::kFloat).requires_grad_(true);
+  const auto nb = at::randint(0, 51, {50, 27}, gen, at::kInt);
+  x.grad().zero_();
+  const auto dw_out = model::depthwiseConvolution(x, nb, w);
+  dw_out.backward(g.narrow(0, 0, 50));
+  const auto dw_dx = x.grad().clone(), dw_dw = w.grad().clone();
+  x.grad().zero_();
+  w.grad().zero_();
+  const auto xz = at::constant_pad_nd(x, {0, 0, 0, 1});
+  auto dw_ref = xz.index_select(0, nb.select(1, 0)) * w[0];
+  for (int k = 1; k < 27; ++k) dw_ref = dw_ref + xz.index_select(0, nb.select(1, k)) * w[k];
+  dw_ref.backward(g.narrow(0, 0, 50));
+  EXPECT_LT((dw_out - dw_ref).abs().max().item<double>(), 1e-5);
+  EXPECT_LT((dw_dx - x.grad()).abs().max().item<double>(), 1e-5);
+  EXPECT_LT((dw_dw - w.grad()).abs().max().item<double>(), 1e-4);
+  EXPECT_GT(dw_dw.abs().max().item<double>(), 1.0);
 
   const std::int64_t bound = 3, R = 2 * bound + 1, W = 4, T = 6, H = 2;
   for (bool relay : {false, true}) {

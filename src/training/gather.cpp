@@ -6,6 +6,8 @@
 
 #include <torch/autograd.h>
 
+#include "model/inference_kernels.h"
+
 namespace pcl_hfl {
 namespace model {
 namespace {
@@ -58,6 +60,46 @@ struct GatherRows : torch::autograd::Function<GatherRows> {
       addRows(g.data_ptr<float>(), rows, g.size(1), index.data_ptr<index_t>(), index.numel(), dx.data_ptr<float>());
     });
     return {dx, at::Tensor()};
+  }
+};
+
+struct DepthwiseConvolution : torch::autograd::Function<DepthwiseConvolution> {
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x, const at::Tensor& neighbours,
+                            const at::Tensor& weights) {
+    const auto xc = x.contiguous();
+    const auto nb = neighbours.contiguous();
+    const auto w = weights.contiguous();
+    auto out = at::empty_like(xc);
+    depthwiseConv(xc.data_ptr<float>(), xc.size(0), xc.size(1), nb.data_ptr<std::int32_t>(), w.data_ptr<float>(),
+                  out.data_ptr<float>());
+    ctx->save_for_backward({xc, nb, w});
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad) {
+    const auto saved = ctx->get_saved_variables();
+    const auto &x = saved[0], &nb = saved[1], &w = saved[2];
+    const auto g = grad[0].contiguous();
+    const std::int64_t N = x.size(0), C = x.size(1);
+    auto dx = at::zeros_like(x);
+    auto dw = at::zeros_like(w);
+    const float *xv = x.data_ptr<float>(), *wv = w.data_ptr<float>(), *gv = g.data_ptr<float>();
+    const std::int32_t* idx = nb.data_ptr<std::int32_t>();
+    float *dxv = dx.data_ptr<float>(), *dwv = dw.data_ptr<float>();
+    for (std::int64_t n = 0; n < N; ++n) {
+      const float* gn = gv + n * C;
+      for (int k = 0; k < 27; ++k) {
+        const std::int64_t j = idx[n * 27 + k];
+        if (j >= N) continue;  // missing neighbour
+        const float *xj = xv + j * C, *wk = wv + k * C;
+        float *dxj = dxv + j * C, *dwk = dwv + k * C;
+        for (std::int64_t c = 0; c < C; ++c) {
+          dxj[c] += gn[c] * wk[c];
+          dwk[c] += gn[c] * xj[c];
+        }
+      }
+    }
+    return {dx, at::Tensor(), dw};
   }
 };
 
@@ -125,6 +167,14 @@ at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index) {
   TORCH_CHECK(index.dim() == 1 && (index.scalar_type() == at::kInt || index.scalar_type() == at::kLong),
               "gatherRows: a 1-D int32/int64 index");
   return GatherRows::apply(x, index.contiguous());
+}
+
+at::Tensor depthwiseConvolution(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& weights) {
+  TORCH_CHECK(x.device().is_cpu() && x.scalar_type() == at::kFloat && neighbours.scalar_type() == at::kInt &&
+                  neighbours.size(0) == x.size(0) && neighbours.size(1) == 27 && weights.size(0) == 27 &&
+                  weights.size(-1) == x.size(1),
+              "depthwiseConvolution: float32 CPU rows, an (N, 27) int32 table and (27, C) weights");
+  return DepthwiseConvolution::apply(x, neighbours, weights.reshape({27, x.size(1)}));
 }
 
 at::Tensor relativePositionBias(const at::Tensor& table, const at::Tensor& xyz, std::int64_t bound, bool relay) {

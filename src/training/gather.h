@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-/** \file gather.h Differentiable row gathers of the training network with a cheap backward on the CPU. LibTorch
+/** \file gather.h Differentiable gathers of the training network with a cheap backward on the CPU. LibTorch
  *  1.13's backward of index_select is index_add_, which on the CPU runs one TensorIterator call per gathered row,
  *  and embedding_bag's (the relative position bias) sorts its indices first: together a quarter of a training step
  *  of the compact model. Here the backward is one serial scatter-add loop in index order, the order index_add_
@@ -21,6 +21,12 @@ at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index);
  *  table[a * (2 * bound + 1) + clamp(xyz[i][a] - xyz[j][a], -bound, bound) + bound], as the official code's
  *  three-row lookup; with \p relay, token 0 of every window (the relay token) gets 0 in its row and column.
  *  \param table (3 * (2 * bound + 1), H) float \param xyz (count, T, 3) int64. Differentiable in \p table. */
+/** Depth-wise 3x3x3 octree convolution: out[n] = sum_k x[neighbours[n][k]] * weights[k] (the index N: a missing
+ *  neighbour), forward by the inference kernel (model/inference_kernels.h); the backward computes both gradients in
+ *  one pass over the table, keeping only \p x instead of LibTorch's 27 gathered copies of it.
+ *  \param x (N, C) float \param neighbours (N, 27) int32 \param weights (27, C). Differentiable in x and weights. */
+at::Tensor depthwiseConvolution(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& weights);
+
 at::Tensor relativePositionBias(const at::Tensor& table, const at::Tensor& xyz, std::int64_t bound, bool relay);
 
 }  // namespace model

@@ -116,20 +116,11 @@ OctreeDWConvImpl::OctreeDWConvImpl(const DepthwiseSpec& spec) {
 
 at::Tensor OctreeDWConvImpl::forward(const at::Tensor& x, const TensorDepthTables& dt) {
   const auto w = weights.view({27, -1});
-  if (!at::GradMode::is_enabled() && x.device().is_cpu()) {  // the inference kernel
-    const auto xc = x.contiguous().to(at::kFloat);
-    const auto wc = w.contiguous();
-    auto out = at::empty_like(xc);
-    model::depthwiseConv(xc.data_ptr<float>(), xc.size(0), xc.size(1), dt.neighbours.data_ptr<std::int32_t>(),
-                         wc.data_ptr<float>(), out.data_ptr<float>());
-    return out;
-  }
+  if (x.device().is_cpu()) return depthwiseConvolution(x.to(at::kFloat), dt.neighbours, w);  // the inference kernel
   // Slot by slot: (N, C) buffers stay cache-sized instead of one (N, 27, C) gather.
-  const bool cpu = x.device().is_cpu();
-  const auto xz = cpu ? at::Tensor() : withZeroRow(x);
-  auto slot = [&](int k) { return cpu ? gatherRows(x, dt.neighbours_t[k]) : xz.index_select(0, dt.neighbours_t[k]); };
-  auto out = slot(0) * w[0];
-  for (int k = 1; k < 27; ++k) out.addcmul_(slot(k), w[k]);
+  const auto xz = withZeroRow(x);
+  auto out = xz.index_select(0, dt.neighbours_t[0]) * w[0];
+  for (int k = 1; k < 27; ++k) out.addcmul_(xz.index_select(0, dt.neighbours_t[k]), w[k]);
   return out;
 }
 
