@@ -259,6 +259,28 @@ TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
   EXPECT_GT(ours_grad.abs().max().item<double>(), 0.1);
   EXPECT_THROW(model::gatherRows(x, at::full({1}, 51, at::kLong)), c10::Error);
 
+  // Octree convolution (2 row chunks, with a bias) against the gather + addmm form.
+  {
+    const auto cw = at::randn({4 * 8, 5}, gen, at::kFloat).requires_grad_(true);
+    const auto cb = at::randn({5}, gen, at::kFloat).requires_grad_(true);
+    const auto cidx = at::randint(0, 51, {40, 4}, gen, at::kInt);
+    const auto cg = at::randn({40, 5}, gen, at::kFloat);
+    x.grad().zero_();
+    const auto out = model::octreeConvolution(x, cidx, cw, cb, 25);
+    out.backward(cg);
+    const auto dx = x.grad().clone(), dw = cw.grad().clone(), db = cb.grad().clone();
+    x.grad().zero_();
+    cw.grad().zero_();
+    cb.grad().zero_();
+    const auto ref = at::addmm(cb, at::constant_pad_nd(x, {0, 0, 0, 1}).index_select(0, cidx.reshape({-1})).view({40, -1}), cw);
+    ref.backward(cg);
+    EXPECT_LT((out - ref).abs().max().item<double>(), 1e-5);
+    EXPECT_LT((dx - x.grad()).abs().max().item<double>(), 1e-5);
+    EXPECT_LT((dw - cw.grad()).abs().max().item<double>(), 1e-4);
+    EXPECT_TRUE(at::equal(db, cb.grad()));
+    EXPECT_GT(dw.abs().max().item<double>(), 1.0);
+  }
+
   // Depth-wise convolution against the slot-by-slot LibTorch form.
   const auto w = at::randn({27, 8}, gen, at::kFloat).requires_grad_(true);
   const auto nb = at::randint(0, 51, {50, 27}, gen, at::kInt);

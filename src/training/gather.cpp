@@ -63,6 +63,59 @@ struct GatherRows : torch::autograd::Function<GatherRows> {
   }
 };
 
+struct OctreeConvolution : torch::autograd::Function<OctreeConvolution> {
+  /** Rows [first, first + n) of the gathered (rows, kdim * Cin) matrix. */
+  static at::Tensor gathered(const at::Tensor& x, const at::Tensor& idx, std::int64_t first, std::int64_t n) {
+    const std::int64_t kdim = idx.size(1), C = x.size(1);
+    auto g = at::empty({n, kdim * C}, x.options());
+    copyRows(x.data_ptr<float>(), x.size(0), C, idx.data_ptr<std::int32_t>() + first * kdim, n * kdim,
+             g.data_ptr<float>());
+    return g;
+  }
+
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x, const at::Tensor& idx, const at::Tensor& w,
+                            const at::Tensor& bias, std::int64_t chunk) {
+    const auto xc = x.contiguous();
+    const auto ic = idx.contiguous();
+    const std::int64_t rows = ic.size(0);
+    auto out = at::empty({rows, w.size(1)}, xc.options());
+    for (std::int64_t s = 0; s < rows; s += chunk) {
+      const std::int64_t n = std::min(chunk, rows - s);
+      auto o = out.narrow(0, s, n);
+      const auto g = gathered(xc, ic, s, n);
+      if (bias.numel() > 0)
+        at::addmm_out(o, bias, g, w);
+      else
+        at::mm_out(o, g, w);
+    }
+    ctx->save_for_backward({xc, ic, w});
+    ctx->saved_data["bias"] = bias.numel() > 0;
+    ctx->saved_data["chunk"] = chunk;
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad) {
+    const auto saved = ctx->get_saved_variables();
+    const auto &x = saved[0], &idx = saved[1], &w = saved[2];
+    const std::int64_t chunk = ctx->saved_data["chunk"].toInt(), rows = idx.size(0), kdim = idx.size(1);
+    const std::int64_t C = x.size(1);
+    const auto g = grad[0].contiguous();
+    auto dx = at::zeros_like(x);
+    auto dw = at::zeros_like(w);
+    const auto wt = w.t();
+    for (std::int64_t s = 0; s < rows; s += chunk) {
+      const std::int64_t n = std::min(chunk, rows - s);
+      const auto gc = g.narrow(0, s, n);
+      dw.addmm_(gathered(x, idx, s, n).t(), gc);
+      const auto dg = at::mm(gc, wt).contiguous();
+      addRows(dg.data_ptr<float>(), x.size(0), C, idx.data_ptr<std::int32_t>() + s * kdim, n * kdim,
+              dx.data_ptr<float>());
+    }
+    const auto db = ctx->saved_data["bias"].toBool() ? g.sum(0) : at::Tensor();
+    return {dx, at::Tensor(), dw, db, at::Tensor()};
+  }
+};
+
 struct DepthwiseConvolution : torch::autograd::Function<DepthwiseConvolution> {
   static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x, const at::Tensor& neighbours,
                             const at::Tensor& weights) {
@@ -167,6 +220,15 @@ at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index) {
   TORCH_CHECK(index.dim() == 1 && (index.scalar_type() == at::kInt || index.scalar_type() == at::kLong),
               "gatherRows: a 1-D int32/int64 index");
   return GatherRows::apply(x, index.contiguous());
+}
+
+at::Tensor octreeConvolution(const at::Tensor& x, const at::Tensor& idx, const at::Tensor& weights,
+                             const at::Tensor& bias, std::int64_t chunk_rows) {
+  TORCH_CHECK(x.device().is_cpu() && x.scalar_type() == at::kFloat && idx.scalar_type() == at::kInt &&
+                  idx.dim() == 2 && weights.dim() == 2 && weights.size(0) == idx.size(1) * x.size(1) && chunk_rows > 0,
+              "octreeConvolution: float32 CPU rows, an int32 (rows, kdim) table and (kdim * Cin, Cout) weights");
+  // An undefined tensor cannot pass through a custom function: no bias travels as an empty one.
+  return OctreeConvolution::apply(x, idx, weights, bias.defined() ? bias : at::empty({0}, x.options()), chunk_rows);
 }
 
 at::Tensor depthwiseConvolution(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& weights) {

@@ -21,6 +21,14 @@ at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index);
  *  table[a * (2 * bound + 1) + clamp(xyz[i][a] - xyz[j][a], -bound, bound) + bound], as the official code's
  *  three-row lookup; with \p relay, token 0 of every window (the relay token) gets 0 in its row and column.
  *  \param table (3 * (2 * bound + 1), H) float \param xyz (count, T, 3) int64. Differentiable in \p table. */
+/** Octree convolution (ocnn OctreeConv): out = gather(x, idx) viewed as (rows, kdim * Cin) @ weights (+ bias), in
+ *  row chunks of \p chunk_rows. The backward gathers each chunk again instead of keeping the gathered rows (kdim
+ *  copies of x: at the stem's depths the largest buffers of a step, each a fresh allocation to clear).
+ *  \param x (N, Cin) float \param idx (rows, kdim) int32, N = missing \param weights (kdim * Cin, Cout)
+ *  \param bias (Cout) or undefined. Differentiable in x, weights and bias. */
+at::Tensor octreeConvolution(const at::Tensor& x, const at::Tensor& idx, const at::Tensor& weights,
+                             const at::Tensor& bias, std::int64_t chunk_rows);
+
 /** Depth-wise 3x3x3 octree convolution: out[n] = sum_k x[neighbours[n][k]] * weights[k] (the index N: a missing
  *  neighbour), forward by the inference kernel (model/inference_kernels.h); the backward computes both gradients in
  *  one pass over the table, keeping only \p x instead of LibTorch's 27 gathered copies of it.

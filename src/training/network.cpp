@@ -94,14 +94,13 @@ OctreeConvImpl::OctreeConvImpl(const ConvSpec& spec) {
 at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
   // Gather (rows, k*Cin) and multiply once by W viewed as (k*Cin, Cout), as ocnn does; in row chunks so the gather
   // buffer stays small enough for the allocator to reuse (large buffers are fresh mmaps, i.e. page faults).
-  const bool cpu = x.device().is_cpu();
-  const auto xz = cpu ? at::Tensor() : withZeroRow(x);
   const auto w = weights.view({-1, weights.size(2)});
   const std::int64_t rows = idx.size(0), kdim = idx.size(1);
   const std::int64_t chunk = std::max<std::int64_t>(256, chunkBytes() / (kdim * x.size(1) * 4));
+  if (x.device().is_cpu() && idx.scalar_type() == at::kInt) return octreeConvolution(x, idx, w, bias, chunk);
+  const auto xz = withZeroRow(x);
   auto conv = [&](std::int64_t first, std::int64_t n) {
-    const auto i = idx.narrow(0, first, n).reshape({-1});
-    const auto g = (cpu ? gatherRows(x, i) : xz.index_select(0, i)).view({n, -1});
+    const auto g = xz.index_select(0, idx.narrow(0, first, n).reshape({-1})).view({n, -1});
     return bias.defined() ? at::addmm(bias, g, w) : at::mm(g, w);
   };
   if (rows <= chunk) return conv(0, rows);
