@@ -23,7 +23,6 @@
 
 #include "io/torch_archive.h"
 #include "model/inference_network.h"
-#include "model/inference_threads.h"
 #include "model/network_weights.h"
 #include "model/octree_context.h"
 #include "training/checkpoint.h"
@@ -150,10 +149,11 @@ struct Trainer::Impl {
     std::vector<float> out;
     out.reserve(n * static_cast<std::size_t>(opt.model.output_dim));
     if (device.is_cpu()) {
-      // The weights are the parameters' own memory (no copy); nothing trains while this network lives.
+      // The weights are the parameters' own memory (no copy); nothing trains while this network lives. No
+      // InferenceThreadScope: the kernels run on the training's one thread beside OpenBLAS. With a team of
+      // --threads 2 per small forward, a validation on the shared 2-vCPU machine took 18.5 s instead of 0.6 s.
       const model::InferenceNetwork inference(
           net->structure, model::NetworkWeights::fromStateDict(net->structure, model::toArrays(model::stateDictOf(*net))));
-      const model::InferenceThreadScope threads;
       for (std::size_t first = 0; first < n; first += batch) {
         Octree octree(opt.model.octree_depth);
         octree.build(chunk(first));
