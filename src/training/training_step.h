@@ -37,7 +37,8 @@ struct StepResult {
 
 /** Multistaged backpropagation: (1) descriptors of every sub-batch without gradients, (2) the loss on their
  *  concatenation and its gradient dL/dE, (3) per sub-batch a forward pass with gradients and E.backward(dL/dE).
- *  Gradients accumulate into the parameters' .grad(); memory is bounded by one sub-batch.
+ *  Gradients accumulate into the parameters' .grad(); activations are bounded by one sub-batch (every sub-batch's
+ *  context is built first and kept for the step).
  *  \param chunks prepared clouds of each sub-batch, in batch order. */
 StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
                                const BatchLoss& loss, const at::Device& device);
