@@ -520,10 +520,7 @@ std::vector<Result> readResults(const std::string& log_path, std::size_t* rows) 
     Result r;
     r.mode = line.substr(0, line.find(' '));
     r.recall = std::atof(line.c_str() + recall + 9);
-    // the number just before " ms/query single"
-    const auto start = line.find_last_not_of(' ', single - 1);
-    const auto begin = line.rfind(' ', start);
-    r.single_ms = std::atof(line.substr(begin + 1, start - begin).c_str());
+    r.single_ms = std::atof(line.c_str() + line.rfind(' ', single - 1) + 1);  // the number before " ms/query single"
     if (r.single_ms > 0) results.push_back(r);
   }
   if (results.empty()) {

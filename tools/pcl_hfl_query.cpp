@@ -21,7 +21,6 @@
 #include <boost/program_options.hpp>
 
 #include <pcl_hfl/datasets/map_poses.h>
-#include <pcl_hfl/datasets/sequence.h>
 #include <pcl_hfl/exceptions.h>
 #include <pcl_hfl/io/atomic_file.h>
 #include <pcl_hfl/io/descriptor_file.h>
@@ -89,7 +88,6 @@ io::DescriptorSet describeClouds(const std::vector<std::string>& clouds, const p
   return io::readDescriptorFile(out);
 }
 
-/** The time of each query for a TUM trajectory: line <stem> of `times_file`, or the stem itself. */
 int run(int argc, char** argv) {
   std::string index_path, format = "tsv", output, list_file, assume_model, submap_root, query_times;
   std::vector<std::string> positional;
@@ -226,12 +224,13 @@ int run(int argc, char** argv) {
     std::cout.flush();
     if (!std::cout) throw IOError("cannot write to stdout");
   }
-  if (verify && format != "tum")
-    for (const auto& r : results) localized += retrieval::localize(index, r).has_value();
-  if (!quiet)
+  if (!quiet) {
+    if (verify && format != "tum")  // the TUM writer counted them
+      for (const auto& r : results) localized += retrieval::localize(index, r).has_value();
     pcl_hfl_tools::logInfo("pcl_hfl_query: " + std::to_string(results.size()) + " queries against " +
                            std::to_string(index.size()) + " descriptors (" + retrieval::toString(params.mode) + ")" +
                            (verify ? ", " + std::to_string(localized) + " localized in the map frame" : ""));
+  }
   return pcl_hfl_tools::kExitOk;
 }
 

@@ -54,13 +54,13 @@ EpochRecord recordFromPickle(const PickleValue& v) {
   r.clouds = static_cast<int>(num("clouds"));
   r.train_seconds = num("train_seconds");
   r.clouds_per_second = num("clouds_per_second");
-  if (const auto* cpu = m.find("train_cpu_seconds")) r.train_cpu_seconds = cpu->toDouble();  // older histories lack it
+  if (m.find("train_cpu_seconds")) r.train_cpu_seconds = num("train_cpu_seconds");  // absent in older histories
   r.validated = m.find("validated") && m.find("validated")->toBool();
   r.validation.ar1 = num("ar1");
   r.validation.ar5 = num("ar5");
   r.validation.ar1_percent = num("ar1_percent");
   r.validation.mrr = num("mrr");
-  if (m.find("chance_ar1")) r.validation.chance_ar1 = num("chance_ar1");  // absent before it was recorded
+  if (m.find("chance_ar1")) r.validation.chance_ar1 = num("chance_ar1");  // absent in older histories
   r.validation.num_evaluated = static_cast<std::size_t>(num("num_evaluated"));
   r.peak_rss_mib = num("peak_rss_mib");
   return r;
