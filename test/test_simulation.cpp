@@ -319,6 +319,18 @@ TEST(SimulationScanners, RingCountsAnglesAndRates) {
   EXPECT_EQ(*e32.begin(), -2500);
   EXPECT_EQ(*e32.rbegin(), 1500);
 
+  // The OS1-64: 64 rings evenly spaced over +-16.6 degrees, 1024 columns per turn, a column fired at once.
+  const ScannerModel os1 = ScannerModel::preset("os1_64");
+  const auto e64 = elevations(*os1.pattern);
+  ASSERT_EQ(e64.size(), 64u);
+  EXPECT_EQ(*e64.begin(), -1660);
+  EXPECT_EQ(*e64.rbegin(), 1660);
+  os1.pattern->generate(0, f);
+  ASSERT_EQ(f.size(), 1024u * 64u);
+  EXPECT_EQ(f[0].time, f[63].time);
+  EXPECT_NEAR(f[64].time - f[0].time, 0.1 / 1024, 1e-12);
+  EXPECT_DOUBLE_EQ(os1.range_max, 120.0);
+
   const ScannerModel push = ScannerModel::preset("pushbroom");
   push.pattern->generate(0, f);
   for (const auto& x : f) EXPECT_LE(std::abs(std::atan2(x.direction.y(), x.direction.x())), 40.0 * kDeg + 1e-6);

@@ -91,7 +91,7 @@ int run(int argc, char** argv) {
       ("frame-stride", po::value<int>(), "simulate and write every k-th sensor frame of the ground runs "
                                          "(forest/urban: 10/5)")
       ("scanners", po::value<std::string>(), "comma-separated scanner:platform per run, cycled; scanners "
-                                            "vlp16 | vlp16_spinning | vlp32c | livox_avia, platforms handheld | "
+                                            "vlp16 | vlp16_spinning | vlp32c | os1_64 | livox_avia, platforms handheld | "
                                             "backpack | vehicle; e.g. vlp16_spinning:handheld,vlp32c:backpack")
       ("aerial-scanner", po::value<std::string>(), "aerial_vlp32c (default) | pushbroom")
       ("aerial-altitude", po::value<double>(), "metres above the canopy (default 60)")

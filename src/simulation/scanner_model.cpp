@@ -27,12 +27,24 @@ SpinningPattern::Options vlp32c() {
   return p;
 }
 
+/** The Ouster OS1-64 (Gen 1, as on MulRan's car): 64 rings spaced evenly over +-16.6 deg, all fired at once,
+ *  1024 columns per 10 Hz turn. */
+SpinningPattern::Options os1_64() {
+  SpinningPattern::Options p;
+  p.name = "os1_64";
+  for (int l = 0; l < 64; ++l) p.elevations_deg.push_back(16.6 - 33.2 * l / 63.0);
+  p.column_period = 0.1 / 1024;
+  p.laser_period = 0.0;
+  p.lasers_per_group = 64;
+  return p;
+}
+
 /** Spin axis along the platform's x (the flight direction), the sensor's x pointing down. */
 Eigen::Matrix3d lookingDown() { return Eigen::AngleAxisd(EIGEN_PI / 2, Eigen::Vector3d::UnitY()).toRotationMatrix(); }
 }  // namespace
 
 std::vector<std::string> ScannerModel::presetNames() {
-  return {"vlp16", "vlp16_spinning", "vlp32c", "livox_avia", "aerial_vlp32c", "pushbroom"};
+  return {"vlp16", "vlp16_spinning", "vlp32c", "os1_64", "livox_avia", "aerial_vlp32c", "pushbroom"};
 }
 
 ScannerModel ScannerModel::preset(const std::string& name) {
@@ -54,6 +66,12 @@ ScannerModel ScannerModel::preset(const std::string& name) {
     m.pattern = std::make_shared<SpinningPattern>(vlp32c());
     m.range_max = 200.0;
     m.range_noise = 0.02;
+  } else if (name == "os1_64") {
+    m.pattern = std::make_shared<SpinningPattern>(os1_64());
+    m.range_min = 0.8;
+    m.range_max = 120.0;
+    m.range_noise = 0.03;  // the Gen-1 OS1's +-3 cm at short range
+    m.divergence = 3.0e-3;
   } else if (name == "livox_avia") {
     RosettePattern::Options p;
     p.name = "livox_avia";
