@@ -177,13 +177,30 @@ TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
   ap.tau = 0.1;
   const BatchLoss loss = [&](const at::Tensor& e) { return truncatedSmoothAp(e, pos, neg, ap); };
   const at::Device cpu(at::kCPU);
-  const auto multi = multistagedBackward(*net, chunks, loss, cpu);
-  std::vector<at::Tensor> g1;
-  for (auto& p : net->parameters()) {
-    ASSERT_TRUE(p.grad().defined());
-    g1.push_back(p.grad().clone());
-    p.mutable_grad() = at::Tensor();
+  auto takeGradients = [&] {
+    std::vector<at::Tensor> g;
+    for (auto& p : net->parameters()) {
+      EXPECT_TRUE(p.grad().defined());
+      g.push_back(p.grad().defined() ? p.grad().clone() : at::zeros_like(p));
+      p.mutable_grad() = at::Tensor();
+    }
+    return g;
+  };
+  // Stage 1 on the inference network (what the trainer runs on the CPU) against stage 1 on LibTorch.
+  const auto fast = multistagedBackward(*net, chunks, loss, cpu, true);
+  const auto g_fast = takeGradients();
+  const auto multi = multistagedBackward(*net, chunks, loss, cpu, false);
+  const auto g1 = takeGradients();
+  EXPECT_NEAR(fast.loss, multi.loss, 1e-5);
+  const double stage1_error = (fast.embeddings - multi.embeddings).abs().max().item<double>();
+  EXPECT_LT(stage1_error, 1e-5);
+  EXPECT_GT(stage1_error, 0.0);  // another implementation's float sums: the inference network did run
+  double fast_worst = 0.0, fast_largest = 0.0;
+  for (std::size_t i = 0; i < g1.size(); ++i) {
+    fast_largest = std::max(fast_largest, g1[i].abs().max().item<double>());
+    fast_worst = std::max(fast_worst, (g_fast[i] - g1[i]).abs().max().item<double>());
   }
+  EXPECT_LT(fast_worst, 1e-4 * fast_largest);
   const auto single = singlePassBackward(*net, chunks, loss, cpu);
   // Float32 sums in another order: a loss near 0.6 has an ulp of 6e-8 (the sanitizer build, -O2, differed by 2).
   EXPECT_NEAR(multi.loss, single.loss, 1e-6);
@@ -336,14 +353,23 @@ TEST(TrainingStep, StochasticDepthOnlyInTrainModeWhenEnabled) {
   const auto reference = embedChunks(*net, {clouds}, cpu);
   net->train();
   EXPECT_EQ((embedChunks(*net, {clouds}, cpu) - reference).abs().max().item<double>(), 0.0);  // not enabled yet
+  EXPECT_FALSE(net->isStochastic());
   net->enableStochasticDepth(true);
+  EXPECT_TRUE(net->isStochastic());
   at::manual_seed(1);
   const auto a = embedChunks(*net, {clouds}, cpu);
   const auto b = embedChunks(*net, {clouds}, cpu);
   EXPECT_GT((a - b).abs().max().item<double>(), 1e-4);  // fresh per-cloud draws each pass
   at::manual_seed(1);
   EXPECT_EQ((embedChunks(*net, {clouds}, cpu) - a).abs().max().item<double>(), 0.0);  // seeded
+  // Stage 1 from kept plain contexts falls back to LibTorch's forward, which draws the same masks.
+  at::manual_seed(1);
+  const auto kept = buildChunkContexts({clouds}, cfg, cpu, true);
+  ASSERT_TRUE(kept[0].plain.has_value());
+  EXPECT_EQ((embedContexts(*net, kept) - a).abs().max().item<double>(), 0.0);
   net->eval();
+  EXPECT_FALSE(net->isStochastic());
+  EXPECT_LT((embedContexts(*net, kept) - reference).abs().max().item<double>(), 1e-5);  // the inference network
   EXPECT_EQ((embedChunks(*net, {clouds}, cpu) - reference).abs().max().item<double>(), 0.0);
 }
 

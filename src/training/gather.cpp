@@ -15,15 +15,29 @@ namespace {
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
-template <typename Index>
-void copyRows(const float* x, std::int64_t rows, std::int64_t cols, const Index* index, std::int64_t n, float* out) {
+/** Rows of \p x by \p index (index == rows: a zero row). \p Cols > 0 is the width known at compile time: the copies
+ *  of the compact models' short rows (16-64 floats) become inlined moves instead of a memcpy call per row. */
+template <std::int64_t Cols, typename Index>
+void copyRowsOf(const float* x, std::int64_t rows, std::int64_t cols, const Index* index, std::int64_t n, float* out) {
+  const std::int64_t c = Cols > 0 ? Cols : cols;
+  const std::size_t bytes = static_cast<std::size_t>(c) * sizeof(float);
   for (std::int64_t i = 0; i < n; ++i) {
     const std::int64_t r = index[i];
     TORCH_CHECK(r >= 0 && r <= rows, "gatherRows: index ", r, " out of range for ", rows, " rows");
     if (r == rows)
-      std::memset(out + i * cols, 0, static_cast<std::size_t>(cols) * sizeof(float));
+      std::memset(out + i * c, 0, bytes);
     else
-      std::memcpy(out + i * cols, x + r * cols, static_cast<std::size_t>(cols) * sizeof(float));
+      std::memcpy(out + i * c, x + r * c, bytes);
+  }
+}
+
+template <typename Index>
+void copyRows(const float* x, std::int64_t rows, std::int64_t cols, const Index* index, std::int64_t n, float* out) {
+  switch (cols) {
+    case 16: return copyRowsOf<16>(x, rows, cols, index, n, out);
+    case 32: return copyRowsOf<32>(x, rows, cols, index, n, out);
+    case 64: return copyRowsOf<64>(x, rows, cols, index, n, out);
+    default: return copyRowsOf<0>(x, rows, cols, index, n, out);
   }
 }
 

@@ -106,7 +106,7 @@ at::Tensor maskTensor(const std::vector<std::uint8_t>& m, int b, const at::Devic
 /** One step's input: the batch's augmented clouds as sub-batch contexts, and its masks. */
 struct PreparedBatch {
   int size = 0;
-  std::vector<model::TensorContext> contexts;
+  std::vector<SubBatchContext> contexts;
   at::Tensor positives, negatives;
   double data_seconds = 0.0, context_seconds = 0.0;
 };
@@ -152,8 +152,7 @@ struct Trainer::Impl {
       // The weights are the parameters' own memory (no copy); nothing trains while this network lives. No
       // InferenceThreadScope: the kernels run on the training's one thread beside OpenBLAS. With a team of
       // --threads 2 per small forward, a validation on the shared 2-vCPU machine took 18.5 s instead of 0.6 s.
-      const model::InferenceNetwork inference(
-          net->structure, model::NetworkWeights::fromStateDict(net->structure, model::toArrays(model::stateDictOf(*net))));
+      const model::InferenceNetwork inference = inferenceNetworkOf(*net);
       for (std::size_t first = 0; first < n; first += batch) {
         Octree octree(opt.model.octree_depth);
         octree.build(chunk(first));
@@ -218,7 +217,9 @@ struct Trainer::Impl {
     p.negatives = maskTensor(masks.negatives, masks.size, device);
     p.data_seconds = secondsSince(t0);
     const auto t1 = Clock::now();
-    p.contexts = buildChunkContexts(splitChunks(std::move(clouds), opt.batch_split_size), opt.model, device);
+    // The plain contexts too: stage 1 (and the MESA teacher) run on the inference network where they can.
+    p.contexts = buildChunkContexts(splitChunks(std::move(clouds), opt.batch_split_size), opt.model, device,
+                                    device.is_cpu());
     p.context_seconds = secondsSince(t1);
     return p;
   }

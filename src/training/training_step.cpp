@@ -1,9 +1,13 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "training/training_step.h"
 
+#include <algorithm>
 #include <chrono>
 
 #include <torch/utils.h>
+
+#include "model/network_weights.h"
+#include "training/checkpoint.h"
 
 namespace pcl_hfl {
 namespace training {
@@ -53,18 +57,48 @@ model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, c
   return ctx;
 }
 
-std::vector<model::TensorContext> buildChunkContexts(const std::vector<std::vector<PointMatrix>>& chunks,
-                                                     const ModelConfig& config, const at::Device& device) {
-  std::vector<model::TensorContext> contexts;
+std::vector<SubBatchContext> buildChunkContexts(const std::vector<std::vector<PointMatrix>>& chunks,
+                                                const ModelConfig& config, const at::Device& device,
+                                                bool keep_plain) {
+  std::vector<SubBatchContext> contexts;
   contexts.reserve(chunks.size());
-  for (const auto& c : chunks) contexts.push_back(buildChunkContext(c, config, device));
+  for (const auto& c : chunks) {
+    Octree octree(config.octree_depth);
+    octree.build(c);
+    SubBatchContext sb;
+    auto plain = model::buildOctreeContext(octree, config);
+    sb.tensors = model::toTensorContext(plain);
+    moveToDevice(sb.tensors, device);
+    if (keep_plain && device.is_cpu()) sb.plain = std::move(plain);
+    contexts.push_back(std::move(sb));
+  }
   return contexts;
 }
 
-at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<model::TensorContext>& contexts) {
+model::InferenceNetwork inferenceNetworkOf(const model::HotFormerLocNetImpl& net) {
+  return model::InferenceNetwork(
+      net.structure, model::NetworkWeights::fromStateDict(net.structure, model::toArrays(model::stateDictOf(net))));
+}
+
+at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<SubBatchContext>& contexts) {
   torch::NoGradGuard no_grad;
+  const bool plain = !contexts.empty() && !net.isStochastic() &&
+                     std::all_of(contexts.begin(), contexts.end(), [](const SubBatchContext& c) {
+                       return c.plain.has_value() && c.tensors.input_feature.device().is_cpu();
+                     });
+  if (plain) {
+    // No InferenceThreadScope: the kernels run on the training's thread beside OpenBLAS, as validation does.
+    const auto inference = inferenceNetworkOf(net);
+    std::vector<float> d;
+    for (const auto& c : contexts) {
+      const auto part = inference.descriptors(*c.plain);
+      d.insert(d.end(), part.begin(), part.end());
+    }
+    const std::int64_t D = net.config.output_dim;
+    return at::from_blob(d.data(), {static_cast<std::int64_t>(d.size()) / D, D}, at::kFloat).clone();
+  }
   std::vector<at::Tensor> parts;
-  for (const auto& ctx : contexts) parts.push_back(net.forward(ctx));
+  for (const auto& ctx : contexts) parts.push_back(net.forward(ctx.tensors));
   return at::cat(parts, 0);
 }
 
@@ -78,11 +112,11 @@ at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::v
 }
 
 StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
-                               const BatchLoss& loss, const at::Device& device) {
-  return multistagedBackward(net, buildChunkContexts(chunks, net.config, device), loss);
+                               const BatchLoss& loss, const at::Device& device, bool inference_stage1) {
+  return multistagedBackward(net, buildChunkContexts(chunks, net.config, device, inference_stage1), loss);
 }
 
-StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<model::TensorContext>& contexts,
+StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<SubBatchContext>& contexts,
                                const BatchLoss& loss) {
   using Clock = std::chrono::steady_clock;
   auto seconds = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
@@ -101,7 +135,7 @@ StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vecto
   const auto t2 = Clock::now();
   std::int64_t row = 0;
   for (const auto& ctx : contexts) {
-    const auto ec = net.forward(ctx);
+    const auto ec = net.forward(ctx.tensors);
     ec.backward(grad.narrow(0, row, ec.size(0)));
     row += ec.size(0);
   }

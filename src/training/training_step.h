@@ -2,12 +2,14 @@
 #pragma once
 /** \file training_step.h Forward passes over sub-batches and the multistaged backpropagation of spec §5.2. */
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include <ATen/ATen.h>
 
 #include <pcl_hfl/octree/octree.h>
 
+#include "model/inference_network.h"
 #include "training/network.h"
 
 namespace pcl_hfl {
@@ -20,9 +22,21 @@ void moveToDevice(model::TensorContext& ctx, const at::Device& device);
  *  prepared (in the octree frame, cylindrical if the config says so). */
 model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
                                        const at::Device& device);
-/** buildChunkContext of every sub-batch, in batch order. */
-std::vector<model::TensorContext> buildChunkContexts(const std::vector<std::vector<PointMatrix>>& chunks,
-                                                     const ModelConfig& config, const at::Device& device);
+
+/** One sub-batch's octree as LibTorch's tensors and, when kept, as the inference library's plain context, from
+ *  which stage 1 runs on the inference network (embedContexts). */
+struct SubBatchContext {
+  model::TensorContext tensors;
+  std::optional<model::OctreeContext> plain;
+};
+/** The contexts of every sub-batch, in batch order; \p keep_plain keeps the plain contexts too (CPU only). */
+std::vector<SubBatchContext> buildChunkContexts(const std::vector<std::vector<PointMatrix>>& chunks,
+                                                const ModelConfig& config, const at::Device& device,
+                                                bool keep_plain);
+
+/** The inference library's network over \p net's current parameters (their own memory: no copy; valid while they
+ *  are not reallocated). */
+model::InferenceNetwork inferenceNetworkOf(const model::HotFormerLocNetImpl& net);
 
 /** Loss of the whole batch from its (B, D) descriptors. */
 using BatchLoss = std::function<at::Tensor(const at::Tensor& embeddings)>;
@@ -39,12 +53,13 @@ struct StepResult {
  *  concatenation and its gradient dL/dE, (3) per sub-batch a forward pass with gradients and E.backward(dL/dE).
  *  Gradients accumulate into the parameters' .grad(); activations are bounded by one sub-batch (every sub-batch's
  *  context is built first and kept for the step).
- *  \param chunks prepared clouds of each sub-batch, in batch order. */
+ *  \param chunks prepared clouds of each sub-batch, in batch order.
+ *  \param inference_stage1 stage 1 on the inference network where embedContexts can (false: on LibTorch). */
 StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
-                               const BatchLoss& loss, const at::Device& device);
+                               const BatchLoss& loss, const at::Device& device, bool inference_stage1 = true);
 /** The same from the sub-batches' contexts (buildChunkContexts), which stages 1 and 3 share: each octree is built
- *  once per step. */
-StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<model::TensorContext>& contexts,
+ *  once per step. Stage 1 runs as embedContexts does. */
+StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<SubBatchContext>& contexts,
                                const BatchLoss& loss);
 
 /** The same gradient by one ordinary backward pass through all sub-batches (holds every activation). */
@@ -54,8 +69,10 @@ StepResult singlePassBackward(model::HotFormerLocNetImpl& net, const std::vector
 /** Descriptors of prepared sub-batches without gradients, in the network's current train/eval mode. */
 at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::vector<PointMatrix>>& chunks,
                        const at::Device& device);
-/** The same from the sub-batches' contexts. */
-at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<model::TensorContext>& contexts);
+/** The same from the sub-batches' contexts: by the inference network over the same weights when every plain
+ *  context is kept, the network is on the CPU and its forward is deterministic (not net.isStochastic()); the same
+ *  descriptors within float rounding (~1e-6) at a fraction of LibTorch's cost. Else by LibTorch. */
+at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<SubBatchContext>& contexts);
 
 }  // namespace training
 }  // namespace pcl_hfl
