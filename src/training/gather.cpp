@@ -228,9 +228,10 @@ struct RelativePositionBias : torch::autograd::Function<RelativePositionBias> {
 
 }  // namespace
 
+at::Tensor withZeroRow(const at::Tensor& x) { return at::constant_pad_nd(x, {0, 0, 0, 1}); }
+
 at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index) {
-  if (!x.device().is_cpu() || x.scalar_type() != at::kFloat)
-    return at::constant_pad_nd(x, {0, 0, 0, 1}).index_select(0, index);
+  if (!x.device().is_cpu() || x.scalar_type() != at::kFloat) return withZeroRow(x).index_select(0, index);
   TORCH_CHECK(index.dim() == 1 && (index.scalar_type() == at::kInt || index.scalar_type() == at::kLong),
               "gatherRows: a 1-D int32/int64 index");
   return GatherRows::apply(x, index.contiguous());

@@ -17,6 +17,9 @@ namespace model {
  *  gathering from x with one zero row appended. Differentiable in \p x. */
 at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index);
 
+/** \p x with one zero row appended: the target of every "missing" gather index (LibTorch's own ops, any device). */
+at::Tensor withZeroRow(const at::Tensor& x);
+
 /** Relative position bias (count, H, T, T) of \p count windows: for tokens i, j the sum over the three axes a of
  *  table[a * (2 * bound + 1) + clamp(xyz[i][a] - xyz[j][a], -bound, bound) + bound], as the official code's
  *  three-row lookup; with \p relay, token 0 of every window (the relay token) gets 0 in its row and column.

@@ -20,9 +20,6 @@ namespace pcl_hfl {
 namespace model {
 namespace {
 
-/** Append one zero row: the target of every "missing" gather index. */
-at::Tensor withZeroRow(const at::Tensor& x) { return at::constant_pad_nd(x, {0, 0, 0, 1}); }
-
 at::Tensor padRows(const at::Tensor& x, std::int64_t rows) {
   return rows == x.size(0) ? x : at::constant_pad_nd(x, {0, 0, 0, rows - x.size(0)});
 }

@@ -57,9 +57,7 @@ at::Device parseDevice(const std::string& name) {
   return d;
 }
 
-using Clock = std::chrono::steady_clock;
-
-double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+using Clock = StepClock;
 
 /** CPU seconds of the whole process (every thread), which a machine shared with other jobs does not inflate. */
 double processCpuSeconds() {

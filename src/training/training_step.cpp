@@ -118,31 +118,28 @@ StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vecto
 
 StepResult multistagedBackward(model::HotFormerLocNetImpl& net, const std::vector<SubBatchContext>& contexts,
                                const BatchLoss& loss) {
-  using Clock = std::chrono::steady_clock;
-  auto seconds = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
   StepResult r;
   // Stage 1: descriptors without the autograd graph, from the contexts stage 3 uses again.
-  const auto t0 = Clock::now();
+  auto t = StepClock::now();
   const auto e = embedContexts(net, contexts).requires_grad_(true);
+  r.forward_seconds = secondsSince(t);
   // Stage 2: dL/dE.
-  const auto t1 = Clock::now();
+  t = StepClock::now();
   const auto l = loss(e);
   l.backward();
   const auto grad = e.grad();
   r.loss = l.item<double>();
   r.embeddings = e.detach();
+  r.loss_seconds = secondsSince(t);
   // Stage 3: per sub-batch, re-run with gradients and push dL/dE_chunk through it.
-  const auto t2 = Clock::now();
+  t = StepClock::now();
   std::int64_t row = 0;
   for (const auto& ctx : contexts) {
     const auto ec = net.forward(ctx.tensors);
     ec.backward(grad.narrow(0, row, ec.size(0)));
     row += ec.size(0);
   }
-  const auto t3 = Clock::now();
-  r.forward_seconds = seconds(t0, t1);
-  r.loss_seconds = seconds(t1, t2);
-  r.backward_seconds = seconds(t2, t3);
+  r.backward_seconds = secondsSince(t);
   return r;
 }
 

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
 /** \file training_step.h Forward passes over sub-batches and the multistaged backpropagation of spec §5.2. */
+#include <chrono>
 #include <functional>
 #include <optional>
 #include <vector>
@@ -14,6 +15,12 @@
 
 namespace pcl_hfl {
 namespace training {
+
+using StepClock = std::chrono::steady_clock;
+/** Wall seconds since \p t0 (the trainer's phase timers). */
+inline double secondsSince(StepClock::time_point t0) {
+  return std::chrono::duration<double>(StepClock::now() - t0).count();
+}
 
 /** Every tensor of an octree context moved to \p device (a no-op on the CPU). */
 void moveToDevice(model::TensorContext& ctx, const at::Device& device);
