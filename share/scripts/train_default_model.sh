@@ -45,6 +45,9 @@ Options:
                       within the 45 epochs)
   --val-every N       validate every N epochs (default 5)
   --eval-worlds LIST  worlds the evaluate step describes (default: --worlds; each is ~2,800 clouds)
+  --eval-model ARGS   the model the evaluate step describes with, as pcl_hfl_describe options (default
+                      "--model-config OUT_MODELS/default.cfg"; e.g. "--model-config share/training/default.cfg
+                      --random-weights --seed 0" for the untrained network, or "--model-config CFG --weights W")
   --checkpoint LIST   checkpoint to export, or comma-separated checkpoints of one run whose mean is exported
                       (pcl_hfl_train --average; default: the run's last four e<N>.ckpt, saved every 5 epochs:
                       e30-e45 of the default 45 epochs, the shipped model)
@@ -76,6 +79,7 @@ VAL_EVERY=5
 MILESTONES=60
 CHECKPOINT=
 EVAL_WORLDS=
+EVAL_MODEL=
 THREADS=1
 BIN=${PCL_HFL_BIN:-}
 COMMANDS=()
@@ -94,6 +98,7 @@ while [ $# -gt 0 ]; do
     --val-every) VAL_EVERY=${2:?}; shift 2 ;;
     --milestones) MILESTONES=${2:?}; shift 2 ;;
     --eval-worlds) EVAL_WORLDS=${2:?}; shift 2 ;;
+    --eval-model) EVAL_MODEL=${2:?--eval-model needs pcl_hfl_describe options}; shift 2 ;;
     --checkpoint) CHECKPOINT=${2:?}; shift 2 ;;
     --threads) THREADS=${2:?}; shift 2 ;;
     --bin) BIN=${2:?}; shift 2 ;;
@@ -211,6 +216,7 @@ do_export() {
 
 do_evaluate() {
   local E="$RUN/eval" model=(--model-config "$MODELS/default.cfg") w
+  [ -n "$EVAL_MODEL" ] && read -r -a model <<<"$EVAL_MODEL"
   mkdir -p "$E"
   local eval_list=("${world_list[@]}")
   [ -n "$EVAL_WORLDS" ] && IFS=, read -r -a eval_list <<<"$EVAL_WORLDS"
