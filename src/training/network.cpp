@@ -609,12 +609,25 @@ void HotFormerLocNetImpl::enableStochasticDepth(bool on) {
   auto& hotf = *backbone_impl->hotf_stage;
   const std::size_t n0 = stage.block_list.size(), n1 = hotf.rtsa_list.size(), n = n0 + n1;
   auto rate = [&](std::size_t i) { return on && n > 1 ? config.drop_path * i / (n - 1) : 0.0; };
-  stochastic_depth_ = on && n > 1 && config.drop_path > 0.0;
   for (std::size_t i = 0; i < n0; ++i) stage.block_list[i]->drop_path = rate(i);
   for (std::size_t i = 0; i < n1; ++i) {
     hotf.rtsa_list[i]->drop_path = rate(n0 + i);
     for (auto& level : hotf.hosa_list) level[i]->drop_path = rate(n0 + i);
   }
+}
+
+bool HotFormerLocNetImpl::isStochastic() const {
+  if (!is_training()) return false;
+  const auto& stage = *backbone_impl->stage;
+  const auto& hotf = *backbone_impl->hotf_stage;
+  for (const auto& b : stage.block_list)
+    if (b->drop_path > 0.0) return true;
+  for (const auto& b : hotf.rtsa_list)
+    if (b->drop_path > 0.0) return true;
+  for (const auto& level : hotf.hosa_list)
+    for (const auto& b : level)
+      if (b->drop_path > 0.0) return true;
+  return false;
 }
 
 void HotFormerLocNetImpl::initialise(std::uint64_t seed) {

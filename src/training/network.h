@@ -290,9 +290,9 @@ struct HotFormerLocNetImpl : torch::nn::Module {
    *  residual branch is dropped per cloud with its rate and rescaled by 1/(1-rate). Only in train mode; off by
    *  default, so inference and gradient checks are deterministic. Random draws use LibTorch's global generator. */
   void enableStochasticDepth(bool on);
-  /** Whether a train-mode forward draws random numbers (stochastic depth enabled with a rate above 0): only then
-   *  does it differ from the inference network's forward over the same weights. */
-  bool isStochastic() const { return is_training() && stochastic_depth_; }
+  /** Whether a train-mode forward draws random numbers (a block's stochastic-depth rate above 0): only then does
+   *  it differ from the inference network's forward over the same weights. */
+  bool isStochastic() const;
 
   /** Deterministic initialisation following the official schemes (spec §5.7), from \p seed. A new network's
    *  parameters are uninitialised until this or loadStateDict() runs. */
@@ -305,9 +305,6 @@ struct HotFormerLocNetImpl : torch::nn::Module {
   NetworkStructure structure;
   Backbone backbone_impl{nullptr};
   PyramidPooling pooling_impl{nullptr};
-
- private:
-  bool stochastic_depth_ = false;
 };
 TORCH_MODULE(HotFormerLocNet);
 

@@ -48,13 +48,21 @@ void moveToDevice(model::TensorContext& ctx, const at::Device& d) {
   }
 }
 
-model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
-                                       const at::Device& device) {
+SubBatchContext buildSubBatchContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
+                                     const at::Device& device, bool keep_plain) {
   Octree octree(config.octree_depth);
   octree.build(clouds);
-  auto ctx = model::buildTensorContext(octree, config);
-  moveToDevice(ctx, device);
-  return ctx;
+  auto plain = model::buildOctreeContext(octree, config);
+  SubBatchContext sb;
+  sb.tensors = model::toTensorContext(plain);
+  moveToDevice(sb.tensors, device);
+  if (keep_plain && device.is_cpu()) sb.plain = std::move(plain);
+  return sb;
+}
+
+model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
+                                       const at::Device& device) {
+  return buildSubBatchContext(clouds, config, device, false).tensors;
 }
 
 std::vector<SubBatchContext> buildChunkContexts(const std::vector<std::vector<PointMatrix>>& chunks,
@@ -62,16 +70,7 @@ std::vector<SubBatchContext> buildChunkContexts(const std::vector<std::vector<Po
                                                 bool keep_plain) {
   std::vector<SubBatchContext> contexts;
   contexts.reserve(chunks.size());
-  for (const auto& c : chunks) {
-    Octree octree(config.octree_depth);
-    octree.build(c);
-    SubBatchContext sb;
-    auto plain = model::buildOctreeContext(octree, config);
-    sb.tensors = model::toTensorContext(plain);
-    moveToDevice(sb.tensors, device);
-    if (keep_plain && device.is_cpu()) sb.plain = std::move(plain);
-    contexts.push_back(std::move(sb));
-  }
+  for (const auto& c : chunks) contexts.push_back(buildSubBatchContext(c, config, device, keep_plain));
   return contexts;
 }
 
@@ -82,10 +81,10 @@ model::InferenceNetwork inferenceNetworkOf(const model::HotFormerLocNetImpl& net
 
 at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<SubBatchContext>& contexts) {
   torch::NoGradGuard no_grad;
+  // Plain contexts are only kept on the CPU (buildSubBatchContext).
   const bool plain = !contexts.empty() && !net.isStochastic() &&
-                     std::all_of(contexts.begin(), contexts.end(), [](const SubBatchContext& c) {
-                       return c.plain.has_value() && c.tensors.input_feature.device().is_cpu();
-                     });
+                     std::all_of(contexts.begin(), contexts.end(),
+                                 [](const SubBatchContext& c) { return c.plain.has_value(); });
   if (plain) {
     // No InferenceThreadScope: the kernels run on the training's thread beside OpenBLAS, as validation does.
     const auto inference = inferenceNetworkOf(net);

@@ -25,18 +25,20 @@ inline double secondsSince(StepClock::time_point t0) {
 /** Every tensor of an octree context moved to \p device (a no-op on the CPU). */
 void moveToDevice(model::TensorContext& ctx, const at::Device& device);
 
-/** The network's input for one sub-batch: its merged octree as tensors on \p device. Clouds must already be
- *  prepared (in the octree frame, cylindrical if the config says so). */
-model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
-                                       const at::Device& device);
-
 /** One sub-batch's octree as LibTorch's tensors and, when kept, as the inference library's plain context, from
  *  which stage 1 runs on the inference network (embedContexts). */
 struct SubBatchContext {
   model::TensorContext tensors;
   std::optional<model::OctreeContext> plain;
 };
-/** The contexts of every sub-batch, in batch order; \p keep_plain keeps the plain contexts too (CPU only). */
+/** One sub-batch's contexts from one octree of \p clouds; \p keep_plain keeps the plain context too (CPU only). */
+SubBatchContext buildSubBatchContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
+                                     const at::Device& device, bool keep_plain);
+/** The network's input for one sub-batch: its merged octree as tensors on \p device. Clouds must already be
+ *  prepared (in the octree frame, cylindrical if the config says so). */
+model::TensorContext buildChunkContext(const std::vector<PointMatrix>& clouds, const ModelConfig& config,
+                                       const at::Device& device);
+/** buildSubBatchContext of every sub-batch, in batch order. */
 std::vector<SubBatchContext> buildChunkContexts(const std::vector<std::vector<PointMatrix>>& chunks,
                                                 const ModelConfig& config, const at::Device& device,
                                                 bool keep_plain);
@@ -78,7 +80,7 @@ at::Tensor embedChunks(model::HotFormerLocNetImpl& net, const std::vector<std::v
                        const at::Device& device);
 /** The same from the sub-batches' contexts: by the inference network over the same weights when every plain
  *  context is kept, the network is on the CPU and its forward is deterministic (not net.isStochastic()); the same
- *  descriptors within float rounding (~1e-6) at a fraction of LibTorch's cost. Else by LibTorch. */
+ *  descriptors within float rounding (1e-5, tested), somewhat faster (docs/training.md). Else by LibTorch. */
 at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<SubBatchContext>& contexts);
 
 }  // namespace training
