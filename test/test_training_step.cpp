@@ -258,8 +258,7 @@ TEST(TrainingStep, GradientCheckpointingGivesTheSameGradientsWithStochasticDepth
 }
 
 // The CPU gathers of the training network against LibTorch's ops: the same forward, bitwise the same gradient for
-// the row gather (its scatter adds in index_add_'s order); the depth-wise convolution and the bias table up to float
-// rounding.
+// the row gather (its scatter adds in index_add_'s order); the convolutions up to float rounding.
 TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
   auto gen = at::detail::createCPUGenerator(5);
   const auto x = at::randn({50, 8}, gen, at::kFloat).requires_grad_(true);
@@ -316,29 +315,59 @@ TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
   EXPECT_LT((dw_dw - w.grad()).abs().max().item<double>(), 1e-4);
   EXPECT_GT(dw_dw.abs().max().item<double>(), 1.0);
 
-  const std::int64_t bound = 3, R = 2 * bound + 1, W = 4, T = 6, H = 2;
+}
+
+// The fused window attention (inference forward, own backward) against LibTorch's ops on the official formula:
+// softmax((scale q) k^T + bias + mask) v with the three-row bias lookup, without and with relay tokens, some
+// windows masked; forward, dL/dqkv and dL/dtable up to float rounding.
+TEST(TrainingStep, WindowAttentionMatchesLibTorchsOpsAndTheirGradients) {
+  auto gen = at::detail::createCPUGenerator(6);
+  const std::int64_t bound = 3, R = 2 * bound + 1, W = 5, T = 17, H = 2, C = 16, d = C / H;
+  const double scale = 1.0 / std::sqrt(static_cast<double>(d));
   for (bool relay : {false, true}) {
+    const auto qkv = at::randn({W, T, 3 * C}, gen, at::kFloat).mul_(2.0).requires_grad_(true);
     const auto table = at::randn({3 * R, H}, gen, at::kFloat).requires_grad_(true);
     const auto xyz = at::randint(-5, 6, {W, T, 3}, gen, at::kLong);
-    const auto gb = at::randn({W, H, T, T}, gen, at::kFloat);
-    const auto bias = model::relativePositionBias(table, xyz, bound, relay);
-    bias.backward(gb);
-    const auto bias_grad = table.grad().clone();
+    auto masks = at::zeros({2, 1, T, T}, at::kFloat);
+    masks.narrow(3, 0, 5).fill_(-1000.0f);                    // mask 0 hides keys 0-4
+    masks.select(0, 1).narrow(2, 3, 2).fill_(-1000.0f);       // mask 1 hides keys 3 and 4
+    const std::vector<std::int64_t> mask_of = {-1, 0, -1, 1, -1};
+    const auto g = at::randn({W, T, C}, gen, at::kFloat);
+    const auto ours = model::octreeWindowAttention(qkv, H, scale, table, xyz, bound, relay, masks, mask_of);
+    ours.backward(g);
+    const auto dqkv = qkv.grad().clone(), dtable = table.grad().clone();
+    qkv.grad().zero_();
     table.grad().zero_();
-    // Reference: (W, T, T, 3) row indices, their table rows summed over the axes.
+
     const auto rows = (xyz.unsqueeze(2) - xyz.unsqueeze(1)).clamp(-bound, bound) + bound + at::arange(3, at::kLong) * R;
-    auto expected = table.index_select(0, rows.reshape({-1})).view({W, T, T, 3, H}).sum(3).permute({0, 3, 1, 2});
+    auto bias = table.index_select(0, rows.reshape({-1})).view({W, T, T, 3, H}).sum(3).permute({0, 3, 1, 2});
     if (relay) {
       auto keep = at::ones({T, T}, at::kFloat);
       keep.select(0, 0).zero_();
       keep.select(1, 0).zero_();
-      expected = expected * keep;
+      bias = bias * keep;
     }
-    expected.backward(gb);
-    EXPECT_LT((bias - expected).abs().max().item<double>(), 1e-6) << relay;
-    EXPECT_LT((bias_grad - table.grad()).abs().max().item<double>(), 1e-5) << relay;
-    EXPECT_GT(bias_grad.abs().max().item<double>(), 0.1);
+    auto window_mask = at::zeros({W, 1, T, T}, at::kFloat);
+    window_mask[1].copy_(masks[0]);
+    window_mask[3].copy_(masks[1]);
+    const auto parts = qkv.view({W, T, 3, H, d}).permute({2, 0, 3, 1, 4});
+    const auto attn = at::softmax(at::matmul(parts[0] * scale, parts[1].transpose(-2, -1)) + bias + window_mask, -1);
+    const auto ref = at::matmul(attn, parts[2]).transpose(1, 2).reshape({W, T, C});
+    ref.backward(g);
+    EXPECT_LT((ours - ref).abs().max().item<double>(), 1e-5) << relay;
+    EXPECT_LT((dqkv - qkv.grad()).abs().max().item<double>(), 1e-4) << relay;
+    EXPECT_LT((dtable - table.grad()).abs().max().item<double>(), 1e-4) << relay;
+    EXPECT_GT(dqkv.abs().max().item<double>(), 0.1);
+    EXPECT_GT(dtable.abs().max().item<double>(), 0.1);
+    // The masked keys get (almost) no gradient through the attention.
+    EXPECT_LT(dqkv[1].narrow(0, 0, 5).narrow(1, C, C).abs().max().item<double>(), 1e-6) << relay;
   }
+  const auto qkv = at::randn({W, T, 3 * C}, gen, at::kFloat);
+  const auto table = at::randn({3 * R, H}, gen, at::kFloat);
+  const auto xyz = at::randint(-5, 6, {W, T, 3}, gen, at::kLong);
+  EXPECT_THROW(model::octreeWindowAttention(qkv, H, scale, table, xyz, bound + 1, false, at::Tensor(), {}), c10::Error);
+  EXPECT_THROW(model::octreeWindowAttention(qkv, H, scale, table, xyz, bound, false, at::Tensor(), {-1, 0, -1, -1, -1}),
+               c10::Error);  // a mask row that is not there
 }
 
 TEST(TrainingStep, StochasticDepthOnlyInTrainModeWhenEnabled) {

@@ -22,9 +22,6 @@ extern "C" dnnl_status_t dnnl_gemm_bf16bf16f32(char transa, char transb, dnnl_di
                                                const std::uint16_t* B, dnnl_dim_t ldb, float beta, float* C,
                                                dnnl_dim_t ldc);
 
-// One clone per instruction set, chosen by the loader (ifunc) on first call.
-#define PCL_HFL_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-
 namespace pcl_hfl {
 namespace model {
 namespace {
@@ -210,14 +207,14 @@ void rpeBiasRow(const float* __restrict table, std::int64_t R, std::int64_t boun
 
 /** Row i of every head of one window: s = (scale * q_i) K^T + bias + mask, softmax, o_i = s V.
  *  \param q row i of the window's qkv (heads side by side), \param kt (H, d, T) keys transposed, \param v (H, T, d),
- *  \param bias (T, H) RPE bias of the token pairs (i, j) or nullptr, \param s scratch of T floats, \param o (H * d).
+ *  \param bias (T, H) RPE bias of the token pairs (i, j) or nullptr, \param s scratch of T floats, \param o (H * d),
+ *  \param probs nullptr, or where head h's probabilities go: probs + h * T * T (row i of the window's (H, T, T)).
  *  Written on vector types: GCC left the softmax scalar and ran the products as chains of dependent FMAs through
  *  memory (2.9x slower on the full model's windows). */
 PCL_HFL_CLONES
 void attendRow(const float* __restrict q, const float* __restrict kt, const float* __restrict v, std::int64_t H,
                std::int64_t T, std::int64_t d, float scale, const float* __restrict bias, const float* __restrict mask,
-               float* __restrict s,
-               float* __restrict o) {
+               float* __restrict s, float* __restrict o, float* __restrict probs) {
   for (std::int64_t h = 0; h < H; ++h) {
     const float* __restrict qh = q + h * d;
     const float* __restrict kh = kt + h * d * T;
@@ -270,6 +267,7 @@ void attendRow(const float* __restrict q, const float* __restrict kt, const floa
     for (std::int64_t j = full; j < T; ++j) { s[j] = expApprox(s[j] - m); sum += s[j]; }
     const float inv = 1.0f / sum;
     for (std::int64_t j = 0; j < T; ++j) s[j] *= inv;
+    if (probs) std::copy(s, s + T, probs + h * T * T);
     // Output: the probabilities times the values, a register of channels at a time.
     float* __restrict out = o + h * d;
     const float* __restrict vh = v + h * T * d;
@@ -499,7 +497,8 @@ void depthwiseConv(const float* x, std::int64_t N, std::int64_t C, const std::in
 }
 
 void windowAttention(const float* qkv, std::int64_t W, std::int64_t T, std::int64_t C, int heads, float scale,
-                     const RpeBias* rpe, const float* masks, const std::vector<std::int64_t>& mask_of, float* out) {
+                     const RpeBias* rpe, const float* masks, const std::vector<std::int64_t>& mask_of, float* out,
+                     float* probs) {
   const std::int64_t H = heads, d = C / H;
   if (rpe && (rpe->heads != H || rpe->rows % 3 != 0))
     throw InvalidInputError("windowAttention: the RPE table does not fit the heads or the layout");
@@ -524,7 +523,8 @@ void windowAttention(const float* qkv, std::int64_t W, std::int64_t T, std::int6
       for (std::int64_t i = 0; i < T; ++i) {
         if (rpe) rpeBiasRow(rpe->table, rpe->rows / 3, rpe->bound, rpe->relay, xyz, i, T, H, bias.data());
         attendRow(win + i * 3 * C, kt.data(), v.data(), H, T, d, scale, rpe ? bias.data() : nullptr,
-                  mrow < 0 ? nullptr : masks + (mrow * T + i) * T, s.data(), out + (w * T + i) * C);
+                  mrow < 0 ? nullptr : masks + (mrow * T + i) * T, s.data(), out + (w * T + i) * C,
+                  probs ? probs + (w * H * T + i) * T : nullptr);
       }
     }
   }

@@ -10,6 +10,9 @@
 #include <cstdint>
 #include <vector>
 
+// One clone per instruction set, chosen by the loader (ifunc) on first call (also the training's CPU kernels).
+#define PCL_HFL_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+
 namespace pcl_hfl {
 namespace model {
 
@@ -88,9 +91,11 @@ struct RpeBias {
  *  official order of OctreeAttention, in one pass that reads q, k, v from \p qkv (W, T, 3C) in the official
  *  (T, 3, H, C/H) layout and writes \p out (W, T, C) with heads side by side.
  *  \param rpe nullptr for no bias. \param masks (count, T, T) 0 / -1000 id masks; \param mask_of window w's row in
- *  \p masks or -1 (empty vector: none). */
+ *  \p masks or -1 (empty vector: none). \param probs nullptr, or (W, H, T, T) for the softmax probabilities (what
+ *  the training's backward needs). */
 void windowAttention(const float* qkv, std::int64_t W, std::int64_t T, std::int64_t C, int heads, float scale,
-                     const RpeBias* rpe, const float* masks, const std::vector<std::int64_t>& mask_of, float* out);
+                     const RpeBias* rpe, const float* masks, const std::vector<std::int64_t>& mask_of, float* out,
+                     float* probs = nullptr);
 
 }  // namespace model
 }  // namespace pcl_hfl

@@ -188,41 +188,142 @@ void forEachPair(const std::int64_t* xyz, std::int64_t count, std::int64_t T, st
   }
 }
 
-struct RelativePositionBias : torch::autograd::Function<RelativePositionBias> {
-  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& table, const at::Tensor& xyz, std::int64_t bound,
-                            bool relay) {
+/** Gradients of one window's attention (all heads) from its softmax probabilities: with S = (scale q) k^T + bias,
+ *  P = softmax(S), O = P v and G = dL/dO: dV = P^T G, dS = P * (G v^T - rowsum(P * G v^T)), dQ = scale dS K,
+ *  dK = scale dS^T Q, and dS is the bias's gradient. Transposed (d, T) copies make every inner loop run along T.
+ *  \param qkv (T, 3C) \param probs (H, T, T) \param g (T, C) \param dqkv (T, 3C) written \param ds (H, T, T)
+ *  written \param scratch resized as needed. */
+PCL_HFL_CLONES
+void attentionWindowBackward(const float* __restrict qkv, const float* __restrict probs, const float* __restrict g,
+                             std::int64_t T, std::int64_t C, std::int64_t H, float scale, float* __restrict dqkv,
+                             float* __restrict ds, std::vector<float>& scratch) {
+  const std::int64_t d = C / H;
+  scratch.assign(static_cast<std::size_t>(7 * d * T + 2 * T * T), 0.0f);
+  float *qt = scratch.data(), *kt = qt + d * T, *vt = kt + d * T, *gt = vt + d * T;
+  float *dqt = gt + d * T, *dkt = dqt + d * T, *dvt = dkt + d * T, *dp = dvt + d * T, *dst = dp + T * T;
+  for (std::int64_t h = 0; h < H; ++h) {
+    for (std::int64_t i = 0; i < T; ++i)
+      for (std::int64_t c = 0; c < d; ++c) {
+        const float* row = qkv + i * 3 * C + h * d + c;
+        qt[c * T + i] = row[0];
+        kt[c * T + i] = row[C];
+        vt[c * T + i] = row[2 * C];
+        gt[c * T + i] = g[i * C + h * d + c];
+      }
+    std::fill(dqt, dqt + 3 * d * T, 0.0f);  // dqt, dkt, dvt
+    const float* p = probs + h * T * T;
+    float* dsh = ds + h * T * T;
+    for (std::int64_t i = 0; i < T; ++i) {
+      float* __restrict dpi = dp + i * T;
+      std::fill(dpi, dpi + T, 0.0f);
+      for (std::int64_t c = 0; c < d; ++c) {
+        const float gi = gt[c * T + i];
+        const float* __restrict v = vt + c * T;
+        float* __restrict dv = dvt + c * T;
+        const float* __restrict pi = p + i * T;
+#pragma omp simd
+        for (std::int64_t j = 0; j < T; ++j) {
+          dpi[j] += gi * v[j];
+          dv[j] += gi * pi[j];
+        }
+      }
+      const float* __restrict pi = p + i * T;
+      float r = 0.0f;
+#pragma omp simd reduction(+ : r)
+      for (std::int64_t j = 0; j < T; ++j) r += pi[j] * dpi[j];
+      float* __restrict dsi = dsh + i * T;
+#pragma omp simd
+      for (std::int64_t j = 0; j < T; ++j) dsi[j] = pi[j] * (dpi[j] - r);
+      for (std::int64_t j = 0; j < T; ++j) dst[j * T + i] = dsi[j];
+    }
+    for (std::int64_t c = 0; c < d; ++c) {
+      float* __restrict dk = dkt + c * T;
+      float* __restrict dq = dqt + c * T;
+      for (std::int64_t i = 0; i < T; ++i) {
+        const float qi = scale * qt[c * T + i], ki = scale * kt[c * T + i];
+        const float* __restrict dsi = dsh + i * T;   // row i of dS: dK_j += dS_ij q_i
+        const float* __restrict dsti = dst + i * T;  // row i of dS^T: dQ_j += dS_ji k_i
+#pragma omp simd
+        for (std::int64_t j = 0; j < T; ++j) {
+          dk[j] += qi * dsi[j];
+          dq[j] += ki * dsti[j];
+        }
+      }
+    }
+    for (std::int64_t i = 0; i < T; ++i)
+      for (std::int64_t c = 0; c < d; ++c) {
+        float* row = dqkv + i * 3 * C + h * d + c;
+        row[0] = dqt[c * T + i];
+        row[C] = dkt[c * T + i];
+        row[2 * C] = dvt[c * T + i];
+      }
+  }
+}
+
+/** Non-tensor arguments of OctreeWindowAttention. */
+struct WindowAttentionArgs {
+  int heads = 0;
+  float scale = 1.0f;
+  std::int64_t bound = 0;
+  bool relay = false;
+  std::vector<std::int64_t> mask_of;  ///< window w's row of the masks, or -1; empty: none
+};
+
+struct OctreeWindowAttention : torch::autograd::Function<OctreeWindowAttention> {
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& qkv, const at::Tensor& table,
+                            const at::Tensor& xyz, const at::Tensor& masks, const WindowAttentionArgs& args) {
+    const auto q = qkv.contiguous();
     const auto t = table.contiguous();
     const auto p = xyz.contiguous();
-    const std::int64_t count = p.size(0), T = p.size(1), H = t.size(1);
-    auto out = at::zeros({count, H, T, T}, t.options());
-    const float* tv = t.data_ptr<float>();
-    float* o = out.data_ptr<float>();
-    forEachPair(p.data_ptr<std::int64_t>(), count, T, bound, relay,
-                [&](std::int64_t w, std::int64_t i, std::int64_t j, const std::int64_t* r) {
-                  for (std::int64_t h = 0; h < H; ++h)
-                    o[((w * H + h) * T + i) * T + j] = tv[r[0] * H + h] + tv[r[1] * H + h] + tv[r[2] * H + h];
-                });
-    ctx->save_for_backward({p});
+    const std::int64_t W = q.size(0), T = q.size(1), C = q.size(2) / 3, H = args.heads;
+    auto out = at::empty({W, T, C}, q.options());
+    auto probs = at::empty({W, H, T, T}, q.options());
+    RpeBias rpe;
+    rpe.table = t.data_ptr<float>();
+    rpe.heads = H;
+    rpe.xyz = p.data_ptr<std::int64_t>();
+    rpe.rows = t.size(0);
+    rpe.bound = args.bound;
+    rpe.relay = args.relay;
+    windowAttention(q.data_ptr<float>(), W, T, C, args.heads, args.scale, &rpe,
+                    masks.numel() ? masks.data_ptr<float>() : nullptr, args.mask_of, out.data_ptr<float>(),
+                    probs.data_ptr<float>());
+    ctx->save_for_backward({q, probs, p});
     ctx->saved_data["rows"] = t.size(0);
-    ctx->saved_data["bound"] = bound;
-    ctx->saved_data["relay"] = relay;
+    ctx->saved_data["scale"] = static_cast<double>(args.scale);
+    ctx->saved_data["bound"] = args.bound;
+    ctx->saved_data["relay"] = args.relay;
     return out;
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grad) {
-    const auto p = ctx->get_saved_variables()[0];
+    const auto saved = ctx->get_saved_variables();
+    const auto &q = saved[0], &probs = saved[1], &p = saved[2];
     const auto g = grad[0].contiguous();
-    const std::int64_t count = p.size(0), T = p.size(1), H = g.size(1);
-    auto dt = at::zeros({ctx->saved_data["rows"].toInt(), H}, g.options());
-    const float* gv = g.data_ptr<float>();
-    float* d = dt.data_ptr<float>();
-    forEachPair(p.data_ptr<std::int64_t>(), count, T, ctx->saved_data["bound"].toInt(),
-                ctx->saved_data["relay"].toBool(),
-                [&](std::int64_t w, std::int64_t i, std::int64_t j, const std::int64_t* r) {
-                  for (int a = 0; a < 3; ++a)
-                    for (std::int64_t h = 0; h < H; ++h) d[r[a] * H + h] += gv[((w * H + h) * T + i) * T + j];
-                });
-    return {dt, at::Tensor(), at::Tensor(), at::Tensor()};
+    const std::int64_t W = q.size(0), T = q.size(1), C = q.size(2) / 3, H = probs.size(1);
+    const auto scale = static_cast<float>(ctx->saved_data["scale"].toDouble());
+    auto dqkv = at::empty_like(q);
+    auto dtable = at::zeros({ctx->saved_data["rows"].toInt(), H}, q.options());
+    const float *qv = q.data_ptr<float>(), *pv = probs.data_ptr<float>(), *gv = g.data_ptr<float>();
+    float *dq = dqkv.data_ptr<float>(), *dt = dtable.data_ptr<float>();
+    std::vector<float> ds(static_cast<std::size_t>(H * T * T)), scratch;
+    const std::int64_t* xyz = p.data_ptr<std::int64_t>();
+    const std::int64_t bound = ctx->saved_data["bound"].toInt();
+    const bool relay = ctx->saved_data["relay"].toBool();
+    for (std::int64_t w = 0; w < W; ++w) {
+      attentionWindowBackward(qv + w * T * 3 * C, pv + w * H * T * T, gv + w * T * C, T, C, H, scale,
+                              dq + w * T * 3 * C, ds.data(), scratch);
+      forEachPair(xyz + w * T * 3, 1, T, bound, relay,
+                  [&](std::int64_t, std::int64_t i, std::int64_t j, const std::int64_t* r) {
+                    for (std::int64_t h = 0; h < H; ++h) {
+                      const float v = ds[static_cast<std::size_t>((h * T + i) * T + j)];
+                      dt[r[0] * H + h] += v;
+                      dt[r[1] * H + h] += v;
+                      dt[r[2] * H + h] += v;
+                    }
+                  });
+    }
+    return {dqkv, dtable, at::Tensor(), at::Tensor(), at::Tensor()};
   }
 };
 
@@ -254,10 +355,28 @@ at::Tensor depthwiseConvolution(const at::Tensor& x, const at::Tensor& neighbour
   return DepthwiseConvolution::apply(x, neighbours, weights.reshape({27, x.size(1)}));
 }
 
-at::Tensor relativePositionBias(const at::Tensor& table, const at::Tensor& xyz, std::int64_t bound, bool relay) {
-  TORCH_CHECK(table.device().is_cpu() && table.scalar_type() == at::kFloat && xyz.scalar_type() == at::kLong,
-              "relativePositionBias: a float32 CPU table and int64 offsets");
-  return RelativePositionBias::apply(table, xyz, bound, relay);
+at::Tensor octreeWindowAttention(const at::Tensor& qkv, int heads, double scale, const at::Tensor& table,
+                                 const at::Tensor& xyz, std::int64_t bound, bool relay, const at::Tensor& masks,
+                                 std::vector<std::int64_t> mask_of) {
+  TORCH_CHECK(qkv.device().is_cpu() && qkv.scalar_type() == at::kFloat && qkv.dim() == 3 && heads > 0 &&
+                  qkv.size(2) % (3 * heads) == 0 && table.scalar_type() == at::kFloat && table.dim() == 2 &&
+                  table.size(1) == heads && table.size(0) == 3 * (2 * bound + 1) &&
+                  xyz.scalar_type() == at::kLong && xyz.dim() == 3 && xyz.size(0) == qkv.size(0) &&
+                  xyz.size(1) == qkv.size(1) && xyz.size(2) == 3 &&
+                  (mask_of.empty() || static_cast<std::int64_t>(mask_of.size()) == qkv.size(0)),
+              "octreeWindowAttention: float32 CPU (W, T, 3C) rows, a (3(2 bound + 1), heads) table, (W, T, 3) "
+              "offsets and a mask row per window");
+  const std::int64_t mask_rows = masks.defined() ? masks.size(0) : 0;
+  for (const std::int64_t r : mask_of)
+    TORCH_CHECK(r >= -1 && r < mask_rows, "octreeWindowAttention: mask row ", r, " of ", mask_rows);
+  WindowAttentionArgs args;
+  args.heads = heads;
+  args.scale = static_cast<float>(scale);
+  args.bound = bound;
+  args.relay = relay;
+  args.mask_of = std::move(mask_of);
+  const auto m = masks.defined() ? masks.contiguous() : at::empty({0}, qkv.options());
+  return OctreeWindowAttention::apply(qkv, table, xyz, m, args);
 }
 
 }  // namespace model

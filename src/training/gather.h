@@ -1,12 +1,13 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-/** \file gather.h Differentiable gathers of the training network with a cheap backward on the CPU. LibTorch
- *  1.13's backward of index_select is index_add_, which on the CPU runs one TensorIterator call per gathered row,
- *  and embedding_bag's (the relative position bias) sorts its indices first: together a quarter of a training step
- *  of the compact model. Here the backward is one serial scatter-add loop in index order, the order index_add_
- *  adds in, so gradients are bitwise those of index_select; forwards are the same copies and sums. Other devices
- *  keep LibTorch's ops. */
+/** \file gather.h Differentiable gathers (and the attention over gathered windows) of the training network with a
+ *  cheap backward on the CPU. LibTorch 1.13's backward of index_select is index_add_, which on the CPU runs one
+ *  TensorIterator call per gathered row, and embedding_bag's (the relative position bias) sorts its indices first:
+ *  together a quarter of a training step of the compact model. Here the backward is one serial scatter-add loop in
+ *  index order, the order index_add_ adds in, so gradients are bitwise those of index_select; forwards are the same
+ *  copies and sums. Other devices keep LibTorch's ops. */
 #include <cstdint>
+#include <vector>
 
 #include <ATen/ATen.h>
 
@@ -20,10 +21,6 @@ at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index);
 /** \p x with one zero row appended: the target of every "missing" gather index (LibTorch's own ops, any device). */
 at::Tensor withZeroRow(const at::Tensor& x);
 
-/** Relative position bias (count, H, T, T) of \p count windows: for tokens i, j the sum over the three axes a of
- *  table[a * (2 * bound + 1) + clamp(xyz[i][a] - xyz[j][a], -bound, bound) + bound], as the official code's
- *  three-row lookup; with \p relay, token 0 of every window (the relay token) gets 0 in its row and column.
- *  \param table (3 * (2 * bound + 1), H) float \param xyz (count, T, 3) int64. Differentiable in \p table. */
 /** Octree convolution (ocnn OctreeConv): out = gather(x, idx) viewed as (rows, kdim * Cin) @ weights (+ bias), in
  *  row chunks of \p chunk_rows. The backward gathers each chunk again instead of keeping the gathered rows (kdim
  *  copies of x: at the stem's depths the largest buffers of a step, each a fresh allocation to clear).
@@ -38,7 +35,20 @@ at::Tensor octreeConvolution(const at::Tensor& x, const at::Tensor& idx, const a
  *  \param x (N, C) float \param neighbours (N, 27) int32 \param weights (27, C). Differentiable in x and weights. */
 at::Tensor depthwiseConvolution(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& weights);
 
-at::Tensor relativePositionBias(const at::Tensor& table, const at::Tensor& xyz, std::int64_t bound, bool relay);
+/** OctreeAttention's windowed multi-head attention with its relative position bias: per window and head
+ *  softmax((scale q) k^T + bias + mask) v, where the bias of tokens i, j is the sum over the three axes a of
+ *  table[a * (2 * bound + 1) + clamp(xyz[i][a] - xyz[j][a], -bound, bound) + bound, h] (the official three-row
+ *  lookup; with \p relay, 0 in token 0's row and column). The forward is the inference
+ *  kernel (windowAttention of model/inference_kernels.h), which also keeps the softmax probabilities; the backward
+ *  runs window by window over them, and the bias's gradient goes straight into the table's rows, instead of
+ *  LibTorch's batched products, bias lookup and softmax and their backward (a fifth of a training step).
+ *  \param qkv (W, T, 3C) float in the official (T, 3, H, C/H) layout \param scale of q (1/sqrt(C/H))
+ *  \param table (3 * (2 * bound + 1), heads) \param xyz (W, T, 3) int64 \param relay token 0 of every window is a
+ *  relay token \param masks (count, T, T) 0 / -1000 id masks or undefined \param mask_of window w's row of \p masks
+ *  or -1 (empty: none). Returns (W, T, C), heads side by side; differentiable in \p qkv and \p table. */
+at::Tensor octreeWindowAttention(const at::Tensor& qkv, int heads, double scale, const at::Tensor& table,
+                                 const at::Tensor& xyz, std::int64_t bound, bool relay, const at::Tensor& masks,
+                                 std::vector<std::int64_t> mask_of);
 
 }  // namespace model
 }  // namespace pcl_hfl

@@ -169,10 +169,9 @@ void RpeImpl::kernelBias(const TensorWindowLayout& wl, RpeBias& b) const {
 
 at::Tensor RpeImpl::forward(const TensorWindowLayout& wl, std::int64_t first, std::int64_t count) {
   check(wl);
-  if (rpe_table.device().is_cpu())
-    return relativePositionBias(rpe_table, wl.rpe_xyz.narrow(0, first, count), wl.rpe_bound, wl.relay);
-  // Sum of the three per-axis rows per (i, j) as one embedding-bag gather; row of axis a for token pair (i, j):
-  // a * R + clamp(xyz_i - xyz_j, -bnd, bnd) + bnd. The relay token's index points at an appended zero row.
+  // Other devices (on the CPU, attend's fused kernels read the table themselves). Sum of the three per-axis rows
+  // per (i, j) as one embedding-bag gather; row of axis a for token pair (i, j): a * R + clamp(xyz_i - xyz_j, -bnd,
+  // bnd) + bnd. The relay token's index points at an appended zero row.
   const auto table = wl.relay ? withZeroRow(rpe_table) : rpe_table;
   const std::int64_t T = wl.length, H = rpe_table.size(1), pairs = count * T * T, bnd = wl.rpe_bound;
   const auto xyz = wl.rpe_xyz.narrow(0, first, count);
@@ -201,7 +200,10 @@ void OctreeAttentionImpl::attend(const TensorWindowLayout& wl,
   // Logits/bias chunks are sized by chunk_bytes; the qkv and proj GEMMs get ~2048 rows per call at the default
   // (chunk_bytes / 512, at most 2048): 512-row calls cost ~10% of the forward here. Tiny chunk_bytes (tests) make
   // both levels one dilation block. Without autograd the fused kernel keeps no logits: only the GEMM chunks remain.
-  const bool fused = !at::GradMode::is_enabled() && rpe->rpe_table.device().is_cpu();
+  // With autograd on the CPU the fused kernel keeps the probabilities for its own backward (octreeWindowAttention).
+  const bool cpu = rpe->rpe_table.device().is_cpu() && rpe->rpe_table.scalar_type() == at::kFloat;
+  const bool trainable = at::GradMode::is_enabled() && cpu;
+  const bool fused = cpu;
   const std::int64_t bytes = chunkBytes();
   const std::int64_t fit = std::max<std::int64_t>(1, bytes / (heads * T * T * 4));
   const std::int64_t inner = std::max<std::int64_t>(1, fit / dil) * dil;
@@ -220,6 +222,12 @@ void OctreeAttentionImpl::attend(const TensorWindowLayout& wl,
     if (fused) {
       std::vector<std::int64_t> mask_of(hi > lo ? static_cast<std::size_t>(n) : 0, -1);
       for (auto l = lo; l < hi; ++l) mask_of[static_cast<std::size_t>(leaky[l] - s)] = l;
+      if (trainable) {
+        emit(s, n, octreeWindowAttention(qkv, heads, attentionScale(qkv, heads), rpe->rpe_table,
+                                         wl.rpe_xyz.narrow(0, s, n), wl.rpe_bound, wl.relay, wl.leaky_mask,
+                                         std::move(mask_of)));
+        continue;
+      }
       RpeBias chunk = bias;
       chunk.xyz += s * T * 3;
       const auto q = qkv.contiguous();
