@@ -258,7 +258,7 @@ TEST(TrainingStep, GradientCheckpointingGivesTheSameGradientsWithStochasticDepth
 }
 
 // The CPU gathers of the training network against LibTorch's ops: the same forward, bitwise the same gradient for
-// the row gather (its scatter adds in index_add_'s order); the convolutions up to float rounding.
+// the row gather (its scatter adds in index_add_'s order); the convolutions and LayerNorm up to float rounding.
 TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
   auto gen = at::detail::createCPUGenerator(5);
   const auto x = at::randn({50, 8}, gen, at::kFloat).requires_grad_(true);
@@ -296,6 +296,36 @@ TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
     EXPECT_TRUE(at::equal(db, cb.grad()));
     EXPECT_GT(dw.abs().max().item<double>(), 1.0);
   }
+
+  // LayerNorm with and without a skip, rows of 2-D and 3-D inputs, against at::layer_norm.
+  for (bool with_skip : {false, true}) {
+    const auto lx = at::randn({3, 70, 16}, gen, at::kFloat).mul_(3.0).add_(1.0).requires_grad_(true);
+    const auto lw = at::randn({16}, gen, at::kFloat).requires_grad_(true);
+    const auto lb = at::randn({16}, gen, at::kFloat).requires_grad_(true);
+    const auto skip = at::randn({3, 70, 16}, gen, at::kFloat).requires_grad_(true);
+    const auto lg = at::randn({3, 70, 16}, gen, at::kFloat);
+    const auto out = model::layerNormalization(lx, lw, lb, with_skip ? skip : at::Tensor(), 1e-5);
+    out.backward(lg);
+    const auto dx = lx.grad().clone(), dw = lw.grad().clone(), db = lb.grad().clone();
+    const auto ds = with_skip ? skip.grad().clone() : at::Tensor();
+    lx.grad().zero_();
+    lw.grad().zero_();
+    lb.grad().zero_();
+    auto ref = at::layer_norm(lx, {16}, lw, lb, 1e-5);
+    if (with_skip) {
+      skip.grad().zero_();
+      ref = ref + skip;
+    }
+    ref.backward(lg);
+    EXPECT_LT((out - ref).abs().max().item<double>(), 1e-5) << with_skip;
+    EXPECT_LT((dx - lx.grad()).abs().max().item<double>(), 1e-5) << with_skip;
+    EXPECT_LT((dw - lw.grad()).abs().max().item<double>(), 1e-4) << with_skip;
+    EXPECT_LT((db - lb.grad()).abs().max().item<double>(), 1e-4) << with_skip;
+    EXPECT_GT(dw.abs().max().item<double>(), 1.0);
+    EXPECT_GT(dx.abs().max().item<double>(), 0.1);
+    if (with_skip) EXPECT_TRUE(at::equal(ds, skip.grad()));
+  }
+  EXPECT_THROW(model::layerNormalization(x, at::ones({7}), at::zeros({7}), at::Tensor(), 1e-5), c10::Error);
 
   // Depth-wise convolution against the slot-by-slot LibTorch form.
   const auto w = at::randn({27, 8}, gen, at::kFloat).requires_grad_(true);

@@ -2,6 +2,7 @@
 #include "training/gather.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 
 #include <torch/autograd.h>
@@ -187,6 +188,79 @@ void forEachPair(const std::int64_t* xyz, std::int64_t count, std::int64_t T, st
       }
   }
 }
+
+/** LayerNorm's gradients over rows [0, rows) of (rows, C): with xh = (x - mean) * rstd and gw = g * weight,
+ *  dx = rstd * (gw - mean(gw) - xh * mean(gw * xh)); dweight += sum g * xh, dbias += sum g. The statistics are
+ *  recomputed as the forward computed them. */
+PCL_HFL_CLONES
+void layerNormBackwardRows(const float* __restrict x, const float* __restrict g, const float* __restrict w,
+                           std::int64_t rows, std::int64_t C, float eps, float* __restrict dx, float* __restrict dw,
+                           float* __restrict db, std::vector<float>& xh) {
+  xh.resize(static_cast<std::size_t>(C));
+  const float inv_c = 1.0f / static_cast<float>(C);
+  for (std::int64_t r = 0; r < rows; ++r) {
+    const float* __restrict xr = x + r * C;
+    const float* __restrict gr = g + r * C;
+    float sum = 0.0f;
+#pragma omp simd reduction(+ : sum)
+    for (std::int64_t c = 0; c < C; ++c) sum += xr[c];
+    const float mean = sum * inv_c;
+    float var = 0.0f;
+#pragma omp simd reduction(+ : var)
+    for (std::int64_t c = 0; c < C; ++c) var += (xr[c] - mean) * (xr[c] - mean);
+    const float rstd = 1.0f / std::sqrt(var * inv_c + eps);
+    float a = 0.0f, b = 0.0f;
+    float* __restrict h = xh.data();
+#pragma omp simd reduction(+ : a, b)
+    for (std::int64_t c = 0; c < C; ++c) {
+      h[c] = (xr[c] - mean) * rstd;
+      const float gw = gr[c] * w[c];
+      a += gw;
+      b += gw * h[c];
+      dw[c] += gr[c] * h[c];
+      db[c] += gr[c];
+    }
+    a *= inv_c;
+    b *= inv_c;
+    float* __restrict dxr = dx + r * C;
+#pragma omp simd
+    for (std::int64_t c = 0; c < C; ++c) dxr[c] = rstd * (gr[c] * w[c] - a - h[c] * b);
+  }
+}
+
+/** skip + LayerNorm(x) over rows (skip: an empty tensor for none). */
+struct LayerNormRows : torch::autograd::Function<LayerNormRows> {
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x, const at::Tensor& weight,
+                            const at::Tensor& bias, const at::Tensor& skip, double eps) {
+    const auto xc = x.contiguous();
+    const auto w = weight.contiguous();
+    const auto b = bias.contiguous();
+    const auto sk = skip.contiguous();
+    const std::int64_t C = w.size(0), rows = xc.numel() / C;
+    auto out = at::empty_like(xc);
+    layerNorm(xc.data_ptr<float>(), rows, C, w.data_ptr<float>(), b.data_ptr<float>(), static_cast<float>(eps),
+              sk.numel() ? sk.data_ptr<float>() : nullptr, out.data_ptr<float>());
+    ctx->save_for_backward({xc, w});
+    ctx->saved_data["eps"] = eps;
+    ctx->saved_data["skip"] = sk.numel() > 0;
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad) {
+    const auto saved = ctx->get_saved_variables();
+    const auto &x = saved[0], &w = saved[1];
+    const auto g = grad[0].contiguous();
+    const std::int64_t C = w.size(0), rows = x.numel() / C;
+    auto dx = at::empty_like(x);
+    auto dw = at::zeros_like(w);
+    auto db = at::zeros_like(w);
+    std::vector<float> xh;
+    layerNormBackwardRows(x.data_ptr<float>(), g.data_ptr<float>(), w.data_ptr<float>(), rows, C,
+                          static_cast<float>(ctx->saved_data["eps"].toDouble()), dx.data_ptr<float>(),
+                          dw.data_ptr<float>(), db.data_ptr<float>(), xh);
+    return {dx, dw, db, ctx->saved_data["skip"].toBool() ? grad[0] : at::Tensor(), at::Tensor()};
+  }
+};
 
 /** Gradients of one window's attention (all heads) from its softmax probabilities: with S = (scale q) k^T + bias,
  *  P = softmax(S), O = P v and G = dL/dO: dV = P^T G, dS = P * (G v^T - rowsum(P * G v^T)), dQ = scale dS K,
@@ -377,6 +451,15 @@ at::Tensor octreeWindowAttention(const at::Tensor& qkv, int heads, double scale,
   args.mask_of = std::move(mask_of);
   const auto m = masks.defined() ? masks.contiguous() : at::empty({0}, qkv.options());
   return OctreeWindowAttention::apply(qkv, table, xyz, m, args);
+}
+
+at::Tensor layerNormalization(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias,
+                              const at::Tensor& skip, double eps) {
+  TORCH_CHECK(x.device().is_cpu() && x.scalar_type() == at::kFloat && x.dim() >= 1 && weight.dim() == 1 &&
+                  x.size(-1) == weight.size(0) && bias.sizes() == weight.sizes() &&
+                  (!skip.defined() || skip.sizes() == x.sizes()),
+              "layerNormalization: float32 CPU rows whose width is the weight's, and a skip of their shape");
+  return LayerNormRows::apply(x, weight, bias, skip.defined() ? skip : at::empty({0}, x.options()), eps);
 }
 
 }  // namespace model

@@ -35,6 +35,13 @@ at::Tensor octreeConvolution(const at::Tensor& x, const at::Tensor& idx, const a
  *  \param x (N, C) float \param neighbours (N, 27) int32 \param weights (27, C). Differentiable in x and weights. */
 at::Tensor depthwiseConvolution(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& weights);
 
+/** skip + LayerNorm(x) over the last dimension (nn.LayerNorm), forward by the inference kernel (layerNorm of
+ *  model/inference_kernels.h), the backward one pass over the rows: LibTorch's kernels were ~7 % of a training step
+ *  at the compact models' widths (16-32 channels). \param x (..., C) float \param weight, bias (C) \param skip of
+ *  x's shape or undefined. Differentiable in x, weight, bias and skip. */
+at::Tensor layerNormalization(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias,
+                              const at::Tensor& skip, double eps);
+
 /** OctreeAttention's windowed multi-head attention with its relative position bias: per window and head
  *  softmax((scale q) k^T + bias + mask) v, where the bias of tokens i, j is the sum over the three axes a of
  *  table[a * (2 * bound + 1) + clamp(xyz[i][a] - xyz[j][a], -bound, bound) + bound, h] (the official three-row

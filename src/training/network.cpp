@@ -72,6 +72,7 @@ LayerNormImpl::LayerNormImpl(const LayerNormSpec& spec) {
 }
 
 at::Tensor LayerNormImpl::forwardAdd(const at::Tensor& x, const at::Tensor& skip) {
+  if (x.device().is_cpu() && x.scalar_type() == at::kFloat) return layerNormalization(x, weight, bias, skip, eps);
   const auto y = at::layer_norm(x, {weight.size(0)}, weight, bias, eps);
   return skip.defined() ? skip + y : y;
 }
