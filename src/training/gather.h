@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #pragma once
-/** \file gather.h Differentiable gathers (and the attention over gathered windows) of the training network with a
- *  cheap backward on the CPU. LibTorch 1.13's backward of index_select is index_add_, which on the CPU runs one
+/** \file gather.h The training network's CPU autograd functions with a cheap backward: gathers, convolutions, the
+ *  window attention and LayerNorm. LibTorch 1.13's backward of index_select is index_add_, which on the CPU runs one
  *  TensorIterator call per gathered row, and embedding_bag's (the relative position bias) sorts its indices first:
  *  together a quarter of a training step of the compact model. Here the backward is one serial scatter-add loop in
  *  index order, the order index_add_ adds in, so gradients are bitwise those of index_select; forwards are the same
