@@ -88,6 +88,12 @@ TEST(ModelConfig, InferenceSection) {
   EXPECT_EQ(c.crop_radius, 40.5);
   EXPECT_EQ(ModelConfig::fromString(kTiny).crop_radius, 0.0);  // the official pipeline: no crop
   expectError(kTiny + "[INFERENCE]\ncrop_radius=-1\n", "crop_radius");
+  EXPECT_EQ(c.height_band, 0.0);  // the official pipeline: no band
+  const ModelConfig banded = ModelConfig::fromString(kTiny + "[INFERENCE]\nnormalize_points=True\nheight_band=0.15\n");
+  EXPECT_EQ(banded.height_band, 0.15);
+  EXPECT_EQ(banded.preprocessing().height_band, 0.15);
+  expectError(kTiny + "[INFERENCE]\nheight_band=-0.1\n", "height_band");
+  expectError(kTiny + "[INFERENCE]\nheight_band=nan\n", "height_band");
   EXPECT_EQ(c.preprocessing().yaw_alignment, pcl_hfl::YawAlignment::None);
   EXPECT_EQ(ModelConfig::fromString(kTiny + "[INFERENCE]\nnormalize_points=True\nyaw_alignment=Centroid\n")
                 .preprocessing().yaw_alignment,

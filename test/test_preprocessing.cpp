@@ -74,6 +74,35 @@ TEST(Preprocessing, CropRadiusKeepsPointsNearTheSensorBeforeNormalizing) {
   EXPECT_THROW(pcl_hfl::preparePoints(p, opts), pcl_hfl::InvalidInputError);
 }
 
+// The band sits on the 1st percentile of z (numpy's linear interpolation), so one stray point below the ground does
+// not move it; preparePoints applies it after the crop and counts what it drops as cropped.
+TEST(Preprocessing, HeightBandKeepsTheLowestLayerAboveThe1stPercentile) {
+  PointMatrix p(201, 3);
+  for (int i = 0; i < 200; ++i) p.row(i) << float(i % 10), float(i / 10), 0.25f * float(i);  // z 0, 0.25, ..., 49.75
+  p.row(200) << 0.0f, 0.0f, -50.0f;  // a stray point far below
+  // Sorted z: -50, 0, 0.25, ...; the 1st percentile sits at position 0.01 * 200 = 2, i.e. z = 0.25.
+  PointMatrix banded = p;
+  pcl_hfl::cropHeightBand(banded, 1.0);
+  ASSERT_EQ(banded.rows(), 7);  // z = 0 .. 1.25 (<= 0.25 + 1) and the stray point
+  EXPECT_FLOAT_EQ(banded(0, 2), 0.0f);  // in order
+  EXPECT_FLOAT_EQ(banded(5, 2), 1.25f);
+  EXPECT_FLOAT_EQ(banded(6, 2), -50.0f);
+  // Interpolated: 51 points z = 50..0 -> position 0.5 -> z = 0.5.
+  PointMatrix half(51, 3);
+  for (int i = 0; i < 51; ++i) half.row(i) << 0.0f, 0.0f, float(50 - i);
+  pcl_hfl::cropHeightBand(half, 2.0);
+  EXPECT_EQ(half.rows(), 3);  // z <= 0.5 + 2: 0, 1, 2
+  PointMatrix all = p;
+  pcl_hfl::cropHeightBand(all, 0.0);  // 0 keeps everything
+  EXPECT_EQ(all.rows(), 201);
+  pcl_hfl::PreprocessingOptions opts;
+  opts.height_band = 1.0;
+  pcl_hfl::PreprocessingStats stats;
+  const PointMatrix kept = pcl_hfl::preparePoints(p, opts, &stats);
+  EXPECT_EQ(kept.rows(), 7);
+  EXPECT_EQ(stats.num_cropped, 194u);
+}
+
 // An asymmetric cloud: an L of walls beside the sensor with more points on one arm, so that both alignments define
 // a heading.
 PointMatrix lShapedScene() {

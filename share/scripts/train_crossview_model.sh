@@ -44,7 +44,11 @@ Options:
   --val-radius M      radius of each world's validation disc (default 40; a 60 m disc finds no room in most
                       350 m worlds)
   --aerial-near M     aerial training clouds within M m of a ground training cloud only (default 30; 0: all)
-  --train-config FILE the structure to train, from scratch (default share/training/compact.cfg)
+  --train-config FILE the structure to train and its preprocessing (default share/training/compact.cfg;
+                      share/training/crossview.cfg: the same network on each cloud's lowest 0.15 units)
+  --init-weights FILE start the training from these weights (a .ckpt or .pth of --train-config's network)
+                      instead of from scratch; ignored once RUN/latest.ckpt exists
+  --warmup-epochs N   learning-rate warm-up epochs (default 5; 0 for a fine-tuning)
   --epochs N          training epochs (default 300; raise it and re-run train to go on)
   --milestones LIST   epochs (after the warm-up) after which the learning rate falls x0.1 (default 250)
   --batch-size N      clouds per step (default 32, sub-batches of 16)
@@ -77,6 +81,8 @@ AERIAL_NEAR=30
 TRAIN_CONFIG="$HERE/share/training/compact.cfg"
 EPOCHS=300
 MILESTONES=250
+WARMUP=5
+INIT_WEIGHTS=
 BATCH=32
 VAL_EVERY=5
 CHECKPOINT=
@@ -96,6 +102,8 @@ while [ $# -gt 0 ]; do
     --val-radius) VAL_RADIUS=${2:?}; shift 2 ;;
     --aerial-near) AERIAL_NEAR=${2:?}; shift 2 ;;
     --train-config) TRAIN_CONFIG=${2:?}; shift 2 ;;
+    --init-weights) INIT_WEIGHTS=${2:?}; shift 2 ;;
+    --warmup-epochs) WARMUP=${2:?}; shift 2 ;;
     --epochs) EPOCHS=${2:?}; shift 2 ;;
     --milestones) MILESTONES=${2:?}; shift 2 ;;
     --batch-size) BATCH=${2:?}; shift 2 ;;
@@ -134,7 +142,7 @@ wname() { echo "${1%%:*}_${1#*:}"; }
 # loss ranks it above the same-view clouds of other places. Validation: each world's validation disc, ground
 # queries against the aerial clouds and aerial against ground (--val-skip-same-run), true positive within 30 m (the
 # benchmark's evaluation threshold), each query turned by a fixed random yaw (the views' headings are unrelated).
-TRAIN_OPTS=(--batch-size "$BATCH" --batch-split-size 16 --lr 1e-3 --warmup-epochs 5 --milestones "$MILESTONES"
+TRAIN_OPTS=(--batch-size "$BATCH" --batch-split-size 16 --lr 1e-3 --warmup-epochs "$WARMUP" --milestones "$MILESTONES"
             --pos-dist 15 --neg-dist 60 --skip-same-run --eval-dist 30 --val-skip-same-run --val-rotate-queries
             --val-every "$VAL_EVERY" --save-every "$VAL_EVERY" --seed 42)
 
@@ -180,7 +188,11 @@ do_train() {
   [ -f "$X/train.csv" ] || { echo "train_crossview_model.sh: $X/train.csv missing (run data first)" >&2; return 1; }
   mkdir -p "$RUN" || return 1
   local resume=()
-  [ -f "$RUN/latest.ckpt" ] && resume=(--resume "$RUN/latest.ckpt")
+  if [ -f "$RUN/latest.ckpt" ]; then
+    resume=(--resume "$RUN/latest.ckpt")
+  elif [ -n "$INIT_WEIGHTS" ]; then
+    resume=(--weights "$INIT_WEIGHTS")
+  fi
   local preload=() lib
   if [ "$JEMALLOC" = 1 ]; then
     for lib in /usr/lib/x86_64-linux-gnu/libjemalloc.so.2 /usr/lib/libjemalloc.so.2 /usr/lib64/libjemalloc.so.2; do

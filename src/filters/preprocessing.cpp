@@ -1,8 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include <pcl_hfl/filters/preprocessing.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include <pcl_hfl/exceptions.h>
 
@@ -137,6 +139,22 @@ void cropHorizontal(PointMatrix& points, double radius) {
   points.conservativeResize(kept, 3);
 }
 
+void cropHeightBand(PointMatrix& points, double band) {
+  if (band <= 0.0 || points.rows() == 0) return;
+  std::vector<float> z(static_cast<std::size_t>(points.rows()));
+  for (Eigen::Index i = 0; i < points.rows(); ++i) z[static_cast<std::size_t>(i)] = points(i, 2);
+  const double pos = 0.01 * static_cast<double>(z.size() - 1);
+  const auto lo = static_cast<std::size_t>(pos);
+  std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(lo), z.end());
+  const double z_lo = z[lo];
+  const double z_hi = lo + 1 < z.size() ? *std::min_element(z.begin() + static_cast<std::ptrdiff_t>(lo) + 1, z.end()) : z_lo;
+  const double top = z_lo + (pos - static_cast<double>(lo)) * (z_hi - z_lo) + band;
+  Eigen::Index kept = 0;
+  for (Eigen::Index i = 0; i < points.rows(); ++i)
+    if (double(points(i, 2)) <= top) points.row(kept++) = points.row(i);
+  points.conservativeResize(kept, 3);
+}
+
 PointMatrix preparePoints(const PointMatrixView& raw, const PreprocessingOptions& options, PreprocessingStats* stats) {
   if (raw.rows() == 0) throw InvalidInputError("empty cloud");
   if (!raw.allFinite()) throw InvalidInputError("cloud contains NaN or Inf coordinates");
@@ -144,6 +162,7 @@ PointMatrix preparePoints(const PointMatrixView& raw, const PreprocessingOptions
   cropHorizontal(points, options.crop_radius);
   if (points.rows() == 0)
     throw InvalidInputError("no point lies within the crop radius of " + std::to_string(options.crop_radius) + " m");
+  cropHeightBand(points, options.height_band);  // keeps at least the lowest point
   const Eigen::Index num_cropped = raw.rows() - points.rows();
   const float yaw = alignYaw(points, options.yaw_alignment);
   NormalizationTransform transform;

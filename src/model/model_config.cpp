@@ -116,6 +116,7 @@ const std::map<std::string, Setter>& inferenceKeys() {
       {"val_batch_size", [](ModelConfig& c, const Field& f) { c.val_batch_size = f.toInt(); }},
       {"crop_radius", [](ModelConfig& c, const Field& f) { c.crop_radius = f.toDouble(); }},
       {"yaw_alignment", [](ModelConfig& c, const Field& f) { c.yaw_alignment = lower(f.value); }},
+      {"height_band", [](ModelConfig& c, const Field& f) { c.height_band = f.toDouble(); }},
       // The weights a shipped model comes with, relative to the config's folder (the default model).
       {"weights", [](ModelConfig& c, const Field& f) { c.weights_path = f.value; }},
   };
@@ -223,6 +224,7 @@ PreprocessingOptions ModelConfig::preprocessing() const {
   p.normalize = normalize_points;
   p.coordinates = parseCoordinateSystem(coordinates);
   p.crop_radius = crop_radius;
+  p.height_band = height_band;
   p.yaw_alignment = parseYawAlignment(yaw_alignment);
   return p;
 }
@@ -278,6 +280,7 @@ void ModelConfig::validate() const {
     bad("octree_depth", "too shallow: the coarsest pyramid level would be above depth 2");
   if (val_batch_size < 1) bad("val_batch_size", "must be >= 1");
   if (!(crop_radius >= 0.0) || !std::isfinite(crop_radius)) bad("crop_radius", "must be a finite number >= 0");
+  if (!(height_band >= 0.0) || !std::isfinite(height_band)) bad("height_band", "must be a finite number >= 0");
   try {
     (void)parseYawAlignment(yaw_alignment);  // the one list of names
   } catch (const InvalidInputError&) {

@@ -66,6 +66,11 @@ io::ModelIdentity identityOf(const ModelSource& source, const ModelConfig& confi
     radius << config.crop_radius;
     id.preprocessing += ";crop=" + radius.str();
   }
+  if (config.height_band > 0.0) {
+    std::ostringstream band;
+    band << config.height_band;
+    id.preprocessing += ";band=" + band.str();
+  }
   if (config.yaw_alignment != "none") id.preprocessing += ";yaw=" + config.yaw_alignment;
   id.precision = toString(source.precision);
   return id;

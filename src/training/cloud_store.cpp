@@ -33,6 +33,7 @@ PointMatrix CloudStore::load(std::size_t i) const {
   cropHorizontal(c, sensor_frame_.crop_radius);
   if (c.rows() == 0)
     throw InvalidInputError("cloud '" + entries_[i].file + "' has no finite point (within the crop radius)");
+  cropHeightBand(c, sensor_frame_.height_band);
   alignYaw(c, sensor_frame_.yaw_alignment);
   return c;
 }

@@ -130,14 +130,18 @@ struct Trainer::Impl {
   }
 
 
-  /** Descriptors of \p n raw clouds, `cloud(i)` giving the i-th, prepared and embedded one validation batch at a
+  /** Descriptors of \p n clouds, `cloud(i)` giving the i-th, prepared and embedded one validation batch at a
    *  time (so a split never sits in memory prepared). On the CPU they come from the inference library's network
-   *  (what pcl_hfl_describe runs) over the current weights; elsewhere from the LibTorch network in eval mode. */
-  std::vector<float> describe(std::size_t n, const std::function<const PointMatrix&(std::size_t)>& cloud) {
+   *  (what pcl_hfl_describe runs) over the current weights; elsewhere from the LibTorch network in eval mode.
+   *  \param from_store the clouds are the store's (cropped, height-banded and aligned at load) rather than raw. */
+  std::vector<float> describe(std::size_t n, const std::function<const PointMatrix&(std::size_t)>& cloud,
+                              bool from_store) {
     const std::size_t batch = static_cast<std::size_t>(std::max(1, opt.val_batch_size));
-    // The whole inference preprocessing: the store's clouds are cropped and aligned already, but rotated validation
-    // queries and Trainer::describe's raw clouds need the alignment (as inference would give them).
-    const PreprocessingOptions preprocessing = opt.model.preprocessing();
+    // The whole inference preprocessing: the crop and the alignment give the store's clouds back unchanged, and
+    // rotated validation queries and Trainer::describe's raw clouds need the alignment (as inference would give
+    // them). The height band is the one step that would move again (its percentile rises once the top is gone).
+    PreprocessingOptions preprocessing = opt.model.preprocessing();
+    if (from_store) preprocessing.height_band = 0.0;
     auto chunk = [&](std::size_t first) {
       std::vector<PointMatrix> clouds;
       for (std::size_t i = first; i < std::min(n, first + batch); ++i)
@@ -172,7 +176,8 @@ struct Trainer::Impl {
     if (!val_clouds || val_clouds->size() == 0) throw InvalidInputError("the manifest has no 'val' split to validate on");
     const std::size_t n = val_clouds->size();
     PointMatrix scratch;
-    const auto db = describe(n, [&](std::size_t i) -> const PointMatrix& { return val_clouds->get(i, scratch); });
+    const auto db =
+        describe(n, [&](std::size_t i) -> const PointMatrix& { return val_clouds->get(i, scratch); }, true);
     std::vector<float> q = db;
     if (opt.val_rotate_queries) {
       // The same yaws at every validation, so epochs are comparable.
@@ -182,7 +187,7 @@ struct Trainer::Impl {
         rotated = val_clouds->get(i, scratch);
         rotateAboutZ(rotated, yaws[i]);
         return rotated;
-      });
+      }, true);
     }
     ValidationRankingOptions ro;
     ro.eval_distance = opt.eval_distance;
@@ -321,6 +326,7 @@ struct Trainer::Impl {
     extra.push_back({"best_avg_AR_1", best_ar1});
     extra.push_back({"pcl_hfl_crop_radius", opt.model.crop_radius});
     extra.push_back({"pcl_hfl_yaw_alignment", opt.model.yaw_alignment});
+    if (opt.model.height_band > 0.0) extra.push_back({"pcl_hfl_height_band", opt.model.height_band});
     auto rng = PickleValue::dict();
     rng.toDict().set("sampler", sampler->getState());
     rng.toDict().set("augmentation", augmenter->getState());
@@ -470,7 +476,7 @@ EpochRecord Trainer::trainEpoch() { return impl_->trainEpoch(); }
 ValidationResult Trainer::validate() { return impl_->validate(); }
 int Trainer::getEpoch() const { return impl_->epoch; }
 std::vector<float> Trainer::describe(const std::vector<PointMatrix>& raw) {
-  return impl_->describe(raw.size(), [&](std::size_t i) -> const PointMatrix& { return raw[i]; });
+  return impl_->describe(raw.size(), [&](std::size_t i) -> const PointMatrix& { return raw[i]; }, false);
 }
 std::size_t Trainer::numClouds() const { return impl_->train_clouds->size() + impl_->val_clouds->size(); }
 std::size_t Trainer::numCachedClouds() const {

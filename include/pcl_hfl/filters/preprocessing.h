@@ -40,6 +40,10 @@ struct PreprocessingOptions {
    *  Not in the official pipeline: for models trained with pcl_hfl_train --crop-radius (360-degree scans whose
    *  far points would otherwise dominate the normalization). */
   double crop_radius = 0.0;
+  /** Keep points at most this far above the cloud's 1st-percentile height (cropHeightBand), after the crop, in the
+   *  cloud's own units; 0 keeps all. Not in the official pipeline: for cross-view models, whose ground and aerial
+   *  clouds share only their lowest layer (trunks and understorey below the canopy the aerial view sees). */
+  double height_band = 0.0;
   /** Applied after the crop, before normalization. */
   YawAlignment yaw_alignment = YawAlignment::None;
 };
@@ -74,6 +78,11 @@ float alignYaw(PointMatrix& points, YawAlignment mode);
 /** In place: keep the rows with x^2 + y^2 <= radius^2, in order (radius <= 0 keeps all). */
 void cropHorizontal(PointMatrix& points, double radius);
 
+/** In place: keep the rows with z <= (the 1st percentile of z, numpy's linear interpolation) + \p band, in order
+ *  (band <= 0 keeps all). The percentile, not the minimum, so that a few stray points below the ground do not move
+ *  the band. */
+void cropHeightBand(PointMatrix& points, double band);
+
 /** Keep the rows with every |coordinate| <= 1 (and, when `cylindrical_mask`, x^2+y^2 <= 1), in order. */
 PointMatrix maskUnitBox(const PointMatrix& points, bool cylindrical_mask);
 
@@ -85,7 +94,7 @@ void cylindricalToCartesian(const float in[3], float out[3]);
 struct PreprocessingStats {
   NormalizationTransform transform;
   std::size_t num_input = 0;
-  std::size_t num_cropped = 0;     ///< dropped by crop_radius
+  std::size_t num_cropped = 0;     ///< dropped by crop_radius and height_band
   std::size_t num_masked_out = 0;  ///< dropped by the |p| <= 1 (and cylinder) mask
   /** Fraction of the cropped cloud that survived the mask: well below 1 means the cloud is not in the frame the
    *  model expects (e.g. metres without normalization). */

@@ -58,6 +58,7 @@ struct ModelConfig {
   int val_batch_size = 128;
   double crop_radius = 0.0;  ///< pcl_hfl extension: PreprocessingOptions::crop_radius (0 = the official pipeline)
   std::string yaw_alignment = "none";  ///< pcl_hfl extension: PreprocessingOptions::yaw_alignment
+  double height_band = 0.0;  ///< pcl_hfl extension: PreprocessingOptions::height_band (0 = the official pipeline)
   /** False for a [MODEL]-only file whose model name matches no preset (an official *_cfg.txt of another name):
    *  its octree depth and normalization are unknown until set, and preprocessing() refuses. */
   bool inference_known = true;
@@ -86,7 +87,7 @@ struct ModelConfig {
   int getPyramidDepth(int j) const { return getStageDepth() - 1 - j; }
   bool useAdape() const { return !adape_mode.empty(); }
   /** The inference preprocessing this config asks for (normalize_points, coordinates, crop_radius,
-   *  yaw_alignment): the one
+   *  height_band, yaw_alignment): the one
    *  derivation DescriptorPipeline, loadModel and the trainer use. */
   PreprocessingOptions preprocessing() const;
   bool cylindrical() const { return coordinates == "cylindrical"; }
