@@ -266,6 +266,18 @@ TEST(TrainingCloudStore, CropsAndAlignsAtLoadAsInferenceDoes) {
   EXPECT_GT(loaded.col(0).mean(), 0.0f);
   // Inference's preparePoints on the file and on the loaded cloud (whose crop and alignment are then no-ops) agree.
   EXPECT_LT((preparePoints(loaded, sensor_frame) - preparePoints(pts, sensor_frame)).cwiseAbs().maxCoeff(), 1e-5f);
+
+  // With a height band the store keeps the lowest layer, as preparePoints does; the band is not applied twice (the
+  // trainer describes store clouds with it off: a second band would sit on a higher percentile).
+  sensor_frame.height_band = 0.03;  // z above 0.03 + the 1st percentile (0.0) goes
+  std::size_t budget2 = 1 << 20;
+  const CloudStore banded({e}, sensor_frame, budget2);
+  const PointMatrix& low = banded.get(0, scratch);
+  EXPECT_EQ(low.rows(), 89);  // of the 199 within 30 m, those with z in {0, 0.01, 0.02, 0.03}
+  EXPECT_LE(low.col(2).maxCoeff(), 0.03f + 1e-6f);
+  PreprocessingOptions no_band = sensor_frame;
+  no_band.height_band = 0.0;
+  EXPECT_LT((preparePoints(low, no_band) - preparePoints(pts, sensor_frame)).cwiseAbs().maxCoeff(), 1e-5f);
 }
 
 TEST(TrainingAugmentation, RotationFollowsTheOfficialConvention) {
