@@ -43,10 +43,9 @@ if(PCL_HFL_PYTHON_BUNDLE)
   # other), the models in pcl_hfl/share/pcl_hfl/models, where the core library looks beside itself (data_files.h).
   set_target_properties(pcl_hfl_python PROPERTIES INSTALL_RPATH "$ORIGIN/lib")
   install(TARGETS pcl_hfl_core pcl_hfl_inference LIBRARY DESTINATION ${dest}/lib NAMELINK_SKIP COMPONENT python)
-  install(FILES ${PROJECT_SOURCE_DIR}/models/default.cfg ${PROJECT_SOURCE_DIR}/models/default.pth
-          DESTINATION ${dest}/share/pcl_hfl/models COMPONENT python)
-  file(GLOB preset_configs ${PROJECT_SOURCE_DIR}/models/*.cfg)
-  install(FILES ${preset_configs} DESTINATION ${dest}/share/pcl_hfl/models COMPONENT python)
+  # Every preset and the weights the shipped ones come with (default, crossview).
+  file(GLOB preset_files ${PROJECT_SOURCE_DIR}/models/*.cfg ${PROJECT_SOURCE_DIR}/models/*.pth)
+  install(FILES ${preset_files} DESTINATION ${dest}/share/pcl_hfl/models COMPONENT python)
 else()
   file(RELATIVE_PATH to_libdir ${CMAKE_INSTALL_PREFIX}/${dest} ${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR})
   set_target_properties(pcl_hfl_python PROPERTIES INSTALL_RPATH "$ORIGIN/${to_libdir}")

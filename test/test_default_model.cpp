@@ -1,9 +1,11 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// The shipped default model (models/default.cfg + default.pth) through the tools, as a user without model flags
+// The shipped models through the tools. The default model (models/default.cfg + default.pth), as a user without model flags
 // gets it: its preprocessing recorded, turned clouds described alike, and on the real HKU loop (../shared/data) the
 // bar the model card promises: above Scan Context (AR@1 0.60, AR@5 0.88) and above random weights, as recorded and
 // with turned queries.
+#include <cmath>
 #include <cstdlib>
+#include <random>
 #include <map>
 #include <sstream>
 #include <string>
@@ -141,6 +143,53 @@ TEST(DefaultModel, DemoRunsTheWholeJob) {
     return ar1;
   };
   EXPECT_GT(scoredPair("recall.csv"), scoredPair("recall_random_weights.csv") + 20.0) << out;
+}
+
+// The shipped cross-view model (models/crossview.cfg + crossview.pth) as `--preset crossview`: its weights load (not
+// the random network's descriptors) and its height band cuts everything above each cloud's lowest 0.15 units, so a
+// canopy over the same trunks leaves the descriptor as it was.
+TEST(CrossviewModel, IsShippedAndDescribesOnlyTheLowestLayer) {
+  ASSERT_TRUE(pcl_hfl_test::pathExists(kSource + "/models/crossview.pth")) << "the cross-view model is not in models/";
+  if (!pcl_hfl_test::pathExists(kBin + "/pcl_hfl_describe")) GTEST_SKIP() << "pcl_hfl_describe is not built";
+  pcl_hfl_test::TempDir tmp;
+  // The benchmark's normalized units: trunks of 0.05-0.1 across between z = -0.3 and -0.2, a canopy at 0.2-0.4.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f), unit(0.0f, 1.0f);
+  pcl_hfl::PointMatrix trunks(3000, 3), canopy(2000, 3);
+  for (int i = 0; i < 3000; ++i) {
+    const int t = i % 40;
+    const float cx = -0.8f + 0.04f * float(t), cy = 0.7f * std::sin(1.7f * float(t)), r = 0.025f + 0.025f * unit(rng);
+    const float a = 6.2832f * unit(rng);
+    trunks.row(i) << cx + r * std::cos(a), cy + r * std::sin(a), -0.3f + 0.1f * unit(rng);
+  }
+  for (int i = 0; i < 2000; ++i) canopy.row(i) << 0.9f * u(rng), 0.9f * u(rng), 0.2f + 0.2f * unit(rng);
+  pcl_hfl::PointMatrix both(5000, 3);
+  both << trunks, canopy;
+  const std::string low = tmp / "trunks.pcd", full = tmp / "trunks_canopy.pcd";
+  pcl::io::savePCDFileBinary(low, pcl_hfl_test::toPclCloud(trunks));
+  pcl::io::savePCDFileBinary(full, pcl_hfl_test::toPclCloud(both));
+  auto describe = [&](const std::string& args, const std::string& cloud, const std::string& out) {
+    int rc = -1;
+    const std::string log = pcl_hfl_test::runCommand(
+        defaultModelRun(kBin + "/pcl_hfl_describe -q --threads 1 " + args + " " + quote(cloud) + " " + quote(out) + " 2>&1"), &rc);
+    EXPECT_EQ(rc, 0) << log;
+    return pcl_hfl::io::readDescriptorFile(out);
+  };
+  const auto a = describe("--preset crossview", low, tmp / "a.desc");
+  const auto b = describe("--preset crossview", full, tmp / "b.desc");
+  const auto r = describe("--preset crossview --random-weights --seed 0", low, tmp / "r.desc");
+  EXPECT_EQ(a.model.preset, "crossview");
+  EXPECT_NE(a.model.preprocessing.find(";band=0.15"), std::string::npos) << a.model.preprocessing;
+  ASSERT_EQ(a.size(), 1u);
+  ASSERT_EQ(b.size(), 1u);
+  ASSERT_EQ(r.size(), 1u);
+  double same = 0, random = 0;
+  for (std::size_t k = 0; k < a.descriptor_size; ++k) {
+    same = std::max(same, std::abs(double(a.row(0)[k]) - b.row(0)[k]));
+    random += double(a.row(0)[k]) * r.row(0)[k];
+  }
+  EXPECT_LT(same, 1e-6);   // the canopy was cut
+  EXPECT_LT(random, 0.99);  // the shipped weights, not the random network
 }
 
 }  // namespace
