@@ -173,11 +173,12 @@ ModelConfig ModelConfig::fromString(const std::string& text, const std::string& 
       ~Guard() { searching = was; }
     } guard;
     for (const auto& name : guard.was ? std::vector<std::string>() : pcl_hfl::presetNames()) {
-      if (name == kDefaultPreset) continue;  // ours, trained on simulated data: it names no official dataset
       const std::string path = findModelFile(name + ".cfg");
       if (path == origin) continue;
       const ModelConfig preset = fromFile(path);
-      if (lower(preset.model) != lower(cfg.model)) continue;
+      // Presets that come with weights are ours (the default and cross-view models, trained on simulated data):
+      // they name no official dataset.
+      if (!preset.weights_path.empty() || lower(preset.model) != lower(cfg.model)) continue;
       cfg.octree_depth = preset.octree_depth;
       cfg.normalize_points = preset.normalize_points;
       cfg.val_batch_size = preset.val_batch_size;
