@@ -272,7 +272,7 @@ void attentionWindowBackward(const float* __restrict qkv, const float* __restric
                              std::int64_t T, std::int64_t C, std::int64_t H, float scale, float* __restrict dqkv,
                              float* __restrict ds, std::vector<float>& scratch) {
   const std::int64_t d = C / H;
-  scratch.assign(static_cast<std::size_t>(7 * d * T + 2 * T * T), 0.0f);
+  scratch.resize(static_cast<std::size_t>(7 * d * T + 2 * T * T));  // every part is written before it is read
   float *qt = scratch.data(), *kt = qt + d * T, *vt = kt + d * T, *gt = vt + d * T;
   float *dqt = gt + d * T, *dkt = dqt + d * T, *dvt = dkt + d * T, *dp = dvt + d * T, *dst = dp + T * T;
   for (std::int64_t h = 0; h < H; ++h) {

@@ -202,9 +202,8 @@ void OctreeAttentionImpl::attend(const TensorWindowLayout& wl,
   // (chunk_bytes / 512, at most 2048): 512-row calls cost ~10% of the forward here. Tiny chunk_bytes (tests) make
   // both levels one dilation block. Without autograd the fused kernel keeps no logits: only the GEMM chunks remain.
   // With autograd on the CPU the fused kernel keeps the probabilities for its own backward (octreeWindowAttention).
-  const bool cpu = rpe->rpe_table.device().is_cpu() && rpe->rpe_table.scalar_type() == at::kFloat;
-  const bool trainable = at::GradMode::is_enabled() && cpu;
-  const bool fused = cpu;
+  const bool fused = rpe->rpe_table.device().is_cpu() && rpe->rpe_table.scalar_type() == at::kFloat;
+  const bool trainable = fused && at::GradMode::is_enabled();
   const std::int64_t bytes = chunkBytes();
   const std::int64_t fit = std::max<std::int64_t>(1, bytes / (heads * T * T * 4));
   const std::int64_t inner = std::max<std::int64_t>(1, fit / dil) * dil;
