@@ -44,6 +44,8 @@ Options:
   --urban-min-points N  the point floor of the towns' submaps (default 1500): a 30 m street submap keeps only
                       2,000-4,000 non-ground 0.8 m voxels (facades, cars, trees), so the forests' 4096 would drop
                       every ground submap of a town
+  --forest-ground-rate HZ  ground submaps per second of the forests' walks (default 0.5: CS-Wild-Places' one
+                      2 s window every 2 s; 1: overlapping windows every 1.3 m, twice the training clouds)
   --train-aerial-spacing M  aerial training clouds of train.csv on this grid only (a multiple of 10; default 10:
                       all; the per-world pickles and the validation clouds always keep all)
   --simulate-only     stop after the worlds (the dataset tool is not needed then)
@@ -70,6 +72,7 @@ THREADS=0
 VAL_RADIUS=60
 URBAN_MIN_POINTS=1500
 TRAIN_AERIAL_SPACING=10
+FOREST_GROUND_RATE=0.5
 SIMULATE_ONLY=0
 DRY=0
 BIN=${PCL_HFL_BIN:-}
@@ -83,6 +86,7 @@ while [ $# -gt 0 ]; do
     --val-radius) VAL_RADIUS=${2:?--val-radius needs a value}; shift 2 ;;
     --urban-min-points) URBAN_MIN_POINTS=${2:?--urban-min-points needs a value}; shift 2 ;;
     --train-aerial-spacing) TRAIN_AERIAL_SPACING=${2:?--train-aerial-spacing needs a value}; shift 2 ;;
+    --forest-ground-rate) FOREST_GROUND_RATE=${2:?--forest-ground-rate needs a value}; shift 2 ;;
     --simulate-only) SIMULATE_ONLY=1; shift ;;
     --dry-run) DRY=1; shift ;;
     --bin) BIN=${2:?--bin needs a value}; shift 2 ;;
@@ -95,6 +99,8 @@ done
 case "$SCALE" in tiny|standard) ;; *) echo "make_sim_benchmark.sh: --scale is tiny or standard" >&2; exit 2 ;; esac
 case "$TRAIN_AERIAL_SPACING" in ''|*[!0-9]*|*[1-9]) echo "make_sim_benchmark.sh: --train-aerial-spacing is a multiple of 10" >&2; exit 2 ;; esac
 case "$VAL_RADIUS" in ''|*[!0-9.]*) echo "make_sim_benchmark.sh: --val-radius is a number of metres" >&2; exit 2 ;; esac
+case "$FOREST_GROUND_RATE" in ''|*[!0-9.]*|*.*.*|.) bad_rate=1 ;; *) awk -v r="$FOREST_GROUND_RATE" 'BEGIN { exit !(r + 0 > 0) }' || bad_rate=1 ;; esac
+[ -z "${bad_rate:-}" ] || { echo "make_sim_benchmark.sh: --forest-ground-rate is a positive number of Hz" >&2; exit 2; }
 OUT=$(realpath -m "$OUT")
 
 tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1"; fi; }
@@ -189,9 +195,9 @@ for w in "${world_list[@]}"; do
   kind=${w%%:*}; seed=${w#*:}
   name="${kind}_$seed"
   dir="$OUT/worlds/$name"
-  # Forests: CS-Wild-Places' 2 s of scans every 2 s (a walker's 2.6 m). Towns are driven at 8 m/s: a submap every
-  # 5 m from 1 s of scans, and a lower point floor (--urban-min-points).
-  floor=4096 sampling=(--rate 0.5 --window 2)
+  # Forests: CS-Wild-Places' 2 s of scans every 2 s (a walker's 2.6 m; --forest-ground-rate). Towns are driven at
+  # 8 m/s: a submap every 5 m from 1 s of scans, and a lower point floor (--urban-min-points).
+  floor=4096 sampling=(--rate "$FOREST_GROUND_RATE" --window 2)
   [ "$kind" = urban ] && floor=$URBAN_MIN_POINTS sampling=(--every-metres 5 --window 1)
   ground_manifests=(); ground_runs=()
   if [ "$DRY" = 1 ]; then runs=(run_a run_b); else

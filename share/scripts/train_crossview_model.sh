@@ -27,6 +27,10 @@ Commands (in order; `all` runs them all):
             untrained, seed 0) and score them with pcl_hfl_eval on the benchmark's official pickles: ground to aerial
             (every aerial submap of the world as the database, the ground submaps in its test regions as queries,
             30 m) and ground to ground; AR@1 / AR@1% / MRR into RUN/eval/<model>/
+  validate  the validation clouds of DATA/crossview/train.csv (each training world's validation disc, never
+            trained on) with the model as evaluate picks it, every cloud turned by a seeded yaw (--yaw-seed 7: the
+            views' headings are unrelated), scored with pcl_hfl_eval --metadata, 30 m, ground against aerial and
+            aerial against ground: RUN/validate/<model>/val.txt. Compare runs on one DATA (one set of clouds)
   all       data train export evaluate
 
 Options:
@@ -41,6 +45,8 @@ Options:
                       --frame-stride 2 --aerial-stride 8 --scanners vlp16:handheld,vlp32c:backpack": 350 m forests,
                       three 600 m walks with upright lidars at 5 Hz (10 scans per 2 s submap; at the presets' 1 Hz
                       half the ground submaps miss the 4096-point floor), the standard aerial density)
+  --ground-rate HZ    ground submaps per second of walk (default 0.5, the benchmark's; make_sim_benchmark.sh
+                      --forest-ground-rate): 1 doubles the ground training clouds with overlapping windows
   --val-radius M      radius of each world's validation disc (default 40; a 60 m disc finds no room in most
                       350 m worlds)
   --aerial-near M     aerial training clouds within M m of a ground training cloud only (default 30; 0: all)
@@ -77,6 +83,7 @@ EVAL_WORLDS=forest:5,forest:6
 SCALE=tiny
 SIM_ARGS="--size 350 --runs 3 --route-length 600 --frame-stride 2 --aerial-stride 8 --scanners vlp16:handheld,vlp32c:backpack"
 VAL_RADIUS=40
+GROUND_RATE=0.5
 AERIAL_NEAR=30
 TRAIN_CONFIG="$HERE/share/training/compact.cfg"
 EPOCHS=300
@@ -96,6 +103,7 @@ while [ $# -gt 0 ]; do
     --data) DATA=${2:?--data needs a folder}; shift 2 ;;
     --run) RUN=${2:?--run needs a folder}; shift 2 ;;
     --train-worlds) TRAIN_WORLDS=${2:?}; shift 2 ;;
+    --ground-rate) GROUND_RATE=${2:?}; shift 2 ;;
     --eval-worlds) EVAL_WORLDS=${2?}; shift 2 ;;
     --scale) SCALE=${2:?}; shift 2 ;;
     --simulate-args) SIM_ARGS=${2?}; shift 2 ;;
@@ -114,7 +122,7 @@ while [ $# -gt 0 ]; do
     --no-jemalloc) JEMALLOC=0; shift ;;
     --bin) BIN=${2:?}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
-    data|train|export|evaluate) COMMANDS+=("$1"); shift ;;
+    data|train|export|evaluate|validate) COMMANDS+=("$1"); shift ;;
     all) COMMANDS+=(data train export evaluate); shift ;;
     *) echo "train_crossview_model.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
@@ -148,7 +156,7 @@ TRAIN_OPTS=(--batch-size "$BATCH" --batch-split-size 16 --lr 1e-3 --warmup-epoch
 
 do_data() {
   local args=(--scale "$SCALE" --worlds "$TRAIN_WORLDS${EVAL_WORLDS:+,$EVAL_WORLDS}" --threads "$THREADS"
-              --val-radius "$VAL_RADIUS")
+              --val-radius "$VAL_RADIUS" --forest-ground-rate "$GROUND_RATE")
   [ -n "$BIN" ] && args+=(--bin "$BIN")
   [ -n "$SIM_ARGS" ] && args+=(--simulate-args "$SIM_ARGS")
   "$HERE/share/scripts/make_sim_benchmark.sh" "${args[@]}" "$DATA" || return 1
@@ -227,8 +235,8 @@ do_export() {
   echo "train_crossview_model.sh: wrote $M/crossview.pth and crossview.cfg" >&2
 }
 
-do_evaluate() {
-  local model tag
+# The model of evaluate and validate: model=(tool options), tag=its results' folder name.
+pick_model() {
   if [ "$RANDOM_WEIGHTS" = 1 ]; then
     model=(--model-config "$TRAIN_CONFIG" --random-weights --seed 0) tag=random
   elif [ -n "$CHECKPOINT" ]; then
@@ -238,6 +246,11 @@ do_evaluate() {
     [ -f "$RUN/model/crossview.cfg" ] || { echo "train_crossview_model.sh: no $RUN/model/crossview.cfg (run export)" >&2; return 1; }
     model=(--model-config "$RUN/model/crossview.cfg") tag=model
   fi
+}
+
+do_evaluate() {
+  local model tag
+  pick_model || return 1
   local E="$RUN/eval/$tag" w name split
   mkdir -p "$E" || return 1
   for w in "${eval_list[@]}"; do
@@ -258,6 +271,25 @@ do_evaluate() {
         --csv "$E/$split.csv" | tee "$E/$split.txt" || return 1
     done
   done
+}
+
+do_validate() {
+  [ -f "$X/train.csv" ] || { echo "train_crossview_model.sh: $X/train.csv missing (run data first)" >&2; return 1; }
+  local model tag
+  pick_model || return 1
+  local V="$RUN/validate/$tag"
+  mkdir -p "$V" || return 1
+  awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; print "name,x,y,z,run,time"; next }
+    $col["split"] == "val" { print $col["file"] "," $col["x"] "," $col["y"] "," $col["z"] "," $col["run"] "," $col["time"] }' \
+    "$X/train.csv" >"$V/val_meta.csv" || return 1
+  tail -n +2 "$V/val_meta.csv" | cut -d, -f1 >"$V/val.list"
+  [ -s "$V/val.list" ] || { echo "train_crossview_model.sh: $X/train.csv has no val clouds" >&2; return 1; }
+  rm -f "$V/val.desc"  # --yaw-seed draws by input order: never a partial resume
+  "$(tool pcl_hfl_describe)" "${model[@]}" --threads "$THREADS" --yaw-seed 7 --list "$V/val.list" --combine -q \
+    "$V/val.desc" || return 1
+  echo "== validation ($tag)"
+  "$(tool pcl_hfl_eval)" --database "$V/val.desc" --queries "$V/val.desc" --metadata "$V/val_meta.csv" --threshold 30 \
+    --csv "$V/val.csv" | tee "$V/val.txt"
 }
 
 for c in "${COMMANDS[@]}"; do
