@@ -201,7 +201,8 @@ for w in "${world_list[@]}"; do
   [ "$kind" = urban ] && floor=$URBAN_MIN_POINTS sampling=(--every-metres 5 --window 1)
   ground_manifests=(); ground_runs=()
   if [ "$DRY" = 1 ]; then runs=(run_a run_b); else
-    runs=(); for r in "$dir"/runs/*/; do runs+=("$(basename "$r")"); done
+    runs=(); for r in "$dir"/runs/*/; do [ -d "$r" ] && runs+=("$(basename "$r")"); done
+    [ ${#runs[@]} -gt 0 ] || { echo "make_sim_benchmark.sh: $dir/runs has no ground run (a world simulated elsewhere, or its runs deleted)" >&2; exit 1; }
   fi
   for run in "${runs[@]}"; do
     step "submaps_ground_${name}_$run" "$DATASET" submaps ground "$dir/runs/$run" "${sampling[@]}" \

@@ -12,7 +12,8 @@ Usage: train_default_model.sh --data DIR --run DIR [options] COMMAND...
 Commands (in order; `all` runs them all):
   data      share/scripts/make_sim_benchmark.sh: the simulated worlds and the benchmark in DATA/benchmark (its
             test and validation regions, and the test sets the evaluate step scores)
-  scans     the training clouds: single scans of every ground run, one every 3 m, with their ground (no CSF),
+  scans     the training clouds: single scans of every ground run, one every 3 m (--scan-spacing), with their
+            ground (no CSF),
             0.4 m voxels, 30 m, >= 1000 points, split by the benchmark's regions; DATA/scans/train.csv; and the
             same format's test sets: the scans inside the test regions, aerial discs on a 15 m grid
   train     pcl_hfl_train on DATA/scans/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists)
@@ -40,6 +41,7 @@ Options:
   --simulate-args A   extra pcl_hfl_simulate options (default "--size 500 --route-length 800 --runs 4 --scanners
                       vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle": 500 m
                       worlds, four 800 m ground runs)
+  --scan-spacing M    scans: one scan every M m of each ground run (default 3; the test sets are cut the same way)
   --epochs N          training epochs (default 45)
   --milestones LIST   epochs (after the warm-up) after which the learning rate falls x0.1 (default 60: none
                       within the 45 epochs)
@@ -74,6 +76,7 @@ WORLDS=forest:1,forest:2,forest:3,urban:1,urban:2
 SCALE=standard
 SIM_ARGS="--size 500 --route-length 800 --runs 4 --scanners vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle"
 EPOCHS=45
+SCAN_SPACING=3
 MANIFEST=
 VAL_EVERY=5
 MILESTONES=60
@@ -94,6 +97,7 @@ while [ $# -gt 0 ]; do
     --scale) SCALE=${2:?}; shift 2 ;;
     --simulate-args) SIM_ARGS=${2?}; shift 2 ;;
     --epochs) EPOCHS=${2:?}; shift 2 ;;
+    --scan-spacing) SCAN_SPACING=${2:?}; shift 2 ;;
     --manifest) MANIFEST=${2:?}; shift 2 ;;
     --val-every) VAL_EVERY=${2:?}; shift 2 ;;
     --milestones) MILESTONES=${2:?}; shift 2 ;;
@@ -149,7 +153,7 @@ do_scans() {
     local manifests=()
     for run_dir in "$DATA/worlds/$name/runs"/*/; do
       run=$(basename "$run_dir")
-      "$(tool pcl_hfl_dataset)" submaps ground "$run_dir" --every-metres 3 --window-frames 0 --keep-ground --voxel 0.4 \
+      "$(tool pcl_hfl_dataset)" submaps ground "$run_dir" --every-metres "$SCAN_SPACING" --window-frames 0 --keep-ground --voxel 0.4 \
         --radius 30 --min-points 1000 --run "${name}_$run" --threads "$THREADS" --resume \
         --output "$S/submaps/$name/$run" >"$S/logs/submaps_${name}_$run.log" 2>&1 ||
         { echo "train_default_model.sh: cutting $run_dir failed, see $S/logs/submaps_${name}_$run.log" >&2; return 1; }
