@@ -230,8 +230,8 @@ TEST(DatasetTool, EveryCommandHasHelpAndBadUsageExitsTwo) {
 // (overlapping windows) for training with --forest-ground-rate, a bad rate refused before anything runs.
 TEST(DatasetTool, SimBenchmarkScriptTakesTheForestGroundRate) {
   TempDir tmp;
-  const std::string script = std::string(PCL_HFL_SOURCE_DIR) + "/share/scripts/make_sim_benchmark.sh --dry-run --scale tiny "
-                             "--worlds forest:1,urban:1 ";
+  const std::string script = std::string(PCL_HFL_SOURCE_DIR) +
+                             "/share/scripts/make_sim_benchmark.sh --dry-run --scale tiny --worlds forest:1,urban:1 ";
   std::string out;
   ASSERT_EQ(run(script + tmp / "a", &out), 0) << out;
   EXPECT_NE(out.find("--run forest_1_run_a --radius"), std::string::npos) << out;
@@ -239,7 +239,8 @@ TEST(DatasetTool, SimBenchmarkScriptTakesTheForestGroundRate) {
   ASSERT_EQ(run(script + "--forest-ground-rate 1 " + tmp / "b", &out), 0) << out;
   EXPECT_NE(out.find("runs/run_a --rate 1 --window 2 --run forest_1_run_a"), std::string::npos) << out;
   EXPECT_EQ(out.find("--rate 0.5"), std::string::npos) << out;
-  EXPECT_NE(out.find("--every-metres 5 --window 1 --run urban_1_run_a"), std::string::npos) << out;  // towns keep theirs
+  // The towns keep their sampling.
+  EXPECT_NE(out.find("--every-metres 5 --window 1 --run urban_1_run_a"), std::string::npos) << out;
   for (const char* bad : {"0", "0.0", "-1", "fast", "1.2.3"})
     EXPECT_EQ(run(script + "--forest-ground-rate '" + bad + "' " + tmp / "c"), 2) << bad;
   EXPECT_FALSE(fs::exists(tmp / "c"));

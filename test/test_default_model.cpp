@@ -1,12 +1,12 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// The shipped models through the tools. The default model (models/default.cfg + default.pth), as a user without model flags
-// gets it: its preprocessing recorded, turned clouds described alike, and on the real HKU loop (../shared/data) the
-// bar the model card promises: above Scan Context (AR@1 0.60, AR@5 0.88) and above random weights, as recorded and
-// with turned queries.
+// The shipped models through the tools. The default model (models/default.cfg + default.pth), as a user without
+// model flags gets it: its preprocessing recorded, turned clouds described alike, and on the real HKU loop
+// (../shared/data) the bar the model card promises: above Scan Context (AR@1 0.60, AR@5 0.88) and above random
+// weights, as recorded and with turned queries. The cross-view model as `--preset crossview`.
 #include <cmath>
 #include <cstdlib>
-#include <random>
 #include <map>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -171,7 +171,9 @@ TEST(CrossviewModel, IsShippedAndDescribesOnlyTheLowestLayer) {
   auto describe = [&](const std::string& args, const std::string& cloud, const std::string& out) {
     int rc = -1;
     const std::string log = pcl_hfl_test::runCommand(
-        defaultModelRun(kBin + "/pcl_hfl_describe -q --threads 1 " + args + " " + quote(cloud) + " " + quote(out) + " 2>&1"), &rc);
+        defaultModelRun(kBin + "/pcl_hfl_describe -q --threads 1 " + args + " " + quote(cloud) + " " + quote(out) +
+                        " 2>&1"),
+        &rc);
     EXPECT_EQ(rc, 0) << log;
     return pcl_hfl::io::readDescriptorFile(out);
   };

@@ -99,8 +99,8 @@ done
 case "$SCALE" in tiny|standard) ;; *) echo "make_sim_benchmark.sh: --scale is tiny or standard" >&2; exit 2 ;; esac
 case "$TRAIN_AERIAL_SPACING" in ''|*[!0-9]*|*[1-9]) echo "make_sim_benchmark.sh: --train-aerial-spacing is a multiple of 10" >&2; exit 2 ;; esac
 case "$VAL_RADIUS" in ''|*[!0-9.]*) echo "make_sim_benchmark.sh: --val-radius is a number of metres" >&2; exit 2 ;; esac
-case "$FOREST_GROUND_RATE" in ''|*[!0-9.]*|*.*.*|.) bad_rate=1 ;; *) awk -v r="$FOREST_GROUND_RATE" 'BEGIN { exit !(r + 0 > 0) }' || bad_rate=1 ;; esac
-[ -z "${bad_rate:-}" ] || { echo "make_sim_benchmark.sh: --forest-ground-rate is a positive number of Hz" >&2; exit 2; }
+awk -v r="$FOREST_GROUND_RATE" 'BEGIN { exit !(r ~ /^([0-9]+\.?[0-9]*|\.[0-9]+)$/ && r + 0 > 0) }' ||
+  { echo "make_sim_benchmark.sh: --forest-ground-rate is a positive number of Hz" >&2; exit 2; }
 OUT=$(realpath -m "$OUT")
 
 tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1"; fi; }
@@ -202,7 +202,8 @@ for w in "${world_list[@]}"; do
   ground_manifests=(); ground_runs=()
   if [ "$DRY" = 1 ]; then runs=(run_a run_b); else
     runs=(); for r in "$dir"/runs/*/; do [ -d "$r" ] && runs+=("$(basename "$r")"); done
-    [ ${#runs[@]} -gt 0 ] || { echo "make_sim_benchmark.sh: $dir/runs has no ground run (a world simulated elsewhere, or its runs deleted)" >&2; exit 1; }
+    [ ${#runs[@]} -gt 0 ] ||
+      { echo "make_sim_benchmark.sh: $dir/runs has no ground run (a world simulated elsewhere, or its runs deleted)" >&2; exit 1; }
   fi
   for run in "${runs[@]}"; do
     step "submaps_ground_${name}_$run" "$DATASET" submaps ground "$dir/runs/$run" "${sampling[@]}" \

@@ -13,9 +13,9 @@ Commands (in order; `all` runs them all):
   data      share/scripts/make_sim_benchmark.sh: the simulated worlds and the benchmark in DATA/benchmark (its
             test and validation regions, and the test sets the evaluate step scores)
   scans     the training clouds: single scans of every ground run, one every 3 m (--scan-spacing), with their
-            ground (no CSF),
-            0.4 m voxels, 30 m, >= 1000 points, split by the benchmark's regions; DATA/scans/train.csv; and the
-            same format's test sets: the scans inside the test regions, aerial discs on a 15 m grid
+            ground (no CSF), 0.4 m voxels, 30 m, >= 1000 points, split by the benchmark's regions;
+            DATA/scans/train.csv; and the same format's test sets: the scans inside the test regions, aerial discs
+            on a 15 m grid
   train     pcl_hfl_train on DATA/scans/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists)
   export    the mean of the run's last four e<N>.ckpt (or --checkpoint: one, or the mean of several) ->
             OUT_MODELS/default.pth (official .pth layout) + default.cfg
