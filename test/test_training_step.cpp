@@ -118,6 +118,27 @@ TEST(TrainingTool, TrainsWithACropAndRejectsBadOptions) {
   const auto top = io::loadTorchArchive(scratch / "run/final.ckpt");
   EXPECT_DOUBLE_EQ(top.toDict().find("pcl_hfl_crop_radius")->toDouble(), 22.0);
   EXPECT_EQ(top.toDict().find("pcl_hfl_yaw_alignment")->toString(), "none");
+  // --precision bf16 reaches the trainer: the same run with bf16 products has another, nearby epoch-1 loss (the
+  // emulation switch lets it run on CPUs without AVX512_BF16, where it is refused otherwise).
+  const std::string bf16_out = pcl_hfl_test::runCommand(
+      "PCL_HFL_BF16_EMULATION=1 " + common + " --crop-radius 22 --precision bf16 --output-dir " + (scratch / "bf16") +
+          " 2>&1",
+      &rc);
+  ASSERT_EQ(rc, 0) << bf16_out;
+  auto epochOneLoss = [](const std::string& log) {
+    std::ifstream in(log);
+    std::string line;
+    while (std::getline(in, line))
+      if (line.rfind("1,", 0) == 0) return std::stod(line.substr(line.find(',', 2) + 1));
+    return std::nan("");
+  };
+  const double loss32 = epochOneLoss(scratch / "run/training_log.csv");
+  const double loss16 = epochOneLoss(scratch / "bf16/training_log.csv");
+  ASSERT_TRUE(std::isfinite(loss32) && std::isfinite(loss16));
+  EXPECT_NE(loss16, loss32);
+  EXPECT_NEAR(loss16, loss32, 0.05);
+  pcl_hfl_test::runCommand(common + " --precision fp16 --output-dir " + (scratch / "bad") + " 2>&1", &rc);
+  EXPECT_EQ(rc, 2);
   pcl_hfl_test::runCommand(common + " --crop-radius -1 --output-dir " + (scratch / "bad") + " 2>&1", &rc);
   EXPECT_EQ(rc, 2);
   pcl_hfl_test::runCommand(common + " --output-dir " + (scratch / "none") + " --manifest-typo x 2>&1", &rc);
@@ -157,35 +178,47 @@ TEST(TrainingTool, AveragesTheWeightsOfCheckpoints) {
   EXPECT_EQ(rc, 2);  // no --output-weights
 }
 
+/** Six scenes in three sub-batches of two, each pair positives of each other, and its TruncatedSmoothAP. */
+struct PairedBatch {
+  std::vector<std::vector<PointMatrix>> chunks = std::vector<std::vector<PointMatrix>>(3);
+  at::Tensor pos = at::zeros({6, 6}, at::kBool), neg = at::ones({6, 6}, at::kBool);
+  BatchLoss loss;
+  PairedBatch() {
+    for (int i = 0; i < 6; ++i) chunks[i / 2].push_back(preparePoints(sceneAt(4.0 * i, i), PreprocessingOptions()));
+    for (int i = 0; i < 6; ++i) {
+      neg[i][i] = false;
+      if (i % 2 == 0) {
+        pos[i][i + 1] = pos[i + 1][i] = true;
+        neg[i][i + 1] = neg[i + 1][i] = false;
+      }
+    }
+    SmoothApOptions ap;
+    ap.tau = 0.1;
+    loss = [p = pos, n = neg, ap](const at::Tensor& e) { return truncatedSmoothAp(e, p, n, ap); };
+  }
+};
+
+/** The gradients of \p net's parameters (cloned), which are then cleared. */
+std::vector<at::Tensor> takeGradients(model::HotFormerLocNetImpl& net) {
+  std::vector<at::Tensor> g;
+  for (auto& p : net.parameters()) {
+    EXPECT_TRUE(p.grad().defined());
+    g.push_back(p.grad().defined() ? p.grad().clone() : at::zeros_like(p));
+    p.mutable_grad() = at::Tensor();
+  }
+  return g;
+}
+
 TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
   setNumThreads(2);
   model::HotFormerLocNet net(compactConfig());
   net->initialise(3);
   net->train();
-  std::vector<std::vector<PointMatrix>> chunks(3);
-  PreprocessingOptions prep;
-  for (int i = 0; i < 6; ++i) chunks[i / 2].push_back(preparePoints(sceneAt(4.0 * i, i), prep));
-  auto pos = at::zeros({6, 6}, at::kBool), neg = at::ones({6, 6}, at::kBool);
-  for (int i = 0; i < 6; ++i) {
-    neg[i][i] = false;
-    if (i + 1 < 6 && i % 2 == 0) {
-      pos[i][i + 1] = pos[i + 1][i] = true;
-      neg[i][i + 1] = neg[i + 1][i] = false;
-    }
-  }
-  SmoothApOptions ap;
-  ap.tau = 0.1;
-  const BatchLoss loss = [&](const at::Tensor& e) { return truncatedSmoothAp(e, pos, neg, ap); };
+  const PairedBatch batch;
+  const auto& chunks = batch.chunks;
+  const auto& loss = batch.loss;
   const at::Device cpu(at::kCPU);
-  auto takeGradients = [&] {
-    std::vector<at::Tensor> g;
-    for (auto& p : net->parameters()) {
-      EXPECT_TRUE(p.grad().defined());
-      g.push_back(p.grad().defined() ? p.grad().clone() : at::zeros_like(p));
-      p.mutable_grad() = at::Tensor();
-    }
-    return g;
-  };
+  auto takeGradients = [&] { return ::takeGradients(*net); };
   // Stage 1 on the inference network (what the trainer runs on the CPU) against stage 1 on LibTorch.
   const auto fast = multistagedBackward(*net, chunks, loss, cpu, true);
   const auto g_fast = takeGradients();
@@ -213,6 +246,45 @@ TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
   }
   EXPECT_GT(largest, 1e-4);  // a real gradient reached the parameters
   EXPECT_LT(worst, 1e-5);
+}
+
+// --precision bf16 for training: the same step with the products of stages 1 and 3 in bf16 lands near the float32
+// step (bf16 keeps 8 bits of mantissa: ~0.4 % per product), and does differ from it (the bf16 paths ran).
+TEST(TrainingStep, Bf16ProductsGiveAStepNearTheFloat32One) {
+  setNumThreads(2);
+  model::HotFormerLocNet net(compactConfig());
+  net->initialise(3);
+  net->train();
+  const PairedBatch batch;
+  const at::Device cpu(at::kCPU);
+  const auto f32 = multistagedBackward(*net, batch.chunks, batch.loss, cpu, true);
+  const auto g32 = takeGradients(*net);
+  net->setProductPrecision(Precision::kBFloat16);
+  EXPECT_EQ(net->productPrecision(), Precision::kBFloat16);
+  const auto b16 = multistagedBackward(*net, batch.chunks, batch.loss, cpu, true);
+  const auto g16 = takeGradients(*net);
+  net->setProductPrecision(Precision::kFloat32);
+  const auto again = multistagedBackward(*net, batch.chunks, batch.loss, cpu, true);
+  const auto g32_again = takeGradients(*net);
+  EXPECT_EQ(again.loss, f32.loss);  // switching back restores the float32 arithmetic exactly
+  EXPECT_TRUE(at::equal(g32_again[0], g32[0]));
+
+  const double embedding_error = (b16.embeddings - f32.embeddings).abs().max().item<double>();
+  EXPECT_GT(embedding_error, 1e-5);  // far above float32 reordering: the bf16 products ran
+  EXPECT_LT(embedding_error, 0.05);  // unit descriptors
+  EXPECT_NEAR(b16.loss, f32.loss, 0.02);
+  // The update direction: the whole gradient's cosine to float32's, and the conv / linear weights' own.
+  double dot = 0.0, n32 = 0.0, n16 = 0.0;
+  for (std::size_t i = 0; i < g32.size(); ++i) {
+    dot += (g32[i] * g16[i]).sum().item<double>();
+    n32 += g32[i].square().sum().item<double>();
+    n16 += g16[i].square().sum().item<double>();
+  }
+  ASSERT_GT(n32, 1e-12);
+  std::printf("[bf16] embeddings max-abs %.2e, loss %.6f vs %.6f, gradient cosine %.6f\n", embedding_error, b16.loss,
+              f32.loss, dot / std::sqrt(n32 * n16));
+  EXPECT_GT(dot / std::sqrt(n32 * n16), 0.98);
+  EXPECT_LT(dot / std::sqrt(n32 * n16), 1.0 - 1e-9);
 }
 
 TEST(TrainingStep, GradientCheckpointingGivesTheSameGradientsWithStochasticDepth) {
@@ -295,6 +367,36 @@ TEST(TrainingStep, GathersMatchLibTorchsOpsAndTheirGradients) {
     EXPECT_LT((dw - cw.grad()).abs().max().item<double>(), 1e-4);
     EXPECT_TRUE(at::equal(db, cb.grad()));
     EXPECT_GT(dw.abs().max().item<double>(), 1.0);
+  }
+
+  // Linear layers by oneDNN (3-D rows, with and without a bias) against at::linear; in bf16 within bf16's rounding.
+  for (bool bf16 : {false, true}) {
+    for (bool with_bias : {false, true}) {
+      const auto lx = at::randn({3, 70, 24}, gen, at::kFloat).requires_grad_(true);
+      const auto lw = at::randn({40, 24}, gen, at::kFloat).requires_grad_(true);
+      const auto lb = at::randn({40}, gen, at::kFloat).requires_grad_(true);
+      const auto lg = at::randn({3, 70, 40}, gen, at::kFloat);
+      const auto out = model::linearProduct(lx, lw, with_bias ? lb : at::Tensor(), bf16);
+      out.backward(lg);
+      const auto dx = lx.grad().clone(), dw = lw.grad().clone();
+      const auto db = with_bias ? lb.grad().clone() : at::Tensor();
+      lx.grad().zero_();
+      lw.grad().zero_();
+      if (with_bias) lb.grad().zero_();
+      const auto ref = at::linear(lx, lw, with_bias ? lb : at::Tensor());
+      ref.backward(lg);
+      // Relative to each result's largest value: float32 rounding, or bf16's 8-bit mantissa (~0.4 % per operand).
+      auto rel = [](const at::Tensor& a, const at::Tensor& b) {
+        return ((a - b).abs().max() / b.abs().max()).item<double>();
+      };
+      const double bound = bf16 ? 2e-2 : 1e-6;
+      EXPECT_LT(rel(out, ref), bound) << bf16;
+      EXPECT_LT(rel(dx, lx.grad()), bound) << bf16;
+      EXPECT_LT(rel(dw, lw.grad()), bound) << bf16;
+      if (bf16) EXPECT_GT(rel(out, ref), 1e-5);  // the operands were rounded
+      EXPECT_EQ(out.sizes(), ref.sizes());
+      if (with_bias) EXPECT_TRUE(at::allclose(db, lb.grad()));
+    }
   }
 
   // LayerNorm with and without a skip, rows of 2-D and 3-D inputs, against at::layer_norm.

@@ -171,6 +171,7 @@ int run(int argc, char** argv) {
   const pcl_hfl::ModelSource src = toModelSource(model_opts);
   t.model = pcl_hfl::resolveModelConfig(src);  // a crop radius is what raw 360-degree scans need
   t.seed = src.seed;
+  t.precision = src.precision;  // bf16: the training's products (TrainerOptions::precision)
   t.schedule.milestones = parseIntList(milestones, "milestones");
   if (cache_mib < 0) throw po::error("--cloud-cache-mib must be >= 0");
   t.cloud_cache_bytes = static_cast<std::size_t>(cache_mib) << 20;

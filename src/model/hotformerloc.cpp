@@ -100,7 +100,7 @@ void HotFormerLoc::requirePrecision(Precision precision) {
   if (precision != Precision::kBFloat16 || cpuHasBf16()) return;
   const char* emulate = std::getenv("PCL_HFL_BF16_EMULATION");
   if (emulate && std::strcmp(emulate, "1") == 0) return;
-  throw ModelError("bf16 inference needs a CPU with AVX512_BF16 instructions, which this one lacks (oneDNN would "
+  throw ModelError("bf16 products need a CPU with AVX512_BF16 instructions, which this one lacks (oneDNN would "
                    "emulate bf16, slower than fp32); use --precision fp32, or set PCL_HFL_BF16_EMULATION=1 to run "
                    "it emulated anyway (to check agreement)");
 }

@@ -414,6 +414,37 @@ void linearInto(const float* x, std::int64_t ldx, std::int64_t M, const ProductW
   throwIfProductFailed();
 }
 
+void gemm(bool transa, bool transb, std::int64_t M, std::int64_t N, std::int64_t K, const float* a, std::int64_t lda,
+          const float* b, std::int64_t ldb, float* c, std::int64_t ldc, bool accumulate, bool bf16) {
+  if (M <= 0 || N <= 0) return;
+  const float beta = accumulate ? 1.0f : 0.0f;
+  if (K <= 0) {
+    if (!accumulate)
+      for (std::int64_t r = 0; r < M; ++r) std::memset(c + r * ldc, 0, static_cast<std::size_t>(N) * sizeof(float));
+    return;
+  }
+  const char ta = transa ? 'T' : 'N', tb = transb ? 'T' : 'N';
+  dnnl_status_t status;
+  if (!bf16) {
+    status = dnnl_sgemm(ta, tb, M, N, K, 1.0f, a, lda, b, ldb, beta, c, ldc);
+  } else {
+    // The stored matrices, packed (their width becomes their leading dimension) and rounded.
+    const std::int64_t a_rows = transa ? K : M, a_cols = transa ? M : K;
+    const std::int64_t b_rows = transb ? N : K, b_cols = transb ? K : N;
+    std::vector<std::uint16_t> ab(static_cast<std::size_t>(a_rows * a_cols));
+    std::vector<std::uint16_t> bb(static_cast<std::size_t>(b_rows * b_cols));
+    toBf16Rows(a, lda, a_rows, a_cols, ab.data());
+    toBf16Rows(b, ldb, b_rows, b_cols, bb.data());
+    if (bf16ProductsNative()) {
+      status = dnnl_gemm_bf16bf16f32(ta, tb, M, N, K, 1.0f, ab.data(), a_cols, bb.data(), b_cols, beta, c, ldc);
+    } else {
+      const std::vector<float> af = fromBf16(ab.data(), a_rows * a_cols), bf = fromBf16(bb.data(), b_rows * b_cols);
+      status = dnnl_sgemm(ta, tb, M, N, K, 1.0f, af.data(), a_cols, bf.data(), b_cols, beta, c, ldc);
+    }
+  }
+  if (status != dnnl_success) throw ModelError("a oneDNN matrix product failed (invalid shapes or memory)");
+}
+
 void productTransposed(const float* a, std::int64_t M, std::int64_t K, const float* b, std::int64_t N, float alpha,
                        float* out) {
   if (M <= 0 || N <= 0) return;

@@ -36,6 +36,15 @@ void toBf16(const float* src, std::int64_t n, std::uint16_t* dst);
 void linearInto(const float* x, std::int64_t ldx, std::int64_t M, const ProductWeights& w, const float* bias,
                 float* out, std::int64_t ldo, bool accumulate = false);
 
+/** c (M, N) = op(a) @ op(b), or with \p accumulate c += that, float32 results: oneDNN's sgemm or, with \p bf16, both
+ *  operands rounded to bf16 with float32 accumulation (gemm_bf16bf16f32; the same float32 product over the rounded
+ *  operands where oneDNN has no bf16 product, PCL_HFL_BF16_EMULATION). The training's products (gather.h). op(a)
+ *  is a (M, K) row-major or, with \p transa, the transpose of a (K, M) row-major; op(b) likewise of (K, N) or
+ *  (N, K). \p lda, \p ldb, \p ldc: row strides of the stored matrices. One call on the calling thread's oneDNN
+ *  threads. \throws ModelError if the product fails. */
+void gemm(bool transa, bool transb, std::int64_t M, std::int64_t N, std::int64_t K, const float* a, std::int64_t lda,
+          const float* b, std::int64_t ldb, float* c, std::int64_t ldc, bool accumulate, bool bf16);
+
 /** out = alpha * a (M, K) @ b^T (b: (N, K) row-major), float32, rows split over the threads (attention pooling). */
 void productTransposed(const float* a, std::int64_t M, std::int64_t K, const float* b, std::int64_t N, float alpha,
                        float* out);

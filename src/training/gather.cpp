@@ -78,6 +78,64 @@ struct GatherRows : torch::autograd::Function<GatherRows> {
   }
 };
 
+/** out (M, N) = a (M, K) @ b (K, N), or with \p accumulate out += that, by oneDNN (model::gemm, \p bf16: over
+ *  bf16-rounded operands); a and b row-major or transposed views of row-major storage (others are copied), out
+ *  with unit column stride. */
+void productInto(const at::Tensor& a, const at::Tensor& b, at::Tensor& out, bool accumulate, bool bf16) {
+  struct Operand {
+    at::Tensor storage;
+    bool transposed;
+    std::int64_t ld;
+  };
+  auto operand = [](const at::Tensor& t) {
+    if (t.stride(1) == 1 && t.stride(0) >= std::max<std::int64_t>(1, t.size(1))) return Operand{t, false, t.stride(0)};
+    if (t.stride(0) == 1 && t.stride(1) >= std::max<std::int64_t>(1, t.size(0))) return Operand{t, true, t.stride(1)};
+    const auto c = t.contiguous();
+    return Operand{c, false, std::max<std::int64_t>(1, c.size(1))};
+  };
+  const Operand x = operand(a), y = operand(b);
+  TORCH_CHECK(out.stride(1) == 1 && out.size(0) == a.size(0) && out.size(1) == b.size(1) && a.size(1) == b.size(0),
+              "productInto: shapes");
+  gemm(x.transposed, y.transposed, a.size(0), b.size(1), a.size(1), x.storage.data_ptr<float>(), x.ld,
+       y.storage.data_ptr<float>(), y.ld, out.data_ptr<float>(), std::max<std::int64_t>(1, out.stride(0)), accumulate,
+       bf16);
+}
+
+at::Tensor productOf(const at::Tensor& a, const at::Tensor& b, bool bf16) {
+  auto out = at::empty({a.size(0), b.size(1)}, a.options());
+  productInto(a, b, out, false, bf16);
+  return out;
+}
+
+struct LinearProduct : torch::autograd::Function<LinearProduct> {
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x, const at::Tensor& w, const at::Tensor& bias,
+                            bool bf16) {
+    const auto x2 = x.reshape({-1, x.size(-1)}).contiguous();
+    auto out = at::empty({x2.size(0), w.size(0)}, x.options());
+    const bool has_bias = bias.numel() > 0;
+    if (has_bias) out.copy_(bias.expand_as(out));
+    productInto(x2, w.t(), out, has_bias, bf16);
+    ctx->save_for_backward({x2, w});
+    ctx->saved_data["bias"] = has_bias;
+    ctx->saved_data["bf16"] = bf16;
+    ctx->saved_data["shape"] = x.sizes().vec();
+    auto shape = x.sizes().vec();
+    shape.back() = w.size(0);
+    return out.view(shape);
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad) {
+    const auto saved = ctx->get_saved_variables();
+    const auto &x2 = saved[0], &w = saved[1];
+    const bool bf16 = ctx->saved_data["bf16"].toBool();
+    const auto g = grad[0].reshape({-1, w.size(0)}).contiguous();
+    const auto dx = productOf(g, w, bf16).view(ctx->saved_data["shape"].toIntVector());
+    const auto dw = productOf(g.t(), x2, bf16);
+    const auto db = ctx->saved_data["bias"].toBool() ? g.sum(0) : at::Tensor();
+    return {dx, dw, db, at::Tensor()};
+  }
+};
+
 struct OctreeConvolution : torch::autograd::Function<OctreeConvolution> {
   /** Rows [first, first + n) of the gathered (rows, kdim * Cin) matrix. */
   static at::Tensor gathered(const at::Tensor& x, const at::Tensor& idx, std::int64_t first, std::int64_t n) {
@@ -89,7 +147,7 @@ struct OctreeConvolution : torch::autograd::Function<OctreeConvolution> {
   }
 
   static at::Tensor forward(AutogradContext* ctx, const at::Tensor& x, const at::Tensor& idx, const at::Tensor& w,
-                            const at::Tensor& bias, std::int64_t chunk) {
+                            const at::Tensor& bias, std::int64_t chunk, bool bf16) {
     const auto xc = x.contiguous();
     const auto ic = idx.contiguous();
     const std::int64_t rows = ic.size(0);
@@ -98,14 +156,13 @@ struct OctreeConvolution : torch::autograd::Function<OctreeConvolution> {
       const std::int64_t n = std::min(chunk, rows - s);
       auto o = out.narrow(0, s, n);
       const auto g = gathered(xc, ic, s, n);
-      if (bias.numel() > 0)
-        at::addmm_out(o, bias, g, w);
-      else
-        at::mm_out(o, g, w);
+      if (bias.numel() > 0) o.copy_(bias.expand_as(o));
+      productInto(g, w, o, bias.numel() > 0, bf16);
     }
     ctx->save_for_backward({xc, ic, w});
     ctx->saved_data["bias"] = bias.numel() > 0;
     ctx->saved_data["chunk"] = chunk;
+    ctx->saved_data["bf16"] = bf16;
     return out;
   }
 
@@ -114,6 +171,7 @@ struct OctreeConvolution : torch::autograd::Function<OctreeConvolution> {
     const auto &x = saved[0], &idx = saved[1], &w = saved[2];
     const std::int64_t chunk = ctx->saved_data["chunk"].toInt(), rows = idx.size(0), kdim = idx.size(1);
     const std::int64_t C = x.size(1);
+    const bool bf16 = ctx->saved_data["bf16"].toBool();
     const auto g = grad[0].contiguous();
     auto dx = at::zeros_like(x);
     auto dw = at::zeros_like(w);
@@ -121,13 +179,13 @@ struct OctreeConvolution : torch::autograd::Function<OctreeConvolution> {
     for (std::int64_t s = 0; s < rows; s += chunk) {
       const std::int64_t n = std::min(chunk, rows - s);
       const auto gc = g.narrow(0, s, n);
-      dw.addmm_(gathered(x, idx, s, n).t(), gc);
-      const auto dg = at::mm(gc, wt).contiguous();
+      productInto(gathered(x, idx, s, n).t(), gc, dw, true, bf16);
+      const auto dg = productOf(gc, wt, bf16);
       addRows(dg.data_ptr<float>(), x.size(0), C, idx.data_ptr<std::int32_t>() + s * kdim, n * kdim,
               dx.data_ptr<float>());
     }
     const auto db = ctx->saved_data["bias"].toBool() ? g.sum(0) : at::Tensor();
-    return {dx, at::Tensor(), dw, db, at::Tensor()};
+    return {dx, at::Tensor(), dw, db, at::Tensor(), at::Tensor()};
   }
 };
 
@@ -413,12 +471,20 @@ at::Tensor gatherRows(const at::Tensor& x, const at::Tensor& index) {
 }
 
 at::Tensor octreeConvolution(const at::Tensor& x, const at::Tensor& idx, const at::Tensor& weights,
-                             const at::Tensor& bias, std::int64_t chunk_rows) {
+                             const at::Tensor& bias, std::int64_t chunk_rows, bool bf16) {
   TORCH_CHECK(x.device().is_cpu() && x.scalar_type() == at::kFloat && idx.scalar_type() == at::kInt &&
                   idx.dim() == 2 && weights.dim() == 2 && weights.size(0) == idx.size(1) * x.size(1) && chunk_rows > 0,
               "octreeConvolution: float32 CPU rows, an int32 (rows, kdim) table and (kdim * Cin, Cout) weights");
   // An undefined tensor cannot pass through a custom function: no bias travels as an empty one.
-  return OctreeConvolution::apply(x, idx, weights, bias.defined() ? bias : at::empty({0}, x.options()), chunk_rows);
+  return OctreeConvolution::apply(x, idx, weights, bias.defined() ? bias : at::empty({0}, x.options()), chunk_rows,
+                                   bf16);
+}
+
+at::Tensor linearProduct(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, bool bf16) {
+  TORCH_CHECK(x.device().is_cpu() && x.scalar_type() == at::kFloat && x.dim() >= 1 && weight.dim() == 2 &&
+                  x.size(-1) == weight.size(1),
+              "linearProduct: float32 CPU (..., in) rows and (out, in) weights");
+  return LinearProduct::apply(x, weight, bias.defined() ? bias : at::empty({0}, x.options()), bf16);
 }
 
 at::Tensor depthwiseConvolution(const at::Tensor& x, const at::Tensor& neighbours, const at::Tensor& weights) {

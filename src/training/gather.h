@@ -25,9 +25,16 @@ at::Tensor withZeroRow(const at::Tensor& x);
  *  row chunks of \p chunk_rows. The backward gathers each chunk again instead of keeping the gathered rows (kdim
  *  copies of x: at the stem's depths the largest buffers of a step, each a fresh allocation to clear).
  *  \param x (N, Cin) float \param idx (rows, kdim) int32, N = missing \param weights (kdim * Cin, Cout)
- *  \param bias (Cout) or undefined. Differentiable in x, weights and bias. */
+ *  \param bias (Cout) or undefined \param bf16 the three products (forward, dW, dx) over bf16-rounded operands
+ *  (float32 accumulation and results, as linearProduct). Differentiable in x, weights and bias. */
 at::Tensor octreeConvolution(const at::Tensor& x, const at::Tensor& idx, const at::Tensor& weights,
-                             const at::Tensor& bias, std::int64_t chunk_rows);
+                             const at::Tensor& bias, std::int64_t chunk_rows, bool bf16 = false);
+
+/** nn.Linear, x (..., in) @ weight^T + bias, its three products (forward, dx, dW) by oneDNN (model::gemm: shapes
+ *  of a few dozen columns ran 1.2-2.5x faster than LibTorch's OpenBLAS products here), with \p bf16 over
+ *  bf16-rounded operands and float32 results (LibTorch's own bf16 matmul generates a JIT kernel for every new row
+ *  count, which cost more than the products). \param bias (out) or undefined. Differentiable in x, weight, bias. */
+at::Tensor linearProduct(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, bool bf16 = false);
 
 /** Depth-wise 3x3x3 octree convolution: out[n] = sum_k x[neighbours[n][k]] * weights[k] (the index N: a missing
  *  neighbour), forward by the inference kernel (model/inference_kernels.h); the backward computes both gradients in

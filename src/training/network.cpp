@@ -82,7 +82,10 @@ LinearImpl::LinearImpl(const LinearSpec& spec) {
   bias = register_parameter("bias", at::empty({spec.out}));
 }
 
-at::Tensor LinearImpl::forward(const at::Tensor& x) { return at::linear(x, weight, bias); }
+at::Tensor LinearImpl::forward(const at::Tensor& x) {
+  if (x.device().is_cpu() && x.scalar_type() == at::kFloat) return linearProduct(x, weight, bias, bf16_products);
+  return at::linear(x, weight, bias);
+}
 
 OctreeConvImpl::OctreeConvImpl(const ConvSpec& spec) {
   weights = register_parameter("weights", at::empty({spec.kdim, spec.in, spec.out}));
@@ -95,7 +98,8 @@ at::Tensor OctreeConvImpl::forward(const at::Tensor& x, const at::Tensor& idx) {
   const auto w = weights.view({-1, weights.size(2)});
   const std::int64_t rows = idx.size(0), kdim = idx.size(1);
   const std::int64_t chunk = std::max<std::int64_t>(256, chunkBytes() / (kdim * x.size(1) * 4));
-  if (x.device().is_cpu() && idx.scalar_type() == at::kInt) return octreeConvolution(x, idx, w, bias, chunk);
+  if (x.device().is_cpu() && idx.scalar_type() == at::kInt)
+    return octreeConvolution(x, idx, w, bias, chunk, bf16_products);
   const auto xz = withZeroRow(x);
   auto conv = [&](std::int64_t first, std::int64_t n) {
     const auto g = xz.index_select(0, idx.narrow(0, first, n).reshape({-1})).view({n, -1});
@@ -621,6 +625,15 @@ void HotFormerLocNetImpl::enableStochasticDepth(bool on) {
   for (std::size_t i = 0; i < n1; ++i) {
     hotf.rtsa_list[i]->drop_path = rate(n0 + i);
     for (auto& level : hotf.hosa_list) level[i]->drop_path = rate(n0 + i);
+  }
+}
+
+void HotFormerLocNetImpl::setProductPrecision(Precision precision) {
+  product_precision = precision;
+  const bool bf16 = precision == Precision::kBFloat16;
+  for (const auto& m : modules()) {
+    if (auto* lin = dynamic_cast<LinearImpl*>(m.get())) lin->bf16_products = bf16;
+    if (auto* conv = dynamic_cast<OctreeConvImpl*>(m.get())) conv->bf16_products = bf16;
   }
 }
 

@@ -22,6 +22,7 @@
 #include <torch/nn/modules/container/sequential.h>
 #include <torch/nn/pimpl.h>
 
+#include <pcl_hfl/model/hotformerloc.h>
 #include <pcl_hfl/model/model_config.h>
 
 #include "model/network_structure.h"
@@ -43,6 +44,7 @@ struct LinearImpl : torch::nn::Module {
   explicit LinearImpl(const LinearSpec& spec);
   at::Tensor forward(const at::Tensor& x);
   at::Tensor weight, bias;
+  bool bf16_products = false;  ///< HotFormerLocNetImpl::setProductPrecision
 };
 TORCH_MODULE(Linear);
 
@@ -63,6 +65,7 @@ struct OctreeConvImpl : torch::nn::Module {
   /** \param idx (N_out, kdim) rows of x; the value x.size(0) means "missing" (contributes 0). */
   at::Tensor forward(const at::Tensor& x, const at::Tensor& idx);
   at::Tensor weights, bias;
+  bool bf16_products = false;  ///< HotFormerLocNetImpl::setProductPrecision
 };
 TORCH_MODULE(OctreeConv);
 
@@ -294,6 +297,12 @@ struct HotFormerLocNetImpl : torch::nn::Module {
    *  it differ from the inference network's forward over the same weights. */
   bool isStochastic() const;
 
+  /** Precision::kBFloat16: the linear layers and octree convolutions multiply bf16 copies of their inputs and
+   *  weights with float32 results, forward and backward (CPU autocast's rule for products; parameters, gradients
+   *  and everything else stay float32). For training on CPUs with AVX512-BF16; float32 by default. */
+  void setProductPrecision(Precision precision);
+  Precision productPrecision() const { return product_precision; }
+
   /** Deterministic initialisation following the official schemes (spec §5.7), from \p seed. A new network's
    *  parameters are uninitialised until this or loadStateDict() runs. */
   void initialise(std::uint64_t seed);
@@ -305,6 +314,9 @@ struct HotFormerLocNetImpl : torch::nn::Module {
   NetworkStructure structure;
   Backbone backbone_impl{nullptr};
   PyramidPooling pooling_impl{nullptr};
+
+ private:
+  Precision product_precision = Precision::kFloat32;
 };
 TORCH_MODULE(HotFormerLocNet);
 

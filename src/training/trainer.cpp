@@ -407,6 +407,8 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
   s.net = model::HotFormerLocNet(o.model);
   s.net->initialise(o.seed);
   s.net->enableStochasticDepth(true);
+  HotFormerLoc::requirePrecision(o.precision);
+  s.net->setProductPrecision(o.precision);
   if (!o.initial_weights.empty()) model::loadWeightsFiles(*s.net, {o.initial_weights});
   s.net->to(s.device);
   s.net->train();

@@ -87,7 +87,8 @@ at::Tensor embedContexts(model::HotFormerLocNetImpl& net, const std::vector<SubB
                                  [](const SubBatchContext& c) { return c.plain.has_value(); });
   if (plain) {
     // No InferenceThreadScope: the kernels run on the training's thread beside OpenBLAS, as validation does.
-    const auto inference = inferenceNetworkOf(net);
+    auto inference = inferenceNetworkOf(net);
+    inference.setLowPrecision(net.productPrecision() == Precision::kBFloat16);  // stage 3's products
     std::vector<float> d;
     for (const auto& c : contexts) {
       const auto part = inference.descriptors(*c.plain);

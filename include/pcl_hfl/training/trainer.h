@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include <pcl_hfl/model/hotformerloc.h>
 #include <pcl_hfl/model/model_config.h>
 #include <pcl_hfl/training/augmentation.h>
 #include <pcl_hfl/datasets/dataset_manifest.h>
@@ -61,6 +62,11 @@ struct TrainerOptions {
   /** Read, augment and build the octrees of the next batch on a second thread while the current one trains (the
    *  same results as serial loading; one more batch's contexts in memory). */
   bool overlap_loading = true;
+  /** kBFloat16: the linear layers' and octree convolutions' products of the training's forward and backward passes
+   *  in bf16 (HotFormerLocNetImpl::setProductPrecision; stage 1 on the inference network's bf16 products), the
+   *  parameters, gradients, Adam and validation in float32. \throws ModelError on a CPU without AVX512_BF16
+   *  (HotFormerLoc::requirePrecision). */
+  Precision precision = Precision::kFloat32;
 };
 
 class Trainer {
