@@ -218,12 +218,11 @@ TEST(TrainingStep, MultistagedGradientsEqualSinglePassBackpropagation) {
   const auto& chunks = batch.chunks;
   const auto& loss = batch.loss;
   const at::Device cpu(at::kCPU);
-  auto takeGradients = [&] { return ::takeGradients(*net); };
   // Stage 1 on the inference network (what the trainer runs on the CPU) against stage 1 on LibTorch.
   const auto fast = multistagedBackward(*net, chunks, loss, cpu, true);
-  const auto g_fast = takeGradients();
+  const auto g_fast = takeGradients(*net);
   const auto multi = multistagedBackward(*net, chunks, loss, cpu, false);
-  const auto g1 = takeGradients();
+  const auto g1 = takeGradients(*net);
   EXPECT_NEAR(fast.loss, multi.loss, 1e-5);
   const double stage1_error = (fast.embeddings - multi.embeddings).abs().max().item<double>();
   EXPECT_LT(stage1_error, 1e-5);
@@ -273,7 +272,7 @@ TEST(TrainingStep, Bf16ProductsGiveAStepNearTheFloat32One) {
   EXPECT_GT(embedding_error, 1e-5);  // far above float32 reordering: the bf16 products ran
   EXPECT_LT(embedding_error, 0.05);  // unit descriptors
   EXPECT_NEAR(b16.loss, f32.loss, 0.02);
-  // The update direction: the whole gradient's cosine to float32's, and the conv / linear weights' own.
+  // The update direction: the whole gradient's cosine to float32's.
   double dot = 0.0, n32 = 0.0, n16 = 0.0;
   for (std::size_t i = 0; i < g32.size(); ++i) {
     dot += (g32[i] * g16[i]).sum().item<double>();

@@ -326,6 +326,17 @@ bool bf16ProductsNative() {
   return native;
 }
 
+/** C (M, N) = op(A) op(B) + beta C over bf16 operands (\p a_size, \p b_size stored values each) with float32
+ *  accumulation: oneDNN's bf16 product, or where it has none (PCL_HFL_BF16_EMULATION) the same rounded operands
+ *  multiplied in float32. */
+dnnl_status_t gemmBf16(char ta, char tb, std::int64_t M, std::int64_t N, std::int64_t K, const std::uint16_t* a,
+                       std::int64_t lda, std::int64_t a_size, const std::uint16_t* b, std::int64_t ldb,
+                       std::int64_t b_size, float beta, float* c, std::int64_t ldc) {
+  if (bf16ProductsNative()) return dnnl_gemm_bf16bf16f32(ta, tb, M, N, K, 1.0f, a, lda, b, ldb, beta, c, ldc);
+  const std::vector<float> af = fromBf16(a, a_size), bf = fromBf16(b, b_size);
+  return dnnl_sgemm(ta, tb, M, N, K, 1.0f, af.data(), lda, bf.data(), ldb, beta, c, ldc);
+}
+
 /** C (M, N) = A (M, K) B [+ bias] [+ C] on the calling thread, row-major with the leading dimensions given; bf16
  *  weights multiply A rounded to bf16 (\p scratch: M*K values) with float32 accumulation. Inside a parallel region
  *  oneDNN runs the product on the calling thread. */
@@ -357,15 +368,8 @@ void productRows(const float* a, std::int64_t lda, std::int64_t M, const Product
   } else {
     scratch.resize(static_cast<std::size_t>(M * K));
     toBf16Rows(a, lda, M, K, scratch.data());
-    const auto* bb = static_cast<const std::uint16_t*>(b.data);
-    if (bf16ProductsNative()) {
-      status = dnnl_gemm_bf16bf16f32('N', tb, M, N, K, 1.0f, scratch.data(), K, bb, ldb, beta, c, ldc);
-    } else {
-      // Emulated (PCL_HFL_BF16_EMULATION on a CPU oneDNN has no bf16 product for): the same bf16-rounded operands
-      // multiplied in float32.
-      const std::vector<float> af = fromBf16(scratch.data(), M * K), bf = fromBf16(bb, K * N);
-      status = dnnl_sgemm('N', tb, M, N, K, 1.0f, af.data(), K, bf.data(), ldb, beta, c, ldc);
-    }
+    status = gemmBf16('N', tb, M, N, K, scratch.data(), K, M * K, static_cast<const std::uint16_t*>(b.data), ldb,
+                      K * N, beta, c, ldc);
   }
   if (status != dnnl_success) g_product_failed = true;
 }
@@ -435,12 +439,8 @@ void gemm(bool transa, bool transb, std::int64_t M, std::int64_t N, std::int64_t
     std::vector<std::uint16_t> bb(static_cast<std::size_t>(b_rows * b_cols));
     toBf16Rows(a, lda, a_rows, a_cols, ab.data());
     toBf16Rows(b, ldb, b_rows, b_cols, bb.data());
-    if (bf16ProductsNative()) {
-      status = dnnl_gemm_bf16bf16f32(ta, tb, M, N, K, 1.0f, ab.data(), a_cols, bb.data(), b_cols, beta, c, ldc);
-    } else {
-      const std::vector<float> af = fromBf16(ab.data(), a_rows * a_cols), bf = fromBf16(bb.data(), b_rows * b_cols);
-      status = dnnl_sgemm(ta, tb, M, N, K, 1.0f, af.data(), a_cols, bf.data(), b_cols, beta, c, ldc);
-    }
+    status = gemmBf16(ta, tb, M, N, K, ab.data(), a_cols, a_rows * a_cols, bb.data(), b_cols, b_rows * b_cols, beta,
+                      c, ldc);
   }
   if (status != dnnl_success) throw ModelError("a oneDNN matrix product failed (invalid shapes or memory)");
 }
