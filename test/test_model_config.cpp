@@ -99,6 +99,12 @@ TEST(ModelConfig, InferenceSection) {
                 .preprocessing().yaw_alignment,
             pcl_hfl::YawAlignment::Centroid);
   expectError(kTiny + "[INFERENCE]\nyaw_alignment=north\n", "yaw_alignment");
+  EXPECT_EQ(c.preprocessing().normalization_centre, pcl_hfl::NormalizationCentre::BoundingBox);
+  EXPECT_EQ(ModelConfig::fromString(kTiny + "[INFERENCE]\nnormalize_points=True\ncrop_radius=30\nnormalize_centre=Sensor\n")
+                .preprocessing().normalization_centre,
+            pcl_hfl::NormalizationCentre::Sensor);
+  expectError(kTiny + "[INFERENCE]\nnormalize_points=True\nnormalize_centre=sensor\n", "needs crop_radius");
+  expectError(kTiny + "[INFERENCE]\ncrop_radius=30\nnormalize_centre=mean\n", "normalize_centre");
   expectError(kTiny + "[INFERENCE]\ndilation=2\n", "unknown key 'dilation' in [inference]");
 }
 

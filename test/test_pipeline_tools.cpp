@@ -305,6 +305,21 @@ TEST_F(PipelineTools, CropRadiusChangesTheDescriptorAndTheRecordedIdentity) {
   EXPECT_EQ(none.status, 1);
   EXPECT_NE(none.err.find("crop radius"), std::string::npos) << none.err;
   EXPECT_FALSE(pcl_hfl_test::pathExists(tmp_ / "none.desc"));
+  // About the sensor instead of the bbox centre: another descriptor, another recorded preprocessing.
+  const Result sensor = describe("--crop-radius " + half + " --normalize-centre sensor " + quote(clouds[0]) + " " +
+                                 quote(tmp_ / "sensor.desc"));
+  ASSERT_EQ(sensor.status, 0) << sensor.err;
+  const auto about_sensor = pcl_hfl::io::readDescriptorFile(tmp_ / "sensor.desc");
+  EXPECT_EQ(about_sensor.model.preprocessing.rfind("normalise=sensor;", 0), 0u) << about_sensor.model.preprocessing;
+  EXPECT_EQ(crop.model.preprocessing.rfind("normalise=bbox;", 0), 0u) << crop.model.preprocessing;
+  EXPECT_NE(std::vector<float>(crop.row(0), crop.row(0) + 256),
+            std::vector<float>(about_sensor.row(0), about_sensor.row(0) + 256));
+  const Result no_disc = describe("--crop-radius 0 --normalize-centre sensor " + quote(clouds[0]) + " " +
+                                  quote(tmp_ / "nodisc.desc"));
+  EXPECT_NE(no_disc.status, 0);
+  EXPECT_NE(no_disc.err.find("normalize_centre"), std::string::npos) << no_disc.err;
+  EXPECT_FALSE(pcl_hfl_test::pathExists(tmp_ / "nodisc.desc"));
+  EXPECT_EQ(describe("--normalize-centre mean " + quote(clouds[0]) + " " + quote(tmp_ / "mean.desc")).status, 2);
 }
 
 TEST_F(PipelineTools, YawAlignmentMakesTurnedQueriesDescribeAlikeAndIsRecorded) {

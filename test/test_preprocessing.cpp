@@ -74,6 +74,32 @@ TEST(Preprocessing, CropRadiusKeepsPointsNearTheSensorBeforeNormalizing) {
   EXPECT_THROW(pcl_hfl::preparePoints(p, opts), pcl_hfl::InvalidInputError);
 }
 
+// About the sensor, the crop disc fills the cube: a cloud with returns on one side only keeps the sensor at the
+// origin and the metres' scale (1 / crop radius), where the bbox normalization would centre and stretch that side.
+TEST(Preprocessing, SensorCentreScalesByTheCropRadiusAndKeepsTheSensorAtTheOrigin) {
+  PointMatrix p(3, 3);
+  p << 10, 0, 1, 20, 5, -1, 15, -5, 0;  // all ahead of the sensor
+  pcl_hfl::PreprocessingOptions opts;
+  opts.crop_radius = 25.0;
+  opts.normalization_centre = pcl_hfl::NormalizationCentre::Sensor;
+  pcl_hfl::PreprocessingStats stats;
+  const PointMatrix kept = pcl_hfl::preparePoints(p, opts, &stats);
+  ASSERT_EQ(kept.rows(), 3);
+  EXPECT_EQ(stats.transform.centre, Eigen::Vector3f::Zero());
+  EXPECT_FLOAT_EQ(stats.transform.scale, 1.0f / 25.0f);
+  for (Eigen::Index i = 0; i < 3; ++i)
+    for (int k = 0; k < 3; ++k) EXPECT_FLOAT_EQ(kept(i, k), p(i, k) / 25.0f) << i << "," << k;
+  EXPECT_TRUE(stats.transform.inverse(kept.row(1).transpose()).isApprox(p.row(1).transpose(), 1e-5f));
+  opts.normalization_centre = pcl_hfl::NormalizationCentre::BoundingBox;
+  EXPECT_NEAR(pcl_hfl::preparePoints(p, opts)(0, 0), -1.0, 1e-5);  // the bbox moves the nearest point to the edge
+  opts.normalization_centre = pcl_hfl::NormalizationCentre::Sensor;
+  opts.crop_radius = 0.0;  // no disc to scale by
+  EXPECT_THROW(pcl_hfl::preparePoints(p, opts), pcl_hfl::InvalidInputError);
+  EXPECT_EQ(pcl_hfl::parseNormalizationCentre("sensor"), pcl_hfl::NormalizationCentre::Sensor);
+  EXPECT_EQ(pcl_hfl::toString(pcl_hfl::parseNormalizationCentre("bbox")), "bbox");
+  EXPECT_THROW(pcl_hfl::parseNormalizationCentre("mean"), pcl_hfl::InvalidInputError);
+}
+
 // The band sits on the 1st percentile of z (numpy's linear interpolation), so one stray point below the ground does
 // not move it; preparePoints applies it after the crop and counts what it drops as cropped.
 TEST(Preprocessing, HeightBandKeepsTheLowestLayerAboveThe1stPercentile) {

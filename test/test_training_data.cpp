@@ -356,6 +356,25 @@ TEST(TrainingAugmentation, RotationPreservesRadiiAndIsSeeded) {
   EXPECT_EQ((a.sample(small) - next).cwiseAbs().maxCoeff(), 0.0f);
 }
 
+// The training normalizes as the inference does (normalizePoints): about the sensor, p / crop radius.
+TEST(TrainingAugmentation, NormalizesAboutTheSensorWhenAsked) {
+  const PointMatrix raw = randomCloud(2000, 5);
+  AugmentationOptions o;
+  o.mode = 0;  // the normalization and the mask only
+  o.normalization_centre = NormalizationCentre::Sensor;
+  o.crop_radius = 1000.0;
+  Augmenter a(o, 1);
+  const auto r = a.sample(raw);
+  ASSERT_EQ(r.rows(), raw.rows());
+  EXPECT_LT((r - raw / 1000.0f).cwiseAbs().maxCoeff(), 1e-6f);
+  o.normalization_centre = NormalizationCentre::BoundingBox;
+  EXPECT_NEAR(Augmenter(o, 1).sample(raw).cwiseAbs().maxCoeff(), 1.0, 1e-5);
+  o.normalization_centre = NormalizationCentre::Sensor;
+  o.crop_radius = 0.0;
+  Augmenter no_radius(o, 1);
+  EXPECT_THROW(no_radius.sample(raw), pcl_hfl::InvalidInputError);
+}
+
 TEST(TrainingAugmentation, BlockRemovalZeroesAnAxisAlignedRectangle) {
   const auto raw = randomCloud(20000, 12);
   AugmentationOptions o;

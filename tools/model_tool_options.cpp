@@ -29,6 +29,7 @@ pcl_hfl::ModelSource toModelSource(const ModelOptions& o) {
   s.octree_depth = o.octree_depth;
   if (!o.coordinates.empty()) s.coordinates = o.coordinates;
   s.crop_radius = o.crop_radius;
+  if (!o.normalize_centre.empty()) s.normalize_centre = o.normalize_centre;
   s.precision = pcl_hfl::parsePrecision(o.precision);
   pcl_hfl::setNumThreads(o.threads);
   pcl_hfl::reserveHugePageHeap();

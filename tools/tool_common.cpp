@@ -68,6 +68,8 @@ po::options_description modelOptionsDescription(ModelOptions& o) {
     ("crop-radius", optionalValue(&o.crop_radius),
      "keep points within R m (horizontally) of the sensor first (0: all; default: the config's crop_radius). "
      "Raw 360-degree scans need one for training; describe with the value the model was trained with")
+    ("normalize-centre", po::value(&o.normalize_centre),
+     "override: bbox (the official bbox-centre normalization) | sensor (about the sensor, scaled by the crop radius)")
     ("precision", po::value(&o.precision)->default_value(o.precision),
      "fp32 | bf16: matrix products in bf16 (needs a CPU with AVX512_BF16; descriptors of the two precisions are "
      "different models and never mix)")
@@ -82,6 +84,8 @@ void validateModelOptions(const ModelOptions& o) {
   if (o.octree_depth && *o.octree_depth < 1) throw po::error("--octree-depth must be >= 1");
   if (!o.coordinates.empty() && o.coordinates != "cartesian" && o.coordinates != "cylindrical")
     throw po::error("--coordinates must be cartesian or cylindrical, not '" + o.coordinates + "'");
+  if (!o.normalize_centre.empty() && o.normalize_centre != "bbox" && o.normalize_centre != "sensor")
+    throw po::error("--normalize-centre must be bbox or sensor, not '" + o.normalize_centre + "'");
   if (o.threads < 0) throw po::error("--threads must be >= 0");
   if (o.precision != "fp32" && o.precision != "bf16")
     throw po::error("--precision must be fp32 or bf16, not '" + o.precision + "'");
@@ -108,6 +112,7 @@ std::vector<std::string> modelArguments(const ModelOptions& o) {
     r << *o.crop_radius;
     add("--crop-radius", r.str());
   }
+  if (!o.normalize_centre.empty()) add("--normalize-centre", o.normalize_centre);
   if (o.precision != "fp32") add("--precision", o.precision);
   add("--threads", std::to_string(o.threads));
   return a;

@@ -62,6 +62,7 @@ struct ModelOptions {
   bool normalize = false, no_normalize = false;
   std::optional<int> octree_depth;
   std::optional<double> crop_radius;
+  std::string normalize_centre;  ///< empty: the config's
   std::string coordinates;
   std::string precision = "fp32";
   int threads = 0;

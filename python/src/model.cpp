@@ -121,8 +121,13 @@ void bindModel(py::module_& m) {
       .def_readonly("crop_radius", &pcl_hfl::PreprocessingOptions::crop_radius)
       .def_property_readonly("yaw_alignment",
                              [](const pcl_hfl::PreprocessingOptions& o) { return pcl_hfl::toString(o.yaw_alignment); })
+      .def_property_readonly(
+          "normalization_centre",
+          [](const pcl_hfl::PreprocessingOptions& o) { return pcl_hfl::toString(o.normalization_centre); },
+          "'bbox' (the official bounding-box centre) or 'sensor' (the cloud's origin, scaled by the crop radius)")
       .def("__repr__", [](const pcl_hfl::PreprocessingOptions& o) {
         return "<pcl_hfl.PreprocessingOptions normalize=" + std::string(o.normalize ? "True" : "False") +
+               " normalization_centre=" + pcl_hfl::toString(o.normalization_centre) +
                " coordinates=" + pcl_hfl::toString(o.coordinates) + " crop_radius=" + std::to_string(o.crop_radius) +
                " yaw_alignment=" + pcl_hfl::toString(o.yaw_alignment) + ">";
       });

@@ -18,6 +18,25 @@ CoordinateSystem parseCoordinateSystem(const std::string& name) {
 
 std::string toString(CoordinateSystem c) { return c == CoordinateSystem::Cartesian ? "cartesian" : "cylindrical"; }
 
+NormalizationCentre parseNormalizationCentre(const std::string& name) {
+  if (name == "bbox") return NormalizationCentre::BoundingBox;
+  if (name == "sensor") return NormalizationCentre::Sensor;
+  throw InvalidInputError("unknown normalization centre '" + name + "' (expected bbox or sensor)");
+}
+
+std::string toString(NormalizationCentre c) { return c == NormalizationCentre::Sensor ? "sensor" : "bbox"; }
+
+NormalizationTransform normalizePoints(PointMatrix& points, NormalizationCentre centre, double crop_radius) {
+  if (centre == NormalizationCentre::BoundingBox) return normalizeToUnitBox(points);
+  if (points.rows() == 0) throw InvalidInputError("cannot normalize an empty cloud");
+  if (!(crop_radius > 0.0) || !std::isfinite(crop_radius))
+    throw InvalidInputError("normalization about the sensor needs a crop radius > 0 (crop_radius)");
+  NormalizationTransform t;
+  t.scale = static_cast<float>(1.0 / crop_radius);
+  points *= t.scale;
+  return t;
+}
+
 YawAlignment parseYawAlignment(const std::string& name) {
   if (name == "none") return YawAlignment::None;
   if (name == "principal_axis") return YawAlignment::PrincipalAxis;
@@ -166,7 +185,7 @@ PointMatrix preparePoints(const PointMatrixView& raw, const PreprocessingOptions
   const Eigen::Index num_cropped = raw.rows() - points.rows();
   const float yaw = alignYaw(points, options.yaw_alignment);
   NormalizationTransform transform;
-  if (options.normalize) transform = normalizeToUnitBox(points);
+  if (options.normalize) transform = normalizePoints(points, options.normalization_centre, options.crop_radius);
   transform.yaw = yaw;
   const bool cylindrical = options.coordinates == CoordinateSystem::Cylindrical;
   PointMatrix kept = maskUnitBox(points, cylindrical);

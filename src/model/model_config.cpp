@@ -116,6 +116,7 @@ const std::map<std::string, Setter>& inferenceKeys() {
       {"val_batch_size", [](ModelConfig& c, const Field& f) { c.val_batch_size = f.toInt(); }},
       {"crop_radius", [](ModelConfig& c, const Field& f) { c.crop_radius = f.toDouble(); }},
       {"yaw_alignment", [](ModelConfig& c, const Field& f) { c.yaw_alignment = lower(f.value); }},
+      {"normalize_centre", [](ModelConfig& c, const Field& f) { c.normalize_centre = lower(f.value); }},
       {"height_band", [](ModelConfig& c, const Field& f) { c.height_band = f.toDouble(); }},
       // The weights a shipped model comes with, relative to the config's folder (the default model).
       {"weights", [](ModelConfig& c, const Field& f) { c.weights_path = f.value; }},
@@ -227,6 +228,7 @@ PreprocessingOptions ModelConfig::preprocessing() const {
   p.crop_radius = crop_radius;
   p.height_band = height_band;
   p.yaw_alignment = parseYawAlignment(yaw_alignment);
+  p.normalization_centre = parseNormalizationCentre(normalize_centre);
   return p;
 }
 
@@ -287,6 +289,13 @@ void ModelConfig::validate() const {
   } catch (const InvalidInputError&) {
     bad("yaw_alignment", "'" + io::clipped(yaw_alignment) + "' (none, principal_axis or centroid)");
   }
+  try {
+    (void)parseNormalizationCentre(normalize_centre);
+  } catch (const InvalidInputError&) {
+    bad("normalize_centre", "'" + io::clipped(normalize_centre) + "' (bbox or sensor)");
+  }
+  if (normalize_centre == "sensor" && !(crop_radius > 0.0))
+    bad("normalize_centre", "sensor needs crop_radius > 0 (the crop disc is what fills the unit cube)");
 }
 
 }  // namespace pcl_hfl

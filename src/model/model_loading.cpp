@@ -21,6 +21,7 @@ ModelConfig resolveModelConfig(const ModelSource& source) {
   if (source.normalize_points) config.normalize_points = *source.normalize_points;
   if (source.coordinates) config.coordinates = *source.coordinates;
   if (source.crop_radius) config.crop_radius = *source.crop_radius;
+  if (source.normalize_centre) config.normalize_centre = *source.normalize_centre;
   if (!config.inference_known && source.normalize_points) {  // the octree depth keeps its default (7) unless given
     config.inference_known = true;
     config.inference_origin = "the given overrides";
@@ -59,7 +60,7 @@ io::ModelIdentity identityOf(const ModelSource& source, const ModelConfig& confi
   structure += "K" + std::to_string(config.patch_size) + "A" + config.adape_mode + "o" + std::to_string(config.output_dim) +
                "f" + std::to_string(config.feature_size) + "n" + std::to_string(config.normalize_embeddings);
   id.config_hash = io::digestHex(structure);
-  id.preprocessing = std::string("normalise=") + (config.normalize_points ? "bbox" : "none") +
+  id.preprocessing = std::string("normalise=") + (config.normalize_points ? config.normalize_centre : "none") +
                      ";coords=" + config.coordinates + ";depth=" + std::to_string(config.octree_depth);
   if (config.crop_radius > 0.0) {  // absent otherwise, so identities of uncropped models stay as they were
     std::ostringstream radius;
@@ -126,6 +127,7 @@ nlohmann::json toJson(const ModelSource& s) {
   if (s.normalize_points) j["normalize_points"] = *s.normalize_points;
   if (s.coordinates) j["coordinates"] = *s.coordinates;
   if (s.crop_radius) j["crop_radius"] = *s.crop_radius;
+  if (s.normalize_centre) j["normalize_centre"] = *s.normalize_centre;
   return j;
 }
 
@@ -140,6 +142,7 @@ ModelSource modelSourceFromJson(const nlohmann::json& j) {
   if (j.contains("normalize_points")) s.normalize_points = j.at("normalize_points").get<bool>();
   if (j.contains("coordinates")) s.coordinates = j.at("coordinates").get<std::string>();
   if (j.contains("crop_radius")) s.crop_radius = j.at("crop_radius").get<double>();
+  if (j.contains("normalize_centre")) s.normalize_centre = j.at("normalize_centre").get<std::string>();
   if (j.contains("precision")) s.precision = parsePrecision(j.at("precision").get<std::string>());
   return s;
 }

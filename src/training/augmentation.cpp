@@ -15,7 +15,7 @@ PointMatrix Augmenter::sample(const PointMatrix& raw, bool cylindrical_mask) {
   if (raw.rows() == 0) throw InvalidInputError("cannot augment an empty cloud");
   const auto& o = options_;
   PointMatrix p = raw;
-  if (o.normalize) normalizeToUnitBox(p);
+  if (o.normalize) normalizePoints(p, o.normalization_centre, o.crop_radius);
   if (o.mode > 0) {
     std::normal_distribution<float> normal(0.0f, 1.0f);
     std::uniform_real_distribution<double> unit(0.0, 1.0);

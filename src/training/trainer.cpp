@@ -327,6 +327,7 @@ struct Trainer::Impl {
     extra.push_back({"pcl_hfl_crop_radius", opt.model.crop_radius});
     extra.push_back({"pcl_hfl_yaw_alignment", opt.model.yaw_alignment});
     if (opt.model.height_band > 0.0) extra.push_back({"pcl_hfl_height_band", opt.model.height_band});
+    if (opt.model.normalize_centre != "bbox") extra.push_back({"pcl_hfl_normalize_centre", opt.model.normalize_centre});
     auto rng = PickleValue::dict();
     rng.toDict().set("sampler", sampler->getState());
     rng.toDict().set("augmentation", augmenter->getState());
@@ -402,6 +403,8 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
   s.val_clouds = std::make_unique<CloudStore>(val_entries, sensor_frame, budget);
   s.sampler = std::make_unique<BatchSampler>(s.tuples, o.batch_size, o.seed);
   o.augmentation.normalize = o.model.normalize_points;
+  o.augmentation.normalization_centre = sensor_frame.normalization_centre;
+  o.augmentation.crop_radius = sensor_frame.crop_radius;
   s.augmenter = std::make_unique<Augmenter>(o.augmentation, o.seed + 1);
   at::manual_seed(o.seed);  // stochastic depth draws from LibTorch's global generator
   s.net = model::HotFormerLocNet(o.model);

@@ -29,12 +29,27 @@ enum class YawAlignment {
 YawAlignment parseYawAlignment(const std::string& name);
 std::string toString(YawAlignment a);
 
+/** Where the normalization puts the origin of the unit cube (pcl_hfl extension; the official pipeline is BoundingBox). */
+enum class NormalizationCentre {
+  /** The official Normalize(): centre = bbox centre, scale = 2 / longest bbox extent. */
+  BoundingBox,
+  /** centre = the sensor (the cloud's origin), scale = 1 / crop_radius: the crop disc fills the cube's x-y extent
+   *  whatever part of it has returns, so a forward-looking scanner's or a half-empty street scan's normalized frame
+   *  keeps the sensor where it was. Needs a crop radius. */
+  Sensor,
+};
+
+/** Parse "bbox" / "sensor". \throws InvalidInputError otherwise. */
+NormalizationCentre parseNormalizationCentre(const std::string& name);
+std::string toString(NormalizationCentre c);
+
 /** Parse "cartesian" / "cylindrical". \throws InvalidInputError otherwise. */
 CoordinateSystem parseCoordinateSystem(const std::string& name);
 std::string toString(CoordinateSystem c);
 
 struct PreprocessingOptions {
-  bool normalize = true;  ///< bbox-centre / longest-extent normalization (CS-Wild-Places, Wild-Places)
+  bool normalize = true;  ///< normalization into the unit cube (CS-Wild-Places, Wild-Places); see normalization_centre
+  NormalizationCentre normalization_centre = NormalizationCentre::BoundingBox;
   CoordinateSystem coordinates = CoordinateSystem::Cartesian;
   /** Keep points within this horizontal distance (m) of the sensor origin before anything else; 0 keeps all.
    *  Not in the official pipeline: for models trained with pcl_hfl_train --crop-radius (360-degree scans whose
@@ -70,6 +85,10 @@ NormalizationTransform unitBoxTransform(const PointMatrix& points);
 
 /** In place: p = (p - bbox_centre) * 2 / (longest bbox extent + 1e-6). \throws InvalidInputError if empty. */
 NormalizationTransform normalizeToUnitBox(PointMatrix& points);
+
+/** In place: the normalization \p centre asks for (normalizeToUnitBox, or p / crop_radius about the sensor).
+ *  \throws InvalidInputError if empty, or Sensor without a positive \p crop_radius. */
+NormalizationTransform normalizePoints(PointMatrix& points, NormalizationCentre centre, double crop_radius);
 
 /** In place: turn \p points about z so that the heading \p mode defines becomes +x; returns that heading (radians;
  *  0 for None or when the points define none, e.g. a single point). */

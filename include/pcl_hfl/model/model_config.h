@@ -58,6 +58,8 @@ struct ModelConfig {
   int val_batch_size = 128;
   double crop_radius = 0.0;  ///< pcl_hfl extension: PreprocessingOptions::crop_radius (0 = the official pipeline)
   std::string yaw_alignment = "none";  ///< pcl_hfl extension: PreprocessingOptions::yaw_alignment
+  /** pcl_hfl extension: PreprocessingOptions::normalization_centre, "bbox" (official) or "sensor" (needs crop_radius). */
+  std::string normalize_centre = "bbox";
   double height_band = 0.0;  ///< pcl_hfl extension: PreprocessingOptions::height_band (0 = the official pipeline)
   /** False for a [MODEL]-only file whose model name matches no preset (an official *_cfg.txt of another name):
    *  its octree depth and normalization are unknown until set, and preprocessing() refuses. */

@@ -22,6 +22,7 @@ struct ModelSource {
   std::optional<bool> normalize_points;
   std::optional<std::string> coordinates;
   std::optional<double> crop_radius;
+  std::optional<std::string> normalize_centre;  ///< "bbox" | "sensor" (ModelConfig::normalize_centre)
   Precision precision = Precision::kFloat32;  ///< see HotFormerLoc::setPrecision; recorded in the identity
 };
 

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include <pcl_hfl/filters/preprocessing.h>
 #include <pcl_hfl/filters/rotation.h>
 #include <pcl_hfl/point_matrix.h>
 
@@ -16,7 +17,9 @@ namespace training {
 struct AugmentationOptions {
   int mode = 2;                   ///< 0 none, 1 without rotation (Oxford), 2 with rotation (CS-WP, WP, Campus)
   int set_mode = 2;               ///< 0 none, 1 small rotation then flip, 2 flip only
-  bool normalize = true;          ///< bbox normalization first (normalize_points)
+  bool normalize = true;          ///< normalization first (normalize_points), as normalizePoints does it:
+  NormalizationCentre normalization_centre = NormalizationCentre::BoundingBox;
+  double crop_radius = 0.0;       ///< the scale of NormalizationCentre::Sensor
   double jitter_sigma = 0.001, jitter_clip = 0.002;
   double remove_max_fraction = 0.1;  ///< RemoveRandomPoints: r ~ U(0, this), set to the origin
   double rotation_deg = 180.0;    ///< RandomRotation about z: theta ~ U(-this, this)
