@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The shipped models through the tools. The default model (models/default.cfg + default.pth), as a user without
-// model flags gets it: its preprocessing recorded, turned clouds described alike, and on the real HKU loop
-// (../shared/data) the bar the model card promises: above Scan Context (AR@1 0.60, AR@5 0.88) and above random
-// weights, as recorded and with turned queries. The cross-view model as `--preset crossview`.
+// model flags gets it: its preprocessing recorded, turned clouds described alike, and on the real HKU loop and
+// MulRan stretch (../shared/data) the bar the model card promises: above Scan Context on HKU (AR@1 0.60, AR@5 0.88)
+// and above every random network tried, as recorded and with turned queries. The cross-view model as
+// `--preset crossview`.
 #include <cmath>
 #include <cstdlib>
 #include <map>
@@ -48,6 +49,8 @@ TEST(DefaultModel, IsShippedAndDescribesTurnedCloudsAlike) {
   EXPECT_EQ(a.model.preset, "default");
   EXPECT_NE(a.model.preprocessing.find(";crop=30"), std::string::npos) << a.model.preprocessing;
   EXPECT_NE(a.model.preprocessing.find(";yaw=centroid"), std::string::npos) << a.model.preprocessing;
+  EXPECT_EQ(a.model.preprocessing.rfind("normalise=sensor;", 0), 0u) << a.model.preprocessing;
+  EXPECT_NE(a.model.preprocessing.find(";depth=8"), std::string::npos) << a.model.preprocessing;
   ASSERT_EQ(a.size(), 1u);
   double dot = 0, norm = 0;
   for (std::size_t k = 0; k < a.descriptor_size; ++k) dot += double(a.row(0)[k]) * b.row(0)[k], norm += double(a.row(0)[k]) * a.row(0)[k];
@@ -55,59 +58,72 @@ TEST(DefaultModel, IsShippedAndDescribesTurnedCloudsAlike) {
   EXPECT_GT(dot, 0.9999);
 }
 
-struct HkuScores {
+struct SequenceScores {
   double ar1 = -1, ar5 = -1, mrr = -1;
   int n = 0;
 };
 
-/** eval_real_sequences.sh --only hku with \p model_args: the rows hku and hku_rotated. */
-std::map<std::string, HkuScores> hkuScores(const std::string& model_args) {
+/** eval_real_sequences.sh with \p model_args: the rows hku, hku_rotated, mulran and mulran_rotated. */
+std::map<std::string, SequenceScores> realScores(const std::string& model_args) {
   int rc = -1;
   const std::string out = pcl_hfl_test::runCommand(
       defaultModelRun(kSource + "/share/scripts/eval_real_sequences.sh --bin " + quote(kBin) +
-                      " --only hku -- --threads 2 " + model_args + " 2>&1"),
+                      " -- --threads 2 " + model_args + " 2>&1"),
       &rc);
   EXPECT_EQ(rc, 0) << out;
   // Rows: label AR@1 AR@5 AR@1% MRR n (models/README.md: the protocol and the figures).
-  std::map<std::string, HkuScores> scores;
+  std::map<std::string, SequenceScores> scores;
   std::istringstream in(out);
   for (std::string line; std::getline(in, line);) {
     std::istringstream row(line);
     std::string label;
-    HkuScores s;
+    SequenceScores s;
     double ar1pc = 0;
-    if ((row >> label >> s.ar1 >> s.ar5 >> ar1pc >> s.mrr >> s.n) && (label == "hku" || label == "hku_rotated"))
+    if ((row >> label >> s.ar1 >> s.ar5 >> ar1pc >> s.mrr >> s.n) &&
+        (label == "hku" || label == "hku_rotated" || label == "mulran" || label == "mulran_rotated"))
       scores[label] = s;
   }
-  EXPECT_EQ(scores.size(), 2u) << out;
+  EXPECT_EQ(scores.size(), 4u) << out;
   return scores;
 }
 
-// The bars sit between the shipped model (AR@1 75.0, MRR 84.0 as recorded and turned) and the same network with
-// random weights (seeds 0-17: AR@1 40.4-73.1, MRR 58.0-83.3; seed 15 is the best of them, one query short): a model
-// that passes is above every random network tried, if only just. AR@5 does not tell them apart (random: 84-98).
-// These are the figures of validation data (the model's settings were chosen on this loop): a regression bar, not
-// a test figure.
-bool passesHkuBars(const HkuScores& s) { return s.n == 52 && s.ar1 > 74.0 && s.mrr > 83.5 && s.ar5 > 90.0; }
+// The bars sit below the shipped model (HKU AR@1 76.9, AR@5 92.3, MRR 85.9; MulRan AR@1 77.4, as recorded and
+// turned) and above every random network of its preprocessing tried (seeds 0-17). On HKU alone they do not separate
+// the two: random networks of this preprocessing reach AR@1 82.7 / MRR 88.8 there (seed 7; models/README.md); on the
+// MulRan stretch none reaches 10 (at most 9.4, seed 15). These are validation figures (the model's settings were
+// chosen on both sequences): a regression bar, not a test figure.
+bool passesHkuBars(const SequenceScores& s) { return s.n == 52 && s.ar1 > 74.0 && s.mrr > 83.5 && s.ar5 > 90.0; }
+bool passesMulRanBar(const SequenceScores& s) { return s.n == 53 && s.ar1 > 50.0; }
+bool passesRealBars(const std::map<std::string, SequenceScores>& s) {
+  return s.size() == 4 && passesHkuBars(s.at("hku")) && passesHkuBars(s.at("hku_rotated")) &&
+         passesMulRanBar(s.at("mulran")) && passesMulRanBar(s.at("mulran_rotated"));
+}
 
-TEST(DefaultModel, BeatsRandomWeightsAndScanContextOnTheRealHkuLoop) {
+TEST(DefaultModel, BeatsRandomWeightsAndScanContextOnTheRealSequences) {
   PCL_HFL_REQUIRE_SHARED("data/hku_livox_loop1");
+  PCL_HFL_REQUIRE_SHARED("data/mulran_riverside02_part1");
   if (!pcl_hfl_test::pathExists(kBin + "/pcl_hfl_eval")) GTEST_SKIP() << "the tools are not built";
-  const auto trained = hkuScores("");
-  for (const auto& [label, s] : trained) {
+  const auto trained = realScores("");
+  ASSERT_EQ(trained.size(), 4u);
+  for (const std::string label : {"hku", "hku_rotated"}) {
     SCOPED_TRACE(label);
-    EXPECT_EQ(s.n, 52);
-    EXPECT_TRUE(passesHkuBars(s)) << "AR@1 " << s.ar1 << " AR@5 " << s.ar5 << " MRR " << s.mrr;
+    const SequenceScores& s = trained.at(label);
+    EXPECT_TRUE(passesHkuBars(s)) << "AR@1 " << s.ar1 << " AR@5 " << s.ar5 << " MRR " << s.mrr << " n " << s.n;
     EXPECT_GT(s.ar1, 60.0);  // Scan Context: recall@1 0.60, recall@5 0.88
     EXPECT_GT(s.ar5, 88.0);
   }
-  ASSERT_EQ(trained.count("hku") + trained.count("hku_rotated"), 2u);
+  for (const std::string label : {"mulran", "mulran_rotated"}) {
+    SCOPED_TRACE(label);
+    const SequenceScores& s = trained.at(label);
+    EXPECT_TRUE(passesMulRanBar(s)) << "AR@1 " << s.ar1 << " n " << s.n;
+  }
   // yaw alignment: a turned query scores as recorded (one query: 1.9)
   EXPECT_NEAR(trained.at("hku_rotated").ar1, trained.at("hku").ar1, 4.0);
-  // The bars can fail: the best random network of 18 seeds does not pass them.
-  for (const auto& [label, s] : hkuScores("--random-weights --seed 15")) {
-    SCOPED_TRACE(label);
-    EXPECT_FALSE(passesHkuBars(s)) << "AR@1 " << s.ar1 << " AR@5 " << s.ar5 << " MRR " << s.mrr;
+  EXPECT_NEAR(trained.at("mulran_rotated").ar1, trained.at("mulran").ar1, 4.0);
+  // The bars can fail: the random networks best on HKU (seed 7) and on MulRan (seed 15) do not pass them.
+  for (const char* seed : {"7", "15"}) {
+    SCOPED_TRACE(std::string("random weights, seed ") + seed);
+    EXPECT_FALSE(passesRealBars(realScores(std::string("--random-weights --seed ") + seed)));
   }
 }
 

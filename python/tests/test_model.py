@@ -91,6 +91,8 @@ def test_prepare_is_the_preprocessing(model, hku_scans):
     assert prepared.shape[1] == 3 and 0 < len(prepared) <= len(points)
     assert np.abs(prepared).max() <= 1.0
     assert model.preprocessing.normalize is True and model.preprocessing.coordinates == "cartesian"
+    # the default model normalizes about the sensor (models/README.md): scaled by its 30 m crop, not re-centred
+    assert model.preprocessing.normalization_centre == "sensor" and model.preprocessing.crop_radius == 30.0
 
 
 def test_options_rebuild_the_same_model(model, hku_scans):

@@ -16,15 +16,19 @@ Commands (in order; `all` runs them all):
             ground (no CSF), 0.4 m voxels, 30 m, >= 1000 points, split by the benchmark's regions;
             DATA/scans/train.csv; and the same format's test sets: the scans inside the test regions, aerial discs
             on a 15 m grid
-  train     pcl_hfl_train on DATA/scans/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists)
-  export    the mean of the run's last four e<N>.ckpt (or --checkpoint: one, or the mean of several) ->
-            OUT_MODELS/default.pth (official .pth layout) + default.cfg
+  train     pcl_hfl_train on DATA/scans/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists):
+            the clouds normalized by their bounding box, an octree of depth 7
+  finetune  the trained network (the mean of RUN's last four e<N>.ckpt, or --weights FILE) trained on in the
+            shipped preprocessing (normalized about the sensor, an octree of depth 8) for 20 epochs at lr 1e-4
+            into RUN/finetune/ (continues from RUN/finetune/latest.ckpt)
+  export    the mean of the last four e<N>.ckpt of RUN/finetune/ (of RUN/ when there is no fine-tuning; or
+            --checkpoint: one, or the mean of several) -> OUT_MODELS/default.pth (official .pth layout) + default.cfg
   evaluate  describe every test cloud with the exported model; AR@1 / AR@1% / MRR per world, ground-to-aerial and
             ground-to-ground, into RUN/eval/: the benchmark's aggregated submaps, then the single-scan test sets
             (every ground run against every other, 10 m; the test-region scans against the world's aerial discs,
             15 m) into RUN/eval/scans/; then the real sequences of ../shared/data when they are there
             (share/scripts/eval_real_sequences.sh: HKU loop and MulRan held-out stretch) into RUN/eval/real.txt
-  all       data scans train export evaluate
+  all       data scans train finetune export evaluate
 
 Options:
   --data DIR          the working folder of the simulated data: worlds, DATA/benchmark, DATA/scans (required by
@@ -34,7 +38,10 @@ Options:
   --models DIR        where export writes default.pth and default.cfg (default: models/ of this checkout)
   --train-config FILE the structure to train (default share/training/compact.cfg; trained with a 30 m crop)
   --config FILE       the shipped model's config, export copies it (default share/training/default.cfg: the same
-                      structure, its inference settings: 30 m crop, yaw alignment)
+                      structure, its inference settings: 30 m crop, yaw alignment, sensor-centred normalization,
+                      octree depth 8)
+  --weights FILE      finetune: start from these weights instead of the mean of RUN's last four checkpoints (e.g.
+                      the previous default model)
   --manifest FILE     training manifest (default DATA/scans/train.csv)
   --worlds LIST       worlds of the benchmark (default forest:1,forest:2,forest:3,urban:1,urban:2)
   --scale S           tiny | standard (default standard)
@@ -42,7 +49,7 @@ Options:
                       vlp16_spinning:handheld,vlp32c:backpack,livox_avia:handheld,vlp32c:vehicle": 500 m
                       worlds, four 800 m ground runs)
   --scan-spacing M    scans: one scan every M m of each ground run (default 3; the test sets are cut the same way)
-  --epochs N          training epochs (default 45)
+  --epochs N          training epochs (default 45; finetune: 20)
   --milestones LIST   epochs (after the warm-up) after which the learning rate falls x0.1 (default 60: none
                       within the 45 epochs)
   --val-every N       validate every N epochs (default 5)
@@ -81,6 +88,8 @@ MANIFEST=
 VAL_EVERY=5
 MILESTONES=60
 CHECKPOINT=
+WEIGHTS=
+FT_EPOCHS=20
 EVAL_WORLDS=
 EVAL_MODEL=
 THREADS=1
@@ -96,7 +105,8 @@ while [ $# -gt 0 ]; do
     --worlds) WORLDS=${2:?}; shift 2 ;;
     --scale) SCALE=${2:?}; shift 2 ;;
     --simulate-args) SIM_ARGS=${2?}; shift 2 ;;
-    --epochs) EPOCHS=${2:?}; shift 2 ;;
+    --epochs) EPOCHS=${2:?}; FT_EPOCHS=$2; shift 2 ;;
+    --weights) WEIGHTS=${2:?}; shift 2 ;;
     --scan-spacing) SCAN_SPACING=${2:?}; shift 2 ;;
     --manifest) MANIFEST=${2:?}; shift 2 ;;
     --val-every) VAL_EVERY=${2:?}; shift 2 ;;
@@ -107,8 +117,8 @@ while [ $# -gt 0 ]; do
     --threads) THREADS=${2:?}; shift 2 ;;
     --bin) BIN=${2:?}; shift 2 ;;
     -h|--help) usage; exit 0 ;;
-    data|scans|train|export|evaluate) COMMANDS+=("$1"); shift ;;
-    all) COMMANDS+=(data scans train export evaluate); shift ;;
+    data|scans|train|finetune|export|evaluate) COMMANDS+=("$1"); shift ;;
+    all) COMMANDS+=(data scans train finetune export evaluate); shift ;;
     *) echo "train_default_model.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -118,10 +128,11 @@ for c in "${COMMANDS[@]}"; do
     data|scans|evaluate) [ -n "$DATA" ] || { echo "train_default_model.sh: $c needs --data DIR (see --help)" >&2; exit 2; } ;;
   esac
   case "$c" in
-    train|export|evaluate) [ -n "$RUN" ] || { echo "train_default_model.sh: $c needs --run DIR (see --help)" >&2; exit 2; } ;;
+    train|finetune|export|evaluate) [ -n "$RUN" ] || { echo "train_default_model.sh: $c needs --run DIR (see --help)" >&2; exit 2; } ;;
   esac
-  [ "$c" = train ] && [ -z "$DATA" ] && [ -z "$MANIFEST" ] &&
-    { echo "train_default_model.sh: train needs --data DIR or --manifest FILE (see --help)" >&2; exit 2; }
+  case "$c" in train|finetune) ;; *) continue ;; esac
+  [ -z "$DATA" ] && [ -z "$MANIFEST" ] &&
+    { echo "train_default_model.sh: $c needs --data DIR or --manifest FILE (see --help)" >&2; exit 2; }
 done
 tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1"; fi; }
 B="$DATA/benchmark"
@@ -191,19 +202,42 @@ do_train() {
     --epochs "$EPOCHS" "${TRAIN_OPTS[@]}" --threads "$THREADS" --quiet "${resume[@]}" >>"$RUN/train.log" 2>&1
 }
 
+# The fine-tuning: the bounding-box model of do_train moved to the shipped preprocessing (models/README.md).
+FT_OPTS=(--crop-radius 30 --normalize-centre sensor --octree-depth 8 --batch-size 32 --batch-split-size 16 --lr 1e-4
+         --warmup-epochs 0 --milestones 60 --pos-dist 10 --neg-dist 40 --eval-dist 10 --val-skip-same-run
+         --val-rotate-queries --val-every 5 --save-every 5 --seed 46)
+
+do_finetune() {
+  local F="$RUN/finetune" start=$WEIGHTS ckpts resume=()
+  mkdir -p "$F" || return 1
+  if [ -z "$start" ]; then
+    start="$F/start.pth"
+    if [ ! -f "$start" ]; then
+      mapfile -t ckpts < <(ls "$RUN"/e*.ckpt 2>/dev/null | sort -V | tail -n 4)
+      [ ${#ckpts[@]} -gt 0 ] || { echo "train_default_model.sh: $RUN has no e<N>.ckpt to fine-tune (run train, or give --weights)" >&2; return 1; }
+      "$HERE/share/scripts/export_weights.sh" ${BIN:+--bin "$BIN"} "$TRAIN_CONFIG" "$start" "${ckpts[@]}" || return 1
+    fi
+  fi
+  [ -f "$F/latest.ckpt" ] && resume=(--resume "$F/latest.ckpt")
+  echo "train_default_model.sh: fine-tuning $start into $F ${resume[*]} (log $F/train.log)" >&2
+  "$(tool pcl_hfl_train)" --model-config "$TRAIN_CONFIG" --weights "$start" --manifest "${MANIFEST:-$S/train.csv}" \
+    --output-dir "$F" --epochs "$FT_EPOCHS" "${FT_OPTS[@]}" --threads "$THREADS" --quiet "${resume[@]}" >>"$F/train.log" 2>&1
+}
+
 do_export() {
-  local ckpts ckpt
+  local ckpts ckpt from="$RUN"
+  ls "$RUN"/finetune/e*.ckpt >/dev/null 2>&1 && from="$RUN/finetune"
   if [ -n "$CHECKPOINT" ]; then
     IFS=, read -r -a ckpts <<<"$CHECKPOINT"
   else
-    mapfile -t ckpts < <(ls "$RUN"/e*.ckpt 2>/dev/null | sort -V | tail -n 4)
-    [ ${#ckpts[@]} -gt 0 ] || { echo "train_default_model.sh: $RUN has no e<N>.ckpt to export" >&2; return 1; }
+    mapfile -t ckpts < <(ls "$from"/e*.ckpt 2>/dev/null | sort -V | tail -n 4)
+    [ ${#ckpts[@]} -gt 0 ] || { echo "train_default_model.sh: $from has no e<N>.ckpt to export" >&2; return 1; }
   fi
   mkdir -p "$MODELS"
   # The trained network's weights alone (the mean of several checkpoints if given), in the official .pth layout (a
   # state dict), read back by every tool.
   "$HERE/share/scripts/export_weights.sh" ${BIN:+--bin "$BIN"} "$CONFIG" "$MODELS/default.pth" "${ckpts[@]}" || return 1
-  ckpt=$(for c in "${ckpts[@]}"; do basename "$c"; done | paste -sd' ')
+  ckpt=$(for c in "${ckpts[@]}"; do echo "${c#"$RUN"/}"; done | paste -sd' ')
   # The shipped config (the trained structure, its inference settings), naming its weights ([INFERENCE] weights=,
   # relative to the config). Loading the weights with it above checked that the structures agree.
   {
