@@ -18,7 +18,7 @@ Commands (in order; `all` runs them all):
             on a 15 m grid
   train     pcl_hfl_train on DATA/scans/train.csv into RUN/ (continues from RUN/latest.ckpt when it exists):
             the clouds normalized by their bounding box, an octree of depth 7
-  finetune  the trained network (the mean of RUN's last four e<N>.ckpt, or --weights FILE) trained on in the
+  finetune  the trained network (the mean of RUN's last four e<N>.ckpt, or --weights FILE) trained further in the
             shipped preprocessing (normalized about the sensor, an octree of depth 8) for 20 epochs at lr 1e-4
             into RUN/finetune/ (continues from RUN/finetune/latest.ckpt)
   export    the mean of the last four e<N>.ckpt of RUN/finetune/ (of RUN/ when there is no fine-tuning; or
@@ -32,9 +32,9 @@ Commands (in order; `all` runs them all):
 
 Options:
   --data DIR          the working folder of the simulated data: worlds, DATA/benchmark, DATA/scans (required by
-                      data, scans, evaluate, and by train without --manifest)
-  --run DIR           training folder: checkpoints, training_log.csv, train.log, eval/ (required by train, export,
-                      evaluate)
+                      data, scans, evaluate, and by train and finetune without --manifest)
+  --run DIR           training folder: checkpoints, training_log.csv, train.log, finetune/, eval/ (required by
+                      train, finetune, export, evaluate)
   --models DIR        where export writes default.pth and default.cfg (default: models/ of this checkout)
   --train-config FILE the structure to train (default share/training/compact.cfg; trained with a 30 m crop)
   --config FILE       the shipped model's config, export copies it (default share/training/default.cfg: the same
