@@ -314,6 +314,13 @@ TEST_F(PipelineTools, CropRadiusChangesTheDescriptorAndTheRecordedIdentity) {
   EXPECT_EQ(crop.model.preprocessing.rfind("normalise=bbox;", 0), 0u) << crop.model.preprocessing;
   EXPECT_NE(std::vector<float>(crop.row(0), crop.row(0) + 256),
             std::vector<float>(about_sensor.row(0), about_sensor.row(0) + 256));
+  EXPECT_EQ(sensor.err.find("warning"), std::string::npos) << sensor.err;
+  // A crop far wider than the cloud shrinks it to a speck of the cube: described, with a warning naming the file.
+  const Result speck = describe("--crop-radius 1000000 --normalize-centre sensor " + quote(clouds[0]) + " " +
+                                quote(tmp_ / "speck.desc"));
+  ASSERT_EQ(speck.status, 0) << speck.err;
+  EXPECT_NE(speck.err.find("warning: " + clouds[0] + ": the prepared points span only"), std::string::npos)
+      << speck.err;
   const Result no_disc = describe("--crop-radius 0 --normalize-centre sensor " + quote(clouds[0]) + " " +
                                   quote(tmp_ / "nodisc.desc"));
   EXPECT_NE(no_disc.status, 0);

@@ -90,6 +90,12 @@ TEST(Preprocessing, SensorCentreScalesByTheCropRadiusAndKeepsTheSensorAtTheOrigi
   for (Eigen::Index i = 0; i < 3; ++i)
     for (int k = 0; k < 3; ++k) EXPECT_FLOAT_EQ(kept(i, k), p(i, k) / 25.0f) << i << "," << k;
   EXPECT_TRUE(stats.transform.inverse(kept.row(1).transpose()).isApprox(p.row(1).transpose(), 1e-5f));
+  EXPECT_FLOAT_EQ(static_cast<float>(stats.prepared_extent), 20.0f / 25.0f);
+  EXPECT_FALSE(stats.looksMisframed());
+  PointMatrix unit_box = p / 20.0f;  // a cloud already normalized: a speck of the sensor's 25 m disc
+  pcl_hfl::preparePoints(unit_box, opts, &stats);
+  EXPECT_LT(stats.prepared_extent, pcl_hfl::kSmallPreparedExtent);
+  EXPECT_TRUE(stats.looksMisframed());
   opts.normalization_centre = pcl_hfl::NormalizationCentre::BoundingBox;
   EXPECT_NEAR(pcl_hfl::preparePoints(p, opts)(0, 0), -1.0, 1e-5);  // the bbox moves the nearest point to the edge
   opts.normalization_centre = pcl_hfl::NormalizationCentre::Sensor;

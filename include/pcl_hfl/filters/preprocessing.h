@@ -110,6 +110,12 @@ void cartesianToCylindrical(const float in[3], float out[3]);
 /** Inverse of cartesianToCylindrical (for points inside the unit cylinder). */
 void cylindricalToCartesian(const float in[3], float out[3]);
 
+/** Below this kept fraction the tools and the PCL classes warn that the preprocessing looks wrong. */
+constexpr double kLowKeptFraction = 0.05;
+/** Below this horizontal extent of the prepared points (in unit-cube units) they warn too: normalized about the
+ *  sensor, a cloud that is not in metres (one already in [-1,1]) shrinks to a speck of the cube. */
+constexpr double kSmallPreparedExtent = 0.05;
+
 struct PreprocessingStats {
   NormalizationTransform transform;
   std::size_t num_input = 0;
@@ -121,10 +127,11 @@ struct PreprocessingStats {
     const std::size_t after_crop = num_input - num_cropped;
     return after_crop ? double(after_crop - num_masked_out) / double(after_crop) : 0.0;
   }
+  /** The largest |x| or |y| of the prepared (Cartesian) points: ~1 when the cloud fills the cube's footprint. */
+  double prepared_extent = 0.0;
+  /** The cloud is probably not in the frame or units the model expects (kLowKeptFraction, kSmallPreparedExtent). */
+  bool looksMisframed() const { return keptFraction() < kLowKeptFraction || prepared_extent < kSmallPreparedExtent; }
 };
-
-/** Below this kept fraction the tools and the PCL classes warn that the preprocessing looks wrong. */
-constexpr double kLowKeptFraction = 0.05;
 
 /** The whole evaluation path: [crop], [align yaw], [normalize], mask, [cylindrical]. The result is what the octree is built from.
  *  \throws InvalidInputError if the cloud is empty or nothing survives the crop or the mask. */

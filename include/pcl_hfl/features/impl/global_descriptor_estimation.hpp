@@ -42,11 +42,12 @@ void GlobalDescriptorEstimation<PointInT, PointOutT>::computeFeature(PointCloudO
   try {
     PreprocessingStats stats;
     const PointMatrix prepared = pipeline_->prepare(toPointMatrix(*this->input_, this->indices_.get()), &stats);
-    if (stats.keptFraction() < kLowKeptFraction)
-      PCL_WARN("[pcl_hfl::%s::compute] Only %zu of %zu points lie in the model's unit box after preprocessing: is "
-               "the cloud in the frame the model expects (setPreprocessing, normalize)?\n",
+    if (stats.looksMisframed())
+      PCL_WARN("[pcl_hfl::%s::compute] Only %zu of %zu points lie in the model's unit box after preprocessing, "
+               "spanning %.3f of it: is the cloud in the frame and units the model expects (setPreprocessing: "
+               "normalize, normalization_centre)?\n",
                this->getClassName().c_str(), static_cast<std::size_t>(prepared.rows()),
-               stats.num_input - stats.num_cropped);
+               stats.num_input - stats.num_cropped, stats.prepared_extent);
     const std::vector<float> d = pipeline_->describeBatch({prepared});
     PointOutT point;
     std::copy(d.begin(), d.end(), point.descriptor);
