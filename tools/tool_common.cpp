@@ -15,6 +15,7 @@
 
 #include <pcl_hfl/data_files.h>
 #include <pcl_hfl/exceptions.h>
+#include <pcl_hfl/filters/preprocessing.h>
 
 namespace pcl_hfl_tools {
 
@@ -82,10 +83,17 @@ void validateModelOptions(const ModelOptions& o) {
   if (o.crop_radius && !(*o.crop_radius >= 0.0 && std::isfinite(*o.crop_radius)))
     throw po::error("--crop-radius must be >= 0");
   if (o.octree_depth && *o.octree_depth < 1) throw po::error("--octree-depth must be >= 1");
-  if (!o.coordinates.empty() && o.coordinates != "cartesian" && o.coordinates != "cylindrical")
+  // The library's parsers hold the one list of names; the tools only turn their refusal into a usage error.
+  try {
+    if (!o.coordinates.empty()) (void)pcl_hfl::parseCoordinateSystem(o.coordinates);
+  } catch (const pcl_hfl::InvalidInputError&) {
     throw po::error("--coordinates must be cartesian or cylindrical, not '" + o.coordinates + "'");
-  if (!o.normalize_centre.empty() && o.normalize_centre != "bbox" && o.normalize_centre != "sensor")
+  }
+  try {
+    if (!o.normalize_centre.empty()) (void)pcl_hfl::parseNormalizationCentre(o.normalize_centre);
+  } catch (const pcl_hfl::InvalidInputError&) {
     throw po::error("--normalize-centre must be bbox or sensor, not '" + o.normalize_centre + "'");
+  }
   if (o.threads < 0) throw po::error("--threads must be >= 0");
   if (o.precision != "fp32" && o.precision != "bf16")
     throw po::error("--precision must be fp32 or bf16, not '" + o.precision + "'");

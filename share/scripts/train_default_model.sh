@@ -202,6 +202,9 @@ do_train() {
     --epochs "$EPOCHS" "${TRAIN_OPTS[@]}" --threads "$THREADS" --quiet "${resume[@]}" >>"$RUN/train.log" 2>&1
 }
 
+# last_checkpoints DIR: DIR's last four e<N>.ckpt by epoch (stage 1's averaging window, and the export's).
+last_checkpoints() { ls "$1"/e*.ckpt 2>/dev/null | sort -V | tail -n 4; }
+
 # The fine-tuning: the bounding-box model of do_train moved to the shipped preprocessing (models/README.md).
 FT_OPTS=(--crop-radius 30 --normalize-centre sensor --octree-depth 8 --batch-size 32 --batch-split-size 16 --lr 1e-4
          --warmup-epochs 0 --milestones 60 --pos-dist 10 --neg-dist 40 --eval-dist 10 --val-skip-same-run
@@ -213,7 +216,7 @@ do_finetune() {
   if [ -z "$start" ]; then
     start="$F/start.pth"
     if [ ! -f "$start" ]; then
-      mapfile -t ckpts < <(ls "$RUN"/e*.ckpt 2>/dev/null | sort -V | tail -n 4)
+      mapfile -t ckpts < <(last_checkpoints "$RUN")
       [ ${#ckpts[@]} -gt 0 ] || { echo "train_default_model.sh: $RUN has no e<N>.ckpt to fine-tune (run train, or give --weights)" >&2; return 1; }
       "$HERE/share/scripts/export_weights.sh" ${BIN:+--bin "$BIN"} "$TRAIN_CONFIG" "$start" "${ckpts[@]}" || return 1
     fi
@@ -230,7 +233,7 @@ do_export() {
   if [ -n "$CHECKPOINT" ]; then
     IFS=, read -r -a ckpts <<<"$CHECKPOINT"
   else
-    mapfile -t ckpts < <(ls "$from"/e*.ckpt 2>/dev/null | sort -V | tail -n 4)
+    mapfile -t ckpts < <(last_checkpoints "$from")
     [ ${#ckpts[@]} -gt 0 ] || { echo "train_default_model.sh: $from has no e<N>.ckpt to export" >&2; return 1; }
   fi
   mkdir -p "$MODELS"

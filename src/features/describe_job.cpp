@@ -167,7 +167,7 @@ DescribeJobSummary DescribeJob::run(const DescribeJobHooks& hooks) {
                   " points lie in the model's unit box after preprocessing (normalise=" +
                   (pipeline->getPreprocessing().normalize ? "on" : "off") +
                   "): are the points in the frame the model expects? (--normalize / --no-normalize)");
-        else if (stats.looksMisframed())
+        else if (stats.prepared_extent < kSmallPreparedExtent)
           message("warning: " + in + ": the prepared points span only " + std::to_string(stats.prepared_extent) +
                   " of the model's unit box (normalise=" + toString(pipeline->getPreprocessing().normalization_centre) +
                   "): are they in metres, in the sensor's frame? (--normalize-centre bbox for clouds already "
