@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <random>
 #include <string>
 #include <unistd.h>
@@ -610,6 +611,30 @@ TEST(TrainingTrainer, TrainsWritesOfficialCheckpointsAndResumes) {
   rows = 0;
   while (std::getline(log2, line)) ++rows;
   EXPECT_EQ(rows, 4);
+
+  // Resuming with another preprocessing would train a different input: each recorded setting is compared.
+  auto refused = [&](const std::function<void(TrainerOptions&)>& change, const std::string& what) {
+    auto o = tinyOptions(dir + "/d");
+    o.resume = dir + "/b/latest.ckpt";
+    change(o);
+    try {
+      Trainer t(o, manifest);
+      ADD_FAILURE() << what << ": resumed";
+    } catch (const InvalidInputError& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  refused([](TrainerOptions& o) { o.model.crop_radius = 30.0; }, "crop radius 0, this run asks for 30");
+  refused([](TrainerOptions& o) { o.model.octree_depth += 1; }, "octree depth");
+  refused([](TrainerOptions& o) { o.model.yaw_alignment = "principal_axis"; }, "yaw alignment");
+  refused([](TrainerOptions& o) { o.model.coordinates = "cylindrical"; }, "coordinates");
+  refused([](TrainerOptions& o) { o.model.height_band = 2.0; }, "height band");
+  refused(
+      [](TrainerOptions& o) {
+        o.model.crop_radius = 30.0;
+        o.model.normalize_centre = "sensor";
+      },
+      "normalization centre bbox, this run asks for sensor");
 }
 
 // The recipe learns: on the synthetic stretch (places 5 m apart, positives within 7 m) the training loss of the last

@@ -328,6 +328,8 @@ struct Trainer::Impl {
     extra.push_back({"pcl_hfl_yaw_alignment", opt.model.yaw_alignment});
     if (opt.model.height_band > 0.0) extra.push_back({"pcl_hfl_height_band", opt.model.height_band});
     if (opt.model.normalize_centre != "bbox") extra.push_back({"pcl_hfl_normalize_centre", opt.model.normalize_centre});
+    extra.push_back({"pcl_hfl_octree_depth", static_cast<std::int64_t>(opt.model.octree_depth)});
+    extra.push_back({"pcl_hfl_coordinates", opt.model.coordinates});
     auto rng = PickleValue::dict();
     rng.toDict().set("sampler", sampler->getState());
     rng.toDict().set("augmentation", augmenter->getState());
@@ -344,6 +346,7 @@ struct Trainer::Impl {
     const auto& d = top.toDict();
     const auto* ep = d.find("epoch");
     if (!ep) throw FormatError("'" + path + "' lacks 'epoch'");
+    requireSamePreprocessing(d, path);
     net->loadStateDict(model::loadStateDict(path, model::CheckpointEntry::Model));
     epoch = static_cast<int>(ep->toInt());
     const PickleValue* optim = d.find("optim_state_dict");
@@ -364,6 +367,43 @@ struct Trainer::Impl {
     history.clear();
     if (const auto* h = d.find("pcl_hfl_history"))
       for (const auto& item : h->toList()) history.push_back(recordFromPickle(item));
+  }
+
+  /** A run resumed with another crop, normalization or octree would go on training a different input: refused.
+   *  Only checkpoints of this trainer record the preprocessing (the crop radius always); an absent height band or
+   *  normalization centre was the default, an absent octree depth or coordinate system is not compared (older). */
+  void requireSamePreprocessing(const io::PickleDict& d, const std::string& path) const {
+    if (!d.find("pcl_hfl_crop_radius")) return;
+    auto text = [&](const char* key, const std::string& absent) {
+      const io::PickleValue* v = d.find(key);
+      return v ? v->toString() : absent;
+    };
+    auto number = [&](const char* key, double absent) {
+      const io::PickleValue* v = d.find(key);
+      return v ? v->toDouble() : absent;
+    };
+    auto show = [](double x) {
+      std::ostringstream out;
+      out << x;
+      return out.str();
+    };
+    auto refuse = [&](const std::string& what, const std::string& recorded, const std::string& asked) {
+      throw InvalidInputError("'" + path + "' was trained with " + what + " " + recorded + ", this run asks for " + asked +
+                              ": resume with the checkpoint's preprocessing");
+    };
+    const auto& m = opt.model;
+    if (text("pcl_hfl_normalize_centre", "bbox") != m.normalize_centre)
+      refuse("normalization centre", text("pcl_hfl_normalize_centre", "bbox"), m.normalize_centre);
+    if (number("pcl_hfl_crop_radius", 0.0) != m.crop_radius)
+      refuse("crop radius", show(number("pcl_hfl_crop_radius", 0.0)), show(m.crop_radius));
+    if (text("pcl_hfl_yaw_alignment", "none") != m.yaw_alignment)
+      refuse("yaw alignment", text("pcl_hfl_yaw_alignment", "none"), m.yaw_alignment);
+    if (number("pcl_hfl_height_band", 0.0) != m.height_band)
+      refuse("height band", show(number("pcl_hfl_height_band", 0.0)), show(m.height_band));
+    if (d.find("pcl_hfl_octree_depth") && number("pcl_hfl_octree_depth", 0.0) != m.octree_depth)
+      refuse("octree depth", show(number("pcl_hfl_octree_depth", 0.0)), std::to_string(m.octree_depth));
+    if (d.find("pcl_hfl_coordinates") && text("pcl_hfl_coordinates", "") != m.coordinates)
+      refuse("coordinates", text("pcl_hfl_coordinates", ""), m.coordinates);
   }
 
   void copyToEma() {
