@@ -326,6 +326,39 @@ TEST(Evaluation, PrecisionRecallOverTheMatchDistance) {
   EXPECT_EQ(io::readFile(scratch / "pr.png").substr(1, 3), "PNG");
 }
 
+TEST(Evaluation, QueryOutcomesCsvGivesRanksAndMetres) {
+  // q0's top match db1 lies 9.5 m away (wrong); its true place db0, 0.5 m away, ranks second. q1 -> db2 right at
+  // 0.5 m. q2 has no true neighbour: not evaluated, no rank, no nearest distance.
+  Scenario s;
+  EvaluationOptions opt;
+  opt.threshold = 5;
+  const auto report = evaluatePlaceRecognition(s.db, s.q, s.meta, opt);
+  ASSERT_EQ(report.outcomes.size(), 3u);
+  EXPECT_EQ(report.outcomes[0].first_true_rank, 2);
+  EXPECT_EQ(report.outcomes[0].first_true_match, 0u);
+  EXPECT_NEAR(report.outcomes[0].nearest_true_metres, 0.5, 1e-9);
+  EXPECT_EQ(report.outcomes[1].first_true_rank, 1);
+  EXPECT_EQ(report.outcomes[2].first_true_rank, 0);
+  EXPECT_TRUE(std::isnan(report.outcomes[2].nearest_true_metres));
+  const TempDir scratch;
+  writeQueryOutcomesCsv(scratch / "q.csv", report, s.db, s.q, s.meta);
+  std::istringstream lines(io::readFile(scratch / "q.csv"));
+  std::vector<std::string> rows;
+  for (std::string l; std::getline(lines, l);) rows.push_back(l);
+  ASSERT_EQ(rows.size(), 4u);
+  EXPECT_EQ(rows[0],
+            "location,database_run,query_run,query,evaluated,correct,top_match,descriptor_distance,top_match_metres,"
+            "first_true_rank,first_true_match,first_true_metres,nearest_true_metres");
+  EXPECT_EQ(rows[1].substr(0, rows[1].find(",db1,")), ",dbrun,qrun,q0,1,0");
+  EXPECT_NE(rows[1].find(",9.500,2,db0,0.500,0.500"), std::string::npos) << rows[1];
+  EXPECT_NE(rows[2].find(",qrun,q1,1,1,db2,0.000000,0.500,1,db2,0.500,0.500"), std::string::npos) << rows[2];
+  EXPECT_NE(rows[3].find(",qrun,q2,0,0,db3,0.000000,70.000,0,,,"), std::string::npos) << rows[3];
+  // Without positions (as with the official pickles) the metre columns stay empty.
+  writeQueryOutcomesCsv(scratch / "n.csv", report, s.db, s.q, {});
+  EXPECT_NE(io::readFile(scratch / "n.csv").find(",q0,1,0,db1,"), std::string::npos);
+  EXPECT_NE(io::readFile(scratch / "n.csv").find(",2,db0,,0.500\n"), std::string::npos);
+}
+
 TEST(Evaluation, MatchMapDrawsRightAndWrongTopMatches) {
   // q1's top match is right (green), q0's is wrong (red): both colours appear, and nothing without positions.
   Scenario s;
@@ -407,10 +440,14 @@ TEST(EvalTool, WritesTableCsvAndPlotOrFailsWithoutPartialOutput) {
   const std::string out = io::readFile(dir + "/r.csv");
   EXPECT_NE(out.find("\naverage,,,,3,2,50.000000,100.000000"), std::string::npos) << out;
   EXPECT_EQ(io::readFile(dir + "/r.png").substr(1, 3), "PNG");
+  rc = std::system((tool + args + " --metadata " + dir + "/meta.csv --query-csv " + dir + "/q.csv > /dev/null 2>&1").c_str());
+  ASSERT_EQ(WEXITSTATUS(rc), 0);
+  EXPECT_NE(io::readFile(dir + "/q.csv").find(",dbrun,qrun,q0,1,0,db1,"), std::string::npos);
   io::writeFileAtomically(dir + "/partial.csv", "name,x,y\ndb0,0,0\n");
   rc = std::system((tool + args + " --metadata " + dir + "/partial.csv --csv " + dir + "/r2.csv --plot " + dir +
-                    "/r2.png > /dev/null 2>&1").c_str());
+                    "/r2.png --query-csv " + dir + "/q2.csv > /dev/null 2>&1").c_str());
   EXPECT_EQ(WEXITSTATUS(rc), 1);
+  EXPECT_FALSE(std::ifstream(dir + "/q2.csv").good());
   EXPECT_FALSE(std::ifstream(dir + "/r2.csv").good());
   EXPECT_FALSE(std::ifstream(dir + "/r2.png").good());
   rc = std::system((tool + args + " --metadata " + dir + "/meta.csv --bogus > /dev/null 2>&1").c_str());

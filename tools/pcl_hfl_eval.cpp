@@ -21,7 +21,7 @@ namespace {
 
 int run(int argc, char** argv) {
   std::vector<std::string> database_paths, query_paths, official_database, official_queries;
-  std::string metadata_path, database_runs, csv, plot, pr_plot, map_plot, assume_model, dataset_root;
+  std::string metadata_path, database_runs, csv, query_csv, plot, pr_plot, map_plot, assume_model, dataset_root;
   evaluation::EvaluationOptions opt;
   bool keep_same_run = false;
   po::options_description opts(
@@ -58,6 +58,8 @@ int run(int argc, char** argv) {
        "metadata's time = distance along the path, 'more than N m earlier')")
       ("database-runs", po::value(&database_runs), "comma-separated runs used as database (default all)")
       ("csv", po::value(&csv), "write the full table (AR@1..25) as CSV")
+      ("query-csv", po::value(&query_csv), "write every query's top match, the rank of its first true neighbour "
+       "and (with --metadata) their distances in metres as CSV (columns: docs/retrieval.md)")
       ("plot", po::value(&plot), "write the recall@N curves as PNG")
       ("pr-plot", po::value(&pr_plot), "write the precision-recall curve over the top match's descriptor distance "
        "as PNG (for choosing pcl_hfl_query --max-distance)")
@@ -89,7 +91,7 @@ int run(int argc, char** argv) {
   read.insert(read.end(), official_database.begin(), official_database.end());
   read.insert(read.end(), official_queries.begin(), official_queries.end());
   if (!metadata_path.empty()) read.push_back(metadata_path);
-  pcl_hfl_tools::refuseOutputOverInput({csv, plot, pr_plot, map_plot}, read);
+  pcl_hfl_tools::refuseOutputOverInput({csv, query_csv, plot, pr_plot, map_plot}, read);
   std::istringstream runs(database_runs);
   for (std::string r; std::getline(runs, r, ',');) opt.database_runs.push_back(r);
   const auto read_options = pcl_hfl_tools::descriptorReadOptions(assume_model, "pcl_hfl_eval");
@@ -111,6 +113,7 @@ int run(int argc, char** argv) {
   }
   evaluation::printReport(std::cout, report);
   if (!csv.empty()) evaluation::writeReportCsv(csv, report);
+  if (!query_csv.empty()) evaluation::writeQueryOutcomesCsv(query_csv, report, database, queries, metadata);
   const std::string sets = (database.model.preset.empty() ? std::string("CUSTOM MODEL") : database.model.preset) +
                            ": " + std::to_string(report.database_entries) + " DATABASE, " + std::to_string(queries.size()) +
                            " QUERIES";

@@ -14,7 +14,9 @@ class Evaluation(dict):
     - ``"average"``: the average row (mean over the locations that evaluated a query),
     - ``"locations"``: {location: row}, ``"pairs"``: [row] (one per database run / query run pair),
     - ``"rows"``: every row in pcl_hfl_eval's CSV order (pairs, locations, average),
-    - ``"outcomes"``: each query's top match ({"query", "top_match", "distance", "evaluated", "correct"}),
+    - ``"outcomes"``: each query of each pair: its top match ({"pair" (index into "pairs"), "query", "top_match",
+      "distance", "evaluated", "correct", "first_true_rank" (1-based rank of the best-ranked true neighbour among the
+      25 retrieved, 0 for none), "first_true_match", "nearest_true_metres" (None without a true neighbour)}),
     - ``"database_entries"``, ``"pairs_without_evaluated_queries"``.
 
     A row holds pcl_hfl_eval --csv's columns, unrounded: level, location, database_run, query_run, num_queries,

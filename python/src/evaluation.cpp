@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // evaluate(): the official place-recognition protocol (pcl_hfl_eval's), its table as Python values.
+#include <cmath>
 #include <limits>
 
 #include <pcl_hfl/evaluation/place_recognition_evaluation.h>
@@ -100,6 +101,12 @@ void bindEvaluation(py::module_& m) {
           d["distance"] = oc.distance;
           d["evaluated"] = oc.evaluated;
           d["correct"] = oc.correct;
+          d["pair"] = oc.pair;
+          d["first_true_rank"] = oc.first_true_rank;
+          d["first_true_match"] =
+              oc.first_true_match == SIZE_MAX ? py::object(py::none()) : py::object(py::int_(oc.first_true_match));
+          d["nearest_true_metres"] =
+              std::isnan(oc.nearest_true_metres) ? py::object(py::none()) : py::object(py::float_(oc.nearest_true_metres));
           outcomes.append(d);
         }
         py::dict out;

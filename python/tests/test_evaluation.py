@@ -62,6 +62,13 @@ def test_evaluate_equals_pcl_hfl_eval(hku_cli, hku_metadata, tmp_path):
     evaluated = [o for o in result["outcomes"] if o["evaluated"]]
     assert len(evaluated) == average["num_evaluated"]
     assert sum(o["correct"] for o in evaluated) == pytest.approx(average["ar@1"] / 100 * len(evaluated))
+    # A right top match is the first true neighbour; every evaluated query's nearest true place lies in the radius.
+    for o in evaluated:
+        assert (o["first_true_rank"] == 1) == o["correct"]
+        assert o["correct"] <= (o["first_true_match"] == o["top_match"])
+        assert 0 <= o["nearest_true_metres"] <= 5.0
+    assert all(o["nearest_true_metres"] is None and o["first_true_rank"] == 0 for o in result["outcomes"]
+               if not o["evaluated"])
 
 
 def test_evaluation_table_as_dataframe(hku_cli, hku_metadata):

@@ -16,7 +16,8 @@ Describes the keyframes with the model the options after -- select (those of pcl
 pcl_hfl_eval. Prints one row per sequence and query set: AR@1 AR@5 AR@1% MRR and the number of queries.
   --data DIR     the shared data folder (default: ../shared/data beside this checkout)
   --bin DIR      the pcl_hfl_* tools (default: $PCL_HFL_BIN, else PATH)
-  --out DIR      keep descriptors, metadata and pcl_hfl_eval's CSVs here (default: a temporary folder, removed)
+  --out DIR      keep descriptors, metadata and pcl_hfl_eval's CSVs here (default: a temporary folder, removed);
+                 LABEL.queries.csv holds each query's top match and the rank of its first true neighbour
   --yaw-seed N   seed of the random yaws of the rotated queries (default 1)
   --only S       one sequence only
 Example:
@@ -75,7 +76,7 @@ describe() {  # describe LIST OUT [extra options]
 evaluate() {  # evaluate LABEL DB QUERIES META [eval options]; prints one row
   local label=$1 db=$2 q=$3 meta=$4; shift 4
   "$(tool pcl_hfl_eval)" --database "$db" --queries "$q" --metadata "$meta" --pooled --keep-same-run \
-    --csv "$OUT/$label.csv" "$@" >"$OUT/$label.txt" 2>&1 ||
+    --csv "$OUT/$label.csv" --query-csv "$OUT/$label.queries.csv" "$@" >"$OUT/$label.txt" 2>&1 ||
     { echo "eval_real_sequences.sh: pcl_hfl_eval failed for $label:" >&2; tail -3 "$OUT/$label.txt" >&2; exit 1; }
   awk -F, -v label="$label" 'NR == 1 { for (i = 1; i <= NF; ++i) col[$i] = i; next }
     $col["level"] == "average" { printf "%-22s %7.1f %7.1f %7.1f %7.1f %5d\n", label, $col["ar@1"], $col["ar@5"],

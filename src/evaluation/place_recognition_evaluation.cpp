@@ -66,7 +66,8 @@ std::vector<const PositionRecord*> lookup(const io::DescriptorSet& set,
 RecallMetrics rankAndScore(const io::DescriptorSet& database, const std::vector<std::size_t>& db_rows,
                            const io::DescriptorSet& queries, const std::vector<std::size_t>& q_rows,
                            const std::vector<std::vector<std::size_t>>& truth,
-                           const std::vector<std::vector<std::size_t>>& excluded, std::vector<QueryOutcome>& outcomes) {
+                           const std::vector<std::vector<std::size_t>>& excluded, std::size_t pair,
+                           std::vector<QueryOutcome>& outcomes) {
   std::vector<float> rows;
   rows.reserve(db_rows.size() * database.descriptor_size);
   for (std::size_t r : db_rows) rows.insert(rows.end(), database.row(r), database.row(r) + database.descriptor_size);
@@ -84,6 +85,7 @@ RecallMetrics rankAndScore(const io::DescriptorSet& database, const std::vector<
       [&skip](std::size_t q, std::size_t row) { return skip[q].count(row) > 0; }, max_excluded);
   for (std::size_t qi = 0; qi < q_rows.size(); ++qi) {
     QueryOutcome o;
+    o.pair = pair;
     o.query = q_rows[qi];
     o.evaluated = !truth[qi].empty();
     if (!retrieved[qi].empty()) {
@@ -93,6 +95,12 @@ RecallMetrics rankAndScore(const io::DescriptorSet& database, const std::vector<
                                                                 database.descriptor_size));
       o.correct = std::find(truth[qi].begin(), truth[qi].end(), best) != truth[qi].end();
     }
+    for (std::size_t k = 0; k < retrieved[qi].size(); ++k)
+      if (std::find(truth[qi].begin(), truth[qi].end(), retrieved[qi][k]) != truth[qi].end()) {
+        o.first_true_rank = static_cast<int>(k + 1);
+        o.first_true_match = db_rows[retrieved[qi][k]];
+        break;
+      }
     outcomes.push_back(o);
   }
   return computeRecall(retrieved, truth, db_rows.size());
@@ -101,9 +109,10 @@ RecallMetrics rankAndScore(const io::DescriptorSet& database, const std::vector<
 RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<const PositionRecord*>& db_meta,
                            const Group& db, const io::DescriptorSet& queries,
                            const std::vector<const PositionRecord*>& q_meta, const Group& qs,
-                           const EvaluationOptions& opt, std::vector<QueryOutcome>& outcomes) {
+                           const EvaluationOptions& opt, std::size_t pair, std::vector<QueryOutcome>& outcomes) {
   const double r2 = opt.threshold * opt.threshold;
   std::vector<std::vector<std::size_t>> truth(qs.rows.size()), excluded(qs.rows.size());
+  std::vector<double> nearest(qs.rows.size(), std::numeric_limits<double>::quiet_NaN());
   for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) {
     const PositionRecord& q = *q_meta[qs.rows[qi]];
     for (std::size_t j = 0; j < db.rows.size(); ++j) {
@@ -118,10 +127,17 @@ RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<
         continue;
       }
       const double dx = d.position.x - q.position.x, dy = d.position.y - q.position.y;
-      if (dx * dx + dy * dy <= r2) truth[qi].push_back(j);
+      if (dx * dx + dy * dy <= r2) {
+        truth[qi].push_back(j);
+        const double metres = std::sqrt(dx * dx + dy * dy);
+        if (!(nearest[qi] <= metres)) nearest[qi] = metres;
+      }
     }
   }
-  return rankAndScore(database, db.rows, queries, qs.rows, truth, excluded, outcomes);
+  const std::size_t first = outcomes.size();
+  const RecallMetrics metrics = rankAndScore(database, db.rows, queries, qs.rows, truth, excluded, pair, outcomes);
+  for (std::size_t qi = 0; qi < qs.rows.size(); ++qi) outcomes[first + qi].nearest_true_metres = nearest[qi];
+  return metrics;
 }
 
 // Pair results become a location row (pairs averaged), locations the average row; meanMetrics leaves out the pairs
@@ -208,7 +224,9 @@ EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, con
     for (const auto& db : db_groups)
       for (const auto& qs : q_groups) {
         if (!opt.pooled && opt.skip_same_run && db.run == qs.run) continue;
-        pairs.push_back({loc, db.run, qs.run, evaluatePair(database, db_meta, db, queries, q_meta, qs, opt, report.outcomes)});
+        const std::size_t pair = report.pairs.size() + pairs.size();
+        pairs.push_back(
+            {loc, db.run, qs.run, evaluatePair(database, db_meta, db, queries, q_meta, qs, opt, pair, report.outcomes)});
       }
     addLocation(report, loc, std::move(pairs));
   }
@@ -266,8 +284,9 @@ EvaluationReport evaluateWithNeighbours(const io::DescriptorSet& database, const
             truth[i].push_back(static_cast<std::size_t>(j));
           }
         }
+        const std::size_t pair = report.pairs.size() + pairs.size();
         pairs.push_back({loc.location, std::to_string(m), std::to_string(n),
-                         rankAndScore(database, db_rows, queries, q_rows, truth, {}, report.outcomes)});
+                         rankAndScore(database, db_rows, queries, q_rows, truth, {}, pair, report.outcomes)});
       }
     }
     addLocation(report, loc.location, std::move(pairs));
@@ -313,6 +332,45 @@ void writeReportCsv(const std::string& path, const EvaluationReport& report) {
   for (const auto& p : report.pairs) row("pair", p.location, p.database_run, p.query_run, p.metrics);
   for (const auto& l : report.locations) row("location", l.location, "", "", l.metrics);
   row("average", "", "", "", report.average);
+  io::writeFileAtomically(path, out.str());
+}
+
+void writeQueryOutcomesCsv(const std::string& path, const EvaluationReport& report, const io::DescriptorSet& database,
+                           const io::DescriptorSet& queries, const std::vector<PositionRecord>& metadata) {
+  std::unordered_map<std::string, const PositionRecord*> by_name;
+  for (const auto& r : metadata) by_name.emplace(r.name, &r);
+  auto position = [&](const std::string& name) -> const PositionRecord* {
+    const auto it = by_name.find(name);
+    return it == by_name.end() ? nullptr : it->second;
+  };
+  // Names are file paths: quoted (RFC 4180) only when a comma, quote or line break would split the row.
+  auto field = [](const std::string& v) {
+    if (v.find_first_of(",\"\r\n") == std::string::npos) return v;
+    std::string q = "\"";
+    for (char c : v) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+    return q + "\"";
+  };
+  auto metres = [&](const PositionRecord* q, std::size_t row) -> std::string {
+    const PositionRecord* d = row == SIZE_MAX ? nullptr : position(database.names[row]);
+    if (!q || !d) return "";
+    return fmt(std::hypot(d->position.x - q->position.x, d->position.y - q->position.y), 3);
+  };
+  std::ostringstream out;
+  out << "location,database_run,query_run,query,evaluated,correct,top_match,descriptor_distance,top_match_metres,"
+         "first_true_rank,first_true_match,first_true_metres,nearest_true_metres\n";
+  for (const auto& o : report.outcomes) {
+    const PairResult& p = report.pairs.at(o.pair);
+    const std::string& name = queries.names.at(o.query);
+    const PositionRecord* q = position(name);
+    out << field(p.location) << ',' << field(p.database_run) << ',' << field(p.query_run) << ',' << field(name) << ','
+        << o.evaluated << ',' << o.correct << ',';
+    if (o.top_match != SIZE_MAX) out << field(database.names.at(o.top_match)) << ',' << fmt(o.distance, 6);
+    else out << ',';
+    out << ',' << metres(q, o.top_match) << ',' << o.first_true_rank << ',';
+    if (o.first_true_match != SIZE_MAX) out << field(database.names.at(o.first_true_match));
+    out << ',' << metres(q, o.first_true_match) << ','
+        << (std::isnan(o.nearest_true_metres) ? std::string() : fmt(o.nearest_true_metres, 3)) << '\n';
+  }
   io::writeFileAtomically(path, out.str());
 }
 

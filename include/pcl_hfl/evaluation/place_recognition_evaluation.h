@@ -4,6 +4,7 @@
  *  database/query pairs per run, per-location (split) and average tables, CSV and a recall@N plot. */
 #include <cstdint>
 #include <iosfwd>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -46,11 +47,18 @@ struct LocationResult {
 /** The best match of one query in one (database run, query run) pair: what the precision-recall curve and the map
  *  picture are drawn from. Rows index the database and query sets given to evaluatePlaceRecognition. */
 struct QueryOutcome {
+  std::size_t pair = 0;                   ///< index into EvaluationReport::pairs
   std::size_t query = 0;                  ///< row in the query set
   std::size_t top_match = SIZE_MAX;       ///< row in the database set (SIZE_MAX when nothing was retrieved)
   float distance = 0.0f;                  ///< L2 descriptor distance of the top match
   bool evaluated = false;                 ///< the query has a true neighbour in this pair
   bool correct = false;                   ///< the top match is one of them
+  /** 1-based rank of the best-ranked true neighbour among the 25 retrieved (0: none of them), and its row. */
+  int first_true_rank = 0;
+  std::size_t first_true_match = SIZE_MAX;
+  /** Positions protocol only: the 2-D distance (m) of the nearest true neighbour, NaN without one (or with the
+   *  pickles). How far inside the threshold the right answer lay: a miss beside one at 4.9 m of 5 is a near miss. */
+  double nearest_true_metres = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct EvaluationReport {
@@ -93,6 +101,13 @@ void printReport(std::ostream& out, const EvaluationReport& report);
 
 /** CSV: level,location,database_run,query_run,num_queries,num_evaluated,ar@1..ar@25,ar@1%,mrr. Atomic write. */
 void writeReportCsv(const std::string& path, const EvaluationReport& report);
+
+/** CSV of every query of every pair (one writer for the layout): location,database_run,query_run,query,evaluated,
+ *  correct,top_match,descriptor_distance,top_match_metres,first_true_rank,first_true_match,first_true_metres,
+ *  nearest_true_metres. Names are descriptor names; the metre columns are 2-D distances from \p metadata's positions
+ *  to the query's, empty without positions (the official pickles) or without a match. Atomic write. */
+void writeQueryOutcomesCsv(const std::string& path, const EvaluationReport& report, const io::DescriptorSet& database,
+                           const io::DescriptorSet& queries, const std::vector<retrieval::PositionRecord>& metadata);
 
 /** Precision and recall of accepting a query's top match when its descriptor distance is below a threshold, for
  *  every threshold (the outcomes' distances): for choosing pcl_hfl_query --max-distance. Recall is over evaluated
