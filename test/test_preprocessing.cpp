@@ -98,6 +98,13 @@ TEST(Preprocessing, SensorCentreScalesByTheCropRadiusAndKeepsTheSensorAtTheOrigi
   EXPECT_TRUE(stats.looksMisframed());
   opts.normalization_centre = pcl_hfl::NormalizationCentre::BoundingBox;
   EXPECT_NEAR(pcl_hfl::preparePoints(p, opts)(0, 0), -1.0, 1e-5);  // the bbox moves the nearest point to the edge
+  // A pole 20 m tall and 10 cm wide fills the cube along z: the bounding box leaves nothing to warn about.
+  PointMatrix pole(3, 3);
+  pole << 5, 0, 0, 5.1f, 0, 10, 5, 0.1f, 20;
+  opts.crop_radius = 0.0;
+  pcl_hfl::preparePoints(pole, opts, &stats);
+  EXPECT_NEAR(stats.prepared_extent, 1.0, 1e-5);
+  EXPECT_FALSE(stats.looksMisframed());
   opts.normalization_centre = pcl_hfl::NormalizationCentre::Sensor;
   opts.crop_radius = 0.0;  // no disc to scale by
   EXPECT_THROW(pcl_hfl::preparePoints(p, opts), pcl_hfl::InvalidInputError);

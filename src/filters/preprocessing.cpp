@@ -194,7 +194,7 @@ PointMatrix preparePoints(const PointMatrixView& raw, const PreprocessingOptions
     stats->num_input = static_cast<std::size_t>(raw.rows());
     stats->num_cropped = static_cast<std::size_t>(num_cropped);
     stats->num_masked_out = static_cast<std::size_t>(points.rows() - kept.rows());
-    stats->prepared_extent = kept.rows() ? double(kept.leftCols<2>().cwiseAbs().maxCoeff()) : 0.0;
+    stats->prepared_extent = kept.rows() ? double(kept.leftCols<3>().cwiseAbs().maxCoeff()) : 0.0;
   }
   if (kept.rows() == 0)
     throw InvalidInputError("no point lies inside the unit cube after preprocessing" +

@@ -112,8 +112,9 @@ void cylindricalToCartesian(const float in[3], float out[3]);
 
 /** Below this kept fraction the tools and the PCL classes warn that the preprocessing looks wrong. */
 constexpr double kLowKeptFraction = 0.05;
-/** Below this horizontal extent of the prepared points (in unit-cube units) they warn too: normalized about the
- *  sensor, a cloud that is not in metres (one already in [-1,1]) shrinks to a speck of the cube. */
+/** Below this extent of the prepared points (in unit-cube units) they warn too: normalized about the sensor, a cloud
+ *  that is not in metres (one already in [-1,1]) shrinks to a speck of the cube. The bounding box fills the cube
+ *  along the cloud's longest side, so it never warns there. */
 constexpr double kSmallPreparedExtent = 0.05;
 
 struct PreprocessingStats {
@@ -127,7 +128,8 @@ struct PreprocessingStats {
     const std::size_t after_crop = num_input - num_cropped;
     return after_crop ? double(after_crop - num_masked_out) / double(after_crop) : 0.0;
   }
-  /** The largest |x| or |y| of the prepared (Cartesian) points: ~1 when the cloud fills the cube's footprint. */
+  /** The largest |x|, |y| or |z| of the prepared (Cartesian) points: ~1 when the cloud fills the cube (along its
+   *  longest side, always so under bounding-box normalization). */
   double prepared_extent = 0.0;
   /** The cloud is probably not in the frame or units the model expects (kLowKeptFraction, kSmallPreparedExtent). */
   bool looksMisframed() const { return keptFraction() < kLowKeptFraction || prepared_extent < kSmallPreparedExtent; }
