@@ -137,6 +137,8 @@ done
 DATA=$(realpath -m "$DATA")
 [ -n "$RUN" ] && RUN=$(realpath -m "$RUN")
 tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1"; fi; }
+# shellcheck source=lib/score_benchmark.sh
+. "$(dirname "$0")/lib/score_benchmark.sh" || exit 1
 B="$DATA/benchmark"
 X="$DATA/crossview"
 IFS=, read -r -a train_list <<<"$TRAIN_WORLDS"
@@ -251,25 +253,12 @@ pick_model() {
 do_evaluate() {
   local model tag
   pick_model || return 1
-  local E="$RUN/eval/$tag" w name split
+  local E="$RUN/eval/$tag" w
   mkdir -p "$E" || return 1
   for w in "${eval_list[@]}"; do
-    name=$(wname "$w")
-    [ -f "$B/meta/$name.csv" ] || { echo "train_crossview_model.sh: $name has no test clouds (run data)" >&2; continue; }
-    tail -n +2 "$B/meta/$name.csv" | cut -d, -f1 >"$E/$name.list"
-    "$(tool pcl_hfl_describe)" "${model[@]}" --threads "$THREADS" --list "$E/$name.list" --combine --resume -q "$E/$name.desc" ||
-      return 1
-    local splits=("$name")
-    if [ "$(awk -F, 'NR > 1 { print $5 }' "$B/splits/${name}_g2g/database.csv" 2>/dev/null | sort -u | grep -c .)" -ge 2 ]; then
-      splits+=("${name}_g2g")
-    fi
-    for split in "${splits[@]}"; do
-      echo "== $split ($tag)"
-      "$(tool pcl_hfl_eval)" --database "$E/$name.desc" \
-        --official-database "$B/pickles/${split}_evaluation_database.pickle" \
-        --official-queries "$B/pickles/${split}_evaluation_query.pickle" --dataset-root "$B" \
-        --csv "$E/$split.csv" | tee "$E/$split.txt" || return 1
-    done
+    echo "== $(wname "$w") ($tag)"
+    score_benchmark_world "$B" "$(wname "$w")" "$E" "$THREADS" "${model[@]}"
+    case $? in 0 | 2) ;; *) return 1 ;; esac  # 2: a world without test clouds is skipped
   done
 }
 

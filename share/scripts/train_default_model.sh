@@ -135,6 +135,8 @@ for c in "${COMMANDS[@]}"; do
     { echo "train_default_model.sh: $c needs --data DIR or --manifest FILE (see --help)" >&2; exit 2; }
 done
 tool() { if [ -n "$BIN" ]; then echo "$BIN/$1"; else command -v "$1" || echo "$1"; fi; }
+# shellcheck source=lib/score_benchmark.sh
+. "$(dirname "$0")/lib/score_benchmark.sh" || exit 1
 B="$DATA/benchmark"
 IFS=, read -r -a world_list <<<"$WORLDS"
 
@@ -262,24 +264,8 @@ do_evaluate() {
   local eval_list=("${world_list[@]}")
   [ -n "$EVAL_WORLDS" ] && IFS=, read -r -a eval_list <<<"$EVAL_WORLDS"
   for w in "${eval_list[@]}"; do
-    local name="${w%%:*}_${w#*:}"
-    [ -f "$B/meta/$name.csv" ] || { echo "train_default_model.sh: $name has no test queries" >&2; continue; }
-    tail -n +2 "$B/meta/$name.csv" | cut -d, -f1 >"$E/$name.list"
-    "$(tool pcl_hfl_describe)" "${model[@]}" --threads "$THREADS" --list "$E/$name.list" --combine --resume -q "$E/$name.desc" ||
-      return 1
-    local splits=("$name")
-    # Ground to ground needs two runs inside the test regions (a world whose other runs give no submap there has none).
-    if [ "$(awk -F, 'NR > 1 { print $5 }' "$B/splits/${name}_g2g/database.csv" 2>/dev/null | sort -u | grep -c .)" -ge 2 ]; then
-      splits+=("${name}_g2g")
-    else
-      echo "train_default_model.sh: $name: fewer than two ground runs in its test regions: no ground-to-ground" >&2
-    fi
-    for split in "${splits[@]}"; do
-      "$(tool pcl_hfl_eval)" --database "$E/$name.desc" \
-        --official-database "$B/pickles/${split}_evaluation_database.pickle" \
-        --official-queries "$B/pickles/${split}_evaluation_query.pickle" --dataset-root "$B" \
-        --csv "$E/$split.csv" | tee "$E/$split.txt" || return 1
-    done
+    score_benchmark_world "$B" "${w%%:*}_${w#*:}" "$E" "$THREADS" "${model[@]}"
+    case $? in 0 | 2) ;; *) return 1 ;; esac  # 2: a world without test clouds is skipped
   done
   # The single-scan test sets (scans step). pcl_hfl_eval scores every database run against every query run.
   mkdir -p "$E/scans"
