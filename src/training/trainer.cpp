@@ -109,7 +109,47 @@ struct PreparedBatch {
   double data_seconds = 0.0, context_seconds = 0.0;
 };
 
+/** A run resumed with another crop, normalization or octree would go on training a different input: refused.
+ *  Only checkpoints of this trainer record the preprocessing (the crop radius always); an absent height band or
+ *  normalization centre was the default, an absent octree depth or coordinate system is not compared (older). */
+void requireSamePreprocessing(const std::string& path, const ModelConfig& m) {
+  const auto top = io::loadTorchArchive(path);
+  if (!top.isDict()) throw FormatError("'" + path + "' is not a training checkpoint (no dict at the top)");
+  const auto& d = top.toDict();
+  if (!d.find("pcl_hfl_crop_radius")) return;
+  auto text = [&](const char* key, const std::string& absent) {
+    const io::PickleValue* v = d.find(key);
+    return v ? v->toString() : absent;
+  };
+  auto number = [&](const char* key, double absent) {
+    const io::PickleValue* v = d.find(key);
+    return v ? v->toDouble() : absent;
+  };
+  auto show = [](double x) {
+    std::ostringstream out;
+    out << x;
+    return out.str();
+  };
+  auto refuse = [&](const std::string& what, const std::string& recorded, const std::string& asked) {
+    throw InvalidInputError("'" + path + "' was trained with " + what + " " + recorded + ", this run asks for " + asked +
+                            ": resume with the checkpoint's preprocessing");
+  };
+  if (text("pcl_hfl_normalize_centre", "bbox") != m.normalize_centre)
+    refuse("normalization centre", text("pcl_hfl_normalize_centre", "bbox"), m.normalize_centre);
+  if (number("pcl_hfl_crop_radius", 0.0) != m.crop_radius)
+    refuse("crop radius", show(number("pcl_hfl_crop_radius", 0.0)), show(m.crop_radius));
+  if (text("pcl_hfl_yaw_alignment", "none") != m.yaw_alignment)
+    refuse("yaw alignment", text("pcl_hfl_yaw_alignment", "none"), m.yaw_alignment);
+  if (number("pcl_hfl_height_band", 0.0) != m.height_band)
+    refuse("height band", show(number("pcl_hfl_height_band", 0.0)), show(m.height_band));
+  if (d.find("pcl_hfl_octree_depth") && number("pcl_hfl_octree_depth", 0.0) != m.octree_depth)
+    refuse("octree depth", show(number("pcl_hfl_octree_depth", 0.0)), std::to_string(m.octree_depth));
+  if (d.find("pcl_hfl_coordinates") && text("pcl_hfl_coordinates", "") != m.coordinates)
+    refuse("coordinates", text("pcl_hfl_coordinates", ""), m.coordinates);
+}
+
 }  // namespace
+
 
 struct Trainer::Impl {
   TrainerOptions opt;
@@ -346,7 +386,6 @@ struct Trainer::Impl {
     const auto& d = top.toDict();
     const auto* ep = d.find("epoch");
     if (!ep) throw FormatError("'" + path + "' lacks 'epoch'");
-    requireSamePreprocessing(d, path);
     net->loadStateDict(model::loadStateDict(path, model::CheckpointEntry::Model));
     epoch = static_cast<int>(ep->toInt());
     const PickleValue* optim = d.find("optim_state_dict");
@@ -367,43 +406,6 @@ struct Trainer::Impl {
     history.clear();
     if (const auto* h = d.find("pcl_hfl_history"))
       for (const auto& item : h->toList()) history.push_back(recordFromPickle(item));
-  }
-
-  /** A run resumed with another crop, normalization or octree would go on training a different input: refused.
-   *  Only checkpoints of this trainer record the preprocessing (the crop radius always); an absent height band or
-   *  normalization centre was the default, an absent octree depth or coordinate system is not compared (older). */
-  void requireSamePreprocessing(const io::PickleDict& d, const std::string& path) const {
-    if (!d.find("pcl_hfl_crop_radius")) return;
-    auto text = [&](const char* key, const std::string& absent) {
-      const io::PickleValue* v = d.find(key);
-      return v ? v->toString() : absent;
-    };
-    auto number = [&](const char* key, double absent) {
-      const io::PickleValue* v = d.find(key);
-      return v ? v->toDouble() : absent;
-    };
-    auto show = [](double x) {
-      std::ostringstream out;
-      out << x;
-      return out.str();
-    };
-    auto refuse = [&](const std::string& what, const std::string& recorded, const std::string& asked) {
-      throw InvalidInputError("'" + path + "' was trained with " + what + " " + recorded + ", this run asks for " + asked +
-                              ": resume with the checkpoint's preprocessing");
-    };
-    const auto& m = opt.model;
-    if (text("pcl_hfl_normalize_centre", "bbox") != m.normalize_centre)
-      refuse("normalization centre", text("pcl_hfl_normalize_centre", "bbox"), m.normalize_centre);
-    if (number("pcl_hfl_crop_radius", 0.0) != m.crop_radius)
-      refuse("crop radius", show(number("pcl_hfl_crop_radius", 0.0)), show(m.crop_radius));
-    if (text("pcl_hfl_yaw_alignment", "none") != m.yaw_alignment)
-      refuse("yaw alignment", text("pcl_hfl_yaw_alignment", "none"), m.yaw_alignment);
-    if (number("pcl_hfl_height_band", 0.0) != m.height_band)
-      refuse("height band", show(number("pcl_hfl_height_band", 0.0)), show(m.height_band));
-    if (d.find("pcl_hfl_octree_depth") && number("pcl_hfl_octree_depth", 0.0) != m.octree_depth)
-      refuse("octree depth", show(number("pcl_hfl_octree_depth", 0.0)), std::to_string(m.octree_depth));
-    if (d.find("pcl_hfl_coordinates") && text("pcl_hfl_coordinates", "") != m.coordinates)
-      refuse("coordinates", text("pcl_hfl_coordinates", ""), m.coordinates);
   }
 
   void copyToEma() {
@@ -437,6 +439,7 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
     throw InvalidInputError("the 'train' split has " + std::to_string(with_pos) +
                             " clouds with a positive: nothing to train on (check --pos-dist and the positions)");
   if (val_entries.size() == 1) throw InvalidInputError("the 'val' split needs at least 2 clouds");
+  if (!o.resume.empty()) requireSamePreprocessing(o.resume, o.model);  // before the clouds are read, not after
   std::size_t budget = o.cloud_cache_bytes;
   const PreprocessingOptions sensor_frame = o.model.preprocessing();
   s.train_clouds = std::make_unique<CloudStore>(train_entries, sensor_frame, budget);
