@@ -150,7 +150,6 @@ void requireSamePreprocessing(const std::string& path, const ModelConfig& m) {
 
 }  // namespace
 
-
 struct Trainer::Impl {
   TrainerOptions opt;
   at::Device device{at::kCPU};
