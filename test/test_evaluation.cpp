@@ -71,6 +71,12 @@ struct Scenario {
     meta.push_back(rec("q1", 20.5, "qrun"));
     meta.push_back(rec("q2", 100, "qrun"));
   }
+  /** The scenario evaluated with the 5 m radius its expectations are written for. */
+  EvaluationReport evaluate() const {
+    EvaluationOptions opt;
+    opt.threshold = 5.0;
+    return evaluatePlaceRecognition(db, q, meta, opt);
+  }
 };
 
 }  // namespace
@@ -309,9 +315,7 @@ TEST(Evaluation, PrecisionRecallOverTheMatchDistance) {
   // neighbour), q0 -> db1 farther (wrong, its true place db0 ranks second). Accepting below a threshold: at 0, q1
   // and q2 (precision 50, recall 50 of the 2 evaluated queries); at the end all three (precision 33.3, recall 50).
   Scenario s;
-  EvaluationOptions opt;
-  opt.threshold = 5;
-  const auto report = evaluatePlaceRecognition(s.db, s.q, s.meta, opt);
+  const auto report = s.evaluate();
   ASSERT_EQ(report.outcomes.size(), 3u);
   const auto pr = precisionRecall(report);
   ASSERT_EQ(pr.size(), 2u);
@@ -330,9 +334,7 @@ TEST(Evaluation, QueryOutcomesCsvGivesRanksAndMetres) {
   // q0's top match db1 lies 9.5 m away (wrong); its true place db0, 0.5 m away, ranks second. q1 -> db2 right at
   // 0.5 m. q2 has no true neighbour: not evaluated, no rank, no nearest distance.
   Scenario s;
-  EvaluationOptions opt;
-  opt.threshold = 5;
-  const auto report = evaluatePlaceRecognition(s.db, s.q, s.meta, opt);
+  const auto report = s.evaluate();
   ASSERT_EQ(report.outcomes.size(), 3u);
   EXPECT_EQ(report.outcomes[0].first_true_rank, 2);
   EXPECT_EQ(report.outcomes[0].first_true_match, 0u);
@@ -362,9 +364,7 @@ TEST(Evaluation, QueryOutcomesCsvGivesRanksAndMetres) {
 TEST(Evaluation, MatchMapDrawsRightAndWrongTopMatches) {
   // q1's top match is right (green), q0's is wrong (red): both colours appear, and nothing without positions.
   Scenario s;
-  EvaluationOptions opt;
-  opt.threshold = 5;
-  const auto report = evaluatePlaceRecognition(s.db, s.q, s.meta, opt);
+  const auto report = s.evaluate();
   const TempDir scratch;
   writeMatchMap(scratch / "map.png", report, s.db, s.q, s.meta, "MAP");
   const auto pixels = pcl_hfl_test::decodePng(io::readFile(scratch / "map.png"));

@@ -48,15 +48,28 @@ std::vector<Group> groupBy(const std::vector<std::size_t>& rows, const std::vect
   return groups;
 }
 
-std::vector<const PositionRecord*> lookup(const io::DescriptorSet& set,
-                                          const std::unordered_map<std::string, const PositionRecord*>& by_name,
+using PositionsByName = std::unordered_map<std::string, const PositionRecord*>;
+
+// The metadata's records by name (the first of a repeated name).
+PositionsByName positionsByName(const std::vector<PositionRecord>& metadata) {
+  PositionsByName by_name;
+  for (const auto& r : metadata) by_name.emplace(r.name, &r);
+  return by_name;
+}
+
+// The record of row \p row of \p set, nullptr when the metadata has none.
+const PositionRecord* positionOf(const PositionsByName& by_name, const io::DescriptorSet& set, std::size_t row) {
+  const auto it = by_name.find(set.names[row]);
+  return it == by_name.end() ? nullptr : it->second;
+}
+
+std::vector<const PositionRecord*> lookup(const io::DescriptorSet& set, const PositionsByName& by_name,
                                           const char* role) {
   std::vector<const PositionRecord*> out(set.size());
   for (std::size_t i = 0; i < set.size(); ++i) {
-    const auto it = by_name.find(set.names[i]);
-    if (it == by_name.end())
+    out[i] = positionOf(by_name, set, i);
+    if (!out[i])
       throw InvalidInputError(std::string(role) + " descriptor '" + set.names[i] + "' has no position in the metadata");
-    out[i] = it->second;
   }
   return out;
 }
@@ -83,6 +96,8 @@ RecallMetrics rankAndScore(const io::DescriptorSet& database, const std::vector<
   const auto retrieved = rankExact(
       rows.data(), db_rows.size(), qdata.data(), q_rows.size(), database.descriptor_size, kNumNeighbours,
       [&skip](std::size_t q, std::size_t row) { return skip[q].count(row) > 0; }, max_excluded);
+  std::vector<int> first_true_rank;
+  const RecallMetrics metrics = computeRecall(retrieved, truth, db_rows.size(), &first_true_rank);
   for (std::size_t qi = 0; qi < q_rows.size(); ++qi) {
     QueryOutcome o;
     o.pair = pair;
@@ -93,17 +108,13 @@ RecallMetrics rankAndScore(const io::DescriptorSet& database, const std::vector<
       o.top_match = db_rows[best];
       o.distance = std::sqrt(retrieval::detail::squaredDistance(queries.row(q_rows[qi]), database.row(db_rows[best]),
                                                                 database.descriptor_size));
-      o.correct = std::find(truth[qi].begin(), truth[qi].end(), best) != truth[qi].end();
     }
-    for (std::size_t k = 0; k < retrieved[qi].size(); ++k)
-      if (std::find(truth[qi].begin(), truth[qi].end(), retrieved[qi][k]) != truth[qi].end()) {
-        o.first_true_rank = static_cast<int>(k + 1);
-        o.first_true_match = db_rows[retrieved[qi][k]];
-        break;
-      }
+    o.first_true_rank = first_true_rank[qi];
+    o.correct = o.first_true_rank == 1;
+    if (o.first_true_rank > 0) o.first_true_match = db_rows[retrieved[qi][o.first_true_rank - 1]];
     outcomes.push_back(o);
   }
-  return computeRecall(retrieved, truth, db_rows.size());
+  return metrics;
 }
 
 RecallMetrics evaluatePair(const io::DescriptorSet& database, const std::vector<const PositionRecord*>& db_meta,
@@ -190,8 +201,7 @@ EvaluationReport evaluatePlaceRecognition(const io::DescriptorSet& database, con
   if (!(opt.threshold > 0)) throw InvalidInputError("true-positive threshold must be positive");
   if (opt.past_only && !(opt.exclude_time_window > 0))
     throw InvalidInputError("past-only evaluation needs a positive time window (how far in the past a match must be)");
-  std::unordered_map<std::string, const PositionRecord*> by_name;
-  for (const auto& r : metadata) by_name.emplace(r.name, &r);
+  const PositionsByName by_name = positionsByName(metadata);
   const auto db_meta = lookup(database, by_name, "database");
   const auto q_meta = lookup(queries, by_name, "query");
   const std::unordered_set<std::string> db_runs(opt.database_runs.begin(), opt.database_runs.end());
@@ -337,12 +347,7 @@ void writeReportCsv(const std::string& path, const EvaluationReport& report) {
 
 void writeQueryOutcomesCsv(const std::string& path, const EvaluationReport& report, const io::DescriptorSet& database,
                            const io::DescriptorSet& queries, const std::vector<PositionRecord>& metadata) {
-  std::unordered_map<std::string, const PositionRecord*> by_name;
-  for (const auto& r : metadata) by_name.emplace(r.name, &r);
-  auto position = [&](const std::string& name) -> const PositionRecord* {
-    const auto it = by_name.find(name);
-    return it == by_name.end() ? nullptr : it->second;
-  };
+  const PositionsByName by_name = positionsByName(metadata);
   // Names are file paths: quoted (RFC 4180) only when a comma, quote or line break would split the row.
   auto field = [](const std::string& v) {
     if (v.find_first_of(",\"\r\n") == std::string::npos) return v;
@@ -351,7 +356,7 @@ void writeQueryOutcomesCsv(const std::string& path, const EvaluationReport& repo
     return q + "\"";
   };
   auto metres = [&](const PositionRecord* q, std::size_t row) -> std::string {
-    const PositionRecord* d = row == SIZE_MAX ? nullptr : position(database.names[row]);
+    const PositionRecord* d = row == SIZE_MAX ? nullptr : positionOf(by_name, database, row);
     if (!q || !d) return "";
     return fmt(std::hypot(d->position.x - q->position.x, d->position.y - q->position.y), 3);
   };
@@ -361,7 +366,7 @@ void writeQueryOutcomesCsv(const std::string& path, const EvaluationReport& repo
   for (const auto& o : report.outcomes) {
     const PairResult& p = report.pairs.at(o.pair);
     const std::string& name = queries.names.at(o.query);
-    const PositionRecord* q = position(name);
+    const PositionRecord* q = positionOf(by_name, queries, o.query);
     out << field(p.location) << ',' << field(p.database_run) << ',' << field(p.query_run) << ',' << field(name) << ','
         << o.evaluated << ',' << o.correct << ',';
     if (o.top_match != SIZE_MAX) out << field(database.names.at(o.top_match)) << ',' << fmt(o.distance, 6);
@@ -427,12 +432,8 @@ void writeMatchMap(const std::string& path, const EvaluationReport& report, cons
                    const io::DescriptorSet& queries, const std::vector<PositionRecord>& metadata,
                    const std::string& title, const std::vector<std::string>& database_runs) {
   const std::unordered_set<std::string> drawn_runs(database_runs.begin(), database_runs.end());
-  std::unordered_map<std::string, const PositionRecord*> by_name;
-  for (const auto& r : metadata) by_name.emplace(r.name, &r);
-  auto position = [&](const io::DescriptorSet& set, std::size_t row) -> const PositionRecord* {
-    const auto it = by_name.find(set.names[row]);
-    return it == by_name.end() ? nullptr : it->second;
-  };
+  const PositionsByName by_name = positionsByName(metadata);
+  auto position = [&](const io::DescriptorSet& set, std::size_t row) { return positionOf(by_name, set, row); };
   visualization::PlotSeries db{"database", Rgb{170, 170, 170}, {}, true, false, false, false, 1};
   visualization::PlotSeries right{"top match right", Rgb{44, 160, 44}, {}, false, false, true, true};
   visualization::PlotSeries wrong{"top match wrong", Rgb{214, 39, 40}, {}, false, false, true, true};

@@ -25,7 +25,8 @@ std::size_t onePercentThreshold(std::size_t database_size) {
 }
 
 RecallMetrics computeRecall(const std::vector<std::vector<std::size_t>>& retrieved,
-                            const std::vector<std::vector<std::size_t>>& true_neighbours, std::size_t database_size) {
+                            const std::vector<std::vector<std::size_t>>& true_neighbours, std::size_t database_size,
+                            std::vector<int>* first_true_rank) {
   if (retrieved.size() != true_neighbours.size())
     throw InvalidInputError("computeRecall: " + std::to_string(retrieved.size()) + " result lists for " +
                             std::to_string(true_neighbours.size()) + " queries");
@@ -34,6 +35,7 @@ RecallMetrics computeRecall(const std::vector<std::vector<std::size_t>>& retriev
   std::size_t evaluated = 0, one_percent_hits = 0;
   double reciprocal_sum = 0.0;
   std::size_t hits = 0;
+  if (first_true_rank) first_true_rank->assign(retrieved.size(), 0);
   for (std::size_t q = 0; q < retrieved.size(); ++q) {
     if (true_neighbours[q].empty()) continue;
     ++evaluated;
@@ -45,6 +47,7 @@ RecallMetrics computeRecall(const std::vector<std::vector<std::size_t>>& retriev
         reciprocal_sum += 1.0 / static_cast<double>(j + 1);
         ++hits;
         if (j < one_percent) ++one_percent_hits;
+        if (first_true_rank) (*first_true_rank)[q] = static_cast<int>(j + 1);
         break;
       }
   }

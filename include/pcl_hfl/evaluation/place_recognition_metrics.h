@@ -29,9 +29,11 @@ struct RecallMetrics {
 /** `get_recall`: `retrieved[q]` holds the database rows returned for query q, closest first (the first 25 are
  *  used); `true_neighbours[q]` the rows within the true-positive radius. Queries with no true neighbour are not
  *  counted. AR@1% looks at the first min(onePercentThreshold, 25) results, as the official code does (it only
- *  retrieves 25). With no evaluated query (or no hit for MRR) the figure is NaN, as numpy's would be. */
+ *  retrieves 25). With no evaluated query (or no hit for MRR) the figure is NaN, as numpy's would be. With
+ *  \p first_true_rank, each query's 1-based rank of its first true neighbour among those 25 (0: none). */
 RecallMetrics computeRecall(const std::vector<std::vector<std::size_t>>& retrieved,
-                            const std::vector<std::vector<std::size_t>>& true_neighbours, std::size_t database_size);
+                            const std::vector<std::vector<std::size_t>>& true_neighbours, std::size_t database_size,
+                            std::vector<int>* first_true_rank = nullptr);
 
 /** Element-wise mean: how `evaluate_dataset` combines pairs (AR@N summed / pair count, AR@1% and MRR averaged) and
  *  how the "average" row combines locations, over the parts that evaluated a query: a part without one (two runs
