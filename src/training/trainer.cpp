@@ -112,10 +112,7 @@ struct PreparedBatch {
 /** A run resumed with another crop, normalization or octree would go on training a different input: refused.
  *  Only checkpoints of this trainer record the preprocessing (the crop radius always); an absent height band or
  *  normalization centre was the default, an absent octree depth or coordinate system is not compared (older). */
-void requireSamePreprocessing(const std::string& path, const ModelConfig& m) {
-  const auto top = io::loadTorchArchive(path);
-  if (!top.isDict()) throw FormatError("'" + path + "' is not a training checkpoint (no dict at the top)");
-  const auto& d = top.toDict();
+void requireSamePreprocessing(const io::PickleDict& d, const std::string& path, const ModelConfig& m) {
   if (!d.find("pcl_hfl_crop_radius")) return;
   auto text = [&](const char* key, const std::string& absent) {
     const io::PickleValue* v = d.find(key);
@@ -379,9 +376,8 @@ struct Trainer::Impl {
     model::saveTrainingCheckpoint(path, epoch, model::stateDictOf(*net), extra);
   }
 
-  void resume(const std::string& path) {
-    const auto top = io::loadTorchArchive(path);
-    if (!top.isDict()) throw FormatError("'" + path + "' is not a training checkpoint (no dict at the top)");
+  /** \p top: the checkpoint's archive, read once by the constructor. */
+  void resume(const PickleValue& top, const std::string& path) {
     const auto& d = top.toDict();
     const auto* ep = d.find("epoch");
     if (!ep) throw FormatError("'" + path + "' lacks 'epoch'");
@@ -438,7 +434,13 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
     throw InvalidInputError("the 'train' split has " + std::to_string(with_pos) +
                             " clouds with a positive: nothing to train on (check --pos-dist and the positions)");
   if (val_entries.size() == 1) throw InvalidInputError("the 'val' split needs at least 2 clouds");
-  if (!o.resume.empty()) requireSamePreprocessing(o.resume, o.model);  // before the clouds are read, not after
+  // The checkpoint to resume is read and its preprocessing checked before the clouds are read, not after.
+  PickleValue resumed;
+  if (!o.resume.empty()) {
+    resumed = io::loadTorchArchive(o.resume);
+    if (!resumed.isDict()) throw FormatError("'" + o.resume + "' is not a training checkpoint (no dict at the top)");
+    requireSamePreprocessing(resumed.toDict(), o.resume, o.model);
+  }
   std::size_t budget = o.cloud_cache_bytes;
   const PreprocessingOptions sensor_frame = o.model.preprocessing();
   s.train_clouds = std::make_unique<CloudStore>(train_entries, sensor_frame, budget);
@@ -471,7 +473,7 @@ Trainer::Trainer(const TrainerOptions& options, const datasets::DatasetManifest&
     makeDirectory(o.output_dir);
     io::removeStaleTemporaries(o.output_dir);  // checkpoints of killed runs half-written
   }
-  if (!o.resume.empty()) s.resume(o.resume);
+  if (!o.resume.empty()) s.resume(resumed, o.resume);
 }
 
 Trainer::~Trainer() = default;
